@@ -1,0 +1,235 @@
+//! The paper's controllers and observer: sig (eq. 5), the high-gain observer (eq. 22), the
+//! output-feedback finite-time controller OFTC (eq. 23) and the finite-time state-feedback
+//! baseline FIDC (eq. 25). G0 = 0 throughout (planar arm).
+//!
+//! All of it works on fixed-size nalgebra types and allocates nothing (only `Err` paths format
+//! a message).
+
+use crate::dynamics::{ArmParameters, Vec2, sgn};
+
+/// sig^α(x) = sgn(x)|x|^α (eq. 5)
+#[inline]
+pub fn sig(x: f64, alpha: f64) -> f64 {
+    sgn(x) * x.abs().powf(alpha)
+}
+
+/// sig^α applied elementwise (eq. 5)
+#[inline]
+pub fn sig_vec(x: &Vec2, alpha: f64) -> Vec2 {
+    Vec2::new(sig(x[0], alpha), sig(x[1], alpha))
+}
+
+/// Desired trajectory q_d with its first two derivatives.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reference {
+    pub q: Vec2,
+    pub qd: Vec2,
+    pub qdd: Vec2,
+}
+
+impl Reference {
+    /// The paper's reference q_d1 = q_d2 = sin(2πt).
+    pub fn paper(t: f64) -> Self {
+        const W: f64 = 2.0 * std::f64::consts::PI;
+        let (s, c) = (W * t).sin_cos();
+        Reference {
+            q: Vec2::new(s, s),
+            qd: Vec2::new(W * c, W * c),
+            qdd: Vec2::new(-W * W * s, -W * W * s),
+        }
+    }
+}
+
+/// Diagonal gains Kp = diag(kp), Kd = diag(kd) and the exponent α1 (α2 = 2α1/(α1+1)).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FiniteTimeGains {
+    pub kp: Vec2,
+    pub kd: Vec2,
+    pub alpha1: f64,
+}
+
+impl FiniteTimeGains {
+    /// OFTC gains of section 4: Kp = diag(100, 100), Kd = diag(50, 50), α1 = 0.8.
+    pub const OFTC_PAPER: Self = FiniteTimeGains {
+        kp: Vec2::new(100.0, 100.0),
+        kd: Vec2::new(50.0, 50.0),
+        alpha1: 0.8,
+    };
+
+    /// FIDC gains of section 4: Kp = diag(1000, 1000), Kd = diag(500, 500), α1 = 0.7.
+    pub const FIDC_PAPER: Self = FiniteTimeGains {
+        kp: Vec2::new(1000.0, 1000.0),
+        kd: Vec2::new(500.0, 500.0),
+        alpha1: 0.7,
+    };
+
+    /// α2 = 2α1/(α1+1)
+    #[inline]
+    pub fn alpha2(&self) -> f64 {
+        2.0 * self.alpha1 / (self.alpha1 + 1.0)
+    }
+
+    /// −Kp sig^α1(e) − Kd sig^α2(ė): the finite-time feedback term of eqs. (7), (23), (25).
+    #[inline]
+    fn feedback(&self, e: &Vec2, ed: &Vec2) -> Vec2 {
+        let alpha2 = self.alpha2();
+        -self.kp.component_mul(&sig_vec(e, self.alpha1)) - self.kd.component_mul(&sig_vec(ed, alpha2))
+    }
+}
+
+/// eq. (23): τ = −Kp sig^α1(q − q_d) − Kd sig^α2(qd_hat − q̇_d) + M0(q) q̈_d + C0(q, q̇_d) q̇_d
+/// (G0 = 0). No friction compensation, as printed.
+pub fn oftc_torque(nominal: &ArmParameters, gains: &FiniteTimeGains, q: &Vec2, qd_hat: &Vec2, r: &Reference) -> Vec2 {
+    let m0 = nominal.inertia(q[1]);
+    gains.feedback(&(q - r.q), &(qd_hat - r.qd)) + m0.mul(&r.qdd) + m0.coriolis(&r.qd, &r.qd)
+}
+
+/// eq. (25): τ = M0(q)[q̈_d − Kp sig^α1(e) − Kd sig^α2(ė)] + C0(q, q̇) q̇ + F0(q̇)
+pub fn fidc_torque(nominal: &ArmParameters, gains: &FiniteTimeGains, q: &Vec2, qd: &Vec2, r: &Reference) -> Vec2 {
+    let m0 = nominal.inertia(q[1]);
+    let v = r.qdd + gains.feedback(&(q - r.q), &(qd - r.qd));
+    m0.mul(&v) + m0.coriolis(qd, qd) + nominal.friction(qd)
+}
+
+/// Observer gains h1, h2 (Hurwitz: s² + h1 s + h2) and the small parameter ε of eq. (22).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ObserverGains {
+    pub h1: f64,
+    pub h2: f64,
+    pub epsilon: f64,
+}
+
+impl ObserverGains {
+    /// Section 4: h1 = h2 = 1, ε = 0.01.
+    pub const PAPER: Self = ObserverGains {
+        h1: 1.0,
+        h2: 1.0,
+        epsilon: 0.01,
+    };
+}
+
+/// High-gain observer eq. (22) as read in paper.md. q_hat = p̂1, qd_hat = p̂2.
+///
+/// ```text
+/// dp̂1/dt = p̂2 + (h1/ε)(q − p̂1)
+/// dp̂2/dt = H + (h2/ε²)(q − p̂1),   H = M0(q)⁻¹ [τ − C0(q, p̂2) p̂2 (− F0(p̂2) in the friction variant)]
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HighGainObserver {
+    pub q_hat: Vec2,
+    pub qd_hat: Vec2,
+}
+
+/// What is constant over one observer step: q (held) and through it M0(q)⁻¹ and b0(q).
+struct ObserverStep<'a> {
+    nominal: &'a ArmParameters,
+    friction: bool,
+    q: Vec2,
+    tau: Vec2,
+    // M0(q)⁻¹ = [[i11, i12], [i12, i22]]
+    i11: f64,
+    i12: f64,
+    i22: f64,
+    b: f64,
+    k1: f64,
+    k2: f64,
+}
+
+impl<'a> ObserverStep<'a> {
+    fn new(nominal: &'a ArmParameters, gains: &ObserverGains, friction: bool, q: &Vec2, tau: &Vec2) -> Self {
+        let m = nominal.inertia(q[1]);
+        let inv_det = 1.0 / m.det();
+        ObserverStep {
+            nominal,
+            friction,
+            q: *q,
+            tau: *tau,
+            i11: m.m22 * inv_det,
+            i12: -m.m12 * inv_det,
+            i22: m.m11 * inv_det,
+            b: m.b,
+            k1: gains.h1 / gains.epsilon,
+            k2: gains.h2 / (gains.epsilon * gains.epsilon),
+        }
+    }
+
+    /// Right-hand side of eq. (22) at (p̂1, p̂2).
+    #[inline]
+    fn rhs(&self, p1: &Vec2, p2: &Vec2) -> (Vec2, Vec2) {
+        let e = self.q - p1;
+        // τ − C0(q, p̂2) p̂2 with C(q, v) v = [−b v2 (2 v1 + v2), b v1²]
+        let mut r = Vec2::new(
+            self.tau[0] + self.b * p2[1] * (2.0 * p2[0] + p2[1]),
+            self.tau[1] - self.b * p2[0] * p2[0],
+        );
+        if self.friction {
+            r -= self.nominal.friction(p2);
+        }
+        let h = Vec2::new(self.i11 * r[0] + self.i12 * r[1], self.i12 * r[0] + self.i22 * r[1]);
+        (p2 + e * self.k1, h + e * self.k2)
+    }
+}
+
+impl HighGainObserver {
+    /// p̂1 = q0, p̂2 = 0
+    pub fn new(q0: Vec2) -> Self {
+        HighGainObserver {
+            q_hat: q0,
+            qd_hat: Vec2::zeros(),
+        }
+    }
+
+    /// The observer's time derivative (dp̂1/dt, dp̂2/dt) for measured q and torque tau.
+    pub fn derivative(&self, nominal: &ArmParameters, gains: &ObserverGains, friction: bool, q: &Vec2, tau: &Vec2) -> (Vec2, Vec2) {
+        ObserverStep::new(nominal, gains, friction, q, tau).rhs(&self.q_hat, &self.qd_hat)
+    }
+
+    /// Integrates the observer over a step of length h with the measured q and the control
+    /// torque tau both held constant (sampled-data semantics), `ceil(h/max_substep)` equal
+    /// classic RK4 substeps. With `friction` true, H also subtracts F0(p̂2).
+    /// Pure: returns the new observer; Err(reason) if non-finite (or if h < 0,
+    /// max_substep ≤ 0, or an input is non-finite).
+    #[allow(clippy::too_many_arguments)]
+    pub fn advanced(
+        &self,
+        nominal: &ArmParameters,
+        gains: &ObserverGains,
+        friction: bool,
+        q: &Vec2,
+        tau: &Vec2,
+        h: f64,
+        max_substep: f64,
+    ) -> Result<Self, String> {
+        if !(h >= 0.0 && h.is_finite()) || !(max_substep > 0.0) {
+            return Err(format!("invalid observer step: h = {h}, max_substep = {max_substep}"));
+        }
+        if !(q[0].is_finite() && q[1].is_finite() && tau[0].is_finite() && tau[1].is_finite()) {
+            return Err(format!(
+                "observer input is not finite: q = [{}, {}], tau = [{}, {}]",
+                q[0], q[1], tau[0], tau[1]
+            ));
+        }
+        let n = (h / max_substep).ceil().max(1.0);
+        let hs = h / n;
+        let step = ObserverStep::new(nominal, gains, friction, q, tau);
+        let (mut p1, mut p2) = (self.q_hat, self.qd_hat);
+        let half = 0.5 * hs;
+        let sixth = hs / 6.0;
+        for _ in 0..n as usize {
+            let (k1a, k1b) = step.rhs(&p1, &p2);
+            let (k2a, k2b) = step.rhs(&(p1 + k1a * half), &(p2 + k1b * half));
+            let (k3a, k3b) = step.rhs(&(p1 + k2a * half), &(p2 + k2b * half));
+            let (k4a, k4b) = step.rhs(&(p1 + k3a * hs), &(p2 + k3b * hs));
+            p1 += (k1a + (k2a + k3a) * 2.0 + k4a) * sixth;
+            p2 += (k1b + (k2b + k3b) * 2.0 + k4b) * sixth;
+        }
+        if p1.iter().chain(p2.iter()).all(|x| x.is_finite()) {
+            Ok(HighGainObserver { q_hat: p1, qd_hat: p2 })
+        } else {
+            Err(format!(
+                "observer state is not finite: q_hat = [{}, {}], qd_hat = [{}, {}]",
+                p1[0], p1[1], p2[0], p2[1]
+            ))
+        }
+    }
+}

@@ -1,0 +1,572 @@
+//! The C ABI of FMI 2.0 Co-Simulation: C types, the logger callback, and the generic bodies
+//! of the 34 functions that [`export_fmi2!`](crate::export_fmi2) exports for one model.
+//!
+//! Every body checks its pointers, runs inside `catch_unwind` (no panic crosses into C) and
+//! hands plain Rust values to [`Instance`]. This is the only module with `unsafe`.
+
+use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+
+use super::instance::{Instance, State};
+use super::model::{Model, guid};
+use super::status::Status;
+use super::uri::resource_path;
+
+pub type Component = *mut c_void;
+pub type FmuState = *mut c_void;
+pub type ValueReference = c_uint;
+pub type Fmi2String = *const c_char;
+
+/// `fmi2CallbackLogger`: variadic, printf-style. We always pass `"%s"` and the text.
+pub type LoggerFn = unsafe extern "C" fn(
+    environment: *mut c_void,
+    instance_name: *const c_char,
+    status: c_int,
+    category: *const c_char,
+    message: *const c_char,
+    ...
+);
+
+/// `fmi2CallbackFunctions`.
+#[repr(C)]
+pub struct CallbackFunctions {
+    pub logger: Option<LoggerFn>,
+    pub allocate_memory: Option<unsafe extern "C" fn(usize, usize) -> *mut c_void>,
+    pub free_memory: Option<unsafe extern "C" fn(*mut c_void)>,
+    pub step_finished: Option<unsafe extern "C" fn(*mut c_void, c_int)>,
+    pub component_environment: *mut c_void,
+}
+
+const FMI2_MODEL_EXCHANGE: c_int = 0;
+const FMI2_CO_SIMULATION: c_int = 1;
+
+/// The importer's logger, copied out of the callback struct at instantiation.
+pub struct Logger {
+    callback: Option<LoggerFn>,
+    environment: *mut c_void,
+    instance_name: CString,
+}
+
+impl Logger {
+    pub fn log(&self, status: Status, category: &str, message: &str) {
+        let Some(callback) = self.callback else { return };
+        let text = CString::new(message.replace('\0', " ")).unwrap_or_default();
+        let category = CString::new(category).unwrap_or_default();
+        // SAFETY: `callback` and `environment` come from the importer's callback struct and
+        // are valid for the instance's lifetime (FMI 2.0.5, 2.1.5); every string passed is a
+        // NUL-terminated CString that outlives the call, and the format "%s" consumes
+        // exactly the one vararg given, so `%` in the text is never interpreted.
+        unsafe {
+            callback(
+                self.environment,
+                self.instance_name.as_ptr(),
+                status as c_int,
+                category.as_ptr(),
+                c"%s".as_ptr(),
+                text.as_ptr(),
+            )
+        }
+    }
+}
+
+/// What an `fmi2Component` points to. The tag catches a component of another FMU (or one
+/// already freed, as long as the memory was not reused).
+#[repr(C)]
+struct Wrapper<M: Model> {
+    tag: u64,
+    instance: Instance<M>,
+}
+
+fn tag<M: Model>() -> u64 {
+    M::MODEL_IDENTIFIER.bytes().fold(0x9e37_79b9_7f4a_7c15, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+}
+
+/// Runs `body` on the instance behind `c`, containing panics.
+///
+/// # Safety
+/// `c` must be NULL or a pointer returned by [`instantiate`] for the same model and not yet
+/// freed (the FMI calling contract).
+unsafe fn with_instance<M: Model>(c: Component, function: &str, body: impl FnOnce(&mut Instance<M>) -> Status) -> c_int {
+    if c.is_null() {
+        return Status::Error as c_int; // no instance, hence no logger to say why
+    }
+    let wrapper = c.cast::<Wrapper<M>>();
+    // SAFETY: by the contract above, `c` points to a live `Wrapper<M>`; the tag is checked
+    // before anything else is touched.
+    if unsafe { (*wrapper).tag } != tag::<M>() {
+        return Status::Error as c_int;
+    }
+    // SAFETY: as above; FMI forbids concurrent calls on one instance, so this is the only
+    // reference for the duration of the call.
+    let instance = unsafe { &mut (*wrapper).instance };
+    match catch_unwind(AssertUnwindSafe(|| body(instance))) {
+        Ok(status) => status as c_int,
+        Err(payload) => {
+            // SAFETY: the closure that borrowed the instance has ended.
+            let instance = unsafe { &mut (*wrapper).instance };
+            let what = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            instance.state = State::Error;
+            instance.log_error(function, &format!("internal error (panic: {what}); the instance must be reset"));
+            Status::Error as c_int
+        }
+    }
+}
+
+/// Borrows a C array of `n` elements; NULL is accepted only for `n == 0`.
+///
+/// # Safety
+/// If non-NULL, `ptr` must point to `n` initialised elements valid for the call.
+unsafe fn slice<'a, T>(ptr: *const T, n: usize) -> Option<&'a [T]> {
+    if n == 0 {
+        Some(&[])
+    } else if ptr.is_null() {
+        None
+    } else {
+        // SAFETY: non-NULL and, by the caller's contract, `n` valid elements.
+        Some(unsafe { std::slice::from_raw_parts(ptr, n) })
+    }
+}
+
+/// Mutable twin of [`slice`].
+///
+/// # Safety
+/// If non-NULL, `ptr` must point to `n` writable elements valid for the call.
+unsafe fn slice_mut<'a, T>(ptr: *mut T, n: usize) -> Option<&'a mut [T]> {
+    if n == 0 {
+        Some(&mut [])
+    } else if ptr.is_null() {
+        None
+    } else {
+        // SAFETY: non-NULL and, by the caller's contract, `n` writable elements.
+        Some(unsafe { std::slice::from_raw_parts_mut(ptr, n) })
+    }
+}
+
+/// Reads a C string; `None` for NULL or non-UTF-8.
+///
+/// # Safety
+/// If non-NULL, `s` must be a NUL-terminated string valid for the call.
+unsafe fn string<'a>(s: *const c_char) -> Option<&'a str> {
+    if s.is_null() {
+        return None;
+    }
+    // SAFETY: non-NULL and NUL-terminated by the caller's contract.
+    unsafe { CStr::from_ptr(s) }.to_str().ok()
+}
+
+pub mod entry {
+    //! Generic bodies of the exported functions; see [`crate::export_fmi2`].
+    #![allow(clippy::missing_safety_doc)] // each function's contract is the FMI 2.0 API's
+
+    use super::*;
+
+    pub fn get_types_platform() -> *const c_char {
+        c"default".as_ptr()
+    }
+
+    pub fn get_version() -> *const c_char {
+        c"2.0".as_ptr()
+    }
+
+    pub unsafe fn instantiate<M: Model>(
+        instance_name: Fmi2String,
+        fmu_type: c_int,
+        fmu_guid: Fmi2String,
+        resource_location: Fmi2String,
+        functions: *const CallbackFunctions,
+        _visible: c_int,
+        logging_on: c_int,
+    ) -> Component {
+        let made = catch_unwind(AssertUnwindSafe(|| {
+            // SAFETY: NULL or the importer's callback struct, valid during this call; the
+            // members are copied out by value.
+            let (callback, environment) = match unsafe { functions.as_ref() } {
+                Some(f) => (f.logger, f.component_environment),
+                None => (None, std::ptr::null_mut()),
+            };
+            // SAFETY: NULL or a NUL-terminated string valid during this call (copied).
+            let name = unsafe { string(instance_name) }.unwrap_or("");
+            let logger = Logger { callback, environment, instance_name: CString::new(name).unwrap_or_default() };
+            let fail = |reason: String| {
+                logger.log(Status::Error, "logStatusError", &format!("fmi2Instantiate: {reason}"));
+                None
+            };
+            if functions.is_null() {
+                return None; // nobody to tell
+            }
+            if callback.is_none() {
+                return None; // the standard requires a logger; without one we cannot explain
+            }
+            if name.trim().is_empty() {
+                return fail("instanceName is NULL or empty".into());
+            }
+            if fmu_type != FMI2_CO_SIMULATION {
+                let kind = if fmu_type == FMI2_MODEL_EXCHANGE { "fmi2ModelExchange" } else { "an unknown fmuType" };
+                return fail(format!("{kind} ({fmu_type}) requested, but this FMU supports only fmi2CoSimulation"));
+            }
+            let expected = guid::<M>();
+            // SAFETY: NULL or a NUL-terminated string valid during this call.
+            match unsafe { string(fmu_guid) } {
+                Some(g) if g == expected => {}
+                Some(g) => return fail(format!("wrong GUID \"{g}\", expected \"{expected}\" (modelDescription.xml and binary do not match)")),
+                None => return fail("fmuGUID is NULL".into()),
+            }
+            let instance = Instance::<M>::new(logger, logging_on != 0);
+            // Our models need no resources; a location we cannot read is only worth a note.
+            // SAFETY: NULL or a NUL-terminated string valid during this call.
+            if let Some(Err(why)) = unsafe { string(resource_location) }.map(resource_path) {
+                instance.logger.log(Status::Warning, "logStatusWarning", &format!("fmi2Instantiate: fmuResourceLocation ignored: {why}"));
+            }
+            Some(Box::new(Wrapper { tag: tag::<M>(), instance }))
+        }));
+        match made {
+            Ok(Some(wrapper)) => Box::into_raw(wrapper).cast(),
+            _ => std::ptr::null_mut(),
+        }
+    }
+
+    pub unsafe fn free_instance<M: Model>(c: Component) {
+        if c.is_null() {
+            return;
+        }
+        let wrapper = c.cast::<Wrapper<M>>();
+        // SAFETY: `c` came from `instantiate::<M>` (tag checked) and is freed exactly once
+        // here; the tag is cleared so a second free of the same pointer is refused while
+        // the memory is not reused.
+        unsafe {
+            if (*wrapper).tag != tag::<M>() {
+                return;
+            }
+            (*wrapper).tag = 0;
+            let _ = catch_unwind(AssertUnwindSafe(|| drop(Box::from_raw(wrapper))));
+        }
+    }
+
+    pub unsafe fn set_debug_logging<M: Model>(c: Component, on: c_int, n: usize, categories: *const Fmi2String) -> c_int {
+        // SAFETY: `c` per the FMI contract; `categories` holds `n` C strings if non-NULL.
+        unsafe {
+            with_instance::<M>(c, "fmi2SetDebugLogging", |inst| {
+                let Some(list) = slice(categories, n) else {
+                    return inst.reject("fmi2SetDebugLogging", concat!("categories", " is NULL"));
+                };
+                let mut names = Vec::with_capacity(n);
+                for &p in list {
+                    match string(p) {
+                        Some(s) => names.push(s),
+                        None => return inst.reject("fmi2SetDebugLogging", concat!("a category name", " is NULL")),
+                    }
+                }
+                inst.set_debug_logging(on != 0, &names)
+            })
+        }
+    }
+
+    pub unsafe fn setup_experiment<M: Model>(c: Component, _tol_defined: c_int, _tol: f64, start: f64, stop_defined: c_int, stop: f64) -> c_int {
+        // SAFETY: `c` per the FMI contract.
+        unsafe { with_instance::<M>(c, "fmi2SetupExperiment", |i| i.setup_experiment(start, (stop_defined != 0).then_some(stop))) }
+    }
+
+    pub unsafe fn enter_initialization_mode<M: Model>(c: Component) -> c_int {
+        // SAFETY: `c` per the FMI contract.
+        unsafe { with_instance::<M>(c, "fmi2EnterInitializationMode", |i| i.enter_initialization_mode()) }
+    }
+
+    pub unsafe fn exit_initialization_mode<M: Model>(c: Component) -> c_int {
+        // SAFETY: `c` per the FMI contract.
+        unsafe { with_instance::<M>(c, "fmi2ExitInitializationMode", |i| i.exit_initialization_mode()) }
+    }
+
+    pub unsafe fn terminate<M: Model>(c: Component) -> c_int {
+        // SAFETY: `c` per the FMI contract.
+        unsafe { with_instance::<M>(c, "fmi2Terminate", |i| i.terminate()) }
+    }
+
+    pub unsafe fn reset<M: Model>(c: Component) -> c_int {
+        // SAFETY: `c` per the FMI contract.
+        unsafe { with_instance::<M>(c, "fmi2Reset", |i| i.reset()) }
+    }
+
+    pub unsafe fn get_real<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *mut f64) -> c_int {
+        // SAFETY: `c` per the FMI contract; `vr` and `value` hold `n` elements if non-NULL.
+        unsafe {
+            with_instance::<M>(c, "fmi2GetReal", |inst| match (slice(vr, n), slice_mut(value, n)) {
+                (Some(vrs), Some(values)) => inst.get_real(vrs, values),
+                _ => inst.reject("fmi2GetReal", concat!("vr or value", " is NULL")),
+            })
+        }
+    }
+
+    pub unsafe fn get_boolean<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *mut c_int) -> c_int {
+        // SAFETY: as for `get_real`.
+        unsafe {
+            with_instance::<M>(c, "fmi2GetBoolean", |inst| match (slice(vr, n), slice_mut(value, n)) {
+                (Some(vrs), Some(values)) => inst.get_boolean(vrs, values),
+                _ => inst.reject("fmi2GetBoolean", concat!("vr or value", " is NULL")),
+            })
+        }
+    }
+
+    pub unsafe fn set_real<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *const f64) -> c_int {
+        // SAFETY: as for `get_real`.
+        unsafe {
+            with_instance::<M>(c, "fmi2SetReal", |inst| match (slice(vr, n), slice(value, n)) {
+                (Some(vrs), Some(values)) => inst.set_real(vrs, values),
+                _ => inst.reject("fmi2SetReal", concat!("vr or value", " is NULL")),
+            })
+        }
+    }
+
+    pub unsafe fn set_boolean<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *const c_int) -> c_int {
+        // SAFETY: as for `get_real`.
+        unsafe {
+            with_instance::<M>(c, "fmi2SetBoolean", |inst| match (slice(vr, n), slice(value, n)) {
+                (Some(vrs), Some(values)) => inst.set_boolean(vrs, values),
+                _ => inst.reject("fmi2SetBoolean", concat!("vr or value", " is NULL")),
+            })
+        }
+    }
+
+    /// Get/Set Integer/String: no such variables, so only empty calls succeed.
+    pub unsafe fn no_variables<M: Model>(c: Component, function: &'static str, type_name: &'static str, vr: *const ValueReference, n: usize, value: *const c_void) -> c_int {
+        // SAFETY: `c` per the FMI contract; `vr` holds `n` elements if non-NULL.
+        unsafe {
+            with_instance::<M>(c, function, |inst| match slice(vr, n) {
+                Some(vrs) if n == 0 || !value.is_null() => inst.no_variables_of_type(function, type_name, vrs),
+                _ => inst.reject(function, concat!("vr or value", " is NULL")),
+            })
+        }
+    }
+
+    pub unsafe fn do_step<M: Model>(c: Component, t: f64, h: f64, _no_set_prior: c_int) -> c_int {
+        // SAFETY: `c` per the FMI contract.
+        unsafe { with_instance::<M>(c, "fmi2DoStep", |i| i.do_step(t, h)) }
+    }
+
+    /// A function for a capability this FMU declares false.
+    pub unsafe fn unsupported<M: Model>(c: Component, function: &'static str, capability: &'static str) -> c_int {
+        // SAFETY: `c` per the FMI contract.
+        unsafe {
+            with_instance::<M>(c, function, |inst| {
+                inst.reject(function, &format!("not supported ({capability} is false in modelDescription.xml)"))
+            })
+        }
+    }
+
+    /// fmi2StatusKind values.
+    const LAST_SUCCESSFUL_TIME: c_int = 2;
+    const TERMINATED: c_int = 3;
+
+    fn status_readable(state: State) -> bool {
+        matches!(state, State::StepComplete | State::Terminated)
+    }
+
+    pub unsafe fn get_real_status<M: Model>(c: Component, kind: c_int, value: *mut f64) -> c_int {
+        // SAFETY: `c` per the FMI contract; `value` is NULL or one writable double.
+        unsafe {
+            with_instance::<M>(c, "fmi2GetRealStatus", |inst| {
+                if value.is_null() {
+                    return inst.reject("fmi2GetRealStatus", concat!("value", " is NULL"));
+                }
+                if !status_readable(inst.state) {
+                    return inst.reject("fmi2GetRealStatus", &format!("illegal call sequence: not allowed in state {:?}", inst.state));
+                }
+                if kind == LAST_SUCCESSFUL_TIME {
+                    *value = inst.last_successful_time();
+                    Status::Ok
+                } else {
+                    Status::Discard
+                }
+            })
+        }
+    }
+
+    pub unsafe fn get_boolean_status<M: Model>(c: Component, kind: c_int, value: *mut c_int) -> c_int {
+        // SAFETY: `c` per the FMI contract; `value` is NULL or one writable int.
+        unsafe {
+            with_instance::<M>(c, "fmi2GetBooleanStatus", |inst| {
+                if value.is_null() {
+                    return inst.reject("fmi2GetBooleanStatus", concat!("value", " is NULL"));
+                }
+                if !status_readable(inst.state) {
+                    return inst.reject("fmi2GetBooleanStatus", &format!("illegal call sequence: not allowed in state {:?}", inst.state));
+                }
+                if kind == TERMINATED {
+                    *value = 0; // the FMU never ends a simulation by itself
+                    Status::Ok
+                } else {
+                    Status::Discard
+                }
+            })
+        }
+    }
+
+    /// fmi2GetStatus, fmi2GetIntegerStatus, fmi2GetStringStatus: nothing to report for a
+    /// synchronous FMU, so `fmi2Discard` (FMI 2.0.5, 4.2.3) in the states that allow it.
+    pub unsafe fn get_other_status<M: Model>(c: Component, function: &'static str, value: *mut c_void) -> c_int {
+        // SAFETY: `c` per the FMI contract.
+        unsafe {
+            with_instance::<M>(c, function, |inst| {
+                if value.is_null() {
+                    return inst.reject(function, concat!("value", " is NULL"));
+                }
+                if !status_readable(inst.state) {
+                    return inst.reject(function, &format!("illegal call sequence: not allowed in state {:?}", inst.state));
+                }
+                Status::Discard
+            })
+        }
+    }
+
+    pub unsafe fn free_fmu_state<M: Model>(c: Component, state: *mut FmuState) -> c_int {
+        // SAFETY: `state` is NULL or points to an FMU-state handle (FMI contract).
+        if state.is_null() || unsafe { (*state).is_null() } {
+            // SAFETY: `c` per the FMI contract.
+            return unsafe { with_instance::<M>(c, "fmi2FreeFMUstate", |_| Status::Ok) };
+        }
+        // SAFETY: `c` per the FMI contract.
+        unsafe { unsupported::<M>(c, "fmi2FreeFMUstate", "canGetAndSetFMUstate") }
+    }
+}
+
+/// Exports the 34 FMI 2.0 Co-Simulation functions for one model type.
+#[macro_export]
+macro_rules! export_fmi2 {
+    ($model:ty) => {
+        const _: () = {
+            use std::ffi::{c_char, c_int};
+            use $crate::fmi::ffi::{CallbackFunctions, Component, FmuState, Fmi2String, ValueReference, entry};
+            type M = $model;
+
+            #[unsafe(no_mangle)]
+            pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char { entry::get_types_platform() }
+            #[unsafe(no_mangle)]
+            pub extern "C" fn fmi2GetVersion() -> *const c_char { entry::get_version() }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetDebugLogging(c: Component, on: c_int, n: usize, cats: *const Fmi2String) -> c_int {
+                unsafe { entry::set_debug_logging::<M>(c, on, n, cats) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2Instantiate(name: Fmi2String, kind: c_int, guid: Fmi2String, res: Fmi2String,
+                functions: *const CallbackFunctions, visible: c_int, logging_on: c_int) -> Component {
+                unsafe { entry::instantiate::<M>(name, kind, guid, res, functions, visible, logging_on) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2FreeInstance(c: Component) { unsafe { entry::free_instance::<M>(c) } }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetupExperiment(c: Component, tol_defined: c_int, tol: f64, start: f64, stop_defined: c_int, stop: f64) -> c_int {
+                unsafe { entry::setup_experiment::<M>(c, tol_defined, tol, start, stop_defined, stop) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2EnterInitializationMode(c: Component) -> c_int { unsafe { entry::enter_initialization_mode::<M>(c) } }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2ExitInitializationMode(c: Component) -> c_int { unsafe { entry::exit_initialization_mode::<M>(c) } }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2Terminate(c: Component) -> c_int { unsafe { entry::terminate::<M>(c) } }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2Reset(c: Component) -> c_int { unsafe { entry::reset::<M>(c) } }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetReal(c: Component, vr: *const ValueReference, n: usize, v: *mut f64) -> c_int {
+                unsafe { entry::get_real::<M>(c, vr, n, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetInteger(c: Component, vr: *const ValueReference, n: usize, v: *mut c_int) -> c_int {
+                unsafe { entry::no_variables::<M>(c, "fmi2GetInteger", "Integer", vr, n, v.cast()) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetBoolean(c: Component, vr: *const ValueReference, n: usize, v: *mut c_int) -> c_int {
+                unsafe { entry::get_boolean::<M>(c, vr, n, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetString(c: Component, vr: *const ValueReference, n: usize, v: *mut Fmi2String) -> c_int {
+                unsafe { entry::no_variables::<M>(c, "fmi2GetString", "String", vr, n, v.cast()) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetReal(c: Component, vr: *const ValueReference, n: usize, v: *const f64) -> c_int {
+                unsafe { entry::set_real::<M>(c, vr, n, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetInteger(c: Component, vr: *const ValueReference, n: usize, v: *const c_int) -> c_int {
+                unsafe { entry::no_variables::<M>(c, "fmi2SetInteger", "Integer", vr, n, v.cast()) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetBoolean(c: Component, vr: *const ValueReference, n: usize, v: *const c_int) -> c_int {
+                unsafe { entry::set_boolean::<M>(c, vr, n, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetString(c: Component, vr: *const ValueReference, n: usize, v: *const Fmi2String) -> c_int {
+                unsafe { entry::no_variables::<M>(c, "fmi2SetString", "String", vr, n, v.cast()) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetFMUstate(c: Component, _s: *mut FmuState) -> c_int {
+                unsafe { entry::unsupported::<M>(c, "fmi2GetFMUstate", "canGetAndSetFMUstate") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetFMUstate(c: Component, _s: FmuState) -> c_int {
+                unsafe { entry::unsupported::<M>(c, "fmi2SetFMUstate", "canGetAndSetFMUstate") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2FreeFMUstate(c: Component, s: *mut FmuState) -> c_int {
+                unsafe { entry::free_fmu_state::<M>(c, s) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SerializedFMUstateSize(c: Component, _s: FmuState, _size: *mut usize) -> c_int {
+                unsafe { entry::unsupported::<M>(c, "fmi2SerializedFMUstateSize", "canSerializeFMUstate") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SerializeFMUstate(c: Component, _s: FmuState, _bytes: *mut c_char, _size: usize) -> c_int {
+                unsafe { entry::unsupported::<M>(c, "fmi2SerializeFMUstate", "canSerializeFMUstate") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2DeSerializeFMUstate(c: Component, _bytes: *const c_char, _size: usize, _s: *mut FmuState) -> c_int {
+                unsafe { entry::unsupported::<M>(c, "fmi2DeSerializeFMUstate", "canSerializeFMUstate") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetDirectionalDerivative(c: Component, _u: *const ValueReference, _nu: usize,
+                _k: *const ValueReference, _nk: usize, _dk: *const f64, _du: *mut f64) -> c_int {
+                unsafe { entry::unsupported::<M>(c, "fmi2GetDirectionalDerivative", "providesDirectionalDerivative") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetRealInputDerivatives(c: Component, _vr: *const ValueReference, _n: usize,
+                _order: *const c_int, _v: *const f64) -> c_int {
+                unsafe { entry::unsupported::<M>(c, "fmi2SetRealInputDerivatives", "canInterpolateInputs") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(c: Component, _vr: *const ValueReference, _n: usize,
+                _order: *const c_int, _v: *mut f64) -> c_int {
+                unsafe { entry::unsupported::<M>(c, "fmi2GetRealOutputDerivatives", "maxOutputDerivativeOrder > 0") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2DoStep(c: Component, t: f64, h: f64, no_set_prior: c_int) -> c_int {
+                unsafe { entry::do_step::<M>(c, t, h, no_set_prior) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2CancelStep(c: Component) -> c_int {
+                unsafe { entry::unsupported::<M>(c, "fmi2CancelStep", "canRunAsynchronuously") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetStatus(c: Component, _kind: c_int, v: *mut c_int) -> c_int {
+                unsafe { entry::get_other_status::<M>(c, "fmi2GetStatus", v.cast()) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetRealStatus(c: Component, kind: c_int, v: *mut f64) -> c_int {
+                unsafe { entry::get_real_status::<M>(c, kind, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetIntegerStatus(c: Component, _kind: c_int, v: *mut c_int) -> c_int {
+                unsafe { entry::get_other_status::<M>(c, "fmi2GetIntegerStatus", v.cast()) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetBooleanStatus(c: Component, kind: c_int, v: *mut c_int) -> c_int {
+                unsafe { entry::get_boolean_status::<M>(c, kind, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetStringStatus(c: Component, _kind: c_int, v: *mut Fmi2String) -> c_int {
+                unsafe { entry::get_other_status::<M>(c, "fmi2GetStringStatus", v.cast()) }
+            }
+        };
+    };
+}

@@ -1,0 +1,411 @@
+//! One FMU instance: the FMI 2.0 Co-Simulation state machine, get/set dispatch over the
+//! model's declaration, time bookkeeping and logging. Generic over the model; no C here
+//! (the logger callback is wrapped by [`super::ffi::Logger`]).
+
+use super::ffi::Logger;
+use super::model::{Access, Causality, Model, Variability, Variable, with_start_values};
+use super::status::Status;
+
+/// The states of the spec's table (FMI 2.0.5, section 4.2.4) that a synchronous FMU can be in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum State {
+    Instantiated,
+    InitializationMode,
+    StepComplete,
+    Terminated,
+    /// After any `fmi2Error`: only Reset, FreeInstance, the FMU-state functions and debug
+    /// reads are accepted.
+    Error,
+}
+
+/// Log categories declared in the XML; the index is the bit in [`Instance::log_mask`].
+pub const LOG_CATEGORIES: [(&str, &str); 4] = [
+    ("logEvents", "Mode changes and the experiment's setup"),
+    ("logStatusWarning", "Calls that returned fmi2Warning"),
+    ("logStatusError", "Calls that returned fmi2Error, with the reason"),
+    ("logAll", "All of the above"),
+];
+const LOG_EVENTS: u8 = 1 << 0;
+const LOG_WARNING: u8 = 1 << 1;
+const LOG_ERROR: u8 = 1 << 2;
+const LOG_ALL: u8 = LOG_EVENTS | LOG_WARNING | LOG_ERROR;
+
+pub struct Instance<M: Model> {
+    pub(crate) logger: Logger,
+    pub(crate) state: State,
+    pub(crate) model: M,
+    /// Index into `M::VARIABLES` by value reference, per base type.
+    real_vars: Vec<usize>,
+    boolean_vars: Vec<usize>,
+    log_mask: u8,
+    experiment: Option<Experiment>,
+    /// Time of the next communication point (after initialization).
+    pub(crate) time: f64,
+    /// Inputs or parameters changed in Initialization Mode since the outputs were computed.
+    initial_outputs_stale: bool,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Experiment {
+    start: f64,
+    stop: Option<f64>,
+}
+
+/// The result of an FMI call: `Err` carries the reason that is logged.
+type Outcome = Result<(), String>;
+
+impl<M: Model> Instance<M> {
+    pub fn new(logger: Logger, logging_on: bool) -> Self {
+        let mut real_vars = Vec::new();
+        let mut boolean_vars = Vec::new();
+        for (i, v) in M::VARIABLES.iter().enumerate() {
+            if v.is_real() { real_vars.push(i) } else { boolean_vars.push(i) }
+        }
+        Instance {
+            logger,
+            state: State::Instantiated,
+            model: with_start_values::<M>(),
+            real_vars,
+            boolean_vars,
+            log_mask: if logging_on { LOG_ALL } else { LOG_ERROR },
+            experiment: None,
+            time: 0.0,
+            initial_outputs_stale: true,
+        }
+    }
+
+    // ---- logging -------------------------------------------------------------------------
+
+    pub fn log_error(&self, function: &str, reason: &str) {
+        if self.log_mask & LOG_ERROR != 0 {
+            self.logger.log(Status::Error, "logStatusError", &format!("{function}: {reason}"));
+        }
+    }
+
+    fn log_event(&self, message: &str) {
+        if self.log_mask & LOG_EVENTS != 0 {
+            self.logger.log(Status::Ok, "logEvents", message);
+        }
+    }
+
+    fn log_warning(&self, function: &str, message: &str) {
+        if self.log_mask & LOG_WARNING != 0 {
+            self.logger.log(Status::Warning, "logStatusWarning", &format!("{function}: {message}"));
+        }
+    }
+
+    /// Rejects a call: logs the reason, enters the Error state, returns `fmi2Error`.
+    pub fn reject(&mut self, function: &str, reason: &str) -> Status {
+        self.finish(function, Err(reason.to_string()))
+    }
+
+    /// Turns an outcome into a status: an error is logged and puts the instance into the
+    /// Error state; the model data stay as they were before the call.
+    fn finish(&mut self, function: &str, outcome: Outcome) -> Status {
+        match outcome {
+            Ok(()) => Status::Ok,
+            Err(reason) => {
+                self.log_error(function, &reason);
+                self.state = State::Error;
+                Status::Error
+            }
+        }
+    }
+
+    fn require(&self, allowed: &[State]) -> Outcome {
+        if allowed.contains(&self.state) {
+            Ok(())
+        } else {
+            Err(format!("illegal call sequence: not allowed in state {:?}", self.state))
+        }
+    }
+
+    // ---- common functions ----------------------------------------------------------------
+
+    pub fn set_debug_logging(&mut self, on: bool, categories: &[&str]) -> Status {
+        let mut mask = 0u8;
+        for &name in categories {
+            mask |= match name {
+                "logEvents" => LOG_EVENTS,
+                "logStatusWarning" => LOG_WARNING,
+                "logStatusError" => LOG_ERROR,
+                "logAll" => LOG_ALL,
+                other => {
+                    let reason = format!("unknown log category \"{other}\"");
+                    return self.finish("fmi2SetDebugLogging", Err(reason));
+                }
+            };
+        }
+        if categories.is_empty() {
+            mask = LOG_ALL;
+        }
+        if on { self.log_mask |= mask } else { self.log_mask &= !mask }
+        Status::Ok
+    }
+
+    pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> Status {
+        let outcome = self.require(&[State::Instantiated]).and_then(|()| {
+            if !start.is_finite() {
+                return Err(format!("startTime {start} is not finite"));
+            }
+            if let Some(stop) = stop {
+                if !(stop.is_finite() && stop >= start) {
+                    return Err(format!("stopTime {stop} is not a finite time >= startTime {start}"));
+                }
+            }
+            self.experiment = Some(Experiment { start, stop });
+            Ok(())
+        });
+        if outcome.is_ok() {
+            self.log_event(&format!("fmi2SetupExperiment: startTime {start}, stopTime {stop:?}"));
+        }
+        self.finish("fmi2SetupExperiment", outcome)
+    }
+
+    pub fn enter_initialization_mode(&mut self) -> Status {
+        let outcome = self.require(&[State::Instantiated]).and_then(|()| {
+            let experiment = self
+                .experiment
+                .ok_or("fmi2SetupExperiment must be called before fmi2EnterInitializationMode")?;
+            self.model.validate_parameters()?;
+            self.model.initialize(experiment.start)?;
+            self.initial_outputs_stale = false;
+            self.state = State::InitializationMode;
+            Ok(())
+        });
+        self.finish("fmi2EnterInitializationMode", outcome)
+    }
+
+    pub fn exit_initialization_mode(&mut self) -> Status {
+        let outcome = self.require(&[State::InitializationMode]).and_then(|()| {
+            self.refresh_initial_outputs()?;
+            self.time = self.experiment.map_or(0.0, |e| e.start);
+            self.state = State::StepComplete;
+            Ok(())
+        });
+        if outcome.is_ok() {
+            self.log_event("fmi2ExitInitializationMode: step mode");
+        }
+        self.finish("fmi2ExitInitializationMode", outcome)
+    }
+
+    pub fn terminate(&mut self) -> Status {
+        let outcome = self.require(&[State::StepComplete]).map(|()| self.state = State::Terminated);
+        self.finish("fmi2Terminate", outcome)
+    }
+
+    pub fn reset(&mut self) -> Status {
+        // Allowed in every state an instance can be in.
+        self.model = with_start_values::<M>();
+        self.experiment = None;
+        self.time = 0.0;
+        self.initial_outputs_stale = true;
+        self.state = State::Instantiated;
+        self.log_event("fmi2Reset: back to Instantiated");
+        Status::Ok
+    }
+
+    fn refresh_initial_outputs(&mut self) -> Outcome {
+        if self.initial_outputs_stale {
+            let start = self.experiment.map_or(0.0, |e| e.start);
+            // Computed on a copy so that a failure leaves the last good outputs in place.
+            let mut next = self.model.clone();
+            next.initialize(start)?;
+            self.model = next;
+            self.initial_outputs_stale = false;
+        }
+        Ok(())
+    }
+
+    // ---- get / set -----------------------------------------------------------------------
+
+    fn variable(&self, vr: u32, real: bool) -> Result<&'static Variable<M>, String> {
+        let table = if real { &self.real_vars } else { &self.boolean_vars };
+        table.get(vr as usize).map(|&i| &M::VARIABLES[i]).ok_or_else(|| {
+            let kind = if real { "Real" } else { "Boolean" };
+            format!("unknown {kind} value reference {vr}")
+        })
+    }
+
+    fn check_readable(&mut self, function: &str) -> Outcome {
+        // Reading in Error state is allowed "for debugging"; Instantiated is not in the table.
+        self.require(&[State::InitializationMode, State::StepComplete, State::Terminated, State::Error])
+            .map_err(|e| format!("{e} (outputs exist from Initialization Mode on)"))?;
+        if self.state == State::InitializationMode {
+            self.refresh_initial_outputs().map_err(|e| format!("{function}: {e}"))?;
+        }
+        Ok(())
+    }
+
+    pub fn get_real(&mut self, vrs: &[u32], values: &mut [f64]) -> Status {
+        let outcome = self.check_readable("fmi2GetReal").and_then(|()| {
+            for (vr, value) in vrs.iter().zip(values.iter_mut()) {
+                match self.variable(*vr, true)?.access {
+                    Access::Real { get, .. } => *value = get(&self.model),
+                    Access::Boolean { .. } => unreachable!("real table holds Reals"),
+                }
+            }
+            Ok(())
+        });
+        self.finish("fmi2GetReal", outcome)
+    }
+
+    pub fn get_boolean(&mut self, vrs: &[u32], values: &mut [i32]) -> Status {
+        let outcome = self.check_readable("fmi2GetBoolean").and_then(|()| {
+            for (vr, value) in vrs.iter().zip(values.iter_mut()) {
+                match self.variable(*vr, false)?.access {
+                    Access::Boolean { get, .. } => *value = get(&self.model) as i32,
+                    Access::Real { .. } => unreachable!("boolean table holds Booleans"),
+                }
+            }
+            Ok(())
+        });
+        self.finish("fmi2GetBoolean", outcome)
+    }
+
+    /// Whether `variable` may be set now, by the spec's table, with the documented leniency
+    /// that inputs may also be set in Instantiated (fmpy and the Reference FMUs do so).
+    fn check_settable(&self, variable: &Variable<M>) -> Outcome {
+        let ok = match (self.state, variable.causality, variable.variability) {
+            (_, Causality::Output, _) => {
+                return Err(format!("\"{}\" is an output and cannot be set", variable.name));
+            }
+            (State::Instantiated | State::InitializationMode, _, _) => true,
+            (State::StepComplete, Causality::Input, _) => true,
+            (State::StepComplete, Causality::Parameter, Variability::Tunable) => true,
+            (State::StepComplete, Causality::Parameter, _) => {
+                return Err(format!(
+                    "\"{}\" is a fixed parameter and cannot be changed after initialization",
+                    variable.name
+                ));
+            }
+            _ => false,
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(format!("illegal call sequence: cannot set \"{}\" in state {:?}", variable.name, self.state))
+        }
+    }
+
+    pub fn set_real(&mut self, vrs: &[u32], values: &[f64]) -> Status {
+        let outcome = self.set_real_checked(vrs, values);
+        self.finish("fmi2SetReal", outcome)
+    }
+
+    fn set_real_checked(&mut self, vrs: &[u32], values: &[f64]) -> Outcome {
+        // Check everything first, so that a rejected call changes nothing.
+        let mut touches_parameter = false;
+        for (&vr, &value) in vrs.iter().zip(values) {
+            let variable = self.variable(vr, true)?;
+            self.check_settable(variable)?;
+            if !value.is_finite() {
+                return Err(format!("\"{}\" = {value} is not finite", variable.name));
+            }
+            if value < variable.min || value > variable.max {
+                return Err(format!(
+                    "\"{}\" = {value:e} is outside its range [{:e}, {:e}]",
+                    variable.name, variable.min, variable.max
+                ));
+            }
+            touches_parameter |= variable.causality == Causality::Parameter;
+        }
+        if vrs.is_empty() {
+            return Ok(());
+        }
+        if touches_parameter {
+            // Parameters are rare and may be inconsistent together: try them on a copy.
+            let mut next = self.model.clone();
+            apply_reals(&mut next, &self.real_vars, vrs, values);
+            next.validate_parameters()?;
+            self.model = next;
+        } else {
+            apply_reals(&mut self.model, &self.real_vars, vrs, values);
+        }
+        if self.state == State::InitializationMode {
+            self.initial_outputs_stale = true;
+        }
+        if self.state == State::Instantiated && !touches_parameter {
+            self.log_warning("fmi2SetReal", "inputs set in Instantiated (accepted; the spec allows it from Initialization Mode)");
+        }
+        Ok(())
+    }
+
+    pub fn set_boolean(&mut self, vrs: &[u32], values: &[i32]) -> Status {
+        let outcome = (|| {
+            for &vr in vrs {
+                self.check_settable(self.variable(vr, false)?)?;
+            }
+            let mut next = self.model.clone();
+            for (&vr, &value) in vrs.iter().zip(values) {
+                if let Access::Boolean { set: Some(set), .. } = M::VARIABLES[self.boolean_vars[vr as usize]].access {
+                    set(&mut next, value != 0);
+                }
+            }
+            next.validate_parameters()?;
+            self.model = next;
+            if self.state == State::InitializationMode {
+                self.initial_outputs_stale = true;
+            }
+            Ok(())
+        })();
+        self.finish("fmi2SetBoolean", outcome)
+    }
+
+    /// Integer and String: these FMUs declare none, so only empty calls succeed.
+    pub fn no_variables_of_type(&mut self, function: &str, type_name: &str, vrs: &[u32]) -> Status {
+        let outcome = match vrs.first() {
+            None => self.require(&[
+                State::Instantiated,
+                State::InitializationMode,
+                State::StepComplete,
+                State::Terminated,
+                State::Error,
+            ]),
+            Some(vr) => Err(format!("unknown {type_name} value reference {vr} (this FMU has no {type_name} variables)")),
+        };
+        self.finish(function, outcome)
+    }
+
+    // ---- stepping ------------------------------------------------------------------------
+
+    pub fn do_step(&mut self, t: f64, h: f64) -> Status {
+        let outcome = self.require(&[State::StepComplete]).and_then(|()| {
+            if !(t.is_finite() && h.is_finite()) {
+                return Err(format!("communication point t = {t} and step h = {h} must be finite"));
+            }
+            if h <= 0.0 {
+                return Err(format!("communication step h = {h:e} must be > 0"));
+            }
+            // The master's time may differ from ours by rounding; anything more is a mistake.
+            let tolerance = 1e-6 * h + 8.0 * f64::EPSILON * t.abs().max(1.0);
+            if (t - self.time).abs() > tolerance {
+                return Err(format!(
+                    "communication point t = {t:.17e} does not match the FMU's time {:.17e}",
+                    self.time
+                ));
+            }
+            if let Some(stop) = self.experiment.and_then(|e| e.stop) {
+                if t + h > stop + tolerance {
+                    return Err(format!("step to t + h = {:.17e} goes past stopTime {stop:e}", t + h));
+                }
+            }
+            self.model.do_step(t, h).map_err(|e| format!("at t = {t:e}: {e}"))?;
+            self.time = t + h;
+            Ok(())
+        });
+        self.finish("fmi2DoStep", outcome)
+    }
+
+    pub fn last_successful_time(&self) -> f64 {
+        self.time
+    }
+}
+
+fn apply_reals<M: Model>(model: &mut M, real_vars: &[usize], vrs: &[u32], values: &[f64]) {
+    for (&vr, &value) in vrs.iter().zip(values) {
+        if let Access::Real { set: Some(set), .. } = M::VARIABLES[real_vars[vr as usize]].access {
+            set(model, value);
+        }
+    }
+}

@@ -1,0 +1,281 @@
+//! What a model declares, and nothing about C: the one source of truth per FMU.
+//!
+//! A model is a plain Rust struct plus a table of [`Variable`]s. The table drives the value
+//! references (position among the variables of the same base type), get/set dispatch, the
+//! start values (a fresh instance is [`Model::blank`] with every start value applied through
+//! the table's setters) and the modelDescription.xml. Nothing else names a variable.
+
+/// FMI 2.0 causality (only the ones our FMUs use).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Causality {
+    Parameter,
+    Input,
+    Output,
+}
+
+/// FMI 2.0 variability (only the ones our FMUs use).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Variability {
+    /// Parameter set before initialization, frozen afterwards.
+    Fixed,
+    /// Parameter that may also change between communication steps.
+    Tunable,
+    Continuous,
+}
+
+/// The units of the project, each with its SI base-unit exponents.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Unit {
+    Rad,
+    RadPerSecond,
+    RadPerSecondSquared,
+    NewtonMetre,
+    KilogramMetreSquared,
+    NewtonMetreSecondPerRad,
+    Second,
+}
+
+/// SI exponents of a unit: kg, m, s, rad.
+pub struct BaseUnit {
+    pub kg: i32,
+    pub m: i32,
+    pub s: i32,
+    pub rad: i32,
+}
+
+impl Unit {
+    pub const ALL: [Unit; 7] = [
+        Unit::Rad,
+        Unit::RadPerSecond,
+        Unit::RadPerSecondSquared,
+        Unit::NewtonMetre,
+        Unit::KilogramMetreSquared,
+        Unit::NewtonMetreSecondPerRad,
+        Unit::Second,
+    ];
+
+    pub const fn name(self) -> &'static str {
+        match self {
+            Unit::Rad => "rad",
+            Unit::RadPerSecond => "rad/s",
+            Unit::RadPerSecondSquared => "rad/s2",
+            Unit::NewtonMetre => "N.m",
+            Unit::KilogramMetreSquared => "kg.m2",
+            Unit::NewtonMetreSecondPerRad => "N.m.s/rad",
+            Unit::Second => "s",
+        }
+    }
+
+    pub const fn base(self) -> BaseUnit {
+        let (kg, m, s, rad) = match self {
+            Unit::Rad => (0, 0, 0, 1),
+            Unit::RadPerSecond => (0, 0, -1, 1),
+            Unit::RadPerSecondSquared => (0, 0, -2, 1),
+            Unit::NewtonMetre => (1, 2, -2, 0),
+            Unit::KilogramMetreSquared => (1, 2, 0, 0),
+            Unit::NewtonMetreSecondPerRad => (1, 2, -1, -1),
+            Unit::Second => (0, 0, 1, 0),
+        };
+        BaseUnit { kg, m, s, rad }
+    }
+
+    /// Display units: (name, factor) with display value = factor · value.
+    pub const fn display_units(self) -> &'static [(&'static str, f64)] {
+        match self {
+            Unit::Rad => &[("deg", 57.295_779_513_082_32)],
+            Unit::RadPerSecond => &[("deg/s", 57.295_779_513_082_32)],
+            _ => &[],
+        }
+    }
+}
+
+/// How a variable is read and written, with its base type.
+pub enum Access<M> {
+    Real {
+        get: fn(&M) -> f64,
+        /// `None` for outputs.
+        set: Option<fn(&mut M, f64)>,
+    },
+    Boolean {
+        get: fn(&M) -> bool,
+        set: Option<fn(&mut M, bool)>,
+    },
+}
+
+/// A start value, of the variable's base type.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Start {
+    Real(f64),
+    Boolean(bool),
+}
+
+/// One declared variable.
+pub struct Variable<M> {
+    pub name: &'static str,
+    pub description: &'static str,
+    pub causality: Causality,
+    pub variability: Variability,
+    pub unit: Option<Unit>,
+    /// Required for inputs and parameters; `None` for outputs (initial="calculated").
+    pub start: Option<Start>,
+    /// Accepted range of a Real (also written to the XML); values outside are rejected.
+    pub min: f64,
+    pub max: f64,
+    pub access: Access<M>,
+    /// For outputs: the inputs and parameters the output depends on in Initialization Mode
+    /// (the InitialUnknowns dependencies). After initialization every output depends on
+    /// nothing set at the current communication point (no direct feed-through).
+    pub initial_dependencies: &'static [&'static str],
+}
+
+impl<M> Variable<M> {
+    pub fn is_real(&self) -> bool {
+        matches!(self.access, Access::Real { .. })
+    }
+}
+
+/// A model known to the generic FMI layer. It knows nothing about FMI states or C.
+pub trait Model: Clone + Send + 'static {
+    /// C identifier, the shared library's name and the FMU's file name.
+    const MODEL_IDENTIFIER: &'static str;
+    /// One-line description for the XML.
+    const DESCRIPTION: &'static str;
+    /// HTML fragment (equations, semantics) for documentation/index.html.
+    const DOCUMENTATION_HTML: &'static str;
+    /// The declaration: names, causality, units, start values, accessors.
+    const VARIABLES: &'static [Variable<Self>];
+
+    /// Storage before start values are applied (they are applied from [`Model::VARIABLES`]).
+    fn blank() -> Self;
+
+    /// Consistency of the parameters as a whole (each value is already finite and in range).
+    fn validate_parameters(&self) -> Result<(), String>;
+
+    /// Computes the outputs of Initialization Mode from the parameters and the inputs as set
+    /// now, and resets the internal state to its initial value.
+    fn initialize(&mut self, start_time: f64) -> Result<(), String>;
+
+    /// Advances over the communication step [t, t+h]. On `Err`, `self` must be unchanged.
+    fn do_step(&mut self, t: f64, h: f64) -> Result<(), String>;
+}
+
+/// Declares a Real variable with a setter, reading and writing one place of the model.
+///
+/// `real!(name, causality, variability, unit, start, [min, max], |m| place, "description")`
+#[macro_export]
+macro_rules! real {
+    ($name:literal, $caus:ident, $var:ident, $unit:expr, $start:expr, [$min:expr, $max:expr],
+     |$m:ident| $place:expr, $desc:literal) => {
+        $crate::fmi::model::Variable {
+            name: $name,
+            description: $desc,
+            causality: $crate::fmi::model::Causality::$caus,
+            variability: $crate::fmi::model::Variability::$var,
+            unit: $unit,
+            start: Some($crate::fmi::model::Start::Real($start)),
+            min: $min,
+            max: $max,
+            access: $crate::fmi::model::Access::Real {
+                get: |$m| $place,
+                set: Some(|$m, value| $place = value),
+            },
+            initial_dependencies: &[],
+        }
+    };
+}
+
+/// Declares a Real output (initial="calculated", no start value).
+///
+/// `real_output!(name, unit, |m| place, [initial dependencies], "description")`
+#[macro_export]
+macro_rules! real_output {
+    ($name:literal, $unit:expr, |$m:ident| $place:expr, $deps:expr, $desc:literal) => {
+        $crate::fmi::model::Variable {
+            name: $name,
+            description: $desc,
+            causality: $crate::fmi::model::Causality::Output,
+            variability: $crate::fmi::model::Variability::Continuous,
+            unit: $unit,
+            start: None,
+            min: f64::NEG_INFINITY,
+            max: f64::INFINITY,
+            access: $crate::fmi::model::Access::Real { get: |$m| $place, set: None },
+            initial_dependencies: &$deps,
+        }
+    };
+}
+
+/// Declares a Boolean parameter.
+#[macro_export]
+macro_rules! boolean_parameter {
+    ($name:literal, $var:ident, $start:expr, |$m:ident| $place:expr, $desc:literal) => {
+        $crate::fmi::model::Variable {
+            name: $name,
+            description: $desc,
+            causality: $crate::fmi::model::Causality::Parameter,
+            variability: $crate::fmi::model::Variability::$var,
+            unit: None,
+            start: Some($crate::fmi::model::Start::Boolean($start)),
+            min: f64::NEG_INFINITY,
+            max: f64::INFINITY,
+            access: $crate::fmi::model::Access::Boolean {
+                get: |$m| $place,
+                set: Some(|$m, value| $place = value),
+            },
+            initial_dependencies: &[],
+        }
+    };
+}
+
+/// Value references: the position of each variable among those of its base type.
+pub fn value_reference<M>(variables: &[Variable<M>], index: usize) -> u32 {
+    let real = variables[index].is_real();
+    variables[..index].iter().filter(|v| v.is_real() == real).count() as u32
+}
+
+/// The model with every start value applied through the declaration.
+pub fn with_start_values<M: Model>() -> M {
+    let mut model = M::blank();
+    for variable in M::VARIABLES {
+        match (&variable.access, variable.start) {
+            (Access::Real { set: Some(set), .. }, Some(Start::Real(x))) => set(&mut model, x),
+            (Access::Boolean { set: Some(set), .. }, Some(Start::Boolean(b))) => set(&mut model, b),
+            _ => {}
+        }
+    }
+    model
+}
+
+/// A GUID derived from everything the XML declares, so binary and XML agree by construction
+/// and any change of the interface changes the GUID.
+pub fn guid<M: Model>() -> String {
+    // FNV-1a, 128 bits from two differently seeded 64-bit lanes.
+    let mut a: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut b: u64 = 0x8422_2325_cbf2_9ce4;
+    let mut feed = |bytes: &[u8]| {
+        for &byte in bytes {
+            a = (a ^ byte as u64).wrapping_mul(0x0000_0100_0000_01b3);
+            b = (b ^ byte as u64).wrapping_mul(0x0000_0100_0000_01b3).rotate_left(5);
+        }
+        a = (a ^ 0xff).wrapping_mul(0x0000_0100_0000_01b3);
+    };
+    feed(M::MODEL_IDENTIFIER.as_bytes());
+    feed(env!("CARGO_PKG_VERSION").as_bytes());
+    for v in M::VARIABLES {
+        feed(v.name.as_bytes());
+        feed(v.description.as_bytes());
+        feed(format!("{:?}{:?}{:?}{:?}", v.causality, v.variability, v.unit, v.start).as_bytes());
+        feed(format!("{:e}{:e}{}", v.min, v.max, v.is_real()).as_bytes());
+        for d in v.initial_dependencies {
+            feed(d.as_bytes());
+        }
+    }
+    format!(
+        "{{{:08x}-{:04x}-{:04x}-{:04x}-{:012x}}}",
+        a >> 32,
+        (a >> 16) & 0xffff,
+        a & 0xffff,
+        b >> 48,
+        b & 0xffff_ffff_ffff
+    )
+}
