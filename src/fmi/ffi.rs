@@ -8,6 +8,7 @@ use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
 use super::instance::{Instance, State};
+use super::fmu_state::{Snapshot, deserialize, serialize};
 use super::model::{Model, guid};
 use super::status::Status;
 use super::uri::resource_path;
@@ -109,7 +110,7 @@ unsafe fn with_instance<M: Model>(c: Component, function: &str, body: impl FnOnc
                 .map(|s| s.to_string())
                 .or_else(|| payload.downcast_ref::<String>().cloned())
                 .unwrap_or_default();
-            instance.state = State::Error;
+            instance.enter_error();
             instance.log_error(function, &format!("internal error (panic: {what}); the instance must be reset"));
             Status::Error as c_int
         }
@@ -421,14 +422,149 @@ pub mod entry {
         }
     }
 
-    pub unsafe fn free_fmu_state<M: Model>(c: Component, state: *mut FmuState) -> c_int {
-        // SAFETY: `state` is NULL or points to an FMU-state handle (FMI contract).
-        if state.is_null() || unsafe { (*state).is_null() } {
-            // SAFETY: `c` per the FMI contract.
-            return unsafe { with_instance::<M>(c, "fmi2FreeFMUstate", |_| Status::Ok) };
+    /// What an `fmi2FMUstate` points to.
+    #[repr(C)]
+    struct StateBox<M: Model> {
+        tag: u64,
+        snapshot: Snapshot<M>,
+    }
+
+    fn state_tag<M: Model>() -> u64 {
+        tag::<M>() ^ 0x5354_4154_455f_4d55
+    }
+
+    /// The snapshot behind an FMU-state handle of this model, if it is one.
+    ///
+    /// # Safety
+    /// `s` must be NULL or a handle this FMU returned and did not free yet.
+    unsafe fn state_box<'a, M: Model>(s: FmuState) -> Option<&'a mut StateBox<M>> {
+        let b = s.cast::<StateBox<M>>();
+        // SAFETY: per the contract, a non-NULL `s` points to a live StateBox<M>; the tag
+        // is read before anything else.
+        unsafe { (!b.is_null() && (*b).tag == state_tag::<M>()).then(|| &mut *b) }
+    }
+
+    /// Stores `snapshot` in `*out`: in the handle already there, or in a new one.
+    ///
+    /// # Safety
+    /// `out` must be non-NULL and `*out` NULL or a live handle of this FMU.
+    unsafe fn store<M: Model>(inst: &mut Instance<M>, function: &str, out: *mut FmuState, snapshot: Snapshot<M>) -> Status {
+        // SAFETY: `out` is non-NULL (checked by the callers) and writable per the FMI contract.
+        unsafe {
+            if (*out).is_null() {
+                *out = Box::into_raw(Box::new(StateBox { tag: state_tag::<M>(), snapshot })).cast();
+                return Status::Ok;
+            }
+            match state_box::<M>(*out) {
+                Some(b) => {
+                    b.snapshot = snapshot;
+                    Status::Ok
+                }
+                None => inst.reject(function, "*FMUstate is neither NULL nor an FMU state of this FMU"),
+            }
         }
-        // SAFETY: `c` per the FMI contract.
-        unsafe { unsupported::<M>(c, "fmi2FreeFMUstate", "canGetAndSetFMUstate") }
+    }
+
+    pub unsafe fn get_fmu_state<M: Model>(c: Component, out: *mut FmuState) -> c_int {
+        // SAFETY: `c` per the FMI contract; `out` is NULL or a writable handle slot.
+        unsafe {
+            with_instance::<M>(c, "fmi2GetFMUstate", |inst| {
+                if out.is_null() {
+                    return inst.reject("fmi2GetFMUstate", "FMUstate is NULL");
+                }
+                let snapshot = inst.snapshot();
+                store(inst, "fmi2GetFMUstate", out, snapshot)
+            })
+        }
+    }
+
+    pub unsafe fn set_fmu_state<M: Model>(c: Component, s: FmuState) -> c_int {
+        // SAFETY: `c` per the FMI contract; `s` a handle of this FMU or invalid (tag check).
+        unsafe {
+            with_instance::<M>(c, "fmi2SetFMUstate", |inst| match state_box::<M>(s) {
+                Some(b) => {
+                    inst.restore(&b.snapshot);
+                    Status::Ok
+                }
+                None => inst.reject("fmi2SetFMUstate", "FMUstate is NULL or not an FMU state of this FMU"),
+            })
+        }
+    }
+
+    pub unsafe fn free_fmu_state<M: Model>(c: Component, s: *mut FmuState) -> c_int {
+        // SAFETY: `c` per the FMI contract; `s` NULL or a slot holding NULL or a live handle.
+        unsafe {
+            with_instance::<M>(c, "fmi2FreeFMUstate", |inst| {
+                if s.is_null() || (*s).is_null() {
+                    return Status::Ok; // freeing nothing is a no-op
+                }
+                match state_box::<M>(*s) {
+                    Some(b) => {
+                        b.tag = 0;
+                        drop(Box::from_raw(b as *mut StateBox<M>));
+                        *s = std::ptr::null_mut();
+                        Status::Ok
+                    }
+                    None => inst.reject("fmi2FreeFMUstate", "not an FMU state of this FMU"),
+                }
+            })
+        }
+    }
+
+    pub unsafe fn serialized_fmu_state_size<M: Model>(c: Component, s: FmuState, size: *mut usize) -> c_int {
+        // SAFETY: `c` per the FMI contract; `size` NULL or writable.
+        unsafe {
+            with_instance::<M>(c, "fmi2SerializedFMUstateSize", |inst| match (state_box::<M>(s), size.is_null()) {
+                (Some(b), false) => {
+                    *size = serialize(&b.snapshot).len();
+                    Status::Ok
+                }
+                (None, _) => inst.reject("fmi2SerializedFMUstateSize", "FMUstate is NULL or not an FMU state of this FMU"),
+                (_, true) => inst.reject("fmi2SerializedFMUstateSize", "size is NULL"),
+            })
+        }
+    }
+
+    pub unsafe fn serialize_fmu_state<M: Model>(c: Component, s: FmuState, bytes: *mut c_char, size: usize) -> c_int {
+        // SAFETY: `c` per the FMI contract; `bytes` NULL or `size` writable bytes.
+        unsafe {
+            with_instance::<M>(c, "fmi2SerializeFMUstate", |inst| {
+                let Some(b) = state_box::<M>(s) else {
+                    return inst.reject("fmi2SerializeFMUstate", "FMUstate is NULL or not an FMU state of this FMU");
+                };
+                let encoded = serialize(&b.snapshot);
+                if encoded.len() != size {
+                    let reason = format!("buffer of {size} bytes given, the state needs {} (fmi2SerializedFMUstateSize)", encoded.len());
+                    return inst.reject("fmi2SerializeFMUstate", &reason);
+                }
+                match slice_mut(bytes.cast::<u8>(), size) {
+                    Some(out) => {
+                        out.copy_from_slice(&encoded);
+                        Status::Ok
+                    }
+                    None => inst.reject("fmi2SerializeFMUstate", "serializedState is NULL"),
+                }
+            })
+        }
+    }
+
+    pub unsafe fn deserialize_fmu_state<M: Model>(c: Component, bytes: *const c_char, size: usize, out: *mut FmuState) -> c_int {
+        // SAFETY: `c` per the FMI contract; `bytes` NULL or `size` readable bytes; `out`
+        // NULL or a slot holding NULL or a live handle.
+        unsafe {
+            with_instance::<M>(c, "fmi2DeSerializeFMUstate", |inst| {
+                let Some(input) = slice(bytes.cast::<u8>(), size) else {
+                    return inst.reject("fmi2DeSerializeFMUstate", "serializedState is NULL");
+                };
+                if out.is_null() {
+                    return inst.reject("fmi2DeSerializeFMUstate", "FMUstate is NULL");
+                }
+                match deserialize::<M>(input) {
+                    Ok(snapshot) => store(inst, "fmi2DeSerializeFMUstate", out, snapshot),
+                    Err(reason) => inst.reject("fmi2DeSerializeFMUstate", &reason),
+                }
+            })
+        }
     }
 }
 
@@ -501,28 +637,28 @@ macro_rules! export_fmi2 {
                 unsafe { entry::no_variables::<M>(c, "fmi2SetString", "String", vr, n, v.cast()) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetFMUstate(c: Component, _s: *mut FmuState) -> c_int {
-                unsafe { entry::unsupported::<M>(c, "fmi2GetFMUstate", "canGetAndSetFMUstate") }
+            pub unsafe extern "C" fn fmi2GetFMUstate(c: Component, s: *mut FmuState) -> c_int {
+                unsafe { entry::get_fmu_state::<M>(c, s) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetFMUstate(c: Component, _s: FmuState) -> c_int {
-                unsafe { entry::unsupported::<M>(c, "fmi2SetFMUstate", "canGetAndSetFMUstate") }
+            pub unsafe extern "C" fn fmi2SetFMUstate(c: Component, s: FmuState) -> c_int {
+                unsafe { entry::set_fmu_state::<M>(c, s) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2FreeFMUstate(c: Component, s: *mut FmuState) -> c_int {
                 unsafe { entry::free_fmu_state::<M>(c, s) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SerializedFMUstateSize(c: Component, _s: FmuState, _size: *mut usize) -> c_int {
-                unsafe { entry::unsupported::<M>(c, "fmi2SerializedFMUstateSize", "canSerializeFMUstate") }
+            pub unsafe extern "C" fn fmi2SerializedFMUstateSize(c: Component, s: FmuState, size: *mut usize) -> c_int {
+                unsafe { entry::serialized_fmu_state_size::<M>(c, s, size) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SerializeFMUstate(c: Component, _s: FmuState, _bytes: *mut c_char, _size: usize) -> c_int {
-                unsafe { entry::unsupported::<M>(c, "fmi2SerializeFMUstate", "canSerializeFMUstate") }
+            pub unsafe extern "C" fn fmi2SerializeFMUstate(c: Component, s: FmuState, bytes: *mut c_char, size: usize) -> c_int {
+                unsafe { entry::serialize_fmu_state::<M>(c, s, bytes, size) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2DeSerializeFMUstate(c: Component, _bytes: *const c_char, _size: usize, _s: *mut FmuState) -> c_int {
-                unsafe { entry::unsupported::<M>(c, "fmi2DeSerializeFMUstate", "canSerializeFMUstate") }
+            pub unsafe extern "C" fn fmi2DeSerializeFMUstate(c: Component, bytes: *const c_char, size: usize, s: *mut FmuState) -> c_int {
+                unsafe { entry::deserialize_fmu_state::<M>(c, bytes, size, s) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetDirectionalDerivative(c: Component, _u: *const ValueReference, _nu: usize,

@@ -4,6 +4,7 @@
 
 use super::ffi::Logger;
 use super::model::{Access, Causality, Model, Variability, Variable, with_start_values};
+use super::fmu_state::Snapshot;
 use super::status::Status;
 
 /// The states of the spec's table (FMI 2.0.5, section 4.2.4) that a synchronous FMU can be in.
@@ -33,6 +34,9 @@ const LOG_ALL: u8 = LOG_EVENTS | LOG_WARNING | LOG_ERROR;
 pub struct Instance<M: Model> {
     pub(crate) logger: Logger,
     pub(crate) state: State,
+    /// The last state before an error: a rejected call changed nothing, so a snapshot taken
+    /// in Error resumes from here.
+    good_state: State,
     pub(crate) model: M,
     /// Index into `M::VARIABLES` by value reference, per base type.
     real_vars: Vec<usize>,
@@ -45,10 +49,10 @@ pub struct Instance<M: Model> {
     initial_outputs_stale: bool,
 }
 
-#[derive(Clone, Copy, Debug)]
-struct Experiment {
-    start: f64,
-    stop: Option<f64>,
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Experiment {
+    pub start: f64,
+    pub stop: Option<f64>,
 }
 
 /// The result of an FMI call: `Err` carries the reason that is logged.
@@ -64,6 +68,7 @@ impl<M: Model> Instance<M> {
         Instance {
             logger,
             state: State::Instantiated,
+            good_state: State::Instantiated,
             model: with_start_values::<M>(),
             real_vars,
             boolean_vars,
@@ -106,10 +111,17 @@ impl<M: Model> Instance<M> {
             Ok(()) => Status::Ok,
             Err(reason) => {
                 self.log_error(function, &reason);
-                self.state = State::Error;
+                self.enter_error();
                 Status::Error
             }
         }
+    }
+
+    pub(crate) fn enter_error(&mut self) {
+        if self.state != State::Error {
+            self.good_state = self.state;
+        }
+        self.state = State::Error;
     }
 
     fn require(&self, allowed: &[State]) -> Outcome {
@@ -399,6 +411,31 @@ impl<M: Model> Instance<M> {
 
     pub fn last_successful_time(&self) -> f64 {
         self.time
+    }
+
+    // ---- FMU state -----------------------------------------------------------------------
+
+    /// Get/Set/Free/(De)Serialize FMU state are allowed in every state an instance can be in
+    /// (FMI 2.0.5 table: instantiated, init, stepComplete, stepFailed, stepCanceled,
+    /// terminated, error).
+    pub fn snapshot(&self) -> Snapshot<M> {
+        Snapshot {
+            state: if self.state == State::Error { self.good_state } else { self.state },
+            model: self.model.clone(),
+            experiment: self.experiment,
+            time: self.time,
+            initial_outputs_stale: self.initial_outputs_stale,
+        }
+    }
+
+    pub fn restore(&mut self, snapshot: &Snapshot<M>) {
+        self.state = snapshot.state;
+        self.good_state = snapshot.state;
+        self.model = snapshot.model.clone();
+        self.experiment = snapshot.experiment;
+        self.time = snapshot.time;
+        self.initial_outputs_stale = snapshot.initial_outputs_stale;
+        self.log_event(&format!("fmi2SetFMUstate: restored state {:?} at t = {}", self.state, self.time));
     }
 }
 

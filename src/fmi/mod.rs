@@ -4,10 +4,12 @@
 //! - [`instance`]: the state machine, get/set dispatch and logging of one instance;
 //! - [`ffi`]: the C ABI — the 34 exported functions via [`export_fmi2!`](crate::export_fmi2),
 //!   the logger callback, panic containment; the only place with `unsafe`;
+//! - [`fmu_state`]: FMU-state snapshots and their serialized byte format;
 //! - [`xml`]: modelDescription.xml written from the declaration;
 //! - [`uri`]: the resource-location URIs importers pass.
 
 pub mod ffi;
+pub mod fmu_state;
 pub mod instance;
 pub mod model;
 pub mod status;

@@ -157,6 +157,16 @@ pub trait Model: Clone + Send + 'static {
 
     /// Advances over the communication step [t, t+h]. On `Err`, `self` must be unchanged.
     fn do_step(&mut self, t: f64, h: f64) -> Result<(), String>;
+
+    /// Length of [`Model::internal_state`].
+    const INTERNAL_STATE_LEN: usize;
+
+    /// The state that the declared setters cannot reach (integrator state, held outputs), as
+    /// plain numbers for serialized FMU states.
+    fn internal_state(&self, out: &mut [f64]);
+
+    /// Restores what [`Model::internal_state`] wrote; `Err` if it is not a possible state.
+    fn set_internal_state(&mut self, state: &[f64]) -> Result<(), String>;
 }
 
 /// Declares a Real variable with a setter, reading and writing one place of the model.

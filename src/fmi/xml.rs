@@ -95,8 +95,8 @@ pub fn model_description<M: Model>() -> String {
         ("canRunAsynchronuously", "false"),
         ("canBeInstantiatedOnlyOncePerProcess", "false"),
         ("canNotUseMemoryManagementFunctions", "true"),
-        ("canGetAndSetFMUstate", "false"),
-        ("canSerializeFMUstate", "false"),
+        ("canGetAndSetFMUstate", "true"),
+        ("canSerializeFMUstate", "true"),
         ("providesDirectionalDerivative", "false"),
     ]);
 

@@ -93,4 +93,17 @@ impl Model for FidcController {
         self.tau = self.torque()?;
         Ok(())
     }
+
+    const INTERNAL_STATE_LEN: usize = 2;
+
+    fn internal_state(&self, out: &mut [f64]) {
+        out.copy_from_slice(&[self.tau[0], self.tau[1]]);
+    }
+
+    fn set_internal_state(&mut self, x: &[f64]) -> Result<(), String> {
+        let tau = Vec2::new(x[0], x[1]);
+        nonfinite("tau", &tau)?;
+        self.tau = tau;
+        Ok(())
+    }
 }

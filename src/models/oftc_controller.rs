@@ -126,4 +126,21 @@ impl Model for OftcController {
         self.observer = observer;
         Ok(())
     }
+
+    const INTERNAL_STATE_LEN: usize = 6;
+
+    fn internal_state(&self, out: &mut [f64]) {
+        let (o, t) = (&self.observer, &self.tau);
+        out.copy_from_slice(&[o.q_hat[0], o.q_hat[1], o.qd_hat[0], o.qd_hat[1], t[0], t[1]]);
+    }
+
+    fn set_internal_state(&mut self, x: &[f64]) -> Result<(), String> {
+        let observer = HighGainObserver { q_hat: Vec2::new(x[0], x[1]), qd_hat: Vec2::new(x[2], x[3]) };
+        let tau = Vec2::new(x[4], x[5]);
+        nonfinite("q_hat", &observer.q_hat)?;
+        nonfinite("qd_hat", &observer.qd_hat)?;
+        nonfinite("tau", &tau)?;
+        (self.observer, self.tau) = (observer, tau);
+        Ok(())
+    }
 }

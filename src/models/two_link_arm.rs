@@ -2,6 +2,7 @@
 
 use crate::dynamics::{ArmParameters, ArmState, Disturbance, Vec2, integrate_arm};
 use crate::fmi::model::{Model, Unit::*, Variable};
+use crate::models::nonfinite;
 use crate::{real, real_output};
 
 #[derive(Clone, Debug)]
@@ -82,6 +83,26 @@ impl Model for TwoLinkArm {
 
     fn do_step(&mut self, t: f64, h: f64) -> Result<(), String> {
         self.state = integrate_arm(&self.params, &self.disturbance, &self.state, &self.tau, t, h, self.internal_step)?;
+        Ok(())
+    }
+
+    const INTERNAL_STATE_LEN: usize = 6;
+
+    fn internal_state(&self, out: &mut [f64]) {
+        let s = &self.state;
+        out.copy_from_slice(&[s.q[0], s.q[1], s.qd[0], s.qd[1], s.stuck[0] as u8 as f64, s.stuck[1] as u8 as f64]);
+    }
+
+    fn set_internal_state(&mut self, x: &[f64]) -> Result<(), String> {
+        let flag = |v: f64| if v == 0.0 || v == 1.0 { Ok(v == 1.0) } else { Err(format!("stick flag {v} is not 0 or 1")) };
+        let stuck = [flag(x[4])?, flag(x[5])?];
+        let state = ArmState { q: Vec2::new(x[0], x[1]), qd: Vec2::new(x[2], x[3]), stuck };
+        nonfinite("q", &state.q)?;
+        nonfinite("qd", &state.qd)?;
+        if (stuck[0] && state.qd[0] != 0.0) || (stuck[1] && state.qd[1] != 0.0) {
+            return Err("a stuck joint must have zero velocity".into());
+        }
+        self.state = state;
         Ok(())
     }
 }

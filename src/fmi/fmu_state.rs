@@ -1,0 +1,180 @@
+//! FMU states: in-memory snapshots (fmi2GetFMUstate / fmi2SetFMUstate) and their serialized
+//! form, a versioned, self-describing byte format — never raw memory or pointers.
+//!
+//! Layout (little-endian):
+//! ```text
+//! magic   8 bytes  "RAFMUST\0"
+//! version u32      FORMAT_VERSION
+//! guid    u64      FNV-1a of the FMU's GUID: another FMU's (or version's) bytes are refused
+//! length  u32      bytes of the payload
+//! payload          FMI state u8, flags u8 (experiment, stop time, stale outputs),
+//!                  start f64, stop f64, time f64,
+//!                  every settable variable in declaration order (Real: f64, Boolean: u8),
+//!                  count u32 + internal state f64s
+//! check   u64      FNV-1a of everything before it
+//! ```
+
+use super::instance::{Experiment, State};
+use super::model::{Access, Model, guid};
+
+const MAGIC: &[u8; 8] = b"RAFMUST\0";
+pub const FORMAT_VERSION: u32 = 1;
+const HEADER: usize = 8 + 4 + 8 + 4;
+
+/// Everything needed to continue a simulation bitwise identically.
+#[derive(Clone)]
+pub struct Snapshot<M: Model> {
+    /// The FMI state to resume in (never `Error`: a rejected call changed nothing).
+    pub state: State,
+    pub model: M,
+    pub experiment: Option<Experiment>,
+    pub time: f64,
+    pub initial_outputs_stale: bool,
+}
+
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3))
+}
+
+fn state_code(s: State) -> u8 {
+    match s {
+        State::Instantiated => 0,
+        State::InitializationMode => 1,
+        State::StepComplete => 2,
+        State::Terminated => 3,
+        State::Error => 4,
+    }
+}
+
+pub fn serialize<M: Model>(snapshot: &Snapshot<M>) -> Vec<u8> {
+    let mut payload = Vec::with_capacity(256);
+    let flags = snapshot.experiment.is_some() as u8
+        | (snapshot.experiment.and_then(|e| e.stop).is_some() as u8) << 1
+        | (snapshot.initial_outputs_stale as u8) << 2;
+    payload.extend_from_slice(&[state_code(snapshot.state), flags]);
+    let (start, stop) = snapshot.experiment.map_or((0.0, 0.0), |e| (e.start, e.stop.unwrap_or(0.0)));
+    for x in [start, stop, snapshot.time] {
+        payload.extend_from_slice(&x.to_le_bytes());
+    }
+    for v in M::VARIABLES {
+        match v.access {
+            Access::Real { get, set: Some(_) } => payload.extend_from_slice(&get(&snapshot.model).to_le_bytes()),
+            Access::Boolean { get, set: Some(_) } => payload.push(get(&snapshot.model) as u8),
+            _ => {}
+        }
+    }
+    let mut internal = vec![0.0; M::INTERNAL_STATE_LEN];
+    snapshot.model.internal_state(&mut internal);
+    payload.extend_from_slice(&(internal.len() as u32).to_le_bytes());
+    for x in internal {
+        payload.extend_from_slice(&x.to_le_bytes());
+    }
+
+    let mut bytes = Vec::with_capacity(HEADER + payload.len() + 8);
+    bytes.extend_from_slice(MAGIC);
+    bytes.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    bytes.extend_from_slice(&fnv1a(guid::<M>().as_bytes()).to_le_bytes());
+    bytes.extend_from_slice(&(payload.len() as u32).to_le_bytes());
+    bytes.extend_from_slice(&payload);
+    let check = fnv1a(&bytes);
+    bytes.extend_from_slice(&check.to_le_bytes());
+    bytes
+}
+
+/// Reads bytes in order, failing with a reason instead of running past the end.
+struct Cursor<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Cursor<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
+        let end = self.at.checked_add(n).filter(|&e| e <= self.bytes.len()).ok_or("serialized FMU state is truncated")?;
+        let out = &self.bytes[self.at..end];
+        self.at = end;
+        Ok(out)
+    }
+    fn u8(&mut self) -> Result<u8, String> {
+        Ok(self.take(1)?[0])
+    }
+    fn u32(&mut self) -> Result<u32, String> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
+    }
+    fn u64(&mut self) -> Result<u64, String> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+    }
+    fn f64(&mut self) -> Result<f64, String> {
+        Ok(f64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+    }
+}
+
+pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
+    let mut c = Cursor { bytes, at: 0 };
+    if c.take(8).map_err(|_| "serialized FMU state is too short to be one".to_string())? != MAGIC {
+        return Err("not a serialized FMU state of this project (bad magic)".into());
+    }
+    let version = c.u32()?;
+    if version != FORMAT_VERSION {
+        return Err(format!("serialized FMU state format {version} is not supported (this FMU reads {FORMAT_VERSION})"));
+    }
+    if c.u64()? != fnv1a(guid::<M>().as_bytes()) {
+        return Err(format!("serialized FMU state belongs to another FMU or version (not {})", M::MODEL_IDENTIFIER));
+    }
+    let length = c.u32()? as usize;
+    if bytes.len() != HEADER + length + 8 {
+        return Err(format!("serialized FMU state has {} bytes, its header says {}", bytes.len(), HEADER + length + 8));
+    }
+    let check = u64::from_le_bytes(bytes[HEADER + length..].try_into().expect("8 bytes"));
+    if check != fnv1a(&bytes[..HEADER + length]) {
+        return Err("serialized FMU state is corrupt (checksum mismatch)".into());
+    }
+
+    let state = match c.u8()? {
+        0 => State::Instantiated,
+        1 => State::InitializationMode,
+        2 => State::StepComplete,
+        3 => State::Terminated,
+        other => return Err(format!("serialized FMU state has an invalid FMI state {other}")),
+    };
+    let flags = c.u8()?;
+    if flags & !0b111 != 0 {
+        return Err(format!("serialized FMU state has invalid flags {flags:#x}"));
+    }
+    let (start, stop, time) = (c.f64()?, c.f64()?, c.f64()?);
+    if ![start, stop, time].iter().all(|x| x.is_finite()) {
+        return Err("serialized FMU state has a non-finite time".into());
+    }
+    let experiment = (flags & 1 != 0).then_some(Experiment { start, stop: (flags & 2 != 0).then_some(stop) });
+
+    let mut model = M::blank();
+    for v in M::VARIABLES {
+        match v.access {
+            Access::Real { set: Some(set), .. } => {
+                let x = c.f64()?;
+                if !(x.is_finite() && v.min <= x && x <= v.max) {
+                    return Err(format!("serialized FMU state: \"{}\" = {x} is not a valid value", v.name));
+                }
+                set(&mut model, x);
+            }
+            Access::Boolean { set: Some(set), .. } => match c.u8()? {
+                b @ (0 | 1) => set(&mut model, b == 1),
+                b => return Err(format!("serialized FMU state: Boolean \"{}\" = {b}", v.name)),
+            },
+            _ => {}
+        }
+    }
+    model.validate_parameters().map_err(|e| format!("serialized FMU state: {e}"))?;
+    let n = c.u32()? as usize;
+    if n != M::INTERNAL_STATE_LEN {
+        return Err(format!("serialized FMU state has {n} internal values, expected {}", M::INTERNAL_STATE_LEN));
+    }
+    let mut internal = vec![0.0; n];
+    for x in internal.iter_mut() {
+        *x = c.f64()?;
+    }
+    model.set_internal_state(&internal).map_err(|e| format!("serialized FMU state: {e}"))?;
+    if c.at != HEADER + length {
+        return Err("serialized FMU state payload has trailing bytes".into());
+    }
+    Ok(Snapshot { state, model, experiment, time, initial_outputs_stale: flags & 4 != 0 })
+}
