@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="TwoLinkArm" guid="{7b1edbbf-b2e5-a3a8-4fd4-4d5d0401db31}" description="Planar 2-joint robot arm (inertia coupling, Coriolis, viscous + Coulomb friction, sinusoidal disturbance torque)" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="TwoLinkArm" guid="{668a900f-cfd7-6300-1d17-1ef399fd5e25}" description="Planar 2-joint robot arm (inertia coupling, Coriolis, viscous + Coulomb friction, sinusoidal disturbance torque)" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="TwoLinkArm" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="rad">
@@ -95,7 +95,7 @@
       <Real unit="rad/s" displayUnit="deg/s" start="0.0" min="-10000.0" max="10000.0"/>
     </ScalarVariable>
     <ScalarVariable name="internal_step" valueReference="21" description="Longest internal RK4 step; each communication step is split into equal steps no longer than this" causality="parameter" variability="fixed">
-      <Real unit="s" start="2.5e-5" min="1e-8" max="0.01"/>
+      <Real unit="s" start="5e-5" min="1e-8" max="0.01"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>

@@ -7,6 +7,12 @@
 
 use crate::dynamics::{ArmParameters, Vec2, sgn};
 
+/// Recommended `max_substep` of [`HighGainObserver::advanced`]: the observer's poles are at
+/// |λ| = √h2/ε = 100 rad/s for the paper's gains, so RK4 at 1e-4 s (|λ|h = 0.01) is accurate
+/// far below the estimation error: against the matrix-exponential solution (tests/physics.rs)
+/// the error after 50 ms is ≈ 6e-10 rad/s on estimates of order 10 rad/s.
+pub const OBSERVER_MAX_SUBSTEP: f64 = 1e-4;
+
 /// sig^α(x) = sgn(x)|x|^α (eq. 5)
 #[inline]
 pub fn sig(x: f64, alpha: f64) -> f64 {
@@ -73,19 +79,32 @@ impl FiniteTimeGains {
     #[inline]
     fn feedback(&self, e: &Vec2, ed: &Vec2) -> Vec2 {
         let alpha2 = self.alpha2();
-        -self.kp.component_mul(&sig_vec(e, self.alpha1)) - self.kd.component_mul(&sig_vec(ed, alpha2))
+        -self.kp.component_mul(&sig_vec(e, self.alpha1))
+            - self.kd.component_mul(&sig_vec(ed, alpha2))
     }
 }
 
 /// eq. (23): τ = −Kp sig^α1(q − q_d) − Kd sig^α2(qd_hat − q̇_d) + M0(q) q̈_d + C0(q, q̇_d) q̇_d
 /// (G0 = 0). No friction compensation, as printed.
-pub fn oftc_torque(nominal: &ArmParameters, gains: &FiniteTimeGains, q: &Vec2, qd_hat: &Vec2, r: &Reference) -> Vec2 {
+pub fn oftc_torque(
+    nominal: &ArmParameters,
+    gains: &FiniteTimeGains,
+    q: &Vec2,
+    qd_hat: &Vec2,
+    r: &Reference,
+) -> Vec2 {
     let m0 = nominal.inertia(q[1]);
     gains.feedback(&(q - r.q), &(qd_hat - r.qd)) + m0.mul(&r.qdd) + m0.coriolis(&r.qd, &r.qd)
 }
 
 /// eq. (25): τ = M0(q)[q̈_d − Kp sig^α1(e) − Kd sig^α2(ė)] + C0(q, q̇) q̇ + F0(q̇)
-pub fn fidc_torque(nominal: &ArmParameters, gains: &FiniteTimeGains, q: &Vec2, qd: &Vec2, r: &Reference) -> Vec2 {
+pub fn fidc_torque(
+    nominal: &ArmParameters,
+    gains: &FiniteTimeGains,
+    q: &Vec2,
+    qd: &Vec2,
+    r: &Reference,
+) -> Vec2 {
     let m0 = nominal.inertia(q[1]);
     let v = r.qdd + gains.feedback(&(q - r.q), &(qd - r.qd));
     m0.mul(&v) + m0.coriolis(qd, qd) + nominal.friction(qd)
@@ -136,7 +155,13 @@ struct ObserverStep<'a> {
 }
 
 impl<'a> ObserverStep<'a> {
-    fn new(nominal: &'a ArmParameters, gains: &ObserverGains, friction: bool, q: &Vec2, tau: &Vec2) -> Self {
+    fn new(
+        nominal: &'a ArmParameters,
+        gains: &ObserverGains,
+        friction: bool,
+        q: &Vec2,
+        tau: &Vec2,
+    ) -> Self {
         let m = nominal.inertia(q[1]);
         let inv_det = 1.0 / m.det();
         ObserverStep {
@@ -165,7 +190,10 @@ impl<'a> ObserverStep<'a> {
         if self.friction {
             r -= self.nominal.friction(p2);
         }
-        let h = Vec2::new(self.i11 * r[0] + self.i12 * r[1], self.i12 * r[0] + self.i22 * r[1]);
+        let h = Vec2::new(
+            self.i11 * r[0] + self.i12 * r[1],
+            self.i12 * r[0] + self.i22 * r[1],
+        );
         (p2 + e * self.k1, h + e * self.k2)
     }
 }
@@ -180,7 +208,14 @@ impl HighGainObserver {
     }
 
     /// The observer's time derivative (dp̂1/dt, dp̂2/dt) for measured q and torque tau.
-    pub fn derivative(&self, nominal: &ArmParameters, gains: &ObserverGains, friction: bool, q: &Vec2, tau: &Vec2) -> (Vec2, Vec2) {
+    pub fn derivative(
+        &self,
+        nominal: &ArmParameters,
+        gains: &ObserverGains,
+        friction: bool,
+        q: &Vec2,
+        tau: &Vec2,
+    ) -> (Vec2, Vec2) {
         ObserverStep::new(nominal, gains, friction, q, tau).rhs(&self.q_hat, &self.qd_hat)
     }
 
@@ -200,8 +235,10 @@ impl HighGainObserver {
         h: f64,
         max_substep: f64,
     ) -> Result<Self, String> {
-        if !(h >= 0.0 && h.is_finite()) || !(max_substep > 0.0) {
-            return Err(format!("invalid observer step: h = {h}, max_substep = {max_substep}"));
+        if !h.is_finite() || h < 0.0 || max_substep.is_nan() || max_substep <= 0.0 {
+            return Err(format!(
+                "invalid observer step: h = {h}, max_substep = {max_substep}"
+            ));
         }
         if !(q[0].is_finite() && q[1].is_finite() && tau[0].is_finite() && tau[1].is_finite()) {
             return Err(format!(
@@ -224,7 +261,10 @@ impl HighGainObserver {
             p2 += (k1b + (k2b + k3b) * 2.0 + k4b) * sixth;
         }
         if p1.iter().chain(p2.iter()).all(|x| x.is_finite()) {
-            Ok(HighGainObserver { q_hat: p1, qd_hat: p2 })
+            Ok(HighGainObserver {
+                q_hat: p1,
+                qd_hat: p2,
+            })
         } else {
             Err(format!(
                 "observer state is not finite: q_hat = [{}, {}], qd_hat = [{}, {}]",

@@ -46,13 +46,29 @@
 //!   optimality condition is `M a = r − f` with `f_i = fc_i sgn(a_i)` or `|f_i| ≤ fc_i` when
 //!   `a_i = 0`), so the decision is unique, and for a single joint it reduces to the holding-
 //!   torque rule above.
-//! * A stuck joint is re-checked at the start of every substep and breaks away there when the
-//!   torque needed to hold it exceeds `fc_i` (break-away is therefore detected with a delay of
-//!   at most one substep).
+//! * **Break-away of a stuck joint**: a stuck joint is re-checked at the start of every substep
+//!   (the decision above), and within the substep its holding torque is checked at the end: if
+//!   it has left `[−fc_i, fc_i]`, the instant it reached `±fc_i` is located by a secant on
+//!   `sgn(λ_i)·λ_i − fc_i`, refined once by a secant on the sub-bracket that still holds the
+//!   root; the substep is integrated up to there, the joint starts slipping in the direction of
+//!   λ_i, and the rest of the substep is integrated in the new modes.
+//!
+//! Locating both kinds of event keeps RK4 close to its fourth order through stick–slip
+//! transitions (a break-away detected only at substep starts would make it second order).
 //!
 //! Consequences: a stuck joint's velocity is exactly 0 and its angle does not change at all;
 //! with `q̇ = 0`, `τ = 0` and no disturbance the arm stays exactly at rest; a joint with
-//! `fc_i = 0` is a smooth system and is integrated without any event handling.
+//! `fc_i = 0` is a smooth system and is integrated without any event handling. At most eight
+//! events are located per substep; past that (never seen in practice) the substep is finished
+//! in the current modes and a joint that crossed zero again is put at rest.
+//!
+//! # Accuracy (measured in `tests/physics.rs`)
+//!
+//! In the paper's sampled-data FIDC loop (T = 50 µs, friction, disturbance, 2 s) one RK4
+//! substep per communication step ([`DEFAULT_MAX_SUBSTEP`] = 50 µs) differs from the run with
+//! half the substep by at most 1.5e-12 rad over the run. With coarse substeps (1 ms … 62.5 µs)
+//! through stick–slip cycles the step-halving differences fall by factors of about 12–24 per
+//! halving, i.e. close to fourth order.
 //!
 //! Everything here works on fixed-size nalgebra types and allocates nothing (only the `Err`
 //! paths format a message).
@@ -67,9 +83,9 @@ pub const MAX_ABS_ANGLE: f64 = 1e4;
 /// Largest velocity magnitude (rad/s) that [`integrate_arm`] accepts as physical.
 pub const MAX_ABS_VELOCITY: f64 = 1e5;
 /// Recommended `max_substep` of [`integrate_arm`] for the paper's closed loops at a 50 µs
-/// communication step (two RK4 substeps per step); see `tests/physics.rs` for the step-halving
+/// communication step (one RK4 substep per step); see `tests/physics.rs` for the step-halving
 /// study behind it.
-pub const DEFAULT_MAX_SUBSTEP: f64 = 2.5e-5;
+pub const DEFAULT_MAX_SUBSTEP: f64 = 5e-5;
 
 /// sgn with sgn(0) = 0 (and NaN propagated).
 #[inline]
@@ -131,10 +147,7 @@ impl Inertia {
     /// C(q, v) w with C(q, v) = [[−2 b v2, −b v2], [b v1, 0]].
     #[inline]
     pub fn coriolis(&self, v: &Vec2, w: &Vec2) -> Vec2 {
-        Vec2::new(
-            -self.b * v[1] * (2.0 * w[0] + w[1]),
-            self.b * v[0] * w[0],
-        )
+        Vec2::new(-self.b * v[1] * (2.0 * w[0] + w[1]), self.b * v[0] * w[0])
     }
 }
 
@@ -213,7 +226,9 @@ impl ArmParameters {
     /// p1, p2 > 0 and p3² + p4² < p1 p2 ≤ ((p1 + p2)/2)².
     pub fn validate(&self) -> Result<(), String> {
         let [p1, p2, p3, p4] = self.p;
-        let all = [p1, p2, p3, p4, self.fv[0], self.fv[1], self.fc[0], self.fc[1]];
+        let all = [
+            p1, p2, p3, p4, self.fv[0], self.fv[1], self.fc[0], self.fc[1],
+        ];
         if all.iter().any(|x| !x.is_finite()) {
             return Err(format!("arm parameters must be finite: {self:?}"));
         }
@@ -304,7 +319,11 @@ pub fn acceleration(params: &ArmParameters, q: &Vec2, qd: &Vec2, torque: &Vec2) 
 /// The acceleration of the hybrid model: joints at zero velocity (with `fc_i > 0`) are decided
 /// stuck or slipping as described in the module docs, then q̈ follows from the modes.
 /// `torque` is τ + τ_d. Returns q̈ and the stuck flags (`state.stuck` is not used).
-pub fn hybrid_acceleration(params: &ArmParameters, state: &ArmState, torque: &Vec2) -> (Vec2, [bool; 2]) {
+pub fn hybrid_acceleration(
+    params: &ArmParameters,
+    state: &ArmState,
+    torque: &Vec2,
+) -> (Vec2, [bool; 2]) {
     let plant = Plant {
         p: params,
         d: &Disturbance::NONE,
@@ -325,6 +344,12 @@ enum Mode {
 }
 
 impl Mode {
+    /// A slipping joint (with Coulomb friction) whose velocity `qd` has the opposite sign.
+    #[inline]
+    fn reversed(self, qd: f64) -> bool {
+        matches!(self, Mode::Slip(s) if s * qd < 0.0)
+    }
+
     #[inline]
     fn coulomb_sign(self) -> f64 {
         match self {
@@ -334,8 +359,8 @@ impl Mode {
     }
 }
 
-/// Events (velocity zero crossings) handled within one substep before giving up on locating
-/// more; far more than physics can produce in a few tens of microseconds.
+/// Events (velocity zero crossings and break-aways) located within one substep before giving
+/// up on locating more; far more than physics produces in a few tens of microseconds.
 const MAX_EVENTS_PER_SUBSTEP: usize = 8;
 
 struct Plant<'a> {
@@ -406,104 +431,208 @@ impl Plant<'_> {
         }
     }
 
-    /// One classic RK4 step of length dt from (q, qd) at time t in frozen modes. Also returns
-    /// the acceleration at the start (the first stage).
+    /// Holding torques λ of the stuck joints in the given modes (0 for slipping joints): the
+    /// friction torque that keeps q̈_i = 0, with the other joint free in its own mode.
     #[inline]
-    fn rk4(&self, q: &Vec2, qd: &Vec2, t: f64, dt: f64, modes: &[Mode; 2]) -> (Vec2, Vec2, Vec2) {
+    fn holding(&self, q: &Vec2, qd: &Vec2, applied: &Vec2, modes: &[Mode; 2]) -> Vec2 {
+        let m = self.p.inertia(q[1]);
+        let r = self.smooth_rhs(&m, qd, applied);
+        let fc = &self.p.fc;
+        match (modes[0], modes[1]) {
+            (Mode::Stuck, Mode::Stuck) => r,
+            (Mode::Stuck, Mode::Slip(s)) => {
+                Vec2::new(r[0] - m.m12 * (r[1] - fc[1] * s) / m.m22, 0.0)
+            }
+            (Mode::Slip(s), Mode::Stuck) => {
+                Vec2::new(0.0, r[1] - m.m12 * (r[0] - fc[0] * s) / m.m11)
+            }
+            (Mode::Slip(_), Mode::Slip(_)) => Vec2::zeros(),
+        }
+    }
+
+    /// One classic RK4 step of length dt from (q, qd) in frozen modes, with the applied torque
+    /// τ + τ_d given at the start, middle and end of the step. Also returns the acceleration
+    /// at the start (the first stage).
+    #[inline]
+    fn rk4(
+        &self,
+        q: &Vec2,
+        qd: &Vec2,
+        dt: f64,
+        modes: &[Mode; 2],
+        u: &[Vec2; 3],
+    ) -> (Vec2, Vec2, Vec2) {
         let half = 0.5 * dt;
-        let u0 = self.applied(t);
-        let um = self.applied(t + half);
-        let u1 = self.applied(t + dt);
-        let a1 = self.accel(q, qd, &u0, modes);
+        let a1 = self.accel(q, qd, &u[0], modes);
         let v2 = qd + a1 * half;
-        let a2 = self.accel(&(q + qd * half), &v2, &um, modes);
+        let a2 = self.accel(&(q + qd * half), &v2, &u[1], modes);
         let v3 = qd + a2 * half;
-        let a3 = self.accel(&(q + v2 * half), &v3, &um, modes);
+        let a3 = self.accel(&(q + v2 * half), &v3, &u[1], modes);
         let v4 = qd + a3 * dt;
-        let a4 = self.accel(&(q + v3 * dt), &v4, &u1, modes);
+        let a4 = self.accel(&(q + v3 * dt), &v4, &u[2], modes);
         let sixth = dt / 6.0;
         let q_new = q + (qd + (v2 + v3) * 2.0 + v4) * sixth;
         let qd_new = qd + (a1 + (a2 + a3) * 2.0 + a4) * sixth;
         (q_new, qd_new, a1)
     }
 
-    /// One substep [t0, t0 + dt] with stick–slip event handling (see the module docs).
-    fn substep(&self, q0: &Vec2, qd0: &Vec2, t0: f64, dt: f64) -> (Vec2, Vec2, [Mode; 2]) {
+    /// τ + τ_d at the RK4 stage times of [t, t + dt].
+    #[inline]
+    fn stage_torques(&self, t: f64, dt: f64) -> [Vec2; 3] {
+        [
+            self.applied(t),
+            self.applied(t + 0.5 * dt),
+            self.applied(t + dt),
+        ]
+    }
+
+    /// One substep [t0, t0 + dt] with stick–slip event handling (see the module docs). `u` is
+    /// τ + τ_d at t0, t0 + dt/2 and t0 + dt.
+    fn substep(
+        &self,
+        q0: &Vec2,
+        qd0: &Vec2,
+        t0: f64,
+        dt: f64,
+        u: &[Vec2; 3],
+    ) -> (Vec2, Vec2, [Mode; 2]) {
         let (mut q, mut qd) = (*q0, *qd0);
         let mut t = t0;
         let mut remaining = dt;
-        let mut modes = self.decide(&q, &qd, &self.applied(t));
+        let mut u = *u;
+        let mut modes = self.decide(&q, &qd, &u[0]);
+        let fc = &self.p.fc;
         for _ in 0..MAX_EVENTS_PER_SUBSTEP {
-            let (q1, qd1, a0) = self.rk4(&q, &qd, t, remaining, &modes);
-            // Earliest sign change of a slipping joint (s·q̇_i < 0 at the end).
+            let (q1, qd1, a0) = self.rk4(&q, &qd, remaining, &modes, &u);
             let mut t_event = f64::INFINITY;
-            let mut joint = None;
+            let mut event = Event::None;
+            let mut retry = false;
+            // Slip → zero velocity: the earliest sign change of a slipping joint (s·q̇_i < 0 at the end).
             for i in 0..2 {
-                let Mode::Slip(s) = modes[i] else { continue };
-                if s == 0.0 || s * qd1[i] >= 0.0 {
+                if !modes[i].reversed(qd1[i]) {
                     continue;
                 }
+                let s = modes[i].coulomb_sign();
                 let estimate = if qd[i] != 0.0 {
                     // secant on the velocity
                     remaining * qd[i] / (qd[i] - qd1[i])
                 } else if s * a0[i] > 0.0 {
-                    // started from rest: q̇_i ≈ a0 τ + ½ j τ² through q̇_i(remaining)
+                    // started from rest: q̇_i ≈ a0 τ + c τ² through q̇_i(remaining)
                     remaining * remaining * a0[i] / (a0[i] * remaining - qd1[i])
                 } else {
-                    // Cannot slip in direction s at all (a numerical tie at the threshold): hold it.
+                    // Cannot slip in direction s at all (a tie at the threshold): hold it.
                     modes[i] = Mode::Stuck;
-                    t_event = f64::NAN;
+                    retry = true;
                     break;
                 };
                 if estimate < t_event {
                     t_event = estimate;
-                    joint = Some(i);
+                    event = Event::Crossing(i);
                 }
             }
-            if t_event.is_nan() {
-                continue; // retry the same interval with the joint held
+            if retry {
+                continue;
             }
-            let Some(i) = joint else {
-                return (q1, qd1, modes);
-            };
-            // Refine once: Newton step on q̇_i(τ) with the frozen-mode acceleration there.
-            let (mut qc, mut qdc, _) = self.rk4(&q, &qd, t, t_event, &modes);
-            let ac = self.accel(&qc, &qdc, &self.applied(t + t_event), &modes)[i];
-            let refined = t_event - qdc[i] / ac;
-            if refined.is_finite() && refined > 0.0 && refined <= remaining {
-                t_event = refined;
-                (qc, qdc, _) = self.rk4(&q, &qd, t, t_event, &modes);
-            }
-            // Land on the event: the crossing joint (and any other that crossed by now) is at rest.
-            qdc[i] = 0.0;
-            for (j, mode) in modes.iter().enumerate() {
-                if let Mode::Slip(s) = *mode {
-                    if s != 0.0 && s * qdc[j] < 0.0 {
-                        qdc[j] = 0.0;
+            // Stick → slip: a stuck joint whose holding torque leaves [−fc_i, fc_i] by the end.
+            if modes[0] == Mode::Stuck || modes[1] == Mode::Stuck {
+                let lam1 = self.holding(&q1, &qd1, &u[2], &modes);
+                let mut lam0 = None;
+                for i in 0..2 {
+                    if modes[i] != Mode::Stuck || lam1[i].abs() <= fc[i] {
+                        continue;
                     }
+                    let s = sgn(lam1[i]);
+                    let l0 = *lam0.get_or_insert_with(|| self.holding(&q, &qd, &u[0], &modes));
+                    let (g0, g1) = (s * l0[i] - fc[i], s * lam1[i] - fc[i]);
+                    // secant on g = s·λ_i − fc_i (g0 ≤ 0 < g1)
+                    let estimate = remaining * (g0 / (g0 - g1)).clamp(0.0, 1.0);
+                    if estimate < t_event {
+                        t_event = estimate;
+                        event = Event::BreakAway(i, s, g0, g1);
+                    }
+                }
+            }
+            let (qc, mut qdc, t_event) = match event {
+                Event::None => return (q1, qd1, modes),
+                Event::Crossing(i) => {
+                    // Refine once: Newton step on q̇_i(τ) with the frozen-mode acceleration there.
+                    let (qc, qdc, _) =
+                        self.rk4(&q, &qd, t_event, &modes, &self.stage_torques(t, t_event));
+                    let ac = self.accel(&qc, &qdc, &self.applied(t + t_event), &modes)[i];
+                    let refined = t_event - qdc[i] / ac;
+                    let (mut qc, mut qdc, mut te) = (qc, qdc, t_event);
+                    if refined.is_finite() && refined > 0.0 && refined <= remaining {
+                        te = refined;
+                        (qc, qdc, _) = self.rk4(&q, &qd, te, &modes, &self.stage_torques(t, te));
+                    }
+                    qdc[i] = 0.0;
+                    (qc, qdc, te)
+                }
+                Event::BreakAway(i, s, g0, g1) => {
+                    // Refine once: secant on the sub-bracket that still contains the root.
+                    let (qc, qdc, _) =
+                        self.rk4(&q, &qd, t_event, &modes, &self.stage_torques(t, t_event));
+                    let gc =
+                        s * self.holding(&qc, &qdc, &self.applied(t + t_event), &modes)[i] - fc[i];
+                    let refined = if gc > 0.0 {
+                        t_event * g0 / (g0 - gc)
+                    } else {
+                        t_event + (remaining - t_event) * (-gc / (g1 - gc))
+                    };
+                    let te = if refined.is_finite() {
+                        refined.clamp(0.0, remaining)
+                    } else {
+                        t_event
+                    };
+                    let (qc, qdc, _) = self.rk4(&q, &qd, te, &modes, &self.stage_torques(t, te));
+                    (qc, qdc, te)
+                }
+            };
+            // Any other slipping joint that has crossed by now is at rest too.
+            for j in 0..2 {
+                if modes[j].reversed(qdc[j]) {
+                    qdc[j] = 0.0;
                 }
             }
             q = qc;
             qd = qdc;
             t += t_event;
             remaining -= t_event;
-            modes = self.decide(&q, &qd, &self.applied(t));
+            let u_now = self.applied(t);
+            let break_away = match event {
+                Event::BreakAway(i, s, ..) => Some((i, s)),
+                _ => None,
+            };
+            modes = self.decide(&q, &qd, &u_now);
+            if let Some((i, s)) = break_away {
+                // The located root may sit a rounding error short of the threshold.
+                modes[i] = Mode::Slip(s);
+            }
             if remaining <= 1e-12 * dt {
                 return (q, qd, modes);
             }
+            u = [u_now, self.applied(t + 0.5 * remaining), u[2]];
         }
         // Pathological: too many events in one substep. Finish it in the current modes and
         // put any joint that crossed again at rest.
-        let (q1, mut qd1, _) = self.rk4(&q, &qd, t, remaining, &modes);
+        let (q1, mut qd1, _) = self.rk4(&q, &qd, remaining, &modes, &u);
         for i in 0..2 {
-            if let Mode::Slip(s) = modes[i] {
-                if s != 0.0 && s * qd1[i] < 0.0 {
-                    qd1[i] = 0.0;
-                }
+            if modes[i].reversed(qd1[i]) {
+                qd1[i] = 0.0;
             }
         }
         (q1, qd1, modes)
     }
+}
+
+/// The event that ends a segment of a substep early.
+#[derive(Clone, Copy)]
+enum Event {
+    None,
+    /// Joint i's velocity reaches zero.
+    Crossing(usize),
+    /// Joint i's holding torque reaches fc_i in direction s; g = s·λ_i − fc_i at the segment ends.
+    BreakAway(usize, f64, f64, f64),
 }
 
 /// q̈ from r = τ + τ_d − C q̇ − fv∘q̇ − fc∘s in the given modes (stuck joints have q̈_i = 0).
@@ -597,14 +726,17 @@ pub fn integrate_arm(
     h: f64,
     max_substep: f64,
 ) -> Result<ArmState, String> {
-    if !(h >= 0.0 && h.is_finite() && t.is_finite()) {
+    if !h.is_finite() || h < 0.0 || !t.is_finite() {
         return Err(format!("invalid step: t = {t}, h = {h}"));
     }
-    if !(max_substep > 0.0) {
+    if max_substep.is_nan() || max_substep <= 0.0 {
         return Err(format!("max_substep must be positive, got {max_substep}"));
     }
     if !(tau[0].is_finite() && tau[1].is_finite()) {
-        return Err(format!("control torque is not finite: [{}, {}] at t = {t} s", tau[0], tau[1]));
+        return Err(format!(
+            "control torque is not finite: [{}, {}] at t = {t} s",
+            tau[0], tau[1]
+        ));
     }
     if !state_ok(&state.q, &state.qd) {
         check_state(&state.q, &state.qd, t)?;
@@ -622,12 +754,17 @@ pub fn integrate_arm(
     };
     let (mut q, mut qd) = (state.q, state.qd);
     let mut modes = [Mode::Slip(0.0); 2];
+    let mut u_start = plant.applied(t);
     for k in 0..n {
         let tk = t + k as f64 * hs;
-        (q, qd, modes) = plant.substep(&q, &qd, tk, hs);
+        let t_next = t + (k + 1) as f64 * hs;
+        // τ + τ_d at the stage times; the end value is the next substep's start value
+        let u = [u_start, plant.applied(tk + 0.5 * hs), plant.applied(t_next)];
+        (q, qd, modes) = plant.substep(&q, &qd, tk, hs, &u);
         if !state_ok(&q, &qd) {
-            check_state(&q, &qd, tk + hs)?;
+            check_state(&q, &qd, t_next)?;
         }
+        u_start = u[2];
     }
     Ok(ArmState {
         q,

@@ -55,6 +55,8 @@ fn check_declaration<M: Model>() {
             (Access::Boolean { get, .. }, Some(Start::Boolean(b))) => assert_eq!(get(&model), b, "{}", v.name),
             _ => {}
         }
+        let unique: HashSet<&&str> = v.initial_dependencies.iter().collect();
+        assert_eq!(unique.len(), v.initial_dependencies.len(), "{}: a dependency is listed twice", v.name);
         for dep in v.initial_dependencies {
             let d = vars.iter().find(|w| w.name == *dep).unwrap_or_else(|| panic!("{}: unknown dependency {dep}", v.name));
             assert_ne!(d.causality, Causality::Output, "{} depends on output {dep}", v.name);

@@ -18,10 +18,11 @@ pub struct FidcController {
 }
 
 /// tau[i] in Initialization Mode: row i of eq. (25).
+/// Row 1 also depends on p1 (through m11); row 2 does not.
 macro_rules! tau_dependencies {
-    ($p1:literal, $fv:literal, $fc:literal) => {
+    ($fv:literal, $fc:literal $(, $p1:literal)?) => {
         ["q[1]", "q[2]", "qd[1]", "qd[2]", "q_ref[1]", "q_ref[2]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]",
-         "Kp[1]", "Kp[2]", "Kd[1]", "Kd[2]", "alpha1", $p1, "p_nom[2]", "p_nom[3]", "p_nom[4]", $fv, $fc]
+         "Kp[1]", "Kp[2]", "Kd[1]", "Kd[2]", "alpha1", $($p1,)? "p_nom[2]", "p_nom[3]", "p_nom[4]", $fv, $fc]
     };
 }
 
@@ -49,9 +50,9 @@ impl Model for FidcController {
         real!("qd_ref[2]", Input, Continuous, Some(RadPerSecond), 0.0, [-1e5, 1e5], |m| m.reference.qd[1], "Reference velocity of joint 2"),
         real!("qdd_ref[1]", Input, Continuous, Some(RadPerSecondSquared), 0.0, [-1e7, 1e7], |m| m.reference.qdd[0], "Reference acceleration of joint 1"),
         real!("qdd_ref[2]", Input, Continuous, Some(RadPerSecondSquared), 0.0, [-1e7, 1e7], |m| m.reference.qdd[1], "Reference acceleration of joint 2"),
-        real_output!("tau[1]", Some(NewtonMetre), |m| m.tau[0], tau_dependencies!("p_nom[1]", "fv_nom[1]", "fc_nom[1]"),
+        real_output!("tau[1]", Some(NewtonMetre), |m| m.tau[0], tau_dependencies!("fv_nom[1]", "fc_nom[1]", "p_nom[1]"),
             "Control torque of joint 1: computed from the inputs at the step's start t and held over [t, t+h]"),
-        real_output!("tau[2]", Some(NewtonMetre), |m| m.tau[1], tau_dependencies!("p_nom[2]", "fv_nom[2]", "fc_nom[2]"),
+        real_output!("tau[2]", Some(NewtonMetre), |m| m.tau[1], tau_dependencies!("fv_nom[2]", "fc_nom[2]"),
             "Control torque of joint 2: computed from the inputs at the step's start t and held over [t, t+h]"),
         real!("Kp[1]", Parameter, Tunable, None, 1000.0, [0.0, 1e9], |m| m.gains.kp[0], "Proportional gain of joint 1"),
         real!("Kp[2]", Parameter, Tunable, None, 1000.0, [0.0, 1e9], |m| m.gains.kp[1], "Proportional gain of joint 2"),

@@ -56,7 +56,7 @@ impl Model for TwoLinkArm {
         real!("q0[2]", Parameter, Fixed, Some(Rad), 0.2, [-100.0, 100.0], |m| m.q0[1], "Initial angle of joint 2"),
         real!("qd0[1]", Parameter, Fixed, Some(RadPerSecond), 0.0, [-1e4, 1e4], |m| m.qd0[0], "Initial velocity of joint 1"),
         real!("qd0[2]", Parameter, Fixed, Some(RadPerSecond), 0.0, [-1e4, 1e4], |m| m.qd0[1], "Initial velocity of joint 2"),
-        real!("internal_step", Parameter, Fixed, Some(Second), 2.5e-5, [1e-8, 1e-2], |m| m.internal_step,
+        real!("internal_step", Parameter, Fixed, Some(Second), 5e-5, [1e-8, 1e-2], |m| m.internal_step,
             "Longest internal RK4 step; each communication step is split into equal steps no longer than this"),
     ];
 

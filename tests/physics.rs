@@ -1,0 +1,1044 @@
+//! Behavioural tests of the physics core (`dynamics`, `control`) against independent
+//! references: closed-form identities of eq. (24), Christoffel symbols by finite differences,
+//! conservation and dissipation laws, analytic solutions, the paper's hand-computed torques,
+//! matrix-exponential solutions of the observer, and step-halving studies.
+
+use nalgebra::{Matrix3, Vector3};
+use robot_arm_fmu::control::*;
+use robot_arm_fmu::dynamics::*;
+use std::f64::consts::PI;
+
+fn v(a: f64, b: f64) -> Vec2 {
+    Vec2::new(a, b)
+}
+
+fn sci(xs: &[f64]) -> String {
+    let parts: Vec<String> = xs.iter().map(|x| format!("{x:.2e}")).collect();
+    format!("[{}]", parts.join(", "))
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1e-300)
+}
+
+/// Holding torque of joint `i` (friction torque that keeps q̈_i = 0) with the other joint free
+/// and slipping with the sign of its velocity: written here from eq. (24) independently of the
+/// library.
+fn holding_torque(p: &ArmParameters, s: &ArmState, applied: &Vec2, i: usize) -> f64 {
+    let m = p.mass_matrix(&s.q);
+    let r = applied - p.coriolis_torque(&s.q, &s.qd, &s.qd) - p.fv.component_mul(&s.qd);
+    let j = 1 - i;
+    let a_j = (r[j] - p.fc[j] * sgn(s.qd[j])) / m[(j, j)];
+    r[i] - m[(i, j)] * a_j
+}
+
+// ---------------------------------------------------------------------------------------------
+// Model: M, C, F
+// ---------------------------------------------------------------------------------------------
+
+#[test]
+fn mass_matrix_is_spd_and_det_matches_closed_form() {
+    for (name, p) in [
+        ("TRUE", ArmParameters::TRUE),
+        ("NOMINAL", ArmParameters::NOMINAL),
+    ] {
+        let [p1, p2, p3, p4] = p.p;
+        let mut min_det = f64::INFINITY;
+        let n = 20_000;
+        for k in 0..=n {
+            let q2 = -PI + 2.0 * PI * k as f64 / n as f64;
+            let m = p.mass_matrix(&v(0.7, q2));
+            assert_eq!(m[(0, 1)], m[(1, 0)], "{name}: M not symmetric at q2 = {q2}");
+            // entries as printed in eq. (24)
+            assert!(
+                (m[(0, 0)] - (p1 + p2 + 2.0 * p3 * q2.cos() - 2.0 * p4 * q2.sin())).abs() < 1e-15
+            );
+            assert!((m[(0, 1)] - (p2 + p3 * q2.cos() - p4 * q2.sin())).abs() < 1e-15);
+            assert_eq!(m[(1, 1)], p2);
+            let det_formula = p1 * p2 - (p3 * q2.cos() - p4 * q2.sin()).powi(2);
+            assert!(
+                rel(m.determinant(), det_formula) < 1e-9,
+                "{name}: det at q2 = {q2}"
+            );
+            let eig = m.symmetric_eigenvalues();
+            assert!(
+                eig.min() > 0.0,
+                "{name}: M not positive definite at q2 = {q2}: {eig:?}"
+            );
+            min_det = min_det.min(det_formula);
+        }
+        // the infimum over q2 is p1 p2 − (p3² + p4²)
+        let inf = p1 * p2 - (p3 * p3 + p4 * p4);
+        assert!(
+            min_det >= inf - 1e-15 && min_det < inf + 1e-9,
+            "{name}: min det {min_det} vs {inf}"
+        );
+        eprintln!("{name}: min over q2 of det M = {min_det:.4e}");
+        assert_eq!(p.validate(), Ok(()));
+    }
+}
+
+#[test]
+fn validate_rejects_unphysical_parameters() {
+    let base = ArmParameters::TRUE;
+    let mut bad = vec![];
+    let mut p = base;
+    p.p[0] = -0.01;
+    bad.push(p);
+    let mut p = base;
+    p.p[1] = 0.0;
+    bad.push(p);
+    let mut p = base;
+    p.p[3] = 0.009; // p1 p2 = 8.4e-5 < p3² + p4² = 9.3e-5: singular for some q2
+    bad.push(p);
+    let mut p = base;
+    p.fv[1] = -1e-3;
+    bad.push(p);
+    let mut p = base;
+    p.fc[0] = -0.1;
+    bad.push(p);
+    let mut p = base;
+    p.p[2] = f64::NAN;
+    bad.push(p);
+    let mut p = base;
+    p.fc[1] = f64::INFINITY;
+    bad.push(p);
+    for p in bad {
+        assert!(p.validate().is_err(), "accepted {p:?}");
+    }
+    assert_eq!(ArmParameters::TRUE.frictionless().validate(), Ok(()));
+}
+
+/// C q̇ against the Christoffel symbols of M computed by central differences of `mass_matrix`.
+#[test]
+fn coriolis_matches_christoffel_symbols_of_m() {
+    let d = 1e-6;
+    for p in [ArmParameters::TRUE, ArmParameters::NOMINAL] {
+        for &(q, qd) in &[
+            (v(0.2, 0.2), v(2.0, -3.0)),
+            (v(-1.0, 2.5), v(-0.7, 0.4)),
+            (v(3.0, -2.9), v(5.0, 1.0)),
+            (v(0.0, 0.0), v(1.0, 1.0)),
+        ] {
+            // dm[k] = ∂M/∂q_k
+            let dm: Vec<Mat2> = (0..2)
+                .map(|k| {
+                    let mut e = Vec2::zeros();
+                    e[k] = d;
+                    (p.mass_matrix(&(q + e)) - p.mass_matrix(&(q - e))) / (2.0 * d)
+                })
+                .collect();
+            let mut c_ref = Vec2::zeros();
+            for k in 0..2 {
+                for i in 0..2 {
+                    for j in 0..2 {
+                        let gamma = 0.5 * (dm[i][(k, j)] + dm[j][(k, i)] - dm[k][(i, j)]);
+                        c_ref[k] += gamma * qd[i] * qd[j];
+                    }
+                }
+            }
+            let c = p.coriolis_torque(&q, &qd, &qd);
+            let scale = c_ref.amax().max(1e-6);
+            assert!(
+                (c - c_ref).amax() / scale < 1e-7,
+                "C q̇ = {c:?}, Christoffel {c_ref:?}"
+            );
+            // and C(q, v) w is the matrix of eq. (24) applied to w
+            let w = v(0.3, -1.7);
+            let cm = p.coriolis_matrix(&q, &qd);
+            assert!((cm * w - p.coriolis_torque(&q, &qd, &w)).amax() < 1e-15);
+
+            // q̇ᵀ (Ṁ − 2C) q̇ = 0, Ṁ by a finite difference along q̇
+            let mdot = (p.mass_matrix(&(q + qd * d)) - p.mass_matrix(&(q - qd * d))) / (2.0 * d);
+            let form = (qd.transpose() * (mdot - 2.0 * cm) * qd)[(0, 0)];
+            let size = (qd.transpose() * mdot * qd)[(0, 0)]
+                .abs()
+                .max((qd.transpose() * cm * qd)[(0, 0)].abs());
+            assert!(
+                form.abs() <= 1e-7 * size.max(1e-12),
+                "q̇ᵀ(Ṁ − 2C)q̇ = {form} (size {size})"
+            );
+        }
+    }
+}
+
+#[test]
+fn friction_sgn_and_acceleration() {
+    assert_eq!(sgn(0.0), 0.0);
+    assert_eq!(sgn(-0.0), 0.0);
+    assert_eq!(sgn(3.0), 1.0);
+    assert_eq!(sgn(-1e-300), -1.0);
+    assert!(sgn(f64::NAN).is_nan());
+    let p = ArmParameters::TRUE;
+    assert_eq!(p.friction(&v(0.0, 0.0)), v(0.0, 0.0));
+    let f = p.friction(&v(2.0, -3.0));
+    assert!((f - v(0.5279 * 2.0 + 0.6996, -0.001 * 3.0 - 0.002)).amax() < 1e-15);
+
+    // q̈ satisfies eq. (24): M q̈ + C q̇ + F = τ + τ_d (residual, no inverse involved)
+    for (q, qd, u) in [
+        (v(0.2, 0.2), v(2.0, -3.0), v(1.0, 0.5)),
+        (v(-2.0, 1.3), v(-0.1, 0.0), v(-3.0, 0.01)),
+    ] {
+        for p in [ArmParameters::TRUE, ArmParameters::NOMINAL] {
+            let a = acceleration(&p, &q, &qd, &u);
+            let residual =
+                p.mass_matrix(&q) * a + p.coriolis_torque(&q, &qd, &qd) + p.friction(&qd) - u;
+            assert!(
+                residual.amax() < 1e-12 * u.amax().max(1.0),
+                "residual {residual:?}"
+            );
+        }
+    }
+    let d = Disturbance::PAPER;
+    assert!((d.at(0.3) - v(0.2, 0.1) * 3.0f64.sin()).amax() < 1e-16);
+    assert_eq!(Disturbance::NONE.at(1.234), v(0.0, 0.0));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Integrator: conservation, rest, stick–slip
+// ---------------------------------------------------------------------------------------------
+
+/// τ = 0, no friction, no disturbance: ½ q̇ᵀ M q̇ is conserved, and so is the momentum
+/// conjugate to the cyclic coordinate q1, (M q̇)_1.
+#[test]
+fn kinetic_energy_and_momentum_conserved_without_friction() {
+    let p = ArmParameters::TRUE.frictionless();
+    let mut s = ArmState::new(v(0.2, 0.2), v(2.0, -3.0));
+    let e0 = p.kinetic_energy(&s.q, &s.qd);
+    let m0 = (p.mass_matrix(&s.q) * s.qd)[0];
+    let (comm, sub) = (1e-3, DEFAULT_MAX_SUBSTEP);
+    let (mut drift_e, mut drift_m) = (0.0f64, 0.0f64);
+    let mut q2_range = (f64::INFINITY, f64::NEG_INFINITY);
+    for k in 0..10_000 {
+        s = integrate_arm(
+            &p,
+            &Disturbance::NONE,
+            &s,
+            &v(0.0, 0.0),
+            k as f64 * comm,
+            comm,
+            sub,
+        )
+        .unwrap();
+        drift_e = drift_e.max(rel(p.kinetic_energy(&s.q, &s.qd), e0));
+        drift_m = drift_m.max(rel((p.mass_matrix(&s.q) * s.qd)[0], m0));
+        q2_range = (q2_range.0.min(s.q[1]), q2_range.1.max(s.q[1]));
+    }
+    eprintln!(
+        "energy test (10 s, max_substep {sub:e}): max relative drift of KE {drift_e:.2e}, of (M q̇)_1 {drift_m:.2e}; q2 in [{:.2}, {:.2}]",
+        q2_range.0, q2_range.1
+    );
+    assert!(drift_e < 1e-9, "kinetic energy drift {drift_e:e}");
+    assert!(drift_m < 1e-9, "momentum drift {drift_m:e}");
+    assert!(
+        q2_range.1 - q2_range.0 > 1.0,
+        "the test should exercise the q2 dependence of M"
+    );
+}
+
+#[test]
+fn arm_at_rest_stays_exactly_at_rest() {
+    let p = ArmParameters::TRUE;
+    let start = ArmState::new(v(0.2, 0.2), v(0.0, 0.0));
+    // no torque: exactly at rest, with or without friction
+    for params in [p, p.frictionless()] {
+        let mut s = start;
+        for k in 0..2000 {
+            s = integrate_arm(
+                &params,
+                &Disturbance::NONE,
+                &s,
+                &v(0.0, 0.0),
+                k as f64 * 5e-4,
+                5e-4,
+                DEFAULT_MAX_SUBSTEP,
+            )
+            .unwrap();
+        }
+        assert_eq!((s.q, s.qd), (start.q, start.qd));
+    }
+    // a constant torque that both Coulomb limits can hold (|τ_i| < fc_i) is held exactly
+    let mut s = start;
+    for k in 0..2000 {
+        s = integrate_arm(
+            &p,
+            &Disturbance::NONE,
+            &s,
+            &v(0.69, -0.0019),
+            k as f64 * 5e-4,
+            5e-4,
+            DEFAULT_MAX_SUBSTEP,
+        )
+        .unwrap();
+        assert_eq!(s.stuck, [true, true]);
+    }
+    assert_eq!((s.q, s.qd), (start.q, start.qd));
+}
+
+/// Joint 2 breaks away under τ2 = 0.01 > fc2 while joint 1 is held by its Coulomb friction;
+/// with q̇1 ≡ 0 joint 2 obeys p2 q̈2 = τ2 − fc2 − fv2 q̇2, solved in closed form.
+#[test]
+fn break_away_of_joint2_with_joint1_held_matches_analytic_solution() {
+    let p = ArmParameters::TRUE;
+    let tau = v(0.0, 0.01);
+    let mut s = ArmState::new(v(0.2, 0.2), v(0.0, 0.0));
+    let (big_t, v_inf) = (p.p[1] / p.fv[1], (tau[1] - p.fc[1]) / p.fv[1]);
+    let comm = 1e-3;
+    let mut max_err = (0.0f64, 0.0f64);
+    let mut max_hold = 0.0f64;
+    for k in 0..1000 {
+        let t = (k + 1) as f64 * comm;
+        s = integrate_arm(
+            &p,
+            &Disturbance::NONE,
+            &s,
+            &tau,
+            k as f64 * comm,
+            comm,
+            DEFAULT_MAX_SUBSTEP,
+        )
+        .unwrap();
+        // premise: the torque needed to hold joint 1 stays inside its friction cone
+        let hold = holding_torque(&p, &s, &tau, 0);
+        max_hold = max_hold.max(hold.abs());
+        assert!(hold.abs() < p.fc[0]);
+        assert_eq!(s.stuck, [true, false]);
+        assert_eq!(
+            (s.q[0], s.qd[0]),
+            (0.2, 0.0),
+            "joint 1 must not move at all"
+        );
+        let qd2 = v_inf * (1.0 - (-t / big_t).exp());
+        let q2 = 0.2 + v_inf * (t - big_t * (1.0 - (-t / big_t).exp()));
+        max_err = (
+            max_err.0.max((s.q[1] - q2).abs()),
+            max_err.1.max((s.qd[1] - qd2).abs()),
+        );
+    }
+    eprintln!(
+        "break-away vs analytic over 1 s: |Δq2| ≤ {:.1e}, |Δq̇2| ≤ {:.1e}; max |λ1| = {max_hold:.3} < fc1",
+        max_err.0, max_err.1
+    );
+    assert!(max_err.0 < 1e-10 && max_err.1 < 1e-10, "{max_err:?}");
+}
+
+/// Free motion with friction: kinetic energy never increases (dE/dt = −Σ fv q̇² + fc |q̇|), the
+/// arm comes to rest in finite time with both joints stuck, and then stays exactly there.
+#[test]
+fn coulomb_friction_brings_free_motion_to_exact_rest() {
+    let p = ArmParameters::TRUE;
+    let mut s = ArmState::new(v(0.2, 0.2), v(2.0, -3.0));
+    let comm = 1e-3;
+    let mut e_prev = p.kinetic_energy(&s.q, &s.qd);
+    let e0 = e_prev;
+    let mut t_rest = None;
+    let mut rest_state = s;
+    for k in 0..8000 {
+        let t = k as f64 * comm;
+        s = integrate_arm(
+            &p,
+            &Disturbance::NONE,
+            &s,
+            &v(0.0, 0.0),
+            t,
+            comm,
+            DEFAULT_MAX_SUBSTEP,
+        )
+        .unwrap();
+        let e = p.kinetic_energy(&s.q, &s.qd);
+        assert!(
+            e <= e_prev + 1e-14 * e0,
+            "energy increased at t = {t}: {e_prev} -> {e}"
+        );
+        e_prev = e;
+        for i in 0..2 {
+            if s.stuck[i] {
+                assert_eq!(s.qd[i], 0.0);
+            }
+        }
+        match t_rest {
+            None if s.stuck == [true, true] => {
+                t_rest = Some(t + comm);
+                rest_state = s;
+            }
+            Some(_) => assert_eq!(s, rest_state, "the arm moved again after coming to rest"),
+            None => {}
+        }
+    }
+    let t_rest = t_rest.expect("the arm should come to rest");
+    eprintln!(
+        "free motion from q̇ = [2, −3] comes to exact rest at t = {t_rest:.3} s, q = {:?}",
+        rest_state.q.as_slice()
+    );
+    // joint 2 alone would need at least p2·3/(fc2 + fv2·3) ≈ 1.7 s to lose 3 rad/s
+    assert!(t_rest > 1.0 && t_rest < 8.0);
+}
+
+/// Runs of `true`: (how many, the shortest among those that ended within the record).
+fn count_episodes(flags: &[bool]) -> (usize, usize) {
+    let (mut runs, mut shortest, mut len) = (0, usize::MAX, 0);
+    for &f in flags {
+        if f {
+            len += 1;
+            continue;
+        }
+        if len > 0 {
+            runs += 1;
+            shortest = shortest.min(len);
+        }
+        len = 0;
+    }
+    if len > 0 {
+        runs += 1; // still running at the end: length unknown
+    }
+    (runs, shortest)
+}
+
+/// τ = 0 and the paper's disturbance [0.2, 0.1] sin 10t from rest. The torque needed to hold
+/// joint 1 (computed here independently along the trajectory) never reaches fc1 = 0.6996, so
+/// physics says joint 1 never moves: it must be stuck with q̇1 exactly 0 and q1 unchanged.
+/// Joint 2 (fc2 = 0.002 < 0.1) slips, and can stick only around the zeros of sin 10t, where
+/// |0.1 sin 10t| < fc2 — at most once per zero, and never for a single substep (chatter).
+#[test]
+fn stick_mode_under_the_paper_disturbance() {
+    let p = ArmParameters::TRUE;
+    let d = Disturbance::PAPER;
+    let comm = 1e-4;
+    let n = 30_000; // 3 s
+    let mut s = ArmState::new(v(0.2, 0.2), v(0.0, 0.0));
+    let mut max_hold1 = 0.0f64;
+    let mut stuck2 = Vec::with_capacity(n);
+    let mut q2_travel = 0.0f64;
+    for k in 0..n {
+        let t = k as f64 * comm;
+        let before = s;
+        s = integrate_arm(&p, &d, &s, &v(0.0, 0.0), t, comm, DEFAULT_MAX_SUBSTEP).unwrap();
+        let u = d.at(t + comm);
+        max_hold1 = max_hold1.max(holding_torque(&p, &s, &u, 0).abs());
+        assert!(s.stuck[0], "joint 1 slipped at t = {}", t + comm);
+        assert_eq!(
+            (s.q[0], s.qd[0]),
+            (0.2, 0.0),
+            "joint 1 moved at t = {}",
+            t + comm
+        );
+        if s.stuck[1] {
+            assert_eq!(s.qd[1], 0.0);
+            // both held: joint 2's holding torque is τ_d2 itself
+            assert!(
+                u[1].abs() <= p.fc[1] * (1.0 + 1e-9),
+                "joint 2 stuck with |τ_d2| = {} > fc2",
+                u[1].abs()
+            );
+        }
+        if before.stuck[1] && s.stuck[1] {
+            assert_eq!(s.q[1], before.q[1]);
+        }
+        q2_travel = q2_travel.max((s.q[1] - 0.2).abs());
+        stuck2.push(s.stuck[1]);
+    }
+    let (episodes, shortest) = count_episodes(&stuck2);
+    let zeros_of_disturbance = (n as f64 * comm * d.frequency / PI).floor() as usize + 1;
+    eprintln!(
+        "paper disturbance, τ = 0, 3 s: max |λ1| = {max_hold1:.4} < fc1 = {}; joint 2 travels {q2_travel:.2} rad, \
+         sticks in {episodes} episodes (≤ {zeros_of_disturbance} zeros of sin 10t), shortest {shortest} samples of 0.1 ms",
+        p.fc[0]
+    );
+    assert!(
+        max_hold1 < p.fc[0],
+        "premise of the test: joint 1 can be held"
+    );
+    assert!(q2_travel > 1.0, "joint 2 should slip (0.1 > fc2)");
+    assert!(episodes >= 1 && episodes <= zeros_of_disturbance);
+    assert!(
+        shortest >= 2,
+        "joint 2 chatters: a stick episode of {shortest} samples"
+    );
+}
+
+/// Disturbance amplitude 1.0 > fc1 on joint 1: it alternates between sticking and slipping.
+/// Physics: while stuck, q̇1 = 0 exactly and the holding torque is within ±fc1; a slip episode
+/// starts only once the holding torque has reached fc1, and no episode lasts a substep or two
+/// (the disturbance varies on a 0.1 s scale, so mode flips within ~1 ms would be chatter).
+#[test]
+fn stick_slip_cycles_of_joint1_are_physical() {
+    let p = ArmParameters::TRUE;
+    let d = Disturbance {
+        amplitude: v(1.0, 0.1),
+        frequency: 10.0,
+    };
+    let comm = 1e-4;
+    let n = 30_000;
+    let mut s = ArmState::new(v(0.2, 0.2), v(0.0, 0.0));
+    let mut stuck1 = Vec::with_capacity(n);
+    let mut sign_changes = 0;
+    let mut max_hold_stuck = 0.0f64;
+    let mut min_hold_at_break = f64::INFINITY;
+    for k in 0..n {
+        let t = k as f64 * comm;
+        let before = s;
+        s = integrate_arm(&p, &d, &s, &v(0.0, 0.0), t, comm, DEFAULT_MAX_SUBSTEP).unwrap();
+        let hold = holding_torque(&p, &s, &d.at(t + comm), 0);
+        if s.stuck[0] {
+            assert_eq!(s.qd[0], 0.0);
+            if before.stuck[0] {
+                assert_eq!(s.q[0], before.q[0]);
+            }
+            max_hold_stuck = max_hold_stuck.max(hold.abs());
+        } else if before.stuck[0] {
+            // broke away during this step: just after, the holding torque is at or past fc1
+            min_hold_at_break = min_hold_at_break.min(hold.abs());
+        }
+        if s.qd[0] * before.qd[0] < 0.0 {
+            sign_changes += 1;
+        }
+        stuck1.push(s.stuck[0]);
+    }
+    let (stick_episodes, shortest_stick) = count_episodes(&stuck1);
+    let slipping: Vec<bool> = stuck1.iter().map(|x| !x).collect();
+    let (slip_episodes, shortest_slip) = count_episodes(&slipping);
+    eprintln!(
+        "joint 1 under 1.0 sin 10t: {stick_episodes} stick / {slip_episodes} slip episodes in 3 s, shortest {shortest_stick} / {shortest_slip} samples of 0.1 ms; \
+         max |λ1| while stuck {max_hold_stuck:.5}, min |λ1| at break-away {min_hold_at_break:.5} (fc1 = {}); {sign_changes} direct velocity reversals",
+        p.fc[0]
+    );
+    assert!(max_hold_stuck <= p.fc[0] * (1.0 + 1e-9));
+    assert!(min_hold_at_break > 0.99 * p.fc[0]);
+    assert!(slip_episodes >= 3, "joint 1 should break away repeatedly");
+    // at most one stick per half period of the disturbance (9.5 in 3 s), plus the start
+    assert!(stick_episodes <= 11);
+    assert!(shortest_stick >= 10 && shortest_slip >= 10, "chatter");
+    assert!(sign_changes <= slip_episodes);
+}
+
+#[test]
+fn divergence_is_reported_with_the_joint() {
+    let p = ArmParameters::TRUE;
+    let s = ArmState::new(v(0.2, 0.2), v(0.0, 0.0));
+    let err = integrate_arm(
+        &p,
+        &Disturbance::PAPER,
+        &s,
+        &v(1e12, 1e12),
+        0.0,
+        5e-5,
+        DEFAULT_MAX_SUBSTEP,
+    )
+    .unwrap_err();
+    eprintln!("divergence message: {err}");
+    assert!(err.contains("joint"), "{err}");
+    assert!(err.contains("t = "), "{err}");
+    let err = integrate_arm(
+        &p,
+        &Disturbance::NONE,
+        &s,
+        &v(0.0, 1e12),
+        0.0,
+        1e-3,
+        DEFAULT_MAX_SUBSTEP,
+    )
+    .unwrap_err();
+    assert!(err.contains("joint"), "{err}");
+    // bad inputs are errors too, never a non-finite state
+    assert!(
+        integrate_arm(
+            &p,
+            &Disturbance::NONE,
+            &s,
+            &v(f64::NAN, 0.0),
+            0.0,
+            1e-3,
+            1e-4
+        )
+        .is_err()
+    );
+    assert!(integrate_arm(&p, &Disturbance::NONE, &s, &v(0.0, 0.0), 0.0, -1e-3, 1e-4).is_err());
+    assert!(integrate_arm(&p, &Disturbance::NONE, &s, &v(0.0, 0.0), 0.0, 1e-3, 0.0).is_err());
+    let bad = ArmState::new(v(0.2, f64::INFINITY), v(0.0, 0.0));
+    assert!(integrate_arm(&p, &Disturbance::NONE, &bad, &v(0.0, 0.0), 0.0, 1e-3, 1e-4).is_err());
+    assert_eq!(
+        integrate_arm(&p, &Disturbance::NONE, &s, &v(0.0, 0.0), 0.0, 0.0, 1e-4),
+        Ok(s)
+    );
+}
+
+/// n = ceil(h/max_substep) equal substeps: one call over h with substep h/4 equals four calls
+/// over h/4 (same internal time grid), and the function is pure.
+#[test]
+fn integrate_arm_substep_grid() {
+    let p = ArmParameters::TRUE;
+    let s0 = ArmState::new(v(0.2, 0.2), v(1.0, -0.5));
+    let tau = v(1.5, 0.2);
+    let h = 2e-4;
+    let one = integrate_arm(&p, &Disturbance::PAPER, &s0, &tau, 0.3, h, h / 4.0).unwrap();
+    let again = integrate_arm(&p, &Disturbance::PAPER, &s0, &tau, 0.3, h, h / 4.0).unwrap();
+    assert_eq!(one, again);
+    let mut s = s0;
+    for k in 0..4 {
+        s = integrate_arm(
+            &p,
+            &Disturbance::PAPER,
+            &s,
+            &tau,
+            0.3 + k as f64 * h / 4.0,
+            h / 4.0,
+            1.0,
+        )
+        .unwrap();
+    }
+    assert!(
+        (s.q - one.q).amax() < 1e-15 && (s.qd - one.qd).amax() < 1e-12,
+        "{s:?} vs {one:?}"
+    );
+    // 0.9·h/4 gives ceil(4.44) = 5 substeps: still close to the 4-substep result
+    let five = integrate_arm(&p, &Disturbance::PAPER, &s0, &tau, 0.3, h, 0.9 * h / 4.0).unwrap();
+    assert!((five.q - one.q).amax() < 1e-12);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Step-halving studies
+// ---------------------------------------------------------------------------------------------
+
+/// Sampled-data FIDC loop on the TRUE plant with friction and the paper's disturbance: τ from
+/// `fidc_torque` at each communication point (T = 50 µs) from the plant state, held over the
+/// step. Returns q at every communication point.
+fn fidc_closed_loop(max_substep: f64, t_end: f64) -> Vec<Vec2> {
+    let t_comm = 5e-5;
+    let n = (t_end / t_comm).round() as usize;
+    let mut s = ArmState::new(v(0.2, 0.2), v(0.0, 0.0));
+    let mut out = Vec::with_capacity(n);
+    for k in 0..n {
+        let t = k as f64 * t_comm;
+        let tau = fidc_torque(
+            &ArmParameters::NOMINAL,
+            &FiniteTimeGains::FIDC_PAPER,
+            &s.q,
+            &s.qd,
+            &Reference::paper(t),
+        );
+        s = integrate_arm(
+            &ArmParameters::TRUE,
+            &Disturbance::PAPER,
+            &s,
+            &tau,
+            t,
+            t_comm,
+            max_substep,
+        )
+        .unwrap();
+        out.push(s.q);
+    }
+    out
+}
+
+fn max_diff(a: &[Vec2], b: &[Vec2]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).amax())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn fidc_closed_loop_step_halving() {
+    let subs = [5e-5, 2.5e-5, 1.25e-5];
+    let runs: Vec<Vec<Vec2>> = subs.iter().map(|&h| fidc_closed_loop(h, 2.0)).collect();
+    let mut est = vec![];
+    eprintln!(
+        "FIDC sampled-data loop, T = 50 µs, 2 s; error estimate = difference to the run with half the substep:"
+    );
+    for i in 0..subs.len() - 1 {
+        let end = (runs[i].last().unwrap() - runs[i + 1].last().unwrap()).amax();
+        let max = max_diff(&runs[i], &runs[i + 1]);
+        eprintln!(
+            "  max_substep {:.3e}: |Δq(2 s)| = {end:.2e} rad, max over t |Δq| = {max:.2e} rad",
+            subs[i]
+        );
+        est.push(max);
+    }
+    let finest = runs.last().unwrap();
+    let e_end = (finest.last().unwrap() - Reference::paper(2.0).q).amax();
+    eprintln!("  tracking error at 2 s: {e_end:.2e} rad");
+    assert!(e_end < 0.05, "the FIDC loop should track at T = 50 µs");
+    // the default substep is far inside the 1e-6 rad budget ...
+    assert!(
+        est[0] < 1e-6,
+        "error estimate at the default substep: {}",
+        est[0]
+    );
+    // ... and the error falls with the substep until it reaches rounding (~1e-13 here)
+    assert!(est[0] > 4.0 * est[1], "{est:?}");
+    assert!(est[1] < 1e-11, "{est:?}");
+}
+
+/// Open loop with coarse substeps (comm step 10 ms, substeps 1 ms … 62.5 µs) through many
+/// stick–slip events: the located events keep RK4 close to fourth order.
+#[test]
+fn step_halving_through_friction_events_is_fourth_order() {
+    let subs = [1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5];
+    let cases = [
+        ("paper disturbance (joint 2 stick–slip)", Disturbance::PAPER),
+        (
+            "joint 1 break-away cycles",
+            Disturbance {
+                amplitude: v(1.0, 0.1),
+                frequency: 10.0,
+            },
+        ),
+    ];
+    for (name, d) in cases {
+        let runs: Vec<Vec<Vec2>> = subs
+            .iter()
+            .map(|&h| {
+                let mut s = ArmState::new(v(0.2, 0.2), v(0.0, 0.0));
+                (0..200)
+                    .map(|k| {
+                        s = integrate_arm(
+                            &ArmParameters::TRUE,
+                            &d,
+                            &s,
+                            &v(0.0, 0.0),
+                            k as f64 * 1e-2,
+                            1e-2,
+                            h,
+                        )
+                        .unwrap();
+                        s.q
+                    })
+                    .collect()
+            })
+            .collect();
+        let est: Vec<f64> = (0..subs.len() - 1)
+            .map(|i| max_diff(&runs[i], &runs[i + 1]))
+            .collect();
+        let ratios: Vec<f64> = est.windows(2).map(|w| w[0] / w[1]).collect();
+        eprintln!(
+            "{name}: max |Δq| vs half substep {}, ratios {ratios:.1?} (16 = 4th order)",
+            sci(&est)
+        );
+        for r in &ratios[..2] {
+            assert!(*r > 6.0, "{name}: ratios {ratios:?}");
+        }
+        assert!(
+            est[0] / est[3] > 2f64.powf(3.0 * 3.5),
+            "{name}: mean order below 3.5: {est:?}"
+        );
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Controllers
+// ---------------------------------------------------------------------------------------------
+
+#[test]
+fn sig_properties() {
+    for &a in &[0.3, 0.7, 0.8, 0.8235, 1.0, 1.5] {
+        assert_eq!(sig(0.0, a), 0.0);
+        for &x in &[1e-8, 0.2, 1.0, 2.0 * PI, 37.0] {
+            assert_eq!(sig(-x, a), -sig(x, a), "odd");
+            assert!(rel(sig(x, a), x.powf(a)) < 1e-15);
+        }
+    }
+    for &x in &[-3.5, -1e-3, 0.0, 0.25, 7.0] {
+        assert_eq!(sig(x, 1.0), x);
+    }
+    assert!(rel(sig(0.2, 0.8), 0.275_945_932_1) < 1e-9);
+    assert!(rel(sig(-4.0, 0.5), -2.0) < 1e-15);
+    let s = sig_vec(&v(-8.0, 27.0), 1.0 / 3.0);
+    assert!((s - v(-2.0, 3.0)).amax() < 1e-14);
+    assert!(rel(FiniteTimeGains::FIDC_PAPER.alpha2(), 1.4 / 1.7) < 1e-15);
+    assert!(rel(FiniteTimeGains::OFTC_PAPER.alpha2(), 1.6 / 1.8) < 1e-15);
+}
+
+#[test]
+fn reference_derivatives_are_consistent() {
+    let d = 1e-5;
+    for &t in &[0.0, 0.13, 0.25, 1.7] {
+        let r = Reference::paper(t);
+        assert_eq!(r.q, v((2.0 * PI * t).sin(), (2.0 * PI * t).sin()));
+        let qd_fd = (Reference::paper(t + d).q - Reference::paper(t - d).q) / (2.0 * d);
+        let qdd_fd = (Reference::paper(t + d).qd - Reference::paper(t - d).qd) / (2.0 * d);
+        assert!((r.qd - qd_fd).amax() < 1e-7 && (r.qdd - qdd_fd).amax() < 1e-6);
+    }
+}
+
+/// τ(0) at q = [0.2, 0.2], q̇ (or q̇̂) = 0, Reference::paper(0): paper.md's hand values.
+#[test]
+fn initial_torques_match_hand_values() {
+    let q = v(0.2, 0.2);
+    let r = Reference::paper(0.0);
+    let oftc = oftc_torque(
+        &ArmParameters::NOMINAL,
+        &FiniteTimeGains::OFTC_PAPER,
+        &q,
+        &v(0.0, 0.0),
+        &r,
+    );
+    let fidc = fidc_torque(
+        &ArmParameters::NOMINAL,
+        &FiniteTimeGains::FIDC_PAPER,
+        &q,
+        &v(0.0, 0.0),
+        &r,
+    );
+    eprintln!(
+        "OFTC τ(0) = [{:.8}, {:.8}], FIDC τ(0) = [{:.8}, {:.8}]",
+        oftc[0], oftc[1], fidc[0], fidc[1]
+    );
+    for (got, want) in [
+        (oftc[0], 228.06702),
+        (oftc[1], 228.69372),
+        (fidc[0], 105.50586),
+        (fidc[1], 57.445432),
+    ] {
+        assert!(rel(got, want) < 1e-6, "{got} vs {want}");
+    }
+    // the same numbers term by term, as written in paper.md
+    let w = 2.0 * PI;
+    let [p1, p2, p3, p4] = ArmParameters::NOMINAL.p;
+    let (s2, c2) = (0.2f64.sin(), 0.2f64.cos());
+    let b = p3 * s2 + p4 * c2;
+    let fb = -100.0 * 0.2f64.powf(0.8) + 50.0 * w.powf(1.6 / 1.8);
+    let oftc_ref = v(fb - 3.0 * b * w * w, fb + b * w * w);
+    assert!((oftc - oftc_ref).amax() < 1e-10);
+    let acc = -1000.0 * 0.2f64.powf(0.7) + 500.0 * w.powf(1.4 / 1.7);
+    let (m11, m12) = (p1 + p2 + 2.0 * (p3 * c2 - p4 * s2), p2 + p3 * c2 - p4 * s2);
+    assert!((fidc - v((m11 + m12) * acc, (m12 + p2) * acc)).amax() < 1e-10);
+}
+
+/// Away from t = 0: the controllers against their equations written with nalgebra matrices.
+#[test]
+fn controllers_match_their_equations() {
+    let p0 = ArmParameters::NOMINAL;
+    let q = v(-0.4, 1.1);
+    let qd = v(0.8, -2.3);
+    let r = Reference::paper(0.37);
+    let g = FiniteTimeGains::OFTC_PAPER;
+    let m0 = p0.mass_matrix(&q);
+    let sigv = |x: Vec2, a: f64| x.map(|e| e.signum() * e.abs().powf(a));
+    let want = -Mat2::from_diagonal(&g.kp) * sigv(q - r.q, g.alpha1)
+        - Mat2::from_diagonal(&g.kd) * sigv(qd - r.qd, g.alpha2())
+        + m0 * r.qdd
+        + p0.coriolis_matrix(&q, &r.qd) * r.qd;
+    assert!((oftc_torque(&p0, &g, &q, &qd, &r) - want).amax() < 1e-12);
+    let g = FiniteTimeGains::FIDC_PAPER;
+    let want = m0
+        * (r.qdd
+            - Mat2::from_diagonal(&g.kp) * sigv(q - r.q, g.alpha1)
+            - Mat2::from_diagonal(&g.kd) * sigv(qd - r.qd, g.alpha2()))
+        + p0.coriolis_matrix(&q, &qd) * qd
+        + p0.friction(&qd);
+    assert!((fidc_torque(&p0, &g, &q, &qd, &r) - want).amax() < 1e-10);
+}
+
+// ---------------------------------------------------------------------------------------------
+// High-gain observer
+// ---------------------------------------------------------------------------------------------
+
+/// With q2 where b0(q2) = p3 sin q2 + p4 cos q2 = 0 the observer is linear with constant input
+/// H = M0(q)⁻¹τ; per joint, x = (p̂1, p̂2, 1) obeys ẋ = A x with a constant 3×3 A, solved by the
+/// matrix exponential.
+#[test]
+fn observer_matches_matrix_exponential_solution() {
+    let p0 = ArmParameters::NOMINAL;
+    let q2 = (-p0.p[3] / p0.p[2]).atan(); // tan q2 = −p4/p3
+    let q = v(0.3, q2);
+    assert!(p0.coriolis_torque(&q, &v(1.0, 1.0), &v(1.0, 1.0)).amax() < 1e-18);
+    let tau = v(0.05, -0.02);
+    let hh = p0.mass_matrix(&q).try_inverse().unwrap() * tau;
+    for g in [
+        ObserverGains::PAPER,
+        ObserverGains {
+            h1: 2.0,
+            h2: 1.5,
+            epsilon: 0.004,
+        },
+    ] {
+        let obs0 = HighGainObserver {
+            q_hat: v(0.1, q2 + 0.2),
+            qd_hat: v(0.5, -1.0),
+        };
+        let h = 0.05;
+        let obs = obs0
+            .advanced(&p0, &g, false, &q, &tau, h, OBSERVER_MAX_SUBSTEP)
+            .unwrap();
+        let (k1, k2) = (g.h1 / g.epsilon, g.h2 / (g.epsilon * g.epsilon));
+        for i in 0..2 {
+            let a = Matrix3::new(
+                -k1,
+                1.0,
+                k1 * q[i],
+                -k2,
+                0.0,
+                hh[i] + k2 * q[i],
+                0.0,
+                0.0,
+                0.0,
+            );
+            let x = (a * h).exp() * Vector3::new(obs0.q_hat[i], obs0.qd_hat[i], 1.0);
+            let err = (obs.q_hat[i] - x[0])
+                .abs()
+                .max((obs.qd_hat[i] - x[1]).abs());
+            eprintln!(
+                "observer vs expm over 50 ms, ε = {}, joint {}: max error {err:.1e}",
+                g.epsilon,
+                i + 1
+            );
+            // states of order 10 rad/s: ~1e-10 relative
+            assert!(err < 2e-9, "joint {i}, {g:?}: {err:e}");
+        }
+    }
+}
+
+#[test]
+fn observer_friction_variant_subtracts_f0() {
+    let p0 = ArmParameters::NOMINAL;
+    let obs = HighGainObserver {
+        q_hat: v(0.21, 0.19),
+        qd_hat: v(0.7, -1.2),
+    };
+    let (q, tau) = (v(0.2, 0.2), v(0.3, 0.1));
+    let (a1, a2) = obs.derivative(&p0, &ObserverGains::PAPER, false, &q, &tau);
+    let (b1, b2) = obs.derivative(&p0, &ObserverGains::PAPER, true, &q, &tau);
+    assert_eq!(a1, b1);
+    let minv_f = p0.mass_matrix(&q).try_inverse().unwrap() * p0.friction(&obs.qd_hat);
+    assert!((a2 - b2 - minv_f).amax() < 1e-10);
+    // eq. (22) directly
+    let e = q - obs.q_hat;
+    let h = p0.mass_matrix(&q).try_inverse().unwrap()
+        * (tau - p0.coriolis_matrix(&q, &obs.qd_hat) * obs.qd_hat);
+    assert!((a1 - (obs.qd_hat + e * 100.0)).amax() < 1e-12);
+    assert!((a2 - (h + e * 1e4)).amax() < 1e-9);
+    assert_eq!(
+        HighGainObserver::new(q),
+        HighGainObserver {
+            q_hat: q,
+            qd_hat: v(0.0, 0.0)
+        }
+    );
+    assert!(
+        obs.advanced(
+            &p0,
+            &ObserverGains::PAPER,
+            false,
+            &q,
+            &v(f64::NAN, 0.0),
+            5e-5,
+            1e-4
+        )
+        .is_err()
+    );
+}
+
+/// Sampled-data run: plant integrated with `integrate_arm` over T, observer fed q(t_k) and the
+/// same held τ. Returns (|q̇ − q̇̂| at 1 s, max over [1, 2] s, max |q̇|, max |q̈|).
+fn observer_run(
+    plant: &ArmParameters,
+    d: &Disturbance,
+    eps: f64,
+    qd0: Vec2,
+    t_comm: f64,
+) -> (f64, f64, f64, f64) {
+    let g = ObserverGains {
+        epsilon: eps,
+        ..ObserverGains::PAPER
+    };
+    let mut s = ArmState::new(v(0.2, 0.2), qd0);
+    let mut obs = HighGainObserver::new(s.q);
+    let n = (2.0 / t_comm).round() as usize;
+    let (mut at_1, mut late, mut vmax, mut amax) = (0.0, 0.0f64, 0.0f64, 0.0f64);
+    for k in 0..n {
+        let t = k as f64 * t_comm;
+        let tau = v(0.05 * (3.0 * t).sin(), 0.02 * (2.0 * t).cos());
+        obs = obs
+            .advanced(
+                &ArmParameters::NOMINAL,
+                &g,
+                false,
+                &s.q,
+                &tau,
+                t_comm,
+                OBSERVER_MAX_SUBSTEP,
+            )
+            .unwrap();
+        s = integrate_arm(plant, d, &s, &tau, t, t_comm, DEFAULT_MAX_SUBSTEP).unwrap();
+        let t1 = (k + 1) as f64 * t_comm;
+        let err = (obs.qd_hat - s.qd).amax();
+        if (t1 - 1.0).abs() < 0.5 * t_comm {
+            at_1 = err;
+        }
+        if t1 >= 1.0 - 0.5 * t_comm {
+            late = late.max(err);
+        }
+        vmax = vmax.max(s.qd.amax());
+        amax = amax.max(acceleration(plant, &s.q, &s.qd, &(tau + d.at(t1))).amax());
+    }
+    (at_1, late, vmax, amax)
+}
+
+/// Exact-model plant (NOMINAL, no friction, no disturbance), initial velocity error 1 rad/s.
+/// The observer's error dynamics have poles at (−1 ± i√3)/(2ε), i.e. decay like e^{−50 t}: after
+/// 1 s only the sample-and-hold of q is left. q held over [t_k, t_k + T] acts like a delay of
+/// about T/2, so the velocity error is about |q̈| T/2; we assert ≤ |q̈|max · T, and that halving T
+/// halves it (which shows there is no other bias).
+#[test]
+fn observer_converges_on_exact_model() {
+    let plant = ArmParameters::NOMINAL.frictionless();
+    let (at_1, late, vmax, amax) =
+        observer_run(&plant, &Disturbance::NONE, 0.01, v(1.0, -1.0), 5e-5);
+    let (at_1_half, ..) = observer_run(&plant, &Disturbance::NONE, 0.01, v(1.0, -1.0), 2.5e-5);
+    eprintln!(
+        "observer, exact model, T = 50 µs: |q̇ − q̇̂| = {at_1:.2e} rad/s at 1 s (max {late:.2e} over [1, 2] s), |q̇|max = {vmax:.2}, \
+         |q̈|max·T = {:.2e}; with T = 25 µs: {at_1_half:.2e} (ratio {:.2})",
+        amax * 5e-5,
+        at_1 / at_1_half
+    );
+    assert!(
+        late <= amax * 5e-5,
+        "{late:e} > |q̈|max·T = {:e}",
+        amax * 5e-5
+    );
+    assert!(late <= 1e-4 * vmax);
+    let ratio = at_1 / at_1_half;
+    assert!(
+        ratio > 1.6 && ratio < 2.5,
+        "halving T should halve the error: ratio {ratio}"
+    );
+}
+
+/// Model mismatch: the plant gets the paper's disturbance, which the observer does not know.
+/// For a high-gain observer the steady velocity error is ≈ ε (h1/h2)·Δ with Δ = M0⁻¹τ_d the
+/// unmodelled acceleration, so halving ε halves it.
+#[test]
+fn observer_error_is_order_epsilon_under_mismatch() {
+    let plant = ArmParameters::NOMINAL.frictionless();
+    let d = Disturbance::PAPER;
+    let eps = [0.02, 0.01, 0.005];
+    let errs: Vec<f64> = eps
+        .iter()
+        .map(|&e| observer_run(&plant, &d, e, v(0.0, 0.0), 5e-5).1)
+        .collect();
+    // size of Δ = M0(q)⁻¹ τ_d along q near its start (M0 varies little over the run)
+    let delta = (p0_inverse(&v(0.2, 0.2)) * d.amplitude).amax();
+    eprintln!(
+        "observer under the unknown disturbance: max |q̇ − q̇̂| over [1, 2] s = {} for ε = {eps:?}; ratios {:.2} {:.2}; ε|M0⁻¹τ_d|max ≈ {}",
+        sci(&errs),
+        errs[0] / errs[1],
+        errs[1] / errs[2],
+        sci(&eps.iter().map(|e| e * delta).collect::<Vec<_>>())
+    );
+    for w in errs.windows(2) {
+        assert!(
+            w[0] / w[1] > 1.8,
+            "halving ε should halve the error: {errs:?}"
+        );
+    }
+    assert!(
+        errs[1] > 0.5 * 0.01 * delta && errs[1] < 2.0 * 0.01 * delta,
+        "{errs:?} vs ε Δ = {}",
+        0.01 * delta
+    );
+}
+
+fn p0_inverse(q: &Vec2) -> Mat2 {
+    ArmParameters::NOMINAL.mass_matrix(q).try_inverse().unwrap()
+}

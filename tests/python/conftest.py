@@ -1,0 +1,140 @@
+"""Shared fixtures for the Python tests of the FMUs.
+
+Run from the repo root:  .venv/bin/python -m pytest tests/python -q
+The FMUs are taken from target/fmu (override with FMU_DIR=...). They are built by
+tools/package; when they are missing every test that needs them fails (no silent skips).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import pytest  # noqa: E402
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+TOOLS = REPO_ROOT / "tools"
+sys.path.insert(0, str(TOOLS))
+
+import cosim  # noqa: E402
+
+FMU_DIR = Path(os.environ.get("FMU_DIR", REPO_ROOT / "target" / "fmu")).resolve()
+MODELS = ["TwoLinkArm", "OftcController", "FidcController"]
+
+PAPER_STEP = 5e-5  # s, the paper's communication step
+PAPER_STOP = 10.0  # s
+
+# Nominal ("estimated") parameters of the paper, used by both controllers.
+P_NOM = [0.0268, 0.01528, -0.00025, 0.0041]
+FV_NOM = [0.6144, 0.0120]
+FC_NOM = [0.8575, 0.0447]
+
+
+def _vec(name, causality, starts, unit=None, variability=None):
+    return [(f"{name}[{i}]", causality, s, unit, variability) for i, s in enumerate(starts, start=1)]
+
+
+# The interface contract: (name, causality, start (None: no start), unit (None: not
+# prescribed), variability (None: not prescribed)).
+CONTRACT = {
+    "TwoLinkArm": (
+        _vec("tau", "input", [0.0, 0.0], "N.m")
+        + _vec("q", "output", [None, None], "rad")
+        + _vec("qd", "output", [None, None], "rad/s")
+        + _vec("p", "parameter", [0.0289, 0.0029, -0.0035, 0.0079], "kg.m2")
+        + _vec("fv", "parameter", [0.5279, 0.001])
+        + _vec("fc", "parameter", [0.6996, 0.002])
+        + _vec("dist_amp", "parameter", [0.2, 0.1], "N.m", "tunable")
+        + [("dist_freq", "parameter", 10.0, "rad/s", "tunable")]
+        + _vec("q0", "parameter", [0.2, 0.2], "rad")
+        + _vec("qd0", "parameter", [0.0, 0.0], "rad/s")
+        # start not prescribed exactly: "small" = 0 < start <= the paper's 50 us step
+        + [("internal_step", "parameter", "small", "s", None)]
+    ),
+    "OftcController": (
+        _vec("q", "input", [0.0, 0.0], "rad")
+        + _vec("q_ref", "input", [0.0, 0.0], "rad")
+        + _vec("qd_ref", "input", [0.0, 0.0], "rad/s")
+        + _vec("qdd_ref", "input", [0.0, 0.0], "rad/s2")
+        + _vec("tau", "output", [None, None], "N.m")
+        + _vec("q_hat", "output", [None, None], "rad")
+        + _vec("qd_hat", "output", [None, None], "rad/s")
+        + _vec("Kp", "parameter", [100.0, 100.0], None, "tunable")
+        + _vec("Kd", "parameter", [50.0, 50.0], None, "tunable")
+        + [("alpha1", "parameter", 0.8, None, "tunable")]
+        + [("h1", "parameter", 1.0, None, "tunable"), ("h2", "parameter", 1.0, None, "tunable"),
+           ("epsilon", "parameter", 0.01, None, "tunable")]
+        + _vec("p_nom", "parameter", P_NOM)
+        + _vec("fv_nom", "parameter", FV_NOM)
+        + _vec("fc_nom", "parameter", FC_NOM)
+        + [("observer_friction", "parameter", False, None, None)]
+    ),
+    "FidcController": (
+        _vec("q", "input", [0.0, 0.0], "rad")
+        + _vec("qd", "input", [0.0, 0.0], "rad/s")
+        + _vec("q_ref", "input", [0.0, 0.0], "rad")
+        + _vec("qd_ref", "input", [0.0, 0.0], "rad/s")
+        + _vec("qdd_ref", "input", [0.0, 0.0], "rad/s2")
+        + _vec("tau", "output", [None, None], "N.m")
+        + _vec("Kp", "parameter", [1000.0, 1000.0])
+        + _vec("Kd", "parameter", [500.0, 500.0])
+        + [("alpha1", "parameter", 0.7, None, None)]
+        + _vec("p_nom", "parameter", P_NOM)
+        + _vec("fv_nom", "parameter", FV_NOM)
+        + _vec("fc_nom", "parameter", FC_NOM)
+    ),
+}
+
+# tau(0) computed by hand from the formulas and the initial state (paper notes):
+# e = 0.2 rad, estimated/true velocity error -2*pi rad/s, qdd_ref = 0.
+TAU0 = {
+    "oftc": [228.06702, 228.69372],
+    "fidc": [105.50586, 57.445432],
+}
+
+
+def missing_fmus_message(paths):
+    return ("FMU(s) not found: " + ", ".join(str(p) for p in paths)
+            + " -- build them first with `tools/package` (run from the repo root)")
+
+
+@pytest.fixture(scope="session")
+def fmu_dir() -> Path:
+    missing = [FMU_DIR / f"{m}.fmu" for m in MODELS if not (FMU_DIR / f"{m}.fmu").is_file()]
+    if missing:
+        pytest.fail(missing_fmus_message(missing), pytrace=False)
+    return FMU_DIR
+
+
+@pytest.fixture(scope="session", params=MODELS)
+def model(request):
+    return request.param
+
+
+@pytest.fixture(scope="session")
+def fmu_file(fmu_dir, model) -> Path:
+    return fmu_dir / f"{model}.fmu"
+
+
+@pytest.fixture(scope="session")
+def model_description(fmu_file):
+    from fmpy import read_model_description
+
+    return read_model_description(str(fmu_file))
+
+
+# --- the two 10 s co-simulations, shared by all tests that need them ---------------------
+@pytest.fixture(scope="session")
+def gs_oftc(fmu_dir):
+    """OftcController + TwoLinkArm, Gauss-Seidel, 50 us, 10 s (paper's scenario)."""
+    return cosim.run_closed_loop("oftc", step=PAPER_STEP, stop=PAPER_STOP, fmu_dir=fmu_dir)
+
+
+@pytest.fixture(scope="session")
+def gs_fidc(fmu_dir):
+    """FidcController + TwoLinkArm, Gauss-Seidel, 50 us, 10 s (paper's scenario)."""
+    return cosim.run_closed_loop("fidc", step=PAPER_STEP, stop=PAPER_STOP, fmu_dir=fmu_dir)

@@ -1,0 +1,40 @@
+"""tools/experiment.py end to end on a short horizon (the full 10 s run is the README's)."""
+
+import csv
+import json
+import subprocess
+import sys
+
+from conftest import REPO_ROOT, TOOLS
+
+FIGURES = ["fig2_tracking.png", "fig3_velocity_error.png", "fig4_tracking_error.png", "fig5_torque.png"]
+
+
+def test_experiment_writes_table_metrics_and_figures(fmu_dir, tmp_path):
+    p = subprocess.run([sys.executable, str(TOOLS / "experiment.py"), "--stop", "2.5",
+                        "--out", str(tmp_path), "--fmu-dir", str(fmu_dir)],
+                       capture_output=True, text=True, timeout=300, cwd=REPO_ROOT)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.strip().splitlines()
+    assert "[rad]" in lines[0] and "[N.m]" in lines[0] and "[rad/s]" in lines[0]  # units
+    rows = [l for l in lines if l.startswith(("OFTC", "FIDC"))]
+    assert [r.split("|")[0].strip() for r in rows] == [
+        "OFTC + HGO (paper)", "OFTC + HGO + observer friction", "FIDC"]
+    # aligned: the column separators sit at the same positions in the header and every row
+    bars = lambda line: [i for i, ch in enumerate(line) if ch == "|"]
+    assert all(bars(r) == bars(lines[1]) for r in rows), "\n".join(lines)
+    seps = lambda line: [i for i in range(len(line) - 2) if line[i:i + 3] == " | "]
+    assert seps(lines[0])[: len(seps(lines[1]))] == seps(lines[1])
+
+    data = json.loads((tmp_path / "metrics.json").read_text())
+    assert [r["controller"] for r in data["runs"]] == ["oftc", "oftc_friction", "fidc"]
+    assert all(r["status"] == "ok" for r in data["runs"])
+    assert data["runs"][2]["rms_obs_qd_err"] is None
+    assert data["runs"][0]["peak_abs_tau"][0] > 200  # tau(0) = 228 N.m
+    with open(tmp_path / "metrics.csv") as f:
+        table = list(csv.DictReader(f))
+    assert len(table) == 3 and float(table[2]["rms_e_2_10_j1"]) < 0.02
+    for name in FIGURES:
+        png = tmp_path / name
+        assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert png.stat().st_size > 20_000

@@ -1,0 +1,111 @@
+"""InitialUnknowns truthfulness, checked numerically in Initialization Mode.
+
+At a generic operating point, each input and each exact parameter is perturbed in turn;
+an initial unknown (output) may change only if its <InitialUnknowns> entry lists that
+variable (no `dependencies` attribute = depends on everything, per FMI 2.0). Dependencies
+that must matter physically (e.g. the controller torque on the measured angle) are
+required to change the output.
+"""
+
+import math
+
+import cosim
+
+# operating point in Initialization Mode (generic: no zero errors, nonzero reference)
+OPERATING_POINT = {
+    "TwoLinkArm": {"q0[1]": 0.3, "q0[2]": -0.4, "qd0[1]": 0.5, "qd0[2]": -0.7,
+                   "tau[1]": 0.3, "tau[2]": -0.2},
+    "OftcController": {"q[1]": 0.2, "q[2]": 0.25, "q_ref[1]": 0.05, "q_ref[2]": -0.1,
+                       "qd_ref[1]": 2 * math.pi, "qd_ref[2]": 3.0,
+                       "qdd_ref[1]": 1.0, "qdd_ref[2]": -2.0},
+    "FidcController": {"q[1]": 0.2, "q[2]": 0.25, "qd[1]": 0.1, "qd[2]": -0.3,
+                       "q_ref[1]": 0.05, "q_ref[2]": -0.1, "qd_ref[1]": 2 * math.pi,
+                       "qd_ref[2]": 3.0, "qdd_ref[1]": 1.0, "qdd_ref[2]": -2.0},
+}
+
+# (output, known) pairs that must have an effect at the operating point
+MUST_MATTER = {
+    "TwoLinkArm": [(f"q[{i}]", f"q0[{i}]") for i in (1, 2)] + [(f"qd[{i}]", f"qd0[{i}]") for i in (1, 2)],
+    "OftcController": [(f"tau[{i}]", k) for i in (1, 2)
+                       for k in (f"q[{i}]", f"q_ref[{i}]", f"qd_ref[{i}]", f"qdd_ref[{i}]",
+                                 f"Kp[{i}]", f"Kd[{i}]", "alpha1")]
+                      + [(f"q_hat[{i}]", f"q[{i}]") for i in (1, 2)],
+    "FidcController": [(f"tau[{i}]", k) for i in (1, 2)
+                       for k in (f"q[{i}]", f"qd[{i}]", f"q_ref[{i}]", f"qd_ref[{i}]",
+                                 f"qdd_ref[{i}]", f"Kp[{i}]", f"Kd[{i}]", "alpha1",
+                                 f"fv_nom[{i}]", f"fc_nom[{i}]")],
+}
+
+# (output, known) pairs that must NOT have an effect (independently of what the XML says)
+MUST_NOT_MATTER = {
+    "TwoLinkArm": [(f"{o}[{i}]", f"tau[{j}]") for o in ("q", "qd") for i in (1, 2) for j in (1, 2)],
+    "OftcController": [],
+    "FidcController": [],
+}
+
+
+def changed(a, b):
+    return abs(a - b) > 1e-12 * (1.0 + abs(a))
+
+
+def perturbed(v, value):
+    if v.type == "Boolean":
+        return not value
+    return value * 1.05 if value != 0.0 else 0.01
+
+
+def test_initial_unknown_dependencies(model, fmu_file, model_description):
+    md = model_description
+    unknowns = {u.variable.name: u for u in md.initialUnknowns}
+    assert unknowns, "no <InitialUnknowns>"
+    outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+    assert set(outputs) <= set(unknowns), "every output should be an initial unknown"
+    knowns = [v for v in md.modelVariables
+              if v.type in ("Real", "Boolean")
+              and (v.causality == "input" or (v.causality == "parameter" and v.initial == "exact"))]
+    declared = {name: (None if u.dependencies is None else {d.name for d in u.dependencies})
+                for name, u in unknowns.items()}
+    # FMI 2.0 (ModelStructure): the dependency indices are "ordered according to magnitude";
+    # an index listed twice (or out of order) is a malformed declaration
+    index = {id(v): i for i, v in enumerate(md.modelVariables, start=1)}
+    unordered = {name: [index[id(d)] for d in u.dependencies] for name, u in unknowns.items()
+                 if u.dependencies is not None
+                 and any(index[id(a)] >= index[id(b)] for a, b in zip(u.dependencies, u.dependencies[1:]))}
+    assert not unordered, f"InitialUnknowns dependencies not strictly increasing (duplicates?): {unordered}"
+
+    effect = {}  # (output, known) -> changed?
+    with cosim.Slave(fmu_file) as s:
+        s.fmu.setupExperiment(startTime=0.0, stopTime=10.0)
+        s.fmu.enterInitializationMode()
+        s.set(OPERATING_POINT[model])
+        base = dict(zip(outputs, s.get(outputs)))
+        assert all(math.isfinite(x) for x in base.values()), base
+        for v in knowns:
+            (x0,) = s.get([v.name])
+            s.set({v.name: perturbed(v, x0)})
+            y = dict(zip(outputs, s.get(outputs)))
+            for o in outputs:
+                effect[(o, v.name)] = changed(base[o], y[o])
+            s.set({v.name: x0})
+            back = dict(zip(outputs, s.get(outputs)))
+            assert not any(changed(base[o], back[o]) for o in outputs), \
+                f"outputs did not return to their values after restoring {v.name}"
+
+    # declared but without effect at this generic point (every listed dependency of these
+    # models acts generically; a listed one that never matters is a wrong declaration)
+    unused = [f"{o} lists {k} but does not react to it"
+              for o, deps in declared.items() if deps is not None and o in outputs
+              for k in sorted(deps) if not effect.get((o, k), False)]
+    assert not unused, "\n".join(unused)
+
+    undeclared = [f"{o} changed when {k} was perturbed, but InitialUnknowns lists {sorted(declared[o])}"
+                  for (o, k), c in effect.items() if c and declared[o] is not None and k not in declared[o]]
+    assert not undeclared, "\n".join(undeclared)
+
+    dead = [f"{o} does not react to {k}" for o, k in MUST_MATTER[model] if not effect[(o, k)]]
+    assert not dead, "\n".join(dead)
+    for o, k in MUST_MATTER[model]:
+        assert declared[o] is None or k in declared[o], f"{o} depends on {k} but does not declare it"
+
+    spurious = [f"{o} reacts to {k}" for o, k in MUST_NOT_MATTER[model] if effect[(o, k)]]
+    assert not spurious, "\n".join(spurious)
