@@ -717,6 +717,13 @@ fn state_ok(q: &Vec2, qd: &Vec2) -> bool {
 /// Returns Err(reason) if the state becomes non-finite or absurd (|q_i| > 1e4 rad or
 /// |qd_i| > 1e5 rad/s), stating which joint, the value and the time; also for a non-finite
 /// torque or state, or a step that is negative, non-finite or has `max_substep ≤ 0`.
+/// Number of equal substeps of at most `max_substep` (up to rounding) covering `h`.
+/// The relative slack keeps importers whose h is a few ulp off (libcosim's integer
+/// nanoseconds) on the same substep count, hence on the same results.
+pub fn substep_count(h: f64, max_substep: f64) -> f64 {
+    (h / max_substep * (1.0 - 1e-12)).ceil().max(1.0)
+}
+
 pub fn integrate_arm(
     params: &ArmParameters,
     disturbance: &Disturbance,
@@ -744,7 +751,7 @@ pub fn integrate_arm(
     if h == 0.0 {
         return Ok(*state);
     }
-    let n = (h / max_substep).ceil().max(1.0);
+    let n = substep_count(h, max_substep);
     let hs = h / n;
     let n = n as usize;
     let plant = Plant {
