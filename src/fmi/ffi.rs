@@ -6,6 +6,7 @@
 
 use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::{Arc, Mutex, MutexGuard};
 
 use super::instance::{Instance, State};
 use super::fmu_state::{Snapshot, deserialize, serialize};
@@ -67,6 +68,32 @@ impl Logger {
                 text.as_ptr(),
             )
         }
+    }
+}
+
+/// The FMU states an instance handed out (fmi2GetFMUstate, fmi2DeSerializeFMUstate) that the
+/// importer has not freed yet: fmi2FreeInstance frees them, as it "frees all the allocated memory
+/// and other resources that have been allocated by the functions of the FMU interface" (FMI
+/// 2.0.5, 2.1.5). Each state shares its owner's list, so that a state freed through another
+/// instance of the same FMU leaves it too.
+#[derive(Clone, Default)]
+pub struct FmuStates(Arc<Mutex<Vec<usize>>>);
+
+impl FmuStates {
+    fn list(&self) -> MutexGuard<'_, Vec<usize>> {
+        self.0.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+    }
+    fn add(&self, address: usize) {
+        self.list().push(address);
+    }
+    fn remove(&self, address: usize) {
+        let mut list = self.list();
+        if let Some(i) = list.iter().position(|&a| a == address) {
+            list.swap_remove(i);
+        }
+    }
+    fn take_all(&self) -> Vec<usize> {
+        std::mem::take(&mut *self.list())
     }
 }
 
@@ -237,13 +264,21 @@ pub mod entry {
         let wrapper = c.cast::<Wrapper<M>>();
         // SAFETY: `c` came from `instantiate::<M>` (tag checked) and is freed exactly once
         // here; the tag is cleared so a second free of the same pointer is refused while
-        // the memory is not reused.
+        // the memory is not reused. The FMU states still listed are live `StateBox<M>`es of
+        // this instance (each leaves the list when freed), freed here exactly once.
         unsafe {
             if (*wrapper).tag != tag::<M>() {
                 return;
             }
             (*wrapper).tag = 0;
-            let _ = catch_unwind(AssertUnwindSafe(|| drop(Box::from_raw(wrapper))));
+            let _ = catch_unwind(AssertUnwindSafe(|| {
+                for address in (*wrapper).instance.fmu_states.take_all() {
+                    let state = address as *mut StateBox<M>;
+                    (*state).tag = 0;
+                    drop(Box::from_raw(state));
+                }
+                drop(Box::from_raw(wrapper))
+            }));
         }
     }
 
@@ -333,10 +368,11 @@ pub mod entry {
 
     /// Get/Set Integer/String: no such variables, so only empty calls succeed.
     pub unsafe fn no_variables<M: Model>(c: Component, function: &'static str, type_name: &'static str, vr: *const ValueReference, n: usize, value: *const c_void) -> c_int {
+        let setting = function.starts_with("fmi2Set");
         // SAFETY: `c` per the FMI contract; `vr` holds `n` elements if non-NULL.
         unsafe {
             with_instance::<M>(c, function, |inst| match slice(vr, n) {
-                Some(vrs) if n == 0 || !value.is_null() => inst.no_variables_of_type(function, type_name, vrs),
+                Some(vrs) if n == 0 || !value.is_null() => inst.no_variables_of_type(function, type_name, setting, vrs),
                 _ => inst.reject(function, concat!("vr or value", " is NULL")),
             })
         }
@@ -427,6 +463,8 @@ pub mod entry {
     struct StateBox<M: Model> {
         tag: u64,
         snapshot: Snapshot<M>,
+        /// The list of the instance that allocated it (freed with that instance).
+        owner: FmuStates,
     }
 
     fn state_tag<M: Model>() -> u64 {
@@ -452,7 +490,10 @@ pub mod entry {
         // SAFETY: `out` is non-NULL (checked by the callers) and writable per the FMI contract.
         unsafe {
             if (*out).is_null() {
-                *out = Box::into_raw(Box::new(StateBox { tag: state_tag::<M>(), snapshot })).cast();
+                let owner = inst.fmu_states.clone();
+                let state = Box::into_raw(Box::new(StateBox { tag: state_tag::<M>(), snapshot, owner }));
+                inst.fmu_states.add(state as usize);
+                *out = state.cast();
                 return Status::Ok;
             }
             match state_box::<M>(*out) {
@@ -500,8 +541,10 @@ pub mod entry {
                 }
                 match state_box::<M>(*s) {
                     Some(b) => {
-                        b.tag = 0;
-                        drop(Box::from_raw(b as *mut StateBox<M>));
+                        let state: *mut StateBox<M> = b;
+                        (*state).tag = 0;
+                        (*state).owner.remove(state as usize);
+                        drop(Box::from_raw(state));
                         *s = std::ptr::null_mut();
                         Status::Ok
                     }

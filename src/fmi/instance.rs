@@ -2,7 +2,7 @@
 //! model's declaration, time bookkeeping and logging. Generic over the model; no C here
 //! (the logger callback is wrapped by [`super::ffi::Logger`]).
 
-use super::ffi::Logger;
+use super::ffi::{FmuStates, Logger};
 use super::model::{Access, Causality, Model, Variability, Variable, with_start_values};
 use super::fmu_state::Snapshot;
 use super::status::Status;
@@ -47,6 +47,8 @@ pub struct Instance<M: Model> {
     pub(crate) time: f64,
     /// Inputs or parameters changed in Initialization Mode since the outputs were computed.
     initial_outputs_stale: bool,
+    /// FMU states handed out and not yet freed (freed with the instance).
+    pub(crate) fmu_states: FmuStates,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -57,6 +59,11 @@ pub struct Experiment {
 
 /// The result of an FMI call: `Err` carries the reason that is logged.
 type Outcome = Result<(), String>;
+
+/// Where fmi2GetXXX is allowed (Error "for debugging"; Instantiated is not in the table).
+const READABLE: [State; 4] = [State::InitializationMode, State::StepComplete, State::Terminated, State::Error];
+/// Where fmi2SetXXX is allowed at all, even with no variables (which ones: [`Instance::check_settable`]).
+const SETTABLE: [State; 3] = [State::Instantiated, State::InitializationMode, State::StepComplete];
 
 impl<M: Model> Instance<M> {
     pub fn new(logger: Logger, logging_on: bool) -> Self {
@@ -76,6 +83,7 @@ impl<M: Model> Instance<M> {
             experiment: None,
             time: 0.0,
             initial_outputs_stale: true,
+            fmu_states: FmuStates::default(),
         }
     }
 
@@ -240,9 +248,7 @@ impl<M: Model> Instance<M> {
     }
 
     fn check_readable(&mut self, function: &str) -> Outcome {
-        // Reading in Error state is allowed "for debugging"; Instantiated is not in the table.
-        self.require(&[State::InitializationMode, State::StepComplete, State::Terminated, State::Error])
-            .map_err(|e| format!("{e} (outputs exist from Initialization Mode on)"))?;
+        self.require(&READABLE).map_err(|e| format!("{e} (outputs exist from Initialization Mode on)"))?;
         if self.state == State::InitializationMode {
             self.refresh_initial_outputs().map_err(|e| format!("{function}: {e}"))?;
         }
@@ -306,7 +312,9 @@ impl<M: Model> Instance<M> {
     }
 
     fn set_real_checked(&mut self, vrs: &[u32], values: &[f64]) -> Outcome {
-        // Check everything first, so that a rejected call changes nothing.
+        // Check everything first, so that a rejected call changes nothing; the state also for
+        // an empty call.
+        self.require(&SETTABLE)?;
         let mut touches_parameter = false;
         for (&vr, &value) in vrs.iter().zip(values) {
             let variable = self.variable(vr, true)?;
@@ -345,6 +353,7 @@ impl<M: Model> Instance<M> {
 
     pub fn set_boolean(&mut self, vrs: &[u32], values: &[i32]) -> Status {
         let outcome = (|| {
+            self.require(&SETTABLE)?;
             for &vr in vrs {
                 self.check_settable(self.variable(vr, false)?)?;
             }
@@ -364,18 +373,13 @@ impl<M: Model> Instance<M> {
         self.finish("fmi2SetBoolean", outcome)
     }
 
-    /// Integer and String: these FMUs declare none, so only empty calls succeed.
-    pub fn no_variables_of_type(&mut self, function: &str, type_name: &str, vrs: &[u32]) -> Status {
-        let outcome = match vrs.first() {
-            None => self.require(&[
-                State::Instantiated,
-                State::InitializationMode,
-                State::StepComplete,
-                State::Terminated,
-                State::Error,
-            ]),
+    /// Integer and String: these FMUs declare none, so only empty calls succeed, and only in
+    /// the states where getting (`setting == false`) or setting is allowed.
+    pub fn no_variables_of_type(&mut self, function: &str, type_name: &str, setting: bool, vrs: &[u32]) -> Status {
+        let outcome = self.require(if setting { &SETTABLE } else { &READABLE }).and_then(|()| match vrs.first() {
+            None => Ok(()),
             Some(vr) => Err(format!("unknown {type_name} value reference {vr} (this FMU has no {type_name} variables)")),
-        };
+        });
         self.finish(function, outcome)
     }
 

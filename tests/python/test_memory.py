@@ -1,0 +1,122 @@
+"""Memory safety of the FMU binaries, driven from C (tests/harness/lifecycle.c, built here with
+gcc, dlopen of the .so extracted from each .fmu):
+
+- the whole life cycle under valgrind memcheck (--leak-check=full
+  --errors-for-leak-kinds=definite --error-exitcode=1): zero errors, zero bytes definitely lost;
+- the same for an importer that never frees its FMU states (fmi2FreeInstance must reclaim them);
+- 2000 instantiate/initialize/step/state-round-trip/free cycles: the resident set (VmRSS of
+  /proc/self/status, measured in the harness after 200 warm-up cycles) grows by at most 1 MiB.
+
+valgrind: if it is missing the test installs it with apt-get (as root) or fails saying how.
+Figures: target/fmi-conformance/memory.json.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+
+import pytest
+
+from fmi_harness import MODELS, REPO_ROOT, library, write_report
+
+HARNESS_SRC = REPO_ROOT / "tests" / "harness" / "lifecycle.c"
+BUILD_DIR = REPO_ROOT / "target" / "fmi-harness"
+VALGRIND_FLAGS = ["--tool=memcheck", "--leak-check=full", "--errors-for-leak-kinds=definite", "--error-exitcode=1"]
+VALGRIND_STEPS = 300
+CYCLES, WARMUP, CYCLE_STEPS = 2000, 200, 10
+RSS_LIMIT_KIB = 1024
+FIGURES: dict = {}
+
+
+@pytest.fixture(scope="module")
+def harness():
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    if gcc is None:
+        pytest.fail("a C compiler (gcc) is needed to build tests/harness/lifecycle.c: apt-get install gcc", pytrace=False)
+    BUILD_DIR.mkdir(parents=True, exist_ok=True)
+    exe = BUILD_DIR / "lifecycle"
+    p = subprocess.run([gcc, "-std=c11", "-O1", "-g", "-Wall", "-Wextra", "-Werror", "-o", str(exe), str(HARNESS_SRC),
+                        "-ldl", "-lm"], capture_output=True, text=True)
+    assert p.returncode == 0, f"building the harness failed:\n{p.stderr}"
+    return exe
+
+
+@pytest.fixture(scope="module")
+def valgrind():
+    path = shutil.which("valgrind")
+    if path is None and shutil.which("apt-get") and os.geteuid() == 0:
+        env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
+        subprocess.run(["apt-get", "update", "-q"], capture_output=True, env=env, timeout=600)
+        subprocess.run(["apt-get", "install", "-y", "-q", "valgrind"], capture_output=True, env=env, timeout=600)
+        path = shutil.which("valgrind")
+    if path is None:
+        pytest.fail("valgrind is required for the memory tests and could not be installed: "
+                    "run `apt-get install valgrind` (Debian/Ubuntu) and retry", pytrace=False)
+    return path
+
+
+def harness_args(model):
+    lib = library(model)
+    return [str(lib.so_path), lib.guid, "--inputs", ",".join(str(v.vr) for v in lib.inputs),
+            "--outputs", ",".join(str(v.vr) for v in lib.outputs)]
+
+
+def parse_valgrind(stderr: str) -> tuple[int, int]:
+    errors = re.findall(r"ERROR SUMMARY: ([\d,]+) errors", stderr)
+    assert errors, f"no valgrind summary in:\n{stderr[-3000:]}"
+    lost = re.search(r"definitely lost: ([\d,]+) bytes", stderr)
+    if lost is None:
+        assert "All heap blocks were freed" in stderr or "no leaks are possible" in stderr, stderr[-3000:]
+        lost_bytes = 0
+    else:
+        lost_bytes = int(lost.group(1).replace(",", ""))
+    return int(errors[-1].replace(",", "")), lost_bytes
+
+
+def run_valgrind(valgrind, harness, model, mode, steps):
+    args = harness_args(model)
+    cmd = [valgrind, *VALGRIND_FLAGS, str(harness), args[0], args[1], mode, *args[2:], "--steps", str(steps)]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    errors, lost = parse_valgrind(p.stderr)
+    FIGURES[f"{model}/{mode}"] = {"valgrind_errors": errors, "definitely_lost_bytes": lost, "exit": p.returncode,
+                                  "steps": steps}
+    assert p.returncode == 0 and errors == 0 and lost == 0, (
+        f"{model} {mode}: exit {p.returncode}, {errors} valgrind errors, {lost} bytes definitely lost\n"
+        f"{p.stdout[-1000:]}\n{p.stderr[-6000:]}")
+    summary = json.loads(p.stdout.strip().splitlines()[-1])
+    return summary
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_lifecycle_under_valgrind(model, valgrind, harness):
+    summary = run_valgrind(valgrind, harness, model, "lifecycle", VALGRIND_STEPS)
+    assert summary["error_messages"] > 0, "the rejected calls of the life cycle logged nothing"
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_free_instance_reclaims_forgotten_fmu_states(model, valgrind, harness):
+    run_valgrind(valgrind, harness, model, "forget-states", 20)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_resident_set_does_not_grow_over_2000_cycles(model, harness):
+    args = harness_args(model)
+    cmd = [str(harness), args[0], args[1], "cycles", *args[2:], "--cycles", str(CYCLES), "--warmup", str(WARMUP),
+           "--steps", str(CYCLE_STEPS)]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, f"exit {p.returncode}\n{p.stdout}\n{p.stderr}"
+    s = json.loads(p.stdout.strip().splitlines()[-1])
+    assert s["rss_warm_kib"] > 0 and s["rss_end_kib"] > 0, s
+    growth = s["rss_end_kib"] - s["rss_warm_kib"]
+    FIGURES[f"{model}/cycles"] = {"cycles": CYCLES, "warmup": WARMUP, "rss_warm_kib": s["rss_warm_kib"],
+                                  "rss_end_kib": s["rss_end_kib"], "growth_kib": growth}
+    assert growth <= RSS_LIMIT_KIB, f"VmRSS grew by {growth} KiB over {CYCLES - WARMUP} cycles: {s}"
+
+
+def test_zz_figures():
+    write_report("memory", FIGURES)
+    assert FIGURES
