@@ -717,6 +717,10 @@ fn state_ok(q: &Vec2, qd: &Vec2) -> bool {
 /// Returns Err(reason) if the state becomes non-finite or absurd (|q_i| > 1e4 rad or
 /// |qd_i| > 1e5 rad/s), stating which joint, the value and the time; also for a non-finite
 /// torque or state, or a step that is negative, non-finite or has `max_substep ≤ 0`.
+/// Most internal steps one communication step may take (about 2 s of CPU): a master asking
+/// for more gets an error instead of a call that seems to hang.
+pub const MAX_SUBSTEPS: f64 = 1e7;
+
 /// Number of equal substeps of at most `max_substep` (up to rounding) covering `h`.
 /// The relative slack keeps importers whose h is a few ulp off (libcosim's integer
 /// nanoseconds) on the same substep count, hence on the same results.
@@ -752,6 +756,11 @@ pub fn integrate_arm(
         return Ok(*state);
     }
     let n = substep_count(h, max_substep);
+    if n > MAX_SUBSTEPS {
+        return Err(format!(
+            "a step of h = {h:e} s needs {n:e} internal steps of at most {max_substep:e} s (limit {MAX_SUBSTEPS:e}); use a shorter communication step"
+        ));
+    }
     let hs = h / n;
     let n = n as usize;
     let plant = Plant {

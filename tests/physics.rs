@@ -1042,3 +1042,14 @@ fn observer_error_is_order_epsilon_under_mismatch() {
 fn p0_inverse(q: &Vec2) -> Mat2 {
     ArmParameters::NOMINAL.mass_matrix(q).try_inverse().unwrap()
 }
+
+/// A step that would need more than MAX_SUBSTEPS internal steps is refused up front (had it
+/// started, 1e300 s would never return).
+#[test]
+fn absurdly_long_step_is_refused_quickly() {
+    use robot_arm_fmu::dynamics::{ArmState, Disturbance, integrate_arm};
+    let state = ArmState::new(Vec2::new(0.2, 0.2), Vec2::zeros());
+    let err = integrate_arm(&ArmParameters::TRUE, &Disturbance::PAPER, &state, &Vec2::zeros(), 0.0, 1e300, 5e-5)
+        .expect_err("refused");
+    assert!(err.contains("internal steps"), "{err}");
+}
