@@ -246,7 +246,7 @@ impl HighGainObserver {
                 q[0], q[1], tau[0], tau[1]
             ));
         }
-        let n = (h / max_substep).ceil().max(1.0);
+        let n = crate::dynamics::substep_count(h, max_substep);
         let hs = h / n;
         let step = ObserverStep::new(nominal, gains, friction, q, tau);
         let (mut p1, mut p2) = (self.q_hat, self.qd_hat);
@@ -269,6 +269,167 @@ impl HighGainObserver {
             Err(format!(
                 "observer state is not finite: q_hat = [{}, {}], qd_hat = [{}, {}]",
                 p1[0], p1[1], p2[0], p2[1]
+            ))
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Beyond the paper (issue 5): an extended high-gain observer, friction compensation and
+// saturation against peaking. None of this is used with OftcController's default parameters,
+// which run exactly the code above (eqs. (22), (23)).
+// ---------------------------------------------------------------------------------------------
+
+/// Options of the output-feedback law beyond eq. (23). [`OftcOptions::PAPER`] is eq. (23).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OftcOptions {
+    /// Add the nominal friction F0(v) at the (saturated) velocity estimate v to τ.
+    pub friction_compensation: bool,
+    /// |p̂2_i| used by the control law is clamped to this (rad/s).
+    pub qd_hat_max: f64,
+    /// |σ̂_i| used by the control law is clamped to this (rad/s²).
+    pub sigma_hat_max: f64,
+    /// |τ_i| is clamped to this (N·m).
+    pub tau_max: f64,
+}
+
+impl OftcOptions {
+    /// eq. (23): no compensation, saturation limits that never act (the FMU's defaults).
+    pub const PAPER: Self = OftcOptions {
+        friction_compensation: false,
+        qd_hat_max: 1e6,
+        sigma_hat_max: 1e9,
+        tau_max: 1e9,
+    };
+}
+
+#[inline]
+fn clamp_vec(x: &Vec2, limit: f64) -> Vec2 {
+    Vec2::new(x[0].clamp(-limit, limit), x[1].clamp(-limit, limit))
+}
+
+/// eq. (23) with the options of [`OftcOptions`] and, if `sigma_hat` is given, the extended
+/// observer's disturbance cancellation:
+///
+/// ```text
+/// v = sat(p̂2, qd_hat_max)
+/// τ = sat( −Kp sig^α1(e) − Kd sig^α2(v − q̇_d) + M0 q̈_d + C0(q, q̇_d) q̇_d
+///          [+ F0(v)] [− M0(q) sat(σ̂, sigma_hat_max)],  tau_max )
+/// ```
+pub fn oftc_torque_extended(
+    nominal: &ArmParameters,
+    gains: &FiniteTimeGains,
+    options: &OftcOptions,
+    q: &Vec2,
+    qd_hat: &Vec2,
+    sigma_hat: Option<&Vec2>,
+    r: &Reference,
+) -> Vec2 {
+    let v = clamp_vec(qd_hat, options.qd_hat_max);
+    let mut tau = oftc_torque(nominal, gains, q, &v, r);
+    if options.friction_compensation {
+        tau += nominal.friction(&v);
+    }
+    if let Some(s) = sigma_hat {
+        tau -= nominal.inertia(q[1]).mul(&clamp_vec(s, options.sigma_hat_max));
+    }
+    clamp_vec(&tau, options.tau_max)
+}
+
+/// The nominal model with every inertial parameter multiplied by `scale` (friction unchanged).
+pub fn scaled_inertia(nominal: &ArmParameters, scale: f64) -> ArmParameters {
+    let p = nominal.p;
+    ArmParameters {
+        p: [p[0] * scale, p[1] * scale, p[2] * scale, p[3] * scale],
+        fv: nominal.fv,
+        fc: nominal.fc,
+    }
+}
+
+/// Gains of the extended observer: s³ + h1 s² + h2 s + h3 Hurwitz (h1 h2 > h3 > 0);
+/// (s + 1)³ is h1 = h2 = 3, h3 = 1 (critically damped, all poles at −1/ε).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExtendedObserverGains {
+    pub h1: f64,
+    pub h2: f64,
+    pub h3: f64,
+    pub epsilon: f64,
+}
+
+/// Khalil's extended high-gain observer: a third state σ̂ per joint estimates the lumped
+/// uncertainty σ = q̈ − M0⁻¹[τ − C0 q̇ (− F0)] (model mismatch, friction, disturbance).
+///
+/// ```text
+/// dp̂1/dt = p̂2 + (h1/ε)(q − p̂1)
+/// dp̂2/dt = H + σ̂ + (h2/ε²)(q − p̂1),   H as in eq. (22) (− F0(p̂2) in the friction variant)
+/// dσ̂/dt  = (h3/ε³)(q − p̂1)
+/// p̂1(t0) = q(t0), p̂2(t0) = 0, σ̂(t0) = 0
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExtendedHighGainObserver {
+    pub q_hat: Vec2,
+    pub qd_hat: Vec2,
+    pub sigma_hat: Vec2,
+}
+
+impl ExtendedHighGainObserver {
+    pub fn new(q0: Vec2) -> Self {
+        ExtendedHighGainObserver { q_hat: q0, qd_hat: Vec2::zeros(), sigma_hat: Vec2::zeros() }
+    }
+
+    /// Recommended RK4 substep: 0.05 ε / max(h1, √h2, ∛h3, 1).
+    pub fn substep(gains: &ExtendedObserverGains) -> f64 {
+        0.05 * gains.epsilon / gains.h1.max(gains.h2.sqrt()).max(gains.h3.cbrt()).max(1.0)
+    }
+
+    /// Integrates over [t, t+h] with q and τ held (sampled-data semantics), ceil(h/max_substep)
+    /// equal RK4 substeps. Pure; Err if an input or the result is not finite.
+    #[allow(clippy::too_many_arguments)]
+    pub fn advanced(
+        &self,
+        nominal: &ArmParameters,
+        gains: &ExtendedObserverGains,
+        friction: bool,
+        q: &Vec2,
+        tau: &Vec2,
+        h: f64,
+        max_substep: f64,
+    ) -> Result<Self, String> {
+        if !h.is_finite() || h < 0.0 || max_substep.is_nan() || max_substep <= 0.0 {
+            return Err(format!("invalid observer step: h = {h}, max_substep = {max_substep}"));
+        }
+        if !(q[0].is_finite() && q[1].is_finite() && tau[0].is_finite() && tau[1].is_finite()) {
+            return Err(format!(
+                "observer input is not finite: q = [{}, {}], tau = [{}, {}]",
+                q[0], q[1], tau[0], tau[1]
+            ));
+        }
+        let base = ObserverGains { h1: gains.h1, h2: gains.h2, epsilon: gains.epsilon };
+        let step = ObserverStep::new(nominal, &base, friction, q, tau);
+        let k3 = gains.h3 / (gains.epsilon * gains.epsilon * gains.epsilon);
+        let rhs = |p1: &Vec2, p2: &Vec2, s: &Vec2| {
+            let (d1, d2) = step.rhs(p1, p2);
+            (d1, d2 + s, (q - p1) * k3)
+        };
+        let n = crate::dynamics::substep_count(h, max_substep);
+        let hs = h / n;
+        let (half, sixth) = (0.5 * hs, hs / 6.0);
+        let (mut p1, mut p2, mut s) = (self.q_hat, self.qd_hat, self.sigma_hat);
+        for _ in 0..n as usize {
+            let (a1, a2, a3) = rhs(&p1, &p2, &s);
+            let (b1, b2, b3) = rhs(&(p1 + a1 * half), &(p2 + a2 * half), &(s + a3 * half));
+            let (c1, c2, c3) = rhs(&(p1 + b1 * half), &(p2 + b2 * half), &(s + b3 * half));
+            let (d1, d2, d3) = rhs(&(p1 + c1 * hs), &(p2 + c2 * hs), &(s + c3 * hs));
+            p1 += (a1 + (b1 + c1) * 2.0 + d1) * sixth;
+            p2 += (a2 + (b2 + c2) * 2.0 + d2) * sixth;
+            s += (a3 + (b3 + c3) * 2.0 + d3) * sixth;
+        }
+        if p1.iter().chain(p2.iter()).chain(s.iter()).all(|x| x.is_finite()) {
+            Ok(ExtendedHighGainObserver { q_hat: p1, qd_hat: p2, sigma_hat: s })
+        } else {
+            Err(format!(
+                "observer state is not finite: q_hat = [{}, {}], qd_hat = [{}, {}], sigma_hat = [{}, {}]",
+                p1[0], p1[1], p2[0], p2[1], s[0], s[1]
             ))
         }
     }

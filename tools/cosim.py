@@ -58,11 +58,29 @@ CONTROLLERS = {
     "oftc": ("OftcController", {}),
     "oftc_friction": ("OftcController", {"observer_friction": True}),
     "fidc": ("FidcController", {}),
+    # beyond the paper (issue 5; docs/results.md): OftcController's extra parameters
+    # tuning only: faster, critically damped HGO (h1 = 2, h2 = 1), nominal friction in the
+    # observer and in the control law
+    "oftc_tuned": ("OftcController", {"epsilon": 0.005, "h1": 2.0, "h2": 1.0,
+                                      "observer_friction": True, "friction_compensation": True}),
+    # structural: Khalil's extended HGO (σ̂ cancelled in τ), paper's ε, (s + 1)^3 gains
+    "oftc_eso": ("OftcController", {"extended_observer": True, "h1": 3.0, "h2": 3.0, "h3": 1.0}),
+    # extended HGO, fast (ε = 2 ms), the model's inertia scaled by 0.175 (the observer's
+    # Routh-Hurwitz condition s·λ(M⁻¹M0) < h1·h2/h3 and the 50 us sampling bound the usable
+    # scale; docs/results.md), Kd = 12.5,
+    # nominal friction in observer and law, |τ| <= 250 N.m
+    "oftc_beyond": ("OftcController", {"extended_observer": True, "h1": 3.0, "h2": 3.0, "h3": 1.0,
+                                       "epsilon": 0.002, "model_inertia_scale": 0.175,
+                                       "Kd": [12.5, 12.5], "observer_friction": True,
+                                       "friction_compensation": True, "tau_max": 250.0}),
 }
 LABELS = {
     "oftc": "OFTC + HGO (paper)",
     "oftc_friction": "OFTC + HGO + observer friction",
     "fidc": "FIDC",
+    "oftc_tuned": "OFTC + HGO tuned (eps 5 ms, F0)",
+    "oftc_eso": "OFTC + extended HGO (eps 10 ms)",
+    "oftc_beyond": "OFTC + extended HGO (eps 2 ms, s 0.175, Kd 12.5, F0)",
 }
 
 STATUS_LABELS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
@@ -352,7 +370,7 @@ def run_closed_loop(
     fmu_dir=None,
     controller_params: dict | None = None,
     plant_params: dict | None = None,
-    progress: bool = False,
+    progress=False,
     scheme: str = "gauss-seidel",
     start: float = 0.0,
 ) -> Result:
@@ -361,7 +379,8 @@ def run_closed_loop(
     ``step``: communication step h (s); ``stop``: stop time (s). ``controller_params`` /
     ``plant_params``: start values by name (``{"Kp": [10, 10]}`` expands to Kp[1], Kp[2]).
     ``scheme``: "gauss-seidel" (default, exact sampled-data loop) or "jacobi" (the plant
-    gets the controller output of the previous step). ``progress``: print progress to stderr.
+    gets the controller output of the previous step). ``progress``: True prints progress to
+    stderr; a callable is called as ``progress(steps_done, n)`` about 100 times per run.
     Raises ``CosimError`` (with the FMUs' log and the time reached) if an FMI call fails.
     """
     if controller not in CONTROLLERS:
@@ -460,7 +479,13 @@ def run_closed_loop(
         # Jacobi: the plant takes the controller's previous output (crec[k]).
         shift = 0 if scheme == "gauss-seidel" else crow_bytes
         tau_addrs = range(crec_base + crow_bytes - shift, crec_base + (n + 1) * crow_bytes - shift, crow_bytes)
-        report_every = max(n // 10, 1) if progress else n + 1
+        # progress: False (silent), True (a line to stderr every 10 %), or a callable
+        # progress(steps_done, n) called about 100 times (not part of the FMI call sequence)
+        progress_cb = progress if callable(progress) else None
+        if progress_cb is not None:
+            report_every = max(n // 100, 1)
+        else:
+            report_every = max(n // 10, 1) if progress else n + 1
         loop0 = time.perf_counter()
         for k, now, h, ia, oa, ca, ta in zip(range(n), times, steps, in_addrs, out_addrs, cout_addrs, tau_addrs):
             st = c_set(c_comp, c_in_p, n_cin, ia)
@@ -482,6 +507,9 @@ def run_closed_loop(
             if st > 1:
                 check(plant, "fmi2GetReal", st, now)
             if k % report_every == report_every - 1:
+                if progress_cb is not None:
+                    progress_cb(k + 1, n)
+                    continue
                 print(f"  {LABELS[controller]}: t = {now + h:6.3f} s ({100 * (k + 1) / n:3.0f} %)",
                       file=sys.stderr, flush=True)
         loop_time = time.perf_counter() - loop0

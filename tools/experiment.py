@@ -1,13 +1,19 @@
 """The paper's experiment: OFTC + HGO vs FIDC on the 2-joint arm, as FMI co-simulations.
 
-Runs three closed loops (Gauss–Seidel, controller first, communication step 50 us, 10 s):
-"OFTC + HGO (paper)", "OFTC + HGO + observer friction" and "FIDC"; prints one table row per
-controller, writes <out>/metrics.json, <out>/metrics.csv and the figures
-fig2_tracking.png, fig3_velocity_error.png, fig4_tracking_error.png, fig5_torque.png.
+Runs the closed loops (Gauss–Seidel, controller first, communication step 50 us, 10 s):
+the paper's "OFTC + HGO (paper)", "OFTC + HGO + observer friction" and "FIDC", then the
+beyond-the-paper configurations of OftcController (docs/results.md), and the ablation runs
+(what did not work); prints the tables, writes <out>/metrics.json, <out>/metrics.csv and the
+figures fig2_tracking.png, fig3_velocity_error.png, fig4_tracking_error.png, fig5_torque.png;
+the robustness runs (changed plant); then the communication-step sweep (tools/sweep.py:
+sweep.json, sweep.csv, sweep.png) and the comparison with the independent scipy integration
+(tools/verify.py: verification.json).
 
 Usage: python tools/experiment.py [--out DIR] [--step H] [--stop T] [--fmu-dir DIR]
+                                  [--no-figures] [--no-sweep] [--no-verify] [--paper-only]
 (tools/run-experiment builds the FMUs and the venv first, then runs this.)
-Exit status: 0 if every run completed, 2 if some run failed (reported in the table/JSON).
+Exit status: 0 if every run of the paper and beyond-paper tables completed, 2 otherwise
+(ablation runs are expected to fail or oscillate and do not count).
 """
 
 from __future__ import annotations
@@ -23,11 +29,58 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
+import numpy as np  # noqa: E402
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import cosim  # noqa: E402
+import sweep  # noqa: E402
 
-RUNS = ["oftc", "oftc_friction", "fidc"]
-COLORS = {"oftc": "tab:blue", "oftc_friction": "tab:green", "fidc": "tab:red"}
+PAPER_RUNS = ["oftc", "oftc_friction", "fidc"]
+BEYOND_RUNS = ["oftc_tuned", "oftc_eso", "oftc_beyond"]
+RUNS = PAPER_RUNS + BEYOND_RUNS
+FIGURE_RUNS = PAPER_RUNS + ["oftc_beyond"]
+SWEEP_RUNS = ["oftc", "oftc_friction", "fidc", "oftc_eso", "oftc_beyond"]
+COLORS = {"oftc": "tab:blue", "oftc_friction": "tab:green", "fidc": "tab:red",
+          "oftc_tuned": "tab:olive", "oftc_eso": "tab:purple", "oftc_beyond": "tab:orange"}
+
+# Ablation and sensitivity of the beyond-paper configuration (what did not work, and what each
+# ingredient brings): key -> (label, base controller, parameter overrides, what it shows)
+_BEYOND = dict(cosim.CONTROLLERS["oftc_beyond"][1])
+ABLATION = {
+    "hgo_fast": ("plain HGO tuned, eps 2 ms", "oftc",
+                 {"epsilon": 0.002, "h1": 2.0, "h2": 1.0, "observer_friction": True, "friction_compensation": True},
+                 "tuning alone: a faster plain HGO falls into a torque limit cycle"),
+    "eso_fast_s1": ("ext. HGO eps 2 ms, s 1, Kd 50", "oftc", dict(_BEYOND, model_inertia_scale=1.0, Kd=[50.0, 50.0]),
+                    "fast extended HGO with the nominal inertia (s lambda(M^-1 M0) up to 41 > h1 h2/h3 = 9): torque limit cycle "
+                    "at the 250 N.m saturation (without tau_max the co-simulation diverges at t = 0.3 s)"),
+    "eso_s1": ("ext. HGO eps 2 ms, s 1", "oftc", dict(_BEYOND, model_inertia_scale=1.0),
+               "the same with Kd 12.5: large torque limit cycle"),
+    "eso_s03": ("ext. HGO eps 2 ms, s 0.3", "oftc", dict(_BEYOND, model_inertia_scale=0.3),
+                "inertia scale above the Routh-Hurwitz bound s < 9/41 = 0.22 (Kd 12.5): limit cycle"),
+    "eso_s03_h3": ("ext. HGO eps 2 ms, s 0.3, h3 0.5", "oftc", dict(_BEYOND, model_inertia_scale=0.3, h3=0.5),
+                   "lowering h3 to relax that bound (h1 h2/h3 = 18) does not widen the window: limit cycle"),
+    "eso_kd50_s015": ("ext. HGO eps 2 ms, s 0.15, Kd 50", "oftc", dict(_BEYOND, Kd=[50.0, 50.0], model_inertia_scale=0.15),
+                      "paper's Kd with a small scale: loop gain too high for 50 us sampling, limit cycle"),
+    "eso_kd50_s03": ("ext. HGO eps 2 ms, s 0.3, Kd 50", "oftc", dict(_BEYOND, Kd=[50.0, 50.0], model_inertia_scale=0.3),
+                     "paper's Kd works in a narrow window (s 0.27-0.35) but tracks only up to 50 us and peaks at 228 N.m"),
+    "eso_no_f0": ("ext. HGO eps 2 ms, no friction model", "oftc",
+                  dict(_BEYOND, observer_friction=False, friction_compensation=False),
+                  "without the nominal friction in observer and law: 3x the error (sigma_hat carries the Coulomb steps)"),
+    "eso_eps3": ("ext. HGO eps 3 ms", "oftc", dict(_BEYOND, epsilon=0.003), "error grows as eps^2"),
+    "eso_eps15": ("ext. HGO eps 1.5 ms", "oftc", dict(_BEYOND, epsilon=0.0015), "error shrinks as eps^2"),
+}
+
+# Robustness (the paper's claim): plant parameter overrides per scenario
+_P = [0.0289, 0.0029, -0.0035, 0.0079]
+ROBUSTNESS = {
+    "disturbance x5": {"dist_amp": [1.0, 0.5]},
+    "friction x2": {"fv": [2 * 0.5279, 2 * 0.001], "fc": [2 * 0.6996, 2 * 0.002]},
+    "inertia x2": {"p": [2 * x for x in _P]},
+    # set p3, p4 first: the plant checks p1 p2 > p3^2 + p4^2 at every set
+    "inertia x0.7": {"p[3]": 0.7 * _P[2], "p[4]": 0.7 * _P[3], "p[1]": 0.7 * _P[0], "p[2]": 0.7 * _P[1]},
+    "inertia x0.5": {"p[3]": 0.5 * _P[2], "p[4]": 0.5 * _P[3], "p[1]": 0.5 * _P[0], "p[2]": 0.5 * _P[1]},
+}
+ROBUSTNESS_RUNS = ["oftc", "oftc_friction", "fidc", "oftc_beyond"]
 
 # (metric key, header, unit, number format)
 COLUMNS = [
@@ -37,6 +90,8 @@ COLUMNS = [
     ("peak_abs_tau", "peak|tau|", "N.m", "{:.4g}"),
     ("rms_tau", "RMS tau", "N.m", "{:.4g}"),
     ("rms_obs_qd_err", "RMS(qd-qd_hat) {0.5}", "rad/s", "{:.3e}"),
+    ("peak_obs_qd_err_0_01", "max|qd-qd_hat| 0-0.1 s", "rad/s", "{:.4g}"),
+    ("hf_tau", "HF tau {2}", "N.m", "{:.3g}"),
 ]
 
 
@@ -93,7 +148,7 @@ def figures(results, out: Path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    done = [results[c] for c in RUNS if results.get(c) is not None]
+    done = [results[c] for c in FIGURE_RUNS if results.get(c) is not None]
     if not done:
         return []
     files = []
@@ -176,6 +231,119 @@ def figures(results, out: Path):
     return files
 
 
+class Progress:
+    """Progress bar on stderr for a run that takes more than ``delay`` seconds: nothing is
+    shown for shorter runs; on a terminal one line redrawn in place, otherwise a line at
+    25 %, 50 %, 75 %. Call it as ``progress(steps_done, n)`` (cosim's progress callback)."""
+
+    def __init__(self, label, stream=None, delay=1.0, width=30):
+        self.label, self.delay, self.width = label, delay, width
+        self.stream = stream if stream is not None else sys.stderr
+        self.t0 = time.perf_counter()
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.shown = False
+        self.quarter = 0
+
+    def __call__(self, k, n):
+        elapsed = time.perf_counter() - self.t0
+        if elapsed < self.delay:
+            return
+        frac = k / n if n else 1.0
+        if self.tty:
+            bar = "#" * int(round(self.width * frac))
+            self.stream.write(f"\r  {self.label} [{bar:<{self.width}s}] {100 * frac:3.0f} % {elapsed:5.1f} s")
+            self.stream.flush()
+            self.shown = True
+        elif int(4 * frac) > self.quarter and frac < 1.0:
+            self.quarter = int(4 * frac)
+            print(f"  {self.label}: {25 * self.quarter} % ({elapsed:.1f} s)", file=self.stream, flush=True)
+            self.shown = True
+
+    def close(self):
+        if self.shown and self.tty:
+            self.stream.write("\r" + " " * (len(self.label) + self.width + 22) + "\r")
+            self.stream.flush()
+
+
+def observer_peak(result, t1=0.1):
+    """max |q̇ - q̂̇| over [0, t1] per joint (observer peaking), None for FIDC."""
+    if result.qd_hat is None:
+        return None
+    w = result.t <= t1 + 1e-12
+    return np.max(np.abs(result.qd - result.qd_hat)[w], axis=0).tolist()
+
+
+def run_rows(configs, args, results, tag):
+    """Run each (key, label, controller, params[, plant params]); returns metric rows (failed
+    runs included)."""
+    rows = []
+    for i, (key, label, controller, params, *plant) in enumerate(configs, start=1):
+        plant_params = plant[0] if plant else None
+        head = f"[{tag} {i}/{len(configs)}] {label}"
+        bar = Progress(head)
+        t0 = time.perf_counter()
+        try:
+            r = cosim.run_closed_loop(controller, step=args.step, stop=args.stop, fmu_dir=args.fmu_dir,
+                                      controller_params=params, plant_params=plant_params, progress=bar)
+        except cosim.CosimError as err:
+            bar.close()
+            print(f"{head}: FAILED after {time.perf_counter() - t0:.1f} s: {err.model} {err.function} "
+                  f"-> {cosim.STATUS_LABELS[err.status]} at t = {err.time:.6g} s", file=sys.stderr, flush=True)
+            results[key] = None
+            short = f"{err.model} {err.function} -> {cosim.STATUS_LABELS[err.status]} at t = {err.time:.6g} s"
+            rows.append({"controller": key, "label": label, "status": "failed", "scheme": "gauss-seidel",
+                         "step_s": args.step, "stop_s": args.stop, "error": str(err),
+                         "error_short": short, "failed_at_s": err.time, "parameters": params or {}})
+            continue
+        bar.close()
+        print(f"{head}: done in {r.wall_time:.1f} s", file=sys.stderr, flush=True)
+        results[key] = r
+        m = cosim.metrics(r)
+        m["controller"] = key
+        m["label"] = label
+        m["peak_obs_qd_err_0_01"] = observer_peak(r)
+        m["hf_tau"] = sweep.hf_torque(r) if r.t[-1] > 2.0 + 2 * sweep.SMOOTH_WINDOW else None
+        m["status"] = "ok"
+        m["error"] = None
+        m["parameters"] = dict(cosim.CONTROLLERS[controller][1], **(params or {}))
+        if plant_params:
+            m["plant_parameters"] = plant_params
+        rows.append(m)
+    return rows
+
+
+def robustness_table(nominal_rows, scenario_rows):
+    """controller x scenario: RMS e over [2, stop] joint 1/joint 2 (or FAILED)."""
+    names = ["nominal"] + list(scenario_rows)
+    cols = {"nominal": {r["controller"]: r for r in nominal_rows}}
+    cols.update({k: {r["controller"]: r for r in v} for k, v in scenario_rows.items()})
+    lw = max(len(cosim.LABELS[c]) for c in ROBUSTNESS_RUNS)
+    cw = 19
+    out = ["RMS e 2-end [rad] j1/j2".ljust(lw) + " | " + " | ".join(n.center(cw) for n in names)]
+    out.append("-" * len(out[0]))
+    for c in ROBUSTNESS_RUNS:
+        cells = []
+        for n in names:
+            r = cols[n].get(c)
+            if r is None:
+                cells.append("".center(cw))
+            elif r["status"] != "ok":
+                cells.append(f"FAILED t={r['failed_at_s']:.3g}".center(cw))
+            else:
+                cells.append(("%.2e/%.2e" % tuple(r["rms_e_2_10"])).center(cw))
+        out.append(cosim.LABELS[c].ljust(lw) + " | " + " | ".join(cells))
+    return "\n".join(out)
+
+
+def ratios(rows, ref="fidc"):
+    """RMS e [2, stop] of each run divided by FIDC's, per joint."""
+    by = {r["controller"]: r for r in rows if r["status"] == "ok" and r.get("rms_e_2_10") not in (None, [None, None])}
+    if ref not in by:
+        return {}
+    base = by[ref]["rms_e_2_10"]
+    return {k: [a / b for a, b in zip(r["rms_e_2_10"], base)] for k, r in by.items()}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(cosim.REPO_ROOT / "out"), help="output directory (default: <repo>/out)")
@@ -183,8 +351,13 @@ def main(argv=None):
     ap.add_argument("--stop", type=float, default=10.0, help="stop time [s] (default 10)")
     ap.add_argument("--fmu-dir", default=str(cosim.DEFAULT_FMU_DIR), help="folder with the .fmu files")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    ap.add_argument("--no-sweep", action="store_true", help="skip the communication-step sweep")
+    ap.add_argument("--no-verify", action="store_true", help="skip the comparison with the independent integration")
+    ap.add_argument("--paper-only", action="store_true",
+                    help="only the paper's three runs (no beyond-paper, ablation, robustness, sweep, verification)")
     args = ap.parse_args(argv)
 
+    wall0 = time.perf_counter()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for model in (cosim.PLANT, "OftcController", "FidcController"):
@@ -194,29 +367,29 @@ def main(argv=None):
     n = int(round(args.stop / args.step))
     print(f"Closed loop, Gauss-Seidel (controller first), step {args.step * 1e6:g} us, "
           f"{args.stop:g} s ({n} steps per run)", file=sys.stderr)
-    rows, results = [], {}
-    for i, c in enumerate(RUNS, start=1):
-        label = cosim.LABELS[c]
-        print(f"[{i}/{len(RUNS)}] {label} ...", end="", file=sys.stderr, flush=True)
-        t0 = time.perf_counter()
-        try:
-            r = cosim.run_closed_loop(c, step=args.step, stop=args.stop, fmu_dir=args.fmu_dir)
-        except cosim.CosimError as err:
-            print(f" FAILED after {time.perf_counter() - t0:.1f} s: {err}", file=sys.stderr)
-            results[c] = None
-            short = f"{err.model} {err.function} -> {cosim.STATUS_LABELS[err.status]} at t = {err.time:.6g} s"
-            rows.append({"controller": c, "label": label, "status": "failed", "scheme": "gauss-seidel",
-                         "step_s": args.step, "stop_s": args.stop, "error": str(err),
-                         "error_short": short, "failed_at_s": err.time})
-            continue
-        print(f" done in {r.wall_time:.1f} s", file=sys.stderr, flush=True)
-        results[c] = r
-        m = cosim.metrics(r)
-        m["status"] = "ok"
-        m["error"] = None
-        rows.append(m)
-
+    results = {}
+    runs = PAPER_RUNS if args.paper_only else RUNS
+    rows = run_rows([(c, cosim.LABELS[c], c, None) for c in runs], args, results, "run")
     print(table(rows, args.stop))
+    rat = ratios(rows)
+    if rat:
+        print("RMS e 2-%g s relative to FIDC (joint 1 / joint 2): " % args.stop
+              + ", ".join(f"{cosim.LABELS[k]} {v[0]:.2f}/{v[1]:.2f}" for k, v in rat.items() if k != "fidc"))
+
+    ablation_rows, robustness = [], {}
+    if not args.paper_only:
+        ablation_rows = run_rows([(k, lab, c, p) for k, (lab, c, p, _) in ABLATION.items()], args, {}, "ablation")
+        for r in ablation_rows:
+            r["why"] = ABLATION[r["controller"]][3]
+        print()
+        print("Ablation and sensitivity of the beyond-paper configuration (what did not work):")
+        print(table(ablation_rows, args.stop))
+        for i, (scen, plant) in enumerate(ROBUSTNESS.items(), start=1):
+            robustness[scen] = run_rows([(c, cosim.LABELS[c], c, None, plant) for c in ROBUSTNESS_RUNS],
+                                        args, {}, f"robustness {i}/{len(ROBUSTNESS)}")
+        print()
+        print("Robustness: the same controllers (same parameters) on a changed plant")
+        print(robustness_table([r for r in rows if r["controller"] in ROBUSTNESS_RUNS], robustness))
 
     (out / "metrics.json").write_text(json.dumps({
         "scenario": {
@@ -224,15 +397,22 @@ def main(argv=None):
             "step_s": args.step, "stop_s": args.stop, "steps": n,
             "reference": "q_d = sin(2 pi t) for both joints",
             "windows": {"rms_e_0_10": [0, args.stop], "rms_e_2_10": [2, args.stop],
-                        "max_abs_e_2_10": [2, args.stop], "rms_obs_qd_err": [0.5, args.stop]},
+                        "max_abs_e_2_10": [2, args.stop], "rms_obs_qd_err": [0.5, args.stop],
+                        "peak_obs_qd_err_0_01": [0, 0.1], "hf_tau": [2, args.stop]},
             "units": {"rms_e_0_10": "rad", "rms_e_2_10": "rad", "max_abs_e_2_10": "rad",
                       "peak_abs_tau": "N.m", "rms_tau": "N.m", "rms_obs_qd_err": "rad/s",
-                      "wall_time_s": "s"},
+                      "peak_obs_qd_err_0_01": "rad/s", "hf_tau": "N.m", "wall_time_s": "s"},
+            "hf_tau": "RMS of tau minus its 10 ms moving average (torque chatter / limit cycle)",
             "per_joint": "lists are [joint 1, joint 2]",
         },
         "runs": [{k: v for k, v in r.items() if k != "error_short"} for r in rows],
+        "rms_e_2_10_relative_to_fidc": rat,
+        "ablation": [{k: v for k, v in r.items() if k != "error_short"} for r in ablation_rows],
+        "robustness": {scen: [{k: v for k, v in r.items() if k != "error_short"} for r in rr]
+                       for scen, rr in robustness.items()},
     }, indent=2) + "\n")
-    flat = [flat_row(r) for r in rows]
+    flat = [dict(flat_row(r), table="main") for r in rows] + [dict(flat_row(r), table="ablation") for r in ablation_rows]
+    flat += [dict(flat_row(r), table=f"robustness: {scen}") for scen, rr in robustness.items() for r in rr]
     with open(out / "metrics.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(flat[0]))
         w.writeheader()
@@ -240,7 +420,35 @@ def main(argv=None):
     written = [out / "metrics.json", out / "metrics.csv"]
     if not args.no_figures:
         written += figures(results, out)
-    print("wrote " + ", ".join(str(p) for p in written), file=sys.stderr)
+
+    if not (args.no_sweep or args.paper_only):
+        print(f"Communication-step sweep: {len(SWEEP_RUNS)} controllers x {len(sweep.STEPS)} steps, "
+              f"{args.stop:g} s each", file=sys.stderr, flush=True)
+        srows = sweep.run_sweep(SWEEP_RUNS, stop=args.stop, fmu_dir=args.fmu_dir, progress=lambda lab: Progress("  sweep: " + lab))
+        print()
+        print("Communication-step sweep (class; RMS e 2-%g s joint 1/2). Rule: %s" % (
+            args.stop, " ".join(sweep.classify.__doc__.split())))
+        print(sweep.table(srows))
+        print("largest step at which the controller (and every smaller step) tracks: " + ", ".join(
+            f"{cosim.LABELS[c]} {sweep.fmt_step(h) if h else 'none'}"
+            for c, h in ((c, sweep.largest_ok_step(srows, c)) for c in SWEEP_RUNS)))
+        written += sweep.write(srows, out, with_figure=not args.no_figures)
+
+    if not (args.no_verify or args.paper_only) and args.step == 5e-5:
+        import verify
+
+        print("Verification against the independent scipy integration (tools/verify.py) ...", file=sys.stderr, flush=True)
+        vrows = verify.verification(args.fmu_dir, step=args.step, sampled_stop=min(2.0, args.stop),
+                                    continuous_stop=args.stop,
+                                    log=lambda m: print("  " + m, file=sys.stderr, flush=True))
+        print()
+        print("Verification: FMU co-simulation vs. independent integration (sampled-data loop over "
+              f"{min(2.0, args.stop):g} s, continuous loop over {args.stop:g} s; regularised Coulomb sgn, delta 1e-4 rad/s)")
+        print(verify.verification_table(vrows))
+        (out / "verification.json").write_text(json.dumps(vrows, indent=2) + "\n")
+        written.append(out / "verification.json")
+
+    print(f"wrote {', '.join(str(p) for p in written)} ({time.perf_counter() - wall0:.0f} s)", file=sys.stderr)
     return 0 if all(r["status"] == "ok" for r in rows) else 2
 
 

@@ -1,7 +1,10 @@
 //! OftcController: the finite-time output-feedback controller eq. (23) with the high-gain
 //! observer eq. (22). Needs only the measured angles.
 
-use crate::control::{FiniteTimeGains, HighGainObserver, ObserverGains, Reference, oftc_torque};
+use crate::control::{
+    ExtendedHighGainObserver, ExtendedObserverGains, FiniteTimeGains, HighGainObserver, ObserverGains,
+    OftcOptions, Reference, oftc_torque, oftc_torque_extended, scaled_inertia,
+};
 use crate::dynamics::{ArmParameters, Vec2};
 use crate::fmi::model::{Model, Unit::*, Variable};
 use crate::models::nonfinite;
@@ -17,14 +20,27 @@ pub struct OftcController {
     pub observer_friction: bool,
     pub observer: HighGainObserver,
     pub tau: Vec2,
+    // --- beyond the paper (issue 5); the defaults select the paper's law exactly ---------
+    /// Khalil's extended high-gain observer (third state sigma_hat, cancelled in τ).
+    pub extended_observer: bool,
+    /// h3 of the extended observer.
+    pub h3: f64,
+    /// Scale s of the inertial parameters used by observer and control-law model terms.
+    pub model_inertia_scale: f64,
+    pub options: OftcOptions,
+    /// Estimate of the lumped uncertainty (extended observer only; 0 otherwise).
+    pub sigma_hat: Vec2,
 }
 
-/// tau[i] in Initialization Mode: eq. (23) with q̂̇ = 0, row i.
+/// tau[i] in Initialization Mode: eq. (23) with q̂̇ = 0, row i (σ̂ = 0 and F0(0) = 0 there, so the
+/// extended observer and the friction compensation add nothing; the saturation limits act only
+/// beyond |τ| = 228 N.m; model_inertia_scale scales M0 and C0).
 macro_rules! tau_dependencies {
     (1) => { ["q[1]", "q[2]", "q_ref[1]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]",
-              "Kp[1]", "Kd[1]", "alpha1", "p_nom[1]", "p_nom[2]", "p_nom[3]", "p_nom[4]"] };
+              "Kp[1]", "Kd[1]", "alpha1", "p_nom[1]", "p_nom[2]", "p_nom[3]", "p_nom[4]",
+              "model_inertia_scale"] };
     (2) => { ["q[2]", "q_ref[2]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]",
-              "Kp[2]", "Kd[2]", "alpha1", "p_nom[2]", "p_nom[3]", "p_nom[4]"] };
+              "Kp[2]", "Kd[2]", "alpha1", "p_nom[2]", "p_nom[3]", "p_nom[4]", "model_inertia_scale"] };
 }
 
 impl OftcController {
@@ -34,10 +50,41 @@ impl OftcController {
         0.05 * g.epsilon / g.h1.max(g.h2.sqrt()).max(1.0)
     }
 
+    /// True with the default parameters: eqs. (22), (23) exactly as printed, through the
+    /// original code path (so the outputs are bitwise those of the paper's law).
+    fn is_paper_law(&self) -> bool {
+        !self.extended_observer && self.model_inertia_scale == 1.0 && self.options == OftcOptions::PAPER
+    }
+
     fn torque(&self) -> Result<Vec2, String> {
-        let tau = oftc_torque(&self.nominal, &self.gains, &self.q, &self.observer.qd_hat, &self.reference);
+        let tau = if self.is_paper_law() {
+            oftc_torque(&self.nominal, &self.gains, &self.q, &self.observer.qd_hat, &self.reference)
+        } else {
+            let model = scaled_inertia(&self.nominal, self.model_inertia_scale);
+            let sigma = if self.extended_observer { Some(&self.sigma_hat) } else { None };
+            oftc_torque_extended(&model, &self.gains, &self.options, &self.q, &self.observer.qd_hat, sigma, &self.reference)
+        };
         nonfinite("tau", &tau)?;
         Ok(tau)
+    }
+
+    fn extended_gains(&self) -> ExtendedObserverGains {
+        let g = &self.observer_gains;
+        ExtendedObserverGains { h1: g.h1, h2: g.h2, h3: self.h3, epsilon: g.epsilon }
+    }
+
+    /// The observer across one step, beyond-the-paper path: (observer, sigma_hat) after it.
+    fn advance_beyond(&self, tau: &Vec2, h: f64) -> Result<(HighGainObserver, Vec2), String> {
+        let model = scaled_inertia(&self.nominal, self.model_inertia_scale);
+        if self.extended_observer {
+            let gains = self.extended_gains();
+            let x = ExtendedHighGainObserver { q_hat: self.observer.q_hat, qd_hat: self.observer.qd_hat, sigma_hat: self.sigma_hat };
+            let x = x.advanced(&model, &gains, self.observer_friction, &self.q, tau, h, ExtendedHighGainObserver::substep(&gains))?;
+            Ok((HighGainObserver { q_hat: x.q_hat, qd_hat: x.qd_hat }, x.sigma_hat))
+        } else {
+            let o = self.observer.advanced(&model, &self.observer_gains, self.observer_friction, &self.q, tau, h, self.observer_substep())?;
+            Ok((o, Vec2::zeros()))
+        }
     }
 }
 
@@ -85,6 +132,25 @@ impl Model for OftcController {
         real!("fc_nom[2]", Parameter, Fixed, Some(NewtonMetre), 0.0447, [0.0, 1e3], |m| m.nominal.fc[1], "Nominal Coulomb friction of joint 2"),
         boolean_parameter!("observer_friction", Fixed, false, |m| m.observer_friction,
             "If true, the observer's H also subtracts the nominal friction F0(p2_hat); false is the paper's eq. (22)"),
+        // --- beyond the paper: the defaults keep eqs. (22), (23) exactly -------------------
+        boolean_parameter!("extended_observer", Fixed, false, |m| m.extended_observer,
+            "If true, Khalil's extended high-gain observer: a third state sigma_hat (dsigma_hat/dt = (h3/epsilon^3)(q - p1_hat), added to dp2_hat/dt) estimates the lumped uncertainty, and tau -= M(q) sat(sigma_hat) cancels it; false is the paper's eq. (22)"),
+        real!("h3", Parameter, Tunable, None, 1.0, [1e-6, 1e6], |m| m.h3,
+            "Extended observer gain h3 (s^3 + h1 s^2 + h2 s + h3 Hurwitz: h1 h2 > h3 > 0; critically damped: h1 = h2 = 3, h3 = 1)"),
+        boolean_parameter!("friction_compensation", Fixed, false, |m| m.options.friction_compensation,
+            "If true, tau += F0(v), the nominal friction at the (saturated) velocity estimate v; false is the paper's eq. (23)"),
+        real!("model_inertia_scale", Parameter, Fixed, None, 1.0, [1e-3, 1e3], |m| m.model_inertia_scale,
+            "Factor s on the inertial parameters p_nom used by the observer and by the control law (M, C terms and the cancellation); 1 is the paper"),
+        real!("qd_hat_max", Parameter, Tunable, Some(RadPerSecond), 1e6, [1e-3, 1e12], |m| m.options.qd_hat_max,
+            "Saturation |v_i| <= qd_hat_max of the velocity estimate used by the control law (against observer peaking); 1e6 = off"),
+        real!("sigma_hat_max", Parameter, Tunable, Some(RadPerSecondSquared), 1e9, [1e-3, 1e12], |m| m.options.sigma_hat_max,
+            "Saturation of sigma_hat in the control law's cancellation; 1e9 = off"),
+        real!("tau_max", Parameter, Tunable, Some(NewtonMetre), 1e9, [1e-3, 1e12], |m| m.options.tau_max,
+            "Saturation |tau_i| <= tau_max of the control torque; 1e9 = off"),
+        real_output!("sigma_hat[1]", Some(RadPerSecondSquared), |m| m.sigma_hat[0], [],
+            "Extended observer estimate of the lumped uncertainty (acceleration) of joint 1 at the end of the step; 0 unless extended_observer"),
+        real_output!("sigma_hat[2]", Some(RadPerSecondSquared), |m| m.sigma_hat[1], [],
+            "Extended observer estimate of the lumped uncertainty of joint 2; 0 unless extended_observer"),
     ];
 
     fn blank() -> Self {
@@ -97,6 +163,11 @@ impl Model for OftcController {
             observer_friction: false,
             observer: HighGainObserver::new(Vec2::zeros()),
             tau: Vec2::zeros(),
+            extended_observer: false,
+            h3: 1.0,
+            model_inertia_scale: 1.0,
+            options: OftcOptions::PAPER,
+            sigma_hat: Vec2::zeros(),
         }
     }
 
@@ -107,12 +178,18 @@ impl Model for OftcController {
     fn initialize(&mut self, _start_time: f64) -> Result<(), String> {
         // p1_hat(t0) = measured q(t0), p2_hat(t0) = 0.
         self.observer = HighGainObserver::new(self.q);
+        self.sigma_hat = Vec2::zeros();
         self.tau = self.torque()?;
         Ok(())
     }
 
     fn do_step(&mut self, _t: f64, h: f64) -> Result<(), String> {
         let tau = self.torque()?;
+        if !self.is_paper_law() {
+            let (observer, sigma_hat) = self.advance_beyond(&tau, h)?;
+            (self.tau, self.observer, self.sigma_hat) = (tau, observer, sigma_hat);
+            return Ok(());
+        }
         let observer = self.observer.advanced(
             &self.nominal,
             &self.observer_gains,
@@ -127,20 +204,111 @@ impl Model for OftcController {
         Ok(())
     }
 
-    const INTERNAL_STATE_LEN: usize = 6;
+    const INTERNAL_STATE_LEN: usize = 8;
 
     fn internal_state(&self, out: &mut [f64]) {
-        let (o, t) = (&self.observer, &self.tau);
-        out.copy_from_slice(&[o.q_hat[0], o.q_hat[1], o.qd_hat[0], o.qd_hat[1], t[0], t[1]]);
+        let (o, t, s) = (&self.observer, &self.tau, &self.sigma_hat);
+        out.copy_from_slice(&[o.q_hat[0], o.q_hat[1], o.qd_hat[0], o.qd_hat[1], t[0], t[1], s[0], s[1]]);
     }
 
     fn set_internal_state(&mut self, x: &[f64]) -> Result<(), String> {
         let observer = HighGainObserver { q_hat: Vec2::new(x[0], x[1]), qd_hat: Vec2::new(x[2], x[3]) };
         let tau = Vec2::new(x[4], x[5]);
+        let sigma_hat = Vec2::new(x[6], x[7]);
         nonfinite("q_hat", &observer.q_hat)?;
         nonfinite("qd_hat", &observer.qd_hat)?;
         nonfinite("tau", &tau)?;
-        (self.observer, self.tau) = (observer, tau);
+        nonfinite("sigma_hat", &sigma_hat)?;
+        (self.observer, self.tau, self.sigma_hat) = (observer, tau, sigma_hat);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fmi::model::with_start_values;
+
+    fn drive(m: &mut OftcController, steps: usize) -> Vec<[f64; 8]> {
+        let h = 5e-5;
+        m.q = Vec2::new(0.2, 0.2);
+        m.reference = Reference::paper(0.0);
+        m.initialize(0.0).unwrap();
+        let mut out = Vec::new();
+        for k in 0..steps {
+            let t = k as f64 * h;
+            m.q = Vec2::new(0.2 + 0.8 * (6.0 * t).sin(), 0.2 + 0.9 * (6.5 * t).sin());
+            m.reference = Reference::paper(t);
+            m.do_step(t, h).unwrap();
+            let o = &m.observer;
+            out.push([m.tau[0], m.tau[1], o.q_hat[0], o.q_hat[1], o.qd_hat[0], o.qd_hat[1], m.sigma_hat[0], m.sigma_hat[1]]);
+        }
+        out
+    }
+
+    /// The defaults are the paper's law: the same numbers as the paper's functions called directly.
+    #[test]
+    fn defaults_are_bitwise_the_paper_law() {
+        for friction in [false, true] {
+            let mut m: OftcController = with_start_values();
+            m.observer_friction = friction;
+            assert!(m.is_paper_law());
+            let got = drive(&mut m, 2000);
+            let (nominal, gains, og) = (ArmParameters::NOMINAL, FiniteTimeGains::OFTC_PAPER, ObserverGains::PAPER);
+            let mut obs = HighGainObserver::new(Vec2::new(0.2, 0.2));
+            let h = 5e-5;
+            for (k, row) in got.iter().enumerate() {
+                let t = k as f64 * h;
+                let q = Vec2::new(0.2 + 0.8 * (6.0 * t).sin(), 0.2 + 0.9 * (6.5 * t).sin());
+                let tau = oftc_torque(&nominal, &gains, &q, &obs.qd_hat, &Reference::paper(t));
+                obs = obs.advanced(&nominal, &og, friction, &q, &tau, h, 0.05 * og.epsilon).unwrap();
+                let want = [tau[0], tau[1], obs.q_hat[0], obs.q_hat[1], obs.qd_hat[0], obs.qd_hat[1], 0.0, 0.0];
+                assert_eq!(row.map(f64::to_bits), want.map(f64::to_bits), "step {k}");
+            }
+        }
+    }
+
+    /// Every option at a value that cannot act gives the paper's numbers too (through the
+    /// extended path): saturation limits far away, s = 1, no compensation.
+    #[test]
+    fn inactive_options_reproduce_the_paper_law() {
+        let mut a: OftcController = with_start_values();
+        let mut b: OftcController = with_start_values();
+        b.options.tau_max = 1e8; // not the default: takes the beyond-paper path, never acts
+        assert!(!b.is_paper_law());
+        let (ra, rb) = (drive(&mut a, 2000), drive(&mut b, 2000));
+        for (x, y) in ra.iter().zip(&rb) {
+            for i in 0..8 {
+                assert!((x[i] - y[i]).abs() <= 1e-12 * (1.0 + x[i].abs()), "{x:?} vs {y:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn extended_observer_estimates_and_cancels() {
+        let mut m: OftcController = with_start_values();
+        m.extended_observer = true;
+        m.observer_gains = ObserverGains { h1: 3.0, h2: 3.0, epsilon: 0.01 };
+        let rows = drive(&mut m, 4000);
+        let last = rows.last().unwrap();
+        assert!(last[6] != 0.0 && last[7] != 0.0 && last.iter().all(|x| x.is_finite()));
+        // σ̂ is part of the FMU state (get/set/serialize)
+        let mut internal = [0.0; 8];
+        m.internal_state(&mut internal);
+        let mut n: OftcController = with_start_values();
+        n.set_internal_state(&internal).unwrap();
+        assert_eq!(n.sigma_hat, m.sigma_hat);
+    }
+
+    #[test]
+    fn saturation_limits_the_torque() {
+        let mut m: OftcController = with_start_values();
+        m.options.tau_max = 50.0;
+        m.q = Vec2::new(0.2, 0.2);
+        m.reference = Reference::paper(0.0);
+        m.initialize(0.0).unwrap();
+        assert_eq!(m.tau, Vec2::new(50.0, 50.0)); // unsaturated: 228 N.m
+        m.do_step(0.0, 5e-5).unwrap();
+        assert!(m.tau.amax() <= 50.0);
     }
 }

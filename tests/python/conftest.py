@@ -72,6 +72,15 @@ CONTRACT = {
         + _vec("fv_nom", "parameter", FV_NOM)
         + _vec("fc_nom", "parameter", FC_NOM)
         + [("observer_friction", "parameter", False, None, None)]
+        # beyond the paper (docs/results.md); the defaults keep the paper's law
+        + [("extended_observer", "parameter", False, None, None),
+           ("h3", "parameter", 1.0, None, "tunable"),
+           ("friction_compensation", "parameter", False, None, None),
+           ("model_inertia_scale", "parameter", 1.0, None, None),
+           ("qd_hat_max", "parameter", 1e6, "rad/s", "tunable"),
+           ("sigma_hat_max", "parameter", 1e9, "rad/s2", "tunable"),
+           ("tau_max", "parameter", 1e9, "N.m", "tunable")]
+        + _vec("sigma_hat", "output", [None, None], "rad/s2")
     ),
     "FidcController": (
         _vec("q", "input", [0.0, 0.0], "rad")
