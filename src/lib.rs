@@ -11,5 +11,6 @@
 pub mod control;
 pub mod dynamics;
 pub mod fmi;
+pub mod importer;
 pub mod models;
 pub mod packaging;

@@ -1,0 +1,673 @@
+//! `fmu_bench`: per-step cost of each packaged FMU through the FMI 2.0 C ABI.
+//!
+//! The FMUs are loaded the way any importer loads them (`robot_arm_fmu::importer`: unzip,
+//! dlopen, the C ABI). First the paper's closed loops (OFTC + TwoLinkArm and FIDC +
+//! TwoLinkArm, Gauss–Seidel, h = 50 µs, 10 s) are run once with the native master and their
+//! signals recorded; then each FMU is driven alone by replaying its recorded inputs, so it
+//! walks exactly the paper's trajectory (checked bit for bit on the first repetition) while
+//! only its own `fmi2SetReal` + `fmi2DoStep` + `fmi2GetReal` are timed:
+//!
+//! - OftcController: SetReal(8 inputs), DoStep, GetReal(6 outputs), inputs from the OFTC loop;
+//! - FidcController: SetReal(10 inputs), DoStep, GetReal(2 outputs), from the FIDC loop;
+//! - TwoLinkArm: SetReal(tau), DoStep, GetReal(q, qd), the torques of the OFTC loop.
+//!
+//! Reported per FMU: ns per step (each repetition is one full 10 s run; median, min, max and
+//! quartiles over repetitions, plus the quartiles of 1000-step batches), heap allocations
+//! per step during the stepping loop, and the cost of the set/get calls alone.
+//!
+//! Allocations are counted twice: by a counting `#[global_allocator]` (allocations made by
+//! this process's Rust code: the master and the importer) and by counting `malloc`-family
+//! wrappers that this binary defines (process-wide, including the FMU libraries, each of
+//! which has its own Rust allocator on top of malloc). Because the C library refers to
+//! `malloc`, `calloc`, `realloc` and `free`, the linker exports this binary's definitions
+//! dynamically and the FMU libraries' calls bind to them (glibc supports replacing malloc);
+//! the bench checks that at run time (an `fmi2Instantiate` must be seen allocating) and says
+//! so otherwise. Over-aligned allocations of the FMUs (`posix_memalign`) would not be seen;
+//! `tools/bench` therefore also counts every heap allocation with Valgrind memcheck.
+//!
+//! `--callgrind`: one repetition per FMU with Valgrind client requests around the stepping
+//! loop (`--collect-atstart=no`; toggle on/off, then `CALLGRIND_DUMP_STATS_AT(<model>)`), so
+//! that `valgrind --tool=callgrind --collect-atstart=no fmu_bench --callgrind` writes one
+//! profile part per FMU holding exactly the instructions of its stepping loop. Outside
+//! Valgrind the client requests are no-ops.
+//!
+//! ```text
+//! fmu_bench [--fmu-dir target/fmu] [--reps 11] [--stop 10] [--json FILE] [--callgrind]
+//!           [--only TwoLinkArm|OftcController|FidcController]
+//! ```
+
+#[path = "shared/runner.rs"]
+mod runner;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+use robot_arm_fmu::importer::{Error, Fmu};
+use runner::{Config, Controller, Row, Sink};
+
+// ---- allocation counting -----------------------------------------------------------------
+
+static HOST_ALLOCS: AtomicU64 = AtomicU64::new(0);
+static PROCESS_ALLOCS: AtomicU64 = AtomicU64::new(0);
+
+/// Counts every allocation of this binary's Rust code, then delegates to the system allocator.
+struct CountingAllocator;
+
+// SAFETY: every method forwards to `System` with the same arguments (upholding its contract)
+// and only increments an atomic counter besides.
+unsafe impl GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        HOST_ALLOCS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded unchanged.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        HOST_ALLOCS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded unchanged.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        HOST_ALLOCS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded unchanged.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: CountingAllocator = CountingAllocator;
+
+/// Counting replacements of the C allocation functions (glibc supports replacing malloc);
+/// they forward to glibc's own `__libc_*` entry points and allocate nothing themselves.
+mod c_alloc {
+    use std::ffi::{c_int, c_void};
+    use std::sync::atomic::Ordering;
+
+    use super::PROCESS_ALLOCS;
+
+    unsafe extern "C" {
+        fn __libc_malloc(size: usize) -> *mut c_void;
+        fn __libc_calloc(n: usize, size: usize) -> *mut c_void;
+        fn __libc_realloc(p: *mut c_void, size: usize) -> *mut c_void;
+        fn __libc_free(p: *mut c_void);
+        fn __libc_memalign(align: usize, size: usize) -> *mut c_void;
+        fn __libc_valloc(size: usize) -> *mut c_void;
+        fn __libc_pvalloc(size: usize) -> *mut c_void;
+    }
+
+    #[inline]
+    fn count() {
+        PROCESS_ALLOCS.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// # Safety
+    /// The C `malloc` contract.
+    #[unsafe(no_mangle)]
+    pub unsafe extern "C" fn malloc(size: usize) -> *mut c_void {
+        count();
+        // SAFETY: glibc's malloc, same contract.
+        unsafe { __libc_malloc(size) }
+    }
+
+    /// # Safety
+    /// The C `calloc` contract.
+    #[unsafe(no_mangle)]
+    pub unsafe extern "C" fn calloc(n: usize, size: usize) -> *mut c_void {
+        count();
+        // SAFETY: glibc's calloc, same contract.
+        unsafe { __libc_calloc(n, size) }
+    }
+
+    /// # Safety
+    /// The C `realloc` contract.
+    #[unsafe(no_mangle)]
+    pub unsafe extern "C" fn realloc(p: *mut c_void, size: usize) -> *mut c_void {
+        count();
+        // SAFETY: glibc's realloc, same contract.
+        unsafe { __libc_realloc(p, size) }
+    }
+
+    /// # Safety
+    /// The C `free` contract.
+    #[unsafe(no_mangle)]
+    pub unsafe extern "C" fn free(p: *mut c_void) {
+        // SAFETY: glibc's free, same contract (every block came from glibc's allocator).
+        unsafe { __libc_free(p) }
+    }
+
+    /// # Safety
+    /// The C `memalign` contract.
+    #[unsafe(no_mangle)]
+    pub unsafe extern "C" fn memalign(align: usize, size: usize) -> *mut c_void {
+        count();
+        // SAFETY: glibc's memalign, same contract.
+        unsafe { __libc_memalign(align, size) }
+    }
+
+    /// # Safety
+    /// The C `aligned_alloc` contract.
+    #[unsafe(no_mangle)]
+    pub unsafe extern "C" fn aligned_alloc(align: usize, size: usize) -> *mut c_void {
+        count();
+        // SAFETY: glibc implements aligned_alloc as memalign.
+        unsafe { __libc_memalign(align, size) }
+    }
+
+    /// # Safety
+    /// The C `posix_memalign` contract: `out` is writable.
+    #[unsafe(no_mangle)]
+    pub unsafe extern "C" fn posix_memalign(out: *mut *mut c_void, align: usize, size: usize) -> c_int {
+        count();
+        if !align.is_power_of_two() || align % size_of::<*mut c_void>() != 0 {
+            return libc::EINVAL;
+        }
+        // SAFETY: glibc's memalign with a valid alignment.
+        let p = unsafe { __libc_memalign(align, size) };
+        if p.is_null() && size != 0 {
+            return libc::ENOMEM;
+        }
+        // SAFETY: `out` is writable by the caller's contract.
+        unsafe { *out = p };
+        0
+    }
+
+    /// # Safety
+    /// The C `valloc` contract.
+    #[unsafe(no_mangle)]
+    pub unsafe extern "C" fn valloc(size: usize) -> *mut c_void {
+        count();
+        // SAFETY: glibc's valloc.
+        unsafe { __libc_valloc(size) }
+    }
+
+    /// # Safety
+    /// The C `pvalloc` contract.
+    #[unsafe(no_mangle)]
+    pub unsafe extern "C" fn pvalloc(size: usize) -> *mut c_void {
+        count();
+        // SAFETY: glibc's pvalloc.
+        unsafe { __libc_pvalloc(size) }
+    }
+}
+
+fn allocs() -> (u64, u64) {
+    (HOST_ALLOCS.load(Ordering::Relaxed), PROCESS_ALLOCS.load(Ordering::Relaxed))
+}
+
+// ---- Valgrind client requests --------------------------------------------------------------
+
+mod valgrind {
+    const CALLGRIND_BASE: u64 = ((b'C' as u64) << 24) | ((b'T' as u64) << 16);
+    const DUMP_STATS_AT: u64 = CALLGRIND_BASE + 3;
+    const ZERO_STATS: u64 = CALLGRIND_BASE + 1;
+    const TOGGLE_COLLECT: u64 = CALLGRIND_BASE + 2;
+
+    #[cfg(target_arch = "x86_64")]
+    fn request(code: u64, arg1: u64) -> u64 {
+        let args: [u64; 6] = [code, arg1, 0, 0, 0, 0];
+        let result: u64;
+        // SAFETY: Valgrind's amd64 client-request sequence (valgrind.h): the four rotations
+        // of rdi add up to 128 bits (rdi is unchanged) and `xchg rbx, rbx` is a no-op, so
+        // outside Valgrind nothing happens and rdx keeps the default 0; under Valgrind the
+        // core reads the request from the array rax points to, which lives across the asm.
+        unsafe {
+            std::arch::asm!(
+                "rol rdi, 3", "rol rdi, 13", "rol rdi, 61", "rol rdi, 51", "xchg rbx, rbx",
+                inout("rdx") 0u64 => result,
+                in("rax") args.as_ptr(),
+                inout("rdi") 0u64 => _,
+                options(nostack),
+            );
+        }
+        result
+    }
+
+    #[cfg(not(target_arch = "x86_64"))]
+    fn request(_code: u64, _arg1: u64) -> u64 {
+        0
+    }
+
+    pub fn zero_stats() {
+        request(ZERO_STATS, 0);
+    }
+    pub fn toggle_collect() {
+        request(TOGGLE_COLLECT, 0);
+    }
+    pub fn dump_stats_at(name: &std::ffi::CStr) {
+        request(DUMP_STATS_AT, name.as_ptr() as u64);
+    }
+}
+
+// ---- the recorded paper trajectories -------------------------------------------------------
+
+/// One recorded closed loop: per communication point the record row and the held torque.
+struct Trajectory {
+    t: Vec<f64>,
+    rec: Vec<[f64; 10]>,
+    tau: Vec<[f64; 2]>,
+    /// Controller outputs after each step: tau + (OFTC) q_hat, qd_hat at t_k+1.
+    hat: Vec<[f64; 4]>,
+    /// Controller outputs in Initialization Mode (tau(t0), hat(t0)).
+    init_out: [f64; 6],
+}
+
+struct Recorder(Trajectory);
+
+impl Sink for Recorder {
+    fn row(&mut self, row: &Row<'_>) {
+        let tr = &mut self.0;
+        tr.t.push(row.t);
+        tr.rec.push(*row.rec);
+        if let Some(tau) = row.tau {
+            tr.tau.push(tau);
+        }
+        if let Some(h) = row.hat {
+            if row.k == 0 {
+                tr.init_out[2..6].copy_from_slice(&h);
+            } else {
+                tr.hat.push(h);
+            }
+        }
+    }
+}
+
+fn record(controller: Controller, fmu_dir: &std::path::Path, stop: f64) -> Result<Trajectory, String> {
+    let mut cfg = Config::paper(controller, fmu_dir);
+    cfg.stop = stop;
+    let n = cfg.steps()?;
+    let mut r = Recorder(Trajectory {
+        t: Vec::with_capacity(n + 1),
+        rec: Vec::with_capacity(n + 1),
+        tau: Vec::with_capacity(n),
+        hat: Vec::with_capacity(n),
+        init_out: [0.0; 6],
+    });
+    runner::run(&cfg, &mut r).map_err(|f| format!("recording the {} loop: {} at t = {}", controller.name(), f.error, f.time))?;
+    let mut tr = r.0;
+    tr.init_out[0..2].copy_from_slice(&tr.tau[0]);
+    Ok(tr)
+}
+
+// ---- one FMU, replayed -----------------------------------------------------------------------
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Role {
+    Plant,
+    Oftc,
+    Fidc,
+}
+
+impl Role {
+    fn model(self) -> &'static str {
+        match self {
+            Role::Plant => "TwoLinkArm",
+            Role::Oftc => "OftcController",
+            Role::Fidc => "FidcController",
+        }
+    }
+}
+
+struct FmuResult {
+    model: &'static str,
+    steps: usize,
+    reps: Vec<f64>,    // ns/step of each full run
+    batches: Vec<f64>, // ns/step of each 1000-step batch, all runs
+    setget_ns: Vec<f64>,
+    host_allocs_per_step: f64,
+    process_allocs_per_step: f64,
+    host_allocs_init: u64,
+    process_allocs_init: u64,
+    verified: bool,
+}
+
+const BATCH: usize = 1000;
+
+/// One FMU with its replay prepared: value references, the inputs of every step laid out
+/// as the set call takes them, and room for the outputs.
+struct Replay<'a> {
+    role: Role,
+    fmu: &'a Fmu,
+    tr: &'a Trajectory,
+    in_vr: Vec<u32>,
+    out_vr: Vec<u32>,
+    inputs: Vec<f64>,
+    init_in: Vec<f64>,
+    h: Vec<f64>,
+    outputs: Vec<f64>,
+    batch_times: Vec<f64>,
+    max_host: u64,
+    max_proc: u64,
+    runs: usize,
+    res: FmuResult,
+}
+
+impl<'a> Replay<'a> {
+    fn new(role: Role, fmu: &'a Fmu, tr: &'a Trajectory) -> Result<Replay<'a>, Error> {
+        let (in_names, out_names): (&[&str], &[&str]) = match role {
+            Role::Plant => (&runner::TAU, &runner::PLANT_OUT),
+            Role::Oftc => (&runner::OFTC_IN, &runner::OFTC_OUT),
+            Role::Fidc => (&runner::FIDC_IN, &runner::FIDC_OUT),
+        };
+        let in_vr = fmu.vrs(in_names)?;
+        let out_vr = fmu.vrs(out_names)?;
+        let n = tr.tau.len();
+        let mut inputs: Vec<f64> = Vec::with_capacity(n * in_vr.len());
+        for k in 0..n {
+            match role {
+                Role::Plant => inputs.extend_from_slice(&tr.tau[k]),
+                Role::Oftc => inputs.extend_from_slice(&tr.rec[k][2..10]),
+                Role::Fidc => inputs.extend_from_slice(&tr.rec[k][0..10]),
+            }
+        }
+        let init_in: Vec<f64> = match role {
+            Role::Plant => tr.init_out[0..2].to_vec(),
+            Role::Oftc => tr.rec[0][2..10].to_vec(),
+            Role::Fidc => tr.rec[0][0..10].to_vec(),
+        };
+        let h: Vec<f64> = (0..n).map(|k| tr.t[k + 1] - tr.t[k]).collect();
+        let outputs = vec![0.0; n * out_vr.len()];
+        Ok(Replay {
+            role,
+            fmu,
+            tr,
+            in_vr,
+            out_vr,
+            inputs,
+            init_in,
+            h,
+            outputs,
+            batch_times: Vec::with_capacity(n / BATCH + 1),
+            max_host: 0,
+            max_proc: 0,
+            runs: 0,
+            res: FmuResult {
+                model: role.model(),
+                steps: n,
+                reps: vec![],
+                batches: vec![],
+                setget_ns: vec![],
+                host_allocs_per_step: 0.0,
+                process_allocs_per_step: 0.0,
+                host_allocs_init: 0,
+                process_allocs_init: 0,
+                verified: false,
+            },
+        })
+    }
+
+    /// One full run (instantiate, initialize, every step, terminate, free). `record`: keep
+    /// its timings (false for the warm-up); `callgrind`: bracket the loop with client requests.
+    fn run(&mut self, record: bool, callgrind: bool) -> Result<(), Error> {
+        let (n, n_in, n_out) = (self.res.steps, self.in_vr.len(), self.out_vr.len());
+        let tr = self.tr;
+        let a_init = allocs();
+        let mut inst = self.fmu.instantiate(None, false)?;
+        inst.setup_experiment(None, tr.t[0], Some(tr.t[n]))?;
+        inst.enter_initialization_mode()?;
+        let mut init_out = [0.0f64; 6];
+        match self.role {
+            Role::Plant => {
+                let mut o = [0.0; 4];
+                inst.get_real(&self.out_vr, &mut o)?;
+                inst.set_real(&self.in_vr, &self.init_in)?;
+            }
+            _ => {
+                inst.set_real(&self.in_vr, &self.init_in)?;
+                inst.get_real(&self.out_vr, &mut init_out[..n_out])?;
+            }
+        }
+        inst.exit_initialization_mode()?;
+        let a0 = allocs();
+        if self.runs == 0 {
+            self.res.host_allocs_init = a0.0 - a_init.0;
+            self.res.process_allocs_init = a0.1 - a_init.1;
+        }
+        self.batch_times.clear();
+        if callgrind {
+            valgrind::zero_stats();
+            valgrind::toggle_collect();
+        }
+        let (inputs, outputs, h, in_vr, out_vr) = (&self.inputs, &mut self.outputs, &self.h, &self.in_vr, &self.out_vr);
+        let start = Instant::now();
+        let mut mark = start;
+        let mut k = 0;
+        while k < n {
+            let end = (k + BATCH).min(n);
+            for j in k..end {
+                inst.set_real(in_vr, &inputs[j * n_in..(j + 1) * n_in])?;
+                inst.do_step(tr.t[j], h[j], true)?;
+                inst.get_real(out_vr, &mut outputs[j * n_out..(j + 1) * n_out])?;
+            }
+            if !callgrind {
+                let now = Instant::now();
+                self.batch_times.push((now - mark).as_secs_f64() * 1e9 / (end - k) as f64);
+                mark = now;
+            }
+            k = end;
+        }
+        let elapsed = start.elapsed().as_secs_f64();
+        if callgrind {
+            valgrind::toggle_collect();
+            let name = std::ffi::CString::new(self.role.model()).unwrap();
+            valgrind::dump_stats_at(&name);
+        }
+        let a1 = allocs();
+        self.max_host = self.max_host.max(a1.0 - a0.0);
+        self.max_proc = self.max_proc.max(a1.1 - a0.1);
+        if self.runs == 0 {
+            self.res.verified = verify(self.role, tr, outputs, n_out, &init_out);
+        }
+        if record {
+            self.res.reps.push(elapsed * 1e9 / n as f64);
+            self.res.batches.extend_from_slice(&self.batch_times);
+            // the set/get calls alone, at the final state (a lenient but legal sequence)
+            let m = 20_000usize.min(n);
+            let s0 = Instant::now();
+            for j in 0..m {
+                inst.set_real(in_vr, &inputs[j * n_in..(j + 1) * n_in])?;
+                inst.get_real(out_vr, &mut outputs[j * n_out..(j + 1) * n_out])?;
+            }
+            self.res.setget_ns.push(s0.elapsed().as_secs_f64() * 1e9 / m as f64);
+        }
+        let _ = inst.terminate();
+        self.runs += 1;
+        self.res.host_allocs_per_step = self.max_host as f64 / n as f64;
+        self.res.process_allocs_per_step = self.max_proc as f64 / n as f64;
+        Ok(())
+    }
+}
+
+/// The replay walked the recorded closed-loop trajectory, bit for bit.
+fn verify(role: Role, tr: &Trajectory, outputs: &[f64], n_out: usize, init_out: &[f64; 6]) -> bool {
+    let n = tr.tau.len();
+    let same = |a: f64, b: f64| a.to_bits() == b.to_bits();
+    (0..n).all(|k| {
+        let o = &outputs[k * n_out..(k + 1) * n_out];
+        match role {
+            Role::Plant => (0..4).all(|i| same(o[i], tr.rec[k + 1][i])),
+            Role::Oftc => same(o[0], tr.tau[k][0]) && same(o[1], tr.tau[k][1]) && (0..4).all(|i| same(o[2 + i], tr.hat[k][i])),
+            Role::Fidc => same(o[0], tr.tau[k][0]) && same(o[1], tr.tau[k][1]),
+        }
+    }) && match role {
+        Role::Oftc => (0..4).all(|i| same(init_out[2 + i], tr.init_out[2 + i])),
+        _ => true,
+    }
+}
+
+// ---- statistics and output -------------------------------------------------------------------
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let pos = q * (sorted.len() - 1) as f64;
+    let (i, f) = (pos.floor() as usize, pos - pos.floor());
+    if i + 1 < sorted.len() { sorted[i] * (1.0 - f) + sorted[i + 1] * f } else { sorted[i] }
+}
+
+fn stats_json(v: &[f64]) -> String {
+    let mut s = v.to_vec();
+    s.sort_by(|a, b| a.total_cmp(b));
+    format!(
+        "{{\"median\": {:.3}, \"min\": {:.3}, \"max\": {:.3}, \"q1\": {:.3}, \"q3\": {:.3}, \"n\": {}}}",
+        quantile(&s, 0.5),
+        s.first().copied().unwrap_or(f64::NAN),
+        s.last().copied().unwrap_or(f64::NAN),
+        quantile(&s, 0.25),
+        quantile(&s, 0.75),
+        s.len()
+    )
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(|a, b| a.total_cmp(b));
+    quantile(&s, 0.5)
+}
+
+struct Args {
+    fmu_dir: PathBuf,
+    reps: usize,
+    stop: f64,
+    json: Option<PathBuf>,
+    callgrind: bool,
+    only: Option<String>,
+}
+
+fn parse_args() -> Result<Args, String> {
+    let mut a = Args { fmu_dir: "target/fmu".into(), reps: 11, stop: 10.0, json: None, callgrind: false, only: None };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        let mut value = || it.next().ok_or_else(|| format!("{flag} needs a value"));
+        match flag.as_str() {
+            "--fmu-dir" => a.fmu_dir = value()?.into(),
+            "--reps" => a.reps = value()?.parse().map_err(|_| "--reps: not a number")?,
+            "--stop" => a.stop = value()?.parse().map_err(|_| "--stop: not a number")?,
+            "--json" => a.json = Some(value()?.into()),
+            "--only" => a.only = Some(value()?),
+            "--callgrind" => a.callgrind = true,
+            "-h" | "--help" => {
+                println!("usage: fmu_bench [--fmu-dir DIR] [--reps N] [--stop T] [--json FILE] [--callgrind] [--only MODEL]");
+                std::process::exit(0);
+            }
+            other => return Err(format!("unknown argument {other:?}")),
+        }
+    }
+    if a.reps == 0 {
+        return Err("--reps must be >= 1".into());
+    }
+    Ok(a)
+}
+
+/// Whether the FMU libraries' malloc calls reach this binary's counting wrappers.
+fn fmu_allocs_visible(fmu: &Fmu) -> bool {
+    let before = allocs();
+    let inst = fmu.instantiate(None, false);
+    let after = allocs();
+    drop(inst);
+    after.1 - before.1 > after.0 - before.0
+}
+
+fn main() {
+    let args = match parse_args() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("fmu_bench: {e}");
+            std::process::exit(1);
+        }
+    };
+    let oftc_tr = record(Controller::Oftc, &args.fmu_dir, args.stop).unwrap_or_else(|e| die(&e));
+    let fidc_tr = record(Controller::Fidc, &args.fmu_dir, args.stop).unwrap_or_else(|e| die(&e));
+    let roles = [(Role::Oftc, &oftc_tr), (Role::Fidc, &fidc_tr), (Role::Plant, &oftc_tr)];
+    let roles: Vec<_> = roles.into_iter().filter(|(r, _)| args.only.as_deref().is_none_or(|o| o == r.model())).collect();
+    let fmus: Vec<Fmu> = roles
+        .iter()
+        .map(|(role, _)| Fmu::load(runner::fmu_path(&args.fmu_dir, role.model())).unwrap_or_else(|e| die(&e.to_string())))
+        .collect();
+    let visible = fmus.iter().all(fmu_allocs_visible);
+    let mut replays: Vec<Replay<'_>> = roles
+        .iter()
+        .zip(&fmus)
+        .map(|((role, tr), fmu)| Replay::new(*role, fmu, tr).unwrap_or_else(|e| die(&e.to_string())))
+        .collect();
+    if args.callgrind {
+        for r in &mut replays {
+            r.run(false, true).unwrap_or_else(|e| die(&e.to_string()));
+        }
+    } else {
+        // a warm-up run each, then the runs interleaved FMU by FMU, so that a slow phase of
+        // the machine does not fall on one FMU only
+        for r in &mut replays {
+            r.run(false, false).unwrap_or_else(|e| die(&e.to_string()));
+        }
+        for _ in 0..args.reps {
+            for r in &mut replays {
+                r.run(true, false).unwrap_or_else(|e| die(&e.to_string()));
+            }
+        }
+    }
+    let results: Vec<FmuResult> = replays.into_iter().map(|r| r.res).collect();
+    for r in &results {
+        if !args.callgrind {
+            eprintln!(
+                "{:<15} {:>8.1} ns/step (median of {} runs of {} steps; min {:.1}, max {:.1}); set+get alone {:.1} ns; \
+                 allocations/step: host {}, process {}{}; replay {}",
+                r.model,
+                median(&r.reps),
+                r.reps.len(),
+                r.steps,
+                r.reps.iter().cloned().fold(f64::INFINITY, f64::min),
+                r.reps.iter().cloned().fold(0.0, f64::max),
+                median(&r.setget_ns),
+                r.host_allocs_per_step,
+                r.process_allocs_per_step,
+                if visible { "" } else { " (FMU mallocs NOT visible)" },
+                if r.verified { "bit-identical to the closed loop" } else { "DIFFERS from the closed loop" }
+            );
+        }
+    }
+    if args.callgrind {
+        eprintln!("fmu_bench: callgrind parts dumped for {} FMU(s)", results.len());
+        return;
+    }
+    let mut json = String::from("{\n  \"h_s\": 5e-5,\n");
+    json.push_str(&format!("  \"stop_s\": {},\n", runner::num(args.stop)));
+    json.push_str(&format!("  \"fmu_dir\": \"{}\",\n", args.fmu_dir.display()));
+    json.push_str(&format!("  \"fmu_malloc_counting\": {visible},\n  \"fmus\": {{\n"));
+    for (i, r) in results.iter().enumerate() {
+        json.push_str(&format!(
+            "    \"{}\": {{\"steps\": {}, \"ns_per_step\": {}, \"ns_per_step_batches\": {}, \"setget_ns\": {}, \
+             \"host_allocs_per_step\": {}, \"process_allocs_per_step\": {}, \"host_allocs_init\": {}, \
+             \"process_allocs_init\": {}, \"replay_bitwise\": {}}}{}\n",
+            r.model,
+            r.steps,
+            stats_json(&r.reps),
+            stats_json(&r.batches),
+            stats_json(&r.setget_ns),
+            r.host_allocs_per_step,
+            r.process_allocs_per_step,
+            r.host_allocs_init,
+            r.process_allocs_init,
+            r.verified,
+            if i + 1 < results.len() { "," } else { "" }
+        ));
+    }
+    json.push_str("  }\n}\n");
+    match &args.json {
+        Some(p) => std::fs::write(p, &json).unwrap_or_else(|e| die(&format!("{}: {e}", p.display()))),
+        None => print!("{json}"),
+    }
+    if results.iter().any(|r| !r.verified) {
+        std::process::exit(3);
+    }
+}
+
+fn die(msg: &str) -> ! {
+    eprintln!("fmu_bench: {msg}");
+    std::process::exit(2);
+}

@@ -1,0 +1,567 @@
+//! The native co-simulation master, shared by the `cosim` and `fmu_bench` binaries.
+//!
+//! It makes exactly the FMI calls of the fmpy master in `tools/cosim.py`
+//! (`run_closed_loop`), in the same order and with the same values, so the recorded signals
+//! are bitwise equal: load TwoLinkArm, then the controller; `fmi2SetupExperiment(start,
+//! stop)` on both; the start values one `fmi2SetXXX` per variable (plant, then controller,
+//! the scenario's fixed ones first); `fmi2EnterInitializationMode` on both; plant outputs →
+//! controller inputs (with the reference at t0), controller outputs → plant `tau`;
+//! `fmi2ExitInitializationMode` (controller, plant); then per communication point t_k:
+//!
+//! ```text
+//! controller.SetReal(inputs(t_k)); controller.DoStep(t_k, h_k); controller.GetReal(outputs)
+//! plant.SetReal(tau);              plant.DoStep(t_k, h_k);      plant.GetReal(q, qd)
+//! ```
+//!
+//! with t_k = start + step·k (t_n = stop) and h_k = t_{k+1} − t_k, as numpy computes them;
+//! finally Terminate + FreeInstance (controller, plant). Signals are streamed to a [`Sink`]
+//! row by row; the metrics of `cosim.metrics()` are accumulated on the fly in the same
+//! summation order as numpy, so memory does not grow with the run length.
+
+#![allow(dead_code)] // each binary uses a different part
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use robot_arm_fmu::importer::{Error, Fmu, Instance, VarType};
+
+pub const TWO_PI: f64 = 2.0 * std::f64::consts::PI;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Controller {
+    Oftc,
+    OftcFriction,
+    Fidc,
+}
+
+impl Controller {
+    pub fn parse(s: &str) -> Option<Controller> {
+        match s {
+            "oftc" => Some(Controller::Oftc),
+            "oftc_friction" => Some(Controller::OftcFriction),
+            "fidc" => Some(Controller::Fidc),
+            _ => None,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Controller::Oftc => "oftc",
+            Controller::OftcFriction => "oftc_friction",
+            Controller::Fidc => "fidc",
+        }
+    }
+    pub fn label(self) -> &'static str {
+        match self {
+            Controller::Oftc => "OFTC + HGO (paper)",
+            Controller::OftcFriction => "OFTC + HGO + observer friction",
+            Controller::Fidc => "FIDC",
+        }
+    }
+    pub fn model(self) -> &'static str {
+        match self {
+            Controller::Oftc | Controller::OftcFriction => "OftcController",
+            Controller::Fidc => "FidcController",
+        }
+    }
+    pub fn is_oftc(self) -> bool {
+        self != Controller::Fidc
+    }
+    /// The scenario's fixed start values (set before the user's), as in cosim.CONTROLLERS.
+    fn fixed(self) -> Vec<(String, String)> {
+        match self {
+            Controller::OftcFriction => vec![("observer_friction".into(), "true".into())],
+            _ => vec![],
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scheme {
+    GaussSeidel,
+    Jacobi,
+}
+
+impl Scheme {
+    pub fn name(self) -> &'static str {
+        match self {
+            Scheme::GaussSeidel => "gauss-seidel",
+            Scheme::Jacobi => "jacobi",
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct Config {
+    pub controller: Controller,
+    pub step: f64,
+    pub stop: f64,
+    pub start: f64,
+    pub fmu_dir: PathBuf,
+    /// Start values by name, in order (value as text: a number, true/false, or [a, b, ...]).
+    pub plant_params: Vec<(String, String)>,
+    pub controller_params: Vec<(String, String)>,
+    pub scheme: Scheme,
+}
+
+impl Config {
+    pub fn paper(controller: Controller, fmu_dir: impl Into<PathBuf>) -> Config {
+        Config {
+            controller,
+            step: 5e-5,
+            stop: 10.0,
+            start: 0.0,
+            fmu_dir: fmu_dir.into(),
+            plant_params: vec![],
+            controller_params: vec![],
+            scheme: Scheme::GaussSeidel,
+        }
+    }
+
+    /// Number of communication steps; Err if stop - start is not a multiple of step
+    /// (the same rule as cosim.run_closed_loop).
+    pub fn steps(&self) -> Result<usize, String> {
+        if self.step.is_nan() || self.step <= 0.0 || self.stop.is_nan() || self.start.is_nan() || self.stop <= self.start {
+            return Err("need step > 0 and stop > start".into());
+        }
+        let n = ((self.stop - self.start) / self.step).round_ties_even();
+        if n < 1.0 || (self.start + n * self.step - self.stop).abs() > 1e-9 * self.stop.abs().max(1.0) {
+            return Err(format!("stop - start = {} is not a multiple of step = {}", self.stop - self.start, self.step));
+        }
+        Ok(n as usize)
+    }
+
+    /// t_k as numpy computes `start + step * arange(n + 1)` with t_n = stop.
+    pub fn time(&self, k: usize, n: usize) -> f64 {
+        if k == n { self.stop } else { self.start + self.step * k as f64 }
+    }
+}
+
+/// The reference of the paper at t, as cosim.reference computes it with numpy.
+#[inline]
+pub fn reference(t: f64) -> (f64, f64, f64) {
+    let x = TWO_PI * t;
+    let (s, c) = (x.sin(), x.cos());
+    (s, TWO_PI * c, -(TWO_PI * TWO_PI) * s)
+}
+
+/// Plant outputs [qd1, qd2, q1, q2] (cosim._PLANT_OUT).
+pub const PLANT_OUT: [&str; 4] = ["qd[1]", "qd[2]", "q[1]", "q[2]"];
+pub const TAU: [&str; 2] = ["tau[1]", "tau[2]"];
+pub const REF_IN: [&str; 6] = ["q_ref[1]", "q_ref[2]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]"];
+pub const OFTC_IN: [&str; 8] = ["q[1]", "q[2]", "q_ref[1]", "q_ref[2]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]"];
+pub const FIDC_IN: [&str; 10] =
+    ["qd[1]", "qd[2]", "q[1]", "q[2]", "q_ref[1]", "q_ref[2]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]"];
+pub const OFTC_OUT: [&str; 6] = ["tau[1]", "tau[2]", "q_hat[1]", "q_hat[2]", "qd_hat[1]", "qd_hat[2]"];
+pub const FIDC_OUT: [&str; 2] = ["tau[1]", "tau[2]"];
+
+/// One communication point t_k of the recorded signals.
+///
+/// `rec` = [qd1, qd2, q1, q2, q_ref1, q_ref2, qd_ref1, qd_ref2, qdd_ref1, qdd_ref2] at t_k;
+/// `tau` = the torque applied over [t_k, t_{k+1}] (None at t_n); `hat` = [q_hat1, q_hat2,
+/// qd_hat1, qd_hat2] at t_k (OFTC only).
+pub struct Row<'a> {
+    pub k: usize,
+    pub t: f64,
+    pub rec: &'a [f64; 10],
+    pub tau: Option<[f64; 2]>,
+    pub hat: Option<[f64; 4]>,
+}
+
+/// Receives the rows in order k = 0..=n.
+pub trait Sink {
+    fn row(&mut self, row: &Row<'_>);
+}
+
+impl Sink for () {
+    #[inline]
+    fn row(&mut self, _row: &Row<'_>) {}
+}
+
+/// The scalar metrics of `cosim.metrics()`, accumulated row by row. Sums of squares are
+/// sequential per joint in row order (what numpy's `mean(axis=0)` does for an (m, 2)
+/// array), then divided by the count and square-rooted.
+#[derive(Clone, Debug, Default)]
+pub struct Metrics {
+    stop: f64,
+    tol_stop: f64,
+    e_all: Acc,
+    e_ss: Acc,
+    tau: Acc,
+    obs: Acc,
+}
+
+#[derive(Clone, Debug, Default)]
+struct Acc {
+    n: usize,
+    sum_sq: [f64; 2],
+    max_abs: [f64; 2],
+}
+
+impl Acc {
+    #[inline]
+    fn add(&mut self, x: [f64; 2]) {
+        for (j, &xj) in x.iter().enumerate() {
+            self.sum_sq[j] += xj * xj;
+            let a = xj.abs();
+            // np.max propagates NaN
+            self.max_abs[j] = if a.is_nan() || self.max_abs[j].is_nan() { f64::NAN } else { self.max_abs[j].max(a) };
+        }
+        self.n += 1;
+    }
+    fn rms(&self) -> Option<[f64; 2]> {
+        (self.n > 0).then(|| [(self.sum_sq[0] / self.n as f64).sqrt(), (self.sum_sq[1] / self.n as f64).sqrt()])
+    }
+    fn max(&self) -> Option<[f64; 2]> {
+        (self.n > 0).then_some(self.max_abs)
+    }
+}
+
+impl Metrics {
+    pub fn new(stop: f64) -> Metrics {
+        Metrics { stop, tol_stop: 1e-9 * stop.abs().max(1.0), ..Default::default() }
+    }
+
+    #[inline]
+    fn in_window(&self, t: f64, a: f64) -> bool {
+        t >= a - self.tol_stop && t <= self.stop + self.tol_stop
+    }
+
+    #[inline]
+    pub fn add(&mut self, row: &Row<'_>) {
+        let r = row.rec;
+        let e = [r[2] - r[4], r[3] - r[5]];
+        if self.in_window(row.t, 0.0) {
+            self.e_all.add(e);
+        }
+        if self.in_window(row.t, 2.0) {
+            self.e_ss.add(e);
+        }
+        if let Some(tau) = row.tau {
+            self.tau.add(tau);
+        }
+        if let Some(h) = row.hat {
+            if self.in_window(row.t, 0.5) {
+                self.obs.add([r[0] - h[2], r[1] - h[3]]);
+            }
+        }
+    }
+
+    /// The metrics JSON object, with the keys of cosim.metrics() (+ loop_time_s, steps).
+    pub fn json(&self, cfg: &Config, n: usize, wall_time: f64, loop_time: f64) -> String {
+        let pair = |v: Option<[f64; 2]>| match v {
+            Some([a, b]) => format!("[{}, {}]", num(a), num(b)),
+            None => "[null, null]".into(),
+        };
+        let obs = if cfg.controller.is_oftc() { pair(self.obs.rms()) } else { "null".into() };
+        format!(
+            "{{\n  \"controller\": \"{}\",\n  \"label\": \"{}\",\n  \"scheme\": \"{}\",\n  \"step_s\": {},\n  \"stop_s\": {},\n  \
+             \"rms_e_0_10\": {},\n  \"rms_e_2_10\": {},\n  \"max_abs_e_2_10\": {},\n  \"peak_abs_tau\": {},\n  \
+             \"rms_tau\": {},\n  \"rms_obs_qd_err\": {},\n  \"wall_time_s\": {},\n  \"loop_time_s\": {},\n  \"steps\": {},\n  \
+             \"master\": \"native (src/bin/cosim.rs)\"\n}}\n",
+            cfg.controller.name(),
+            cfg.controller.label(),
+            cfg.scheme.name(),
+            num(cfg.step),
+            num(self.stop),
+            pair(self.e_all.rms()),
+            pair(self.e_ss.rms()),
+            pair(self.e_ss.max()),
+            pair(self.tau.max()),
+            pair(self.tau.rms()),
+            obs,
+            num(wall_time),
+            num(loop_time),
+            n
+        )
+    }
+}
+
+/// A JSON number that parses back to the same f64 (shortest round-trip form); NaN and
+/// infinities as Python's json writes them.
+pub fn num(x: f64) -> String {
+    if x.is_nan() {
+        "NaN".into()
+    } else if x.is_infinite() {
+        if x > 0.0 { "Infinity".into() } else { "-Infinity".into() }
+    } else {
+        format!("{x:?}")
+    }
+}
+
+/// How a run ended.
+pub struct Outcome {
+    pub steps: usize,
+    pub metrics: Metrics,
+    /// Whole run: load (unzip, dlopen), instantiate, initialize, loop, free (as cosim's wall_time).
+    pub wall_time: f64,
+    /// The stepping loop alone.
+    pub loop_time: f64,
+    pub messages: Vec<String>,
+}
+
+/// A failed run: the error, the time reached and the metrics up to there.
+pub struct Failure {
+    pub error: Error,
+    pub time: f64,
+    pub rows_done: usize,
+}
+
+fn set_start_values(inst: &mut Instance<'_>, values: &[(String, String)]) -> Result<(), Error> {
+    for (name, value) in values {
+        let md = &inst.fmu().description;
+        let expanded: Vec<(String, String)> = if md.variable(name).is_none() && value.trim_start().starts_with('[') {
+            let inner = value.trim().trim_start_matches('[').trim_end_matches(']');
+            inner.split(',').enumerate().map(|(i, v)| (format!("{name}[{}]", i + 1), v.trim().to_string())).collect()
+        } else {
+            vec![(name.clone(), value.clone())]
+        };
+        for (name, value) in expanded {
+            let var = inst.fmu().description.variable(&name).cloned().ok_or_else(|| bad(inst, format!("no variable {name:?}")))?;
+            let vr = [var.value_reference];
+            match var.var_type {
+                VarType::Real => {
+                    let x: f64 = parse_real(&value).ok_or_else(|| bad(inst, format!("{name}: not a number: {value:?}")))?;
+                    inst.set_real(&vr, &[x])?;
+                }
+                VarType::Boolean => {
+                    let b = match value.trim().to_ascii_lowercase().as_str() {
+                        "true" | "1" => true,
+                        "false" | "0" => false,
+                        _ => return Err(bad(inst, format!("{name}: not a Boolean: {value:?}"))),
+                    };
+                    inst.set_boolean(&vr, &[b])?;
+                }
+                VarType::Integer => {
+                    let i: i32 = value.trim().parse().map_err(|_| bad(inst, format!("{name}: not an integer: {value:?}")))?;
+                    inst.set_integer(&vr, &[i])?;
+                }
+                other => return Err(bad(inst, format!("cannot set {other:?} variable {name:?}"))),
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Python's float(): also "inf", "nan", "1e-3", "+2".
+fn parse_real(s: &str) -> Option<f64> {
+    let s = s.trim();
+    match s.to_ascii_lowercase().as_str() {
+        "true" => Some(1.0),
+        "false" => Some(0.0),
+        _ => s.parse().ok(),
+    }
+}
+
+fn bad(inst: &Instance<'_>, detail: String) -> Error {
+    Error { model: inst.model().to_string(), function: "set", status: 3, detail, messages: vec![] }
+}
+
+pub fn fmu_path(dir: &Path, model: &str) -> PathBuf {
+    dir.join(format!("{model}.fmu"))
+}
+
+/// Runs the closed loop of `cfg`, streaming every row to `sink`.
+pub fn run(cfg: &Config, sink: &mut impl Sink) -> Result<Outcome, Failure> {
+    let n = cfg.steps().map_err(|e| Failure {
+        error: Error { model: "cosim".into(), function: "load", status: 3, detail: e, messages: vec![] },
+        time: cfg.start,
+        rows_done: 0,
+    })?;
+    let wall0 = Instant::now();
+    let fail0 = |error: Error| Failure { error, time: cfg.start, rows_done: 0 };
+    let plant_fmu = Fmu::load(fmu_path(&cfg.fmu_dir, "TwoLinkArm")).map_err(fail0)?;
+    let mut plant = plant_fmu.instantiate(None, false).map_err(fail0)?;
+    let ctrl_fmu = Fmu::load(fmu_path(&cfg.fmu_dir, cfg.controller.model())).map_err(fail0)?;
+    let mut ctrl = ctrl_fmu.instantiate(None, false).map_err(fail0)?;
+
+    let is_oftc = cfg.controller.is_oftc();
+    let mut params = cfg.controller.fixed();
+    for (k, v) in &cfg.controller_params {
+        if let Some(slot) = params.iter_mut().find(|(name, _)| name == k) {
+            slot.1 = v.clone(); // dict.update keeps the key's place
+        } else {
+            params.push((k.clone(), v.clone()));
+        }
+    }
+    let with_msgs = |mut e: Error, a: &Instance<'_>, b: &Instance<'_>| {
+        e.messages = a.messages().into_iter().chain(b.messages()).collect();
+        e
+    };
+
+    let setup = (|| -> Result<_, Error> {
+        plant.setup_experiment(None, cfg.start, Some(cfg.stop))?;
+        ctrl.setup_experiment(None, cfg.start, Some(cfg.stop))?;
+        set_start_values(&mut plant, &cfg.plant_params)?;
+        set_start_values(&mut ctrl, &params)?;
+        plant.enter_initialization_mode()?;
+        ctrl.enter_initialization_mode()?;
+        let p_out = plant_fmu.vrs(&PLANT_OUT)?;
+        let p_tau = plant_fmu.vrs(&TAU)?;
+        let c_in = if is_oftc { ctrl_fmu.vrs(&OFTC_IN)? } else { ctrl_fmu.vrs(&FIDC_IN)? };
+        let c_out = if is_oftc { ctrl_fmu.vrs(&OFTC_OUT)? } else { ctrl_fmu.vrs(&FIDC_OUT)? };
+        Ok((p_out, p_tau, c_in, c_out))
+    })();
+    let (p_out, p_tau, c_in, c_out) = setup.map_err(|e| fail0(with_msgs(e, &ctrl, &plant)))?;
+    let in_off = if is_oftc { 2 } else { 0 };
+    let n_cout = c_out.len();
+
+    let mut metrics = Metrics::new(cfg.stop);
+    let mut rec = [0.0f64; 10];
+    let mut next = [0.0f64; 10];
+    let fill_ref = |r: &mut [f64; 10], t: f64| {
+        let (q, qd, qdd) = reference(t);
+        r[4] = q;
+        r[5] = q;
+        r[6] = qd;
+        r[7] = qd;
+        r[8] = qdd;
+        r[9] = qdd;
+    };
+    // crec: controller outputs after init (crec_prev) and after each step (crec_now)
+    let mut crec_prev = [0.0f64; 6];
+    let mut crec_now = [0.0f64; 6];
+    let t0 = cfg.time(0, n);
+    fill_ref(&mut rec, t0);
+
+    let init = (|| -> Result<(), Error> {
+        plant.get_real(&p_out, &mut rec[0..4])?;
+        ctrl.set_real(&c_in, &rec[in_off..10])?;
+        ctrl.get_real(&c_out, &mut crec_prev[..n_cout])?;
+        plant.set_real(&p_tau, &crec_prev[0..2])?;
+        ctrl.exit_initialization_mode()?;
+        plant.exit_initialization_mode()?;
+        Ok(())
+    })();
+    init.map_err(|e| fail0(with_msgs(e, &ctrl, &plant)))?;
+
+    let hat_of = |c: &[f64; 6]| if is_oftc { Some([c[2], c[3], c[4], c[5]]) } else { None };
+    let loop0 = Instant::now();
+    let mut t = t0;
+    for k in 0..n {
+        let t_next = cfg.time(k + 1, n);
+        let h = t_next - t;
+        let stepped = (|| -> Result<(), Error> {
+            ctrl.set_real(&c_in, &rec[in_off..10])?;
+            ctrl.do_step(t, h, true)?;
+            ctrl.get_real(&c_out, &mut crec_now[..n_cout])?;
+            let tau = match cfg.scheme {
+                Scheme::GaussSeidel => [crec_now[0], crec_now[1]],
+                Scheme::Jacobi => [crec_prev[0], crec_prev[1]],
+            };
+            plant.set_real(&p_tau, &tau)?;
+            // row k is complete: its torque and the estimate at t_k are known
+            let row = Row { k, t, rec: &rec, tau: Some(tau), hat: hat_of(&crec_prev) };
+            metrics.add(&row);
+            sink.row(&row);
+            plant.do_step(t, h, true)?;
+            plant.get_real(&p_out, &mut next[0..4])?;
+            Ok(())
+        })();
+        if let Err(e) = stepped {
+            return Err(Failure { error: with_msgs(e, &ctrl, &plant), time: t, rows_done: k });
+        }
+        fill_ref(&mut next, t_next);
+        rec = next;
+        crec_prev = crec_now;
+        t = t_next;
+    }
+    let loop_time = loop0.elapsed().as_secs_f64();
+    let last = Row { k: n, t, rec: &rec, tau: None, hat: hat_of(&crec_prev) };
+    metrics.add(&last);
+    sink.row(&last);
+    let messages: Vec<String> = ctrl.messages().into_iter().chain(plant.messages()).collect();
+    // close as cosim.Slave.close: terminate + free, controller first
+    let _ = ctrl.terminate();
+    drop(ctrl);
+    drop(ctrl_fmu);
+    let _ = plant.terminate();
+    drop(plant);
+    drop(plant_fmu);
+    let wall_time = wall0.elapsed().as_secs_f64();
+    Ok(Outcome { steps: n, metrics, wall_time, loop_time, messages })
+}
+
+/// Writes the rows as CSV (header + one line per t_k; floats in shortest round-trip form).
+///
+/// Formatting the numbers costs several times the co-simulation itself, so it runs on a
+/// writer thread: the loop only copies each row into a batch and hands full batches over a
+/// bounded channel (at most a few batches in flight, so memory stays flat).
+pub struct CsvSink {
+    batch: Vec<[f64; 17]>,
+    tx: Option<std::sync::mpsc::SyncSender<Vec<[f64; 17]>>>,
+    writer: Option<std::thread::JoinHandle<std::io::Result<()>>>,
+}
+
+const CSV_BATCH: usize = 4096;
+
+impl CsvSink {
+    pub fn new<W: std::io::Write + Send + 'static>(mut out: W, oftc: bool) -> CsvSink {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<[f64; 17]>>(4);
+        let writer = std::thread::spawn(move || -> std::io::Result<()> {
+            use std::fmt::Write as _;
+            let mut header = String::from(
+                "t,q[1],q[2],qd[1],qd[2],q_ref[1],q_ref[2],qd_ref[1],qd_ref[2],qdd_ref[1],qdd_ref[2],tau[1],tau[2]",
+            );
+            if oftc {
+                header.push_str(",q_hat[1],q_hat[2],qd_hat[1],qd_hat[2]");
+            }
+            header.push('\n');
+            out.write_all(header.as_bytes())?;
+            let cols = if oftc { 17 } else { 13 };
+            let mut text = String::with_capacity(CSV_BATCH * 300);
+            for batch in rx {
+                text.clear();
+                for row in &batch {
+                    for (i, x) in row[..cols].iter().enumerate() {
+                        if i > 0 {
+                            text.push(',');
+                        }
+                        if !x.is_nan() {
+                            let _ = write!(text, "{x:?}");
+                        }
+                    }
+                    text.push('\n');
+                }
+                out.write_all(text.as_bytes())?;
+            }
+            out.flush()
+        });
+        CsvSink { batch: Vec::with_capacity(CSV_BATCH), tx: Some(tx), writer: Some(writer) }
+    }
+
+    fn send(&mut self) {
+        if let Some(tx) = &self.tx {
+            let full = std::mem::replace(&mut self.batch, Vec::with_capacity(CSV_BATCH));
+            if tx.send(full).is_err() {
+                self.tx = None; // the writer stopped on an I/O error; finish() reports it
+            }
+        }
+    }
+
+    /// Writes what is left and waits for the writer thread.
+    pub fn finish(mut self) -> std::io::Result<()> {
+        if !self.batch.is_empty() {
+            self.send();
+        }
+        drop(self.tx.take());
+        match self.writer.take().map(|w| w.join()) {
+            Some(Ok(result)) => result,
+            Some(Err(_)) => Err(std::io::Error::other("CSV writer thread panicked")),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Sink for CsvSink {
+    #[inline]
+    fn row(&mut self, row: &Row<'_>) {
+        let r = row.rec;
+        let nan = f64::NAN; // written as an empty field
+        let [t1, t2] = row.tau.unwrap_or([nan, nan]);
+        let h = row.hat.unwrap_or([nan; 4]);
+        self.batch.push([row.t, r[2], r[3], r[0], r[1], r[4], r[5], r[6], r[7], r[8], r[9], t1, t2, h[0], h[1], h[2], h[3]]);
+        if self.batch.len() == CSV_BATCH {
+            self.send();
+        }
+    }
+}

@@ -1,0 +1,968 @@
+//! A small FMI 2.0 Co-Simulation importer: the way any importer loads an FMU.
+//!
+//! [`Fmu::load`] unzips a `.fmu` into a fresh temporary folder, reads `guid`,
+//! `modelIdentifier` and the variables (name → value reference) from `modelDescription.xml`
+//! (quick-xml), `dlopen`s `binaries/linux64/<modelIdentifier>.so` and resolves the FMI 2.0
+//! functions into a typed table. [`Fmu::instantiate`] gives an [`Instance`] with safe
+//! wrappers for the calls a co-simulation master makes; its logger callback collects the
+//! FMU's messages ([`Instance::messages`]). Dropping an `Instance` frees it
+//! (`fmi2FreeInstance`); dropping the `Fmu` `dlclose`s the library and removes the folder.
+//! The borrow of the `Fmu` by its instances makes "free every instance before dlclose" a
+//! compile-time rule.
+//!
+//! Nothing in the per-step wrappers ([`Instance::set_real`], [`Instance::get_real`],
+//! [`Instance::do_step`]) allocates; an error is built (with the messages) only on failure.
+//!
+//! # The logger callback
+//!
+//! `fmi2CallbackLogger` is a C *variadic* function (`printf`-style). Defining a variadic
+//! function in Rust is unstable (`c_variadic`, not in Rust 1.95), and a callback with a fixed
+//! parameter list is not the ABI the FMU calls. On x86-64 (System V) the callback is
+//! therefore a small naked function written against the variadic calling convention: it
+//! saves the argument registers into a register save area, builds the `va_list` the ABI
+//! defines (gp_offset, fp_offset, overflow area, save area) and hands it to `vsnprintf` of
+//! the C library, so any format with any arguments is formatted exactly as C would, and no
+//! argument is read that the FMU did not pass. On other targets the message is recorded
+//! unformatted (the format string itself; varargs are not read) — sound, but a format other
+//! than `"%s"` then shows its conversions instead of the values.
+//!
+//! All `unsafe` of the crate's importer is in this module, each block with its `SAFETY:`
+//! argument.
+
+use std::collections::{HashMap, VecDeque};
+use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use quick_xml::Reader;
+use quick_xml::escape::unescape;
+use quick_xml::events::Event;
+
+/// `fmi2Status` as returned by the FMU (any int; 0..=5 are the defined ones).
+pub type RawStatus = c_int;
+pub const OK: RawStatus = 0;
+pub const WARNING: RawStatus = 1;
+pub const DISCARD: RawStatus = 2;
+pub const ERROR: RawStatus = 3;
+pub const FATAL: RawStatus = 4;
+
+/// The label of an `fmi2Status`.
+pub fn status_label(status: RawStatus) -> String {
+    match status {
+        0 => "OK".into(),
+        1 => "WARNING".into(),
+        2 => "DISCARD".into(),
+        3 => "ERROR".into(),
+        4 => "FATAL".into(),
+        5 => "PENDING".into(),
+        s => s.to_string(),
+    }
+}
+
+/// Anything that went wrong: loading, XML, or an FMI call that returned more than
+/// `fmi2Warning` (like fmpy, a warning counts as success).
+#[derive(Debug, Clone)]
+pub struct Error {
+    /// modelIdentifier (or the file, before it is known).
+    pub model: String,
+    /// The FMI function, or "load" for loading problems.
+    pub function: &'static str,
+    /// The status it returned (`ERROR` for loading problems).
+    pub status: RawStatus,
+    /// A description (loading problems) or empty.
+    pub detail: String,
+    /// The FMU's logged messages up to the failure.
+    pub messages: Vec<String>,
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.function == "load" {
+            write!(f, "{}: {}", self.model, self.detail)?;
+        } else {
+            write!(f, "{}: {} returned {}", self.model, self.function, status_label(self.status))?;
+            if !self.detail.is_empty() {
+                write!(f, " ({})", self.detail)?;
+            }
+        }
+        if self.messages.is_empty() {
+            if self.function != "load" {
+                write!(f, "; the FMU logged nothing")?;
+            }
+        } else {
+            write!(f, "; FMU log:")?;
+            for m in &self.messages {
+                write!(f, "\n  {m}")?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for Error {}
+
+fn load_error(model: impl Into<String>, detail: impl Into<String>) -> Error {
+    Error { model: model.into(), function: "load", status: ERROR, detail: detail.into(), messages: Vec::new() }
+}
+
+// ---- modelDescription.xml ----------------------------------------------------------------
+
+/// Base type of a scalar variable.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VarType {
+    Real,
+    Integer,
+    Boolean,
+    String,
+    Enumeration,
+}
+
+/// One `ScalarVariable` of the model description.
+#[derive(Clone, Debug)]
+pub struct ScalarVariable {
+    pub name: String,
+    pub value_reference: u32,
+    pub var_type: VarType,
+    /// causality attribute ("local" when absent).
+    pub causality: String,
+    /// variability attribute ("continuous" when absent).
+    pub variability: String,
+    /// start attribute as written, if any.
+    pub start: Option<String>,
+}
+
+/// What the importer needs from `modelDescription.xml`.
+#[derive(Clone, Debug)]
+pub struct ModelDescription {
+    pub fmi_version: String,
+    pub model_name: String,
+    pub guid: String,
+    pub model_identifier: String,
+    pub can_handle_variable_step: bool,
+    /// DefaultExperiment (startTime, stopTime, stepSize), when given.
+    pub default_start: Option<f64>,
+    pub default_stop: Option<f64>,
+    pub default_step: Option<f64>,
+    pub variables: Vec<ScalarVariable>,
+}
+
+impl ModelDescription {
+    /// Parses the text of a modelDescription.xml (FMI 2.0, Co-Simulation).
+    pub fn parse(xml: &str) -> Result<ModelDescription, String> {
+        let mut reader = Reader::from_str(xml);
+        let mut md = ModelDescription {
+            fmi_version: String::new(),
+            model_name: String::new(),
+            guid: String::new(),
+            model_identifier: String::new(),
+            can_handle_variable_step: false,
+            default_start: None,
+            default_stop: None,
+            default_step: None,
+            variables: Vec::new(),
+        };
+        let mut current: Option<ScalarVariable> = None;
+        loop {
+            let event = reader.read_event().map_err(|e| format!("modelDescription.xml: {e}"))?;
+            let (element, is_empty) = match &event {
+                Event::Start(e) => (e, false),
+                Event::Empty(e) => (e, true),
+                Event::End(e) => {
+                    if e.name().as_ref() == "ScalarVariable" {
+                        let v = current.take().ok_or("unbalanced ScalarVariable")?;
+                        md.variables.push(v);
+                    }
+                    continue;
+                }
+                Event::Eof => break,
+                _ => continue,
+            };
+            let mut attrs = HashMap::new();
+            for a in element.attributes() {
+                let a = a.map_err(|e| format!("modelDescription.xml: {e}"))?;
+                let key: &str = a.key.as_ref();
+                let key = key.to_string();
+                let value = unescape(&a.value).map_err(|e| format!("modelDescription.xml: {e}"))?.into_owned();
+                attrs.insert(key, value);
+            }
+            let get = |k: &str| attrs.get(k).cloned();
+            let num = |k: &str| -> Result<Option<f64>, String> {
+                attrs.get(k).map(|s| s.trim().parse::<f64>().map_err(|e| format!("{k}=\"{s}\": {e}"))).transpose()
+            };
+            match element.name().as_ref() {
+                "fmiModelDescription" => {
+                    md.fmi_version = get("fmiVersion").unwrap_or_default();
+                    md.model_name = get("modelName").unwrap_or_default();
+                    md.guid = get("guid").ok_or("fmiModelDescription has no guid")?;
+                }
+                "CoSimulation" => {
+                    md.model_identifier = get("modelIdentifier").ok_or("CoSimulation has no modelIdentifier")?;
+                    md.can_handle_variable_step = get("canHandleVariableCommunicationStepSize").as_deref() == Some("true");
+                }
+                "DefaultExperiment" => {
+                    md.default_start = num("startTime")?;
+                    md.default_stop = num("stopTime")?;
+                    md.default_step = num("stepSize")?;
+                }
+                "ScalarVariable" => {
+                    let name = get("name").ok_or("ScalarVariable without name")?;
+                    let vr = get("valueReference")
+                        .ok_or_else(|| format!("{name}: no valueReference"))?
+                        .trim()
+                        .parse::<u32>()
+                        .map_err(|e| format!("{name}: valueReference: {e}"))?;
+                    let v = ScalarVariable {
+                        name,
+                        value_reference: vr,
+                        var_type: VarType::Real,
+                        causality: get("causality").unwrap_or_else(|| "local".into()),
+                        variability: get("variability").unwrap_or_else(|| "continuous".into()),
+                        start: None,
+                    };
+                    if is_empty {
+                        return Err(format!("{}: ScalarVariable without a type element", v.name));
+                    }
+                    current = Some(v);
+                }
+                tag @ ("Real" | "Integer" | "Boolean" | "String" | "Enumeration") => {
+                    if let Some(v) = current.as_mut() {
+                        v.var_type = match tag {
+                            "Real" => VarType::Real,
+                            "Integer" => VarType::Integer,
+                            "Boolean" => VarType::Boolean,
+                            "String" => VarType::String,
+                            _ => VarType::Enumeration,
+                        };
+                        v.start = get("start");
+                    }
+                }
+                _ => {}
+            }
+        }
+        if md.model_identifier.is_empty() {
+            return Err("no CoSimulation element (not a Co-Simulation FMU)".into());
+        }
+        if !md.fmi_version.starts_with("2.") {
+            return Err(format!("fmiVersion \"{}\" is not FMI 2.0", md.fmi_version));
+        }
+        Ok(md)
+    }
+
+    pub fn variable(&self, name: &str) -> Option<&ScalarVariable> {
+        self.variables.iter().find(|v| v.name == name)
+    }
+}
+
+// ---- the C ABI ---------------------------------------------------------------------------
+
+type Component = *mut c_void;
+
+/// `fmi2CallbackLogger` (variadic).
+pub type LoggerFn =
+    unsafe extern "C" fn(env: *mut c_void, instance: *const c_char, status: c_int, category: *const c_char, message: *const c_char, ...);
+
+/// `fmi2CallbackFunctions`.
+#[repr(C)]
+struct CallbackFunctions {
+    logger: Option<LoggerFn>,
+    allocate_memory: Option<unsafe extern "C" fn(usize, usize) -> *mut c_void>,
+    free_memory: Option<unsafe extern "C" fn(*mut c_void)>,
+    step_finished: Option<unsafe extern "C" fn(*mut c_void, c_int)>,
+    component_environment: *mut c_void,
+}
+
+type InstantiateFn =
+    unsafe extern "C" fn(*const c_char, c_int, *const c_char, *const c_char, *const CallbackFunctions, c_int, c_int) -> Component;
+type FreeInstanceFn = unsafe extern "C" fn(Component);
+type SetupExperimentFn = unsafe extern "C" fn(Component, c_int, f64, f64, c_int, f64) -> c_int;
+type ComponentFn = unsafe extern "C" fn(Component) -> c_int;
+type SetRealFn = unsafe extern "C" fn(Component, *const c_uint, usize, *const f64) -> c_int;
+type GetRealFn = unsafe extern "C" fn(Component, *const c_uint, usize, *mut f64) -> c_int;
+type SetIntFn = unsafe extern "C" fn(Component, *const c_uint, usize, *const c_int) -> c_int;
+type GetIntFn = unsafe extern "C" fn(Component, *const c_uint, usize, *mut c_int) -> c_int;
+type DoStepFn = unsafe extern "C" fn(Component, f64, f64, c_int) -> c_int;
+type VersionFn = unsafe extern "C" fn() -> *const c_char;
+
+/// The FMI 2.0 functions a master uses, resolved from the library.
+#[derive(Clone, Copy)]
+struct Functions {
+    get_version: VersionFn,
+    get_types_platform: VersionFn,
+    instantiate: InstantiateFn,
+    free_instance: FreeInstanceFn,
+    setup_experiment: SetupExperimentFn,
+    enter_initialization_mode: ComponentFn,
+    exit_initialization_mode: ComponentFn,
+    terminate: ComponentFn,
+    reset: ComponentFn,
+    set_real: SetRealFn,
+    get_real: GetRealFn,
+    set_integer: SetIntFn,
+    get_integer: GetIntFn,
+    set_boolean: SetIntFn,
+    get_boolean: GetIntFn,
+    do_step: DoStepFn,
+}
+
+/// The 34 functions an FMI 2.0 CS binary must export (checked at load, like fmpy does).
+pub const FMI2_CS_FUNCTIONS: [&str; 34] = [
+    "fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2SetDebugLogging", "fmi2Instantiate", "fmi2FreeInstance",
+    "fmi2SetupExperiment", "fmi2EnterInitializationMode", "fmi2ExitInitializationMode", "fmi2Terminate",
+    "fmi2Reset", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString", "fmi2SetReal",
+    "fmi2SetInteger", "fmi2SetBoolean", "fmi2SetString", "fmi2GetFMUstate", "fmi2SetFMUstate",
+    "fmi2FreeFMUstate", "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate", "fmi2DeSerializeFMUstate",
+    "fmi2GetDirectionalDerivative", "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives",
+    "fmi2DoStep", "fmi2CancelStep", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
+    "fmi2GetBooleanStatus", "fmi2GetStringStatus",
+];
+
+/// A `dlopen`ed shared library; `dlclose`d on drop.
+struct Library {
+    handle: *mut c_void,
+}
+
+fn dl_error() -> String {
+    // SAFETY: dlerror returns NULL or a NUL-terminated string owned by the C library, valid
+    // until the next dl* call on this thread; it is copied at once.
+    unsafe {
+        let e = libc::dlerror();
+        if e.is_null() { "unknown dlerror".into() } else { CStr::from_ptr(e).to_string_lossy().into_owned() }
+    }
+}
+
+impl Library {
+    fn open(path: &Path) -> Result<Library, String> {
+        let c_path = CString::new(path.as_os_str().as_encoded_bytes()).map_err(|_| "path contains NUL".to_string())?;
+        // SAFETY: `c_path` is a NUL-terminated path; dlopen runs the library's initialisers,
+        // which is what loading an FMU means (the FMU is trusted code, as in any importer).
+        let handle = unsafe { libc::dlopen(c_path.as_ptr(), libc::RTLD_NOW | libc::RTLD_LOCAL) };
+        if handle.is_null() {
+            return Err(format!("dlopen {}: {}", path.display(), dl_error()));
+        }
+        Ok(Library { handle })
+    }
+
+    fn symbol(&self, name: &str) -> Result<*mut c_void, String> {
+        let c_name = CString::new(name).map_err(|_| "symbol name contains NUL".to_string())?;
+        // SAFETY: `handle` is a live dlopen handle and `c_name` a NUL-terminated string.
+        let p = unsafe { libc::dlsym(self.handle, c_name.as_ptr()) };
+        if p.is_null() { Err(format!("undefined symbol: {name}")) } else { Ok(p) }
+    }
+
+    fn functions(&self) -> Result<Functions, String> {
+        for name in FMI2_CS_FUNCTIONS {
+            self.symbol(name)?;
+        }
+        macro_rules! f {
+            ($name:literal, $ty:ty) => {{
+                let p = self.symbol($name)?;
+                // SAFETY: `p` is the non-NULL address of the exported FMI 2.0 function `$name`,
+                // whose C prototype (fmi2FunctionTypes.h) is exactly `$ty`.
+                unsafe { std::mem::transmute::<*mut c_void, $ty>(p) }
+            }};
+        }
+        Ok(Functions {
+            get_version: f!("fmi2GetVersion", VersionFn),
+            get_types_platform: f!("fmi2GetTypesPlatform", VersionFn),
+            instantiate: f!("fmi2Instantiate", InstantiateFn),
+            free_instance: f!("fmi2FreeInstance", FreeInstanceFn),
+            setup_experiment: f!("fmi2SetupExperiment", SetupExperimentFn),
+            enter_initialization_mode: f!("fmi2EnterInitializationMode", ComponentFn),
+            exit_initialization_mode: f!("fmi2ExitInitializationMode", ComponentFn),
+            terminate: f!("fmi2Terminate", ComponentFn),
+            reset: f!("fmi2Reset", ComponentFn),
+            set_real: f!("fmi2SetReal", SetRealFn),
+            get_real: f!("fmi2GetReal", GetRealFn),
+            set_integer: f!("fmi2SetInteger", SetIntFn),
+            get_integer: f!("fmi2GetInteger", GetIntFn),
+            set_boolean: f!("fmi2SetBoolean", SetIntFn),
+            get_boolean: f!("fmi2GetBoolean", GetIntFn),
+            do_step: f!("fmi2DoStep", DoStepFn),
+        })
+    }
+}
+
+impl Drop for Library {
+    fn drop(&mut self) {
+        // SAFETY: `handle` came from dlopen and is closed exactly once; every instance that
+        // used it borrowed the owning `Fmu` and has been dropped (freed) before this runs.
+        unsafe {
+            libc::dlclose(self.handle);
+        }
+    }
+}
+
+// ---- the logger --------------------------------------------------------------------------
+
+/// Where an instance's logger puts its messages (the `componentEnvironment`).
+struct LogSink {
+    model: String,
+    max: usize,
+    messages: Mutex<VecDeque<String>>,
+}
+
+impl LogSink {
+    fn push(&self, instance: *const c_char, status: c_int, category: *const c_char, text: &str) {
+        let _ = instance;
+        let cat = c_str_lossy(category);
+        let line = format!(
+            "[{}] {}{}: {}",
+            status_label(status),
+            self.model,
+            if cat.is_empty() { String::new() } else { format!(" ({cat})") },
+            text
+        );
+        if let Ok(mut m) = self.messages.lock() {
+            if m.len() == self.max {
+                m.pop_front();
+            }
+            m.push_back(line);
+        }
+    }
+}
+
+fn c_str_lossy(p: *const c_char) -> String {
+    if p.is_null() {
+        return String::new();
+    }
+    // SAFETY: the FMU passes NUL-terminated strings (or NULL, handled above) valid for the
+    // duration of the logger call, during which this runs.
+    unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
+}
+
+#[cfg(all(target_arch = "x86_64", not(windows)))]
+mod variadic {
+    //! The x86-64 System V variadic callee, by hand (see the module docs).
+    use super::*;
+
+    /// `va_list` of the x86-64 System V ABI (one `__va_list_tag`; as a parameter the C array
+    /// type decays to a pointer to it).
+    #[repr(C)]
+    #[derive(Clone, Copy)]
+    pub(super) struct VaListTag {
+        gp_offset: u32,
+        fp_offset: u32,
+        overflow_arg_area: *mut c_void,
+        reg_save_area: *mut c_void,
+    }
+
+    unsafe extern "C" {
+        fn vsnprintf(buf: *mut c_char, n: usize, format: *const c_char, ap: *mut VaListTag) -> c_int;
+    }
+
+    /// The logger as the FMU calls it: `(env, instance, status, category, format, ...)`.
+    ///
+    /// On entry rdi, rsi, edx, rcx, r8 hold the named arguments, r9 the first integer/pointer
+    /// vararg, xmm0..xmm7 the first floating-point varargs (al = an upper bound of how many
+    /// vector registers are used) and the rest is on the caller's stack above the return
+    /// address. The frame: [rsp, rsp+48) the six integer registers, [rsp+48, rsp+176) the
+    /// eight xmm registers (16-aligned), [rsp+176, rsp+200) the va_list; 216 bytes keep rsp
+    /// 16-aligned at the inner call. The va_list says 5 integer registers (40 bytes) and no
+    /// vector register were taken by named arguments.
+    #[unsafe(naked)]
+    pub(super) unsafe extern "C" fn logger_entry() {
+        core::arch::naked_asm!(
+            "sub rsp, 216",
+            "mov [rsp], rdi",
+            "mov [rsp + 8], rsi",
+            "mov [rsp + 16], rdx",
+            "mov [rsp + 24], rcx",
+            "mov [rsp + 32], r8",
+            "mov [rsp + 40], r9",
+            "test al, al",
+            "je 2f",
+            "movaps [rsp + 48], xmm0",
+            "movaps [rsp + 64], xmm1",
+            "movaps [rsp + 80], xmm2",
+            "movaps [rsp + 96], xmm3",
+            "movaps [rsp + 112], xmm4",
+            "movaps [rsp + 128], xmm5",
+            "movaps [rsp + 144], xmm6",
+            "movaps [rsp + 160], xmm7",
+            "2:",
+            "mov dword ptr [rsp + 176], 40",
+            "mov dword ptr [rsp + 180], 48",
+            "lea rax, [rsp + 224]",
+            "mov [rsp + 184], rax",
+            "mov [rsp + 192], rsp",
+            "lea r9, [rsp + 176]",
+            "call {inner}",
+            "add rsp, 216",
+            "ret",
+            inner = sym logger_va,
+        )
+    }
+
+    /// Formats the message with the C library's vsnprintf and stores it.
+    unsafe extern "C" fn logger_va(
+        env: *mut c_void,
+        instance: *const c_char,
+        status: c_int,
+        category: *const c_char,
+        format: *const c_char,
+        ap: *mut VaListTag,
+    ) {
+        let _ = std::panic::catch_unwind(|| {
+            if env.is_null() {
+                return;
+            }
+            // SAFETY: `env` is the componentEnvironment we passed: a `LogSink` boxed in the
+            // `Instance`, alive while the instance exists (the FMU calls the logger only then).
+            let sink = unsafe { &*(env as *const LogSink) };
+            let text = if format.is_null() {
+                String::new()
+            } else {
+                let mut buf = [0 as c_char; 512];
+                // va_copy is a plain copy of the tag on x86-64; the save area it points to is
+                // in logger_entry's frame, alive during this call.
+                // SAFETY: `ap` points to the va_list built by logger_entry for exactly the
+                // arguments the FMU passed with this format; vsnprintf writes at most
+                // `buf.len()` bytes including the NUL.
+                let mut ap1 = unsafe { *ap };
+                let n = unsafe { vsnprintf(buf.as_mut_ptr(), buf.len(), format, &mut ap1) };
+                if n < 0 {
+                    c_str_lossy(format)
+                } else if (n as usize) < buf.len() {
+                    // SAFETY: vsnprintf NUL-terminated `buf`.
+                    unsafe { CStr::from_ptr(buf.as_ptr()) }.to_string_lossy().into_owned()
+                } else {
+                    let mut big = vec![0 as c_char; n as usize + 1];
+                    let mut ap2 = unsafe { *ap };
+                    // SAFETY: as above, with a fresh copy of the va_list and a buffer of n+1.
+                    unsafe { vsnprintf(big.as_mut_ptr(), big.len(), format, &mut ap2) };
+                    // SAFETY: vsnprintf NUL-terminated `big`.
+                    unsafe { CStr::from_ptr(big.as_ptr()) }.to_string_lossy().into_owned()
+                }
+            };
+            sink.push(instance, status, category, &text);
+        });
+    }
+
+    pub(super) fn logger() -> LoggerFn {
+        // SAFETY: `logger_entry` implements the variadic C calling convention by hand (see its
+        // docs), so calling it through the variadic prototype is exactly the ABI it expects;
+        // transmuting between function-pointer types changes only the type.
+        unsafe { std::mem::transmute::<unsafe extern "C" fn(), LoggerFn>(logger_entry as unsafe extern "C" fn()) }
+    }
+}
+
+#[cfg(not(all(target_arch = "x86_64", not(windows))))]
+mod variadic {
+    //! Fallback: record the format string itself; the varargs are never read.
+    use super::*;
+
+    unsafe extern "C" fn logger_named(env: *mut c_void, instance: *const c_char, status: c_int, category: *const c_char, format: *const c_char) {
+        let _ = std::panic::catch_unwind(|| {
+            if env.is_null() {
+                return;
+            }
+            // SAFETY: as in the x86-64 logger: `env` is our boxed `LogSink`.
+            let sink = unsafe { &*(env as *const LogSink) };
+            sink.push(instance, status, category, &c_str_lossy(format));
+        });
+    }
+
+    pub(super) fn logger() -> LoggerFn {
+        // SAFETY: on the supported C ABIs the named arguments of a variadic call are passed as
+        // for a non-variadic call with those parameters, and this callee reads only those.
+        unsafe {
+            std::mem::transmute::<unsafe extern "C" fn(*mut c_void, *const c_char, c_int, *const c_char, *const c_char), LoggerFn>(
+                logger_named,
+            )
+        }
+    }
+}
+
+/// The importer's logger callback (collects into the instance's message list).
+pub fn logger_callback() -> LoggerFn {
+    variadic::logger()
+}
+
+// ---- Fmu ---------------------------------------------------------------------------------
+
+static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// A loaded FMU: the unzipped folder, its model description and the library.
+pub struct Fmu {
+    pub path: PathBuf,
+    pub description: ModelDescription,
+    dir: PathBuf,
+    functions: Functions,
+    // Dropped after `functions` is no longer usable; instances borrow `self`.
+    library: Option<Library>,
+}
+
+impl Fmu {
+    /// Unzips `path` into a new temporary folder, reads the model description and loads
+    /// `binaries/linux64/<modelIdentifier>.so` with all 34 FMI 2.0 CS functions.
+    pub fn load(path: impl AsRef<Path>) -> Result<Fmu, Error> {
+        let path = path.as_ref().to_path_buf();
+        let what = path.display().to_string();
+        let file = std::fs::File::open(&path).map_err(|e| load_error(&what, format!("{what}: {e}")))?;
+        let mut archive = zip::ZipArchive::new(file).map_err(|e| load_error(&what, format!("{what}: not a zip: {e}")))?;
+        let dir = new_temp_dir().map_err(|e| load_error(&what, format!("temporary folder: {e}")))?;
+        let cleanup = |e: Error| {
+            let _ = std::fs::remove_dir_all(&dir);
+            e
+        };
+        archive.extract(&dir).map_err(|e| cleanup(load_error(&what, format!("unzip {what}: {e}"))))?;
+        let xml = std::fs::read_to_string(dir.join("modelDescription.xml"))
+            .map_err(|e| cleanup(load_error(&what, format!("modelDescription.xml: {e}"))))?;
+        let description = ModelDescription::parse(&xml).map_err(|e| cleanup(load_error(&what, e)))?;
+        let so = dir.join("binaries").join("linux64").join(format!("{}.so", description.model_identifier));
+        let library = Library::open(&so).map_err(|e| cleanup(load_error(&description.model_identifier, e)))?;
+        let functions = match library.functions() {
+            Ok(f) => f,
+            Err(e) => {
+                drop(library);
+                return Err(cleanup(load_error(&description.model_identifier, e)));
+            }
+        };
+        Ok(Fmu { path, description, dir, functions, library: Some(library) })
+    }
+
+    pub fn model_identifier(&self) -> &str {
+        &self.description.model_identifier
+    }
+
+    /// The unzipped folder.
+    pub fn unzip_dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// `file:` URI of the unzipped `resources/` folder (percent-encoded), as fmpy passes it.
+    pub fn resource_uri(&self) -> String {
+        let p = self.dir.join("resources");
+        let mut uri = String::from("file://");
+        for b in p.as_os_str().as_encoded_bytes() {
+            match *b {
+                b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'/' | b'-' | b'_' | b'.' | b'~' => uri.push(*b as char),
+                other => uri.push_str(&format!("%{other:02X}")),
+            }
+        }
+        uri
+    }
+
+    /// Value reference of a variable by name.
+    pub fn vr(&self, name: &str) -> Result<u32, Error> {
+        self.description
+            .variable(name)
+            .map(|v| v.value_reference)
+            .ok_or_else(|| load_error(self.model_identifier(), format!("no variable {name:?}")))
+    }
+
+    /// Value references of several variables by name.
+    pub fn vrs(&self, names: &[&str]) -> Result<Vec<u32>, Error> {
+        names.iter().map(|n| self.vr(n)).collect()
+    }
+
+    /// `fmi2GetVersion`.
+    pub fn version(&self) -> String {
+        // SAFETY: fmi2GetVersion takes no arguments and returns a static C string.
+        c_str_lossy(unsafe { (self.functions.get_version)() })
+    }
+
+    /// `fmi2GetTypesPlatform`.
+    pub fn types_platform(&self) -> String {
+        // SAFETY: as for `version`.
+        c_str_lossy(unsafe { (self.functions.get_types_platform)() })
+    }
+
+    /// `fmi2Instantiate` as a Co-Simulation slave (visible = false), with the collecting
+    /// logger. `instance_name` defaults to the modelIdentifier (as fmpy does).
+    pub fn instantiate(&self, instance_name: Option<&str>, logging_on: bool) -> Result<Instance<'_>, Error> {
+        let model = self.model_identifier().to_string();
+        let name = instance_name.unwrap_or(&model).to_string();
+        let c_name = CString::new(name).map_err(|_| load_error(&model, "instance name contains NUL"))?;
+        let c_guid = CString::new(self.description.guid.clone()).map_err(|_| load_error(&model, "guid contains NUL"))?;
+        let c_res = CString::new(self.resource_uri()).map_err(|_| load_error(&model, "path contains NUL"))?;
+        let sink = Box::new(LogSink { model: model.clone(), max: 2000, messages: Mutex::new(VecDeque::new()) });
+        let callbacks = Box::new(CallbackFunctions {
+            logger: Some(logger_callback()),
+            allocate_memory: Some(libc::calloc),
+            free_memory: Some(libc::free),
+            step_finished: None,
+            component_environment: (&*sink as *const LogSink).cast_mut().cast(),
+        });
+        // SAFETY: the strings are NUL-terminated and live through the call; `callbacks` and
+        // the sink it points to are boxed in the returned `Instance` and outlive the component
+        // (some FMUs keep the callbacks pointer); fmuType 1 = fmi2CoSimulation.
+        let component = unsafe {
+            (self.functions.instantiate)(c_name.as_ptr(), 1, c_guid.as_ptr(), c_res.as_ptr(), &*callbacks, 0, logging_on as c_int)
+        };
+        let instance = Instance { fmu: self, component, sink, _callbacks: callbacks, model };
+        if component.is_null() {
+            let messages = instance.messages();
+            return Err(Error { model: instance.model.clone(), function: "fmi2Instantiate", status: ERROR, detail: "returned NULL".into(), messages });
+        }
+        Ok(instance)
+    }
+}
+
+fn new_temp_dir() -> std::io::Result<PathBuf> {
+    let base = std::env::temp_dir();
+    loop {
+        let n = TEMP_COUNTER.fetch_add(1, Ordering::Relaxed);
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
+        let dir = base.join(format!("robot-arm-fmu-{}-{nanos:x}-{n}", std::process::id()));
+        match std::fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e),
+        }
+    }
+}
+
+impl Drop for Fmu {
+    fn drop(&mut self) {
+        drop(self.library.take());
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+// ---- Instance ----------------------------------------------------------------------------
+
+/// One instantiated Co-Simulation slave. Freed (`fmi2FreeInstance`) on drop.
+pub struct Instance<'a> {
+    fmu: &'a Fmu,
+    component: Component,
+    sink: Box<LogSink>,
+    _callbacks: Box<CallbackFunctions>,
+    model: String,
+}
+
+impl Instance<'_> {
+    pub fn model(&self) -> &str {
+        &self.model
+    }
+
+    pub fn fmu(&self) -> &Fmu {
+        self.fmu
+    }
+
+    /// The messages the FMU logged so far (oldest first; at most the last 2000).
+    pub fn messages(&self) -> Vec<String> {
+        self.sink.messages.lock().map(|m| m.iter().cloned().collect()).unwrap_or_default()
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn fail(&self, function: &'static str, status: RawStatus) -> Error {
+        Error { model: self.model.clone(), function, status, detail: String::new(), messages: self.messages() }
+    }
+
+    #[inline]
+    fn check(&self, function: &'static str, status: RawStatus) -> Result<(), Error> {
+        if status > WARNING { Err(self.fail(function, status)) } else { Ok(()) }
+    }
+
+    /// `fmi2SetupExperiment`.
+    pub fn setup_experiment(&mut self, tolerance: Option<f64>, start: f64, stop: Option<f64>) -> Result<(), Error> {
+        // SAFETY: `component` is a live instance of this library (freed only in Drop).
+        let s = unsafe {
+            (self.fmu.functions.setup_experiment)(
+                self.component,
+                tolerance.is_some() as c_int,
+                tolerance.unwrap_or(0.0),
+                start,
+                stop.is_some() as c_int,
+                stop.unwrap_or(0.0),
+            )
+        };
+        self.check("fmi2SetupExperiment", s)
+    }
+
+    /// `fmi2EnterInitializationMode`.
+    pub fn enter_initialization_mode(&mut self) -> Result<(), Error> {
+        // SAFETY: live component (see `setup_experiment`).
+        let s = unsafe { (self.fmu.functions.enter_initialization_mode)(self.component) };
+        self.check("fmi2EnterInitializationMode", s)
+    }
+
+    /// `fmi2ExitInitializationMode`.
+    pub fn exit_initialization_mode(&mut self) -> Result<(), Error> {
+        // SAFETY: live component.
+        let s = unsafe { (self.fmu.functions.exit_initialization_mode)(self.component) };
+        self.check("fmi2ExitInitializationMode", s)
+    }
+
+    /// `fmi2Terminate`.
+    pub fn terminate(&mut self) -> Result<(), Error> {
+        // SAFETY: live component.
+        let s = unsafe { (self.fmu.functions.terminate)(self.component) };
+        self.check("fmi2Terminate", s)
+    }
+
+    /// `fmi2Reset`.
+    pub fn reset(&mut self) -> Result<(), Error> {
+        // SAFETY: live component.
+        let s = unsafe { (self.fmu.functions.reset)(self.component) };
+        self.check("fmi2Reset", s)
+    }
+
+    /// `fmi2SetReal` (`vr.len() == values.len()`).
+    #[inline]
+    pub fn set_real(&mut self, vr: &[u32], values: &[f64]) -> Result<(), Error> {
+        assert_eq!(vr.len(), values.len(), "fmi2SetReal: vr and values differ in length");
+        // SAFETY: live component; both arrays hold `vr.len()` elements for the call.
+        let s = unsafe { (self.fmu.functions.set_real)(self.component, vr.as_ptr(), vr.len(), values.as_ptr()) };
+        self.check("fmi2SetReal", s)
+    }
+
+    /// `fmi2GetReal` (`vr.len() == values.len()`).
+    #[inline]
+    pub fn get_real(&mut self, vr: &[u32], values: &mut [f64]) -> Result<(), Error> {
+        assert_eq!(vr.len(), values.len(), "fmi2GetReal: vr and values differ in length");
+        // SAFETY: live component; `vr` holds and `values` has room for `vr.len()` elements.
+        let s = unsafe { (self.fmu.functions.get_real)(self.component, vr.as_ptr(), vr.len(), values.as_mut_ptr()) };
+        self.check("fmi2GetReal", s)
+    }
+
+    /// `fmi2SetInteger`.
+    pub fn set_integer(&mut self, vr: &[u32], values: &[i32]) -> Result<(), Error> {
+        assert_eq!(vr.len(), values.len(), "fmi2SetInteger: vr and values differ in length");
+        // SAFETY: live component; both arrays hold `vr.len()` elements.
+        let s = unsafe { (self.fmu.functions.set_integer)(self.component, vr.as_ptr(), vr.len(), values.as_ptr()) };
+        self.check("fmi2SetInteger", s)
+    }
+
+    /// `fmi2GetInteger`.
+    pub fn get_integer(&mut self, vr: &[u32], values: &mut [i32]) -> Result<(), Error> {
+        assert_eq!(vr.len(), values.len(), "fmi2GetInteger: vr and values differ in length");
+        // SAFETY: live component; room for `vr.len()` elements.
+        let s = unsafe { (self.fmu.functions.get_integer)(self.component, vr.as_ptr(), vr.len(), values.as_mut_ptr()) };
+        self.check("fmi2GetInteger", s)
+    }
+
+    /// `fmi2SetBoolean` (fmi2Boolean is a C int: 1/0).
+    pub fn set_boolean(&mut self, vr: &[u32], values: &[bool]) -> Result<(), Error> {
+        assert_eq!(vr.len(), values.len(), "fmi2SetBoolean: vr and values differ in length");
+        let ints: Vec<c_int> = values.iter().map(|&b| b as c_int).collect();
+        // SAFETY: live component; both arrays hold `vr.len()` elements.
+        let s = unsafe { (self.fmu.functions.set_boolean)(self.component, vr.as_ptr(), vr.len(), ints.as_ptr()) };
+        self.check("fmi2SetBoolean", s)
+    }
+
+    /// `fmi2GetBoolean`.
+    pub fn get_boolean(&mut self, vr: &[u32], values: &mut [bool]) -> Result<(), Error> {
+        assert_eq!(vr.len(), values.len(), "fmi2GetBoolean: vr and values differ in length");
+        let mut ints: Vec<c_int> = vec![0; vr.len()];
+        // SAFETY: live component; room for `vr.len()` elements.
+        let s = unsafe { (self.fmu.functions.get_boolean)(self.component, vr.as_ptr(), vr.len(), ints.as_mut_ptr()) };
+        self.check("fmi2GetBoolean", s)?;
+        for (v, i) in values.iter_mut().zip(ints) {
+            *v = i != 0;
+        }
+        Ok(())
+    }
+
+    /// `fmi2DoStep(t, h, noSetFMUStatePriorToCurrentPoint)`.
+    #[inline]
+    pub fn do_step(&mut self, t: f64, h: f64, no_set_prior: bool) -> Result<(), Error> {
+        // SAFETY: live component.
+        let s = unsafe { (self.fmu.functions.do_step)(self.component, t, h, no_set_prior as c_int) };
+        self.check("fmi2DoStep", s)
+    }
+
+    /// `fmi2FreeInstance` now (also done on drop).
+    pub fn free(self) {}
+}
+
+impl Drop for Instance<'_> {
+    fn drop(&mut self) {
+        if !self.component.is_null() {
+            // SAFETY: the component is live and freed exactly once here; the library stays
+            // loaded because `self.fmu` is borrowed.
+            unsafe { (self.fmu.functions.free_instance)(self.component) };
+            self.component = std::ptr::null_mut();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sink_env(sink: &LogSink) -> *mut c_void {
+        (sink as *const LogSink).cast_mut().cast()
+    }
+
+    #[test]
+    fn logger_formats_like_printf() {
+        let sink = LogSink { model: "M".into(), max: 10, messages: Mutex::new(VecDeque::new()) };
+        let log = logger_callback();
+        let name = c"inst";
+        let cat = c"logAll";
+        // SAFETY: a variadic call with arguments matching each format, as an FMU makes it.
+        unsafe {
+            log(sink_env(&sink), name.as_ptr(), 0, cat.as_ptr(), c"%s".as_ptr(), c"plain 100% text".as_ptr());
+            log(
+                sink_env(&sink),
+                name.as_ptr(),
+                3,
+                std::ptr::null(),
+                c"%d %s %.3f %d %d %d %d %d %g %g %g %g %g %g %g %g %g %s".as_ptr(),
+                1 as c_int,
+                c"two".as_ptr(),
+                3.0f64,
+                4 as c_int,
+                5 as c_int,
+                6 as c_int,
+                7 as c_int,
+                8 as c_int,
+                1.5f64,
+                2.5f64,
+                3.5f64,
+                4.5f64,
+                5.5f64,
+                6.5f64,
+                7.5f64,
+                8.5f64,
+                9.5f64,
+                c"end".as_ptr(),
+            );
+        }
+        let m: Vec<String> = sink.messages.lock().unwrap().iter().cloned().collect();
+        assert_eq!(m[0], "[OK] M (logAll): plain 100% text");
+        if cfg!(all(target_arch = "x86_64", not(windows))) {
+            assert_eq!(m[1], "[ERROR] M: 1 two 3.000 4 5 6 7 8 1.5 2.5 3.5 4.5 5.5 6.5 7.5 8.5 9.5 end");
+        }
+    }
+
+    #[test]
+    fn logger_long_message() {
+        let sink = LogSink { model: "M".into(), max: 10, messages: Mutex::new(VecDeque::new()) };
+        let long = CString::new("x".repeat(5000)).unwrap();
+        // SAFETY: "%s" with one string argument.
+        unsafe { logger_callback()(sink_env(&sink), c"i".as_ptr(), 1, c"c".as_ptr(), c"%s".as_ptr(), long.as_ptr()) };
+        let m = sink.messages.lock().unwrap();
+        if cfg!(all(target_arch = "x86_64", not(windows))) {
+            assert!(m[0].ends_with(&"x".repeat(5000)));
+        }
+    }
+
+    #[test]
+    fn parses_model_description() {
+        let xml = r#"<?xml version="1.0"?>
+<fmiModelDescription fmiVersion="2.0" modelName="A &amp; B" guid="{x}">
+  <CoSimulation modelIdentifier="Ab" canHandleVariableCommunicationStepSize="true"/>
+  <DefaultExperiment startTime="0" stopTime="10" stepSize="5e-05"/>
+  <ModelVariables>
+    <ScalarVariable name="q[1]" valueReference="3" causality="input"><Real start="0.5"/></ScalarVariable>
+    <ScalarVariable name="flag" valueReference="0" causality="parameter" variability="fixed"><Boolean start="false"/></ScalarVariable>
+  </ModelVariables>
+  <ModelStructure/>
+</fmiModelDescription>"#;
+        let md = ModelDescription::parse(xml).unwrap();
+        assert_eq!(md.model_name, "A & B");
+        assert_eq!(md.model_identifier, "Ab");
+        assert_eq!(md.default_step, Some(5e-5));
+        assert_eq!(md.variables.len(), 2);
+        let q = md.variable("q[1]").unwrap();
+        assert_eq!((q.value_reference, q.var_type, q.start.as_deref()), (3, VarType::Real, Some("0.5")));
+        assert_eq!(md.variable("flag").unwrap().var_type, VarType::Boolean);
+        assert_eq!(md.variable("flag").unwrap().variability, "fixed");
+    }
+}

@@ -1,0 +1,64 @@
+"""Builds the comparison FMUs of the benchmark (run by tools/bench, from the repo root).
+
+- target/bench/fmu_trivial/{TwoLinkArm,OftcController,FidcController}.fmu: fmpy's floor.
+  Each holds the modelDescription.xml of our real FMU (same names, value references, GUID)
+  and, as binaries/linux64/<id>.so, the trivial library of tools/bench.d/trivial_fmu (its
+  calls only copy values), so the fmpy master makes exactly the same calls as with ours.
+- target/bench/fmu_pythonfmu/OftcController.fmu: the OFTC + observer of
+  tools/bench.d/pythonfmu_oftc/OftcController.py built with `pythonfmu build` (offline),
+  next to a copy of our TwoLinkArm.fmu, so tools/cosim.py runs PythonFMU-OFTC + our plant.
+
+Usage: python tools/bench.d/make_fmus.py [--fmu-dir target/fmu] [--trivial-lib PATH]
+"""
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+MODELS = ["TwoLinkArm", "OftcController", "FidcController"]
+
+
+def trivial(fmu_dir: Path, lib: Path, out: Path):
+    out.mkdir(parents=True, exist_ok=True)
+    for model in MODELS:
+        with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as z:
+            xml = z.read("modelDescription.xml")
+        with zipfile.ZipFile(out / f"{model}.fmu", "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("modelDescription.xml", xml)
+            z.write(lib, f"binaries/linux64/{model}.so")
+    return [out / f"{m}.fmu" for m in MODELS]
+
+
+def pythonfmu(fmu_dir: Path, out: Path):
+    out.mkdir(parents=True, exist_ok=True)
+    src = ROOT / "tools" / "bench.d" / "pythonfmu_oftc" / "OftcController.py"
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = Path(sys.executable).with_name("pythonfmu")
+        subprocess.run([str(exe), "build", "-f", str(src), "-d", tmp], check=True,
+                       stdout=subprocess.DEVNULL, cwd=tmp)
+        shutil.copy(Path(tmp) / "OftcController.fmu", out / "OftcController.fmu")
+    shutil.copy(fmu_dir / "TwoLinkArm.fmu", out / "TwoLinkArm.fmu")
+    return [out / "OftcController.fmu", out / "TwoLinkArm.fmu"]
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--fmu-dir", default=os.environ.get("BENCH_FMU_DIR", str(ROOT / "target" / "fmu")))
+    ap.add_argument("--trivial-lib", default=str(ROOT / "target" / "bench" / "cargo" / "release" / "libtrivial_fmu.so"))
+    ap.add_argument("--out", default=str(ROOT / "target" / "bench"))
+    a = ap.parse_args()
+    out = Path(a.out)
+    made = trivial(Path(a.fmu_dir), Path(a.trivial_lib), out / "fmu_trivial")
+    made += pythonfmu(Path(a.fmu_dir), out / "fmu_pythonfmu")
+    print("wrote " + ", ".join(str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else str(p) for p in made),
+          file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
