@@ -5,7 +5,7 @@
 //! All of it works on fixed-size nalgebra types and allocates nothing (only `Err` paths format
 //! a message).
 
-use crate::dynamics::{ArmParameters, Vec2, sgn};
+use crate::dynamics::{Inertia, ArmParameters, Vec2, sgn};
 
 /// Recommended `max_substep` of [`HighGainObserver::advanced`]: the observer's poles are at
 /// |λ| = √h2/ε = 100 rad/s for the paper's gains, so RK4 at 1e-4 s (|λ|h = 0.01) is accurate
@@ -93,7 +93,12 @@ pub fn oftc_torque(
     qd_hat: &Vec2,
     r: &Reference,
 ) -> Vec2 {
-    let m0 = nominal.inertia(q[1]);
+    oftc_torque_m(&nominal.inertia(q[1]), gains, q, qd_hat, r)
+}
+
+/// [`oftc_torque`] with M0(q) already evaluated (shared with the observer step).
+#[inline]
+pub(crate) fn oftc_torque_m(m0: &Inertia, gains: &FiniteTimeGains, q: &Vec2, qd_hat: &Vec2, r: &Reference) -> Vec2 {
     gains.feedback(&(q - r.q), &(qd_hat - r.qd)) + m0.mul(&r.qdd) + m0.coriolis(&r.qd, &r.qd)
 }
 
@@ -162,7 +167,12 @@ impl<'a> ObserverStep<'a> {
         q: &Vec2,
         tau: &Vec2,
     ) -> Self {
-        let m = nominal.inertia(q[1]);
+        Self::with_inertia(&nominal.inertia(q[1]), nominal, gains, friction, q, tau)
+    }
+
+    /// [`ObserverStep::new`] with M0(q) already evaluated.
+    #[inline]
+    fn with_inertia(m: &Inertia, nominal: &'a ArmParameters, gains: &ObserverGains, friction: bool, q: &Vec2, tau: &Vec2) -> Self {
         let inv_det = 1.0 / m.det();
         ObserverStep {
             nominal,
@@ -235,6 +245,22 @@ impl HighGainObserver {
         h: f64,
         max_substep: f64,
     ) -> Result<Self, String> {
+        self.advanced_m(&nominal.inertia(q[1]), nominal, gains, friction, q, tau, h, max_substep)
+    }
+
+    /// [`Self::advanced`] with M0(q) already evaluated (shared with the torque).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn advanced_m(
+        &self,
+        m: &Inertia,
+        nominal: &ArmParameters,
+        gains: &ObserverGains,
+        friction: bool,
+        q: &Vec2,
+        tau: &Vec2,
+        h: f64,
+        max_substep: f64,
+    ) -> Result<Self, String> {
         if !h.is_finite() || h < 0.0 || max_substep.is_nan() || max_substep <= 0.0 {
             return Err(format!(
                 "invalid observer step: h = {h}, max_substep = {max_substep}"
@@ -248,7 +274,7 @@ impl HighGainObserver {
         }
         let n = crate::dynamics::substep_count(h, max_substep);
         let hs = h / n;
-        let step = ObserverStep::new(nominal, gains, friction, q, tau);
+        let step = ObserverStep::with_inertia(m, nominal, gains, friction, q, tau);
         let (mut p1, mut p2) = (self.q_hat, self.qd_hat);
         let half = 0.5 * hs;
         let sixth = hs / 6.0;

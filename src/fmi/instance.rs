@@ -39,7 +39,7 @@ pub struct Instance<M: Model> {
     good_state: State,
     pub(crate) model: M,
     /// Index into `M::VARIABLES` by value reference, per base type.
-    real_vars: Vec<usize>,
+    reals: Vec<RealSlot<M>>,
     boolean_vars: Vec<usize>,
     log_mask: u8,
     experiment: Option<Experiment>,
@@ -67,17 +67,28 @@ const SETTABLE: [State; 3] = [State::Instantiated, State::InitializationMode, St
 
 impl<M: Model> Instance<M> {
     pub fn new(logger: Logger, logging_on: bool) -> Self {
-        let mut real_vars = Vec::new();
+        let mut reals = Vec::new();
         let mut boolean_vars = Vec::new();
         for (i, v) in M::VARIABLES.iter().enumerate() {
-            if v.is_real() { real_vars.push(i) } else { boolean_vars.push(i) }
+            match v.access {
+                Access::Real { get, set } => reals.push(RealSlot {
+                    variable: v,
+                    get,
+                    set,
+                    min: v.min,
+                    max: v.max,
+                    settable_in_step: v.causality == Causality::Input || v.variability == Variability::Tunable,
+                    parameter: v.causality == Causality::Parameter,
+                }),
+                Access::Boolean { .. } => boolean_vars.push(i),
+            }
         }
         Instance {
             logger,
             state: State::Instantiated,
             good_state: State::Instantiated,
             model: with_start_values::<M>(),
-            real_vars,
+            reals,
             boolean_vars,
             log_mask: if logging_on { LOG_ALL } else { LOG_ERROR },
             experiment: None,
@@ -240,11 +251,15 @@ impl<M: Model> Instance<M> {
     // ---- get / set -----------------------------------------------------------------------
 
     fn variable(&self, vr: u32, real: bool) -> Result<&'static Variable<M>, String> {
-        let table = if real { &self.real_vars } else { &self.boolean_vars };
-        table.get(vr as usize).map(|&i| &M::VARIABLES[i]).ok_or_else(|| {
-            let kind = if real { "Real" } else { "Boolean" };
-            format!("unknown {kind} value reference {vr}")
-        })
+        if real {
+            return self.real(vr).map(|slot| slot.variable);
+        }
+        self.boolean_vars.get(vr as usize).map(|&i| &M::VARIABLES[i]).ok_or_else(|| unknown_reference("Boolean", vr))
+    }
+
+    /// The Real variable with value reference `vr` (get/set go through this table only).
+    fn real(&self, vr: u32) -> Result<&RealSlot<M>, String> {
+        self.reals.get(vr as usize).ok_or_else(|| unknown_reference("Real", vr))
     }
 
     fn check_readable(&mut self, function: &str) -> Outcome {
@@ -257,11 +272,8 @@ impl<M: Model> Instance<M> {
 
     pub fn get_real(&mut self, vrs: &[u32], values: &mut [f64]) -> Status {
         let outcome = self.check_readable("fmi2GetReal").and_then(|()| {
-            for (vr, value) in vrs.iter().zip(values.iter_mut()) {
-                match self.variable(*vr, true)?.access {
-                    Access::Real { get, .. } => *value = get(&self.model),
-                    Access::Boolean { .. } => unreachable!("real table holds Reals"),
-                }
+            for (&vr, value) in vrs.iter().zip(values.iter_mut()) {
+                *value = (self.real(vr)?.get)(&self.model);
             }
             Ok(())
         });
@@ -316,19 +328,16 @@ impl<M: Model> Instance<M> {
         // an empty call.
         self.require(&SETTABLE)?;
         let mut touches_parameter = false;
+        let step_mode = self.state == State::StepComplete;
         for (&vr, &value) in vrs.iter().zip(values) {
-            let variable = self.variable(vr, true)?;
-            self.check_settable(variable)?;
-            if !value.is_finite() {
-                return Err(format!("\"{}\" = {value} is not finite", variable.name));
+            let slot = self.real(vr)?;
+            if !(step_mode && slot.settable_in_step) {
+                self.check_settable(slot.variable)?;
             }
-            if value < variable.min || value > variable.max {
-                return Err(format!(
-                    "\"{}\" = {value:e} is outside its range [{:e}, {:e}]",
-                    variable.name, variable.min, variable.max
-                ));
+            if !(value.is_finite() && value >= slot.min && value <= slot.max) {
+                return Err(out_of_range(slot.variable, value));
             }
-            touches_parameter |= variable.causality == Causality::Parameter;
+            touches_parameter |= slot.parameter;
         }
         if vrs.is_empty() {
             return Ok(());
@@ -336,11 +345,11 @@ impl<M: Model> Instance<M> {
         if touches_parameter {
             // Parameters are rare and may be inconsistent together: try them on a copy.
             let mut next = self.model.clone();
-            apply_reals(&mut next, &self.real_vars, vrs, values);
+            apply_reals(&mut next, &self.reals, vrs, values);
             next.validate_parameters()?;
             self.model = next;
         } else {
-            apply_reals(&mut self.model, &self.real_vars, vrs, values);
+            apply_reals(&mut self.model, &self.reals, vrs, values);
         }
         if self.state == State::InitializationMode {
             self.initial_outputs_stale = true;
@@ -443,9 +452,36 @@ impl<M: Model> Instance<M> {
     }
 }
 
-fn apply_reals<M: Model>(model: &mut M, real_vars: &[usize], vrs: &[u32], values: &[f64]) {
+/// A Real variable as get/set need it, flattened out of the declaration once per instance.
+struct RealSlot<M: 'static> {
+    variable: &'static Variable<M>,
+    get: fn(&M) -> f64,
+    set: Option<fn(&mut M, f64)>,
+    min: f64,
+    max: f64,
+    /// Input or tunable parameter: settable in step mode.
+    settable_in_step: bool,
+    parameter: bool,
+}
+
+#[cold]
+fn unknown_reference(type_name: &str, vr: u32) -> String {
+    format!("unknown {type_name} value reference {vr}")
+}
+
+#[cold]
+fn out_of_range<M>(variable: &Variable<M>, value: f64) -> String {
+    if value.is_finite() {
+        format!("\"{}\" = {value:e} is outside its range [{:e}, {:e}]", variable.name, variable.min, variable.max)
+    } else {
+        format!("\"{}\" = {value} is not finite", variable.name)
+    }
+}
+
+/// Applies values already checked against `reals`.
+fn apply_reals<M: Model>(model: &mut M, reals: &[RealSlot<M>], vrs: &[u32], values: &[f64]) {
     for (&vr, &value) in vrs.iter().zip(values) {
-        if let Access::Real { set: Some(set), .. } = M::VARIABLES[real_vars[vr as usize]].access {
+        if let Some(set) = reals[vr as usize].set {
             set(model, value);
         }
     }

@@ -3,7 +3,7 @@
 
 use crate::control::{
     ExtendedHighGainObserver, ExtendedObserverGains, FiniteTimeGains, HighGainObserver, ObserverGains,
-    OftcOptions, Reference, oftc_torque, oftc_torque_extended, scaled_inertia,
+    OftcOptions, Reference, oftc_torque, oftc_torque_extended, oftc_torque_m, scaled_inertia,
 };
 use crate::dynamics::{ArmParameters, Vec2};
 use crate::fmi::model::{Model, Unit::*, Variable};
@@ -184,23 +184,28 @@ impl Model for OftcController {
     }
 
     fn do_step(&mut self, _t: f64, h: f64) -> Result<(), String> {
-        let tau = self.torque()?;
-        if !self.is_paper_law() {
-            let (observer, sigma_hat) = self.advance_beyond(&tau, h)?;
-            (self.tau, self.observer, self.sigma_hat) = (tau, observer, sigma_hat);
+        if self.is_paper_law() {
+            // one M0(q) for the torque and the observer step: one sin_cos instead of two
+            let m0 = self.nominal.inertia(self.q[1]);
+            let tau = oftc_torque_m(&m0, &self.gains, &self.q, &self.observer.qd_hat, &self.reference);
+            nonfinite("tau", &tau)?;
+            let observer = self.observer.advanced_m(
+                &m0,
+                &self.nominal,
+                &self.observer_gains,
+                self.observer_friction,
+                &self.q,
+                &tau,
+                h,
+                self.observer_substep(),
+            )?;
+            self.tau = tau;
+            self.observer = observer;
             return Ok(());
         }
-        let observer = self.observer.advanced(
-            &self.nominal,
-            &self.observer_gains,
-            self.observer_friction,
-            &self.q,
-            &tau,
-            h,
-            self.observer_substep(),
-        )?;
-        self.tau = tau;
-        self.observer = observer;
+        let tau = self.torque()?;
+        let (observer, sigma_hat) = self.advance_beyond(&tau, h)?;
+        (self.tau, self.observer, self.sigma_hat) = (tau, observer, sigma_hat);
         Ok(())
     }
 
