@@ -250,17 +250,11 @@ impl<M: Model> Instance<M> {
 
     // ---- get / set -----------------------------------------------------------------------
 
-    fn variable(&self, vr: u32, real: bool) -> Result<&'static Variable<M>, String> {
-        if real {
-            return self.real(vr).map(|slot| slot.variable);
-        }
+    /// The Boolean variable with value reference `vr`.
+    fn boolean(&self, vr: u32) -> Result<&'static Variable<M>, String> {
         self.boolean_vars.get(vr as usize).map(|&i| &M::VARIABLES[i]).ok_or_else(|| unknown_reference("Boolean", vr))
     }
 
-    /// The Real variable with value reference `vr` (get/set go through this table only).
-    fn real(&self, vr: u32) -> Result<&RealSlot<M>, String> {
-        self.reals.get(vr as usize).ok_or_else(|| unknown_reference("Real", vr))
-    }
 
     fn check_readable(&mut self, function: &str) -> Outcome {
         self.require(&READABLE).map_err(|e| format!("{e} (outputs exist from Initialization Mode on)"))?;
@@ -273,7 +267,10 @@ impl<M: Model> Instance<M> {
     pub fn get_real(&mut self, vrs: &[u32], values: &mut [f64]) -> Status {
         let outcome = self.check_readable("fmi2GetReal").and_then(|()| {
             for (&vr, value) in vrs.iter().zip(values.iter_mut()) {
-                *value = (self.real(vr)?.get)(&self.model);
+                let Some(slot) = self.reals.get(vr as usize) else {
+                    return Err(unknown_reference("Real", vr));
+                };
+                *value = (slot.get)(&self.model);
             }
             Ok(())
         });
@@ -283,7 +280,7 @@ impl<M: Model> Instance<M> {
     pub fn get_boolean(&mut self, vrs: &[u32], values: &mut [i32]) -> Status {
         let outcome = self.check_readable("fmi2GetBoolean").and_then(|()| {
             for (vr, value) in vrs.iter().zip(values.iter_mut()) {
-                match self.variable(*vr, false)?.access {
+                match self.boolean(*vr)?.access {
                     Access::Boolean { get, .. } => *value = get(&self.model) as i32,
                     Access::Real { .. } => unreachable!("boolean table holds Booleans"),
                 }
@@ -330,7 +327,9 @@ impl<M: Model> Instance<M> {
         let mut touches_parameter = false;
         let step_mode = self.state == State::StepComplete;
         for (&vr, &value) in vrs.iter().zip(values) {
-            let slot = self.real(vr)?;
+            let Some(slot) = self.reals.get(vr as usize) else {
+                return Err(unknown_reference("Real", vr));
+            };
             if !(step_mode && slot.settable_in_step) {
                 self.check_settable(slot.variable)?;
             }
@@ -364,7 +363,7 @@ impl<M: Model> Instance<M> {
         let outcome = (|| {
             self.require(&SETTABLE)?;
             for &vr in vrs {
-                self.check_settable(self.variable(vr, false)?)?;
+                self.check_settable(self.boolean(vr)?)?;
             }
             let mut next = self.model.clone();
             for (&vr, &value) in vrs.iter().zip(values) {
