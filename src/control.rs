@@ -272,7 +272,7 @@ impl HighGainObserver {
                 q[0], q[1], tau[0], tau[1]
             ));
         }
-        let n = crate::dynamics::substep_count(h, max_substep);
+        let n = crate::dynamics::substep_count(h, max_substep).map_err(|e| format!("observer: {e}"))?;
         let hs = h / n;
         let step = ObserverStep::with_inertia(m, nominal, gains, friction, q, tau);
         let (mut p1, mut p2) = (self.q_hat, self.qd_hat);
@@ -437,7 +437,7 @@ impl ExtendedHighGainObserver {
             let (d1, d2) = step.rhs(p1, p2);
             (d1, d2 + s, (q - p1) * k3)
         };
-        let n = crate::dynamics::substep_count(h, max_substep);
+        let n = crate::dynamics::substep_count(h, max_substep).map_err(|e| format!("observer: {e}"))?;
         let hs = h / n;
         let (half, sixth) = (0.5 * hs, hs / 6.0);
         let (mut p1, mut p2, mut s) = (self.q_hat, self.qd_hat, self.sigma_hat);

@@ -710,6 +710,23 @@ fn state_ok(q: &Vec2, qd: &Vec2) -> bool {
         && qd[1].abs() <= MAX_ABS_VELOCITY
 }
 
+/// Most internal steps one communication step may take (about 2 s of CPU): a master asking
+/// for more gets an error instead of a call that seems to hang.
+pub const MAX_SUBSTEPS: f64 = 1e7;
+
+/// Number of equal substeps of at most `max_substep` (up to rounding) covering `h`, or why
+/// there would be too many. The relative slack keeps importers whose h is a few ulp off
+/// (libcosim's integer nanoseconds) on the same substep count, hence on the same results.
+pub fn substep_count(h: f64, max_substep: f64) -> Result<f64, String> {
+    let n = (h / max_substep * (1.0 - 1e-12)).ceil().max(1.0);
+    if n > MAX_SUBSTEPS {
+        return Err(format!(
+            "a step of h = {h:e} s needs {n:e} internal steps of at most {max_substep:e} s (limit {MAX_SUBSTEPS:e}); use a shorter communication step"
+        ));
+    }
+    Ok(n)
+}
+
 /// Integrates the arm over [t, t+h] with the control torque `tau` held constant and the
 /// disturbance evaluated in continuous time, using `n = ceil(h/max_substep)` equal RK4
 /// substeps with stick–slip handling (module docs). Returns the state at t+h; pure.
@@ -717,17 +734,6 @@ fn state_ok(q: &Vec2, qd: &Vec2) -> bool {
 /// Returns Err(reason) if the state becomes non-finite or absurd (|q_i| > 1e4 rad or
 /// |qd_i| > 1e5 rad/s), stating which joint, the value and the time; also for a non-finite
 /// torque or state, or a step that is negative, non-finite or has `max_substep ≤ 0`.
-/// Most internal steps one communication step may take (about 2 s of CPU): a master asking
-/// for more gets an error instead of a call that seems to hang.
-pub const MAX_SUBSTEPS: f64 = 1e7;
-
-/// Number of equal substeps of at most `max_substep` (up to rounding) covering `h`.
-/// The relative slack keeps importers whose h is a few ulp off (libcosim's integer
-/// nanoseconds) on the same substep count, hence on the same results.
-pub fn substep_count(h: f64, max_substep: f64) -> f64 {
-    (h / max_substep * (1.0 - 1e-12)).ceil().max(1.0)
-}
-
 pub fn integrate_arm(
     params: &ArmParameters,
     disturbance: &Disturbance,
@@ -755,12 +761,7 @@ pub fn integrate_arm(
     if h == 0.0 {
         return Ok(*state);
     }
-    let n = substep_count(h, max_substep);
-    if n > MAX_SUBSTEPS {
-        return Err(format!(
-            "a step of h = {h:e} s needs {n:e} internal steps of at most {max_substep:e} s (limit {MAX_SUBSTEPS:e}); use a shorter communication step"
-        ));
-    }
+    let n = substep_count(h, max_substep)?;
     let hs = h / n;
     let n = n as usize;
     let plant = Plant {

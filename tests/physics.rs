@@ -1053,3 +1053,14 @@ fn absurdly_long_step_is_refused_quickly() {
         .expect_err("refused");
     assert!(err.contains("internal steps"), "{err}");
 }
+
+/// The observer refuses the same way (ε = 1e-6 with h1 = 1e6 would otherwise take minutes).
+#[test]
+fn observer_refuses_a_step_needing_too_many_substeps() {
+    let observer = HighGainObserver::new(Vec2::new(0.2, 0.2));
+    let q = Vec2::new(0.2, 0.2);
+    let err = observer
+        .advanced(&ArmParameters::NOMINAL, &ObserverGains::PAPER, false, &q, &Vec2::zeros(), 5e-5, 5e-14)
+        .expect_err("refused");
+    assert!(err.contains("internal steps"), "{err}");
+}
