@@ -261,18 +261,7 @@ impl HighGainObserver {
         h: f64,
         max_substep: f64,
     ) -> Result<Self, String> {
-        if !h.is_finite() || h < 0.0 || max_substep.is_nan() || max_substep <= 0.0 {
-            return Err(format!(
-                "invalid observer step: h = {h}, max_substep = {max_substep}"
-            ));
-        }
-        if !(q[0].is_finite() && q[1].is_finite() && tau[0].is_finite() && tau[1].is_finite()) {
-            return Err(format!(
-                "observer input is not finite: q = [{}, {}], tau = [{}, {}]",
-                q[0], q[1], tau[0], tau[1]
-            ));
-        }
-        let n = crate::dynamics::substep_count(h, max_substep).map_err(|e| format!("observer: {e}"))?;
+        let n = observer_substeps(q, tau, h, max_substep)?;
         let hs = h / n;
         let step = ObserverStep::with_inertia(m, nominal, gains, friction, q, tau);
         let (mut p1, mut p2) = (self.q_hat, self.qd_hat);
@@ -382,6 +371,20 @@ pub struct ExtendedObserverGains {
     pub epsilon: f64,
 }
 
+/// Checks the inputs of an observer step and returns its number of RK4 substeps.
+fn observer_substeps(q: &Vec2, tau: &Vec2, h: f64, max_substep: f64) -> Result<f64, String> {
+    if !h.is_finite() || h < 0.0 || max_substep.is_nan() || max_substep <= 0.0 {
+        return Err(format!("invalid observer step: h = {h}, max_substep = {max_substep}"));
+    }
+    if !(q[0].is_finite() && q[1].is_finite() && tau[0].is_finite() && tau[1].is_finite()) {
+        return Err(format!(
+            "observer input is not finite: q = [{}, {}], tau = [{}, {}]",
+            q[0], q[1], tau[0], tau[1]
+        ));
+    }
+    crate::dynamics::substep_count(h, max_substep).map_err(|e| format!("observer: {e}"))
+}
+
 /// Khalil's extended high-gain observer: a third state σ̂ per joint estimates the lumped
 /// uncertainty σ = q̈ − M0⁻¹[τ − C0 q̇ (− F0)] (model mismatch, friction, disturbance).
 ///
@@ -421,15 +424,7 @@ impl ExtendedHighGainObserver {
         h: f64,
         max_substep: f64,
     ) -> Result<Self, String> {
-        if !h.is_finite() || h < 0.0 || max_substep.is_nan() || max_substep <= 0.0 {
-            return Err(format!("invalid observer step: h = {h}, max_substep = {max_substep}"));
-        }
-        if !(q[0].is_finite() && q[1].is_finite() && tau[0].is_finite() && tau[1].is_finite()) {
-            return Err(format!(
-                "observer input is not finite: q = [{}, {}], tau = [{}, {}]",
-                q[0], q[1], tau[0], tau[1]
-            ));
-        }
+        let n = observer_substeps(q, tau, h, max_substep)?;
         let base = ObserverGains { h1: gains.h1, h2: gains.h2, epsilon: gains.epsilon };
         let step = ObserverStep::new(nominal, &base, friction, q, tau);
         let k3 = gains.h3 / (gains.epsilon * gains.epsilon * gains.epsilon);
@@ -437,7 +432,6 @@ impl ExtendedHighGainObserver {
             let (d1, d2) = step.rhs(p1, p2);
             (d1, d2 + s, (q - p1) * k3)
         };
-        let n = crate::dynamics::substep_count(h, max_substep).map_err(|e| format!("observer: {e}"))?;
         let hs = h / n;
         let (half, sixth) = (0.5 * hs, hs / 6.0);
         let (mut p1, mut p2, mut s) = (self.q_hat, self.qd_hat, self.sigma_hat);
