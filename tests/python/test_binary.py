@@ -1,0 +1,63 @@
+"""The shared libraries inside the .fmu files, as a loader sees them: exactly the 34 FMI 2.0
+Co-Simulation functions exported, nothing else, and no glibc newer than the README states
+(so that a build machine upgrade cannot silently raise what users' machines need)."""
+
+import re
+import shutil
+import subprocess
+import zipfile
+
+import pytest
+
+from conftest import FMU_DIR, MODELS
+
+FMI2_CS_FUNCTIONS = {
+    # 25 common functions
+    "fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2SetDebugLogging", "fmi2Instantiate", "fmi2FreeInstance",
+    "fmi2SetupExperiment", "fmi2EnterInitializationMode", "fmi2ExitInitializationMode", "fmi2Terminate",
+    "fmi2Reset", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString", "fmi2SetReal",
+    "fmi2SetInteger", "fmi2SetBoolean", "fmi2SetString", "fmi2GetFMUstate", "fmi2SetFMUstate",
+    "fmi2FreeFMUstate", "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate", "fmi2DeSerializeFMUstate",
+    "fmi2GetDirectionalDerivative",
+    # 9 co-simulation functions
+    "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives", "fmi2DoStep", "fmi2CancelStep",
+    "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus", "fmi2GetBooleanStatus", "fmi2GetStringStatus",
+}
+# The README's "Platform" line: linux64 binaries need glibc 2.33 or newer.
+MAX_GLIBC = (2, 33)
+
+
+def tool(name):
+    path = shutil.which(name)
+    if path is None:
+        pytest.fail(f"{name} (Debian package binutils) is needed: apt-get install binutils", pytrace=False)
+    return path
+
+
+@pytest.fixture(scope="module", params=MODELS)
+def shared_library(request, tmp_path_factory):
+    model = request.param
+    out = tmp_path_factory.mktemp(model)
+    with zipfile.ZipFile(FMU_DIR / f"{model}.fmu") as z:
+        member = f"binaries/linux64/{model}.so"
+        z.extract(member, out)
+    return out / member
+
+
+def test_exports_exactly_the_fmi2_cs_functions(shared_library):
+    listing = subprocess.run([tool("nm"), "-D", "--defined-only", str(shared_library)],
+                             capture_output=True, text=True, check=True).stdout
+    exported = {line.split()[-1] for line in listing.splitlines() if line.split()[1:2] in (["T"], ["W"], ["D"], ["B"])}
+    assert len(FMI2_CS_FUNCTIONS) == 34
+    assert exported == FMI2_CS_FUNCTIONS, f"extra {sorted(exported - FMI2_CS_FUNCTIONS)}, missing {sorted(FMI2_CS_FUNCTIONS - exported)}"
+
+
+def test_needs_no_newer_glibc_than_documented(shared_library):
+    dump = subprocess.run([tool("objdump"), "-T", str(shared_library)], capture_output=True, text=True, check=True).stdout
+    versions = {tuple(int(x) for x in v.split(".")) for v in re.findall(r"GLIBC_(\d+(?:\.\d+)+)", dump)}
+    assert versions, "no glibc symbol versions found"
+    newest = max(versions)
+    assert newest <= MAX_GLIBC, f"{shared_library.name} needs glibc {'.'.join(map(str, newest))} > documented {MAX_GLIBC}"
+    needed = subprocess.run([tool("objdump"), "-p", str(shared_library)], capture_output=True, text=True, check=True).stdout
+    libs = set(re.findall(r"NEEDED\s+(\S+)", needed))
+    assert libs <= {"libc.so.6", "libm.so.6", "libgcc_s.so.1", "ld-linux-x86-64.so.2"}, libs
