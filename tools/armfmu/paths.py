@@ -1,0 +1,25 @@
+"""Where things are: the repository root, the packaged FMUs, the presets.
+
+The package is installed editable (``tools/python-env`` runs ``pip install -e tools``), so the
+repository root is two levels above this file. ``FMU_DIR`` in the environment overrides the
+default FMU folder (``<repo>/target/fmu``, written by ``tools/package``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+TOOLS = REPO_ROOT / "tools"
+FMU_SOURCES = REPO_ROOT / "fmu"  # fmu/<crate>/presets/*.ssv
+DEFAULT_FMU_DIR = Path(os.environ.get("FMU_DIR", REPO_ROOT / "target" / "fmu")).resolve()
+DEFAULT_OUT = REPO_ROOT / "out"
+
+PLANT = "TwoLinkArm"
+MODELS = ["TwoLinkArm", "OftcController", "FidcController"]
+
+
+def fmu_path(model: str, fmu_dir=None) -> Path:
+    """Path of ``<fmu_dir>/<model>.fmu`` (default fmu_dir: ``DEFAULT_FMU_DIR``)."""
+    return Path(fmu_dir if fmu_dir is not None else DEFAULT_FMU_DIR) / f"{model}.fmu"

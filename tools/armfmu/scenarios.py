@@ -1,0 +1,114 @@
+"""Controller presets and plant scenarios, read from the SSP 1.0 parameter sets in the repository.
+
+``fmu/<crate>/presets/*.ssv`` (``ssv:ParameterSet``): the set's ``name`` is the run key
+(``oftc``, ``oftc_beyond``, ``fidc``; plant: ``nominal``, ``disturbance x5``, ...), the text of
+its ``description`` before the first ':' is the label used in tables and figures, and the
+model is given by the folder (``fmu/oftc_controller`` -> ``OftcController``). Parameters keep
+the order of the file (the plant checks p1 p2 > p3^2 + p4^2 at every set, so the inertia
+scenarios set p3, p4 first). The same files are read by the native runner
+(``target/release/cosim``).
+"""
+
+from __future__ import annotations
+
+import functools
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .paths import FMU_SOURCES, PLANT
+
+NS = {"ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
+# folder under fmu/ -> model identifier
+MODEL_DIRS = {"two_link_arm": "TwoLinkArm", "oftc_controller": "OftcController", "fidc_controller": "FidcController"}
+_TYPES = {"Real": float, "Integer": int, "Boolean": lambda s: s.strip() in ("true", "1")}
+
+
+@dataclass(frozen=True)
+class ParameterSet:
+    """One .ssv file: ``parameters`` is name -> value (float, int or bool) in file order,
+    ``types`` name -> "Real" | "Integer" | "Boolean"."""
+
+    name: str
+    model: str
+    description: str
+    path: Path
+    parameters: dict = field(hash=False)
+    types: dict = field(hash=False)
+
+    @property
+    def label(self) -> str:
+        return self.description.split(":", 1)[0].strip()
+
+
+def read_ssv(path: Path, model: str) -> ParameterSet:
+    root = ET.parse(path).getroot()
+    if root.tag != f"{{{NS['ssv']}}}ParameterSet":
+        raise ValueError(f"{path}: not an ssv:ParameterSet")
+    params, types = {}, {}
+    for p in root.findall("ssv:Parameters/ssv:Parameter", NS):
+        name = p.get("name")
+        (value,) = list(p)
+        kind = value.tag.split("}", 1)[1]
+        if kind not in _TYPES:
+            raise ValueError(f"{path}: parameter {name!r} of type {kind} (Real, Integer, Boolean supported)")
+        if name in params:
+            raise ValueError(f"{path}: parameter {name!r} twice")
+        params[name] = _TYPES[kind](value.get("value"))
+        types[name] = kind
+    return ParameterSet(root.get("name"), model, root.get("description", ""), Path(path), params, types)
+
+
+@functools.lru_cache(maxsize=None)
+def _all() -> tuple:
+    out = []
+    for folder, model in MODEL_DIRS.items():
+        for path in sorted((FMU_SOURCES / folder / "presets").glob("*.ssv")):
+            # paper.ssv first, then the others by file name
+            out.append((path.stem != "paper", model, path))
+    sets = [read_ssv(path, model) for _, model, path in
+            sorted(out, key=lambda x: (list(MODEL_DIRS.values()).index(x[1]), x[0], x[2].name))]
+    names = [(s.model == PLANT, s.name) for s in sets]
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise ValueError(f"parameter set names used twice: {sorted(dup)}")
+    return tuple(sets)
+
+
+def parameter_sets() -> list[ParameterSet]:
+    """Every .ssv file of the repository (plant scenarios and controller presets)."""
+    return list(_all())
+
+
+def controllers() -> dict[str, ParameterSet]:
+    """Controller presets by run key (OftcController's, then FidcController's)."""
+    return {s.name: s for s in _all() if s.model != PLANT}
+
+
+def controller_names() -> list[str]:
+    return list(controllers())
+
+
+def preset(name: str) -> ParameterSet:
+    presets = controllers()
+    if name not in presets:
+        raise ValueError(f"controller must be one of {sorted(presets)}, not {name!r}")
+    return presets[name]
+
+
+def label(name: str) -> str:
+    """Label of a controller preset (``oftc`` -> ``OFTC + HGO (paper)``)."""
+    return preset(name).label
+
+
+def plant_scenarios() -> dict[str, ParameterSet]:
+    """TwoLinkArm parameter sets by name (``nominal``, ``disturbance x5``, ...)."""
+    return {s.name: s for s in _all() if s.model == PLANT}
+
+
+def plant_scenario(name: str) -> dict:
+    """The plant parameters of scenario ``name`` (file order)."""
+    scen = plant_scenarios()
+    if name not in scen:
+        raise ValueError(f"plant scenario must be one of {sorted(scen)}, not {name!r}")
+    return dict(scen[name].parameters)
