@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="OftcController" guid="{ce892a65-7fd4-783d-4cd6-83a249eaf06e}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="OftcController" guid="{bc2b0604-7fd0-e303-56e8-1676b57ffb19}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="OftcController" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="rad">
@@ -127,13 +127,13 @@
     <ScalarVariable name="observer_friction" valueReference="0" description="If true, the observer&apos;s H also subtracts the nominal friction F0(p2_hat); false is the paper&apos;s eq. (22)" causality="parameter" variability="fixed">
       <Boolean start="false"/>
     </ScalarVariable>
-    <ScalarVariable name="extended_observer" valueReference="1" description="If true, Khalil&apos;s extended high-gain observer: a third state sigma_hat (dsigma_hat/dt = (h3/epsilon^3)(q - p1_hat), added to dp2_hat/dt) estimates the lumped uncertainty, and tau -= M(q) sat(sigma_hat) cancels it; false is the paper&apos;s eq. (22)" causality="parameter" variability="fixed">
-      <Boolean start="false"/>
+    <ScalarVariable name="law" valueReference="0" description="Observer and control law: 0 = the paper&apos;s high-gain observer eq. (22) with OFTC eq. (23); 1 = Khalil&apos;s extended high-gain observer: a third state sigma_hat (dsigma_hat/dt = (h3/epsilon^3)(q - p1_hat), added to dp2_hat/dt) estimates the lumped uncertainty, and tau -= M(q) sat(sigma_hat) cancels it" causality="parameter" variability="fixed">
+      <Integer start="0" min="0" max="1"/>
     </ScalarVariable>
     <ScalarVariable name="h3" valueReference="30" description="Extended observer gain h3 (s^3 + h1 s^2 + h2 s + h3 Hurwitz: h1 h2 &gt; h3 &gt; 0; critically damped: h1 = h2 = 3, h3 = 1)" causality="parameter" variability="tunable">
       <Real start="1.0" min="1e-6" max="1000000.0"/>
     </ScalarVariable>
-    <ScalarVariable name="friction_compensation" valueReference="2" description="If true, tau += F0(v), the nominal friction at the (saturated) velocity estimate v; false is the paper&apos;s eq. (23)" causality="parameter" variability="fixed">
+    <ScalarVariable name="friction_compensation" valueReference="1" description="If true, tau += F0(v), the nominal friction at the (saturated) velocity estimate v; false is the paper&apos;s eq. (23)" causality="parameter" variability="fixed">
       <Boolean start="false"/>
     </ScalarVariable>
     <ScalarVariable name="model_inertia_scale" valueReference="31" description="Factor s on the inertial parameters p_nom used by the observer and by the control law (M, C terms and the cancellation); 1 is the paper" causality="parameter" variability="fixed">
@@ -148,10 +148,10 @@
     <ScalarVariable name="tau_max" valueReference="34" description="Saturation |tau_i| &lt;= tau_max of the control torque; 1e9 = off" causality="parameter" variability="tunable">
       <Real unit="N.m" start="1000000000.0" min="0.001" max="1000000000000.0"/>
     </ScalarVariable>
-    <ScalarVariable name="sigma_hat[1]" valueReference="35" description="Extended observer estimate of the lumped uncertainty (acceleration) of joint 1 at the end of the step; 0 unless extended_observer" causality="output" variability="continuous">
+    <ScalarVariable name="sigma_hat[1]" valueReference="35" description="Extended observer estimate of the lumped uncertainty (acceleration) of joint 1 at the end of the step; 0 unless law = 1" causality="output" variability="continuous">
       <Real unit="rad/s2"/>
     </ScalarVariable>
-    <ScalarVariable name="sigma_hat[2]" valueReference="36" description="Extended observer estimate of the lumped uncertainty of joint 2; 0 unless extended_observer" causality="output" variability="continuous">
+    <ScalarVariable name="sigma_hat[2]" valueReference="36" description="Extended observer estimate of the lumped uncertainty of joint 2; 0 unless law = 1" causality="output" variability="continuous">
       <Real unit="rad/s2"/>
     </ScalarVariable>
   </ModelVariables>

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use zip::write::SimpleFileOptions;
 use zip::{CompressionMethod, DateTime, ZipWriter};
 
-use crate::fmi::model::{Access, Causality, Model, Start, Variability, value_reference};
+use crate::fmi::model::{Causality, Model, Start, Variability, value_reference};
 use crate::fmi::xml::model_description;
 
 /// The FMI 2.0 platform folder of this build.
@@ -49,12 +49,10 @@ fn escape(s: &str) -> String {
 pub fn documentation<M: Model>() -> String {
     let mut rows = String::new();
     for (i, v) in M::VARIABLES.iter().enumerate() {
-        let kind = match v.access {
-            Access::Real { .. } => "Real",
-            Access::Boolean { .. } => "Boolean",
-        };
+        let kind = v.base_type().name();
         let start = match v.start {
             Some(Start::Real(x)) => format!("{x:?}"),
+            Some(Start::Integer(i)) => i.to_string(),
             Some(Start::Boolean(b)) => b.to_string(),
             None => "(calculated)".into(),
         };

@@ -52,6 +52,7 @@ fn check_declaration<M: Model>() {
         // The accessors read back what the start value put there.
         match (&v.access, v.start) {
             (Access::Real { get, .. }, Some(Start::Real(x))) => assert_eq!(get(&model), x, "{}", v.name),
+            (Access::Integer { get, .. }, Some(Start::Integer(x))) => assert_eq!(get(&model), x, "{}", v.name),
             (Access::Boolean { get, .. }, Some(Start::Boolean(b))) => assert_eq!(get(&model), b, "{}", v.name),
             _ => {}
         }
@@ -65,7 +66,7 @@ fn check_declaration<M: Model>() {
         let same_type_and_vr = vars
             .iter()
             .enumerate()
-            .filter(|(j, w)| w.is_real() == v.is_real() && value_reference(vars, *j) == vr)
+            .filter(|(j, w)| w.base_type() == v.base_type() && value_reference(vars, *j) == vr)
             .count();
         assert_eq!(same_type_and_vr, 1, "{}: value reference {vr} not unique", v.name);
     }
@@ -94,9 +95,10 @@ fn check_xml<M: Model>() {
         assert_eq!(sv["name"], v.name);
         assert_eq!(sv["valueReference"], value_reference(M::VARIABLES, k).to_string());
         assert_eq!(sv["description"], v.description);
-        assert_eq!(type_name, if v.is_real() { "Real" } else { "Boolean" });
+        assert_eq!(type_name, v.base_type().name());
         match v.start {
             Some(Start::Real(x)) => assert_eq!(ty["start"].parse::<f64>().unwrap(), x, "{}", v.name),
+            Some(Start::Integer(i)) => assert_eq!(ty["start"], i.to_string()),
             Some(Start::Boolean(b)) => assert_eq!(ty["start"], b.to_string()),
             None => assert!(!ty.contains_key("start")),
         }

@@ -64,12 +64,12 @@ CONTROLLERS = {
     "oftc_tuned": ("OftcController", {"epsilon": 0.005, "h1": 2.0, "h2": 1.0,
                                       "observer_friction": True, "friction_compensation": True}),
     # structural: Khalil's extended HGO (σ̂ cancelled in τ), paper's ε, (s + 1)^3 gains
-    "oftc_eso": ("OftcController", {"extended_observer": True, "h1": 3.0, "h2": 3.0, "h3": 1.0}),
+    "oftc_eso": ("OftcController", {"law": 1, "h1": 3.0, "h2": 3.0, "h3": 1.0}),
     # extended HGO, fast (ε = 2 ms), the model's inertia scaled by 0.175 (the observer's
     # Routh-Hurwitz condition s·λ(M⁻¹M0) < h1·h2/h3 and the 50 us sampling bound the usable
     # scale; docs/results.md), Kd = 12.5,
     # nominal friction in observer and law, |τ| <= 250 N.m
-    "oftc_beyond": ("OftcController", {"extended_observer": True, "h1": 3.0, "h2": 3.0, "h3": 1.0,
+    "oftc_beyond": ("OftcController", {"law": 1, "h1": 3.0, "h2": 3.0, "h3": 1.0,
                                        "epsilon": 0.002, "model_inertia_scale": 0.175,
                                        "Kd": [12.5, 12.5], "observer_friction": True,
                                        "friction_compensation": True, "tau_max": 250.0}),

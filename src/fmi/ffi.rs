@@ -366,7 +366,27 @@ pub mod entry {
         }
     }
 
-    /// Get/Set Integer/String: no such variables, so only empty calls succeed.
+    pub unsafe fn get_integer<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *mut c_int) -> c_int {
+        // SAFETY: as for `get_real`.
+        unsafe {
+            with_instance::<M>(c, "fmi2GetInteger", |inst| match (slice(vr, n), slice_mut(value, n)) {
+                (Some(vrs), Some(values)) => inst.get_integer(vrs, values),
+                _ => inst.reject("fmi2GetInteger", concat!("vr or value", " is NULL")),
+            })
+        }
+    }
+
+    pub unsafe fn set_integer<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *const c_int) -> c_int {
+        // SAFETY: as for `get_real`.
+        unsafe {
+            with_instance::<M>(c, "fmi2SetInteger", |inst| match (slice(vr, n), slice(value, n)) {
+                (Some(vrs), Some(values)) => inst.set_integer(vrs, values),
+                _ => inst.reject("fmi2SetInteger", concat!("vr or value", " is NULL")),
+            })
+        }
+    }
+
+    /// Get/Set String: no such variables, so only empty calls succeed.
     pub unsafe fn no_variables<M: Model>(c: Component, function: &'static str, type_name: &'static str, vr: *const ValueReference, n: usize, value: *const c_void) -> c_int {
         let setting = function.starts_with("fmi2Set");
         // SAFETY: `c` per the FMI contract; `vr` holds `n` elements if non-NULL.
@@ -653,7 +673,7 @@ macro_rules! export_fmi2 {
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetInteger(c: Component, vr: *const ValueReference, n: usize, v: *mut c_int) -> c_int {
-                unsafe { entry::no_variables::<M>(c, "fmi2GetInteger", "Integer", vr, n, v.cast()) }
+                unsafe { entry::get_integer::<M>(c, vr, n, v) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetBoolean(c: Component, vr: *const ValueReference, n: usize, v: *mut c_int) -> c_int {
@@ -669,7 +689,7 @@ macro_rules! export_fmi2 {
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SetInteger(c: Component, vr: *const ValueReference, n: usize, v: *const c_int) -> c_int {
-                unsafe { entry::no_variables::<M>(c, "fmi2SetInteger", "Integer", vr, n, v.cast()) }
+                unsafe { entry::set_integer::<M>(c, vr, n, v) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SetBoolean(c: Component, vr: *const ValueReference, n: usize, v: *const c_int) -> c_int {

@@ -9,7 +9,7 @@
 //! length  u32      bytes of the payload
 //! payload          FMI state u8, flags u8 (experiment, stop time, stale outputs),
 //!                  start f64, stop f64, time f64,
-//!                  every settable variable in declaration order (Real: f64, Boolean: u8),
+//!                  every settable variable in declaration order (Real: f64, Integer: i32, Boolean: u8),
 //!                  count u32 + internal state f64s
 //! check   u64      FNV-1a of everything before it
 //! ```
@@ -59,6 +59,7 @@ pub fn serialize<M: Model>(snapshot: &Snapshot<M>) -> Vec<u8> {
     for v in M::VARIABLES {
         match v.access {
             Access::Real { get, set: Some(_) } => payload.extend_from_slice(&get(&snapshot.model).to_le_bytes()),
+            Access::Integer { get, set: Some(_) } => payload.extend_from_slice(&get(&snapshot.model).to_le_bytes()),
             Access::Boolean { get, set: Some(_) } => payload.push(get(&snapshot.model) as u8),
             _ => {}
         }
@@ -155,6 +156,13 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
                     return Err(format!("serialized FMU state: \"{}\" = {x} is not a valid value", v.name));
                 }
                 set(&mut model, x);
+            }
+            Access::Integer { set: Some(set), .. } => {
+                let i = c.u32()? as i32;
+                if !(v.min <= f64::from(i) && f64::from(i) <= v.max) {
+                    return Err(format!("serialized FMU state: Integer \"{}\" = {i} is not a valid value", v.name));
+                }
+                set(&mut model, i);
             }
             Access::Boolean { set: Some(set), .. } => match c.u8()? {
                 b @ (0 | 1) => set(&mut model, b == 1),

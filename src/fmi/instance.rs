@@ -40,6 +40,7 @@ pub struct Instance<M: Model> {
     pub(crate) model: M,
     /// Index into `M::VARIABLES` by value reference, per base type.
     reals: Vec<RealSlot<M>>,
+    integer_vars: Vec<usize>,
     boolean_vars: Vec<usize>,
     log_mask: u8,
     experiment: Option<Experiment>,
@@ -68,6 +69,7 @@ const SETTABLE: [State; 3] = [State::Instantiated, State::InitializationMode, St
 impl<M: Model> Instance<M> {
     pub fn new(logger: Logger, logging_on: bool) -> Self {
         let mut reals = Vec::new();
+        let mut integer_vars = Vec::new();
         let mut boolean_vars = Vec::new();
         for (i, v) in M::VARIABLES.iter().enumerate() {
             match v.access {
@@ -80,6 +82,7 @@ impl<M: Model> Instance<M> {
                     settable_in_step: v.causality == Causality::Input || v.variability == Variability::Tunable,
                     parameter: v.causality == Causality::Parameter,
                 }),
+                Access::Integer { .. } => integer_vars.push(i),
                 Access::Boolean { .. } => boolean_vars.push(i),
             }
         }
@@ -89,6 +92,7 @@ impl<M: Model> Instance<M> {
             good_state: State::Instantiated,
             model: with_start_values::<M>(),
             reals,
+            integer_vars,
             boolean_vars,
             log_mask: if logging_on { LOG_ALL } else { LOG_ERROR },
             experiment: None,
@@ -255,6 +259,11 @@ impl<M: Model> Instance<M> {
         self.boolean_vars.get(vr as usize).map(|&i| &M::VARIABLES[i]).ok_or_else(|| unknown_reference("Boolean", vr))
     }
 
+    /// The Integer variable with value reference `vr`.
+    fn integer(&self, vr: u32) -> Result<&'static Variable<M>, String> {
+        self.integer_vars.get(vr as usize).map(|&i| &M::VARIABLES[i]).ok_or_else(|| unknown_reference("Integer", vr))
+    }
+
 
     fn check_readable(&mut self, function: &str) -> Outcome {
         self.require(&READABLE).map_err(|e| format!("{e} (outputs exist from Initialization Mode on)"))?;
@@ -282,12 +291,54 @@ impl<M: Model> Instance<M> {
             for (vr, value) in vrs.iter().zip(values.iter_mut()) {
                 match self.boolean(*vr)?.access {
                     Access::Boolean { get, .. } => *value = get(&self.model) as i32,
-                    Access::Real { .. } => unreachable!("boolean table holds Booleans"),
+                    _ => unreachable!("boolean table holds Booleans"),
                 }
             }
             Ok(())
         });
         self.finish("fmi2GetBoolean", outcome)
+    }
+
+    pub fn get_integer(&mut self, vrs: &[u32], values: &mut [i32]) -> Status {
+        let outcome = self.check_readable("fmi2GetInteger").and_then(|()| {
+            for (vr, value) in vrs.iter().zip(values.iter_mut()) {
+                match self.integer(*vr)?.access {
+                    Access::Integer { get, .. } => *value = get(&self.model),
+                    _ => unreachable!("integer table holds Integers"),
+                }
+            }
+            Ok(())
+        });
+        self.finish("fmi2GetInteger", outcome)
+    }
+
+    pub fn set_integer(&mut self, vrs: &[u32], values: &[i32]) -> Status {
+        let outcome = (|| {
+            self.require(&SETTABLE)?;
+            for (&vr, &value) in vrs.iter().zip(values) {
+                let variable = self.integer(vr)?;
+                self.check_settable(variable)?;
+                if !(f64::from(value) >= variable.min && f64::from(value) <= variable.max) {
+                    return Err(format!(
+                        "\"{}\" = {value} is outside its range [{}, {}]",
+                        variable.name, variable.min, variable.max
+                    ));
+                }
+            }
+            let mut next = self.model.clone();
+            for (&vr, &value) in vrs.iter().zip(values) {
+                if let Access::Integer { set: Some(set), .. } = M::VARIABLES[self.integer_vars[vr as usize]].access {
+                    set(&mut next, value);
+                }
+            }
+            next.validate_parameters()?;
+            self.model = next;
+            if self.state == State::InitializationMode {
+                self.initial_outputs_stale = true;
+            }
+            Ok(())
+        })();
+        self.finish("fmi2SetInteger", outcome)
     }
 
     /// Whether `variable` may be set now, by the spec's table, with the documented leniency
@@ -381,7 +432,7 @@ impl<M: Model> Instance<M> {
         self.finish("fmi2SetBoolean", outcome)
     }
 
-    /// Integer and String: these FMUs declare none, so only empty calls succeed, and only in
+    /// String: these FMUs declare none, so only empty calls succeed, and only in
     /// the states where getting (`setting == false`) or setting is allowed.
     pub fn no_variables_of_type(&mut self, function: &str, type_name: &str, setting: bool, vrs: &[u32]) -> Status {
         let outcome = self.require(if setting { &SETTABLE } else { &READABLE }).and_then(|()| match vrs.first() {

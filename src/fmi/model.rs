@@ -96,16 +96,39 @@ pub enum Access<M> {
         /// `None` for outputs.
         set: Option<fn(&mut M, f64)>,
     },
+    Integer {
+        get: fn(&M) -> i32,
+        set: Option<fn(&mut M, i32)>,
+    },
     Boolean {
         get: fn(&M) -> bool,
         set: Option<fn(&mut M, bool)>,
     },
 }
 
+/// The FMI 2.0 base types our FMUs use; value references are counted per base type.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BaseType {
+    Real,
+    Integer,
+    Boolean,
+}
+
+impl BaseType {
+    pub const fn name(self) -> &'static str {
+        match self {
+            BaseType::Real => "Real",
+            BaseType::Integer => "Integer",
+            BaseType::Boolean => "Boolean",
+        }
+    }
+}
+
 /// A start value, of the variable's base type.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Start {
     Real(f64),
+    Integer(i32),
     Boolean(bool),
 }
 
@@ -118,7 +141,7 @@ pub struct Variable<M> {
     pub unit: Option<Unit>,
     /// Required for inputs and parameters; `None` for outputs (initial="calculated").
     pub start: Option<Start>,
-    /// Accepted range of a Real (also written to the XML); values outside are rejected.
+    /// Accepted range of a Real or Integer (also written to the XML); values outside are rejected.
     pub min: f64,
     pub max: f64,
     pub access: Access<M>,
@@ -131,6 +154,14 @@ pub struct Variable<M> {
 impl<M> Variable<M> {
     pub fn is_real(&self) -> bool {
         matches!(self.access, Access::Real { .. })
+    }
+
+    pub fn base_type(&self) -> BaseType {
+        match self.access {
+            Access::Real { .. } => BaseType::Real,
+            Access::Integer { .. } => BaseType::Integer,
+            Access::Boolean { .. } => BaseType::Boolean,
+        }
     }
 }
 
@@ -237,10 +268,34 @@ macro_rules! boolean_parameter {
     };
 }
 
+/// Declares an Integer parameter (structural switches: libcosim ignores FMI 2.0 Enumerations).
+///
+/// `integer_parameter!(name, variability, start, [min, max], |m| place, "description")`
+#[macro_export]
+macro_rules! integer_parameter {
+    ($name:literal, $var:ident, $start:expr, [$min:expr, $max:expr], |$m:ident| $place:expr, $desc:literal) => {
+        $crate::fmi::model::Variable {
+            name: $name,
+            description: $desc,
+            causality: $crate::fmi::model::Causality::Parameter,
+            variability: $crate::fmi::model::Variability::$var,
+            unit: None,
+            start: Some($crate::fmi::model::Start::Integer($start)),
+            min: $min as f64,
+            max: $max as f64,
+            access: $crate::fmi::model::Access::Integer {
+                get: |$m| $place,
+                set: Some(|$m, value| $place = value),
+            },
+            initial_dependencies: &[],
+        }
+    };
+}
+
 /// Value references: the position of each variable among those of its base type.
 pub fn value_reference<M>(variables: &[Variable<M>], index: usize) -> u32 {
-    let real = variables[index].is_real();
-    variables[..index].iter().filter(|v| v.is_real() == real).count() as u32
+    let base = variables[index].base_type();
+    variables[..index].iter().filter(|v| v.base_type() == base).count() as u32
 }
 
 /// The model with every start value applied through the declaration.
@@ -249,6 +304,7 @@ pub fn with_start_values<M: Model>() -> M {
     for variable in M::VARIABLES {
         match (&variable.access, variable.start) {
             (Access::Real { set: Some(set), .. }, Some(Start::Real(x))) => set(&mut model, x),
+            (Access::Integer { set: Some(set), .. }, Some(Start::Integer(i))) => set(&mut model, i),
             (Access::Boolean { set: Some(set), .. }, Some(Start::Boolean(b))) => set(&mut model, b),
             _ => {}
         }

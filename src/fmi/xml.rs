@@ -4,7 +4,7 @@ use quick_xml::Writer;
 use quick_xml::events::{BytesDecl, BytesEnd, BytesStart, Event};
 
 use super::instance::LOG_CATEGORIES;
-use super::model::{Access, Causality, Model, Start, Unit, Variability, guid, value_reference};
+use super::model::{Causality, Model, Start, Unit, Variability, guid, value_reference};
 
 /// The default experiment of every FMU: the paper's run.
 pub const DEFAULT_START_TIME: f64 = 0.0;
@@ -152,20 +152,20 @@ pub fn model_description<M: Model>() -> String {
         }
         match v.start {
             Some(Start::Real(x)) => attrs.push(("start", real(x))),
+            Some(Start::Integer(i)) => attrs.push(("start", i.to_string())),
             Some(Start::Boolean(b)) => attrs.push(("start", b.to_string())),
             None => {}
         }
+        // Integer bounds are whole numbers: written as integers.
+        let bound = |x: f64| if v.is_real() { real(x) } else { format!("{}", x as i64) };
         if v.min.is_finite() {
-            attrs.push(("min", real(v.min)));
+            attrs.push(("min", bound(v.min)));
         }
         if v.max.is_finite() {
-            attrs.push(("max", real(v.max)));
+            attrs.push(("max", bound(v.max)));
         }
         let attrs: Vec<(&str, &str)> = attrs.iter().map(|(k, s)| (*k, s.as_str())).collect();
-        let type_name = match v.access {
-            Access::Real { .. } => "Real",
-            Access::Boolean { .. } => "Boolean",
-        };
+        let type_name = v.base_type().name();
         empty(&mut w, type_name, &attrs);
         close(&mut w, "ScalarVariable");
     }

@@ -8,7 +8,7 @@ use crate::control::{
 use crate::dynamics::{ArmParameters, Vec2};
 use crate::fmi::model::{Model, Unit::*, Variable};
 use crate::models::nonfinite;
-use crate::{boolean_parameter, real, real_output};
+use crate::{boolean_parameter, integer_parameter, real, real_output};
 
 #[derive(Clone, Debug)]
 pub struct OftcController {
@@ -21,8 +21,8 @@ pub struct OftcController {
     pub observer: HighGainObserver,
     pub tau: Vec2,
     // --- beyond the paper (issue 5); the defaults select the paper's law exactly ---------
-    /// Khalil's extended high-gain observer (third state sigma_hat, cancelled in τ).
-    pub extended_observer: bool,
+    /// Which observer and law: [`LAW_PAPER`] or [`LAW_EXTENDED`] (the `law` parameter).
+    pub law: i32,
     /// h3 of the extended observer.
     pub h3: f64,
     /// Scale s of the inertial parameters used by observer and control-law model terms.
@@ -43,6 +43,11 @@ macro_rules! tau_dependencies {
               "Kp[2]", "Kd[2]", "alpha1", "p_nom[2]", "p_nom[3]", "p_nom[4]", "model_inertia_scale"] };
 }
 
+/// `law` = 0: the paper's high-gain observer eq. (22) and OFTC eq. (23).
+pub const LAW_PAPER: i32 = 0;
+/// `law` = 1: Khalil's extended high-gain observer (third state sigma_hat, cancelled in τ).
+pub const LAW_EXTENDED: i32 = 1;
+
 impl OftcController {
     /// RK4 substep of the observer: a small fraction of its time constant ε/h1.
     fn observer_substep(&self) -> f64 {
@@ -53,7 +58,7 @@ impl OftcController {
     /// True with the default parameters: eqs. (22), (23) exactly as printed, through the
     /// original code path (so the outputs are bitwise those of the paper's law).
     fn is_paper_law(&self) -> bool {
-        !self.extended_observer && self.model_inertia_scale == 1.0 && self.options == OftcOptions::PAPER
+        self.law == LAW_PAPER && self.model_inertia_scale == 1.0 && self.options == OftcOptions::PAPER
     }
 
     fn torque(&self) -> Result<Vec2, String> {
@@ -61,7 +66,7 @@ impl OftcController {
             oftc_torque(&self.nominal, &self.gains, &self.q, &self.observer.qd_hat, &self.reference)
         } else {
             let model = scaled_inertia(&self.nominal, self.model_inertia_scale);
-            let sigma = if self.extended_observer { Some(&self.sigma_hat) } else { None };
+            let sigma = if self.law == LAW_EXTENDED { Some(&self.sigma_hat) } else { None };
             oftc_torque_extended(&model, &self.gains, &self.options, &self.q, &self.observer.qd_hat, sigma, &self.reference)
         };
         nonfinite("tau", &tau)?;
@@ -76,7 +81,7 @@ impl OftcController {
     /// The observer across one step, beyond-the-paper path: (observer, sigma_hat) after it.
     fn advance_beyond(&self, tau: &Vec2, h: f64) -> Result<(HighGainObserver, Vec2), String> {
         let model = scaled_inertia(&self.nominal, self.model_inertia_scale);
-        if self.extended_observer {
+        if self.law == LAW_EXTENDED {
             let gains = self.extended_gains();
             let x = ExtendedHighGainObserver { q_hat: self.observer.q_hat, qd_hat: self.observer.qd_hat, sigma_hat: self.sigma_hat };
             let x = x.advanced(&model, &gains, self.observer_friction, &self.q, tau, h, ExtendedHighGainObserver::substep(&gains))?;
@@ -133,8 +138,8 @@ impl Model for OftcController {
         boolean_parameter!("observer_friction", Fixed, false, |m| m.observer_friction,
             "If true, the observer's H also subtracts the nominal friction F0(p2_hat); false is the paper's eq. (22)"),
         // --- beyond the paper: the defaults keep eqs. (22), (23) exactly -------------------
-        boolean_parameter!("extended_observer", Fixed, false, |m| m.extended_observer,
-            "If true, Khalil's extended high-gain observer: a third state sigma_hat (dsigma_hat/dt = (h3/epsilon^3)(q - p1_hat), added to dp2_hat/dt) estimates the lumped uncertainty, and tau -= M(q) sat(sigma_hat) cancels it; false is the paper's eq. (22)"),
+        integer_parameter!("law", Fixed, LAW_PAPER, [LAW_PAPER, LAW_EXTENDED], |m| m.law,
+            "Observer and control law: 0 = the paper's high-gain observer eq. (22) with OFTC eq. (23); 1 = Khalil's extended high-gain observer: a third state sigma_hat (dsigma_hat/dt = (h3/epsilon^3)(q - p1_hat), added to dp2_hat/dt) estimates the lumped uncertainty, and tau -= M(q) sat(sigma_hat) cancels it"),
         real!("h3", Parameter, Tunable, None, 1.0, [1e-6, 1e6], |m| m.h3,
             "Extended observer gain h3 (s^3 + h1 s^2 + h2 s + h3 Hurwitz: h1 h2 > h3 > 0; critically damped: h1 = h2 = 3, h3 = 1)"),
         boolean_parameter!("friction_compensation", Fixed, false, |m| m.options.friction_compensation,
@@ -148,9 +153,9 @@ impl Model for OftcController {
         real!("tau_max", Parameter, Tunable, Some(NewtonMetre), 1e9, [1e-3, 1e12], |m| m.options.tau_max,
             "Saturation |tau_i| <= tau_max of the control torque; 1e9 = off"),
         real_output!("sigma_hat[1]", Some(RadPerSecondSquared), |m| m.sigma_hat[0], [],
-            "Extended observer estimate of the lumped uncertainty (acceleration) of joint 1 at the end of the step; 0 unless extended_observer"),
+            "Extended observer estimate of the lumped uncertainty (acceleration) of joint 1 at the end of the step; 0 unless law = 1"),
         real_output!("sigma_hat[2]", Some(RadPerSecondSquared), |m| m.sigma_hat[1], [],
-            "Extended observer estimate of the lumped uncertainty of joint 2; 0 unless extended_observer"),
+            "Extended observer estimate of the lumped uncertainty of joint 2; 0 unless law = 1"),
     ];
 
     fn blank() -> Self {
@@ -163,7 +168,7 @@ impl Model for OftcController {
             observer_friction: false,
             observer: HighGainObserver::new(Vec2::zeros()),
             tau: Vec2::zeros(),
-            extended_observer: false,
+            law: LAW_PAPER,
             h3: 1.0,
             model_inertia_scale: 1.0,
             options: OftcOptions::PAPER,
@@ -292,7 +297,7 @@ mod tests {
     #[test]
     fn extended_observer_estimates_and_cancels() {
         let mut m: OftcController = with_start_values();
-        m.extended_observer = true;
+        m.law = LAW_EXTENDED;
         m.observer_gains = ObserverGains { h1: 3.0, h2: 3.0, epsilon: 0.01 };
         let rows = drive(&mut m, 4000);
         let last = rows.last().unwrap();
