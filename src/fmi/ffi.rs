@@ -4,7 +4,7 @@
 //! Every body checks its pointers, runs inside `catch_unwind` (no panic crosses into C) and
 //! hands plain Rust values to [`Instance`]. This is the only module with `unsafe`.
 
-use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
+use std::ffi::{CStr, CString, c_char, c_int, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::{Arc, Mutex, MutexGuard};
 
@@ -14,33 +14,8 @@ use super::model::{Model, guid};
 use super::status::Status;
 use super::uri::resource_path;
 
-pub type Component = *mut c_void;
-pub type FmuState = *mut c_void;
-pub type ValueReference = c_uint;
-pub type Fmi2String = *const c_char;
-
-/// `fmi2CallbackLogger`: variadic, printf-style. We always pass `"%s"` and the text.
-pub type LoggerFn = unsafe extern "C" fn(
-    environment: *mut c_void,
-    instance_name: *const c_char,
-    status: c_int,
-    category: *const c_char,
-    message: *const c_char,
-    ...
-);
-
-/// `fmi2CallbackFunctions`.
-#[repr(C)]
-pub struct CallbackFunctions {
-    pub logger: Option<LoggerFn>,
-    pub allocate_memory: Option<unsafe extern "C" fn(usize, usize) -> *mut c_void>,
-    pub free_memory: Option<unsafe extern "C" fn(*mut c_void)>,
-    pub step_finished: Option<unsafe extern "C" fn(*mut c_void, c_int)>,
-    pub component_environment: *mut c_void,
-}
-
-const FMI2_MODEL_EXCHANGE: c_int = 0;
-const FMI2_CO_SIMULATION: c_int = 1;
+pub use super::abi::{CallbackFunctions, Component, FmuState, Fmi2String, LoggerFn, ValueReference};
+use super::abi::{FMI2_CO_SIMULATION, FMI2_MODEL_EXCHANGE};
 
 /// The importer's logger, copied out of the callback struct at instantiation.
 pub struct Logger {

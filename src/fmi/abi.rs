@@ -1,0 +1,35 @@
+//! The C types of the FMI 2.0 API (fmi2TypesPlatform.h, fmi2FunctionTypes.h): the one
+//! definition that the export layer ([`super::ffi`]) and host-side importers share.
+//! Declarations only, no code.
+
+use std::ffi::{c_char, c_int, c_uint, c_void};
+
+pub type Component = *mut c_void;
+pub type FmuState = *mut c_void;
+pub type ValueReference = c_uint;
+pub type Fmi2String = *const c_char;
+
+/// `fmi2CallbackLogger`: variadic, printf-style. We always pass `"%s"` and the text.
+pub type LoggerFn = unsafe extern "C" fn(
+    environment: *mut c_void,
+    instance_name: *const c_char,
+    status: c_int,
+    category: *const c_char,
+    message: *const c_char,
+    ...
+);
+
+/// `fmi2CallbackFunctions`.
+#[repr(C)]
+pub struct CallbackFunctions {
+    pub logger: Option<LoggerFn>,
+    pub allocate_memory: Option<unsafe extern "C" fn(usize, usize) -> *mut c_void>,
+    pub free_memory: Option<unsafe extern "C" fn(*mut c_void)>,
+    pub step_finished: Option<unsafe extern "C" fn(*mut c_void, c_int)>,
+    pub component_environment: *mut c_void,
+}
+
+/// `fmi2Type`.
+pub const FMI2_MODEL_EXCHANGE: c_int = 0;
+pub const FMI2_CO_SIMULATION: c_int = 1;
+
