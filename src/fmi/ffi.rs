@@ -4,7 +4,7 @@
 //! Every body checks its pointers, runs inside `catch_unwind` (no panic crosses into C) and
 //! hands plain Rust values to [`Instance`]. This is the only module with `unsafe`.
 
-use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
+use std::ffi::{CStr, CString, c_char, c_int, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::{Arc, Mutex, MutexGuard};
 
@@ -14,33 +14,8 @@ use super::model::{Model, guid};
 use super::status::Status;
 use super::uri::resource_path;
 
-pub type Component = *mut c_void;
-pub type FmuState = *mut c_void;
-pub type ValueReference = c_uint;
-pub type Fmi2String = *const c_char;
-
-/// `fmi2CallbackLogger`: variadic, printf-style. We always pass `"%s"` and the text.
-pub type LoggerFn = unsafe extern "C" fn(
-    environment: *mut c_void,
-    instance_name: *const c_char,
-    status: c_int,
-    category: *const c_char,
-    message: *const c_char,
-    ...
-);
-
-/// `fmi2CallbackFunctions`.
-#[repr(C)]
-pub struct CallbackFunctions {
-    pub logger: Option<LoggerFn>,
-    pub allocate_memory: Option<unsafe extern "C" fn(usize, usize) -> *mut c_void>,
-    pub free_memory: Option<unsafe extern "C" fn(*mut c_void)>,
-    pub step_finished: Option<unsafe extern "C" fn(*mut c_void, c_int)>,
-    pub component_environment: *mut c_void,
-}
-
-const FMI2_MODEL_EXCHANGE: c_int = 0;
-const FMI2_CO_SIMULATION: c_int = 1;
+pub use super::abi::{CallbackFunctions, Component, FmuState, Fmi2String, LoggerFn, ValueReference};
+use super::abi::{FMI2_CO_SIMULATION, FMI2_MODEL_EXCHANGE};
 
 /// The importer's logger, copied out of the callback struct at instantiation.
 pub struct Logger {
@@ -366,7 +341,27 @@ pub mod entry {
         }
     }
 
-    /// Get/Set Integer/String: no such variables, so only empty calls succeed.
+    pub unsafe fn get_integer<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *mut c_int) -> c_int {
+        // SAFETY: as for `get_real`.
+        unsafe {
+            with_instance::<M>(c, "fmi2GetInteger", |inst| match (slice(vr, n), slice_mut(value, n)) {
+                (Some(vrs), Some(values)) => inst.get_integer(vrs, values),
+                _ => inst.reject("fmi2GetInteger", concat!("vr or value", " is NULL")),
+            })
+        }
+    }
+
+    pub unsafe fn set_integer<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *const c_int) -> c_int {
+        // SAFETY: as for `get_real`.
+        unsafe {
+            with_instance::<M>(c, "fmi2SetInteger", |inst| match (slice(vr, n), slice(value, n)) {
+                (Some(vrs), Some(values)) => inst.set_integer(vrs, values),
+                _ => inst.reject("fmi2SetInteger", concat!("vr or value", " is NULL")),
+            })
+        }
+    }
+
+    /// Get/Set String: no such variables, so only empty calls succeed.
     pub unsafe fn no_variables<M: Model>(c: Component, function: &'static str, type_name: &'static str, vr: *const ValueReference, n: usize, value: *const c_void) -> c_int {
         let setting = function.starts_with("fmi2Set");
         // SAFETY: `c` per the FMI contract; `vr` holds `n` elements if non-NULL.
@@ -653,7 +648,7 @@ macro_rules! export_fmi2 {
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetInteger(c: Component, vr: *const ValueReference, n: usize, v: *mut c_int) -> c_int {
-                unsafe { entry::no_variables::<M>(c, "fmi2GetInteger", "Integer", vr, n, v.cast()) }
+                unsafe { entry::get_integer::<M>(c, vr, n, v) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetBoolean(c: Component, vr: *const ValueReference, n: usize, v: *mut c_int) -> c_int {
@@ -669,7 +664,7 @@ macro_rules! export_fmi2 {
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SetInteger(c: Component, vr: *const ValueReference, n: usize, v: *const c_int) -> c_int {
-                unsafe { entry::no_variables::<M>(c, "fmi2SetInteger", "Integer", vr, n, v.cast()) }
+                unsafe { entry::set_integer::<M>(c, vr, n, v) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SetBoolean(c: Component, vr: *const ValueReference, n: usize, v: *const c_int) -> c_int {
