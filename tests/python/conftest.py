@@ -8,7 +8,6 @@ tools/package; when they are missing every test that needs them fails (no silent
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -16,14 +15,9 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 import pytest  # noqa: E402
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-TOOLS = REPO_ROOT / "tools"
-sys.path.insert(0, str(TOOLS))
-
-import cosim  # noqa: E402
-
-FMU_DIR = Path(os.environ.get("FMU_DIR", REPO_ROOT / "target" / "fmu")).resolve()
-MODELS = ["TwoLinkArm", "OftcController", "FidcController"]
+from armfmu import master  # noqa: E402  (installed editable into .venv by tools/python-env)
+from armfmu.paths import DEFAULT_FMU_DIR as FMU_DIR  # noqa: E402,F401  (honours FMU_DIR=...)
+from armfmu.paths import MODELS, REPO_ROOT, TOOLS  # noqa: E402,F401
 
 PAPER_STEP = 5e-5  # s, the paper's communication step
 PAPER_STOP = 10.0  # s
@@ -73,7 +67,7 @@ CONTRACT = {
         + _vec("fc_nom", "parameter", FC_NOM)
         + [("observer_friction", "parameter", False, None, None)]
         # beyond the paper (docs/results.md); the defaults keep the paper's law
-        + [("extended_observer", "parameter", False, None, None),
+        + [("law", "parameter", 0, None, None),
            ("h3", "parameter", 1.0, None, "tunable"),
            ("friction_compensation", "parameter", False, None, None),
            ("model_inertia_scale", "parameter", 1.0, None, None),
@@ -140,10 +134,10 @@ def model_description(fmu_file):
 @pytest.fixture(scope="session")
 def gs_oftc(fmu_dir):
     """OftcController + TwoLinkArm, Gauss-Seidel, 50 us, 10 s (paper's scenario)."""
-    return cosim.run_closed_loop("oftc", step=PAPER_STEP, stop=PAPER_STOP, fmu_dir=fmu_dir)
+    return master.run_closed_loop("oftc", step=PAPER_STEP, stop=PAPER_STOP, fmu_dir=fmu_dir)
 
 
 @pytest.fixture(scope="session")
 def gs_fidc(fmu_dir):
     """FidcController + TwoLinkArm, Gauss-Seidel, 50 us, 10 s (paper's scenario)."""
-    return cosim.run_closed_loop("fidc", step=PAPER_STEP, stop=PAPER_STOP, fmu_dir=fmu_dir)
+    return master.run_closed_loop("fidc", step=PAPER_STEP, stop=PAPER_STOP, fmu_dir=fmu_dir)

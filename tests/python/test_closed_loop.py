@@ -1,4 +1,4 @@
-"""Closed-loop co-simulation of the controllers with the arm (tools/cosim.py, Gauss–Seidel).
+"""Closed-loop co-simulation of the controllers with the arm (armfmu.master, Gauss–Seidel).
 
 Paper's scenario: communication step 50 us, 10 s, q_d = sin(2 pi t), q(0) = [0.2, 0.2] rad.
 The 10 s runs are session fixtures (conftest.py) shared by the tests here.
@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
-import cosim
+from armfmu import fmi, master
+from armfmu.metrics import metrics
 from conftest import TAU0
 
 
@@ -80,7 +81,7 @@ def test_tracks(run):
     assert np.all(rms(e[ss]) < RMS_BOUND[c]), f"RMS e over [2, 10] s = {rms(e[ss])} rad"
     assert np.all(np.max(np.abs(e[ss]), axis=0) < MAX_BOUND[c])
     np.testing.assert_allclose(e[0], [0.2, 0.2])  # the initial offset it recovered from
-    m = cosim.metrics(run)
+    m = metrics(run)
     assert m["rms_e_2_10"] == pytest.approx(rms(e[ss]).tolist())
 
 
@@ -119,7 +120,7 @@ def test_zero_gains_oftc_does_not_track(fmu_dir):
     # Negative control through the same master: OFTC with Kp = Kd = 0 keeps only its
     # feed-forward M0 q_dd + C0 q_d, which with the model mismatch and friction must fail the
     # tracking bound (measured RMS e over [2, 4] s: 0.89 / 6.2 rad).
-    r = cosim.run_closed_loop("oftc", stop=4.0, fmu_dir=fmu_dir,
+    r = master.run_closed_loop("oftc", stop=4.0, fmu_dir=fmu_dir,
                               controller_params={"Kp": [0, 0], "Kd": [0, 0]})
     assert np.all(rms(r.e[window(r, 2.0)]) > RMS_BOUND["oftc"])
 
@@ -129,9 +130,9 @@ def test_zero_gains_fidc_does_not_track(fmu_dir):
     # the FMUs stop it with an error (the plant refuses |tau| > 1e6 N.m) or it completes
     # with an error far above the bound.
     try:
-        r = cosim.run_closed_loop("fidc", stop=4.0, fmu_dir=fmu_dir,
+        r = master.run_closed_loop("fidc", stop=4.0, fmu_dir=fmu_dir,
                                   controller_params={"Kp": [0, 0], "Kd": [0, 0]})
-    except cosim.CosimError as err:
+    except fmi.CosimError as err:
         assert err.messages, "the FMU gave no reason"
         assert np.max(np.abs(err.result.e[-1])) > 10 * RMS_BOUND["fidc"]
     else:
@@ -141,7 +142,7 @@ def test_zero_gains_fidc_does_not_track(fmu_dir):
 def test_observer_friction_variant(fmu_dir, gs_oftc):
     # The observer with nominal friction estimates the velocity much better, and the loop
     # tracks better (measured RMS e over [2, 10] s: 0.018 / 0.078 rad vs 0.149 / 0.151).
-    r = cosim.run_closed_loop("oftc_friction", fmu_dir=fmu_dir)
+    r = master.run_closed_loop("oftc_friction", fmu_dir=fmu_dir)
     w_obs, ss = window(r, 0.5), window(r, 2.0)
     assert np.all(rms((r.qd - r.qd_hat)[w_obs]) < 0.7 * rms((gs_oftc.qd - gs_oftc.qd_hat)[w_obs]))
     assert np.all(rms(r.e[ss]) < 0.7 * rms(gs_oftc.e[ss]))
@@ -153,8 +154,8 @@ def test_jacobi_differs_from_gauss_seidel(fmu_dir, controller):
     # Jacobi master: both FMUs step with the other's previous outputs, so the plant gets the
     # torque one step late. Step 0 is the same (tau(t0) from Initialization Mode), then the
     # runs separate measurably (measured max |dq| over 1 s: 0.012 / 0.022 rad OFTC).
-    gs = cosim.run_closed_loop(controller, stop=1.0, fmu_dir=fmu_dir)
-    ja = cosim.run_closed_loop(controller, stop=1.0, fmu_dir=fmu_dir, scheme="jacobi")
+    gs = master.run_closed_loop(controller, stop=1.0, fmu_dir=fmu_dir)
+    ja = master.run_closed_loop(controller, stop=1.0, fmu_dir=fmu_dir, scheme="jacobi")
     np.testing.assert_array_equal(ja.tau[0], gs.tau[0])
     np.testing.assert_array_equal(ja.q[1], gs.q[1])
     np.testing.assert_array_equal(ja.tau[1], gs.tau[0])  # the delayed torque

@@ -1,18 +1,18 @@
-"""tools/experiment.py end to end on a short horizon (the full 10 s run is the README's)."""
+"""The main job (armfmu.experiment, run by tools/run-experiment) end to end on a short horizon (the full 10 s run is the README's)."""
 
 import csv
 import json
 import subprocess
 import sys
 
-from conftest import REPO_ROOT, TOOLS
+from conftest import REPO_ROOT
 
 FIGURES = ["fig2_tracking.png", "fig3_velocity_error.png", "fig4_tracking_error.png", "fig5_torque.png"]
 
 
 def test_experiment_writes_table_metrics_and_figures(fmu_dir, tmp_path):
     # the sweep has its own test (test_sweep.py)
-    p = subprocess.run([sys.executable, str(TOOLS / "experiment.py"), "--stop", "2.5", "--no-sweep", "--no-verify",
+    p = subprocess.run([sys.executable, "-m", "armfmu.experiment", "--stop", "2.5", "--no-sweep", "--no-verify",
                         "--out", str(tmp_path), "--fmu-dir", str(fmu_dir)],
                        capture_output=True, text=True, timeout=300, cwd=REPO_ROOT)
     assert p.returncode == 0, p.stderr

@@ -1,7 +1,7 @@
 """Property-based fuzzing through the C ABI: tools/fuzz-fmi, seeded and bounded, in a subprocess
 (a crash is reported with its signal and the last calls of the trace).
 
-Properties (checked by the fuzzer's oracle, see tools/fuzz-fmi): no crash; every status is OK,
+Properties (checked by the fuzzer's oracle, see armfmu.fuzz): no crash; every status is OK,
 Warning, Discard or Error; every Error has a logged message; no non-finite output with OK; calls
 the spec's table forbids, and arguments invalid on their face, return Error.
 
@@ -18,7 +18,6 @@ import pytest
 
 from fmi_harness import FMU_DIR, PROTOTYPES, REPO_ROOT, describe_exit, python_env, write_report
 
-FUZZ = REPO_ROOT / "tools" / "fuzz-fmi"
 SEEDS = [1, 2, 3]
 CALLS = 3000
 RESULTS: dict = {}
@@ -27,7 +26,7 @@ RESULTS: dict = {}
 def run_fuzzer(*args, timeout=300, trace=None):
     import subprocess
 
-    cmd = [sys.executable, str(FUZZ), "--fmu-dir", str(FMU_DIR), *map(str, args)]
+    cmd = [sys.executable, "-m", "armfmu.fuzz", "--fmu-dir", str(FMU_DIR), *map(str, args)]
     if trace is not None:
         cmd += ["--trace", str(trace)]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=REPO_ROOT, env=python_env())
@@ -55,13 +54,9 @@ def test_random_call_sequences(seed, tmp_path):
 
 BROKEN = textwrap.dedent("""
     import ctypes, json, sys
-    from importlib.machinery import SourceFileLoader
-    from importlib.util import module_from_spec, spec_from_loader
-    loader = SourceFileLoader("fuzz_fmi", sys.argv[1])
-    mod = module_from_spec(spec_from_loader("fuzz_fmi", loader))
-    loader.exec_module(mod)
-    how = sys.argv[2]
-    f = mod.Fuzzer(5, mod.fh.FMU_DIR, mod.fh.MODELS)
+    from armfmu import fuzz as mod
+    how = sys.argv[1]
+    f = mod.Fuzzer(5, mod.fh.DEFAULT_FMU_DIR, mod.fh.MODELS)
     for lib in f.libs:
         real = dict(lib.fn)
         if how == "accepts-anything":          # SetReal never refuses (NaN, outputs, wrong state)
@@ -92,7 +87,7 @@ def test_the_oracle_catches_a_broken_fmu(how, expected):
     """The properties can fail: the fuzzer run against deliberately broken function pointers."""
     import subprocess
 
-    p = subprocess.run([sys.executable, "-c", BROKEN, str(FUZZ), how], capture_output=True, text=True, timeout=300,
+    p = subprocess.run([sys.executable, "-c", BROKEN, how], capture_output=True, text=True, timeout=300,
                        cwd=REPO_ROOT, env=python_env())
     assert p.returncode == 0, describe_exit(p)
     found = json.loads(p.stdout.strip().splitlines()[-1])

@@ -9,7 +9,7 @@ required to change the output.
 
 import math
 
-import cosim
+from armfmu import fmi
 
 # operating point in Initialization Mode (generic: no zero errors, nonzero reference)
 OPERATING_POINT = {
@@ -74,7 +74,7 @@ def test_initial_unknown_dependencies(model, fmu_file, model_description):
     assert not unordered, f"InitialUnknowns dependencies not strictly increasing (duplicates?): {unordered}"
 
     effect = {}  # (output, known) -> changed?
-    with cosim.Slave(fmu_file) as s:
+    with fmi.Slave(fmu_file) as s:
         s.fmu.setupExperiment(startTime=0.0, stopTime=10.0)
         s.fmu.enterInitializationMode()
         s.set(OPERATING_POINT[model])

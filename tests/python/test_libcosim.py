@@ -30,9 +30,10 @@ What libcosim does, and how it is mirrored here (libcosim 0.11.2, libcosimpy 0.0
   (it trims by counting zero step numbers, and step 0 is one), so the samples are fetched
   with libcosimc's ``cosim_observer_slave_get_real_samples`` and its returned count.
 
-``run_fmpy_jacobi`` below is the same master written with fmpy (same initialization sequence,
-same connections, same time grid, same reference values at the same instants); the
-libcosim results must be **bitwise** equal to it. Each libcosim run happens in a forked child
+The same runs through the project's master (armfmu.master): the loops with
+``run_closed_loop(..., scheme="jacobi", times=<libcosim's grid>)``, each FMU alone and the
+replay with ``run_alone`` (same initialization, same time grid, same reference values at the
+same instants); the libcosim results must be **bitwise** equal to them. Each libcosim run happens in a forked child
 process with its stdout/stderr captured: an FMU rejecting a call during libcosim's
 initialization makes libcosim call std::terminate (seen with an out-of-range parameter), which
 would otherwise kill the whole pytest process; the log (level WARNING) must be empty.
@@ -47,7 +48,6 @@ import math
 import multiprocessing
 import os
 import re
-import shutil
 import sys
 import tempfile
 import time
@@ -59,7 +59,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-import cosim  # noqa: E402  (tools/ is put on sys.path by conftest.py)
+from armfmu import master
 from conftest import TAU0  # noqa: E402
 
 LIBCOSIMPY_PIN = "0.0.6"
@@ -87,7 +87,7 @@ LOG_PROBLEM = re.compile(r"\[(warning|error|fatal)\]|status=(warning|error|disca
 # --- the system description shared by both masters -------------------------------------------
 @dataclass
 class System:
-    """A co-simulation setup, run identically by libcosim and by ``run_fmpy_jacobi``.
+    """A co-simulation setup, run identically by libcosim and by armfmu.master (``fmpy_loop``, ``fmpy_alone``).
 
     ``slaves``: instance name -> model (FMU file stem). ``initial``: (instance, variable,
     value), parameters and inputs. ``connections``: (source instance, output, target instance,
@@ -113,7 +113,7 @@ def time_grid(steps):
 def reference_rows(steps):
     """Rows [q_ref(2), qd_ref(2), qdd_ref(2)] of q_d = sin(2 pi t) at t_0 .. t_steps."""
     t, _ = time_grid(steps)
-    q, qd, qdd = cosim.reference(t)
+    q, qd, qdd = master.reference(t)
     return np.concatenate([q, qd, qdd], axis=1)
 
 
@@ -277,105 +277,43 @@ def run_libcosim(fmu_dir, system: System) -> dict:
     return result
 
 
-# --- the same master with fmpy ----------------------------------------------------------------
-def run_fmpy_jacobi(fmu_dir, system: System) -> dict:
-    """libcosim's fixed-step (Jacobi) master, reproduced with fmpy, call for call in effect.
+# --- the same runs with the project's master ------------------------------------------------------
+def fmpy_loop(fmu_dir, ctl: str, steps=LOOP_STEPS) -> dict:
+    """The loop of ``loop_system(ctl)`` run by armfmu.master: Jacobi, on libcosim's time grid.
 
-    Same initialization sequence, same connections, the same t_k and h_k, the drive applied at
-    the start of each step, outputs recorded after initialization and after each step.
+    libcosim's fixed-step algorithm is the master's ``scheme="jacobi"`` (the controller gets
+    q(t_k) [and qd(t_k)], the arm the controller output of the previous step, tau(t0) from
+    Initialization Mode at t_0); ``times=`` passes libcosim's t_k and h_k; the observed samples
+    are the outputs after initialization and after each step (``Result.tau_out`` for tau).
+    The preset ("oftc"/"fidc") sets the paper's parameters, which are the FMUs' start values
+    that libcosim keeps.
     """
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
+    t, _ = time_grid(steps)
+    r = master.run_closed_loop(ctl, fmu_dir=fmu_dir, scheme="jacobi", times=t)
+    cols = {"q": r.q, "qd": r.qd, "tau": r.tau_out, "q_hat": r.q_hat, "qd_hat": r.qd_hat}
+    out = {}
+    for inst, names in loop_system(ctl, steps).observe.items():
+        for name in names:
+            base, j = name[:-3], int(name[-2]) - 1
+            out[f"{inst}.{name}"] = cols[base][:, j]
+    return out
 
-    n = system.steps
-    t, h = time_grid(n)
-    fmus, vr, causality, unzip = {}, {}, {}, []
-    try:
-        for name, model in system.slaves.items():
-            path = str(fmu_dir / f"{model}.fmu")
-            md = read_model_description(path)
-            unzip.append(extract(path))
-            fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip[-1],
-                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-            fmu.instantiate()
-            fmus[name] = fmu
-            vr[name] = {v.name: v.valueReference for v in md.modelVariables}
-            causality[name] = {v.name: v.causality for v in md.modelVariables}
 
-        # what each slave reads after each call: observed variables + connection sources
-        read = {name: list(dict.fromkeys(system.observe.get(name, [])
-                                         + [o for s, o, _, _ in system.connections if s == name]))
-                for name in fmus}
-        cache = {name: {} for name in fmus}
-        pending = {name: {} for name in fmus}
+def fmpy_alone(fmu_dir, system: System) -> dict:
+    """A one-FMU ``system`` (no connections) run by armfmu.master.run_alone: parameters in
+    Instantiated, inputs in Initialization Mode, the drive before each step, libcosim's grid."""
+    from fmpy import read_model_description
 
-        def flush(name):
-            if pending[name]:
-                names = list(pending[name])
-                fmus[name].setReal([vr[name][x] for x in names], [pending[name][x] for x in names])
-                pending[name].clear()
-
-        def fetch(name):
-            if read[name]:
-                values = fmus[name].getReal([vr[name][x] for x in read[name]])
-                cache[name].update(zip(read[name], values))
-
-        def transfer():
-            for src, out, dst, inp in system.connections:
-                pending[dst][inp] = cache[src][out]
-
-        # parameters in Instantiated, then everything again in Initialization Mode
-        for inst, var, value in system.initial:
-            if causality[inst][var] != "input":
-                fmus[inst].setReal([vr[inst][var]], [float(value)])
-        for name, fmu in fmus.items():
-            fmu.setupExperiment(startTime=0.0)
-            fmu.enterInitializationMode()
-            fetch(name)
-        for inst, var, value in system.initial:
-            pending[inst][var] = float(value)
-        for _ in range(len(fmus)):
-            for name in fmus:
-                flush(name)
-                fetch(name)
-            transfer()
-        for name, fmu in fmus.items():
-            flush(name)
-            fmu.exitInitializationMode()
-            fetch(name)
-        transfer()
-
-        rec = {f"{name}.{var}": np.empty(n + 1) for name, names in system.observe.items()
-               for var in names}
-        keys = [(key, *key.split(".", 1)) for key in rec]
-
-        def record(k):
-            for key, name, var in keys:
-                rec[key][k] = cache[name][var]
-
-        record(0)
-        tl, hl = t.tolist(), h.tolist()
-        drive = system.drive
-        for k in range(n):
-            if drive is not None:
-                pending[drive[0]].update(zip(drive[1], drive[2][k].tolist()))
-            for name, fmu in fmus.items():
-                flush(name)
-                fmu.doStep(currentCommunicationPoint=tl[k], communicationStepSize=hl[k])
-                fetch(name)
-            transfer()
-            record(k + 1)
-        for fmu in fmus.values():
-            fmu.terminate()
-        return rec
-    finally:
-        for fmu in fmus.values():
-            try:
-                fmu.freeInstance()
-            except Exception:
-                pass
-        for d in unzip:
-            shutil.rmtree(d, ignore_errors=True)
+    (inst, model), = system.slaves.items()
+    assert not system.connections
+    causality = {v.name: v.causality for v in read_model_description(str(fmu_dir / f"{model}.fmu")).modelVariables}
+    params = {var: v for i, var, v in system.initial if causality[var] != "input"}
+    inputs = {var: v for i, var, v in system.initial if causality[var] == "input"}
+    drive = (system.drive[1], system.drive[2]) if system.drive is not None else None
+    t, _ = time_grid(system.steps)
+    rec = master.run_alone(model, t, fmu_dir=fmu_dir, params=params, inputs=inputs, drive=drive,
+                           observe=system.observe[inst])
+    return {f"{inst}.{name}": values for name, values in rec.items()}
 
 
 def assert_bitwise(lc: dict, fm: dict):
@@ -383,7 +321,7 @@ def assert_bitwise(lc: dict, fm: dict):
     assert set(lc) == set(fm)
     diffs = {k: float(np.max(np.abs(lc[k] - fm[k]))) for k in lc}
     bad = {k: d for k, d in diffs.items() if not np.array_equal(lc[k], fm[k])}
-    assert not bad, f"libcosim and the fmpy Jacobi master differ: max |diff| per variable {bad}"
+    assert not bad, f"libcosim and armfmu.master (Jacobi) differ: max |diff| per variable {bad}"
 
 
 def stack(values: dict, inst, names):
@@ -400,13 +338,13 @@ def libcosim_available():
 
 @pytest.fixture(scope="module")
 def loops(fmu_dir, libcosim_available):
-    """The two closed loops, 1 s at 50 us, in libcosim and in the fmpy Jacobi master."""
+    """The two closed loops, 1 s at 50 us, in libcosim and in armfmu.master's Jacobi scheme."""
     out = {}
     for ctl in MODELS:
         system = loop_system(ctl)
         lc = run_libcosim(fmu_dir, system)
         t0 = time.perf_counter()
-        fm = run_fmpy_jacobi(fmu_dir, system)
+        fm = fmpy_loop(fmu_dir, ctl)
         out[ctl] = dict(system=system, lc=lc, fmpy=fm, fmpy_time=time.perf_counter() - t0)
     return out
 
@@ -440,7 +378,7 @@ def test_arm_alone_with_default_disturbance(fmu_dir, libcosim_available):
     np.testing.assert_array_equal(q[0], [0.2, 0.2])
     # joint 2 (Coulomb friction 0.002 N.m < disturbance amplitude 0.1 N.m) moves
     assert np.max(np.abs(q[:, 1] - 0.2)) > 1e-3
-    assert_bitwise(v, run_fmpy_jacobi(fmu_dir, system))
+    assert_bitwise(v, fmpy_alone(fmu_dir, system))
 
 
 @pytest.mark.parametrize("ctl", ["oftc", "fidc"])
@@ -462,7 +400,7 @@ def test_controller_alone(fmu_dir, libcosim_available, ctl):
     np.testing.assert_array_equal(tau[1], tau[0])
     # the reference moves, so the torque does
     assert np.max(np.abs(np.diff(tau, axis=0))) > 0
-    assert_bitwise(v, run_fmpy_jacobi(fmu_dir, system))
+    assert_bitwise(v, fmpy_alone(fmu_dir, system))
 
 
 # --- the closed loop --------------------------------------------------------------------------
@@ -480,13 +418,13 @@ def test_loop_equals_fmpy_jacobi_master_bitwise(loops, ctl):
 
 @pytest.mark.parametrize("ctl", ["oftc", "fidc"])
 def test_loop_is_near_the_gauss_seidel_loop(loops, fmu_dir, ctl):
-    # The same loop with tools/cosim.py's default Gauss-Seidel master (exact sampled-data
+    # The same loop with armfmu.master's default Gauss-Seidel scheme (exact sampled-data
     # loop, no delay). The Jacobi step of delay (50 us) changes the trajectory a little but
     # measurably: max |dq| over 1 s was 0.022 rad (OFTC) / 0.013 rad (FIDC). For scale, the
     # tracking error starts at 0.2 rad. So libcosim's loop is sane, and it is not Gauss-Seidel.
     v = loops[ctl]["lc"]["values"]
     q = stack(v, "arm", ["q[1]", "q[2]"])
-    gs = cosim.run_closed_loop(ctl, step=5e-5, stop=LOOP_STEPS * 5e-5, fmu_dir=fmu_dir)
+    gs = master.run_closed_loop(ctl, step=5e-5, stop=LOOP_STEPS * 5e-5, fmu_dir=fmu_dir)
     dq = np.max(np.abs(gs.q - q))
     assert 1e-3 < dq < 0.05, dq
 
@@ -504,15 +442,15 @@ def test_loop_is_jacobi_one_step_delay(loops, fmu_dir, ctl):
     replay = System(slaves={"arm": ARM}, steps=LOOP_STEPS, observe={"arm": ARM_OUT},
                     initial=[("arm", "tau[1]", tau[0, 0]), ("arm", "tau[2]", tau[0, 1])],
                     drive=("arm", ["tau[1]", "tau[2]"], tau[:-1]))
-    arm = run_fmpy_jacobi(fmu_dir, replay)
+    arm = fmpy_alone(fmu_dir, replay)
     for name in ARM_OUT:
         np.testing.assert_array_equal(arm[f"arm.{name}"], v[f"arm.{name}"], err_msg=name)
 
 
 def test_oftc_loop_agrees_with_project_master(loops, fmu_dir):
-    """libcosim vs tools/cosim.py, both Jacobi, 1 s at 50 us (OFTC + arm).
+    """libcosim vs armfmu.master on its own grid, both Jacobi, 1 s at 50 us (OFTC + arm).
 
-    Not bitwise: cosim.py passes t_k = k*5e-5 and h = 5e-5 exactly, libcosim the
+    Not bitwise: the master's default grid passes t_k = k*5e-5 and h = 5e-5 exactly, libcosim the
     nanosecond-derived values (see the module docstring), so the arm takes 3 instead of 2 RK4
     substeps on some steps and the disturbance/reference see last-bit different times.
     Measured (FMUs of 2026-12-12): max |dq| 1.2e-11 rad, max |dqd| 3.8e-9 rad/s, max |dtau|
@@ -532,8 +470,8 @@ def test_oftc_loop_agrees_with_project_master(loops, fmu_dir):
     qd = stack(v, "arm", ["qd[1]", "qd[2]"])
     tau = stack(v, "ctrl", ["tau[1]", "tau[2]"])
     stop = LOOP_STEPS * 5e-5
-    jac = cosim.run_closed_loop("oftc", step=5e-5, stop=stop, fmu_dir=fmu_dir, scheme="jacobi")
-    # cosim's Jacobi Result.tau is the torque applied over [t_k, t_k+1]: here tau[k]
+    jac = master.run_closed_loop("oftc", step=5e-5, stop=stop, fmu_dir=fmu_dir, scheme="jacobi")
+    # the master's Jacobi Result.tau is the torque applied over [t_k, t_k+1]: here tau[k]
     assert np.max(np.abs(jac.q - q)) < 1e-9
     assert np.max(np.abs(jac.qd - qd)) < 1e-6
     assert np.max(np.abs(jac.tau - tau[:-1])) < 1e-6
@@ -544,5 +482,5 @@ def test_report_timing(loops, capsys):
     with capsys.disabled():
         for ctl, run in loops.items():
             print(f"\n[libcosim {ctl}] libcosim loop {run['lc']['loop_time']:.2f} s "
-                  f"(child wall {run['lc']['wall_time']:.2f} s), fmpy Jacobi {run['fmpy_time']:.2f} s, "
+                  f"(child wall {run['lc']['wall_time']:.2f} s), armfmu Jacobi {run['fmpy_time']:.2f} s, "
                   f"{LOOP_STEPS} steps")

@@ -7,14 +7,13 @@ gcc, dlopen of the .so extracted from each .fmu):
 - 2000 instantiate/initialize/step/state-round-trip/free cycles: the resident set (VmRSS of
   /proc/self/status, measured in the harness after 200 warm-up cycles) grows by at most 1 MiB.
 
-valgrind: if it is missing the test installs it with apt-get (as root) or fails saying how.
+valgrind: installed by tools/system-deps (run by tools/test); if it is missing the test fails saying how.
 Figures: target/fmi-conformance/memory.json.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
 import subprocess
@@ -36,7 +35,8 @@ FIGURES: dict = {}
 def harness():
     gcc = shutil.which("gcc") or shutil.which("cc")
     if gcc is None:
-        pytest.fail("a C compiler (gcc) is needed to build tests/harness/lifecycle.c: apt-get install gcc", pytrace=False)
+        pytest.fail("a C compiler (gcc) is needed to build tests/harness/lifecycle.c: run tools/system-deps "
+                    "or apt-get install gcc", pytrace=False)
     BUILD_DIR.mkdir(parents=True, exist_ok=True)
     exe = BUILD_DIR / "lifecycle"
     p = subprocess.run([gcc, "-std=c11", "-O1", "-g", "-Wall", "-Wextra", "-Werror", "-o", str(exe), str(HARNESS_SRC),
@@ -48,14 +48,10 @@ def harness():
 @pytest.fixture(scope="module")
 def valgrind():
     path = shutil.which("valgrind")
-    if path is None and shutil.which("apt-get") and os.geteuid() == 0:
-        env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
-        subprocess.run(["apt-get", "update", "-q"], capture_output=True, env=env, timeout=600)
-        subprocess.run(["apt-get", "install", "-y", "-q", "valgrind"], capture_output=True, env=env, timeout=600)
-        path = shutil.which("valgrind")
     if path is None:
-        pytest.fail("valgrind is required for the memory tests and could not be installed: "
-                    "run `apt-get install valgrind` (Debian/Ubuntu) and retry", pytrace=False)
+        pytest.fail("valgrind is required for the memory tests and is not installed: run tools/system-deps "
+                    "(as root; tools/test runs it) or `apt-get install valgrind` (Debian/Ubuntu), and retry",
+                    pytrace=False)
     return path
 
 

@@ -1,4 +1,4 @@
-"""The native runner (src/bin/cosim.rs) against the fmpy master (tools/cosim.py).
+"""The native runner (src/bin/cosim.rs) against the fmpy master (armfmu.master).
 
 Both load the same packaged FMUs and make the same FMI calls in the same order, so the
 recorded trajectories and the metrics must be equal to the last bit (no tolerance). 1 s at
@@ -13,7 +13,8 @@ import subprocess
 import numpy as np
 import pytest
 
-import cosim
+from armfmu import fmi, master
+from armfmu import metrics as armfmu_metrics
 from conftest import PAPER_STEP, REPO_ROOT
 
 RUNNER = REPO_ROOT / "target" / "release" / "cosim"
@@ -63,7 +64,7 @@ def compare(result, data, metrics):
         if result.q_hat is not None:
             assert_bitwise(data[f"q_hat[{j}]"], result.q_hat[:, j - 1], f"q_hat[{j}]")
             assert_bitwise(data[f"qd_hat[{j}]"], result.qd_hat[:, j - 1], f"qd_hat[{j}]")
-    expected = cosim.metrics(result)
+    expected = armfmu_metrics.metrics(result)
     for key, value in expected.items():
         if key == "wall_time_s":
             continue
@@ -74,7 +75,7 @@ def compare(result, data, metrics):
 def test_paper_scenario_bitwise(runner, fmu_dir, tmp_path, controller):
     proc, data, metrics = run_native(runner, fmu_dir, tmp_path, controller)
     assert proc.returncode == 0, proc.stderr
-    result = cosim.run_closed_loop(controller, step=PAPER_STEP, stop=STOP, fmu_dir=fmu_dir)
+    result = master.run_closed_loop(controller, step=PAPER_STEP, stop=STOP, fmu_dir=fmu_dir)
     compare(result, data, metrics)
     assert metrics["steps"] == len(result.t) - 1
 
@@ -85,7 +86,7 @@ def test_parameters_and_fixed_values_bitwise(runner, fmu_dir, tmp_path):
             "controller.epsilon=0.02"]
     proc, data, metrics = run_native(runner, fmu_dir, tmp_path, "oftc_friction", stop=0.5, sets=sets)
     assert proc.returncode == 0, proc.stderr
-    result = cosim.run_closed_loop(
+    result = master.run_closed_loop(
         "oftc_friction", step=PAPER_STEP, stop=0.5, fmu_dir=fmu_dir,
         plant_params={"dist_amp[1]": 0.3, "q0[2]": -0.1},
         controller_params={"Kp": [120, 110], "epsilon": 0.02})
@@ -95,7 +96,7 @@ def test_parameters_and_fixed_values_bitwise(runner, fmu_dir, tmp_path):
 def test_jacobi_and_other_step_bitwise(runner, fmu_dir, tmp_path):
     proc, data, metrics = run_native(runner, fmu_dir, tmp_path, "oftc", step=2e-5, stop=0.3, scheme="jacobi")
     assert proc.returncode == 0, proc.stderr
-    result = cosim.run_closed_loop("oftc", step=2e-5, stop=0.3, fmu_dir=fmu_dir, scheme="jacobi")
+    result = master.run_closed_loop("oftc", step=2e-5, stop=0.3, fmu_dir=fmu_dir, scheme="jacobi")
     compare(result, data, metrics)
 
 
@@ -103,8 +104,8 @@ def test_failure_is_reported_like_fmpy(runner, fmu_dir, tmp_path):
     """At 1 ms the paper's loop diverges: same function, same time, exit status 2."""
     proc, data, metrics = run_native(runner, fmu_dir, tmp_path, "oftc", step=1e-3, stop=1.0)
     assert proc.returncode == 2
-    with pytest.raises(cosim.CosimError) as info:
-        cosim.run_closed_loop("oftc", step=1e-3, stop=1.0, fmu_dir=fmu_dir)
+    with pytest.raises(fmi.CosimError) as info:
+        master.run_closed_loop("oftc", step=1e-3, stop=1.0, fmu_dir=fmu_dir)
     err = info.value
     assert metrics["status"] == "failed"
     assert metrics["function"] == err.function

@@ -5,14 +5,14 @@ its default, halved and quartered. The claim in the docs is < 1e-6 rad in q."""
 import numpy as np
 import pytest
 
-import cosim
+from armfmu import master
 from conftest import FMU_DIR
 
 
 @pytest.mark.parametrize("controller", ["fidc", "oftc"])
 def test_step_halving_bounds_the_plant_error(controller):
     runs = {
-        dt: cosim.run_closed_loop(controller, step=5e-5, stop=2.0, fmu_dir=FMU_DIR, plant_params={"internal_step": dt})
+        dt: master.run_closed_loop(controller, step=5e-5, stop=2.0, fmu_dir=FMU_DIR, plant_params={"internal_step": dt})
         for dt in (5e-5, 2.5e-5, 1.25e-5)
     }
     default_error = np.abs(runs[5e-5].q - runs[2.5e-5].q).max()

@@ -2,7 +2,7 @@
 
 from fmpy.fmi1 import FMICallException
 
-import cosim
+from armfmu import fmi
 
 
 def starts(md):
@@ -31,7 +31,7 @@ def mismatches(expected, got):
 def test_start_values_in_initialization_mode(fmu_file, model_description):
     expected = starts(model_description)
     assert expected, "no start values at all?"
-    with cosim.Slave(fmu_file) as s:
+    with fmi.Slave(fmu_file) as s:
         s.fmu.setupExperiment(startTime=0.0, stopTime=10.0)
         s.fmu.enterInitializationMode()
         got = read_back(s, list(expected))
@@ -48,13 +48,13 @@ def test_start_values_right_after_instantiate(fmu_file, model_description):
     # an FMU may refuse it: then with fmi2Error and a logged reason (this repo's FMUs do).
     # If it answers, the answer must be the XML's start value.
     expected = starts(model_description)
-    with cosim.Slave(fmu_file) as s:
+    with fmi.Slave(fmu_file) as s:
         try:
             got = read_back(s, list(expected))
         except FMICallException as exc:
             s.status = exc.status
             assert exc.status == 3, f"refused with status {exc.status}, expected fmi2Error"
-            assert any("ERROR" in m and "fmi2Get" in m for m in s.messages), list(s.messages)
+            assert any("[Error]" in m and "fmi2Get" in m for m in s.messages), list(s.messages)
             return
         bad = mismatches(expected, got)
         assert not bad, "\n".join(bad)

@@ -11,8 +11,8 @@ import json
 import numpy as np
 import pytest
 
-import cosim
-import sweep
+from armfmu import master
+from armfmu import sweep
 
 REF = {"rms_e_2_10": [0.01, 0.01], "max_abs_e_2_10": [0.02, 0.02], "hf_tau": [0.05, 0.05], "growth": [1.0, 1.0]}
 
@@ -87,8 +87,8 @@ def test_sweep_outputs(short_sweep, tmp_path):
 
 def test_progress_callback_does_not_change_the_run(fmu_dir):
     calls = []
-    a = cosim.run_closed_loop("fidc", step=5e-5, stop=0.2, fmu_dir=fmu_dir)
-    b = cosim.run_closed_loop("fidc", step=5e-5, stop=0.2, fmu_dir=fmu_dir, progress=lambda k, n: calls.append((k, n)))
+    a = master.run_closed_loop("fidc", step=5e-5, stop=0.2, fmu_dir=fmu_dir)
+    b = master.run_closed_loop("fidc", step=5e-5, stop=0.2, fmu_dir=fmu_dir, progress=lambda k, n: calls.append((k, n)))
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.tau, b.tau)
     assert 90 <= len(calls) <= 101 and calls[-1][0] <= 4000 and all(n == 4000 for _, n in calls)

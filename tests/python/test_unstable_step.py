@@ -18,23 +18,23 @@ import textwrap
 
 import pytest
 
-from conftest import REPO_ROOT, TOOLS
+from conftest import REPO_ROOT
 
 SCRIPT = textwrap.dedent("""
     import json, sys
     import numpy as np
-    sys.path.insert(0, sys.argv[1])
-    import cosim
+    from armfmu import fmi, master
+    from armfmu.metrics import metrics
     out = {}
     for c in ("oftc", "fidc"):
         try:
-            r = cosim.run_closed_loop(c, step=1e-3, stop=10.0, fmu_dir=sys.argv[2])
-        except cosim.CosimError as e:
+            r = master.run_closed_loop(c, step=1e-3, stop=10.0, fmu_dir=sys.argv[1])
+        except fmi.CosimError as e:
             out[c] = {"outcome": "error", "text": str(e), "model": e.model, "function": e.function,
                       "status": e.status, "time": e.time, "messages": e.messages,
                       "finite_until_error": bool(np.all(np.isfinite(e.result.q)))}
         else:
-            m = cosim.metrics(r)
+            m = metrics(r)
             out[c] = {"outcome": "completed", "rms_e_2_10": m["rms_e_2_10"],
                       "peak_abs_tau": m["peak_abs_tau"],
                       "finite": bool(np.all(np.isfinite(r.q)) and np.all(np.isfinite(r.tau)))}
@@ -47,7 +47,7 @@ REASON = re.compile(r"diverg|non-finite|not finite|nan|inf", re.IGNORECASE)
 @pytest.fixture(scope="module")
 def outcome(fmu_dir):
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
-    p = subprocess.run([sys.executable, "-c", SCRIPT, str(TOOLS), str(fmu_dir)],
+    p = subprocess.run([sys.executable, "-c", SCRIPT, str(fmu_dir)],
                        capture_output=True, text=True, timeout=300, cwd=REPO_ROOT, env=env)
     assert p.returncode == 0, (
         f"co-simulation at 1 ms crashed or failed (exit {p.returncode}"

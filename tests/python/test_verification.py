@@ -1,7 +1,7 @@
 """The FMU co-simulation against an independent integration of the paper's equations.
 
 tools/verify.py re-types eqs. (22)-(25) from the paper and integrates them with scipy; it
-shares no code with the FMUs or with tools/cosim.py. Two comparisons:
+shares no code with the FMUs or with armfmu.master. Two comparisons:
 
 * sampled-data loop (what a Gauss-Seidel co-simulation is: τ held over each 50 us step, the
   observer fed the held q and τ), 2 s, odeint per step. It must agree with the FMUs to the
@@ -26,8 +26,9 @@ shares no code with the FMUs or with tools/cosim.py. Two comparisons:
 import numpy as np
 import pytest
 
-import cosim
-import verify
+from armfmu import fmi, master, scenarios
+from armfmu.metrics import metrics
+from armfmu import verify
 from conftest import PAPER_STEP
 
 H = PAPER_STEP
@@ -53,13 +54,13 @@ def assert_metrics_close(m_ref, m_fmu, rtol, what):
 
 @pytest.fixture(scope="module")
 def short_cosim(fmu_dir):
-    return {c: cosim.run_closed_loop(c, step=H, stop=SHORT, fmu_dir=fmu_dir) for c in verify.CONFIGS}
+    return {c: master.run_closed_loop(c, step=H, stop=SHORT, fmu_dir=fmu_dir) for c in verify.CONFIGS}
 
 
 @pytest.fixture(scope="module")
 def full_cosim(fmu_dir, gs_oftc, gs_fidc):
     return {"oftc": gs_oftc, "fidc": gs_fidc,
-            "oftc_friction": cosim.run_closed_loop("oftc_friction", step=H, stop=10.0, fmu_dir=fmu_dir)}
+            "oftc_friction": master.run_closed_loop("oftc_friction", step=H, stop=10.0, fmu_dir=fmu_dir)}
 
 
 @pytest.mark.parametrize("controller", list(verify.CONFIGS))
@@ -87,8 +88,8 @@ def test_continuous_loop_matches_cosimulation_metrics(controller, full_cosim):
     # the table's metrics, with its windows: [0, 10], [2, 10] and [0.5, 10] s
     m_fmu = verify.metrics(r)
     assert_metrics_close(verify.metrics(ind), m_fmu, CONT_TOL["metric"], f"{controller} continuous")
-    # and the independent metric code agrees with cosim.metrics on the same run
-    m_c = cosim.metrics(r)
+    # and the independent metric code agrees with armfmu.metrics on the same run
+    m_c = metrics(r)
     for key, v in m_fmu.items():
         if v is not None:
             np.testing.assert_allclose(v, m_c[key], rtol=1e-12)
@@ -124,7 +125,7 @@ def drive_controller(fmu_dir, params, n=10000, h=5e-5, outputs=None):
     import math
 
     outputs = outputs or ["tau[1]", "tau[2]", "q_hat[1]", "q_hat[2]", "qd_hat[1]", "qd_hat[2]"]
-    s = cosim.Slave(cosim.fmu_path("OftcController", fmu_dir))
+    s = fmi.Slave(fmi.fmu_path("OftcController", fmu_dir))
     try:
         s.fmu.setupExperiment(startTime=0.0, stopTime=n * h)
         s.set(params)
@@ -160,19 +161,19 @@ def test_default_parameters_are_bitwise_the_paper_law(fmu_dir, name, params):
 def test_sigma_hat_is_zero_unless_extended(fmu_dir):
     names = ["sigma_hat[1]", "sigma_hat[2]"]
     assert not drive_controller(fmu_dir, {}, n=200, outputs=names).any()
-    assert np.all(np.abs(drive_controller(fmu_dir, cosim.CONTROLLERS["oftc_eso"][1], n=2000, outputs=names)[-1]) > 0)
+    assert np.all(np.abs(drive_controller(fmu_dir, scenarios.preset("oftc_eso").parameters, n=2000, outputs=names)[-1]) > 0)
 
 
 def test_beyond_paper_output_feedback_reaches_the_goal(fmu_dir, gs_fidc):
     """Angles only (OftcController has no velocity input), 50 us, 10 s: steady-state RMS
     tracking error within 2x of FIDC's on both joints (measured: 0.45x / 0.15x), no torque
     chatter, the observer error an order of magnitude below the paper's HGO."""
-    r = cosim.run_closed_loop("oftc_beyond", step=H, stop=10.0, fmu_dir=fmu_dir)
-    m, f = cosim.metrics(r), cosim.metrics(gs_fidc)
+    r = master.run_closed_loop("oftc_beyond", step=H, stop=10.0, fmu_dir=fmu_dir)
+    m, f = metrics(r), metrics(gs_fidc)
     ratio = [a / b for a, b in zip(m["rms_e_2_10"], f["rms_e_2_10"])]
     assert max(ratio) < 2.0, ratio
     assert max(ratio) < 0.75, ratio  # regression margin on the measured 0.45
     assert max(m["peak_abs_tau"]) <= 250.0 + 1e-9  # tau_max
     assert max(m["rms_obs_qd_err"]) < 0.05  # paper's HGO: ~1 rad/s
-    import sweep
+    from armfmu import sweep
     assert max(sweep.hf_torque(r)) < 1.0

@@ -5,12 +5,13 @@ the paper's "OFTC + HGO (paper)", "OFTC + HGO + observer friction" and "FIDC", t
 beyond-the-paper configurations of OftcController (docs/results.md), and the ablation runs
 (what did not work); prints the tables, writes <out>/metrics.json, <out>/metrics.csv and the
 figures fig2_tracking.png, fig3_velocity_error.png, fig4_tracking_error.png, fig5_torque.png;
-the robustness runs (changed plant); then the communication-step sweep (tools/sweep.py:
+the robustness runs (changed plant); then the communication-step sweep (armfmu.sweep:
 sweep.json, sweep.csv, sweep.png) and the comparison with the independent scipy integration
-(tools/verify.py: verification.json).
+(armfmu.verify: verification.json). Controllers are the presets of fmu/*_controller/presets,
+the changed plants the scenarios of fmu/two_link_arm/presets (armfmu.scenarios).
 
-Usage: python tools/experiment.py [--out DIR] [--step H] [--stop T] [--fmu-dir DIR]
-                                  [--no-figures] [--no-sweep] [--no-verify] [--paper-only]
+Usage: python -m armfmu.experiment [--out DIR] [--step H] [--stop T] [--fmu-dir DIR]
+                                   [--no-figures] [--no-sweep] [--no-verify] [--paper-only]
 (tools/run-experiment builds the FMUs and the venv first, then runs this.)
 Exit status: 0 if every run of the paper and beyond-paper tables completed, 2 otherwise
 (ablation runs are expected to fail or oscillate and do not count).
@@ -31,55 +32,46 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import cosim  # noqa: E402
-import sweep  # noqa: E402
+from . import plots, scenarios, sweep  # noqa: E402
+from .fmi import CosimError, status_name  # noqa: E402
+from .master import run_closed_loop  # noqa: E402
+from .metrics import metrics  # noqa: E402
+from .paths import DEFAULT_FMU_DIR, DEFAULT_OUT, MODELS, fmu_path  # noqa: E402
 
 PAPER_RUNS = ["oftc", "oftc_friction", "fidc"]
 BEYOND_RUNS = ["oftc_tuned", "oftc_eso", "oftc_beyond"]
 RUNS = PAPER_RUNS + BEYOND_RUNS
 FIGURE_RUNS = PAPER_RUNS + ["oftc_beyond"]
 SWEEP_RUNS = ["oftc", "oftc_friction", "fidc", "oftc_eso", "oftc_beyond"]
-COLORS = {"oftc": "tab:blue", "oftc_friction": "tab:green", "fidc": "tab:red",
-          "oftc_tuned": "tab:olive", "oftc_eso": "tab:purple", "oftc_beyond": "tab:orange"}
 
 # Ablation and sensitivity of the beyond-paper configuration (what did not work, and what each
-# ingredient brings): key -> (label, base controller, parameter overrides, what it shows)
-_BEYOND = dict(cosim.CONTROLLERS["oftc_beyond"][1])
+# ingredient brings): key -> (label, base preset, parameter overrides on top of it, what it shows)
 ABLATION = {
     "hgo_fast": ("plain HGO tuned, eps 2 ms", "oftc",
                  {"epsilon": 0.002, "h1": 2.0, "h2": 1.0, "observer_friction": True, "friction_compensation": True},
                  "tuning alone: a faster plain HGO falls into a torque limit cycle"),
-    "eso_fast_s1": ("ext. HGO eps 2 ms, s 1, Kd 50", "oftc", dict(_BEYOND, model_inertia_scale=1.0, Kd=[50.0, 50.0]),
+    "eso_fast_s1": ("ext. HGO eps 2 ms, s 1, Kd 50", "oftc_beyond", dict(model_inertia_scale=1.0, Kd=[50.0, 50.0]),
                     "fast extended HGO with the nominal inertia (s lambda(M^-1 M0) up to 41 > h1 h2/h3 = 9): torque limit cycle "
                     "at the 250 N.m saturation (without tau_max the co-simulation diverges at t = 0.3 s)"),
-    "eso_s1": ("ext. HGO eps 2 ms, s 1", "oftc", dict(_BEYOND, model_inertia_scale=1.0),
+    "eso_s1": ("ext. HGO eps 2 ms, s 1", "oftc_beyond", dict(model_inertia_scale=1.0),
                "the same with Kd 12.5: large torque limit cycle"),
-    "eso_s03": ("ext. HGO eps 2 ms, s 0.3", "oftc", dict(_BEYOND, model_inertia_scale=0.3),
+    "eso_s03": ("ext. HGO eps 2 ms, s 0.3", "oftc_beyond", dict(model_inertia_scale=0.3),
                 "inertia scale above the Routh-Hurwitz bound s < 9/41 = 0.22 (Kd 12.5): limit cycle"),
-    "eso_s03_h3": ("ext. HGO eps 2 ms, s 0.3, h3 0.5", "oftc", dict(_BEYOND, model_inertia_scale=0.3, h3=0.5),
+    "eso_s03_h3": ("ext. HGO eps 2 ms, s 0.3, h3 0.5", "oftc_beyond", dict(model_inertia_scale=0.3, h3=0.5),
                    "lowering h3 to relax that bound (h1 h2/h3 = 18) does not widen the window: limit cycle"),
-    "eso_kd50_s015": ("ext. HGO eps 2 ms, s 0.15, Kd 50", "oftc", dict(_BEYOND, Kd=[50.0, 50.0], model_inertia_scale=0.15),
+    "eso_kd50_s015": ("ext. HGO eps 2 ms, s 0.15, Kd 50", "oftc_beyond", dict(Kd=[50.0, 50.0], model_inertia_scale=0.15),
                       "paper's Kd with a small scale: loop gain too high for 50 us sampling, limit cycle"),
-    "eso_kd50_s03": ("ext. HGO eps 2 ms, s 0.3, Kd 50", "oftc", dict(_BEYOND, Kd=[50.0, 50.0], model_inertia_scale=0.3),
+    "eso_kd50_s03": ("ext. HGO eps 2 ms, s 0.3, Kd 50", "oftc_beyond", dict(Kd=[50.0, 50.0], model_inertia_scale=0.3),
                      "paper's Kd works in a narrow window (s 0.27-0.35) but tracks only up to 50 us and peaks at 228 N.m"),
-    "eso_no_f0": ("ext. HGO eps 2 ms, no friction model", "oftc",
-                  dict(_BEYOND, observer_friction=False, friction_compensation=False),
+    "eso_no_f0": ("ext. HGO eps 2 ms, no friction model", "oftc_beyond",
+                  dict(observer_friction=False, friction_compensation=False),
                   "without the nominal friction in observer and law: 3x the error (sigma_hat carries the Coulomb steps)"),
-    "eso_eps3": ("ext. HGO eps 3 ms", "oftc", dict(_BEYOND, epsilon=0.003), "error grows as eps^2"),
-    "eso_eps15": ("ext. HGO eps 1.5 ms", "oftc", dict(_BEYOND, epsilon=0.0015), "error shrinks as eps^2"),
+    "eso_eps3": ("ext. HGO eps 3 ms", "oftc_beyond", dict(epsilon=0.003), "error grows as eps^2"),
+    "eso_eps15": ("ext. HGO eps 1.5 ms", "oftc_beyond", dict(epsilon=0.0015), "error shrinks as eps^2"),
 }
 
-# Robustness (the paper's claim): plant parameter overrides per scenario
-_P = [0.0289, 0.0029, -0.0035, 0.0079]
-ROBUSTNESS = {
-    "disturbance x5": {"dist_amp": [1.0, 0.5]},
-    "friction x2": {"fv": [2 * 0.5279, 2 * 0.001], "fc": [2 * 0.6996, 2 * 0.002]},
-    "inertia x2": {"p": [2 * x for x in _P]},
-    # set p3, p4 first: the plant checks p1 p2 > p3^2 + p4^2 at every set
-    "inertia x0.7": {"p[3]": 0.7 * _P[2], "p[4]": 0.7 * _P[3], "p[1]": 0.7 * _P[0], "p[2]": 0.7 * _P[1]},
-    "inertia x0.5": {"p[3]": 0.5 * _P[2], "p[4]": 0.5 * _P[3], "p[1]": 0.5 * _P[0], "p[2]": 0.5 * _P[1]},
-}
+# Robustness (the paper's claim): the plant scenarios of fmu/two_link_arm/presets, in this order
+ROBUSTNESS_SCENARIOS = ["disturbance x5", "friction x2", "inertia x2", "inertia x0.7", "inertia x0.5"]
 ROBUSTNESS_RUNS = ["oftc", "oftc_friction", "fidc", "oftc_beyond"]
 
 # (metric key, header, unit, number format)
@@ -142,99 +134,10 @@ def flat_row(r):
     return row
 
 
-def figures(results, out: Path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    done = [results[c] for c in FIGURE_RUNS if results.get(c) is not None]
-    if not done:
-        return []
-    files = []
-    t_stop = done[0].t[-1]
-
-    def save(fig, name):
-        fig.tight_layout()
-        path = out / name
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        files.append(path)
-
-    # Fig. 2: tracking q vs q_ref
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    for j, ax in enumerate(axes):
-        ax.plot(done[0].t, done[0].q_ref[:, j], "k--", lw=1.2, label="reference $q_d$")
-        for r in done:
-            ax.plot(r.t, r.q[:, j], color=COLORS[r.controller], lw=0.9, label=r.label)
-        ax.set_ylabel(f"$q_{j + 1}$ [rad]")
-        ax.grid(alpha=0.3)
-    axes[0].legend(loc="upper right", fontsize=8)
-    axes[0].set_title("Joint trajectories (Fig. 2)")
-    axes[-1].set_xlabel("t [s]")
-    axes[-1].set_xlim(0, t_stop)
-    save(fig, "fig2_tracking.png")
-
-    # Fig. 3: observer velocity error, full run and the first 0.1 s
-    oftc = [r for r in done if r.qd_hat is not None]
-    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5))
-    for j in range(2):
-        for row, (t0, t1) in enumerate([(0.0, t_stop), (0.0, min(0.1, t_stop))]):
-            ax = axes[row, j]
-            for r in oftc:
-                w = (r.t >= t0) & (r.t <= t1)
-                ax.plot(r.t[w], (r.qd - r.qd_hat)[w, j], color=COLORS[r.controller], lw=0.9, label=r.label)
-            ax.set_xlim(t0, t1)
-            ax.set_xlabel("t [s]")
-            ax.set_ylabel(rf"$\dot q_{j + 1} - \hat{{\dot q}}_{j + 1}$ [rad/s]")
-            ax.grid(alpha=0.3)
-            ax.set_title(f"joint {j + 1}" + (" (first 0.1 s)" if row else ""))
-    if oftc:
-        axes[0, 0].legend(fontsize=8)
-    fig.suptitle("High-gain observer velocity error (Fig. 3)")
-    save(fig, "fig3_velocity_error.png")
-
-    # Fig. 4: tracking error, full run and steady state [2, stop]
-    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5))
-    for j in range(2):
-        for row, t0 in enumerate([0.0, min(2.0, t_stop)]):
-            ax = axes[row, j]
-            for r in done:
-                w = r.t >= t0
-                ax.plot(r.t[w], r.e[w, j], color=COLORS[r.controller], lw=0.9, label=r.label)
-            ax.set_xlim(t0, t_stop)
-            ax.set_xlabel("t [s]")
-            ax.set_ylabel(f"$e_{j + 1} = q_{j + 1} - q_{{d{j + 1}}}$ [rad]")
-            ax.grid(alpha=0.3)
-            ax.set_title(f"joint {j + 1}" + (f" ({t0:g} s to end)" if row else ""))
-    axes[0, 0].legend(fontsize=8)
-    fig.suptitle("Tracking error (Fig. 4)")
-    save(fig, "fig4_tracking_error.png")
-
-    # Fig. 5: control torque, full run and after the initial transient
-    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5))
-    for j in range(2):
-        for row, t0 in enumerate([0.0, min(0.5, t_stop)]):
-            ax = axes[row, j]
-            for r in done:
-                tt = r.t[:-1]
-                w = tt >= t0
-                ax.plot(tt[w], r.tau[w, j], color=COLORS[r.controller], lw=0.8, label=r.label)
-            ax.set_xlim(t0, t_stop)
-            ax.set_xlabel("t [s]")
-            ax.set_ylabel(rf"$\tau_{j + 1}$ [N$\cdot$m]")
-            ax.grid(alpha=0.3)
-            ax.set_title(f"joint {j + 1}" + (f" ({t0:g} s to end)" if row else ""))
-    axes[0, 0].legend(fontsize=8)
-    fig.suptitle("Control torque (Fig. 5)")
-    save(fig, "fig5_torque.png")
-    return files
-
-
 class Progress:
     """Progress bar on stderr for a run that takes more than ``delay`` seconds: nothing is
     shown for shorter runs; on a terminal one line redrawn in place, otherwise a line at
-    25 %, 50 %, 75 %. Call it as ``progress(steps_done, n)`` (cosim's progress callback)."""
+    25 %, 50 %, 75 %. Call it as ``progress(steps_done, n)`` (the master's progress callback)."""
 
     def __init__(self, label, stream=None, delay=1.0, width=30):
         self.label, self.delay, self.width = label, delay, width
@@ -283,14 +186,14 @@ def run_rows(configs, args, results, tag):
         bar = Progress(head)
         t0 = time.perf_counter()
         try:
-            r = cosim.run_closed_loop(controller, step=args.step, stop=args.stop, fmu_dir=args.fmu_dir,
-                                      controller_params=params, plant_params=plant_params, progress=bar)
-        except cosim.CosimError as err:
+            r = run_closed_loop(controller, step=args.step, stop=args.stop, fmu_dir=args.fmu_dir,
+                                controller_params=params, plant_params=plant_params, progress=bar)
+        except CosimError as err:
             bar.close()
             print(f"{head}: FAILED after {time.perf_counter() - t0:.1f} s: {err.model} {err.function} "
-                  f"-> {cosim.STATUS_LABELS[err.status]} at t = {err.time:.6g} s", file=sys.stderr, flush=True)
+                  f"-> {status_name(err.status)} at t = {err.time:.6g} s", file=sys.stderr, flush=True)
             results[key] = None
-            short = f"{err.model} {err.function} -> {cosim.STATUS_LABELS[err.status]} at t = {err.time:.6g} s"
+            short = f"{err.model} {err.function} -> {status_name(err.status)} at t = {err.time:.6g} s"
             rows.append({"controller": key, "label": label, "status": "failed", "scheme": "gauss-seidel",
                          "step_s": args.step, "stop_s": args.stop, "error": str(err),
                          "error_short": short, "failed_at_s": err.time, "parameters": params or {}})
@@ -298,14 +201,15 @@ def run_rows(configs, args, results, tag):
         bar.close()
         print(f"{head}: done in {r.wall_time:.1f} s", file=sys.stderr, flush=True)
         results[key] = r
-        m = cosim.metrics(r)
+        m = metrics(r)
         m["controller"] = key
         m["label"] = label
         m["peak_obs_qd_err_0_01"] = observer_peak(r)
         m["hf_tau"] = sweep.hf_torque(r) if r.t[-1] > 2.0 + 2 * sweep.SMOOTH_WINDOW else None
         m["status"] = "ok"
         m["error"] = None
-        m["parameters"] = dict(cosim.CONTROLLERS[controller][1], **(params or {}))
+        m["preset"] = controller
+        m["parameters"] = dict(scenarios.preset(controller).parameters, **(params or {}))
         if plant_params:
             m["plant_parameters"] = plant_params
         rows.append(m)
@@ -317,7 +221,7 @@ def robustness_table(nominal_rows, scenario_rows):
     names = ["nominal"] + list(scenario_rows)
     cols = {"nominal": {r["controller"]: r for r in nominal_rows}}
     cols.update({k: {r["controller"]: r for r in v} for k, v in scenario_rows.items()})
-    lw = max(len(cosim.LABELS[c]) for c in ROBUSTNESS_RUNS)
+    lw = max(len(scenarios.label(c)) for c in ROBUSTNESS_RUNS)
     cw = 19
     out = ["RMS e 2-end [rad] j1/j2".ljust(lw) + " | " + " | ".join(n.center(cw) for n in names)]
     out.append("-" * len(out[0]))
@@ -331,7 +235,7 @@ def robustness_table(nominal_rows, scenario_rows):
                 cells.append(f"FAILED t={r['failed_at_s']:.3g}".center(cw))
             else:
                 cells.append(("%.2e/%.2e" % tuple(r["rms_e_2_10"])).center(cw))
-        out.append(cosim.LABELS[c].ljust(lw) + " | " + " | ".join(cells))
+        out.append(scenarios.label(c).ljust(lw) + " | " + " | ".join(cells))
     return "\n".join(out)
 
 
@@ -346,10 +250,10 @@ def ratios(rows, ref="fidc"):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default=str(cosim.REPO_ROOT / "out"), help="output directory (default: <repo>/out)")
+    ap.add_argument("--out", default=str(DEFAULT_OUT), help="output directory (default: <repo>/out)")
     ap.add_argument("--step", type=float, default=5e-5, help="communication step [s] (default 5e-5)")
     ap.add_argument("--stop", type=float, default=10.0, help="stop time [s] (default 10)")
-    ap.add_argument("--fmu-dir", default=str(cosim.DEFAULT_FMU_DIR), help="folder with the .fmu files")
+    ap.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="folder with the .fmu files")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     ap.add_argument("--no-sweep", action="store_true", help="skip the communication-step sweep")
     ap.add_argument("--no-verify", action="store_true", help="skip the comparison with the independent integration")
@@ -360,21 +264,21 @@ def main(argv=None):
     wall0 = time.perf_counter()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    for model in (cosim.PLANT, "OftcController", "FidcController"):
-        if not cosim.fmu_path(model, args.fmu_dir).is_file():
-            sys.exit(f"missing {cosim.fmu_path(model, args.fmu_dir)}: build the FMUs with tools/package")
+    for model in MODELS:
+        if not fmu_path(model, args.fmu_dir).is_file():
+            sys.exit(f"missing {fmu_path(model, args.fmu_dir)}: build the FMUs with tools/package")
 
     n = int(round(args.stop / args.step))
     print(f"Closed loop, Gauss-Seidel (controller first), step {args.step * 1e6:g} us, "
           f"{args.stop:g} s ({n} steps per run)", file=sys.stderr)
     results = {}
     runs = PAPER_RUNS if args.paper_only else RUNS
-    rows = run_rows([(c, cosim.LABELS[c], c, None) for c in runs], args, results, "run")
+    rows = run_rows([(c, scenarios.label(c), c, None) for c in runs], args, results, "run")
     print(table(rows, args.stop))
     rat = ratios(rows)
     if rat:
         print("RMS e 2-%g s relative to FIDC (joint 1 / joint 2): " % args.stop
-              + ", ".join(f"{cosim.LABELS[k]} {v[0]:.2f}/{v[1]:.2f}" for k, v in rat.items() if k != "fidc"))
+              + ", ".join(f"{scenarios.label(k)} {v[0]:.2f}/{v[1]:.2f}" for k, v in rat.items() if k != "fidc"))
 
     ablation_rows, robustness = [], {}
     if not args.paper_only:
@@ -384,9 +288,10 @@ def main(argv=None):
         print()
         print("Ablation and sensitivity of the beyond-paper configuration (what did not work):")
         print(table(ablation_rows, args.stop))
-        for i, (scen, plant) in enumerate(ROBUSTNESS.items(), start=1):
-            robustness[scen] = run_rows([(c, cosim.LABELS[c], c, None, plant) for c in ROBUSTNESS_RUNS],
-                                        args, {}, f"robustness {i}/{len(ROBUSTNESS)}")
+        for i, scen in enumerate(ROBUSTNESS_SCENARIOS, start=1):
+            plant = scenarios.plant_scenario(scen)
+            robustness[scen] = run_rows([(c, scenarios.label(c), c, None, plant) for c in ROBUSTNESS_RUNS],
+                                        args, {}, f"robustness {i}/{len(ROBUSTNESS_SCENARIOS)}")
         print()
         print("Robustness: the same controllers (same parameters) on a changed plant")
         print(robustness_table([r for r in rows if r["controller"] in ROBUSTNESS_RUNS], robustness))
@@ -419,7 +324,7 @@ def main(argv=None):
         w.writerows(flat)
     written = [out / "metrics.json", out / "metrics.csv"]
     if not args.no_figures:
-        written += figures(results, out)
+        written += plots.figures(results, out, FIGURE_RUNS)
 
     if not (args.no_sweep or args.paper_only):
         print(f"Communication-step sweep: {len(SWEEP_RUNS)} controllers x {len(sweep.STEPS)} steps, "
@@ -430,14 +335,14 @@ def main(argv=None):
             args.stop, " ".join(sweep.classify.__doc__.split())))
         print(sweep.table(srows))
         print("largest step at which the controller (and every smaller step) tracks: " + ", ".join(
-            f"{cosim.LABELS[c]} {sweep.fmt_step(h) if h else 'none'}"
+            f"{scenarios.label(c)} {sweep.fmt_step(h) if h else 'none'}"
             for c, h in ((c, sweep.largest_ok_step(srows, c)) for c in SWEEP_RUNS)))
         written += sweep.write(srows, out, with_figure=not args.no_figures)
 
     if not (args.no_verify or args.paper_only) and args.step == 5e-5:
-        import verify
+        from . import verify
 
-        print("Verification against the independent scipy integration (tools/verify.py) ...", file=sys.stderr, flush=True)
+        print("Verification against the independent scipy integration (armfmu.verify) ...", file=sys.stderr, flush=True)
         vrows = verify.verification(args.fmu_dir, step=args.step, sampled_stop=min(2.0, args.stop),
                                     continuous_stop=args.stop,
                                     log=lambda m: print("  " + m, file=sys.stderr, flush=True))

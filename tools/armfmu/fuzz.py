@@ -1,8 +1,8 @@
-#!/usr/bin/env python3
 """Fuzzes the packaged FMUs through their C ABI: random sequences of FMI 2.0 calls with random
 arguments, on several live instances of all three FMUs at once, checked by an oracle.
 
-Usage (from anywhere; sets up the venv and uses the FMUs in target/fmu, built by tools/package):
+Usage (from anywhere; tools/fuzz-fmi sets up the venv and runs ``python -m armfmu.fuzz``; the FMUs
+are those in target/fmu, built by tools/package):
 
     tools/fuzz-fmi                          # 5000 calls, seed 1
     tools/fuzz-fmi --seed 7 --calls 20000
@@ -13,7 +13,7 @@ Prints a JSON summary (calls, statuses, per-function counts, violations) and exi
 oracle found a violation; a crash shows as a signal (run it in a subprocess, as
 tests/python/test_fuzz.py does; --trace tells the last call).
 
-Calls go through fmpy's loaded library (fmi_harness in tests/python), mostly valid and in the
+Calls go through fmpy's loaded library (armfmu.fmi, raw), mostly valid and in the
 right state, with NULLs, garbage handles, wrong states, unknown value references, non-finite,
 absurd and out-of-range values, wrong times, corrupt serialized states mixed in. Checked after
 every call:
@@ -36,33 +36,23 @@ a step longer than 2 s is only tried when a stop time rejects it).
 
 from __future__ import annotations
 
+import argparse
+import collections
+import ctypes
+import json
+import math
 import os
+import random
+import struct
 import sys
+import time
 from pathlib import Path
-
-ROOT = Path(__file__).resolve().parents[1]
-VENV_PYTHON = ROOT / ".venv" / "bin" / "python"
-if Path(sys.prefix).resolve() != (ROOT / ".venv").resolve():
-    import subprocess
-
-    subprocess.run([str(ROOT / "tools" / "python-env")], check=True)
-    os.execv(str(VENV_PYTHON), [str(VENV_PYTHON), __file__, *sys.argv[1:]])
+from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_void_p, create_string_buffer
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-sys.path.insert(0, str(ROOT / "tests" / "python"))
 
-import argparse  # noqa: E402
-import collections  # noqa: E402
-import ctypes  # noqa: E402
-import json  # noqa: E402
-import math  # noqa: E402
-import random  # noqa: E402
-import struct  # noqa: E402
-import time  # noqa: E402
-from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_void_p, create_string_buffer  # noqa: E402
-
-import fmi_harness as fh  # noqa: E402
-from fmi_harness import ERR, ERROR, INIT, INST, OK, SC, SPEC_ALLOWED, TERM, UNSUPPORTED  # noqa: E402
+from . import fmi as fh  # noqa: E402
+from .fmi import ERR, ERROR, INIT, INST, OK, SC, SPEC_ALLOWED, TERM, UNSUPPORTED  # noqa: E402
 
 NAN, INF = math.nan, math.inf
 MAX_LIVE = 5
@@ -663,7 +653,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--calls", type=int, default=None, help="number of calls (default 5000 unless --seconds)")
     ap.add_argument("--seconds", type=float, default=None, help="run for this long instead")
-    ap.add_argument("--fmu-dir", default=str(fh.FMU_DIR))
+    ap.add_argument("--fmu-dir", default=str(fh.DEFAULT_FMU_DIR))
     ap.add_argument("--models", nargs="+", default=fh.MODELS)
     ap.add_argument("--trace", default=None, help="write every call to this file before making it")
     args = ap.parse_args(argv)

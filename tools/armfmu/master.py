@@ -321,6 +321,43 @@ def _make_result(controller, scheme, step, stop, t, rec, crec, is_oftc, wall, lo
 
 
 
+def run_alone(model: str, times, fmu_dir=None, params: dict | None = None, inputs: dict | None = None,
+              drive=None, observe=()) -> dict:
+    """Drive one FMU on its own over the communication points ``times`` (t_0 < ... < t_n).
+
+    ``params``: set in Instantiated; ``inputs``: set in Initialization Mode (values at t_0);
+    ``drive``: optional (input names, rows of shape (n, len(names))): row k is set before
+    ``doStep(t_k, t_k+1 - t_k)``. Returns ``{name: array of n+1 values}`` for the ``observe``d
+    outputs, read after initialization and after each step. (No coupling: what an importer
+    does with one FMU and no connections, e.g. to replay recorded inputs.)
+    """
+    t = np.asarray(times, dtype=np.float64)
+    n = len(t) - 1
+    observe = list(observe)
+    rec = {name: np.empty(n + 1) for name in observe}
+    with Slave(fmu_path(model, fmu_dir)) as s:
+        s.set(params or {})
+        s.fmu.setupExperiment(startTime=float(t[0]))
+        s.fmu.enterInitializationMode()
+        s.set(inputs or {})
+        s.fmu.exitInitializationMode()
+        out_vrs = s.vrs(observe)
+
+        def record(k):
+            for name, value in zip(observe, s.fmu.getReal(out_vrs)):
+                rec[name][k] = value
+
+        record(0)
+        d_vrs = s.vrs(drive[0]) if drive is not None else None
+        tl, hl = t.tolist(), np.diff(t).tolist()
+        for k in range(n):
+            if drive is not None:
+                s.fmu.setReal(d_vrs, np.asarray(drive[1][k], dtype=np.float64).tolist())
+            s.fmu.doStep(currentCommunicationPoint=tl[k], communicationStepSize=hl[k])
+            record(k + 1)
+    return rec
+
+
 def main(argv=None):
     """Quick manual check: python -m armfmu.master [controller] [step] [stop]"""
     import json

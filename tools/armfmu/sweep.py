@@ -5,8 +5,8 @@ Runs each controller with TwoLinkArm (Gauss–Seidel, controller first, 10 s) at
 ``classify`` (stated in its docstring and in docs/results.md). Writes sweep.json, sweep.csv
 and sweep.png into the output folder and prints the table.
 
-Usage: python tools/sweep.py [--out DIR] [--stop T] [--controllers oftc,fidc,...]
-(tools/experiment.py runs it as part of the main job.)
+Usage: python -m armfmu.sweep [--out DIR] [--stop T] [--controllers oftc,fidc,...]
+(armfmu.experiment runs it as part of the main job.)
 """
 
 from __future__ import annotations
@@ -24,8 +24,11 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import cosim  # noqa: E402
+from . import scenarios  # noqa: E402
+from .fmi import CosimError, status_name  # noqa: E402
+from .master import run_closed_loop  # noqa: E402
+from .metrics import metrics  # noqa: E402
+from .paths import DEFAULT_FMU_DIR, DEFAULT_OUT  # noqa: E402
 
 STEPS = [1e-5, 2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3]
 CLASSES = ["tracks", "degraded", "limit cycle", "unstable", "diverged"]
@@ -56,7 +59,7 @@ def hf_torque(result, t0=2.0):
 
 def indicators(result):
     """Raw numbers the rule looks at."""
-    m = cosim.metrics(result)
+    m = metrics(result)
     e = result.e[steady(result.t)]
     n = len(e)
     # growth: RMS e of the last 2 s vs the 2 s after the transient ([2, 4] s)
@@ -100,27 +103,27 @@ def classify(ind, ref):
 
 def run_sweep(controllers, steps=STEPS, stop=10.0, fmu_dir=None, progress=None, configs=None):
     """Run every (controller, step); returns a list of row dicts. ``configs`` maps a row name to
-    (cosim controller key, controller_params, label); default: the controllers as they are."""
+    (controller preset, controller_params, label); default: the controllers as they are."""
     configs = configs or {}
     rows = []
     for c in controllers:
-        key, params, label = configs.get(c, (c, None, cosim.LABELS.get(c, c)))
+        key, params, label = configs.get(c, (c, None, scenarios.label(c)))
         ref = None
         for h in sorted(steps):
             w0 = time.perf_counter()
             row = {"config": c, "controller": key, "label": label, "step_s": h, "stop_s": stop}
             cb = progress(f"{label}, step {h * 1e6:g} us") if progress else None
             try:
-                r = cosim.run_closed_loop(key, step=h, stop=stop, fmu_dir=fmu_dir,
-                                          controller_params=params, progress=cb or False)
+                r = run_closed_loop(key, step=h, stop=stop, fmu_dir=fmu_dir,
+                                    controller_params=params, progress=cb or False)
                 ind = indicators(r)
                 row.update(ind)
                 row["failed_at_s"] = None
                 row["error"] = None
-            except cosim.CosimError as err:
+            except CosimError as err:
                 ind = None
                 row["failed_at_s"] = err.time
-                row["error"] = f"{err.model} {err.function} -> {cosim.STATUS_LABELS[err.status]} at t = {err.time:.6g} s"
+                row["error"] = f"{err.model} {err.function} -> {status_name(err.status)} at t = {err.time:.6g} s"
             finally:
                 if cb is not None:
                     cb.close()
@@ -255,10 +258,10 @@ def write(rows, out: Path, with_figure=True):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default=str(cosim.REPO_ROOT / "out"))
+    ap.add_argument("--out", default=str(DEFAULT_OUT))
     ap.add_argument("--stop", type=float, default=10.0)
     ap.add_argument("--controllers", default="oftc,oftc_friction,fidc")
-    ap.add_argument("--fmu-dir", default=str(cosim.DEFAULT_FMU_DIR))
+    ap.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR))
     args = ap.parse_args(argv)
     rows = run_sweep(args.controllers.split(","), stop=args.stop, fmu_dir=args.fmu_dir)
     print(table(rows))

@@ -1,8 +1,10 @@
 """Independent integration of the paper's closed loops, written from the paper's equations.
 
-Shares no code with the FMUs (nor with tools/cosim.py): the arm eq. (24), the high-gain
-observer eq. (22), OFTC eq. (23) and FIDC eq. (25) are re-typed here from
-/work/shared/notes/paper.md and integrated with scipy, in two forms:
+Shares no code with the FMUs (nor with armfmu.master): the arm eq. (24), the high-gain
+observer eq. (22), OFTC eq. (23) and FIDC eq. (25) of the paper ("Trajectory Tracking Control
+of Robot Based On High-Gain Observer"; the equations and parameters as used here are listed in
+src/models/*.html, shipped as each FMU's documentation/index.html, and docs/results.md) are
+re-typed here and integrated with scipy, in two forms:
 
 * ``continuous(...)``: the continuous-time loop (controller and observer evaluated at every
   instant), one ``scipy.integrate.solve_ivp`` (LSODA) call over the whole horizon.
@@ -17,8 +19,8 @@ sgn (fine for LSODA in the sampled loop only with care; the tests use δ = 1e-4 
 and show that the metrics do not depend on it). sig^α(x) = sgn(x)|x|^α is continuous and is
 never regularised; in the sampled loop τ is held, so it never enters the ODE.
 
-Usage: python tools/verify.py [--sampled-stop T] [--continuous-stop T] [--out DIR]
-(compares with the FMUs; tools/experiment.py runs it as part of the main job)
+Usage: python -m armfmu.verify [--sampled-stop T] [--continuous-stop T] [--out DIR]
+(compares with the FMUs; armfmu.experiment runs it as part of the main job)
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import time
 import numpy as np
 from scipy.integrate import odeint, solve_ivp
 
-# --- the paper's numbers (section 4; paper.md) -------------------------------------------
+# --- the paper's numbers (its section 4; README "Interface") -------------------------------------------
 P_TRUE = (0.0289, 0.0029, -0.0035, 0.0079)
 FV_TRUE = (0.5279, 0.001)
 FC_TRUE = (0.6996, 0.002)
@@ -266,18 +268,14 @@ def verification(fmu_dir=None, step=5e-5, sampled_stop=2.0, continuous_stop=10.0
     """Both comparisons for the paper's three controllers; returns one dict per (controller,
     loop): the largest relative metric difference (and per metric), the largest |Δq| and |Δτ|
     at the checkpoints (t >= 0.25 s for the continuous loop), wall times."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    import cosim
+    from .master import run_closed_loop
 
     out = []
     for c in CONFIGS:
         for kind, stop, fn, ss, cks in (("sampled", sampled_stop, sampled, 1.0, CHECKPOINTS),
                                         ("continuous", continuous_stop, continuous, 2.0,
                                          [t for t in CHECKPOINTS if t >= 0.25])):
-            r = cosim.run_closed_loop(c, step=step, stop=stop, fmu_dir=fmu_dir)
+            r = run_closed_loop(c, step=step, stop=stop, fmu_dir=fmu_dir)
             ind = fn(c, stop=stop, step=step, delta=delta)
             k = [int(round(t / step)) for t in cks]
             m_ind, m_fmu = metrics(ind, ss_start=ss), metrics(r, ss_start=ss)

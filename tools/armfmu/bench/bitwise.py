@@ -1,7 +1,7 @@
 """The native runner's 10 s paper runs against the fmpy loop's, bit for bit (both controllers).
 
 Writes {controller: {"bitwise_equal": bool, "columns": n, "metrics_equal": bool}} as JSON.
-Usage: python tools/bench.d/bitwise.py [--stop 10] [--out FILE]
+Usage: python -m armfmu.bench.bitwise [--stop 10] [--out FILE]
 """
 
 import argparse
@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "tools"))
-import cosim  # noqa: E402
+from armfmu import master  # noqa: E402
+from armfmu.fmi import CosimError  # noqa: E402,F401
+from armfmu.metrics import metrics  # noqa: E402,F401
+from armfmu.paths import REPO_ROOT as ROOT  # noqa: E402
 
 FMU_DIR = Path(os.environ.get("BENCH_FMU_DIR", ROOT / "target" / "fmu"))
 
@@ -35,7 +36,7 @@ def check(controller, stop):
                         "--fmu-dir", str(FMU_DIR)], check=True, cwd=ROOT)
         d = np.genfromtxt(csv, delimiter=",", names=True, deletechars="")
         m = json.loads(met.read_text())
-    r = cosim.run_closed_loop(controller, stop=stop, fmu_dir=FMU_DIR)
+    r = master.run_closed_loop(controller, stop=stop, fmu_dir=FMU_DIR)
     n = len(r.t) - 1
     cols = [("t", r.t)]
     for j in (1, 2):
@@ -45,7 +46,7 @@ def check(controller, stop):
             cols += [(f"q_hat[{j}]", r.q_hat[:, j - 1]), (f"qd_hat[{j}]", r.qd_hat[:, j - 1])]
     ok = all(same(d[name], arr) for name, arr in cols)
     ok &= all(same(d[f"tau[{j}]"][:n], r.tau[:, j - 1]) for j in (1, 2))
-    expected = cosim.metrics(r)
+    expected = metrics(r)
     metrics_ok = all(m[k] == v for k, v in expected.items() if k != "wall_time_s")
     return {"bitwise_equal": bool(ok), "columns": len(cols) + 2, "rows": n + 1, "metrics_equal": bool(metrics_ok)}
 

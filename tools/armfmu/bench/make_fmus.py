@@ -6,9 +6,9 @@
   calls only copy values), so the fmpy master makes exactly the same calls as with ours.
 - target/bench/fmu_pythonfmu/OftcController.fmu: the OFTC + observer of
   tools/bench.d/pythonfmu_oftc/OftcController.py built with `pythonfmu build` (offline),
-  next to a copy of our TwoLinkArm.fmu, so tools/cosim.py runs PythonFMU-OFTC + our plant.
+  next to a copy of our TwoLinkArm.fmu, so armfmu.master runs PythonFMU-OFTC + our plant.
 
-Usage: python tools/bench.d/make_fmus.py [--fmu-dir target/fmu] [--trivial-lib PATH]
+Usage: python -m armfmu.bench.make_fmus [--fmu-dir target/fmu] [--trivial-lib PATH]
 """
 
 import argparse
@@ -20,7 +20,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from armfmu.paths import REPO_ROOT as ROOT
 MODELS = ["TwoLinkArm", "OftcController", "FidcController"]
 
 

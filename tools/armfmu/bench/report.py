@@ -1,7 +1,7 @@
 """Merges the benchmark parts in target/bench into results.json, prints the summary table and
 writes target/bench/README-performance.md (the README's performance section).
 
-Usage: python tools/bench.d/report.py [--dir target/bench]
+Usage: python -m armfmu.bench.report [--dir target/bench]
 """
 
 import argparse
@@ -13,7 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from armfmu.paths import REPO_ROOT as ROOT
 
 TARGETS_NS = {"OftcController": 150.0, "FidcController": 100.0, "TwoLinkArm": 500.0}
 WALL_TARGET_S = 0.15

@@ -5,10 +5,10 @@
 
 Each point runs the native runner (target/release/cosim) as a child process, several times;
 reported: loop time per simulated second and per step (median, min, max) and the child's
-peak resident memory (ru_maxrss from wait4). The fmpy loop (tools/cosim.py, also in a child
+peak resident memory (ru_maxrss from wait4). The fmpy loop (armfmu.master, also in a child
 process) is measured against the run length too, for its memory.
 
-Usage: python tools/bench.d/scaling.py [--reps 3] [--out FILE] [--no-fmpy]
+Usage: python -m armfmu.bench.scaling [--reps 3] [--out FILE] [--no-fmpy]
 """
 
 import argparse
@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from armfmu.paths import REPO_ROOT as ROOT
 RUNNER = ROOT / "target" / "release" / "cosim"
 FMU_DIR = Path(os.environ.get("BENCH_FMU_DIR", ROOT / "target" / "fmu"))
 PY = sys.executable
@@ -32,12 +32,11 @@ FMPY_LENGTHS = [1.0, 10.0, 100.0]
 
 FMPY_CHILD = """
 import json, sys, time
-sys.path.insert(0, {tools!r})
-import cosim
+from armfmu import fmi, master
 try:
-    r = cosim.run_closed_loop({ctl!r}, step={h!r}, stop={stop!r}, fmu_dir={fmu_dir!r})
+    r = master.run_closed_loop({ctl!r}, step={h!r}, stop={stop!r}, fmu_dir={fmu_dir!r})
     print(json.dumps({{"status": "ok", "loop_time_s": r.loop_time, "wall_time_s": r.wall_time, "steps": len(r.t) - 1}}))
-except cosim.CosimError as e:
+except fmi.CosimError as e:
     print(json.dumps({{"status": "failed", "failed_at_s": e.time, "error": str(e).splitlines()[0]}}))
 """
 
@@ -66,7 +65,7 @@ def native(ctl, h, stop):
 
 def fmpy(ctl, h, stop):
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
-    code = FMPY_CHILD.format(tools=str(ROOT / "tools"), ctl=ctl, h=h, stop=stop, fmu_dir=str(FMU_DIR))
+    code = FMPY_CHILD.format(ctl=ctl, h=h, stop=stop, fmu_dir=str(FMU_DIR))
     out, rc, rss, elapsed = child([PY, "-c", code], env=env)
     m = json.loads(out.strip().splitlines()[-1])
     m["rss_mib"] = rss

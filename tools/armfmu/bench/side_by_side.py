@@ -1,6 +1,6 @@
 """Side-by-side timings, interleaved in one run (issue 4, item 3).
 
-(a) the fmpy co-simulation loop (tools/cosim.py) over our FMUs against fmpy's floor: the
+(a) the fmpy co-simulation loop (armfmu.master) over our FMUs against fmpy's floor: the
     same loop and the same FMI calls on the trivial FMUs of target/bench/fmu_trivial. The two
     differ by a few hundred ns per step on top of ~3.5 us, less than the machine's noise over
     a 10 s run, so (a) alternates shorter runs (--stop-a, default 2 s = 40,000 steps) many
@@ -13,7 +13,7 @@
 Each repetition runs every case once, in turn, so slow phases of the machine hit all cases
 alike; ratios are formed within a repetition, then their median and range are reported.
 
-Usage: python tools/bench.d/side_by_side.py [--reps 5] [--stop 10] [--reps-a 21] [--stop-a 2] [--out FILE]
+Usage: python -m armfmu.bench.side_by_side [--reps 5] [--stop 10] [--reps-a 21] [--stop-a 2] [--out FILE]
 """
 
 import argparse
@@ -29,9 +29,10 @@ import zipfile
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "tools"))
-import cosim  # noqa: E402
+from armfmu import master  # noqa: E402
+from armfmu.fmi import CosimError  # noqa: E402,F401
+from armfmu.metrics import metrics  # noqa: E402,F401
+from armfmu.paths import REPO_ROOT as ROOT  # noqa: E402
 
 BENCH = ROOT / "target" / "bench"
 RUNNER = ROOT / "target" / "release" / "cosim"
@@ -49,7 +50,7 @@ def trivial_controller_dir():
 
 
 def fmpy_run(controller, stop, fmu_dir):
-    r = cosim.run_closed_loop(controller, step=5e-5, stop=stop, fmu_dir=fmu_dir)
+    r = master.run_closed_loop(controller, step=5e-5, stop=stop, fmu_dir=fmu_dir)
     return {"loop_s": r.loop_time, "wall_s": r.wall_time, "steps": len(r.t) - 1}
 
 
