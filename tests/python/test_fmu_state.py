@@ -211,7 +211,7 @@ def layout(lib, data):
         if v.causality == "output":
             continue
         out["vars"].append((v, at))
-        at += 8 if v.type == "Real" else 1
+        at += {"Real": 8, "Integer": 4}.get(v.type, 1)  # Boolean: u8
     out["count"] = at
     (n,) = struct.unpack_from("<I", data, at)
     at += 4
@@ -292,6 +292,10 @@ def test_corrupt_bytes_are_refused(model):
         for v, at in lay["vars"]:
             if v.type == "Boolean":
                 problems.append(expect_rejected(inst, patched(data, at, "<B", 2), f"{v.name} = 2"))
+                continue
+            if v.type == "Integer":  # i32, outside [min, max]
+                for x in (int(v.max) + 1, int(v.min) - 1):
+                    problems.append(expect_rejected(inst, patched(data, at, "<i", x), f"{v.name} = {x}"))
                 continue
             for x in (float("nan"), float("inf"), -float("inf"), 1e300, v.max + abs(v.max) + 1, v.min - abs(v.min) - 1):
                 problems.append(expect_rejected(inst, patched(data, at, "<d", x), f"{v.name} = {x}"))

@@ -131,9 +131,11 @@ def cases_for(lib) -> list[Case]:
             r"unknown Boolean value reference" if phase != INST else r"illegal call sequence")
         add("SetBoolean(unknown vr)", phase, lambda i, x: i("fmi2SetBoolean", uints([unknown_b]), 1, ints([1])),
             r"unknown Boolean value reference")
-        add("GetInteger(vr 0)", phase, lambda i, x: i("fmi2GetInteger", uints([0]), 1, ints([0])),
+        # an Integer value reference the model does not have (vr 0 unless it has Integers, e.g. law)
+        unknown_i = lib.unknown_vr("Integer")
+        add("GetInteger(vr 0)", phase, lambda i, x: i("fmi2GetInteger", uints([unknown_i]), 1, ints([0])),
             r"Integer|illegal call sequence")
-        add("SetInteger(vr 0)", phase, lambda i, x: i("fmi2SetInteger", uints([0]), 1, ints([0])), r"Integer")
+        add("SetInteger(vr 0)", phase, lambda i, x: i("fmi2SetInteger", uints([unknown_i]), 1, ints([0])), r"Integer")
         add("GetString(vr 0)", phase, lambda i, x: i("fmi2GetString", uints([0]), 1, (c_char_p * 1)()),
             r"String|illegal call sequence")
         add("SetString(vr 0)", phase, lambda i, x: i("fmi2SetString", uints([0]), 1, (c_char_p * 1)(b"x")), r"String")

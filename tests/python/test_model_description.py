@@ -17,6 +17,8 @@ def parse_start(v):
         return None
     if v.type == "Boolean":
         return v.start in ("true", "1")
+    if v.type == "Integer":
+        return int(v.start)
     return float(v.start)
 
 
@@ -50,6 +52,9 @@ def test_contract_variables(model, model_description):
         elif isinstance(start, bool):
             if v.type != "Boolean" or got is not start:
                 problems.append(f"{name}: {v.type} start {v.start!r}, contract Boolean {start}")
+        elif isinstance(start, int):
+            if v.type != "Integer" or got != start:
+                problems.append(f"{name}: {v.type} start {v.start!r}, contract Integer {start}")
         elif v.type != "Real" or got != start:
             problems.append(f"{name}: {v.type} start {v.start!r}, contract Real {start!r}")
     assert not problems, f"{model} does not match the interface contract:\n  " + "\n  ".join(problems)
