@@ -52,8 +52,8 @@ def test_run_is_complete_and_finite(run):
 
 
 def test_initial_torque_matches_hand_computation(run):
-    # tau(0) is fixed by the formulas and the initial state (notes/paper.md, "Checks you can
-    # compute by hand"): the controller sampled q(0) and the reference at t = 0.
+    # tau(0) is fixed by the formulas and the initial state (hand-computed from eqs. (23), (25) at
+    # q(0) = 0.2, q_ref(0) = 0): the controller sampled q(0) and the reference at t = 0.
     np.testing.assert_allclose(run.tau[0], TAU0[run.controller], rtol=1e-6)
 
 

@@ -1,5 +1,5 @@
-"""At a 1 ms communication step the sampled-data loops go unstable (notes/paper.md,
-"What the numbers say about sampling"): the FMUs must say so cleanly, never crash.
+"""At a 1 ms communication step the sampled-data loops go unstable (docs/results.md, the sweep;
+the FMUs must say so cleanly, never crash.
 
 The co-simulations run in a subprocess so that a segfault or abort in an FMU would show up
 as a failed test (with its signal) instead of killing pytest. What the FMUs do (measured):
