@@ -1,4 +1,4 @@
-"""At a 1 ms communication step the sampled-data loops go unstable (docs/results.md, the sweep;
+"""At a 1 ms communication step the sampled-data loops go unstable (docs/results.md, the sweep):
 the FMUs must say so cleanly, never crash.
 
 The co-simulations run in a subprocess so that a segfault or abort in an FMU would show up
