@@ -8,9 +8,14 @@
 //! - [`fmi`]: the one generic FMI 2.0 CS layer (state machine, get/set, logging, C ABI, XML);
 //! - [`packaging`]: writing the `.fmu` archives.
 
+// No `unsafe` but in the C ABI (`fmi::ffi`) and the test importer (`importer`); each
+// `unsafe` block there states its invariant in a `// SAFETY:` comment.
+#![deny(unsafe_code)]
+
 pub mod control;
 pub mod dynamics;
 pub mod fmi;
+#[allow(unsafe_code)]
 pub mod importer;
 pub mod models;
 pub mod packaging;

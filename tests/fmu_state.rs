@@ -1,8 +1,8 @@
 //! The serialized FMU-state format: round trips are exact, anything else is refused.
 
 use robot_arm_fmu::dynamics::Vec2;
-use robot_arm_fmu::fmi::fmu_state::{Snapshot, deserialize, serialize};
-use robot_arm_fmu::fmi::instance::{Experiment, State};
+use robot_arm_fmu::fmi::fmu_state::{Experiment, Snapshot, deserialize, serialize};
+use robot_arm_fmu::fmi::status::State;
 use robot_arm_fmu::fmi::model::{Model, with_start_values};
 use robot_arm_fmu::models::{FidcController, OftcController, TwoLinkArm};
 

@@ -1,6 +1,6 @@
 //! The C types of the FMI 2.0 API (fmi2TypesPlatform.h, fmi2FunctionTypes.h): the one
 //! definition that the export layer ([`super::ffi`]) and host-side importers share.
-//! Declarations only, no code.
+//! Declarations only; a leaf (imports nothing of the crate).
 
 use std::ffi::{c_char, c_int, c_uint, c_void};
 
@@ -29,7 +29,25 @@ pub struct CallbackFunctions {
     pub component_environment: *mut c_void,
 }
 
-/// `fmi2Type`.
-pub const FMI2_MODEL_EXCHANGE: c_int = 0;
-pub const FMI2_CO_SIMULATION: c_int = 1;
+/// `fmi2Type` (C enum, `int`).
+#[repr(i32)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fmi2Type {
+    ModelExchange = 0,
+    CoSimulation = 1,
+}
+
+impl Fmi2Type {
+    /// The C name, for log messages.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Fmi2Type::ModelExchange => "fmi2ModelExchange",
+            Fmi2Type::CoSimulation => "fmi2CoSimulation",
+        }
+    }
+}
+
+/// `fmi2Type` values as C `int`s.
+pub const FMI2_MODEL_EXCHANGE: c_int = Fmi2Type::ModelExchange as c_int;
+pub const FMI2_CO_SIMULATION: c_int = Fmi2Type::CoSimulation as c_int;
 

@@ -1,31 +1,39 @@
-//! The C ABI of FMI 2.0 Co-Simulation: C types, the logger callback, and the generic bodies
-//! of the 34 functions that [`export_fmi2!`](crate::export_fmi2) exports for one model.
+//! The C ABI of FMI 2.0 Co-Simulation: the logger callback, the FMU-state handles, and the
+//! generic bodies of the 34 functions that [`export_fmi2!`](crate::export_fmi2) exports for
+//! one model.
 //!
 //! Every body checks its pointers, runs inside `catch_unwind` (no panic crosses into C) and
-//! hands plain Rust values to [`Instance`]. This is the only module with `unsafe`.
+//! hands plain Rust values to [`Instance`], which decides everything else (states, values,
+//! log texts). This is the only module with `unsafe`; nothing in `fmi` imports it.
 
 use std::ffi::{CStr, CString, c_char, c_int, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::{Arc, Mutex, MutexGuard};
 
-use super::instance::{Instance, State};
-use super::fmu_state::{Snapshot, deserialize, serialize};
+use super::fmu_state::{Snapshot, serialize};
+use super::instance::{Instance, Log};
 use super::model::{Model, guid};
-use super::status::Status;
+use super::status::{Status, StatusKind};
 use super::uri::resource_path;
 
 pub use super::abi::{CallbackFunctions, Component, FmuState, Fmi2String, LoggerFn, ValueReference};
-use super::abi::{FMI2_CO_SIMULATION, FMI2_MODEL_EXCHANGE};
+use super::abi::Fmi2Type;
 
-/// The importer's logger, copied out of the callback struct at instantiation.
-pub struct Logger {
+/// The importer's logger, copied out of the callback struct at instantiation; handed to the
+/// instance as a [`Log`].
+struct CLogger {
     callback: Option<LoggerFn>,
     environment: *mut c_void,
     instance_name: CString,
 }
 
-impl Logger {
-    pub fn log(&self, status: Status, category: &str, message: &str) {
+// SAFETY: the logger only passes `environment` back to the importer's callback, on whatever
+// thread the importer calls the FMU from; FMI 2.0.5 (2.1.5) lets an importer use an instance
+// from any thread as long as calls on it do not overlap, which the C contract guarantees.
+unsafe impl Send for CLogger {}
+
+impl CLogger {
+    fn log(&self, status: Status, category: &str, message: &str) {
         let Some(callback) = self.callback else { return };
         let text = CString::new(message.replace('\0', " ")).unwrap_or_default();
         let category = CString::new(category).unwrap_or_default();
@@ -43,6 +51,12 @@ impl Logger {
                 text.as_ptr(),
             )
         }
+    }
+}
+
+impl CLogger {
+    fn into_log(self) -> Log {
+        Box::new(move |status, category, message| self.log(status, category, message))
     }
 }
 
@@ -78,6 +92,8 @@ impl FmuStates {
 struct Wrapper<M: Model> {
     tag: u64,
     instance: Instance<M>,
+    /// FMU states handed out and not yet freed (freed with the instance).
+    fmu_states: FmuStates,
 }
 
 fn tag<M: Model>() -> u64 {
@@ -87,9 +103,18 @@ fn tag<M: Model>() -> u64 {
 /// Runs `body` on the instance behind `c`, containing panics.
 ///
 /// # Safety
-/// `c` must be NULL or a pointer returned by [`instantiate`] for the same model and not yet
-/// freed (the FMI calling contract).
+/// `c` must be NULL or a pointer returned by [`entry::instantiate`] for the same model and
+/// not yet freed (the FMI calling contract).
 unsafe fn with_instance<M: Model>(c: Component, function: &str, body: impl FnOnce(&mut Instance<M>) -> Status) -> c_int {
+    // SAFETY: passed on, same contract.
+    unsafe { with_wrapper::<M>(c, function, |w| body(&mut w.instance)) }
+}
+
+/// [`with_instance`] for the bodies that also need the FMU-state list.
+///
+/// # Safety
+/// As for [`with_instance`].
+unsafe fn with_wrapper<M: Model>(c: Component, function: &str, body: impl FnOnce(&mut Wrapper<M>) -> Status) -> c_int {
     if c.is_null() {
         return Status::Error as c_int; // no instance, hence no logger to say why
     }
@@ -101,19 +126,18 @@ unsafe fn with_instance<M: Model>(c: Component, function: &str, body: impl FnOnc
     }
     // SAFETY: as above; FMI forbids concurrent calls on one instance, so this is the only
     // reference for the duration of the call.
-    let instance = unsafe { &mut (*wrapper).instance };
-    match catch_unwind(AssertUnwindSafe(|| body(instance))) {
+    let w = unsafe { &mut *wrapper };
+    match catch_unwind(AssertUnwindSafe(|| body(w))) {
         Ok(status) => status as c_int,
         Err(payload) => {
-            // SAFETY: the closure that borrowed the instance has ended.
+            // SAFETY: the closure that borrowed the wrapper has ended.
             let instance = unsafe { &mut (*wrapper).instance };
             let what = payload
                 .downcast_ref::<&str>()
                 .map(|s| s.to_string())
                 .or_else(|| payload.downcast_ref::<String>().cloned())
                 .unwrap_or_default();
-            instance.enter_error();
-            instance.log_error(function, &format!("internal error (panic: {what}); the instance must be reset"));
+            instance.reject(function, &format!("internal error (panic: {what}); the instance must be reset"));
             Status::Error as c_int
         }
     }
@@ -193,7 +217,7 @@ pub mod entry {
             };
             // SAFETY: NULL or a NUL-terminated string valid during this call (copied).
             let name = unsafe { string(instance_name) }.unwrap_or("");
-            let logger = Logger { callback, environment, instance_name: CString::new(name).unwrap_or_default() };
+            let logger = CLogger { callback, environment, instance_name: CString::new(name).unwrap_or_default() };
             let fail = |reason: String| {
                 logger.log(Status::Error, "logStatusError", &format!("fmi2Instantiate: {reason}"));
                 None
@@ -207,8 +231,8 @@ pub mod entry {
             if name.trim().is_empty() {
                 return fail("instanceName is NULL or empty".into());
             }
-            if fmu_type != FMI2_CO_SIMULATION {
-                let kind = if fmu_type == FMI2_MODEL_EXCHANGE { "fmi2ModelExchange" } else { "an unknown fmuType" };
+            if fmu_type != Fmi2Type::CoSimulation as c_int {
+                let kind = if fmu_type == Fmi2Type::ModelExchange as c_int { Fmi2Type::ModelExchange.name() } else { "an unknown fmuType" };
                 return fail(format!("{kind} ({fmu_type}) requested, but this FMU supports only fmi2CoSimulation"));
             }
             let expected = guid::<M>();
@@ -218,13 +242,13 @@ pub mod entry {
                 Some(g) => return fail(format!("wrong GUID \"{g}\", expected \"{expected}\" (modelDescription.xml and binary do not match)")),
                 None => return fail("fmuGUID is NULL".into()),
             }
-            let instance = Instance::<M>::new(logger, logging_on != 0);
             // Our models need no resources; a location we cannot read is only worth a note.
             // SAFETY: NULL or a NUL-terminated string valid during this call.
             if let Some(Err(why)) = unsafe { string(resource_location) }.map(resource_path) {
-                instance.logger.log(Status::Warning, "logStatusWarning", &format!("fmi2Instantiate: fmuResourceLocation ignored: {why}"));
+                logger.log(Status::Warning, "logStatusWarning", &format!("fmi2Instantiate: fmuResourceLocation ignored: {why}"));
             }
-            Some(Box::new(Wrapper { tag: tag::<M>(), instance }))
+            let instance = Instance::<M>::new(logger.into_log(), logging_on != 0);
+            Some(Box::new(Wrapper { tag: tag::<M>(), instance, fmu_states: FmuStates::default() }))
         }));
         match made {
             Ok(Some(wrapper)) => Box::into_raw(wrapper).cast(),
@@ -247,7 +271,7 @@ pub mod entry {
             }
             (*wrapper).tag = 0;
             let _ = catch_unwind(AssertUnwindSafe(|| {
-                for address in (*wrapper).instance.fmu_states.take_all() {
+                for address in (*wrapper).fmu_states.take_all() {
                     let state = address as *mut StateBox<M>;
                     (*state).tag = 0;
                     drop(Box::from_raw(state));
@@ -262,13 +286,13 @@ pub mod entry {
         unsafe {
             with_instance::<M>(c, "fmi2SetDebugLogging", |inst| {
                 let Some(list) = slice(categories, n) else {
-                    return inst.reject("fmi2SetDebugLogging", concat!("categories", " is NULL"));
+                    return inst.reject("fmi2SetDebugLogging", "categories is NULL");
                 };
                 let mut names = Vec::with_capacity(n);
                 for &p in list {
                     match string(p) {
                         Some(s) => names.push(s),
-                        None => return inst.reject("fmi2SetDebugLogging", concat!("a category name", " is NULL")),
+                        None => return inst.reject("fmi2SetDebugLogging", "a category name is NULL"),
                     }
                 }
                 inst.set_debug_logging(on != 0, &names)
@@ -306,7 +330,7 @@ pub mod entry {
         unsafe {
             with_instance::<M>(c, "fmi2GetReal", |inst| match (slice(vr, n), slice_mut(value, n)) {
                 (Some(vrs), Some(values)) => inst.get_real(vrs, values),
-                _ => inst.reject("fmi2GetReal", concat!("vr or value", " is NULL")),
+                _ => inst.reject("fmi2GetReal", "vr or value is NULL"),
             })
         }
     }
@@ -316,7 +340,7 @@ pub mod entry {
         unsafe {
             with_instance::<M>(c, "fmi2GetBoolean", |inst| match (slice(vr, n), slice_mut(value, n)) {
                 (Some(vrs), Some(values)) => inst.get_boolean(vrs, values),
-                _ => inst.reject("fmi2GetBoolean", concat!("vr or value", " is NULL")),
+                _ => inst.reject("fmi2GetBoolean", "vr or value is NULL"),
             })
         }
     }
@@ -326,7 +350,7 @@ pub mod entry {
         unsafe {
             with_instance::<M>(c, "fmi2SetReal", |inst| match (slice(vr, n), slice(value, n)) {
                 (Some(vrs), Some(values)) => inst.set_real(vrs, values),
-                _ => inst.reject("fmi2SetReal", concat!("vr or value", " is NULL")),
+                _ => inst.reject("fmi2SetReal", "vr or value is NULL"),
             })
         }
     }
@@ -336,7 +360,7 @@ pub mod entry {
         unsafe {
             with_instance::<M>(c, "fmi2SetBoolean", |inst| match (slice(vr, n), slice(value, n)) {
                 (Some(vrs), Some(values)) => inst.set_boolean(vrs, values),
-                _ => inst.reject("fmi2SetBoolean", concat!("vr or value", " is NULL")),
+                _ => inst.reject("fmi2SetBoolean", "vr or value is NULL"),
             })
         }
     }
@@ -346,7 +370,7 @@ pub mod entry {
         unsafe {
             with_instance::<M>(c, "fmi2GetInteger", |inst| match (slice(vr, n), slice_mut(value, n)) {
                 (Some(vrs), Some(values)) => inst.get_integer(vrs, values),
-                _ => inst.reject("fmi2GetInteger", concat!("vr or value", " is NULL")),
+                _ => inst.reject("fmi2GetInteger", "vr or value is NULL"),
             })
         }
     }
@@ -356,7 +380,7 @@ pub mod entry {
         unsafe {
             with_instance::<M>(c, "fmi2SetInteger", |inst| match (slice(vr, n), slice(value, n)) {
                 (Some(vrs), Some(values)) => inst.set_integer(vrs, values),
-                _ => inst.reject("fmi2SetInteger", concat!("vr or value", " is NULL")),
+                _ => inst.reject("fmi2SetInteger", "vr or value is NULL"),
             })
         }
     }
@@ -368,7 +392,7 @@ pub mod entry {
         unsafe {
             with_instance::<M>(c, function, |inst| match slice(vr, n) {
                 Some(vrs) if n == 0 || !value.is_null() => inst.no_variables_of_type(function, type_name, setting, vrs),
-                _ => inst.reject(function, concat!("vr or value", " is NULL")),
+                _ => inst.reject(function, "vr or value is NULL"),
             })
         }
     }
@@ -378,40 +402,38 @@ pub mod entry {
         unsafe { with_instance::<M>(c, "fmi2DoStep", |i| i.do_step(t, h)) }
     }
 
-    /// A function for a capability this FMU declares false.
-    pub unsafe fn unsupported<M: Model>(c: Component, function: &'static str, capability: &'static str) -> c_int {
+    /// Runs a body that needs no pointer: the functions of capabilities declared false.
+    pub unsafe fn no_arguments<M: Model>(c: Component, function: &'static str, body: fn(&mut Instance<M>) -> Status) -> c_int {
         // SAFETY: `c` per the FMI contract.
-        unsafe {
-            with_instance::<M>(c, function, |inst| {
-                inst.reject(function, &format!("not supported ({capability} is false in modelDescription.xml)"))
-            })
-        }
+        unsafe { with_instance::<M>(c, function, body) }
     }
 
-    /// fmi2StatusKind values.
-    const LAST_SUCCESSFUL_TIME: c_int = 2;
-    const TERMINATED: c_int = 3;
-
-    fn status_readable(state: State) -> bool {
-        matches!(state, State::StepComplete | State::Terminated)
+    /// fmi2GetStatus, fmi2GetIntegerStatus, fmi2GetStringStatus: `value` is only checked, as
+    /// these report nothing (fmi2Discard where the table allows them).
+    pub unsafe fn get_other_status<M: Model>(
+        c: Component,
+        function: &'static str,
+        kind: c_int,
+        value: *mut c_void,
+        body: fn(&mut Instance<M>, Option<StatusKind>) -> Status,
+    ) -> c_int {
+        // SAFETY: `c` per the FMI contract; `value` is not dereferenced.
+        unsafe {
+            with_instance::<M>(c, function, |inst| {
+                if value.is_null() {
+                    return inst.reject(function, "value is NULL");
+                }
+                body(inst, StatusKind::from_c(kind))
+            })
+        }
     }
 
     pub unsafe fn get_real_status<M: Model>(c: Component, kind: c_int, value: *mut f64) -> c_int {
         // SAFETY: `c` per the FMI contract; `value` is NULL or one writable double.
         unsafe {
-            with_instance::<M>(c, "fmi2GetRealStatus", |inst| {
-                if value.is_null() {
-                    return inst.reject("fmi2GetRealStatus", concat!("value", " is NULL"));
-                }
-                if !status_readable(inst.state) {
-                    return inst.reject("fmi2GetRealStatus", &format!("illegal call sequence: not allowed in state {:?}", inst.state));
-                }
-                if kind == LAST_SUCCESSFUL_TIME {
-                    *value = inst.last_successful_time();
-                    Status::Ok
-                } else {
-                    Status::Discard
-                }
+            with_instance::<M>(c, "fmi2GetRealStatus", |inst| match value.as_mut() {
+                Some(value) => inst.real_status(StatusKind::from_c(kind), value),
+                None => inst.reject("fmi2GetRealStatus", "value is NULL"),
             })
         }
     }
@@ -419,36 +441,16 @@ pub mod entry {
     pub unsafe fn get_boolean_status<M: Model>(c: Component, kind: c_int, value: *mut c_int) -> c_int {
         // SAFETY: `c` per the FMI contract; `value` is NULL or one writable int.
         unsafe {
-            with_instance::<M>(c, "fmi2GetBooleanStatus", |inst| {
-                if value.is_null() {
-                    return inst.reject("fmi2GetBooleanStatus", concat!("value", " is NULL"));
+            with_instance::<M>(c, "fmi2GetBooleanStatus", |inst| match value.as_mut() {
+                Some(value) => {
+                    let mut b = *value != 0;
+                    let status = inst.boolean_status(StatusKind::from_c(kind), &mut b);
+                    if status == Status::Ok {
+                        *value = b as c_int;
+                    }
+                    status
                 }
-                if !status_readable(inst.state) {
-                    return inst.reject("fmi2GetBooleanStatus", &format!("illegal call sequence: not allowed in state {:?}", inst.state));
-                }
-                if kind == TERMINATED {
-                    *value = 0; // the FMU never ends a simulation by itself
-                    Status::Ok
-                } else {
-                    Status::Discard
-                }
-            })
-        }
-    }
-
-    /// fmi2GetStatus, fmi2GetIntegerStatus, fmi2GetStringStatus: nothing to report for a
-    /// synchronous FMU, so `fmi2Discard` (FMI 2.0.5, 4.2.3) in the states that allow it.
-    pub unsafe fn get_other_status<M: Model>(c: Component, function: &'static str, value: *mut c_void) -> c_int {
-        // SAFETY: `c` per the FMI contract.
-        unsafe {
-            with_instance::<M>(c, function, |inst| {
-                if value.is_null() {
-                    return inst.reject(function, concat!("value", " is NULL"));
-                }
-                if !status_readable(inst.state) {
-                    return inst.reject(function, &format!("illegal call sequence: not allowed in state {:?}", inst.state));
-                }
-                Status::Discard
+                None => inst.reject("fmi2GetBooleanStatus", "value is NULL"),
             })
         }
     }
@@ -458,7 +460,7 @@ pub mod entry {
     struct StateBox<M: Model> {
         tag: u64,
         snapshot: Snapshot<M>,
-        /// The list of the instance that allocated it (freed with that instance).
+        /// The list of the wrapper that allocated it (freed with that instance).
         owner: FmuStates,
     }
 
@@ -481,13 +483,13 @@ pub mod entry {
     ///
     /// # Safety
     /// `out` must be non-NULL and `*out` NULL or a live handle of this FMU.
-    unsafe fn store<M: Model>(inst: &mut Instance<M>, function: &str, out: *mut FmuState, snapshot: Snapshot<M>) -> Status {
+    unsafe fn store<M: Model>(w: &mut Wrapper<M>, function: &str, out: *mut FmuState, snapshot: Snapshot<M>) -> Status {
         // SAFETY: `out` is non-NULL (checked by the callers) and writable per the FMI contract.
         unsafe {
             if (*out).is_null() {
-                let owner = inst.fmu_states.clone();
+                let owner = w.fmu_states.clone();
                 let state = Box::into_raw(Box::new(StateBox { tag: state_tag::<M>(), snapshot, owner }));
-                inst.fmu_states.add(state as usize);
+                w.fmu_states.add(state as usize);
                 *out = state.cast();
                 return Status::Ok;
             }
@@ -496,7 +498,7 @@ pub mod entry {
                     b.snapshot = snapshot;
                     Status::Ok
                 }
-                None => inst.reject(function, "*FMUstate is neither NULL nor an FMU state of this FMU"),
+                None => w.instance.reject(function, "*FMUstate is neither NULL nor an FMU state of this FMU"),
             }
         }
     }
@@ -504,12 +506,12 @@ pub mod entry {
     pub unsafe fn get_fmu_state<M: Model>(c: Component, out: *mut FmuState) -> c_int {
         // SAFETY: `c` per the FMI contract; `out` is NULL or a writable handle slot.
         unsafe {
-            with_instance::<M>(c, "fmi2GetFMUstate", |inst| {
+            with_wrapper::<M>(c, "fmi2GetFMUstate", |w| {
                 if out.is_null() {
-                    return inst.reject("fmi2GetFMUstate", "FMUstate is NULL");
+                    return w.instance.reject("fmi2GetFMUstate", "FMUstate is NULL");
                 }
-                let snapshot = inst.snapshot();
-                store(inst, "fmi2GetFMUstate", out, snapshot)
+                let snapshot = w.instance.snapshot();
+                store(w, "fmi2GetFMUstate", out, snapshot)
             })
         }
     }
@@ -590,16 +592,16 @@ pub mod entry {
         // SAFETY: `c` per the FMI contract; `bytes` NULL or `size` readable bytes; `out`
         // NULL or a slot holding NULL or a live handle.
         unsafe {
-            with_instance::<M>(c, "fmi2DeSerializeFMUstate", |inst| {
+            with_wrapper::<M>(c, "fmi2DeSerializeFMUstate", |w| {
                 let Some(input) = slice(bytes.cast::<u8>(), size) else {
-                    return inst.reject("fmi2DeSerializeFMUstate", "serializedState is NULL");
+                    return w.instance.reject("fmi2DeSerializeFMUstate", "serializedState is NULL");
                 };
                 if out.is_null() {
-                    return inst.reject("fmi2DeSerializeFMUstate", "FMUstate is NULL");
+                    return w.instance.reject("fmi2DeSerializeFMUstate", "FMUstate is NULL");
                 }
-                match deserialize::<M>(input) {
-                    Ok(snapshot) => store(inst, "fmi2DeSerializeFMUstate", out, snapshot),
-                    Err(reason) => inst.reject("fmi2DeSerializeFMUstate", &reason),
+                match w.instance.deserialize(input) {
+                    Ok(snapshot) => store(w, "fmi2DeSerializeFMUstate", out, snapshot),
+                    Err(status) => status,
                 }
             })
         }
@@ -701,17 +703,17 @@ macro_rules! export_fmi2 {
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetDirectionalDerivative(c: Component, _u: *const ValueReference, _nu: usize,
                 _k: *const ValueReference, _nk: usize, _dk: *const f64, _du: *mut f64) -> c_int {
-                unsafe { entry::unsupported::<M>(c, "fmi2GetDirectionalDerivative", "providesDirectionalDerivative") }
+                unsafe { entry::no_arguments::<M>(c, "fmi2GetDirectionalDerivative", |i| i.get_directional_derivative()) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SetRealInputDerivatives(c: Component, _vr: *const ValueReference, _n: usize,
                 _order: *const c_int, _v: *const f64) -> c_int {
-                unsafe { entry::unsupported::<M>(c, "fmi2SetRealInputDerivatives", "canInterpolateInputs") }
+                unsafe { entry::no_arguments::<M>(c, "fmi2SetRealInputDerivatives", |i| i.set_real_input_derivatives()) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(c: Component, _vr: *const ValueReference, _n: usize,
                 _order: *const c_int, _v: *mut f64) -> c_int {
-                unsafe { entry::unsupported::<M>(c, "fmi2GetRealOutputDerivatives", "maxOutputDerivativeOrder > 0") }
+                unsafe { entry::no_arguments::<M>(c, "fmi2GetRealOutputDerivatives", |i| i.get_real_output_derivatives()) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2DoStep(c: Component, t: f64, h: f64, no_set_prior: c_int) -> c_int {
@@ -719,27 +721,27 @@ macro_rules! export_fmi2 {
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2CancelStep(c: Component) -> c_int {
-                unsafe { entry::unsupported::<M>(c, "fmi2CancelStep", "canRunAsynchronuously") }
+                unsafe { entry::no_arguments::<M>(c, "fmi2CancelStep", |i| i.cancel_step()) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetStatus(c: Component, _kind: c_int, v: *mut c_int) -> c_int {
-                unsafe { entry::get_other_status::<M>(c, "fmi2GetStatus", v.cast()) }
+            pub unsafe extern "C" fn fmi2GetStatus(c: Component, kind: c_int, v: *mut c_int) -> c_int {
+                unsafe { entry::get_other_status::<M>(c, "fmi2GetStatus", kind, v.cast(), |i, k| i.status(k)) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetRealStatus(c: Component, kind: c_int, v: *mut f64) -> c_int {
                 unsafe { entry::get_real_status::<M>(c, kind, v) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetIntegerStatus(c: Component, _kind: c_int, v: *mut c_int) -> c_int {
-                unsafe { entry::get_other_status::<M>(c, "fmi2GetIntegerStatus", v.cast()) }
+            pub unsafe extern "C" fn fmi2GetIntegerStatus(c: Component, kind: c_int, v: *mut c_int) -> c_int {
+                unsafe { entry::get_other_status::<M>(c, "fmi2GetIntegerStatus", kind, v.cast(), |i, k| i.integer_status(k)) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetBooleanStatus(c: Component, kind: c_int, v: *mut c_int) -> c_int {
                 unsafe { entry::get_boolean_status::<M>(c, kind, v) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetStringStatus(c: Component, _kind: c_int, v: *mut Fmi2String) -> c_int {
-                unsafe { entry::get_other_status::<M>(c, "fmi2GetStringStatus", v.cast()) }
+            pub unsafe extern "C" fn fmi2GetStringStatus(c: Component, kind: c_int, v: *mut Fmi2String) -> c_int {
+                unsafe { entry::get_other_status::<M>(c, "fmi2GetStringStatus", kind, v.cast(), |i, k| i.string_status(k)) }
             }
         };
     };

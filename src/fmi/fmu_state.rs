@@ -14,12 +14,19 @@
 //! check   u64      FNV-1a of everything before it
 //! ```
 
-use super::instance::{Experiment, State};
 use super::model::{Access, Model, guid};
+use super::status::State;
 
 const MAGIC: &[u8; 8] = b"RAFMUST\0";
 pub const FORMAT_VERSION: u32 = 1;
 const HEADER: usize = 8 + 4 + 8 + 4;
+
+/// The experiment of fmi2SetupExperiment.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Experiment {
+    pub start: f64,
+    pub stop: Option<f64>,
+}
 
 /// Everything needed to continue a simulation bitwise identically.
 #[derive(Clone)]
@@ -139,7 +146,7 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
     };
     let flags = c.u8()?;
     if flags & !0b111 != 0 {
-        return Err(format!("serialized FMU state has invalid flags {flags:#x}"));
+        return Err(format!("serialized FMU state has invalid flags 0x{flags:02x}"));
     }
     let (start, stop, time) = (c.f64()?, c.f64()?, c.f64()?);
     if ![start, stop, time].iter().all(|x| x.is_finite()) {
@@ -166,12 +173,16 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
             }
             Access::Boolean { set: Some(set), .. } => match c.u8()? {
                 b @ (0 | 1) => set(&mut model, b == 1),
-                b => return Err(format!("serialized FMU state: Boolean \"{}\" = {b}", v.name)),
+                b => return Err(format!("serialized FMU state: Boolean \"{}\" = {b} is not 0 or 1", v.name)),
             },
             _ => {}
         }
     }
-    model.validate_parameters().map_err(|e| format!("serialized FMU state: {e}"))?;
+    // Before initialization the set may be incomplete, hence inconsistent (it is checked at
+    // fmi2ExitInitializationMode); from step mode on it was checked when it was applied.
+    if matches!(state, State::StepComplete | State::Terminated) {
+        model.validate_parameters().map_err(|e| format!("serialized FMU state: {e}"))?;
+    }
     let n = c.u32()? as usize;
     if n != M::INTERNAL_STATE_LEN {
         return Err(format!("serialized FMU state has {n} internal values, expected {}", M::INTERNAL_STATE_LEN));

@@ -1,23 +1,24 @@
 //! One FMU instance: the FMI 2.0 Co-Simulation state machine, get/set dispatch over the
-//! model's declaration, time bookkeeping and logging. Generic over the model; no C here
-//! (the logger callback is wrapped by [`super::ffi::Logger`]).
+//! model's declaration, time bookkeeping and logging. Plain Rust, generic over the model: no
+//! C, no pointers. The importer's logger reaches it as a [`Log`] (the C callback is wrapped
+//! in [`super::ffi`]), so an instance can be built and driven in a Rust test.
+//!
+//! Every function of the spec's table (FMI 2.0.5, 4.2.4) that takes a component is a method
+//! here that checks its state first: allowed states are listed next to each method, and a
+//! call outside them is rejected with "illegal call sequence" and puts the instance in Error.
 
-use super::ffi::{FmuStates, Logger};
+use std::fmt;
+
+use super::fmu_state::{Snapshot, deserialize};
 use super::model::{Access, Causality, Model, Variability, Variable, with_start_values};
-use super::fmu_state::Snapshot;
-use super::status::Status;
+use super::status::{Status, StatusKind};
 
-/// The states of the spec's table (FMI 2.0.5, section 4.2.4) that a synchronous FMU can be in.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum State {
-    Instantiated,
-    InitializationMode,
-    StepComplete,
-    Terminated,
-    /// After any `fmi2Error`: only Reset, FreeInstance, the FMU-state functions and debug
-    /// reads are accepted.
-    Error,
-}
+pub use super::fmu_state::Experiment;
+pub use super::status::State;
+
+/// Where log messages go: `(status, category, message)`. The message is complete and in FMI
+/// terms; which categories are on is decided here.
+pub type Log = Box<dyn Fn(Status, &str, &str) + Send>;
 
 /// Log categories declared in the XML; the index is the bit in [`Instance::log_mask`].
 pub const LOG_CATEGORIES: [(&str, &str); 4] = [
@@ -31,13 +32,28 @@ const LOG_WARNING: u8 = 1 << 1;
 const LOG_ERROR: u8 = 1 << 2;
 const LOG_ALL: u8 = LOG_EVENTS | LOG_WARNING | LOG_ERROR;
 
+use State::{Error as ERR, InitializationMode as INIT, Instantiated as INST, StepComplete as SC, Terminated as TERM};
+
+/// Every state an instance can be in.
+const LIVE: [State; 5] = State::ALL;
+/// fmi2GetXXX (Error "for debugging"), fmi2GetDirectionalDerivative.
+const READABLE: [State; 4] = [INIT, SC, TERM, ERR];
+/// fmi2SetXXX, fmi2SetRealInputDerivatives (which variables: [`Instance::check_settable`]).
+const SETTABLE: [State; 3] = [INST, INIT, SC];
+/// fmi2GetRealOutputDerivatives.
+const OUTPUT_DERIVATIVES: [State; 3] = [SC, TERM, ERR];
+/// fmi2Get*Status (and stepInProgress, stepFailed, which never occur here).
+const STATUS_READABLE: [State; 2] = [SC, TERM];
+/// fmi2CancelStep: only in stepInProgress, which a synchronous FMU never enters.
+const NOWHERE: [State; 0] = [];
+
 pub struct Instance<M: Model> {
-    pub(crate) logger: Logger,
-    pub(crate) state: State,
+    log: Log,
+    state: State,
     /// The last state before an error: a rejected call changed nothing, so a snapshot taken
     /// in Error resumes from here.
     good_state: State,
-    pub(crate) model: M,
+    model: M,
     /// Index into `M::VARIABLES` by value reference, per base type.
     reals: Vec<RealSlot<M>>,
     integer_vars: Vec<usize>,
@@ -45,29 +61,19 @@ pub struct Instance<M: Model> {
     log_mask: u8,
     experiment: Option<Experiment>,
     /// Time of the next communication point (after initialization).
-    pub(crate) time: f64,
-    /// Inputs or parameters changed in Initialization Mode since the outputs were computed.
+    time: f64,
+    /// Inputs or parameters changed in Initialization Mode since the outputs were computed
+    /// (or the parameters were not consistent when they would have been).
     initial_outputs_stale: bool,
-    /// FMU states handed out and not yet freed (freed with the instance).
-    pub(crate) fmu_states: FmuStates,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Experiment {
-    pub start: f64,
-    pub stop: Option<f64>,
 }
 
 /// The result of an FMI call: `Err` carries the reason that is logged.
 type Outcome = Result<(), String>;
 
-/// Where fmi2GetXXX is allowed (Error "for debugging"; Instantiated is not in the table).
-const READABLE: [State; 4] = [State::InitializationMode, State::StepComplete, State::Terminated, State::Error];
-/// Where fmi2SetXXX is allowed at all, even with no variables (which ones: [`Instance::check_settable`]).
-const SETTABLE: [State; 3] = [State::Instantiated, State::InitializationMode, State::StepComplete];
-
 impl<M: Model> Instance<M> {
-    pub fn new(logger: Logger, logging_on: bool) -> Self {
+    /// A fresh instance in Instantiated, with the start values; `logging_on` as in
+    /// fmi2Instantiate (off: only errors are logged).
+    pub fn new(log: Log, logging_on: bool) -> Self {
         let mut reals = Vec::new();
         let mut integer_vars = Vec::new();
         let mut boolean_vars = Vec::new();
@@ -87,7 +93,7 @@ impl<M: Model> Instance<M> {
             }
         }
         Instance {
-            logger,
+            log,
             state: State::Instantiated,
             good_state: State::Instantiated,
             model: with_start_values::<M>(),
@@ -98,27 +104,36 @@ impl<M: Model> Instance<M> {
             experiment: None,
             time: 0.0,
             initial_outputs_stale: true,
-            fmu_states: FmuStates::default(),
         }
+    }
+
+    /// The FMI state now.
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    /// The model's data now (for inspection; set them through the FMI functions).
+    pub fn model(&self) -> &M {
+        &self.model
     }
 
     // ---- logging -------------------------------------------------------------------------
 
-    pub fn log_error(&self, function: &str, reason: &str) {
+    fn log_error(&self, function: &str, reason: &str) {
         if self.log_mask & LOG_ERROR != 0 {
-            self.logger.log(Status::Error, "logStatusError", &format!("{function}: {reason}"));
+            (self.log)(Status::Error, "logStatusError", &format!("{function}: {reason}"));
         }
     }
 
     fn log_event(&self, message: &str) {
         if self.log_mask & LOG_EVENTS != 0 {
-            self.logger.log(Status::Ok, "logEvents", message);
+            (self.log)(Status::Ok, "logEvents", message);
         }
     }
 
     fn log_warning(&self, function: &str, message: &str) {
         if self.log_mask & LOG_WARNING != 0 {
-            self.logger.log(Status::Warning, "logStatusWarning", &format!("{function}: {message}"));
+            (self.log)(Status::Warning, "logStatusWarning", &format!("{function}: {message}"));
         }
     }
 
@@ -140,112 +155,148 @@ impl<M: Model> Instance<M> {
         }
     }
 
-    pub(crate) fn enter_error(&mut self) {
+    fn enter_error(&mut self) {
         if self.state != State::Error {
             self.good_state = self.state;
         }
         self.state = State::Error;
     }
 
+    /// Ok if the state now is one of `allowed` (the function's row of the spec's table).
     fn require(&self, allowed: &[State]) -> Outcome {
         if allowed.contains(&self.state) {
             Ok(())
         } else {
-            Err(format!("illegal call sequence: not allowed in state {:?}", self.state))
+            Err(illegal_call_sequence(self.state, allowed))
         }
     }
 
     // ---- common functions ----------------------------------------------------------------
 
+    /// fmi2SetDebugLogging: every state.
     pub fn set_debug_logging(&mut self, on: bool, categories: &[&str]) -> Status {
-        let mut mask = 0u8;
-        for &name in categories {
-            mask |= match name {
-                "logEvents" => LOG_EVENTS,
-                "logStatusWarning" => LOG_WARNING,
-                "logStatusError" => LOG_ERROR,
-                "logAll" => LOG_ALL,
-                other => {
-                    let reason = format!("unknown log category \"{other}\"");
-                    return self.finish("fmi2SetDebugLogging", Err(reason));
-                }
-            };
-        }
-        if categories.is_empty() {
-            mask = LOG_ALL;
-        }
-        if on { self.log_mask |= mask } else { self.log_mask &= !mask }
-        Status::Ok
+        let outcome = self.require(&LIVE).and_then(|()| {
+            let mut mask = 0u8;
+            for &name in categories {
+                mask |= match name {
+                    "logEvents" => LOG_EVENTS,
+                    "logStatusWarning" => LOG_WARNING,
+                    "logStatusError" => LOG_ERROR,
+                    "logAll" => LOG_ALL,
+                    other => return Err(format!("unknown log category \"{other}\"")),
+                };
+            }
+            if categories.is_empty() {
+                mask = LOG_ALL;
+            }
+            if on { self.log_mask |= mask } else { self.log_mask &= !mask }
+            Ok(())
+        });
+        self.finish("fmi2SetDebugLogging", outcome)
     }
 
+    /// fmi2SetupExperiment: Instantiated.
     pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> Status {
-        let outcome = self.require(&[State::Instantiated]).and_then(|()| {
+        let outcome = self.require(&[INST]).and_then(|()| {
             if !start.is_finite() {
-                return Err(format!("startTime {start} is not finite"));
+                return Err(format!("startTime {} is not finite", Num(start)));
             }
             if let Some(stop) = stop {
                 if !(stop.is_finite() && stop >= start) {
-                    return Err(format!("stopTime {stop} is not a finite time >= startTime {start}"));
+                    return Err(format!("stopTime {} is not a finite time >= startTime {}", Num(stop), Num(start)));
                 }
             }
             self.experiment = Some(Experiment { start, stop });
             Ok(())
         });
         if outcome.is_ok() {
-            self.log_event(&format!("fmi2SetupExperiment: startTime {start}, stopTime {stop:?}"));
+            let stop = match stop {
+                Some(stop) => format!("stopTime {}", Num(stop)),
+                None => "no stop time".to_string(),
+            };
+            self.log_event(&format!("fmi2SetupExperiment: startTime {}, {stop}", Num(start)));
         }
         self.finish("fmi2SetupExperiment", outcome)
     }
 
+    /// fmi2EnterInitializationMode: Instantiated.
+    ///
+    /// The parameters need not be consistent yet: fixed parameters may still be set in
+    /// Initialization Mode, so the set is complete only at fmi2ExitInitializationMode, which
+    /// checks it. Until it is consistent, no outputs are computed from it.
     pub fn enter_initialization_mode(&mut self) -> Status {
-        let outcome = self.require(&[State::Instantiated]).and_then(|()| {
-            let experiment = self
-                .experiment
-                .ok_or("fmi2SetupExperiment must be called before fmi2EnterInitializationMode")?;
-            self.model.validate_parameters()?;
-            self.model.initialize(experiment.start)?;
-            self.initial_outputs_stale = false;
-            self.state = State::InitializationMode;
+        let mut not_yet = None;
+        let outcome = self.require(&[INST]).and_then(|()| {
+            if self.experiment.is_none() {
+                return Err("fmi2SetupExperiment must be called before fmi2EnterInitializationMode".into());
+            }
+            // Initialization Mode starts from the initial internal state, always.
+            self.initial_outputs_stale = true;
+            match self.model.validate_parameters() {
+                Ok(()) => self.refresh_initial_outputs()?,
+                Err(why) => not_yet = Some(why),
+            }
+            self.state = INIT;
             Ok(())
         });
+        if let Some(why) = not_yet {
+            self.log_event(&format!(
+                "fmi2EnterInitializationMode: the parameters are not consistent yet ({why}); \
+                 outputs are computed once they are, fmi2ExitInitializationMode requires it"
+            ));
+        }
         self.finish("fmi2EnterInitializationMode", outcome)
     }
 
+    /// fmi2ExitInitializationMode: Initialization Mode.
+    ///
+    /// Checks the parameters as a whole. Here and not at fmi2EnterInitializationMode: the
+    /// spec lets an importer set fixed parameters in Initialization Mode too, one value per
+    /// call in any order, so only now is the set complete. A refused set leaves the instance
+    /// as it was (a snapshot resumes in Initialization Mode, where the set can be mended).
     pub fn exit_initialization_mode(&mut self) -> Status {
-        let outcome = self.require(&[State::InitializationMode]).and_then(|()| {
+        let outcome = self.require(&[INIT]).and_then(|()| {
+            self.model.validate_parameters()?;
             self.refresh_initial_outputs()?;
-            self.time = self.experiment.map_or(0.0, |e| e.start);
-            self.state = State::StepComplete;
+            self.time = self.start_time();
+            self.state = SC;
             Ok(())
         });
         if outcome.is_ok() {
-            self.log_event("fmi2ExitInitializationMode: step mode");
+            self.log_event(&format!("fmi2ExitInitializationMode: Step Complete at t = {}", Num(self.time)));
         }
         self.finish("fmi2ExitInitializationMode", outcome)
     }
 
+    /// fmi2Terminate: Step Complete.
     pub fn terminate(&mut self) -> Status {
-        let outcome = self.require(&[State::StepComplete]).map(|()| self.state = State::Terminated);
+        let outcome = self.require(&[SC]).map(|()| self.state = TERM);
         self.finish("fmi2Terminate", outcome)
     }
 
+    /// fmi2Reset: every state.
     pub fn reset(&mut self) -> Status {
-        // Allowed in every state an instance can be in.
         self.model = with_start_values::<M>();
         self.experiment = None;
         self.time = 0.0;
         self.initial_outputs_stale = true;
-        self.state = State::Instantiated;
+        self.state = INST;
         self.log_event("fmi2Reset: back to Instantiated");
         Status::Ok
     }
 
+    fn start_time(&self) -> f64 {
+        self.experiment.map_or(0.0, |e| e.start)
+    }
+
+    /// Computes the outputs of Initialization Mode if inputs or parameters changed since,
+    /// from a consistent parameter set only.
     fn refresh_initial_outputs(&mut self) -> Outcome {
         if self.initial_outputs_stale {
-            let start = self.experiment.map_or(0.0, |e| e.start);
+            self.model.validate_parameters()?;
             // Computed on a copy so that a failure leaves the last good outputs in place.
             let mut next = self.model.clone();
-            next.initialize(start)?;
+            next.initialize(self.start_time())?;
             self.model = next;
             self.initial_outputs_stale = false;
         }
@@ -264,17 +315,17 @@ impl<M: Model> Instance<M> {
         self.integer_vars.get(vr as usize).map(|&i| &M::VARIABLES[i]).ok_or_else(|| unknown_reference("Integer", vr))
     }
 
-
-    fn check_readable(&mut self, function: &str) -> Outcome {
-        self.require(&READABLE).map_err(|e| format!("{e} (outputs exist from Initialization Mode on)"))?;
-        if self.state == State::InitializationMode {
-            self.refresh_initial_outputs().map_err(|e| format!("{function}: {e}"))?;
+    fn check_readable(&mut self) -> Outcome {
+        self.require(&READABLE)?;
+        if self.state == INIT {
+            self.refresh_initial_outputs().map_err(|e| format!("the outputs of Initialization Mode cannot be computed: {e}"))?;
         }
         Ok(())
     }
 
+    /// fmi2GetReal: Initialization Mode, Step Complete, Terminated, Error.
     pub fn get_real(&mut self, vrs: &[u32], values: &mut [f64]) -> Status {
-        let outcome = self.check_readable("fmi2GetReal").and_then(|()| {
+        let outcome = self.check_readable().and_then(|()| {
             for (&vr, value) in vrs.iter().zip(values.iter_mut()) {
                 let Some(slot) = self.reals.get(vr as usize) else {
                     return Err(unknown_reference("Real", vr));
@@ -286,8 +337,9 @@ impl<M: Model> Instance<M> {
         self.finish("fmi2GetReal", outcome)
     }
 
+    /// fmi2GetBoolean: as [`Instance::get_real`].
     pub fn get_boolean(&mut self, vrs: &[u32], values: &mut [i32]) -> Status {
-        let outcome = self.check_readable("fmi2GetBoolean").and_then(|()| {
+        let outcome = self.check_readable().and_then(|()| {
             for (vr, value) in vrs.iter().zip(values.iter_mut()) {
                 match self.boolean(*vr)?.access {
                     Access::Boolean { get, .. } => *value = get(&self.model) as i32,
@@ -299,8 +351,9 @@ impl<M: Model> Instance<M> {
         self.finish("fmi2GetBoolean", outcome)
     }
 
+    /// fmi2GetInteger: as [`Instance::get_real`].
     pub fn get_integer(&mut self, vrs: &[u32], values: &mut [i32]) -> Status {
-        let outcome = self.check_readable("fmi2GetInteger").and_then(|()| {
+        let outcome = self.check_readable().and_then(|()| {
             for (vr, value) in vrs.iter().zip(values.iter_mut()) {
                 match self.integer(*vr)?.access {
                     Access::Integer { get, .. } => *value = get(&self.model),
@@ -312,6 +365,23 @@ impl<M: Model> Instance<M> {
         self.finish("fmi2GetInteger", outcome)
     }
 
+    /// Takes the model with checked values applied: before initialization as it is (checks
+    /// across parameters wait for the complete set, at fmi2ExitInitializationMode); in step
+    /// mode, where only inputs and tunable parameters can be set, if the parameters stay
+    /// consistent.
+    fn commit(&mut self, next: M, touches_parameter: bool) -> Outcome {
+        if self.state == SC && touches_parameter {
+            next.validate_parameters()?;
+        }
+        self.model = next;
+        if self.state == INIT {
+            self.initial_outputs_stale = true;
+        }
+        Ok(())
+    }
+
+    /// fmi2SetInteger: Instantiated, Initialization Mode, Step Complete (which variables:
+    /// [`Instance::check_settable`]).
     pub fn set_integer(&mut self, vrs: &[u32], values: &[i32]) -> Status {
         let outcome = (|| {
             self.require(&SETTABLE)?;
@@ -320,8 +390,10 @@ impl<M: Model> Instance<M> {
                 self.check_settable(variable)?;
                 if !(f64::from(value) >= variable.min && f64::from(value) <= variable.max) {
                     return Err(format!(
-                        "\"{}\" = {value} is outside its range [{}, {}]",
-                        variable.name, variable.min, variable.max
+                        "\"{}\" = {value} is outside its range (min {}, max {})",
+                        variable.name,
+                        Num(variable.min),
+                        Num(variable.max)
                     ));
                 }
             }
@@ -331,12 +403,7 @@ impl<M: Model> Instance<M> {
                     set(&mut next, value);
                 }
             }
-            next.validate_parameters()?;
-            self.model = next;
-            if self.state == State::InitializationMode {
-                self.initial_outputs_stale = true;
-            }
-            Ok(())
+            self.commit(next, !vrs.is_empty())
         })();
         self.finish("fmi2SetInteger", outcome)
     }
@@ -348,10 +415,10 @@ impl<M: Model> Instance<M> {
             (_, Causality::Output, _) => {
                 return Err(format!("\"{}\" is an output and cannot be set", variable.name));
             }
-            (State::Instantiated | State::InitializationMode, _, _) => true,
-            (State::StepComplete, Causality::Input, _) => true,
-            (State::StepComplete, Causality::Parameter, Variability::Tunable) => true,
-            (State::StepComplete, Causality::Parameter, _) => {
+            (INST | INIT, _, _) => true,
+            (SC, Causality::Input, _) => true,
+            (SC, Causality::Parameter, Variability::Tunable) => true,
+            (SC, Causality::Parameter, _) => {
                 return Err(format!(
                     "\"{}\" is a fixed parameter and cannot be changed after initialization",
                     variable.name
@@ -362,10 +429,12 @@ impl<M: Model> Instance<M> {
         if ok {
             Ok(())
         } else {
-            Err(format!("illegal call sequence: cannot set \"{}\" in state {:?}", variable.name, self.state))
+            Err(format!("illegal call sequence: cannot set \"{}\" in state {}", variable.name, self.state))
         }
     }
 
+    /// fmi2SetReal: as [`Instance::set_integer`]. The hot path: no allocation, and no copy of
+    /// the model unless a parameter changes in step mode.
     pub fn set_real(&mut self, vrs: &[u32], values: &[f64]) -> Status {
         let outcome = self.set_real_checked(vrs, values);
         self.finish("fmi2SetReal", outcome)
@@ -376,7 +445,7 @@ impl<M: Model> Instance<M> {
         // an empty call.
         self.require(&SETTABLE)?;
         let mut touches_parameter = false;
-        let step_mode = self.state == State::StepComplete;
+        let step_mode = self.state == SC;
         for (&vr, &value) in vrs.iter().zip(values) {
             let Some(slot) = self.reals.get(vr as usize) else {
                 return Err(unknown_reference("Real", vr));
@@ -392,24 +461,26 @@ impl<M: Model> Instance<M> {
         if vrs.is_empty() {
             return Ok(());
         }
-        if touches_parameter {
-            // Parameters are rare and may be inconsistent together: try them on a copy.
+        let reals = &self.reals;
+        if step_mode && touches_parameter {
+            // Tunable parameters may be inconsistent with the others: try them on a copy.
             let mut next = self.model.clone();
-            apply_reals(&mut next, &self.reals, vrs, values);
+            apply_reals(&mut next, reals, vrs, values);
             next.validate_parameters()?;
             self.model = next;
         } else {
-            apply_reals(&mut self.model, &self.reals, vrs, values);
+            apply_reals(&mut self.model, reals, vrs, values);
         }
-        if self.state == State::InitializationMode {
+        if self.state == INIT {
             self.initial_outputs_stale = true;
         }
-        if self.state == State::Instantiated && !touches_parameter {
+        if self.state == INST && !touches_parameter {
             self.log_warning("fmi2SetReal", "inputs set in Instantiated (accepted; the spec allows it from Initialization Mode)");
         }
         Ok(())
     }
 
+    /// fmi2SetBoolean: as [`Instance::set_integer`].
     pub fn set_boolean(&mut self, vrs: &[u32], values: &[i32]) -> Status {
         let outcome = (|| {
             self.require(&SETTABLE)?;
@@ -422,18 +493,14 @@ impl<M: Model> Instance<M> {
                     set(&mut next, value != 0);
                 }
             }
-            next.validate_parameters()?;
-            self.model = next;
-            if self.state == State::InitializationMode {
-                self.initial_outputs_stale = true;
-            }
-            Ok(())
+            self.commit(next, !vrs.is_empty())
         })();
         self.finish("fmi2SetBoolean", outcome)
     }
 
-    /// String: these FMUs declare none, so only empty calls succeed, and only in
-    /// the states where getting (`setting == false`) or setting is allowed.
+    /// fmi2GetString (`setting == false`: as [`Instance::get_real`]) and fmi2SetString (as
+    /// [`Instance::set_real`]): these FMUs declare no String variables, so only empty calls
+    /// succeed.
     pub fn no_variables_of_type(&mut self, function: &str, type_name: &str, setting: bool, vrs: &[u32]) -> Status {
         let outcome = self.require(if setting { &SETTABLE } else { &READABLE }).and_then(|()| match vrs.first() {
             None => Ok(()),
@@ -444,10 +511,11 @@ impl<M: Model> Instance<M> {
 
     // ---- stepping ------------------------------------------------------------------------
 
+    /// fmi2DoStep: Step Complete.
     pub fn do_step(&mut self, t: f64, h: f64) -> Status {
-        let outcome = self.require(&[State::StepComplete]).and_then(|()| {
+        let outcome = self.require(&[SC]).and_then(|()| {
             if !(t.is_finite() && h.is_finite()) {
-                return Err(format!("communication point t = {t} and step h = {h} must be finite"));
+                return Err(format!("communication point t = {} and step h = {} must be finite", Num(t), Num(h)));
             }
             if h <= 0.0 {
                 return Err(format!("communication step h = {h:e} must be > 0"));
@@ -472,18 +540,95 @@ impl<M: Model> Instance<M> {
         self.finish("fmi2DoStep", outcome)
     }
 
-    pub fn last_successful_time(&self) -> f64 {
-        self.time
+    /// fmi2CancelStep: only in stepInProgress, which never occurs.
+    pub fn cancel_step(&mut self) -> Status {
+        self.unsupported("fmi2CancelStep", &NOWHERE, "canRunAsynchronuously")
+    }
+
+    /// fmi2GetDirectionalDerivative: as [`Instance::get_real`], but not provided.
+    pub fn get_directional_derivative(&mut self) -> Status {
+        self.unsupported("fmi2GetDirectionalDerivative", &READABLE, "providesDirectionalDerivative")
+    }
+
+    /// fmi2SetRealInputDerivatives: as [`Instance::set_real`], but not provided.
+    pub fn set_real_input_derivatives(&mut self) -> Status {
+        self.unsupported("fmi2SetRealInputDerivatives", &SETTABLE, "canInterpolateInputs")
+    }
+
+    /// fmi2GetRealOutputDerivatives: Step Complete, Terminated, Error, but not provided.
+    pub fn get_real_output_derivatives(&mut self) -> Status {
+        self.unsupported("fmi2GetRealOutputDerivatives", &OUTPUT_DERIVATIVES, "maxOutputDerivativeOrder > 0")
+    }
+
+    /// A function for a capability this FMU declares false: fmi2Error wherever it is called,
+    /// with the reason why in the states the table allows it.
+    fn unsupported(&mut self, function: &str, allowed: &[State], capability: &str) -> Status {
+        let outcome = self
+            .require(allowed)
+            .and_then(|()| Err(format!("not supported ({capability} is false in modelDescription.xml)")));
+        self.finish(function, outcome)
+    }
+
+    // ---- status --------------------------------------------------------------------------
+
+    /// fmi2GetStatus: Step Complete, Terminated. Nothing to report for a synchronous FMU
+    /// (FMI 2.0.5, 4.2.3), so fmi2Discard.
+    pub fn status(&mut self, _kind: Option<StatusKind>) -> Status {
+        self.no_status("fmi2GetStatus")
+    }
+
+    /// fmi2GetIntegerStatus: as [`Instance::status`].
+    pub fn integer_status(&mut self, _kind: Option<StatusKind>) -> Status {
+        self.no_status("fmi2GetIntegerStatus")
+    }
+
+    /// fmi2GetStringStatus: as [`Instance::status`].
+    pub fn string_status(&mut self, _kind: Option<StatusKind>) -> Status {
+        self.no_status("fmi2GetStringStatus")
+    }
+
+    fn no_status(&mut self, function: &str) -> Status {
+        match self.require(&STATUS_READABLE) {
+            Ok(()) => Status::Discard,
+            Err(reason) => self.finish(function, Err(reason)),
+        }
+    }
+
+    /// fmi2GetRealStatus: as [`Instance::status`]; fmi2LastSuccessfulTime is the time of the
+    /// last communication point, every other kind is fmi2Discard.
+    pub fn real_status(&mut self, kind: Option<StatusKind>, value: &mut f64) -> Status {
+        match self.require(&STATUS_READABLE) {
+            Err(reason) => self.finish("fmi2GetRealStatus", Err(reason)),
+            Ok(()) if kind == Some(StatusKind::LastSuccessfulTime) => {
+                *value = self.time;
+                Status::Ok
+            }
+            Ok(()) => Status::Discard,
+        }
+    }
+
+    /// fmi2GetBooleanStatus: as [`Instance::status`]; fmi2Terminated is false (the FMU never
+    /// ends a simulation by itself), every other kind is fmi2Discard.
+    pub fn boolean_status(&mut self, kind: Option<StatusKind>, value: &mut bool) -> Status {
+        match self.require(&STATUS_READABLE) {
+            Err(reason) => self.finish("fmi2GetBooleanStatus", Err(reason)),
+            Ok(()) if kind == Some(StatusKind::Terminated) => {
+                *value = false;
+                Status::Ok
+            }
+            Ok(()) => Status::Discard,
+        }
     }
 
     // ---- FMU state -----------------------------------------------------------------------
+    // Get/Set/Free/(De)Serialize FMU state are allowed in every state an instance can be in
+    // (FMI 2.0.5 table: instantiated, init, stepComplete, stepFailed, stepCanceled,
+    // terminated, error); which handles exist is the C layer's business.
 
-    /// Get/Set/Free/(De)Serialize FMU state are allowed in every state an instance can be in
-    /// (FMI 2.0.5 table: instantiated, init, stepComplete, stepFailed, stepCanceled,
-    /// terminated, error).
+    /// fmi2GetFMUstate: the instance now; in Error, as it was before the rejected call.
     pub fn snapshot(&self) -> Snapshot<M> {
         Snapshot {
-            state: if self.state == State::Error { self.good_state } else { self.state },
+            state: if self.state == ERR { self.good_state } else { self.state },
             model: self.model.clone(),
             experiment: self.experiment,
             time: self.time,
@@ -491,6 +636,7 @@ impl<M: Model> Instance<M> {
         }
     }
 
+    /// fmi2SetFMUstate.
     pub fn restore(&mut self, snapshot: &Snapshot<M>) {
         self.state = snapshot.state;
         self.good_state = snapshot.state;
@@ -498,7 +644,12 @@ impl<M: Model> Instance<M> {
         self.experiment = snapshot.experiment;
         self.time = snapshot.time;
         self.initial_outputs_stale = snapshot.initial_outputs_stale;
-        self.log_event(&format!("fmi2SetFMUstate: restored state {:?} at t = {}", self.state, self.time));
+        self.log_event(&format!("fmi2SetFMUstate: restored, in {} at t = {}", self.state, Num(self.time)));
+    }
+
+    /// fmi2DeSerializeFMUstate: the snapshot `bytes` encode, or fmi2Error with the reason.
+    pub fn deserialize(&mut self, bytes: &[u8]) -> Result<Snapshot<M>, Status> {
+        deserialize::<M>(bytes).map_err(|reason| self.reject("fmi2DeSerializeFMUstate", &reason))
     }
 }
 
@@ -514,6 +665,34 @@ struct RealSlot<M: 'static> {
     parameter: bool,
 }
 
+/// A number as an FMI user writes it: `0`, `2`, `0.0289`, `1e-8`, `-1e6`, `inf`.
+struct Num(f64);
+
+impl fmt::Display for Num {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let x = self.0;
+        let magnitude = x.abs();
+        if !x.is_finite() || x == 0.0 || (1e-4..1e6).contains(&magnitude) {
+            write!(f, "{x}")
+        } else {
+            write!(f, "{x:e}")
+        }
+    }
+}
+
+#[cold]
+fn illegal_call_sequence(state: State, allowed: &[State]) -> String {
+    let allowed = match allowed {
+        [] => "only in Step In Progress, which this FMU never enters".to_string(),
+        [only] => format!("only in {only}"),
+        [first @ .., last] => {
+            let first: Vec<&str> = first.iter().map(|s| s.name()).collect();
+            format!("only in {} or {last}", first.join(", "))
+        }
+    };
+    format!("illegal call sequence: not allowed in state {state} ({allowed})")
+}
+
 #[cold]
 fn unknown_reference(type_name: &str, vr: u32) -> String {
     format!("unknown {type_name} value reference {vr}")
@@ -522,7 +701,13 @@ fn unknown_reference(type_name: &str, vr: u32) -> String {
 #[cold]
 fn out_of_range<M>(variable: &Variable<M>, value: f64) -> String {
     if value.is_finite() {
-        format!("\"{}\" = {value:e} is outside its range [{:e}, {:e}]", variable.name, variable.min, variable.max)
+        format!(
+            "\"{}\" = {} is outside its range (min {}, max {})",
+            variable.name,
+            Num(value),
+            Num(variable.min),
+            Num(variable.max)
+        )
     } else {
         format!("\"{}\" = {value} is not finite", variable.name)
     }

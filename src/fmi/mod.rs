@@ -1,15 +1,20 @@
 //! The one generic FMI 2.0 Co-Simulation layer shared by all FMUs.
 //!
-//! - [`abi`]: the C types of the FMI 2.0 API, shared with host-side importers;
-//! - [`model`]: what a model declares (variables, units, start values) — no C, no states;
-//! - [`instance`]: the state machine, get/set dispatch and logging of one instance;
+//! Imports run one way, from the C ABI down to the leaves:
+//!
 //! - [`ffi`]: the C ABI — the 34 exported functions via [`export_fmi2!`](crate::export_fmi2),
-//!   the logger callback, panic containment; the only place with `unsafe`;
-//! - [`fmu_state`]: FMU-state snapshots and their serialized byte format;
+//!   the logger callback, the FMU-state handles, panic containment; the only place with
+//!   `unsafe`; imported by nothing here;
 //! - [`xml`]: modelDescription.xml written from the declaration;
-//! - [`uri`]: the resource-location URIs importers pass.
+//! - [`instance`]: the state machine, get/set dispatch and logging of one instance, plain
+//!   Rust (its logger is a closure), so Rust tests drive it directly;
+//! - [`fmu_state`]: FMU-state snapshots and their serialized byte format;
+//! - leaves: [`model`] (what a model declares — no C, no states), [`status`] (fmi2Status,
+//!   fmi2StatusKind, the FMI states), [`abi`] (the C types, shared with host-side importers),
+//!   [`uri`] (the resource-location URIs importers pass).
 
 pub mod abi;
+#[allow(unsafe_code)]
 pub mod ffi;
 pub mod fmu_state;
 pub mod instance;

@@ -1,4 +1,8 @@
-//! fmi2Status and the other C enums, as Rust types.
+//! The plain FMI enums as Rust types: `fmi2Status`, `fmi2StatusKind` and the states of the
+//! Co-Simulation state machine, each with the name an FMI user reads in a log. A leaf: it
+//! imports nothing.
+
+use std::fmt;
 
 /// `fmi2Status` (C enum, `int`).
 #[repr(i32)]
@@ -10,4 +14,58 @@ pub enum Status {
     Error = 3,
     Fatal = 4,
     Pending = 5,
+}
+
+/// `fmi2StatusKind` (C enum, `int`): what fmi2Get*Status is asked about.
+#[repr(i32)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StatusKind {
+    DoStepStatus = 0,
+    PendingStatus = 1,
+    LastSuccessfulTime = 2,
+    Terminated = 3,
+}
+
+impl StatusKind {
+    /// The kind with C value `kind`, `None` for a value the standard does not define.
+    pub fn from_c(kind: i32) -> Option<StatusKind> {
+        [Self::DoStepStatus, Self::PendingStatus, Self::LastSuccessfulTime, Self::Terminated]
+            .into_iter()
+            .find(|k| *k as i32 == kind)
+    }
+}
+
+/// The states of the spec's table (FMI 2.0.5, section 4.2.4) that a synchronous FMU can be in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum State {
+    Instantiated,
+    InitializationMode,
+    StepComplete,
+    Terminated,
+    /// After any `fmi2Error`: only Reset, FreeInstance, the FMU-state functions and debug
+    /// reads are accepted.
+    Error,
+}
+
+impl State {
+    pub const ALL: [State; 5] =
+        [State::Instantiated, State::InitializationMode, State::StepComplete, State::Terminated, State::Error];
+
+    /// The state's name as the standard writes it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            State::Instantiated => "Instantiated",
+            State::InitializationMode => "Initialization Mode",
+            State::StepComplete => "Step Complete",
+            State::Terminated => "Terminated",
+            State::Error => "Error",
+        }
+    }
+}
+
+/// The FMI name (`Step Complete`), for log messages.
+impl fmt::Display for State {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
 }
