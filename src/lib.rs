@@ -11,6 +11,4 @@
 pub mod control;
 pub mod dynamics;
 pub mod fmi;
-pub mod importer;
 pub mod models;
-pub mod packaging;

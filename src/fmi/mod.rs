@@ -16,7 +16,6 @@ pub mod instance;
 pub mod model;
 pub mod status;
 pub mod uri;
-pub mod xml;
 
 pub use model::{Causality, Model, Unit, Variability, Variable};
 pub use instance::LOG_CATEGORIES;

@@ -1,12 +1,13 @@
-//! The native co-simulation master, shared by the `cosim` and `fmu_bench` binaries.
+//! The native co-simulation master behind the `cosim` binary and `fmu_bench`.
 //!
 //! It makes exactly the FMI calls of the fmpy master in `tools/cosim.py`
 //! (`run_closed_loop`), in the same order and with the same values, so the recorded signals
 //! are bitwise equal: load TwoLinkArm, then the controller; `fmi2SetupExperiment(start,
-//! stop)` on both; the start values one `fmi2SetXXX` per variable (plant, then controller,
-//! the scenario's fixed ones first); `fmi2EnterInitializationMode` on both; plant outputs →
-//! controller inputs (with the reference at t0), controller outputs → plant `tau`;
-//! `fmi2ExitInitializationMode` (controller, plant); then per communication point t_k:
+//! stop)` on both; the start values one `fmi2SetXXX` per variable (plant, then controller:
+//! each component's parameter set from `fmu/<crate>/presets/*.ssv` in file order, with the
+//! `--set` overrides merged in like `dict.update`); `fmi2EnterInitializationMode` on both;
+//! plant outputs → controller inputs (with the reference at t0), controller outputs → plant
+//! `tau`; `fmi2ExitInitializationMode` (controller, plant); then per communication point t_k:
 //!
 //! ```text
 //! controller.SetReal(inputs(t_k)); controller.DoStep(t_k, h_k); controller.GetReal(outputs)
@@ -17,62 +18,120 @@
 //! finally Terminate + FreeInstance (controller, plant). Signals are streamed to a [`Sink`]
 //! row by row; the metrics of `cosim.metrics()` are accumulated on the fly in the same
 //! summation order as numpy, so memory does not grow with the run length.
+//!
+//! The system is two [`Component`]s (an FMU, a parameter set, overrides) and the fixed
+//! closed-loop connections of [`ControllerKind`]; an SSP system file would supply the
+//! components and connections instead.
 
-#![allow(dead_code)] // each binary uses a different part
+#![forbid(unsafe_code)]
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use robot_arm_fmu::importer::{Error, Fmu, Instance, VarType};
+use robot_arm_fmu::fmi::Status;
+
+use crate::importer::{Error, Fmu, Instance, RawStatus, VarType};
+use crate::ssp::{Preset, Presets, Value};
 
 pub const TWO_PI: f64 = 2.0 * std::f64::consts::PI;
 
+/// The plant's model.
+pub const PLANT_MODEL: &str = "TwoLinkArm";
+/// The plant scenario of the paper.
+pub const DEFAULT_PLANT: &str = "nominal";
+/// The controller models the closed loop can connect.
+pub const CONTROLLER_MODELS: [&str; 2] = ["OftcController", "FidcController"];
+
+/// How a controller model connects to the plant (its inputs and outputs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Controller {
+pub enum ControllerKind {
+    /// OftcController: measures q only; outputs tau and the observer's estimate.
     Oftc,
-    OftcFriction,
+    /// FidcController: measures q and qd; outputs tau.
     Fidc,
 }
 
-impl Controller {
-    pub fn parse(s: &str) -> Option<Controller> {
-        match s {
-            "oftc" => Some(Controller::Oftc),
-            "oftc_friction" => Some(Controller::OftcFriction),
-            "fidc" => Some(Controller::Fidc),
+impl ControllerKind {
+    pub fn of_model(model: &str) -> Option<ControllerKind> {
+        match model {
+            "OftcController" => Some(ControllerKind::Oftc),
+            "FidcController" => Some(ControllerKind::Fidc),
             _ => None,
         }
     }
-    pub fn name(self) -> &'static str {
-        match self {
-            Controller::Oftc => "oftc",
-            Controller::OftcFriction => "oftc_friction",
-            Controller::Fidc => "fidc",
+}
+
+/// One FMU of the system: its model, its parameter set and the `--set` overrides.
+#[derive(Clone, Debug)]
+pub struct Component {
+    /// The preset (an SSP parameter set) that configures it; its model names the FMU.
+    pub preset: Preset,
+    /// Start values by name, in order, applied after the preset (value as text: a number,
+    /// true/false, or [a, b, ...] for NAME[1], NAME[2], ...).
+    pub overrides: Vec<(String, String)>,
+}
+
+impl Component {
+    pub fn new(preset: &Preset) -> Component {
+        Component { preset: preset.clone(), overrides: Vec::new() }
+    }
+
+    pub fn model(&self) -> &str {
+        &self.preset.model
+    }
+
+    pub fn key(&self) -> &str {
+        self.preset.key()
+    }
+
+    /// The start values to set, in order: the preset's parameters, then the overrides
+    /// (an override of a name already listed takes its place, as `dict.update` does).
+    pub fn start_values(&self) -> Vec<StartValue> {
+        let origin = self.preset.path.display().to_string();
+        let mut out: Vec<StartValue> = self
+            .preset
+            .set
+            .parameters
+            .iter()
+            .map(|p| StartValue { name: p.name.clone(), value: Setting::Typed(p.value), origin: origin.clone() })
+            .collect();
+        for (name, text) in &self.overrides {
+            let origin = format!("--set {name}={text}");
+            for (name, text) in expand(name, text) {
+                let v = StartValue { name, value: Setting::Text(text), origin: origin.clone() };
+                match out.iter_mut().find(|s| s.name == v.name) {
+                    Some(slot) => *slot = v,
+                    None => out.push(v),
+                }
+            }
         }
+        out
     }
-    pub fn label(self) -> &'static str {
-        match self {
-            Controller::Oftc => "OFTC + HGO (paper)",
-            Controller::OftcFriction => "OFTC + HGO + observer friction",
-            Controller::Fidc => "FIDC",
-        }
+}
+
+/// `[a, b]` for NAME → (NAME[1], a), (NAME[2], b); anything else as it is.
+fn expand(name: &str, value: &str) -> Vec<(String, String)> {
+    let v = value.trim();
+    if v.starts_with('[') && v.ends_with(']') {
+        v[1..v.len() - 1].split(',').enumerate().map(|(i, x)| (format!("{name}[{}]", i + 1), x.trim().to_string())).collect()
+    } else {
+        vec![(name.to_string(), value.to_string())]
     }
-    pub fn model(self) -> &'static str {
-        match self {
-            Controller::Oftc | Controller::OftcFriction => "OftcController",
-            Controller::Fidc => "FidcController",
-        }
-    }
-    pub fn is_oftc(self) -> bool {
-        self != Controller::Fidc
-    }
-    /// The scenario's fixed start values (set before the user's), as in cosim.CONTROLLERS.
-    fn fixed(self) -> Vec<(String, String)> {
-        match self {
-            Controller::OftcFriction => vec![("observer_friction".into(), "true".into())],
-            _ => vec![],
-        }
-    }
+}
+
+/// A value to set: typed (from a parameter set) or text (from the command line).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Setting {
+    Typed(Value),
+    Text(String),
+}
+
+/// One start value and where it came from (for errors).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StartValue {
+    pub name: String,
+    pub value: Setting,
+    pub origin: String,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -92,29 +151,37 @@ impl Scheme {
 
 #[derive(Clone, Debug)]
 pub struct Config {
-    pub controller: Controller,
+    pub controller: Component,
+    pub plant: Component,
     pub step: f64,
     pub stop: f64,
     pub start: f64,
     pub fmu_dir: PathBuf,
-    /// Start values by name, in order (value as text: a number, true/false, or [a, b, ...]).
-    pub plant_params: Vec<(String, String)>,
-    pub controller_params: Vec<(String, String)>,
     pub scheme: Scheme,
 }
 
 impl Config {
-    pub fn paper(controller: Controller, fmu_dir: impl Into<PathBuf>) -> Config {
-        Config {
-            controller,
+    /// The paper's run (50 µs, 10 s, Gauss–Seidel) of controller preset `controller` with
+    /// the nominal plant.
+    pub fn paper(presets: &Presets, controller: &str, fmu_dir: impl Into<PathBuf>) -> Result<Config, String> {
+        Ok(Config {
+            controller: Component::new(presets.find(controller, &CONTROLLER_MODELS, "controller")?),
+            plant: Component::new(presets.find(DEFAULT_PLANT, &[PLANT_MODEL], "plant")?),
             step: 5e-5,
             stop: 10.0,
             start: 0.0,
             fmu_dir: fmu_dir.into(),
-            plant_params: vec![],
-            controller_params: vec![],
             scheme: Scheme::GaussSeidel,
-        }
+        })
+    }
+
+    pub fn controller_kind(&self) -> Result<ControllerKind, String> {
+        ControllerKind::of_model(self.controller.model())
+            .ok_or_else(|| format!("{} ({}) is not a controller model", self.controller.model(), self.controller.key()))
+    }
+
+    pub fn is_oftc(&self) -> bool {
+        self.controller_kind() == Ok(ControllerKind::Oftc)
     }
 
     /// Number of communication steps; Err if stop - start is not a multiple of step
@@ -252,14 +319,15 @@ impl Metrics {
             Some([a, b]) => format!("[{}, {}]", num(a), num(b)),
             None => "[null, null]".into(),
         };
-        let obs = if cfg.controller.is_oftc() { pair(self.obs.rms()) } else { "null".into() };
+        let obs = if cfg.is_oftc() { pair(self.obs.rms()) } else { "null".into() };
         format!(
-            "{{\n  \"controller\": \"{}\",\n  \"label\": \"{}\",\n  \"scheme\": \"{}\",\n  \"step_s\": {},\n  \"stop_s\": {},\n  \
+            "{{\n  \"controller\": {},\n  \"label\": {},\n  \"plant\": {},\n  \"scheme\": \"{}\",\n  \"step_s\": {},\n  \"stop_s\": {},\n  \
              \"rms_e_0_10\": {},\n  \"rms_e_2_10\": {},\n  \"max_abs_e_2_10\": {},\n  \"peak_abs_tau\": {},\n  \
              \"rms_tau\": {},\n  \"rms_obs_qd_err\": {},\n  \"wall_time_s\": {},\n  \"loop_time_s\": {},\n  \"steps\": {},\n  \
-             \"master\": \"native (src/bin/cosim.rs)\"\n}}\n",
-            cfg.controller.name(),
-            cfg.controller.label(),
+             \"master\": \"native (tools/host/src/bin/cosim.rs)\"\n}}\n",
+            json_string(cfg.controller.key()),
+            json_string(cfg.controller.preset.set.label()),
+            json_string(cfg.plant.key()),
             cfg.scheme.name(),
             num(cfg.step),
             num(self.stop),
@@ -306,37 +374,50 @@ pub struct Failure {
     pub rows_done: usize,
 }
 
-fn set_start_values(inst: &mut Instance<'_>, values: &[(String, String)]) -> Result<(), Error> {
-    for (name, value) in values {
-        let md = &inst.fmu().description;
-        let expanded: Vec<(String, String)> = if md.variable(name).is_none() && value.trim_start().starts_with('[') {
-            let inner = value.trim().trim_start_matches('[').trim_end_matches(']');
-            inner.split(',').enumerate().map(|(i, v)| (format!("{name}[{}]", i + 1), v.trim().to_string())).collect()
-        } else {
-            vec![(name.clone(), value.clone())]
-        };
-        for (name, value) in expanded {
-            let var = inst.fmu().description.variable(&name).cloned().ok_or_else(|| bad(inst, format!("no variable {name:?}")))?;
-            let vr = [var.value_reference];
-            match var.var_type {
-                VarType::Real => {
-                    let x: f64 = parse_real(&value).ok_or_else(|| bad(inst, format!("{name}: not a number: {value:?}")))?;
-                    inst.set_real(&vr, &[x])?;
+/// Sets each start value with the `fmi2SetXXX` of the variable's type. A typed value (from
+/// a parameter set) must have the variable's type; a text value is parsed as that type.
+fn set_start_values(inst: &mut Instance<'_>, values: &[StartValue]) -> Result<(), Error> {
+    for StartValue { name, value, origin } in values {
+        let var = inst
+            .fmu()
+            .description
+            .variable(name)
+            .cloned()
+            .ok_or_else(|| bad(inst, format!("{origin}: {} has no variable {name:?}", inst.model())))?;
+        let vr = [var.value_reference];
+        let typed = match value {
+            Setting::Typed(v) => {
+                let matches = matches!(
+                    (v, var.var_type),
+                    (Value::Real(_), VarType::Real) | (Value::Integer(_), VarType::Integer) | (Value::Boolean(_), VarType::Boolean)
+                );
+                if !matches {
+                    return Err(bad(
+                        inst,
+                        format!("{origin}: {name} is {:?} in {}, the parameter set gives {} {v}", var.var_type, inst.model(), v.type_name()),
+                    ));
                 }
-                VarType::Boolean => {
-                    let b = match value.trim().to_ascii_lowercase().as_str() {
-                        "true" | "1" => true,
-                        "false" | "0" => false,
-                        _ => return Err(bad(inst, format!("{name}: not a Boolean: {value:?}"))),
-                    };
-                    inst.set_boolean(&vr, &[b])?;
-                }
-                VarType::Integer => {
-                    let i: i32 = value.trim().parse().map_err(|_| bad(inst, format!("{name}: not an integer: {value:?}")))?;
-                    inst.set_integer(&vr, &[i])?;
-                }
-                other => return Err(bad(inst, format!("cannot set {other:?} variable {name:?}"))),
+                *v
             }
+            Setting::Text(text) => match var.var_type {
+                VarType::Real => {
+                    Value::Real(parse_real(text).ok_or_else(|| bad(inst, format!("{origin}: {name} is Real, not a number: {text:?}")))?)
+                }
+                VarType::Boolean => match text.trim().to_ascii_lowercase().as_str() {
+                    "true" | "1" => Value::Boolean(true),
+                    "false" | "0" => Value::Boolean(false),
+                    _ => return Err(bad(inst, format!("{origin}: {name} is Boolean, not true/false: {text:?}"))),
+                },
+                VarType::Integer => Value::Integer(
+                    text.trim().parse().map_err(|_| bad(inst, format!("{origin}: {name} is Integer, not an integer: {text:?}")))?,
+                ),
+                other => return Err(bad(inst, format!("{origin}: cannot set {other:?} variable {name:?}"))),
+            },
+        };
+        match typed {
+            Value::Real(x) => inst.set_real(&vr, &[x])?,
+            Value::Integer(i) => inst.set_integer(&vr, &[i])?,
+            Value::Boolean(b) => inst.set_boolean(&vr, &[b])?,
         }
     }
     Ok(())
@@ -353,7 +434,26 @@ fn parse_real(s: &str) -> Option<f64> {
 }
 
 fn bad(inst: &Instance<'_>, detail: String) -> Error {
-    Error { model: inst.model().to_string(), function: "set", status: 3, detail, messages: vec![] }
+    Error { model: inst.model().to_string(), function: "set", status: Status::Error as RawStatus, detail, messages: vec![] }
+}
+
+/// A JSON string literal.
+pub fn json_string(s: &str) -> String {
+    let mut o = String::with_capacity(s.len() + 2);
+    o.push('"');
+    for c in s.chars() {
+        match c {
+            '"' => o.push_str("\\\""),
+            '\\' => o.push_str("\\\\"),
+            '\n' => o.push_str("\\n"),
+            '\r' => o.push_str("\\r"),
+            '\t' => o.push_str("\\t"),
+            c if (c as u32) < 0x20 => o.push_str(&format!("\\u{:04x}", c as u32)),
+            c => o.push(c),
+        }
+    }
+    o.push('"');
+    o
 }
 
 pub fn fmu_path(dir: &Path, model: &str) -> PathBuf {
@@ -362,27 +462,24 @@ pub fn fmu_path(dir: &Path, model: &str) -> PathBuf {
 
 /// Runs the closed loop of `cfg`, streaming every row to `sink`.
 pub fn run(cfg: &Config, sink: &mut impl Sink) -> Result<Outcome, Failure> {
-    let n = cfg.steps().map_err(|e| Failure {
-        error: Error { model: "cosim".into(), function: "load", status: 3, detail: e, messages: vec![] },
+    let usage = |detail: String| Failure {
+        error: Error { model: "cosim".into(), function: "load", status: Status::Error as RawStatus, detail, messages: vec![] },
         time: cfg.start,
         rows_done: 0,
-    })?;
+    };
+    let n = cfg.steps().map_err(usage)?;
+    let kind = cfg.controller_kind().map_err(usage)?;
+    if cfg.plant.model() != PLANT_MODEL {
+        return Err(usage(format!("the plant must be a {PLANT_MODEL}, not {}", cfg.plant.model())));
+    }
     let wall0 = Instant::now();
     let fail0 = |error: Error| Failure { error, time: cfg.start, rows_done: 0 };
-    let plant_fmu = Fmu::load(fmu_path(&cfg.fmu_dir, "TwoLinkArm")).map_err(fail0)?;
+    let plant_fmu = Fmu::load(fmu_path(&cfg.fmu_dir, cfg.plant.model())).map_err(fail0)?;
     let mut plant = plant_fmu.instantiate(None, false).map_err(fail0)?;
     let ctrl_fmu = Fmu::load(fmu_path(&cfg.fmu_dir, cfg.controller.model())).map_err(fail0)?;
     let mut ctrl = ctrl_fmu.instantiate(None, false).map_err(fail0)?;
 
-    let is_oftc = cfg.controller.is_oftc();
-    let mut params = cfg.controller.fixed();
-    for (k, v) in &cfg.controller_params {
-        if let Some(slot) = params.iter_mut().find(|(name, _)| name == k) {
-            slot.1 = v.clone(); // dict.update keeps the key's place
-        } else {
-            params.push((k.clone(), v.clone()));
-        }
-    }
+    let is_oftc = kind == ControllerKind::Oftc;
     let with_msgs = |mut e: Error, a: &Instance<'_>, b: &Instance<'_>| {
         e.messages = a.messages().into_iter().chain(b.messages()).collect();
         e
@@ -391,8 +488,8 @@ pub fn run(cfg: &Config, sink: &mut impl Sink) -> Result<Outcome, Failure> {
     let setup = (|| -> Result<_, Error> {
         plant.setup_experiment(None, cfg.start, Some(cfg.stop))?;
         ctrl.setup_experiment(None, cfg.start, Some(cfg.stop))?;
-        set_start_values(&mut plant, &cfg.plant_params)?;
-        set_start_values(&mut ctrl, &params)?;
+        set_start_values(&mut plant, &cfg.plant.start_values())?;
+        set_start_values(&mut ctrl, &cfg.controller.start_values())?;
         plant.enter_initialization_mode()?;
         ctrl.enter_initialization_mode()?;
         let p_out = plant_fmu.vrs(&PLANT_OUT)?;

@@ -1,8 +1,9 @@
 //! `fmu_bench`: per-step cost of each packaged FMU through the FMI 2.0 C ABI.
 //!
-//! The FMUs are loaded the way any importer loads them (`robot_arm_fmu::importer`: unzip,
+//! The FMUs are loaded the way any importer loads them (`robot_arm_host::importer`: unzip,
 //! dlopen, the C ABI). First the paper's closed loops (OFTC + TwoLinkArm and FIDC +
-//! TwoLinkArm, Gauss–Seidel, h = 50 µs, 10 s) are run once with the native master and their
+//! TwoLinkArm, Gauss–Seidel, h = 50 µs, 10 s; presets `oftc`, `fidc` and `nominal` of
+//! `fmu/*/presets/`) are run once with the native master (`robot_arm_host::runner`) and their
 //! signals recorded; then each FMU is driven alone by replaying its recorded inputs, so it
 //! walks exactly the paper's trajectory (checked bit for bit on the first repetition) while
 //! only its own `fmi2SetReal` + `fmi2DoStep` + `fmi2GetReal` are timed:
@@ -32,20 +33,21 @@
 //! Valgrind the client requests are no-ops.
 //!
 //! ```text
-//! fmu_bench [--fmu-dir target/fmu] [--reps 11] [--stop 10] [--json FILE] [--callgrind]
-//!           [--only TwoLinkArm|OftcController|FidcController]
+//! fmu_bench [--fmu-dir target/fmu] [--presets <repo>/fmu] [--reps 11] [--stop 10] [--json FILE]
+//!           [--callgrind] [--only TwoLinkArm|OftcController|FidcController]
 //! ```
-
-#[path = "shared/runner.rs"]
-mod runner;
+//!
+//! It is a workspace member of its own (`tools/bench.d/fmu_bench`, no test targets) because
+//! it replaces `malloc` for its whole process: `cargo build --release -p fmu_bench`.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
-use robot_arm_fmu::importer::{Error, Fmu};
-use runner::{Config, Controller, Row, Sink};
+use robot_arm_host::importer::{Error, Fmu};
+use robot_arm_host::runner::{self, Config, Row, Sink};
+use robot_arm_host::ssp::{DEFAULT_PRESET_DIR, Presets};
 
 // ---- allocation counting -----------------------------------------------------------------
 
@@ -202,44 +204,32 @@ fn allocs() -> (u64, u64) {
 // ---- Valgrind client requests --------------------------------------------------------------
 
 mod valgrind {
-    const CALLGRIND_BASE: u64 = ((b'C' as u64) << 24) | ((b'T' as u64) << 16);
-    const DUMP_STATS_AT: u64 = CALLGRIND_BASE + 3;
-    const ZERO_STATS: u64 = CALLGRIND_BASE + 1;
-    const TOGGLE_COLLECT: u64 = CALLGRIND_BASE + 2;
+    //! Callgrind client requests, from Valgrind's `callgrind.h` (`src/valgrind.c`).
+    use std::ffi::{CStr, c_char, c_int};
 
-    #[cfg(target_arch = "x86_64")]
-    fn request(code: u64, arg1: u64) -> u64 {
-        let args: [u64; 6] = [code, arg1, 0, 0, 0, 0];
-        let result: u64;
-        // SAFETY: Valgrind's amd64 client-request sequence (valgrind.h): the four rotations
-        // of rdi add up to 128 bits (rdi is unchanged) and `xchg rbx, rbx` is a no-op, so
-        // outside Valgrind nothing happens and rdx keeps the default 0; under Valgrind the
-        // core reads the request from the array rax points to, which lives across the asm.
-        unsafe {
-            std::arch::asm!(
-                "rol rdi, 3", "rol rdi, 13", "rol rdi, 61", "rol rdi, 51", "xchg rbx, rbx",
-                inout("rdx") 0u64 => result,
-                in("rax") args.as_ptr(),
-                inout("rdi") 0u64 => _,
-                options(nostack),
-            );
-        }
-        result
+    unsafe extern "C" {
+        static fmu_bench_have_callgrind: c_int;
+        fn fmu_bench_callgrind_zero_stats();
+        fn fmu_bench_callgrind_toggle_collect();
+        fn fmu_bench_callgrind_dump_stats_at(name: *const c_char);
     }
 
-    #[cfg(not(target_arch = "x86_64"))]
-    fn request(_code: u64, _arg1: u64) -> u64 {
-        0
+    /// Whether the client requests were compiled in (`<valgrind/callgrind.h>` was found).
+    pub fn available() -> bool {
+        // SAFETY: a constant int defined in valgrind.c, never written.
+        unsafe { fmu_bench_have_callgrind != 0 }
     }
-
     pub fn zero_stats() {
-        request(ZERO_STATS, 0);
+        // SAFETY: no arguments; outside Valgrind the request is a no-op.
+        unsafe { fmu_bench_callgrind_zero_stats() }
     }
     pub fn toggle_collect() {
-        request(TOGGLE_COLLECT, 0);
+        // SAFETY: as for zero_stats.
+        unsafe { fmu_bench_callgrind_toggle_collect() }
     }
-    pub fn dump_stats_at(name: &std::ffi::CStr) {
-        request(DUMP_STATS_AT, name.as_ptr() as u64);
+    pub fn dump_stats_at(name: &CStr) {
+        // SAFETY: a NUL-terminated string valid during the call (Valgrind copies it).
+        unsafe { fmu_bench_callgrind_dump_stats_at(name.as_ptr()) }
     }
 }
 
@@ -276,8 +266,8 @@ impl Sink for Recorder {
     }
 }
 
-fn record(controller: Controller, fmu_dir: &std::path::Path, stop: f64) -> Result<Trajectory, String> {
-    let mut cfg = Config::paper(controller, fmu_dir);
+fn record(presets: &Presets, controller: &str, fmu_dir: &std::path::Path, stop: f64) -> Result<Trajectory, String> {
+    let mut cfg = Config::paper(presets, controller, fmu_dir)?;
     cfg.stop = stop;
     let n = cfg.steps()?;
     let mut r = Recorder(Trajectory {
@@ -287,7 +277,7 @@ fn record(controller: Controller, fmu_dir: &std::path::Path, stop: f64) -> Resul
         hat: Vec::with_capacity(n),
         init_out: [0.0; 6],
     });
-    runner::run(&cfg, &mut r).map_err(|f| format!("recording the {} loop: {} at t = {}", controller.name(), f.error, f.time))?;
+    runner::run(&cfg, &mut r).map_err(|f| format!("recording the {controller} loop: {} at t = {}", f.error, f.time))?;
     let mut tr = r.0;
     tr.init_out[0..2].copy_from_slice(&tr.tau[0]);
     Ok(tr)
@@ -532,6 +522,7 @@ fn median(v: &[f64]) -> f64 {
 
 struct Args {
     fmu_dir: PathBuf,
+    presets: PathBuf,
     reps: usize,
     stop: f64,
     json: Option<PathBuf>,
@@ -540,19 +531,20 @@ struct Args {
 }
 
 fn parse_args() -> Result<Args, String> {
-    let mut a = Args { fmu_dir: "target/fmu".into(), reps: 11, stop: 10.0, json: None, callgrind: false, only: None };
+    let mut a = Args { fmu_dir: "target/fmu".into(), presets: DEFAULT_PRESET_DIR.into(), reps: 11, stop: 10.0, json: None, callgrind: false, only: None };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
         let mut value = || it.next().ok_or_else(|| format!("{flag} needs a value"));
         match flag.as_str() {
             "--fmu-dir" => a.fmu_dir = value()?.into(),
+            "--presets" => a.presets = value()?.into(),
             "--reps" => a.reps = value()?.parse().map_err(|_| "--reps: not a number")?,
             "--stop" => a.stop = value()?.parse().map_err(|_| "--stop: not a number")?,
             "--json" => a.json = Some(value()?.into()),
             "--only" => a.only = Some(value()?),
             "--callgrind" => a.callgrind = true,
             "-h" | "--help" => {
-                println!("usage: fmu_bench [--fmu-dir DIR] [--reps N] [--stop T] [--json FILE] [--callgrind] [--only MODEL]");
+                println!("usage: fmu_bench [--fmu-dir DIR] [--presets DIR] [--reps N] [--stop T] [--json FILE] [--callgrind] [--only MODEL]");
                 std::process::exit(0);
             }
             other => return Err(format!("unknown argument {other:?}")),
@@ -560,6 +552,9 @@ fn parse_args() -> Result<Args, String> {
     }
     if a.reps == 0 {
         return Err("--reps must be >= 1".into());
+    }
+    if a.callgrind && !valgrind::available() {
+        return Err("--callgrind: built without <valgrind/callgrind.h> (install valgrind, rebuild)".into());
     }
     Ok(a)
 }
@@ -581,8 +576,9 @@ fn main() {
             std::process::exit(1);
         }
     };
-    let oftc_tr = record(Controller::Oftc, &args.fmu_dir, args.stop).unwrap_or_else(|e| die(&e));
-    let fidc_tr = record(Controller::Fidc, &args.fmu_dir, args.stop).unwrap_or_else(|e| die(&e));
+    let presets = Presets::load(&args.presets).unwrap_or_else(|e| die(&e));
+    let oftc_tr = record(&presets, "oftc", &args.fmu_dir, args.stop).unwrap_or_else(|e| die(&e));
+    let fidc_tr = record(&presets, "fidc", &args.fmu_dir, args.stop).unwrap_or_else(|e| die(&e));
     let roles = [(Role::Oftc, &oftc_tr), (Role::Fidc, &fidc_tr), (Role::Plant, &oftc_tr)];
     let roles: Vec<_> = roles.into_iter().filter(|(r, _)| args.only.as_deref().is_none_or(|o| o == r.model())).collect();
     let fmus: Vec<Fmu> = roles

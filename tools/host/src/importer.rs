@@ -15,49 +15,44 @@
 //!
 //! # The logger callback
 //!
-//! `fmi2CallbackLogger` is a C *variadic* function (`printf`-style). Defining a variadic
-//! function in Rust is unstable (`c_variadic`, not in Rust 1.95), and a callback with a fixed
-//! parameter list is not the ABI the FMU calls. On x86-64 (System V) the callback is
-//! therefore a small naked function written against the variadic calling convention: it
-//! saves the argument registers into a register save area, builds the `va_list` the ABI
-//! defines (gp_offset, fp_offset, overflow area, save area) and hands it to `vsnprintf` of
-//! the C library, so any format with any arguments is formatted exactly as C would, and no
-//! argument is read that the FMU did not pass. On other targets the message is recorded
-//! unformatted (the format string itself; varargs are not read) — sound, but a format other
-//! than `"%s"` then shows its conversions instead of the values.
+//! `fmi2CallbackLogger` is a C *variadic* function (`printf`-style), and defining one in
+//! Rust is unstable (`c_variadic`). So the callback is a few lines of C (`src/logger.c`,
+//! compiled by the `cc` crate in `build.rs`): it formats the message with `vsnprintf` of
+//! the C library, exactly as C would for any format and arguments, and hands the text to
+//! [`robot_arm_host_log_sink`], a plain `extern "C"` Rust function. Calling a variadic
+//! *foreign* function from Rust (as the tests do) is stable.
 //!
-//! All `unsafe` of the crate's importer is in this module, each block with its `SAFETY:`
-//! argument.
+//! The C types are those of [`robot_arm_fmu::fmi::abi`], the one definition shared with the
+//! export layer; the statuses are [`robot_arm_fmu::fmi::Status`]. All `unsafe` of the host
+//! crate is in this module, each block with its `SAFETY:` argument.
 
 use std::collections::{HashMap, VecDeque};
-use std::ffi::{CStr, CString, c_char, c_int, c_uint, c_void};
+use std::ffi::{CStr, CString, c_char, c_int, c_void};
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use quick_xml::Reader;
+use robot_arm_fmu::fmi::Status;
+use robot_arm_fmu::fmi::abi::{CallbackFunctions, Component, FMI2_CO_SIMULATION, LoggerFn, ValueReference};
 use quick_xml::escape::unescape;
 use quick_xml::events::Event;
 
-/// `fmi2Status` as returned by the FMU (any int; 0..=5 are the defined ones).
+/// `fmi2Status` as returned by the FMU: any int; 0..=5 are the [`Status`] values.
 pub type RawStatus = c_int;
-pub const OK: RawStatus = 0;
-pub const WARNING: RawStatus = 1;
-pub const DISCARD: RawStatus = 2;
-pub const ERROR: RawStatus = 3;
-pub const FATAL: RawStatus = 4;
 
-/// The label of an `fmi2Status`.
+/// The [`Status`] of a returned int, if it is one of the defined values.
+pub fn status_of(raw: RawStatus) -> Option<Status> {
+    use Status::*;
+    [Ok, Warning, Discard, Error, Fatal, Pending].into_iter().find(|s| *s as RawStatus == raw)
+}
+
+/// The label of an `fmi2Status`: OK, WARNING, ... (the number if it is none of them).
 pub fn status_label(status: RawStatus) -> String {
-    match status {
-        0 => "OK".into(),
-        1 => "WARNING".into(),
-        2 => "DISCARD".into(),
-        3 => "ERROR".into(),
-        4 => "FATAL".into(),
-        5 => "PENDING".into(),
-        s => s.to_string(),
+    match status_of(status) {
+        Some(s) => format!("{s:?}").to_uppercase(),
+        None => status.to_string(),
     }
 }
 
@@ -69,7 +64,7 @@ pub struct Error {
     pub model: String,
     /// The FMI function, or "load" for loading problems.
     pub function: &'static str,
-    /// The status it returned (`ERROR` for loading problems).
+    /// The status it returned (`Status::Error` for loading problems).
     pub status: RawStatus,
     /// A description (loading problems) or empty.
     pub detail: String,
@@ -104,7 +99,7 @@ impl fmt::Display for Error {
 impl std::error::Error for Error {}
 
 fn load_error(model: impl Into<String>, detail: impl Into<String>) -> Error {
-    Error { model: model.into(), function: "load", status: ERROR, detail: detail.into(), messages: Vec::new() }
+    Error { model: model.into(), function: "load", status: Status::Error as RawStatus, detail: detail.into(), messages: Vec::new() }
 }
 
 // ---- modelDescription.xml ----------------------------------------------------------------
@@ -257,31 +252,15 @@ impl ModelDescription {
 
 // ---- the C ABI ---------------------------------------------------------------------------
 
-type Component = *mut c_void;
-
-/// `fmi2CallbackLogger` (variadic).
-pub type LoggerFn =
-    unsafe extern "C" fn(env: *mut c_void, instance: *const c_char, status: c_int, category: *const c_char, message: *const c_char, ...);
-
-/// `fmi2CallbackFunctions`.
-#[repr(C)]
-struct CallbackFunctions {
-    logger: Option<LoggerFn>,
-    allocate_memory: Option<unsafe extern "C" fn(usize, usize) -> *mut c_void>,
-    free_memory: Option<unsafe extern "C" fn(*mut c_void)>,
-    step_finished: Option<unsafe extern "C" fn(*mut c_void, c_int)>,
-    component_environment: *mut c_void,
-}
-
 type InstantiateFn =
     unsafe extern "C" fn(*const c_char, c_int, *const c_char, *const c_char, *const CallbackFunctions, c_int, c_int) -> Component;
 type FreeInstanceFn = unsafe extern "C" fn(Component);
 type SetupExperimentFn = unsafe extern "C" fn(Component, c_int, f64, f64, c_int, f64) -> c_int;
 type ComponentFn = unsafe extern "C" fn(Component) -> c_int;
-type SetRealFn = unsafe extern "C" fn(Component, *const c_uint, usize, *const f64) -> c_int;
-type GetRealFn = unsafe extern "C" fn(Component, *const c_uint, usize, *mut f64) -> c_int;
-type SetIntFn = unsafe extern "C" fn(Component, *const c_uint, usize, *const c_int) -> c_int;
-type GetIntFn = unsafe extern "C" fn(Component, *const c_uint, usize, *mut c_int) -> c_int;
+type SetRealFn = unsafe extern "C" fn(Component, *const ValueReference, usize, *const f64) -> c_int;
+type GetRealFn = unsafe extern "C" fn(Component, *const ValueReference, usize, *mut f64) -> c_int;
+type SetIntFn = unsafe extern "C" fn(Component, *const ValueReference, usize, *const c_int) -> c_int;
+type GetIntFn = unsafe extern "C" fn(Component, *const ValueReference, usize, *mut c_int) -> c_int;
 type DoStepFn = unsafe extern "C" fn(Component, f64, f64, c_int) -> c_int;
 type VersionFn = unsafe extern "C" fn() -> *const c_char;
 
@@ -432,152 +411,45 @@ fn c_str_lossy(p: *const c_char) -> String {
     unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
 }
 
-#[cfg(all(target_arch = "x86_64", not(windows)))]
-mod variadic {
-    //! The x86-64 System V variadic callee, by hand (see the module docs).
-    use super::*;
-
-    /// `va_list` of the x86-64 System V ABI (one `__va_list_tag`; as a parameter the C array
-    /// type decays to a pointer to it).
-    #[repr(C)]
-    #[derive(Clone, Copy)]
-    pub(super) struct VaListTag {
-        gp_offset: u32,
-        fp_offset: u32,
-        overflow_arg_area: *mut c_void,
-        reg_save_area: *mut c_void,
-    }
-
-    unsafe extern "C" {
-        fn vsnprintf(buf: *mut c_char, n: usize, format: *const c_char, ap: *mut VaListTag) -> c_int;
-    }
-
-    /// The logger as the FMU calls it: `(env, instance, status, category, format, ...)`.
-    ///
-    /// On entry rdi, rsi, edx, rcx, r8 hold the named arguments, r9 the first integer/pointer
-    /// vararg, xmm0..xmm7 the first floating-point varargs (al = an upper bound of how many
-    /// vector registers are used) and the rest is on the caller's stack above the return
-    /// address. The frame: [rsp, rsp+48) the six integer registers, [rsp+48, rsp+176) the
-    /// eight xmm registers (16-aligned), [rsp+176, rsp+200) the va_list; 216 bytes keep rsp
-    /// 16-aligned at the inner call. The va_list says 5 integer registers (40 bytes) and no
-    /// vector register were taken by named arguments.
-    #[unsafe(naked)]
-    pub(super) unsafe extern "C" fn logger_entry() {
-        core::arch::naked_asm!(
-            "sub rsp, 216",
-            "mov [rsp], rdi",
-            "mov [rsp + 8], rsi",
-            "mov [rsp + 16], rdx",
-            "mov [rsp + 24], rcx",
-            "mov [rsp + 32], r8",
-            "mov [rsp + 40], r9",
-            "test al, al",
-            "je 2f",
-            "movaps [rsp + 48], xmm0",
-            "movaps [rsp + 64], xmm1",
-            "movaps [rsp + 80], xmm2",
-            "movaps [rsp + 96], xmm3",
-            "movaps [rsp + 112], xmm4",
-            "movaps [rsp + 128], xmm5",
-            "movaps [rsp + 144], xmm6",
-            "movaps [rsp + 160], xmm7",
-            "2:",
-            "mov dword ptr [rsp + 176], 40",
-            "mov dword ptr [rsp + 180], 48",
-            "lea rax, [rsp + 224]",
-            "mov [rsp + 184], rax",
-            "mov [rsp + 192], rsp",
-            "lea r9, [rsp + 176]",
-            "call {inner}",
-            "add rsp, 216",
-            "ret",
-            inner = sym logger_va,
-        )
-    }
-
-    /// Formats the message with the C library's vsnprintf and stores it.
-    unsafe extern "C" fn logger_va(
-        env: *mut c_void,
-        instance: *const c_char,
+unsafe extern "C" {
+    /// `src/logger.c`: the variadic `fmi2CallbackLogger`; formats and calls
+    /// [`robot_arm_host_log_sink`].
+    fn robot_arm_host_logger(
+        environment: *mut c_void,
+        instance_name: *const c_char,
         status: c_int,
         category: *const c_char,
-        format: *const c_char,
-        ap: *mut VaListTag,
-    ) {
-        let _ = std::panic::catch_unwind(|| {
-            if env.is_null() {
-                return;
-            }
-            // SAFETY: `env` is the componentEnvironment we passed: a `LogSink` boxed in the
-            // `Instance`, alive while the instance exists (the FMU calls the logger only then).
-            let sink = unsafe { &*(env as *const LogSink) };
-            let text = if format.is_null() {
-                String::new()
-            } else {
-                let mut buf = [0 as c_char; 512];
-                // va_copy is a plain copy of the tag on x86-64; the save area it points to is
-                // in logger_entry's frame, alive during this call.
-                // SAFETY: `ap` points to the va_list built by logger_entry for exactly the
-                // arguments the FMU passed with this format; vsnprintf writes at most
-                // `buf.len()` bytes including the NUL.
-                let mut ap1 = unsafe { *ap };
-                let n = unsafe { vsnprintf(buf.as_mut_ptr(), buf.len(), format, &mut ap1) };
-                if n < 0 {
-                    c_str_lossy(format)
-                } else if (n as usize) < buf.len() {
-                    // SAFETY: vsnprintf NUL-terminated `buf`.
-                    unsafe { CStr::from_ptr(buf.as_ptr()) }.to_string_lossy().into_owned()
-                } else {
-                    let mut big = vec![0 as c_char; n as usize + 1];
-                    let mut ap2 = unsafe { *ap };
-                    // SAFETY: as above, with a fresh copy of the va_list and a buffer of n+1.
-                    unsafe { vsnprintf(big.as_mut_ptr(), big.len(), format, &mut ap2) };
-                    // SAFETY: vsnprintf NUL-terminated `big`.
-                    unsafe { CStr::from_ptr(big.as_ptr()) }.to_string_lossy().into_owned()
-                }
-            };
-            sink.push(instance, status, category, &text);
-        });
-    }
-
-    pub(super) fn logger() -> LoggerFn {
-        // SAFETY: `logger_entry` implements the variadic C calling convention by hand (see its
-        // docs), so calling it through the variadic prototype is exactly the ABI it expects;
-        // transmuting between function-pointer types changes only the type.
-        unsafe { std::mem::transmute::<unsafe extern "C" fn(), LoggerFn>(logger_entry as unsafe extern "C" fn()) }
-    }
+        message: *const c_char,
+        ...
+    );
 }
 
-#[cfg(not(all(target_arch = "x86_64", not(windows))))]
-mod variadic {
-    //! Fallback: record the format string itself; the varargs are never read.
-    use super::*;
-
-    unsafe extern "C" fn logger_named(env: *mut c_void, instance: *const c_char, status: c_int, category: *const c_char, format: *const c_char) {
-        let _ = std::panic::catch_unwind(|| {
-            if env.is_null() {
-                return;
-            }
-            // SAFETY: as in the x86-64 logger: `env` is our boxed `LogSink`.
-            let sink = unsafe { &*(env as *const LogSink) };
-            sink.push(instance, status, category, &c_str_lossy(format));
-        });
-    }
-
-    pub(super) fn logger() -> LoggerFn {
-        // SAFETY: on the supported C ABIs the named arguments of a variadic call are passed as
-        // for a non-variadic call with those parameters, and this callee reads only those.
-        unsafe {
-            std::mem::transmute::<unsafe extern "C" fn(*mut c_void, *const c_char, c_int, *const c_char, *const c_char), LoggerFn>(
-                logger_named,
-            )
+/// Called by `src/logger.c` with the formatted message (never NULL there). `environment` is
+/// the `componentEnvironment` the importer passed: a [`LogSink`] or NULL.
+#[unsafe(no_mangle)]
+pub extern "C" fn robot_arm_host_log_sink(
+    environment: *mut c_void,
+    instance_name: *const c_char,
+    status: c_int,
+    category: *const c_char,
+    message: *const c_char,
+) {
+    // no panic may unwind into C
+    let _ = std::panic::catch_unwind(|| {
+        if environment.is_null() {
+            return;
         }
-    }
+        // SAFETY: a non-NULL environment is the componentEnvironment `Fmu::instantiate`
+        // passed: a `LogSink` boxed in the `Instance`, alive while the instance exists (the
+        // FMU calls the logger only then).
+        let sink = unsafe { &*(environment as *const LogSink) };
+        sink.push(instance_name, status, category, &c_str_lossy(message));
+    });
 }
 
 /// The importer's logger callback (collects into the instance's message list).
 pub fn logger_callback() -> LoggerFn {
-    variadic::logger()
+    robot_arm_host_logger
 }
 
 // ---- Fmu ---------------------------------------------------------------------------------
@@ -688,14 +560,14 @@ impl Fmu {
         });
         // SAFETY: the strings are NUL-terminated and live through the call; `callbacks` and
         // the sink it points to are boxed in the returned `Instance` and outlive the component
-        // (some FMUs keep the callbacks pointer); fmuType 1 = fmi2CoSimulation.
+        // (some FMUs keep the callbacks pointer).
         let component = unsafe {
-            (self.functions.instantiate)(c_name.as_ptr(), 1, c_guid.as_ptr(), c_res.as_ptr(), &*callbacks, 0, logging_on as c_int)
+            (self.functions.instantiate)(c_name.as_ptr(), FMI2_CO_SIMULATION, c_guid.as_ptr(), c_res.as_ptr(), &*callbacks, 0, logging_on as c_int)
         };
         let instance = Instance { fmu: self, component, sink, _callbacks: callbacks, model };
         if component.is_null() {
             let messages = instance.messages();
-            return Err(Error { model: instance.model.clone(), function: "fmi2Instantiate", status: ERROR, detail: "returned NULL".into(), messages });
+            return Err(Error { model: instance.model.clone(), function: "fmi2Instantiate", status: Status::Error as RawStatus, detail: "returned NULL".into(), messages });
         }
         Ok(instance)
     }
@@ -755,7 +627,7 @@ impl Instance<'_> {
 
     #[inline]
     fn check(&self, function: &'static str, status: RawStatus) -> Result<(), Error> {
-        if status > WARNING { Err(self.fail(function, status)) } else { Ok(()) }
+        if status > Status::Warning as RawStatus { Err(self.fail(function, status)) } else { Ok(()) }
     }
 
     /// `fmi2SetupExperiment`.
@@ -926,9 +798,7 @@ mod tests {
         }
         let m: Vec<String> = sink.messages.lock().unwrap().iter().cloned().collect();
         assert_eq!(m[0], "[OK] M (logAll): plain 100% text");
-        if cfg!(all(target_arch = "x86_64", not(windows))) {
-            assert_eq!(m[1], "[ERROR] M: 1 two 3.000 4 5 6 7 8 1.5 2.5 3.5 4.5 5.5 6.5 7.5 8.5 9.5 end");
-        }
+        assert_eq!(m[1], "[ERROR] M: 1 two 3.000 4 5 6 7 8 1.5 2.5 3.5 4.5 5.5 6.5 7.5 8.5 9.5 end");
     }
 
     #[test]
@@ -938,9 +808,7 @@ mod tests {
         // SAFETY: "%s" with one string argument.
         unsafe { logger_callback()(sink_env(&sink), c"i".as_ptr(), 1, c"c".as_ptr(), c"%s".as_ptr(), long.as_ptr()) };
         let m = sink.messages.lock().unwrap();
-        if cfg!(all(target_arch = "x86_64", not(windows))) {
-            assert!(m[0].ends_with(&"x".repeat(5000)));
-        }
+        assert!(m[0].ends_with(&"x".repeat(5000)));
     }
 
     #[test]

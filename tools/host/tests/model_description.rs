@@ -7,7 +7,7 @@ use quick_xml::Reader;
 use quick_xml::escape::unescape;
 use quick_xml::events::Event;
 use robot_arm_fmu::fmi::model::{Access, Causality, Model, Start, value_reference, with_start_values};
-use robot_arm_fmu::fmi::xml::model_description;
+use robot_arm_host::model_description::model_description;
 use robot_arm_fmu::models::{FidcController, OftcController, TwoLinkArm};
 
 type Attributes = BTreeMap<String, String>;
@@ -132,13 +132,13 @@ fn check_xml<M: Model>() {
 /// modelDescription/<id>.xml is the committed copy of the generated XML, for review.
 /// `UPDATE_SNAPSHOTS=1 cargo test` rewrites it.
 fn check_snapshot<M: Model>() {
-    let path = format!("{}/modelDescription/{}.xml", env!("CARGO_MANIFEST_DIR"), M::MODEL_IDENTIFIER);
+    let path = format!("{}/../../modelDescription/{}.xml", env!("CARGO_MANIFEST_DIR"), M::MODEL_IDENTIFIER);
     let generated = model_description::<M>();
     if std::env::var_os("UPDATE_SNAPSHOTS").is_some() {
         std::fs::write(&path, &generated).unwrap();
     }
     let committed = std::fs::read_to_string(&path).unwrap_or_default();
-    assert!(committed == generated, "{path} is stale: run `UPDATE_SNAPSHOTS=1 cargo test --test model_description`");
+    assert!(committed == generated, "{path} is stale: run `UPDATE_SNAPSHOTS=1 cargo test -p robot_arm_host --test model_description`");
 }
 
 macro_rules! model_tests {

@@ -1,31 +1,35 @@
 //! `cosim`: the native co-simulation runner. Loads TwoLinkArm.fmu and a controller FMU the
-//! way any importer does (unzip, dlopen, the FMI 2.0 C ABI; `robot_arm_fmu::importer`),
-//! couples them Gauss–Seidel (controller first) exactly as `tools/cosim.py` does, and writes
-//! the recorded signals (CSV) and the metrics of `cosim.metrics()` (JSON).
+//! way any importer does (unzip, dlopen, the FMI 2.0 C ABI; `robot_arm_host::importer`),
+//! configures both from the SSP parameter sets under `fmu/<crate>/presets/` (plus `--set`
+//! overrides), couples them Gauss–Seidel (controller first) exactly as `tools/cosim.py`
+//! does, and writes the recorded signals (CSV) and the metrics of `cosim.metrics()` (JSON).
 //!
 //! ```text
-//! cosim [--controller oftc|oftc_friction|fidc] [--step H] [--stop T] [--start T0]
-//!       [--fmu-dir DIR] [--set plant.NAME=VALUE]... [--set controller.NAME=VALUE]...
-//!       [--scheme gauss-seidel|jacobi] [--csv FILE] [--metrics FILE] [--quiet]
+//! cosim [--controller PRESET] [--plant PRESET] [--step H] [--stop T] [--start T0]
+//!       [--fmu-dir DIR] [--presets DIR] [--set plant.NAME=VALUE]... [--set controller.NAME=VALUE]...
+//!       [--scheme gauss-seidel|jacobi] [--csv FILE] [--metrics FILE] [--quiet] [--list]
 //! ```
 //!
-//! Defaults: the paper's scenario (oftc, 50 µs, 10 s, target/fmu). The metrics JSON goes to
-//! stdout unless `--metrics` names a file (or `--quiet`). Exit status 0 on success, 2 if an
-//! FMI call failed (the reason and the FMUs' log on stderr; the CSV holds the rows up to the
-//! failure and the metrics file says `"status": "failed"`), 1 for usage errors.
+//! Defaults: the paper's scenario (controller `oftc`, plant `nominal`, 50 µs, 10 s,
+//! `target/fmu`, the presets of the source tree it was built from). A preset is named by its
+//! `ssv:ParameterSet/@name`; `--list` prints them all. The metrics JSON goes to stdout unless
+//! `--metrics` names a file (or `--quiet`). Exit status 0 on success, 2 if an FMI call
+//! failed or a start value could not be set (the reason and the FMUs' log on stderr; the CSV
+//! holds the rows up to the failure and the metrics file says `"status": "failed"`), 1 for
+//! usage errors (an unknown preset among them).
 
-#[path = "shared/runner.rs"]
-mod runner;
+#![forbid(unsafe_code)]
 
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use runner::{Config, Controller, CsvSink, Scheme, Sink};
+use robot_arm_host::runner::{self, Component, Config, CsvSink, DEFAULT_PLANT, PLANT_MODEL, Scheme, Sink};
+use robot_arm_host::ssp::{DEFAULT_PRESET_DIR, Presets};
 
-const USAGE: &str = "usage: cosim [--controller oftc|oftc_friction|fidc] [--step H] [--stop T] [--start T0] \
-[--fmu-dir DIR] [--set plant.NAME=VALUE]... [--set controller.NAME=VALUE]... [--scheme gauss-seidel|jacobi] \
-[--csv FILE] [--metrics FILE] [--quiet]";
+const USAGE: &str = "usage: cosim [--controller PRESET] [--plant PRESET] [--step H] [--stop T] [--start T0] \
+[--fmu-dir DIR] [--presets DIR] [--set plant.NAME=VALUE]... [--set controller.NAME=VALUE]... \
+[--scheme gauss-seidel|jacobi] [--csv FILE] [--metrics FILE] [--quiet] [--list]";
 
 struct Args {
     cfg: Config,
@@ -35,8 +39,12 @@ struct Args {
 }
 
 fn parse_args() -> Result<Args, String> {
-    let mut cfg = Config::paper(Controller::Oftc, "target/fmu");
-    let (mut csv, mut metrics, mut quiet) = (None, None, false);
+    let (mut controller, mut plant) = ("oftc".to_string(), DEFAULT_PLANT.to_string());
+    let (mut step, mut stop, mut start) = (None, None, None);
+    let (mut fmu_dir, mut preset_dir) = (PathBuf::from("target/fmu"), PathBuf::from(DEFAULT_PRESET_DIR));
+    let (mut plant_sets, mut controller_sets) = (Vec::new(), Vec::new());
+    let mut scheme = Scheme::GaussSeidel;
+    let (mut csv, mut metrics, mut quiet, mut list) = (None, None, false, false);
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
         let (flag, inline) = match a.split_once('=') {
@@ -48,16 +56,15 @@ fn parse_args() -> Result<Args, String> {
         };
         let real = |s: String| -> Result<f64, String> { s.trim().parse::<f64>().map_err(|_| format!("{flag}: not a number: {s:?}")) };
         match flag.as_str() {
-            "--controller" => {
-                let v = value()?;
-                cfg.controller = Controller::parse(&v).ok_or_else(|| format!("unknown controller {v:?} (oftc, oftc_friction, fidc)"))?;
-            }
-            "--step" => cfg.step = real(value()?)?,
-            "--stop" => cfg.stop = real(value()?)?,
-            "--start" => cfg.start = real(value()?)?,
-            "--fmu-dir" => cfg.fmu_dir = PathBuf::from(value()?),
+            "--controller" => controller = value()?,
+            "--plant" => plant = value()?,
+            "--step" => step = Some(real(value()?)?),
+            "--stop" => stop = Some(real(value()?)?),
+            "--start" => start = Some(real(value()?)?),
+            "--fmu-dir" => fmu_dir = PathBuf::from(value()?),
+            "--presets" => preset_dir = PathBuf::from(value()?),
             "--scheme" => {
-                cfg.scheme = match value()?.as_str() {
+                scheme = match value()?.as_str() {
                     "gauss-seidel" => Scheme::GaussSeidel,
                     "jacobi" => Scheme::Jacobi,
                     v => return Err(format!("unknown scheme {v:?} (gauss-seidel, jacobi)")),
@@ -69,14 +76,15 @@ fn parse_args() -> Result<Args, String> {
                 let (name, val) = rest.split_once('=').ok_or_else(|| format!("--set {v}: missing =VALUE"))?;
                 let entry = (name.to_string(), val.to_string());
                 match target {
-                    "plant" => cfg.plant_params.push(entry),
-                    "controller" => cfg.controller_params.push(entry),
+                    "plant" => plant_sets.push(entry),
+                    "controller" => controller_sets.push(entry),
                     _ => return Err(format!("--set {v}: prefix must be plant. or controller.")),
                 }
             }
             "--csv" => csv = Some(PathBuf::from(value()?)),
             "--metrics" => metrics = Some(PathBuf::from(value()?)),
             "--quiet" => quiet = true,
+            "--list" => list = true,
             "-h" | "--help" => {
                 println!("{USAGE}");
                 std::process::exit(0);
@@ -84,6 +92,22 @@ fn parse_args() -> Result<Args, String> {
             other => return Err(format!("unknown argument {other:?}")),
         }
     }
+    let presets = Presets::load(&preset_dir)?;
+    if list {
+        for p in &presets.presets {
+            let role = if p.model == PLANT_MODEL { "--plant" } else { "--controller" };
+            println!("{role} {:?}\t{}\t{}\t{}", p.key(), p.model, p.path.display(), p.set.description);
+        }
+        std::process::exit(0);
+    }
+    let mut cfg = Config::paper(&presets, &controller, fmu_dir)?;
+    cfg.plant = Component::new(presets.find(&plant, &[PLANT_MODEL], "plant")?);
+    cfg.plant.overrides = plant_sets;
+    cfg.controller.overrides = controller_sets;
+    cfg.scheme = scheme;
+    cfg.step = step.unwrap_or(cfg.step);
+    cfg.stop = stop.unwrap_or(cfg.stop);
+    cfg.start = start.unwrap_or(cfg.start);
     cfg.steps()?;
     Ok(Args { cfg, csv, metrics, quiet })
 }
@@ -114,7 +138,7 @@ fn main() -> ExitCode {
     let mut out = match &args.csv {
         None => Out::None,
         Some(p) => match std::fs::File::create(p) {
-            Ok(f) => Out::Csv(CsvSink::new(BufWriter::with_capacity(1 << 20, f), cfg.controller.is_oftc())),
+            Ok(f) => Out::Csv(CsvSink::new(BufWriter::with_capacity(1 << 20, f), cfg.is_oftc())),
             Err(e) => {
                 eprintln!("cosim: {}: {e}", p.display());
                 return ExitCode::from(1);
@@ -149,8 +173,11 @@ fn main() -> ExitCode {
             let ok = write_metrics(&json);
             if !args.quiet {
                 eprintln!(
-                    "cosim: {} + TwoLinkArm, {}, step {} s, {} steps: wall {:.4} s (loop {:.4} s, {:.0} ns/step)",
+                    "cosim: {} ({}) + {} ({}), {}, step {} s, {} steps: wall {:.4} s (loop {:.4} s, {:.0} ns/step)",
                     cfg.controller.model(),
+                    cfg.controller.key(),
+                    cfg.plant.model(),
+                    cfg.plant.key(),
                     cfg.scheme.name(),
                     cfg.step,
                     o.steps,
@@ -168,37 +195,20 @@ fn main() -> ExitCode {
             eprintln!("cosim: {} at t = {} s", f.error, f.time);
             let msg = f.error.to_string();
             let json = format!(
-                "{{\n  \"controller\": \"{}\",\n  \"label\": \"{}\",\n  \"scheme\": \"{}\",\n  \"step_s\": {},\n  \"stop_s\": {},\n  \
+                "{{\n  \"controller\": {},\n  \"label\": {},\n  \"plant\": {},\n  \"scheme\": \"{}\",\n  \"step_s\": {},\n  \"stop_s\": {},\n  \
                  \"status\": \"failed\",\n  \"function\": \"{}\",\n  \"failed_at_s\": {},\n  \"error\": {}\n}}\n",
-                cfg.controller.name(),
-                cfg.controller.label(),
+                runner::json_string(cfg.controller.key()),
+                runner::json_string(cfg.controller.preset.set.label()),
+                runner::json_string(cfg.plant.key()),
                 cfg.scheme.name(),
                 runner::num(cfg.step),
                 runner::num(cfg.stop),
                 f.error.function,
                 runner::num(f.time),
-                json_string(&msg)
+                runner::json_string(&msg)
             );
             write_metrics(&json);
             ExitCode::from(2)
         }
     }
-}
-
-fn json_string(s: &str) -> String {
-    let mut o = String::with_capacity(s.len() + 2);
-    o.push('"');
-    for c in s.chars() {
-        match c {
-            '"' => o.push_str("\\\""),
-            '\\' => o.push_str("\\\\"),
-            '\n' => o.push_str("\\n"),
-            '\r' => o.push_str("\\r"),
-            '\t' => o.push_str("\\t"),
-            c if (c as u32) < 0x20 => o.push_str(&format!("\\u{:04x}", c as u32)),
-            c => o.push(c),
-        }
-    }
-    o.push('"');
-    o
 }

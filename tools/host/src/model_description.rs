@@ -1,10 +1,13 @@
-//! modelDescription.xml, written with quick-xml from the model's declaration only.
+//! modelDescription.xml, written with quick-xml from the model's declaration only
+//! (`robot_arm_fmu::fmi::model`): host-side, at packaging time; no FMU parses or writes XML.
+
+#![forbid(unsafe_code)]
 
 use quick_xml::Writer;
 use quick_xml::events::{BytesDecl, BytesEnd, BytesStart, Event};
 
-use super::instance::LOG_CATEGORIES;
-use super::model::{Causality, Model, Start, Unit, Variability, guid, value_reference};
+use robot_arm_fmu::fmi::LOG_CATEGORIES;
+use robot_arm_fmu::fmi::model::{Causality, Model, Start, Unit, Variability, guid, value_reference};
 
 /// The default experiment of every FMU: the paper's run.
 pub const DEFAULT_START_TIME: f64 = 0.0;
@@ -75,6 +78,7 @@ pub fn model_description<M: Model>() -> String {
     let mut w = Writer::new_with_indent(Vec::new(), b' ', 2);
     w.write_event(Event::Decl(BytesDecl::new("1.0", Some("UTF-8"), None))).expect("writing to memory");
     let guid = guid::<M>();
+    // one workspace version: the host crate's is the product crate's
     let tool = concat!("robot_arm_fmu ", env!("CARGO_PKG_VERSION"));
     open(&mut w, "fmiModelDescription", &[
         ("fmiVersion", "2.0"),

@@ -1,5 +1,8 @@
-//! Writing `.fmu` archives: modelDescription.xml, the shared library and the documentation,
-//! all from the model's declaration.
+//! Writing `.fmu` archives: modelDescription.xml and the documentation from the model's
+//! declaration, the shared library, and the FMU's presets (SSP parameter sets) as
+//! `resources/presets/*.ssv`.
+
+#![forbid(unsafe_code)]
 
 use std::fs::File;
 use std::io::{self, Write};
@@ -8,16 +11,42 @@ use std::path::{Path, PathBuf};
 use zip::write::SimpleFileOptions;
 use zip::{CompressionMethod, DateTime, ZipWriter};
 
-use crate::fmi::model::{Causality, Model, Start, Variability, value_reference};
-use crate::fmi::xml::model_description;
+use robot_arm_fmu::fmi::model::{Causality, Model, Start, Variability, value_reference};
+
+use crate::model_description::model_description;
+use crate::ssp::{ParameterSet, ssv_files};
+
+/// One preset shipped in the FMU: its file name and its content.
+pub struct ShippedPreset {
+    pub file: String,
+    pub text: String,
+    pub set: ParameterSet,
+}
+
+/// The `*.ssv` files of `dir` (sorted by name), each checked to parse; none if `dir` does not exist.
+pub fn read_presets(dir: &Path) -> io::Result<Vec<ShippedPreset>> {
+    if !dir.exists() {
+        return Ok(Vec::new());
+    }
+    let mut out = Vec::new();
+    for path in ssv_files(dir)? {
+        let text = std::fs::read_to_string(&path)?;
+        let set = ParameterSet::parse(&text)
+            .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, format!("{}: {e}", path.display())))?;
+        let file = path.file_name().unwrap_or_default().to_string_lossy().into_owned();
+        out.push(ShippedPreset { file, text, set });
+    }
+    Ok(out)
+}
 
 /// The FMI 2.0 platform folder of this build.
 pub const PLATFORM: &str = "linux64";
 
 /// Writes `<out_dir>/<modelIdentifier>.fmu` with the given shared library as
-/// `binaries/linux64/<modelIdentifier>.so`. Entries carry a fixed date so that the same
-/// build gives the same archive.
-pub fn write_fmu<M: Model>(shared_library: &Path, out_dir: &Path) -> io::Result<PathBuf> {
+/// `binaries/linux64/<modelIdentifier>.so` and the `*.ssv` files of `presets_dir` as
+/// `resources/presets/`. Entries carry a fixed date so that the same build gives the same
+/// archive.
+pub fn write_fmu<M: Model>(shared_library: &Path, presets_dir: &Path, out_dir: &Path) -> io::Result<PathBuf> {
     let library = std::fs::read(shared_library)
         .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", shared_library.display())))?;
     std::fs::create_dir_all(out_dir)?;
@@ -27,11 +56,15 @@ pub fn write_fmu<M: Model>(shared_library: &Path, out_dir: &Path) -> io::Result<
         .compression_method(CompressionMethod::Deflated)
         .last_modified_time(DateTime::default())
         .unix_permissions(0o644);
-    let entries: [(String, Vec<u8>); 3] = [
+    let presets = read_presets(presets_dir)?;
+    let mut entries: Vec<(String, Vec<u8>)> = vec![
         ("modelDescription.xml".into(), model_description::<M>().into_bytes()),
         (format!("binaries/{PLATFORM}/{}.so", M::MODEL_IDENTIFIER), library),
-        ("documentation/index.html".into(), documentation::<M>().into_bytes()),
+        ("documentation/index.html".into(), documentation::<M>(&presets).into_bytes()),
     ];
+    for p in &presets {
+        entries.push((format!("resources/presets/{}", p.file), p.text.clone().into_bytes()));
+    }
     for (name, bytes) in entries {
         zip.start_file(name, options).map_err(io::Error::other)?;
         zip.write_all(&bytes)?;
@@ -44,9 +77,35 @@ fn escape(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
-/// documentation/index.html: the model's equations, the common sampling semantics and the
-/// variable table of the declaration.
-pub fn documentation<M: Model>() -> String {
+/// The presets section of documentation/index.html.
+fn presets_html(presets: &[ShippedPreset]) -> String {
+    if presets.is_empty() {
+        return String::new();
+    }
+    let mut html = String::from(
+        "<h2>Presets</h2>\n<p>SSP 1.0 parameter sets shipped in <code>resources/presets/</code>; an importer that \
+         reads SSP (or any script) applies one by setting its parameters, in order, before \
+         <code>fmi2EnterInitializationMode</code>.</p>\n\
+         <table><tr><th>file</th><th>name</th><th>description</th><th>parameters</th></tr>\n",
+    );
+    for p in presets {
+        let params: Vec<String> =
+            p.set.parameters.iter().map(|x| format!("<code>{}</code>&nbsp;=&nbsp;{}", escape(&x.name), x.value)).collect();
+        html.push_str(&format!(
+            "<tr><td><code>resources/presets/{}</code></td><td><code>{}</code></td><td>{}</td><td>{}</td></tr>\n",
+            escape(&p.file),
+            escape(&p.set.name),
+            escape(&p.set.description),
+            params.join(", ")
+        ));
+    }
+    html.push_str("</table>\n");
+    html
+}
+
+/// documentation/index.html: the model's equations, the common sampling semantics, the
+/// variable table of the declaration and the shipped presets.
+pub fn documentation<M: Model>(presets: &[ShippedPreset]) -> String {
     let mut rows = String::new();
     for (i, v) in M::VARIABLES.iter().enumerate() {
         let kind = v.base_type().name();
@@ -109,12 +168,13 @@ and NULL arrays are rejected with <code>fmi2Error</code>; a rejected call change
 <h2>Variables</h2>
 <table><tr><th>name</th><th>value reference</th><th>type</th><th>causality</th><th>unit</th><th>start</th><th>description</th></tr>
 {rows}</table>
-</body></html>
+{presets}</body></html>
 "#,
         id = M::MODEL_IDENTIFIER,
         description = escape(M::DESCRIPTION),
         platform = PLATFORM,
         version = env!("CARGO_PKG_VERSION"),
         model = M::DOCUMENTATION_HTML,
+        presets = presets_html(presets),
     )
 }

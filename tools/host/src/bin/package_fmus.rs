@@ -1,0 +1,43 @@
+//! Writes target/fmu/<modelIdentifier>.fmu for the three FMUs from release cdylibs, each
+//! with the presets of `fmu/<crate>/presets/` as `resources/presets/`.
+//! Run through `tools/package`, which builds the libraries first.
+//!
+//! ```text
+//! package-fmus [--lib-dir target/release] [--out target/fmu] [--presets <repo>/fmu]
+//! ```
+
+#![forbid(unsafe_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use robot_arm_fmu::fmi::Model;
+use robot_arm_fmu::models::{FidcController, OftcController, TwoLinkArm};
+use robot_arm_host::packaging::write_fmu;
+use robot_arm_host::ssp::DEFAULT_PRESET_DIR;
+
+fn package<M: Model>(lib_dir: &Path, crate_name: &str, presets: &Path, out: &Path) -> std::io::Result<()> {
+    let library = lib_dir.join(format!("lib{crate_name}.so"));
+    let fmu = write_fmu::<M>(&library, &presets.join(crate_name).join("presets"), out)?;
+    println!("wrote {}", fmu.display());
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |flag: &str, default: &str| -> PathBuf {
+        args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).map_or(default, |v| v.as_str()).into()
+    };
+    let (lib_dir, out) = (arg("--lib-dir", "target/release"), arg("--out", "target/fmu"));
+    let presets = arg("--presets", DEFAULT_PRESET_DIR);
+    let result = package::<TwoLinkArm>(&lib_dir, "two_link_arm", &presets, &out)
+        .and_then(|()| package::<OftcController>(&lib_dir, "oftc_controller", &presets, &out))
+        .and_then(|()| package::<FidcController>(&lib_dir, "fidc_controller", &presets, &out));
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("package-fmus: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
