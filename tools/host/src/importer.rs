@@ -62,7 +62,8 @@ pub fn status_label(status: RawStatus) -> String {
 pub struct Error {
     /// modelIdentifier (or the file, before it is known).
     pub model: String,
-    /// The FMI function, or "load" for loading problems.
+    /// The FMI function, or "load" for loading problems (any name not starting with
+    /// "fmi2" is a problem of the importer's caller, described by `detail`).
     pub function: &'static str,
     /// The status it returned (`Status::Error` for loading problems).
     pub status: RawStatus,
@@ -74,7 +75,9 @@ pub struct Error {
 
 impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.function == "load" {
+        // not an FMI call ("load", the runner's "set"): the description says it all
+        let fmi_call = self.function.starts_with("fmi2");
+        if !fmi_call {
             write!(f, "{}: {}", self.model, self.detail)?;
         } else {
             write!(f, "{}: {} returned {}", self.model, self.function, status_label(self.status))?;
@@ -83,7 +86,7 @@ impl fmt::Display for Error {
             }
         }
         if self.messages.is_empty() {
-            if self.function != "load" {
+            if fmi_call {
                 write!(f, "; the FMU logged nothing")?;
             }
         } else {

@@ -215,6 +215,8 @@ pub struct Presets {
 impl Presets {
     /// Reads `<dir>/*/presets/*.ssv`; the keys must be unique.
     pub fn load(dir: &Path) -> Result<Presets, String> {
+        // absolute and without `..`, for the paths errors show
+        let dir = &dir.canonicalize().map_err(|e| format!("presets folder {}: {e}", dir.display()))?;
         let io = |e: std::io::Error| format!("{}: {e}", dir.display());
         let mut crates: Vec<PathBuf> =
             std::fs::read_dir(dir).map_err(io)?.map(|e| e.map(|e| e.path())).collect::<Result<_, _>>().map_err(io)?;
