@@ -662,3 +662,45 @@ impl Sink for CsvSink {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ssp::{Parameter, ParameterSet};
+
+    fn component(overrides: &[(&str, &str)]) -> Component {
+        let p = |name: &str, value| Parameter { name: name.into(), value };
+        let set = ParameterSet {
+            name: "x".into(),
+            description: "X: test".into(),
+            parameters: vec![p("law", Value::Integer(0)), p("Kp[1]", Value::Real(100.0)), p("Kp[2]", Value::Real(100.0))],
+        };
+        let preset = Preset { model: "OftcController".into(), path: "x.ssv".into(), set };
+        let mut c = Component::new(&preset);
+        c.overrides = overrides.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+        c
+    }
+
+    #[test]
+    fn overrides_merge_like_dict_update() {
+        let c = component(&[("Kp", "[120, 110]"), ("epsilon", "0.02"), ("law", "1")]);
+        let got: Vec<(String, Setting)> = c.start_values().into_iter().map(|s| (s.name, s.value)).collect();
+        let text = |s: &str| Setting::Text(s.into());
+        assert_eq!(got, [
+            ("law".into(), text("1")),
+            ("Kp[1]".into(), text("120")),
+            ("Kp[2]".into(), text("110")),
+            ("epsilon".into(), text("0.02")),
+        ]);
+    }
+
+    #[test]
+    fn the_paper_configuration() {
+        let presets = Presets::load(Path::new(crate::ssp::DEFAULT_PRESET_DIR)).unwrap();
+        let cfg = Config::paper(&presets, "oftc_friction", "target/fmu").unwrap();
+        assert_eq!((cfg.controller.model(), cfg.plant.key(), cfg.is_oftc()), ("OftcController", "nominal", true));
+        assert_eq!(cfg.controller.preset.set.label(), "OFTC + HGO + observer friction");
+        assert_eq!(cfg.steps(), Ok(200_000));
+        assert!(Config::paper(&presets, "nominal", "target/fmu").is_err());
+    }
+}
