@@ -23,13 +23,10 @@ pub struct ShippedPreset {
     pub set: ParameterSet,
 }
 
-/// The `*.ssv` files of `dir` (sorted by name), each checked to parse; none if `dir` does not exist.
+/// The `*.ssv` files of `dir` (sorted by name), each checked to parse.
 pub fn read_presets(dir: &Path) -> io::Result<Vec<ShippedPreset>> {
-    if !dir.exists() {
-        return Ok(Vec::new());
-    }
     let mut out = Vec::new();
-    for path in ssv_files(dir)? {
+    for path in ssv_files(dir).map_err(|e| io::Error::new(e.kind(), format!("presets folder {}: {e}", dir.display())))? {
         let text = std::fs::read_to_string(&path)?;
         let set = ParameterSet::parse(&text)
             .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, format!("{}: {e}", path.display())))?;
@@ -177,4 +174,35 @@ and NULL arrays are rejected with <code>fmi2Error</code>; a rejected call change
         model = M::DOCUMENTATION_HTML,
         presets = presets_html(presets),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use robot_arm_fmu::models::OftcController;
+    use std::io::Read;
+
+    #[test]
+    fn the_fmu_ships_its_presets() {
+        let dir = std::env::temp_dir().join(format!("robot-arm-host-packaging-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let lib = dir.join("libfake.so");
+        std::fs::write(&lib, b"not a library").unwrap();
+        let presets = Path::new(crate::ssp::DEFAULT_PRESET_DIR).join("oftc_controller/presets");
+        let fmu = write_fmu::<OftcController>(&lib, &presets, &dir).unwrap();
+        let mut zip = zip::ZipArchive::new(File::open(&fmu).unwrap()).unwrap();
+        let names: Vec<String> = zip.file_names().map(|n| n.unwrap().into_owned()).collect();
+        for f in ["beyond", "extended", "observer_friction", "paper", "tuned"] {
+            let entry = format!("resources/presets/{f}.ssv");
+            assert!(names.contains(&entry), "{entry} missing from {names:?}");
+            let mut shipped = String::new();
+            zip.by_name(&entry).unwrap().read_to_string(&mut shipped).unwrap();
+            assert_eq!(shipped, std::fs::read_to_string(presets.join(format!("{f}.ssv"))).unwrap());
+        }
+        let mut html = String::new();
+        zip.by_name("documentation/index.html").unwrap().read_to_string(&mut html).unwrap();
+        assert!(html.contains("<code>resources/presets/paper.ssv</code></td><td><code>oftc</code>"));
+        assert!(write_fmu::<OftcController>(&lib, &dir.join("nope"), &dir).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
