@@ -1,6 +1,8 @@
 //! The declaration of each FMU is consistent, and modelDescription.xml says exactly what
 //! the declaration says (parsed back with quick-xml, not compared as text only).
 
+#![forbid(unsafe_code)]
+
 use std::collections::{BTreeMap, HashSet};
 
 use quick_xml::Reader;
