@@ -5,7 +5,6 @@
 //! - [`ffi`]: the C ABI — the 34 exported functions via [`export_fmi2!`](crate::export_fmi2),
 //!   the logger callback, the FMU-state handles, panic containment; the only place with
 //!   `unsafe`; imported by nothing here;
-//! - [`xml`]: modelDescription.xml written from the declaration;
 //! - [`instance`]: the state machine, get/set dispatch and logging of one instance, plain
 //!   Rust (its logger is a closure), so Rust tests drive it directly;
 //! - [`fmu_state`]: FMU-state snapshots and their serialized byte format;
@@ -21,7 +20,6 @@ pub mod instance;
 pub mod model;
 pub mod status;
 pub mod uri;
-pub mod xml;
 
 pub use model::{Causality, Model, Unit, Variability, Variable};
 pub use instance::LOG_CATEGORIES;
