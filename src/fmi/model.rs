@@ -33,6 +33,7 @@ pub enum Unit {
     KilogramMetreSquared,
     NewtonMetreSecondPerRad,
     Second,
+    Hertz,
 }
 
 /// SI exponents of a unit: kg, m, s, rad.
@@ -44,7 +45,7 @@ pub struct BaseUnit {
 }
 
 impl Unit {
-    pub const ALL: [Unit; 7] = [
+    pub const ALL: [Unit; 8] = [
         Unit::Rad,
         Unit::RadPerSecond,
         Unit::RadPerSecondSquared,
@@ -52,6 +53,7 @@ impl Unit {
         Unit::KilogramMetreSquared,
         Unit::NewtonMetreSecondPerRad,
         Unit::Second,
+        Unit::Hertz,
     ];
 
     pub const fn name(self) -> &'static str {
@@ -63,6 +65,7 @@ impl Unit {
             Unit::KilogramMetreSquared => "kg.m2",
             Unit::NewtonMetreSecondPerRad => "N.m.s/rad",
             Unit::Second => "s",
+            Unit::Hertz => "Hz",
         }
     }
 
@@ -75,6 +78,7 @@ impl Unit {
             Unit::KilogramMetreSquared => (1, 2, 0, 0),
             Unit::NewtonMetreSecondPerRad => (1, 2, -1, -1),
             Unit::Second => (0, 0, 1, 0),
+            Unit::Hertz => (0, 0, -1, 0),
         };
         BaseUnit { kg, m, s, rad }
     }
