@@ -3,10 +3,12 @@
 
 pub mod fidc_controller;
 pub mod oftc_controller;
+pub mod trajectory_generator;
 pub mod two_link_arm;
 
 pub use fidc_controller::FidcController;
 pub use oftc_controller::OftcController;
+pub use trajectory_generator::TrajectoryGenerator;
 pub use two_link_arm::TwoLinkArm;
 
 use crate::dynamics::Vec2;
