@@ -1,0 +1,2 @@
+//! The TrajectoryGenerator FMU: all of it is in `robot_arm_fmu`; this crate only exports the C ABI.
+robot_arm_fmu::export_fmi2!(robot_arm_fmu::models::TrajectoryGenerator);
