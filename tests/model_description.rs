@@ -8,7 +8,7 @@ use quick_xml::escape::unescape;
 use quick_xml::events::Event;
 use robot_arm_fmu::fmi::model::{Access, Causality, Model, Start, value_reference, with_start_values};
 use robot_arm_fmu::fmi::xml::model_description;
-use robot_arm_fmu::models::{FidcController, OftcController, TwoLinkArm};
+use robot_arm_fmu::models::{FidcController, OftcController, TrajectoryGenerator, TwoLinkArm};
 
 type Attributes = BTreeMap<String, String>;
 
@@ -158,10 +158,11 @@ macro_rules! model_tests {
 model_tests!(two_link_arm, TwoLinkArm);
 model_tests!(oftc_controller, OftcController);
 model_tests!(fidc_controller, FidcController);
+model_tests!(trajectory_generator, TrajectoryGenerator);
 
 #[test]
 fn guids_differ_between_models() {
     use robot_arm_fmu::fmi::model::guid;
-    let g = [guid::<TwoLinkArm>(), guid::<OftcController>(), guid::<FidcController>()];
-    assert!(g[0] != g[1] && g[1] != g[2] && g[0] != g[2]);
+    let g = [guid::<TwoLinkArm>(), guid::<OftcController>(), guid::<FidcController>(), guid::<TrajectoryGenerator>()];
+    assert!(g.iter().collect::<HashSet<_>>().len() == g.len());
 }
