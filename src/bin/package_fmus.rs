@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use robot_arm_fmu::fmi::Model;
-use robot_arm_fmu::models::{FidcController, OftcController, TwoLinkArm};
+use robot_arm_fmu::models::{FidcController, OftcController, TrajectoryGenerator, TwoLinkArm};
 use robot_arm_fmu::packaging::write_fmu;
 
 fn package<M: Model>(lib_dir: &Path, crate_name: &str, out: &Path) -> std::io::Result<()> {
@@ -23,7 +23,8 @@ fn main() -> ExitCode {
     let (lib_dir, out) = (arg("--lib-dir", "target/release"), arg("--out", "target/fmu"));
     let result = package::<TwoLinkArm>(&lib_dir, "two_link_arm", &out)
         .and_then(|()| package::<OftcController>(&lib_dir, "oftc_controller", &out))
-        .and_then(|()| package::<FidcController>(&lib_dir, "fidc_controller", &out));
+        .and_then(|()| package::<FidcController>(&lib_dir, "fidc_controller", &out))
+        .and_then(|()| package::<TrajectoryGenerator>(&lib_dir, "trajectory_generator", &out));
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
