@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use robot_arm_fmu::fmi::Model;
-use robot_arm_fmu::models::{FidcController, OftcController, TwoLinkArm};
+use robot_arm_fmu::models::{FidcController, OftcController, TrajectoryGenerator, TwoLinkArm};
 use robot_arm_host::packaging::write_fmu;
 use robot_arm_host::ssp::DEFAULT_PRESET_DIR;
 
@@ -32,7 +32,8 @@ fn main() -> ExitCode {
     let presets = arg("--presets", DEFAULT_PRESET_DIR);
     let result = package::<TwoLinkArm>(&lib_dir, "two_link_arm", &presets, &out)
         .and_then(|()| package::<OftcController>(&lib_dir, "oftc_controller", &presets, &out))
-        .and_then(|()| package::<FidcController>(&lib_dir, "fidc_controller", &presets, &out));
+        .and_then(|()| package::<FidcController>(&lib_dir, "fidc_controller", &presets, &out))
+        .and_then(|()| package::<TrajectoryGenerator>(&lib_dir, "trajectory_generator", &presets, &out));
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
