@@ -90,6 +90,19 @@ CONTRACT = {
         + _vec("fv_nom", "parameter", FV_NOM)
         + _vec("fc_nom", "parameter", FC_NOM)
     ),
+    "TrajectoryGenerator": (
+        _vec("q_ref", "output", [None, None], "rad")
+        + _vec("qd_ref", "output", [None, None], "rad/s")
+        + _vec("qdd_ref", "output", [None, None], "rad/s2")
+        + [("shape", "parameter", 0, None, None)]
+        + _vec("amplitude", "parameter", [1.0, 1.0], "rad")
+        + _vec("frequency", "parameter", [1.0, 1.0], "Hz")
+        + _vec("phase", "parameter", [0.0, 0.0], "rad")
+        + _vec("offset", "parameter", [0.0, 0.0], "rad")
+        + _vec("q_start", "parameter", [0.0, 0.0], "rad")
+        + _vec("q_goal", "parameter", [1.0, 1.0], "rad")
+        + [("t_start", "parameter", 0.0, "s", None), ("duration", "parameter", 1.0, "s", None)]
+    ),
 }
 
 # tau(0) computed by hand from the formulas and the initial state (paper notes):

@@ -23,8 +23,10 @@ FMI2_CS_FUNCTIONS = {
     "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives", "fmi2DoStep", "fmi2CancelStep",
     "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus", "fmi2GetBooleanStatus", "fmi2GetStringStatus",
 }
-# The README's "Platform" line: linux64 binaries need glibc 2.33 or newer.
-MAX_GLIBC = (2, 33)
+# The README's "Platform" line: linux64 binaries built against the glibc 2.17 baseline
+# (manylinux2014) by tools/package, so they load on RHEL 7/8, Debian 10+, Ubuntu 18.04+.
+MAX_GLIBC = (2, 17)
+ALLOWED_NEEDED = {"libc.so.6", "libm.so.6", "libdl.so.2", "libpthread.so.0", "libgcc_s.so.1", "ld-linux-x86-64.so.2"}
 
 
 def tool(name):
@@ -60,4 +62,4 @@ def test_needs_no_newer_glibc_than_documented(shared_library):
     assert newest <= MAX_GLIBC, f"{shared_library.name} needs glibc {'.'.join(map(str, newest))} > documented {MAX_GLIBC}"
     needed = subprocess.run([tool("objdump"), "-p", str(shared_library)], capture_output=True, text=True, check=True).stdout
     libs = set(re.findall(r"NEEDED\s+(\S+)", needed))
-    assert libs <= {"libc.so.6", "libm.so.6", "libgcc_s.so.1", "ld-linux-x86-64.so.2"}, libs
+    assert libs <= ALLOWED_NEEDED, libs

@@ -17,7 +17,7 @@ DEFAULT_FMU_DIR = Path(os.environ.get("FMU_DIR", REPO_ROOT / "target" / "fmu")).
 DEFAULT_OUT = REPO_ROOT / "out"
 
 PLANT = "TwoLinkArm"
-MODELS = ["TwoLinkArm", "OftcController", "FidcController"]
+MODELS = ["TwoLinkArm", "OftcController", "FidcController", "TrajectoryGenerator"]
 
 
 def fmu_path(model: str, fmu_dir=None) -> Path:
