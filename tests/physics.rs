@@ -1064,3 +1064,160 @@ fn observer_refuses_a_step_needing_too_many_substeps() {
         .expect_err("refused");
     assert!(err.contains("internal steps"), "{err}");
 }
+
+// ---------------------------------------------------------------------------------------------
+// Bitwise regression: the paper's closed loops through the model API
+// ---------------------------------------------------------------------------------------------
+
+mod closed_loop {
+    use robot_arm_fmu::control::Reference;
+    use robot_arm_fmu::dynamics::Vec2;
+    use robot_arm_fmu::fmi::model::{Access, Causality, Model, with_start_values};
+    use robot_arm_fmu::models::{FidcController, OftcController, TwoLinkArm};
+
+    /// A parameter value, set by name through the model's declaration.
+    #[derive(Clone, Copy)]
+    pub enum Value {
+        Real(f64),
+        Integer(i32),
+        Boolean(bool),
+    }
+
+    pub fn set<M: Model>(m: &mut M, name: &str, value: Value) {
+        let var = M::VARIABLES.iter().find(|v| v.name == name).unwrap_or_else(|| panic!("no variable {name}"));
+        match (&var.access, value) {
+            (Access::Real { set: Some(s), .. }, Value::Real(x)) => s(m, x),
+            (Access::Integer { set: Some(s), .. }, Value::Integer(i)) => s(m, i),
+            (Access::Boolean { set: Some(s), .. }, Value::Boolean(b)) => s(m, b),
+            _ => panic!("{name}: wrong type or not settable"),
+        }
+    }
+
+    pub fn get<M: Model>(m: &M, name: &str) -> f64 {
+        match M::VARIABLES.iter().find(|v| v.name == name).map(|v| &v.access) {
+            Some(Access::Real { get, .. }) => get(m),
+            _ => panic!("no Real {name}"),
+        }
+    }
+
+    /// FNV-1a over the bits of every Real output and the internal state of `m`.
+    pub fn fold<M: Model>(hash: &mut u64, m: &M) {
+        let mut eat = |x: f64| {
+            for byte in x.to_bits().to_le_bytes() {
+                *hash = (*hash ^ byte as u64).wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        };
+        for v in M::VARIABLES.iter().filter(|v| v.causality == Causality::Output) {
+            if let Access::Real { get, .. } = v.access {
+                eat(get(m));
+            }
+        }
+        let mut state = vec![0.0; M::INTERNAL_STATE_LEN];
+        m.internal_state(&mut state);
+        state.into_iter().for_each(eat);
+    }
+
+    const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+    /// Controller inputs: the plant's angles (and velocities), the paper's reference at t.
+    pub trait Controller: Model {
+        fn sample(&mut self, plant: &TwoLinkArm, t: f64);
+        fn tau(&self) -> Vec2;
+    }
+
+    fn sample_common<M: Model>(c: &mut M, plant: &TwoLinkArm, t: f64) {
+        let r = Reference::paper(t);
+        for (name, x) in [
+            ("q[1]", plant.state.q[0]), ("q[2]", plant.state.q[1]),
+            ("q_ref[1]", r.q[0]), ("q_ref[2]", r.q[1]),
+            ("qd_ref[1]", r.qd[0]), ("qd_ref[2]", r.qd[1]),
+            ("qdd_ref[1]", r.qdd[0]), ("qdd_ref[2]", r.qdd[1]),
+        ] {
+            set(c, name, Value::Real(x));
+        }
+    }
+
+    impl Controller for OftcController {
+        fn sample(&mut self, plant: &TwoLinkArm, t: f64) {
+            sample_common(self, plant, t);
+        }
+        fn tau(&self) -> Vec2 {
+            Vec2::new(get(self, "tau[1]"), get(self, "tau[2]"))
+        }
+    }
+
+    impl Controller for FidcController {
+        fn sample(&mut self, plant: &TwoLinkArm, t: f64) {
+            sample_common(self, plant, t);
+            set(self, "qd[1]", Value::Real(plant.state.qd[0]));
+            set(self, "qd[2]", Value::Real(plant.state.qd[1]));
+        }
+        fn tau(&self) -> Vec2 {
+            Vec2::new(get(self, "tau[1]"), get(self, "tau[2]"))
+        }
+    }
+
+    /// The paper's Gauss–Seidel loop (controller, then plant) at the start values except
+    /// `params`, over `times` (communication points t_0 = 0, t_1, …); the FNV hash of every
+    /// output and internal state after initialization and after every step.
+    pub fn run<C: Controller>(params: &[(&str, Value)], times: &[f64]) -> u64 {
+        let mut plant: TwoLinkArm = with_start_values();
+        let mut ctl: C = with_start_values();
+        for &(name, value) in params {
+            set(&mut ctl, name, value);
+        }
+        plant.initialize(0.0).unwrap();
+        ctl.sample(&plant, 0.0);
+        ctl.initialize(0.0).unwrap();
+        let mut hash = FNV_OFFSET;
+        fold(&mut hash, &ctl);
+        fold(&mut hash, &plant);
+        for w in times.windows(2) {
+            let (t, h) = (w[0], w[1] - w[0]);
+            ctl.sample(&plant, t);
+            ctl.do_step(t, h).unwrap();
+            let tau = ctl.tau();
+            set(&mut plant, "tau[1]", Value::Real(tau[0]));
+            set(&mut plant, "tau[2]", Value::Real(tau[1]));
+            plant.do_step(t, h).unwrap();
+            fold(&mut hash, &ctl);
+            fold(&mut hash, &plant);
+        }
+        hash
+    }
+
+    /// t_k = k h exactly (as fmpy and the tools do), k = 0..=n.
+    pub fn exact_times(h: f64, n: usize) -> Vec<f64> {
+        (0..=n).map(|k| k as f64 * h).collect()
+    }
+}
+
+/// Hashes of every output of 2 s of the paper's closed loops at h = 5e-5, recorded on the code
+/// before the redesign of issues 8 and 9: refactoring must not change a single bit.
+#[test]
+fn closed_loops_are_bitwise_unchanged() {
+    use closed_loop::{Value::*, exact_times, run};
+    use robot_arm_fmu::models::{FidcController, OftcController};
+    let times = exact_times(5e-5, 40_000);
+    let beyond = [
+        ("law", Integer(1)), ("h1", Real(3.0)), ("h2", Real(3.0)), ("h3", Real(1.0)),
+        ("epsilon", Real(0.002)), ("model_inertia_scale", Real(0.175)),
+        ("Kd[1]", Real(12.5)), ("Kd[2]", Real(12.5)),
+        ("observer_friction", Boolean(true)), ("friction_compensation", Boolean(true)),
+        ("tau_max", Real(250.0)),
+    ];
+    let got = [
+        ("OFTC paper", run::<OftcController>(&[], &times)),
+        ("OFTC observer_friction", run::<OftcController>(&[("observer_friction", Boolean(true))], &times)),
+        ("OFTC extended", run::<OftcController>(&[("law", Integer(1)), ("h1", Real(3.0)), ("h2", Real(3.0)), ("h3", Real(1.0))], &times)),
+        ("OFTC beyond", run::<OftcController>(&beyond, &times)),
+        ("FIDC paper", run::<FidcController>(&[], &times)),
+    ];
+    let want: [u64; 5] = [0xd50125b97a060fe1, 0x91c0da421124fb5d, 0xa852a6043751ea58, 0x7bc8dba4cef4c4a1, 0x7ba0f5518db424a5];
+    for (name, hash) in &got {
+        println!("{name}: {hash:#018x}");
+    }
+    for ((name, hash), want) in got.iter().zip(want) {
+        assert_eq!(*hash, want, "{name}: {hash:#018x}");
+    }
+}
