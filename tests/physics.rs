@@ -1221,3 +1221,30 @@ fn closed_loops_are_bitwise_unchanged() {
         assert_eq!(*hash, want, "{name}: {hash:#018x}");
     }
 }
+
+/// The same for the plant through stick–slip cycles (break-aways, crossings, both joints at
+/// rest), at the default substep and at coarse ones that put several events in one substep.
+#[test]
+fn stick_slip_integration_is_bitwise_unchanged() {
+    let mut got = Vec::new();
+    for (amp, max_substep) in [(v(1.0, 0.1), 5e-5), (v(1.0, 0.1), 1e-3), (v(0.8, 0.004), 2.5e-4), (v(0.0, 0.01), 1e-4)] {
+        let d = Disturbance { amplitude: amp, frequency: 10.0 };
+        let mut s = ArmState::new(v(0.2, 0.2), v(0.0, 0.0));
+        let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+        let comm = 1e-3;
+        for k in 0..3000 {
+            let t = k as f64 * comm;
+            let tau = v(0.3 * (2.0 * t).sin(), 0.0);
+            s = integrate_arm(&ArmParameters::TRUE, &d, &s, &tau, t, comm, max_substep).unwrap();
+            for x in [s.q[0], s.q[1], s.qd[0], s.qd[1], s.stuck[0] as u8 as f64, s.stuck[1] as u8 as f64] {
+                for byte in x.to_bits().to_le_bytes() {
+                    hash = (hash ^ byte as u64).wrapping_mul(0x0000_0100_0000_01b3);
+                }
+            }
+        }
+        got.push(hash);
+    }
+    println!("{got:#018x?}");
+    let want: [u64; 4] = [0x4d49158ed3a4f55c, 0x6922ab44b155ccb1, 0xbd514f02292c5582, 0x9b2792f122a4c0ca];
+    assert_eq!(got, want, "{got:#018x?}");
+}
