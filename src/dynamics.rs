@@ -316,46 +316,36 @@ pub fn acceleration(params: &ArmParameters, q: &Vec2, qd: &Vec2, torque: &Vec2) 
     m.solve(&(torque - m.coriolis(qd, qd) - params.friction(qd)))
 }
 
-/// The acceleration of the hybrid model: joints at zero velocity (with `fc_i > 0`) are decided
-/// stuck or slipping as described in the module docs, then q̈ follows from the modes.
-/// `torque` is τ + τ_d. Returns q̈ and the stuck flags (`state.stuck` is not used).
-pub fn hybrid_acceleration(
-    params: &ArmParameters,
-    state: &ArmState,
-    torque: &Vec2,
-) -> (Vec2, [bool; 2]) {
-    let plant = Plant {
-        p: params,
-        d: &Disturbance::NONE,
-        tau: *torque,
-    };
-    let modes = plant.decide(&state.q, &state.qd, torque);
-    let a = plant.accel(&state.q, &state.qd, torque, &modes);
-    (a, [modes[0] == Mode::Stuck, modes[1] == Mode::Stuck])
-}
-
 /// Friction mode of one joint, frozen over a (part of a) substep.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Mode {
-    /// Slipping, Coulomb torque fc_i·s with s ∈ {−1, +1}; s = 0 for a joint with fc_i = 0.
-    Slip(f64),
-    /// Held at q̇_i = 0, q̈_i = 0.
+    /// No Coulomb friction on this joint (fc_i = 0): a smooth system, no events.
+    Frictionless,
+    /// Slipping: Coulomb torque fc_i·direction, direction ∈ {−1, +1}.
+    Slipping { direction: f64 },
+    /// Held at q̇_i = 0, q̈_i = 0 by a friction torque within [−fc_i, fc_i].
     Stuck,
 }
 
 impl Mode {
-    /// A slipping joint (with Coulomb friction) whose velocity `qd` has the opposite sign.
+    /// A slipping joint whose velocity `qd` is against its slip direction.
     #[inline]
     fn reversed(self, qd: f64) -> bool {
-        matches!(self, Mode::Slip(s) if s * qd < 0.0)
+        matches!(self, Mode::Slipping { direction } if direction * qd < 0.0)
     }
 
+    /// The sign s of the Coulomb torque fc_i·s in the equations of motion (0 unless slipping).
     #[inline]
     fn coulomb_sign(self) -> f64 {
         match self {
-            Mode::Slip(s) => s,
-            Mode::Stuck => 0.0,
+            Mode::Slipping { direction } => direction,
+            Mode::Frictionless | Mode::Stuck => 0.0,
         }
+    }
+
+    #[inline]
+    fn is_stuck(self) -> bool {
+        self == Mode::Stuck
     }
 }
 
@@ -367,6 +357,59 @@ struct Plant<'a> {
     p: &'a ArmParameters,
     d: &'a Disturbance,
     tau: Vec2,
+}
+
+/// The state at the end of one RK4 step in frozen modes, and the acceleration at its start.
+#[derive(Clone, Copy)]
+struct Rk4Step {
+    q: Vec2,
+    qd: Vec2,
+    accel_at_start: Vec2,
+}
+
+/// The part of a substep still to integrate: from (q, qd) at t over `remaining`, with τ + τ_d
+/// at t, t + remaining/2 and t + remaining.
+#[derive(Clone, Copy)]
+struct Segment {
+    q: Vec2,
+    qd: Vec2,
+    t: f64,
+    remaining: f64,
+    u: [Vec2; 3],
+}
+
+/// What ends a segment early.
+#[derive(Clone, Copy)]
+enum EventKind {
+    /// The joint's velocity reaches zero.
+    VelocityCrossing { joint: usize },
+    /// The stuck joint's holding torque λ reaches fc in `direction` = sgn λ; g = direction·λ − fc
+    /// at the segment's start (≤ 0) and end (> 0).
+    BreakAway { joint: usize, direction: f64, g_start: f64, g_end: f64 },
+}
+
+/// A first estimate of an event, `after` seconds into the segment.
+#[derive(Clone, Copy)]
+struct Event {
+    kind: EventKind,
+    after: f64,
+}
+
+/// Outcome of the search for velocity zero crossings in a segment.
+enum CrossingSearch {
+    /// The earliest crossing of a slipping joint, if any.
+    Found(Option<Event>),
+    /// The joint started the segment at rest and cannot slip in its direction at all (a tie at
+    /// the threshold): it must be held and the segment integrated again.
+    CannotSlip { joint: usize },
+}
+
+/// The state at a located event, `after` seconds into the segment.
+#[derive(Clone, Copy)]
+struct Landing {
+    q: Vec2,
+    qd: Vec2,
+    after: f64,
 }
 
 impl Plant<'_> {
@@ -395,15 +438,16 @@ impl Plant<'_> {
         accel_in_modes(&m, &r, modes)
     }
 
-    /// Modes at the current state: joints moving (or frictionless) slip with the sign of their
-    /// velocity; joints at rest with fc_i > 0 are decided from the holding torque.
+    /// Modes at the current state: frictionless joints are frictionless, moving joints slip
+    /// in the direction of their velocity; joints at rest with fc_i > 0 are decided from the
+    /// holding torque.
     fn decide(&self, q: &Vec2, qd: &Vec2, applied: &Vec2) -> [Mode; 2] {
         let fc = &self.p.fc;
         let at_rest = [fc[0] > 0.0 && qd[0] == 0.0, fc[1] > 0.0 && qd[1] == 0.0];
-        let mut modes = [Mode::Slip(0.0); 2];
+        let mut modes = [Mode::Frictionless; 2];
         for i in 0..2 {
             if !at_rest[i] && fc[i] > 0.0 {
-                modes[i] = Mode::Slip(sgn(qd[i]));
+                modes[i] = Mode::Slipping { direction: sgn(qd[i]) };
             }
         }
         if !at_rest[0] && !at_rest[1] {
@@ -424,44 +468,36 @@ impl Plant<'_> {
                 modes[i] = if lambda.abs() <= fc[i] {
                     Mode::Stuck
                 } else {
-                    Mode::Slip(sgn(lambda))
+                    Mode::Slipping { direction: sgn(lambda) }
                 };
                 modes
             }
         }
     }
 
-    /// Holding torques λ of the stuck joints in the given modes (0 for slipping joints): the
+    /// Holding torques λ of the stuck joints in the given modes (0 for the others): the
     /// friction torque that keeps q̈_i = 0, with the other joint free in its own mode.
     #[inline]
     fn holding(&self, q: &Vec2, qd: &Vec2, applied: &Vec2, modes: &[Mode; 2]) -> Vec2 {
         let m = self.p.inertia(q[1]);
         let r = self.smooth_rhs(&m, qd, applied);
         let fc = &self.p.fc;
-        match (modes[0], modes[1]) {
-            (Mode::Stuck, Mode::Stuck) => r,
-            (Mode::Stuck, Mode::Slip(s)) => {
-                Vec2::new(r[0] - m.m12 * (r[1] - fc[1] * s) / m.m22, 0.0)
+        match (modes[0].is_stuck(), modes[1].is_stuck()) {
+            (true, true) => r,
+            (true, false) => {
+                Vec2::new(r[0] - m.m12 * (r[1] - fc[1] * modes[1].coulomb_sign()) / m.m22, 0.0)
             }
-            (Mode::Slip(s), Mode::Stuck) => {
-                Vec2::new(0.0, r[1] - m.m12 * (r[0] - fc[0] * s) / m.m11)
+            (false, true) => {
+                Vec2::new(0.0, r[1] - m.m12 * (r[0] - fc[0] * modes[0].coulomb_sign()) / m.m11)
             }
-            (Mode::Slip(_), Mode::Slip(_)) => Vec2::zeros(),
+            (false, false) => Vec2::zeros(),
         }
     }
 
     /// One classic RK4 step of length dt from (q, qd) in frozen modes, with the applied torque
-    /// τ + τ_d given at the start, middle and end of the step. Also returns the acceleration
-    /// at the start (the first stage).
+    /// τ + τ_d given at the start, middle and end of the step.
     #[inline]
-    fn rk4(
-        &self,
-        q: &Vec2,
-        qd: &Vec2,
-        dt: f64,
-        modes: &[Mode; 2],
-        u: &[Vec2; 3],
-    ) -> (Vec2, Vec2, Vec2) {
+    fn rk4(&self, q: &Vec2, qd: &Vec2, dt: f64, modes: &[Mode; 2], u: &[Vec2; 3]) -> Rk4Step {
         let half = 0.5 * dt;
         let a1 = self.accel(q, qd, &u[0], modes);
         let v2 = qd + a1 * half;
@@ -471,9 +507,11 @@ impl Plant<'_> {
         let v4 = qd + a3 * dt;
         let a4 = self.accel(&(q + v3 * dt), &v4, &u[2], modes);
         let sixth = dt / 6.0;
-        let q_new = q + (qd + (v2 + v3) * 2.0 + v4) * sixth;
-        let qd_new = qd + (a1 + (a2 + a3) * 2.0 + a4) * sixth;
-        (q_new, qd_new, a1)
+        Rk4Step {
+            q: q + (qd + (v2 + v3) * 2.0 + v4) * sixth,
+            qd: qd + (a1 + (a2 + a3) * 2.0 + a4) * sixth,
+            accel_at_start: a1,
+        }
     }
 
     /// τ + τ_d at the RK4 stage times of [t, t + dt].
@@ -486,163 +524,174 @@ impl Plant<'_> {
         ]
     }
 
-    /// One substep [t0, t0 + dt] with stick–slip event handling (see the module docs). `u` is
-    /// τ + τ_d at t0, t0 + dt/2 and t0 + dt.
-    fn substep(
-        &self,
-        q0: &Vec2,
-        qd0: &Vec2,
-        t0: f64,
-        dt: f64,
-        u: &[Vec2; 3],
-    ) -> (Vec2, Vec2, [Mode; 2]) {
-        let (mut q, mut qd) = (*q0, *qd0);
-        let mut t = t0;
-        let mut remaining = dt;
-        let mut u = *u;
-        let mut modes = self.decide(&q, &qd, &u[0]);
-        let fc = &self.p.fc;
-        for _ in 0..MAX_EVENTS_PER_SUBSTEP {
-            let (q1, qd1, a0) = self.rk4(&q, &qd, remaining, &modes, &u);
-            let mut t_event = f64::INFINITY;
-            let mut event = Event::None;
-            let mut retry = false;
-            // Slip → zero velocity: the earliest sign change of a slipping joint (s·q̇_i < 0 at the end).
-            for i in 0..2 {
-                if !modes[i].reversed(qd1[i]) {
-                    continue;
-                }
-                let s = modes[i].coulomb_sign();
-                let estimate = if qd[i] != 0.0 {
-                    // secant on the velocity
-                    remaining * qd[i] / (qd[i] - qd1[i])
-                } else if s * a0[i] > 0.0 {
-                    // started from rest: q̇_i ≈ a0 τ + c τ² through q̇_i(remaining)
-                    remaining * remaining * a0[i] / (a0[i] * remaining - qd1[i])
-                } else {
-                    // Cannot slip in direction s at all (a tie at the threshold): hold it.
-                    modes[i] = Mode::Stuck;
-                    retry = true;
-                    break;
-                };
-                if estimate < t_event {
-                    t_event = estimate;
-                    event = Event::Crossing(i);
-                }
-            }
-            if retry {
+    /// The segment integrated from its start over `dt` ≤ `remaining` in frozen modes.
+    #[inline]
+    fn rk4_part(&self, seg: &Segment, dt: f64, modes: &[Mode; 2]) -> Rk4Step {
+        self.rk4(&seg.q, &seg.qd, dt, modes, &self.stage_torques(seg.t, dt))
+    }
+
+    /// Slip → zero velocity: the earliest first estimate of a sign change of a slipping
+    /// joint's velocity (direction·q̇_i < 0 at the segment's `end`).
+    fn locate_velocity_crossing(&self, seg: &Segment, end: &Rk4Step, modes: &[Mode; 2]) -> CrossingSearch {
+        let mut earliest: Option<Event> = None;
+        let rem = seg.remaining;
+        for i in 0..2 {
+            if !modes[i].reversed(end.qd[i]) {
                 continue;
             }
-            // Stick → slip: a stuck joint whose holding torque leaves [−fc_i, fc_i] by the end.
-            if modes[0] == Mode::Stuck || modes[1] == Mode::Stuck {
-                let lam1 = self.holding(&q1, &qd1, &u[2], &modes);
-                let mut lam0 = None;
-                for i in 0..2 {
-                    if modes[i] != Mode::Stuck || lam1[i].abs() <= fc[i] {
-                        continue;
-                    }
-                    let s = sgn(lam1[i]);
-                    let l0 = *lam0.get_or_insert_with(|| self.holding(&q, &qd, &u[0], &modes));
-                    let (g0, g1) = (s * l0[i] - fc[i], s * lam1[i] - fc[i]);
-                    // secant on g = s·λ_i − fc_i (g0 ≤ 0 < g1)
-                    let estimate = remaining * (g0 / (g0 - g1)).clamp(0.0, 1.0);
-                    if estimate < t_event {
-                        t_event = estimate;
-                        event = Event::BreakAway(i, s, g0, g1);
-                    }
-                }
+            let (v0, v1, a0) = (seg.qd[i], end.qd[i], end.accel_at_start[i]);
+            let after = if v0 != 0.0 {
+                // secant on the velocity
+                rem * v0 / (v0 - v1)
+            } else if modes[i].coulomb_sign() * a0 > 0.0 {
+                // started from rest: q̇_i ≈ a0 τ + c τ² through q̇_i(remaining)
+                rem * rem * a0 / (a0 * rem - v1)
+            } else {
+                return CrossingSearch::CannotSlip { joint: i };
+            };
+            if after < earliest.map_or(f64::INFINITY, |e| e.after) {
+                earliest = Some(Event { kind: EventKind::VelocityCrossing { joint: i }, after });
             }
-            let (qc, mut qdc, t_event) = match event {
-                Event::None => return (q1, qd1, modes),
-                Event::Crossing(i) => {
-                    // Refine once: Newton step on q̇_i(τ) with the frozen-mode acceleration there.
-                    let (qc, qdc, _) =
-                        self.rk4(&q, &qd, t_event, &modes, &self.stage_torques(t, t_event));
-                    let ac = self.accel(&qc, &qdc, &self.applied(t + t_event), &modes)[i];
-                    let refined = t_event - qdc[i] / ac;
-                    let (mut qc, mut qdc, mut te) = (qc, qdc, t_event);
-                    if refined.is_finite() && refined > 0.0 && refined <= remaining {
-                        te = refined;
-                        (qc, qdc, _) = self.rk4(&q, &qd, te, &modes, &self.stage_torques(t, te));
-                    }
-                    qdc[i] = 0.0;
-                    (qc, qdc, te)
+        }
+        CrossingSearch::Found(earliest)
+    }
+
+    /// Stick → slip: the earliest first estimate of a stuck joint's holding torque leaving
+    /// [−fc_i, fc_i], if it has left by the segment's `end`.
+    fn locate_break_away(&self, seg: &Segment, end: &Rk4Step, modes: &[Mode; 2]) -> Option<Event> {
+        if !modes[0].is_stuck() && !modes[1].is_stuck() {
+            return None;
+        }
+        let fc = &self.p.fc;
+        let lam_end = self.holding(&end.q, &end.qd, &seg.u[2], modes);
+        let mut lam_start = None;
+        let mut earliest: Option<Event> = None;
+        for i in 0..2 {
+            if !modes[i].is_stuck() || lam_end[i].abs() <= fc[i] {
+                continue;
+            }
+            let direction = sgn(lam_end[i]);
+            let l0 = *lam_start.get_or_insert_with(|| self.holding(&seg.q, &seg.qd, &seg.u[0], modes));
+            let (g_start, g_end) = (direction * l0[i] - fc[i], direction * lam_end[i] - fc[i]);
+            // secant on g = direction·λ_i − fc_i (g_start ≤ 0 < g_end)
+            let after = seg.remaining * (g_start / (g_start - g_end)).clamp(0.0, 1.0);
+            if after < earliest.map_or(f64::INFINITY, |e| e.after) {
+                earliest = Some(Event { kind: EventKind::BreakAway { joint: i, direction, g_start, g_end }, after });
+            }
+        }
+        earliest
+    }
+
+    /// The zero crossing refined once by a Newton step on q̇_i(τ) with the frozen-mode
+    /// acceleration at the first estimate; the joint's velocity is set to exactly 0 there.
+    fn refine_velocity_crossing(&self, seg: &Segment, joint: usize, estimate: f64, modes: &[Mode; 2]) -> Landing {
+        let at = self.rk4_part(seg, estimate, modes);
+        let a = self.accel(&at.q, &at.qd, &self.applied(seg.t + estimate), modes)[joint];
+        let refined = estimate - at.qd[joint] / a;
+        let mut landing = Landing { q: at.q, qd: at.qd, after: estimate };
+        if refined.is_finite() && refined > 0.0 && refined <= seg.remaining {
+            let at = self.rk4_part(seg, refined, modes);
+            landing = Landing { q: at.q, qd: at.qd, after: refined };
+        }
+        landing.qd[joint] = 0.0;
+        landing
+    }
+
+    /// The break-away refined once by a secant on the sub-bracket that still holds the root.
+    #[allow(clippy::too_many_arguments)]
+    fn refine_break_away(
+        &self,
+        seg: &Segment,
+        joint: usize,
+        direction: f64,
+        (g_start, g_end): (f64, f64),
+        estimate: f64,
+        modes: &[Mode; 2],
+    ) -> Landing {
+        let at = self.rk4_part(seg, estimate, modes);
+        let g = direction * self.holding(&at.q, &at.qd, &self.applied(seg.t + estimate), modes)[joint]
+            - self.p.fc[joint];
+        let refined = if g > 0.0 {
+            estimate * g_start / (g_start - g)
+        } else {
+            estimate + (seg.remaining - estimate) * (-g / (g_end - g))
+        };
+        let after = if refined.is_finite() { refined.clamp(0.0, seg.remaining) } else { estimate };
+        let at = self.rk4_part(seg, after, modes);
+        Landing { q: at.q, qd: at.qd, after }
+    }
+
+    /// One substep [t0, t0 + dt] with stick–slip event handling (see the module docs). `u` is
+    /// τ + τ_d at t0, t0 + dt/2 and t0 + dt.
+    fn substep(&self, q0: &Vec2, qd0: &Vec2, t0: f64, dt: f64, u: &[Vec2; 3]) -> (Vec2, Vec2, [Mode; 2]) {
+        let mut seg = Segment { q: *q0, qd: *qd0, t: t0, remaining: dt, u: *u };
+        let mut modes = self.decide(&seg.q, &seg.qd, &seg.u[0]);
+        for _ in 0..MAX_EVENTS_PER_SUBSTEP {
+            let end = self.rk4(&seg.q, &seg.qd, seg.remaining, &modes, &seg.u);
+            let crossing = match self.locate_velocity_crossing(&seg, &end, &modes) {
+                CrossingSearch::Found(crossing) => crossing,
+                CrossingSearch::CannotSlip { joint } => {
+                    modes[joint] = Mode::Stuck;
+                    continue;
                 }
-                Event::BreakAway(i, s, g0, g1) => {
-                    // Refine once: secant on the sub-bracket that still contains the root.
-                    let (qc, qdc, _) =
-                        self.rk4(&q, &qd, t_event, &modes, &self.stage_torques(t, t_event));
-                    let gc =
-                        s * self.holding(&qc, &qdc, &self.applied(t + t_event), &modes)[i] - fc[i];
-                    let refined = if gc > 0.0 {
-                        t_event * g0 / (g0 - gc)
-                    } else {
-                        t_event + (remaining - t_event) * (-gc / (g1 - gc))
-                    };
-                    let te = if refined.is_finite() {
-                        refined.clamp(0.0, remaining)
-                    } else {
-                        t_event
-                    };
-                    let (qc, qdc, _) = self.rk4(&q, &qd, te, &modes, &self.stage_torques(t, te));
-                    (qc, qdc, te)
+            };
+            // The earliest event; a crossing wins a tie.
+            let event = match (crossing, self.locate_break_away(&seg, &end, &modes)) {
+                (Some(c), Some(b)) => Some(if b.after < c.after { b } else { c }),
+                (c, b) => c.or(b),
+            };
+            let Some(event) = event else {
+                return (end.q, end.qd, modes);
+            };
+            let mut landing = match event.kind {
+                EventKind::VelocityCrossing { joint } => {
+                    self.refine_velocity_crossing(&seg, joint, event.after, &modes)
+                }
+                EventKind::BreakAway { joint, direction, g_start, g_end } => {
+                    self.refine_break_away(&seg, joint, direction, (g_start, g_end), event.after, &modes)
                 }
             };
             // Any other slipping joint that has crossed by now is at rest too.
             for j in 0..2 {
-                if modes[j].reversed(qdc[j]) {
-                    qdc[j] = 0.0;
+                if modes[j].reversed(landing.qd[j]) {
+                    landing.qd[j] = 0.0;
                 }
             }
-            q = qc;
-            qd = qdc;
-            t += t_event;
-            remaining -= t_event;
-            let u_now = self.applied(t);
-            let break_away = match event {
-                Event::BreakAway(i, s, ..) => Some((i, s)),
-                _ => None,
-            };
-            modes = self.decide(&q, &qd, &u_now);
-            if let Some((i, s)) = break_away {
+            seg.q = landing.q;
+            seg.qd = landing.qd;
+            seg.t += landing.after;
+            seg.remaining -= landing.after;
+            let u_now = self.applied(seg.t);
+            modes = self.decide(&seg.q, &seg.qd, &u_now);
+            if let EventKind::BreakAway { joint, direction, .. } = event.kind {
                 // The located root may sit a rounding error short of the threshold.
-                modes[i] = Mode::Slip(s);
+                modes[joint] = Mode::Slipping { direction };
             }
-            if remaining <= 1e-12 * dt {
-                return (q, qd, modes);
+            if seg.remaining <= 1e-12 * dt {
+                return (seg.q, seg.qd, modes);
             }
-            u = [u_now, self.applied(t + 0.5 * remaining), u[2]];
+            seg.u = [u_now, self.applied(seg.t + 0.5 * seg.remaining), seg.u[2]];
         }
         // Pathological: too many events in one substep. Finish it in the current modes and
         // put any joint that crossed again at rest.
-        let (q1, mut qd1, _) = self.rk4(&q, &qd, remaining, &modes, &u);
+        let mut end = self.rk4(&seg.q, &seg.qd, seg.remaining, &modes, &seg.u);
         for i in 0..2 {
-            if modes[i].reversed(qd1[i]) {
-                qd1[i] = 0.0;
+            if modes[i].reversed(end.qd[i]) {
+                end.qd[i] = 0.0;
             }
         }
-        (q1, qd1, modes)
+        (end.q, end.qd, modes)
     }
-}
-
-/// The event that ends a segment of a substep early.
-#[derive(Clone, Copy)]
-enum Event {
-    None,
-    /// Joint i's velocity reaches zero.
-    Crossing(usize),
-    /// Joint i's holding torque reaches fc_i in direction s; g = s·λ_i − fc_i at the segment ends.
-    BreakAway(usize, f64, f64, f64),
 }
 
 /// q̈ from r = τ + τ_d − C q̇ − fv∘q̇ − fc∘s in the given modes (stuck joints have q̈_i = 0).
 #[inline]
 fn accel_in_modes(m: &Inertia, r: &Vec2, modes: &[Mode; 2]) -> Vec2 {
-    match (modes[0], modes[1]) {
-        (Mode::Slip(_), Mode::Slip(_)) => m.solve(r),
-        (Mode::Stuck, Mode::Slip(_)) => Vec2::new(0.0, r[1] / m.m22),
-        (Mode::Slip(_), Mode::Stuck) => Vec2::new(r[0] / m.m11, 0.0),
-        (Mode::Stuck, Mode::Stuck) => Vec2::zeros(),
+    match (modes[0].is_stuck(), modes[1].is_stuck()) {
+        (false, false) => m.solve(r),
+        (true, false) => Vec2::new(0.0, r[1] / m.m22),
+        (false, true) => Vec2::new(r[0] / m.m11, 0.0),
+        (true, true) => Vec2::zeros(),
     }
 }
 
@@ -653,7 +702,11 @@ fn decide_both(m: &Inertia, r: &Vec2, fc: &Vec2) -> [Mode; 2] {
     if r[0].abs() <= fc[0] && r[1].abs() <= fc[1] {
         return [Mode::Stuck, Mode::Stuck];
     }
-    const CHOICES: [Mode; 3] = [Mode::Stuck, Mode::Slip(1.0), Mode::Slip(-1.0)];
+    const CHOICES: [Mode; 3] = [
+        Mode::Stuck,
+        Mode::Slipping { direction: 1.0 },
+        Mode::Slipping { direction: -1.0 },
+    ];
     let mut best = [Mode::Stuck, Mode::Stuck];
     let mut best_phi = 0.0; // Φ(0)
     for m0 in CHOICES {
@@ -770,7 +823,7 @@ pub fn integrate_arm(
         tau: *tau,
     };
     let (mut q, mut qd) = (state.q, state.qd);
-    let mut modes = [Mode::Slip(0.0); 2];
+    let mut modes = [Mode::Frictionless; 2];
     let mut u_start = plant.applied(t);
     for k in 0..n {
         let tk = t + k as f64 * hs;
@@ -786,6 +839,6 @@ pub fn integrate_arm(
     Ok(ArmState {
         q,
         qd,
-        stuck: [modes[0] == Mode::Stuck, modes[1] == Mode::Stuck],
+        stuck: [modes[0].is_stuck(), modes[1].is_stuck()],
     })
 }
