@@ -1158,9 +1158,9 @@ mod closed_loop {
     }
 
     /// The paper's Gauss–Seidel loop (controller, then plant) at the start values except
-    /// `params`, over `times` (communication points t_0 = 0, t_1, …); the FNV hash of every
+    /// `params`, over the communication steps (t_k, h_k) of `steps`; the FNV hash of every
     /// output and internal state after initialization and after every step.
-    pub fn run<C: Controller>(params: &[(&str, Value)], times: &[f64]) -> u64 {
+    pub fn run<C: Controller>(params: &[(&str, Value)], steps: &[(f64, f64)]) -> u64 {
         let mut plant: TwoLinkArm = with_start_values();
         let mut ctl: C = with_start_values();
         for &(name, value) in params {
@@ -1172,8 +1172,7 @@ mod closed_loop {
         let mut hash = FNV_OFFSET;
         fold(&mut hash, &ctl);
         fold(&mut hash, &plant);
-        for w in times.windows(2) {
-            let (t, h) = (w[0], w[1] - w[0]);
+        for &(t, h) in steps {
             ctl.sample(&plant, t);
             ctl.do_step(t, h).unwrap();
             let tau = ctl.tau();
@@ -1186,9 +1185,9 @@ mod closed_loop {
         hash
     }
 
-    /// t_k = k h exactly (as fmpy and the tools do), k = 0..=n.
-    pub fn exact_times(h: f64, n: usize) -> Vec<f64> {
-        (0..=n).map(|k| k as f64 * h).collect()
+    /// (t_k, h) with t_k = k h and h itself, k < n (as fmpy and the tools call fmi2DoStep).
+    pub fn exact_steps(h: f64, n: usize) -> Vec<(f64, f64)> {
+        (0..n).map(|k| (k as f64 * h, h)).collect()
     }
 }
 
@@ -1196,9 +1195,9 @@ mod closed_loop {
 /// before the redesign of issues 8 and 9: refactoring must not change a single bit.
 #[test]
 fn closed_loops_are_bitwise_unchanged() {
-    use closed_loop::{Value::*, exact_times, run};
+    use closed_loop::{Value::*, exact_steps, run};
     use robot_arm_fmu::models::{FidcController, OftcController};
-    let times = exact_times(5e-5, 40_000);
+    let times = exact_steps(5e-5, 40_000);
     let beyond = [
         ("law", Integer(1)), ("h1", Real(3.0)), ("h2", Real(3.0)), ("h3", Real(1.0)),
         ("epsilon", Real(0.002)), ("model_inertia_scale", Real(0.175)),
@@ -1213,7 +1212,7 @@ fn closed_loops_are_bitwise_unchanged() {
         ("OFTC beyond", run::<OftcController>(&beyond, &times)),
         ("FIDC paper", run::<FidcController>(&[], &times)),
     ];
-    let want: [u64; 5] = [0xd50125b97a060fe1, 0x91c0da421124fb5d, 0xa852a6043751ea58, 0x7bc8dba4cef4c4a1, 0x7ba0f5518db424a5];
+    let want: [u64; 5] = [0xed02c4f18fe1e6d9, 0x75144a5fc363a1f5, 0x4d72d5684471d4a8, 0xd2a04e9de2e2c0c9, 0x7cc8aa2580d60c71];
     for (name, hash) in &got {
         println!("{name}: {hash:#018x}");
     }
