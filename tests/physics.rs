@@ -767,10 +767,11 @@ fn initial_torques_match_hand_values() {
     let q = v(0.2, 0.2);
     let r = Reference::paper(0.0);
     let oftc = oftc_torque(
-        &ArmParameters::NOMINAL,
+        &NominalAt::new(&ArmParameters::NOMINAL, &q),
         &FiniteTimeGains::OFTC_PAPER,
-        &q,
+        &OftcOptions::PAPER,
         &v(0.0, 0.0),
+        None,
         &r,
     );
     let fidc = fidc_torque(
@@ -819,7 +820,8 @@ fn controllers_match_their_equations() {
         - Mat2::from_diagonal(&g.kd) * sigv(qd - r.qd, g.alpha2())
         + m0 * r.qdd
         + p0.coriolis_matrix(&q, &r.qd) * r.qd;
-    assert!((oftc_torque(&p0, &g, &q, &qd, &r) - want).amax() < 1e-12);
+    let oftc = oftc_torque(&NominalAt::new(&p0, &q), &g, &OftcOptions::PAPER, &qd, None, &r);
+    assert!((oftc - want).amax() < 1e-12);
     let g = FiniteTimeGains::FIDC_PAPER;
     let want = m0
         * (r.qdd
@@ -851,6 +853,7 @@ fn observer_matches_matrix_exponential_solution() {
             h1: 2.0,
             h2: 1.5,
             epsilon: 0.004,
+            ..ObserverGains::PAPER
         },
     ] {
         let obs0 = HighGainObserver {
@@ -858,9 +861,9 @@ fn observer_matches_matrix_exponential_solution() {
             qd_hat: v(0.5, -1.0),
         };
         let h = 0.05;
-        let obs = obs0
-            .advanced(&p0, &g, false, &q, &tau, h, OBSERVER_MAX_SUBSTEP)
-            .unwrap();
+        // the FMU's substep rule
+        let held = HeldInputs::new(&NominalAt::new(&p0, &q), &g, false, &tau);
+        let obs = obs0.advanced(&held, h, HighGainObserver::max_substep(&g)).unwrap();
         let (k1, k2) = (g.h1 / g.epsilon, g.h2 / (g.epsilon * g.epsilon));
         for i in 0..2 {
             let a = Matrix3::new(
@@ -883,8 +886,9 @@ fn observer_matches_matrix_exponential_solution() {
                 g.epsilon,
                 i + 1
             );
-            // states of order 10 rad/s: ~1e-10 relative
-            assert!(err < 2e-9, "joint {i}, {g:?}: {err:e}");
+            // At the FMU's substep (|λ|·substep ≤ 0.05 here) and states of order 10 rad/s:
+            // ~4e-8 relative, far below the estimation error of the paper's loop (~1 rad/s).
+            assert!(err < 2e-6, "joint {i}, {g:?}: {err:e}");
         }
     }
 }
@@ -897,8 +901,9 @@ fn observer_friction_variant_subtracts_f0() {
         qd_hat: v(0.7, -1.2),
     };
     let (q, tau) = (v(0.2, 0.2), v(0.3, 0.1));
-    let (a1, a2) = obs.derivative(&p0, &ObserverGains::PAPER, false, &q, &tau);
-    let (b1, b2) = obs.derivative(&p0, &ObserverGains::PAPER, true, &q, &tau);
+    let at = NominalAt::new(&p0, &q);
+    let (a1, a2) = obs.derivative(&HeldInputs::new(&at, &ObserverGains::PAPER, false, &tau));
+    let (b1, b2) = obs.derivative(&HeldInputs::new(&at, &ObserverGains::PAPER, true, &tau));
     assert_eq!(a1, b1);
     let minv_f = p0.mass_matrix(&q).try_inverse().unwrap() * p0.friction(&obs.qd_hat);
     assert!((a2 - b2 - minv_f).amax() < 1e-10);
@@ -916,16 +921,8 @@ fn observer_friction_variant_subtracts_f0() {
         }
     );
     assert!(
-        obs.advanced(
-            &p0,
-            &ObserverGains::PAPER,
-            false,
-            &q,
-            &v(f64::NAN, 0.0),
-            5e-5,
-            1e-4
-        )
-        .is_err()
+        obs.advanced(&HeldInputs::new(&at, &ObserverGains::PAPER, false, &v(f64::NAN, 0.0)), 5e-5, 1e-4)
+            .is_err()
     );
 }
 
@@ -949,17 +946,8 @@ fn observer_run(
     for k in 0..n {
         let t = k as f64 * t_comm;
         let tau = v(0.05 * (3.0 * t).sin(), 0.02 * (2.0 * t).cos());
-        obs = obs
-            .advanced(
-                &ArmParameters::NOMINAL,
-                &g,
-                false,
-                &s.q,
-                &tau,
-                t_comm,
-                OBSERVER_MAX_SUBSTEP,
-            )
-            .unwrap();
+        let held = HeldInputs::new(&NominalAt::new(&ArmParameters::NOMINAL, &s.q), &g, false, &tau);
+        obs = obs.advanced(&held, t_comm, HighGainObserver::max_substep(&g)).unwrap();
         s = integrate_arm(plant, d, &s, &tau, t, t_comm, DEFAULT_MAX_SUBSTEP).unwrap();
         let t1 = (k + 1) as f64 * t_comm;
         let err = (obs.qd_hat - s.qd).amax();
@@ -1059,9 +1047,8 @@ fn absurdly_long_step_is_refused_quickly() {
 fn observer_refuses_a_step_needing_too_many_substeps() {
     let observer = HighGainObserver::new(Vec2::new(0.2, 0.2));
     let q = Vec2::new(0.2, 0.2);
-    let err = observer
-        .advanced(&ArmParameters::NOMINAL, &ObserverGains::PAPER, false, &q, &Vec2::zeros(), 5e-5, 5e-14)
-        .expect_err("refused");
+    let held = HeldInputs::new(&NominalAt::new(&ArmParameters::NOMINAL, &q), &ObserverGains::PAPER, false, &Vec2::zeros());
+    let err = observer.advanced(&held, 5e-5, 5e-14).expect_err("refused");
     assert!(err.contains("internal steps"), "{err}");
 }
 

@@ -2,8 +2,8 @@
 //! observer eq. (22). Needs only the measured angles.
 
 use crate::control::{
-    ExtendedHighGainObserver, ExtendedObserverGains, FiniteTimeGains, HighGainObserver, ObserverGains,
-    OftcOptions, Reference, oftc_torque, oftc_torque_extended, oftc_torque_m, scaled_inertia,
+    ExtendedHighGainObserver, FiniteTimeGains, HeldInputs, HighGainObserver, Law, NominalAt, Observer, ObserverEstimate,
+    ObserverGains, OftcOptions, Reference, oftc_torque, scaled_inertia,
 };
 use crate::dynamics::{ArmParameters, Vec2};
 use crate::fmi::model::{Model, Unit::*, Variable};
@@ -15,21 +15,19 @@ pub struct OftcController {
     pub q: Vec2,
     pub reference: Reference,
     pub gains: FiniteTimeGains,
+    /// h1, h2, epsilon (and h3, used by the extended observer only).
     pub observer_gains: ObserverGains,
     pub nominal: ArmParameters,
     pub observer_friction: bool,
-    pub observer: HighGainObserver,
+    /// p1_hat, p2_hat and sigma_hat (0 unless the law's observer estimates it).
+    pub observer: ObserverEstimate,
     pub tau: Vec2,
     // --- beyond the paper (issue 5); the defaults select the paper's law exactly ---------
     /// Which observer and law: [`LAW_PAPER`] or [`LAW_EXTENDED`] (the `law` parameter).
     pub law: i32,
-    /// h3 of the extended observer.
-    pub h3: f64,
     /// Scale s of the inertial parameters used by observer and control-law model terms.
     pub model_inertia_scale: f64,
     pub options: OftcOptions,
-    /// Estimate of the lumped uncertainty (extended observer only; 0 otherwise).
-    pub sigma_hat: Vec2,
 }
 
 /// tau[i] in Initialization Mode: eq. (23) with q̂̇ = 0, row i (σ̂ = 0 and F0(0) = 0 there, so the
@@ -44,52 +42,44 @@ macro_rules! tau_dependencies {
 }
 
 /// `law` = 0: the paper's high-gain observer eq. (22) and OFTC eq. (23).
-pub const LAW_PAPER: i32 = 0;
+pub const LAW_PAPER: i32 = Law::Paper as i32;
 /// `law` = 1: Khalil's extended high-gain observer (third state sigma_hat, cancelled in τ).
-pub const LAW_EXTENDED: i32 = 1;
+pub const LAW_EXTENDED: i32 = Law::Extended as i32;
+
+/// What the controller does at a communication point.
+#[derive(Clone, Copy)]
+enum Action {
+    /// τ(t0) from the inputs (Initialization Mode).
+    Initialize,
+    /// τ(t) held over [t, t+h] and the observer across the step.
+    Step { h: f64 },
+}
 
 impl OftcController {
-    /// RK4 substep of the observer: a small fraction of its time constant ε/h1.
-    fn observer_substep(&self) -> f64 {
-        let g = &self.observer_gains;
-        0.05 * g.epsilon / g.h1.max(g.h2.sqrt()).max(1.0)
-    }
-
-    /// True with the default parameters: eqs. (22), (23) exactly as printed, through the
-    /// original code path (so the outputs are bitwise those of the paper's law).
-    fn is_paper_law(&self) -> bool {
-        self.law == LAW_PAPER && self.model_inertia_scale == 1.0 && self.options == OftcOptions::PAPER
-    }
-
-    fn torque(&self) -> Result<Vec2, String> {
-        let tau = if self.is_paper_law() {
-            oftc_torque(&self.nominal, &self.gains, &self.q, &self.observer.qd_hat, &self.reference)
-        } else {
-            let model = scaled_inertia(&self.nominal, self.model_inertia_scale);
-            let sigma = if self.law == LAW_EXTENDED { Some(&self.sigma_hat) } else { None };
-            oftc_torque_extended(&model, &self.gains, &self.options, &self.q, &self.observer.qd_hat, sigma, &self.reference)
-        };
-        nonfinite("tau", &tau)?;
-        Ok(tau)
-    }
-
-    fn extended_gains(&self) -> ExtendedObserverGains {
-        let g = &self.observer_gains;
-        ExtendedObserverGains { h1: g.h1, h2: g.h2, h3: self.h3, epsilon: g.epsilon }
-    }
-
-    /// The observer across one step, beyond-the-paper path: (observer, sigma_hat) after it.
-    fn advance_beyond(&self, tau: &Vec2, h: f64) -> Result<(HighGainObserver, Vec2), String> {
-        let model = scaled_inertia(&self.nominal, self.model_inertia_scale);
-        if self.law == LAW_EXTENDED {
-            let gains = self.extended_gains();
-            let x = ExtendedHighGainObserver { q_hat: self.observer.q_hat, qd_hat: self.observer.qd_hat, sigma_hat: self.sigma_hat };
-            let x = x.advanced(&model, &gains, self.observer_friction, &self.q, tau, h, ExtendedHighGainObserver::substep(&gains))?;
-            Ok((HighGainObserver { q_hat: x.q_hat, qd_hat: x.qd_hat }, x.sigma_hat))
-        } else {
-            let o = self.observer.advanced(&model, &self.observer_gains, self.observer_friction, &self.q, tau, h, self.observer_substep())?;
-            Ok((o, Vec2::zeros()))
+    /// The one place where `law` selects code: each law is an observer type, and everything
+    /// else (the torque, the substep rule, the RK4) is shared.
+    fn act(&mut self, action: Action) -> Result<(), String> {
+        match Law::from_parameter(self.law)? {
+            Law::Paper => self.act_with::<HighGainObserver>(action),
+            Law::Extended => self.act_with::<ExtendedHighGainObserver>(action),
         }
+    }
+
+    /// τ from the estimate at t by the one torque [`oftc_torque`]; then, for a step, the
+    /// observer `O` across it with q and τ held. On Err nothing is changed.
+    #[inline]
+    fn act_with<O: Observer>(&mut self, action: Action) -> Result<(), String> {
+        let model = scaled_inertia(&self.nominal, self.model_inertia_scale);
+        let at = NominalAt::new(&model, &self.q);
+        let observer = O::from_estimate(&self.observer);
+        let tau = oftc_torque(&at, &self.gains, &self.options, observer.qd_hat(), observer.lumped_uncertainty(), &self.reference);
+        nonfinite("tau", &tau)?;
+        if let Action::Step { h } = action {
+            let held = HeldInputs::new(&at, &self.observer_gains, self.observer_friction, &tau);
+            self.observer = observer.advanced(&held, h, O::max_substep(&self.observer_gains))?.estimate();
+        }
+        self.tau = tau;
+        Ok(())
     }
 }
 
@@ -140,7 +130,7 @@ impl Model for OftcController {
         // --- beyond the paper: the defaults keep eqs. (22), (23) exactly -------------------
         integer_parameter!("law", Fixed, LAW_PAPER, [LAW_PAPER, LAW_EXTENDED], |m| m.law,
             "Observer and control law: 0 = the paper's high-gain observer eq. (22) with OFTC eq. (23); 1 = Khalil's extended high-gain observer: a third state sigma_hat (dsigma_hat/dt = (h3/epsilon^3)(q - p1_hat), added to dp2_hat/dt) estimates the lumped uncertainty, and tau -= M(q) sat(sigma_hat) cancels it"),
-        real!("h3", Parameter, Tunable, None, 1.0, [1e-6, 1e6], |m| m.h3,
+        real!("h3", Parameter, Tunable, None, 1.0, [1e-6, 1e6], |m| m.observer_gains.h3,
             "Extended observer gain h3 (s^3 + h1 s^2 + h2 s + h3 Hurwitz: h1 h2 > h3 > 0; critically damped: h1 = h2 = 3, h3 = 1)"),
         boolean_parameter!("friction_compensation", Fixed, false, |m| m.options.friction_compensation,
             "If true, tau += F0(v), the nominal friction at the (saturated) velocity estimate v; false is the paper's eq. (23)"),
@@ -152,9 +142,9 @@ impl Model for OftcController {
             "Saturation of sigma_hat in the control law's cancellation; 1e9 = off"),
         real!("tau_max", Parameter, Tunable, Some(NewtonMetre), 1e9, [1e-3, 1e12], |m| m.options.tau_max,
             "Saturation |tau_i| <= tau_max of the control torque; 1e9 = off"),
-        real_output!("sigma_hat[1]", Some(RadPerSecondSquared), |m| m.sigma_hat[0], [],
+        real_output!("sigma_hat[1]", Some(RadPerSecondSquared), |m| m.observer.sigma_hat[0], [],
             "Extended observer estimate of the lumped uncertainty (acceleration) of joint 1 at the end of the step; 0 unless law = 1"),
-        real_output!("sigma_hat[2]", Some(RadPerSecondSquared), |m| m.sigma_hat[1], [],
+        real_output!("sigma_hat[2]", Some(RadPerSecondSquared), |m| m.observer.sigma_hat[1], [],
             "Extended observer estimate of the lumped uncertainty of joint 2; 0 unless law = 1"),
     ];
 
@@ -166,70 +156,49 @@ impl Model for OftcController {
             observer_gains: ObserverGains::PAPER,
             nominal: ArmParameters::NOMINAL,
             observer_friction: false,
-            observer: HighGainObserver::new(Vec2::zeros()),
+            observer: ObserverEstimate::new(Vec2::zeros()),
             tau: Vec2::zeros(),
             law: LAW_PAPER,
-            h3: 1.0,
             model_inertia_scale: 1.0,
             options: OftcOptions::PAPER,
-            sigma_hat: Vec2::zeros(),
         }
     }
 
     fn validate_parameters(&self) -> Result<(), String> {
+        Law::from_parameter(self.law)?;
         self.nominal.validate().map_err(|e| format!("nominal model: {e}"))
     }
 
     fn initialize(&mut self, _start_time: f64) -> Result<(), String> {
-        // p1_hat(t0) = measured q(t0), p2_hat(t0) = 0.
-        self.observer = HighGainObserver::new(self.q);
-        self.sigma_hat = Vec2::zeros();
-        self.tau = self.torque()?;
-        Ok(())
+        // p1_hat(t0) = measured q(t0), p2_hat(t0) = 0, sigma_hat(t0) = 0.
+        self.observer = ObserverEstimate::new(self.q);
+        self.act(Action::Initialize)
     }
 
     fn do_step(&mut self, _t: f64, h: f64) -> Result<(), String> {
-        if self.is_paper_law() {
-            // one M0(q) for the torque and the observer step: one sin_cos instead of two
-            let m0 = self.nominal.inertia(self.q[1]);
-            let tau = oftc_torque_m(&m0, &self.gains, &self.q, &self.observer.qd_hat, &self.reference);
-            nonfinite("tau", &tau)?;
-            let observer = self.observer.advanced_m(
-                &m0,
-                &self.nominal,
-                &self.observer_gains,
-                self.observer_friction,
-                &self.q,
-                &tau,
-                h,
-                self.observer_substep(),
-            )?;
-            self.tau = tau;
-            self.observer = observer;
-            return Ok(());
-        }
-        let tau = self.torque()?;
-        let (observer, sigma_hat) = self.advance_beyond(&tau, h)?;
-        (self.tau, self.observer, self.sigma_hat) = (tau, observer, sigma_hat);
-        Ok(())
+        self.act(Action::Step { h })
     }
 
     const INTERNAL_STATE_LEN: usize = 8;
 
     fn internal_state(&self, out: &mut [f64]) {
-        let (o, t, s) = (&self.observer, &self.tau, &self.sigma_hat);
+        let (o, t) = (&self.observer, &self.tau);
+        let s = &o.sigma_hat;
         out.copy_from_slice(&[o.q_hat[0], o.q_hat[1], o.qd_hat[0], o.qd_hat[1], t[0], t[1], s[0], s[1]]);
     }
 
     fn set_internal_state(&mut self, x: &[f64]) -> Result<(), String> {
-        let observer = HighGainObserver { q_hat: Vec2::new(x[0], x[1]), qd_hat: Vec2::new(x[2], x[3]) };
+        let observer = ObserverEstimate {
+            q_hat: Vec2::new(x[0], x[1]),
+            qd_hat: Vec2::new(x[2], x[3]),
+            sigma_hat: Vec2::new(x[6], x[7]),
+        };
         let tau = Vec2::new(x[4], x[5]);
-        let sigma_hat = Vec2::new(x[6], x[7]);
         nonfinite("q_hat", &observer.q_hat)?;
         nonfinite("qd_hat", &observer.qd_hat)?;
         nonfinite("tau", &tau)?;
-        nonfinite("sigma_hat", &sigma_hat)?;
-        (self.observer, self.tau, self.sigma_hat) = (observer, tau, sigma_hat);
+        nonfinite("sigma_hat", &observer.sigma_hat)?;
+        (self.observer, self.tau) = (observer, tau);
         Ok(())
     }
 }
@@ -251,18 +220,18 @@ mod tests {
             m.reference = Reference::paper(t);
             m.do_step(t, h).unwrap();
             let o = &m.observer;
-            out.push([m.tau[0], m.tau[1], o.q_hat[0], o.q_hat[1], o.qd_hat[0], o.qd_hat[1], m.sigma_hat[0], m.sigma_hat[1]]);
+            out.push([m.tau[0], m.tau[1], o.q_hat[0], o.q_hat[1], o.qd_hat[0], o.qd_hat[1], o.sigma_hat[0], o.sigma_hat[1]]);
         }
         out
     }
 
-    /// The defaults are the paper's law: the same numbers as the paper's functions called directly.
+    /// The defaults are the paper's law: the same numbers as eq. (23) and the observer eq. (22)
+    /// called directly with the paper's options.
     #[test]
     fn defaults_are_bitwise_the_paper_law() {
         for friction in [false, true] {
             let mut m: OftcController = with_start_values();
             m.observer_friction = friction;
-            assert!(m.is_paper_law());
             let got = drive(&mut m, 2000);
             let (nominal, gains, og) = (ArmParameters::NOMINAL, FiniteTimeGains::OFTC_PAPER, ObserverGains::PAPER);
             let mut obs = HighGainObserver::new(Vec2::new(0.2, 0.2));
@@ -270,26 +239,33 @@ mod tests {
             for (k, row) in got.iter().enumerate() {
                 let t = k as f64 * h;
                 let q = Vec2::new(0.2 + 0.8 * (6.0 * t).sin(), 0.2 + 0.9 * (6.5 * t).sin());
-                let tau = oftc_torque(&nominal, &gains, &q, &obs.qd_hat, &Reference::paper(t));
-                obs = obs.advanced(&nominal, &og, friction, &q, &tau, h, 0.05 * og.epsilon).unwrap();
+                let at = NominalAt::new(&nominal, &q);
+                let tau = oftc_torque(&at, &gains, &OftcOptions::PAPER, &obs.qd_hat, None, &Reference::paper(t));
+                obs = obs.advanced(&HeldInputs::new(&at, &og, friction, &tau), h, 0.05 * og.epsilon).unwrap();
                 let want = [tau[0], tau[1], obs.q_hat[0], obs.q_hat[1], obs.qd_hat[0], obs.qd_hat[1], 0.0, 0.0];
                 assert_eq!(row.map(f64::to_bits), want.map(f64::to_bits), "step {k}");
             }
         }
     }
 
-    /// Every option at a value that cannot act gives the paper's numbers too (through the
-    /// extended path): saturation limits far away, s = 1, no compensation.
+    /// Every option at a value that cannot act gives the paper's numbers bit for bit: saturation
+    /// limits that are not reached return their argument, s = 1 multiplies exactly, the
+    /// compensation is off; the law alone selects the code.
     #[test]
     fn inactive_options_reproduce_the_paper_law() {
-        let mut a: OftcController = with_start_values();
-        let mut b: OftcController = with_start_values();
-        b.options.tau_max = 1e8; // not the default: takes the beyond-paper path, never acts
-        assert!(!b.is_paper_law());
-        let (ra, rb) = (drive(&mut a, 2000), drive(&mut b, 2000));
-        for (x, y) in ra.iter().zip(&rb) {
-            for i in 0..8 {
-                assert!((x[i] - y[i]).abs() <= 1e-12 * (1.0 + x[i].abs()), "{x:?} vs {y:?}");
+        let reference = drive(&mut with_start_values(), 2000);
+        let variants: [fn(&mut OftcController); 4] = [
+            |m| m.options.tau_max = 1e8,
+            |m| m.options.qd_hat_max = 1e5,
+            |m| m.options.sigma_hat_max = 1.0, // no σ̂ in the paper's law
+            |m| m.observer_gains.h3 = 20.0,    // not used by the paper's observer
+        ];
+        for (i, change) in variants.iter().enumerate() {
+            let mut b: OftcController = with_start_values();
+            change(&mut b);
+            let rb = drive(&mut b, 2000);
+            for (k, (x, y)) in reference.iter().zip(&rb).enumerate() {
+                assert_eq!(x.map(f64::to_bits), y.map(f64::to_bits), "variant {i}, step {k}");
             }
         }
     }
@@ -298,7 +274,7 @@ mod tests {
     fn extended_observer_estimates_and_cancels() {
         let mut m: OftcController = with_start_values();
         m.law = LAW_EXTENDED;
-        m.observer_gains = ObserverGains { h1: 3.0, h2: 3.0, epsilon: 0.01 };
+        m.observer_gains = ObserverGains { h1: 3.0, h2: 3.0, h3: 1.0, epsilon: 0.01 };
         let rows = drive(&mut m, 4000);
         let last = rows.last().unwrap();
         assert!(last[6] != 0.0 && last[7] != 0.0 && last.iter().all(|x| x.is_finite()));
@@ -307,7 +283,7 @@ mod tests {
         m.internal_state(&mut internal);
         let mut n: OftcController = with_start_values();
         n.set_internal_state(&internal).unwrap();
-        assert_eq!(n.sigma_hat, m.sigma_hat);
+        assert_eq!(n.observer.sigma_hat, m.observer.sigma_hat);
     }
 
     #[test]
@@ -320,5 +296,13 @@ mod tests {
         assert_eq!(m.tau, Vec2::new(50.0, 50.0)); // unsaturated: 228 N.m
         m.do_step(0.0, 5e-5).unwrap();
         assert!(m.tau.amax() <= 50.0);
+    }
+
+    #[test]
+    fn an_unknown_law_is_refused() {
+        let mut m: OftcController = with_start_values();
+        m.law = 7;
+        assert!(m.validate_parameters().is_err());
+        assert!(m.initialize(0.0).is_err() && m.do_step(0.0, 5e-5).is_err());
     }
 }
