@@ -11,7 +11,7 @@
 //!
 //! [`integrate_arm`] advances the arm over one communication step `[t, t + h]` with the
 //! control torque τ held constant and the disturbance τ_d(t) evaluated in continuous time. It
-//! uses classic fourth-order Runge–Kutta on `n = ceil(h / max_substep)` equal substeps, so the
+//! uses classic fourth-order Runge–Kutta on [`substep_count`] `n ≈ ceil(h / max_substep)` equal substeps, so the
 //! internal time points are `t + k·h/n` and τ_d is evaluated at the RK4 stage times.
 //!
 //! # Coulomb friction: a hybrid (stick–slip) model
@@ -767,11 +767,17 @@ fn state_ok(q: &Vec2, qd: &Vec2) -> bool {
 /// for more gets an error instead of a call that seems to hang.
 pub const MAX_SUBSTEPS: f64 = 1e7;
 
-/// Number of equal substeps of at most `max_substep` (up to rounding) covering `h`, or why
-/// there would be too many. The relative slack keeps importers whose h is a few ulp off
-/// (libcosim's integer nanoseconds) on the same substep count, hence on the same results.
+/// Relative slack of [`substep_count`]. Importers pass steps that are a little off the nominal
+/// h: OMSimulator h_k = fl(t_k + h) − t_k, up to ~1.5e-11 relative at 5e-5 s over 10 s;
+/// libcosim integer nanoseconds. 1e-9 keeps every such step on the nominal count, hence on the
+/// same results, for t up to ~1e3 s at 5e-5 s.
+pub const SUBSTEP_SLACK: f64 = 1e-9;
+
+/// The one substep count, of the plant and of every observer: the fewest equal substeps
+/// covering `h` that are no longer than `max_substep·(1 + SUBSTEP_SLACK)`,
+/// n = max(1, ceil(h/max_substep · (1 − SUBSTEP_SLACK))), or Err if n > [`MAX_SUBSTEPS`].
 pub fn substep_count(h: f64, max_substep: f64) -> Result<f64, String> {
-    let n = (h / max_substep * (1.0 - 1e-12)).ceil().max(1.0);
+    let n = (h / max_substep * (1.0 - SUBSTEP_SLACK)).ceil().max(1.0);
     if n > MAX_SUBSTEPS {
         return Err(format!(
             "a step of h = {h:e} s needs {n:e} internal steps of at most {max_substep:e} s (limit {MAX_SUBSTEPS:e}); use a shorter communication step"
@@ -781,7 +787,7 @@ pub fn substep_count(h: f64, max_substep: f64) -> Result<f64, String> {
 }
 
 /// Integrates the arm over [t, t+h] with the control torque `tau` held constant and the
-/// disturbance evaluated in continuous time, using `n = ceil(h/max_substep)` equal RK4
+/// disturbance evaluated in continuous time, using n = [`substep_count`] ≈ ceil(h/max_substep) equal RK4
 /// substeps with stick–slip handling (module docs). Returns the state at t+h; pure.
 ///
 /// Returns Err(reason) if the state becomes non-finite or absurd (|q_i| > 1e4 rad or

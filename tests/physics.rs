@@ -1234,3 +1234,121 @@ fn stick_slip_integration_is_bitwise_unchanged() {
     let want: [u64; 4] = [0x4d49158ed3a4f55c, 0x6922ab44b155ccb1, 0xbd514f02292c5582, 0x9b2792f122a4c0ca];
     assert_eq!(got, want, "{got:#018x?}");
 }
+
+// ---------------------------------------------------------------------------------------------
+// Issue 9: substep counts robust to round-off in h
+// ---------------------------------------------------------------------------------------------
+
+/// t_{k+1} = fl(t_k + h) from t_0 = 0, k = 0..=n: the communication points of OMSimulator,
+/// whose steps h_k = t_{k+1} − t_k differ from h by up to ~1e-11 relative.
+fn accumulated_times(h: f64, n: usize) -> Vec<f64> {
+    let mut t = vec![0.0; n + 1];
+    for k in 0..n {
+        t[k + 1] = t[k] + h;
+    }
+    t
+}
+
+/// (t_k, h_k) of a sequence of communication points.
+fn steps_of(times: &[f64]) -> impl Iterator<Item = (f64, f64)> + '_ {
+    times.windows(2).map(|w| (w[0], w[1] - w[0]))
+}
+
+/// Gains whose substep is exactly h/n for h = `h_over_n`·n (the count is on a boundary).
+fn boundary_gains(h1: f64, epsilon: f64) -> ObserverGains {
+    ObserverGains { h1, h2: h1, h3: 1.0, epsilon }
+}
+
+/// Every h_k of the OMSimulator sequences gets the substep count of the exact h: for the plant
+/// (internal_step = h = 5e-5 and = 0.01) and for both observers at their FMU substep, with
+/// counts exactly on a boundary (h = n·max_substep).
+#[test]
+fn substep_counts_are_robust_to_round_off_in_h() {
+    let paper = HighGainObserver::max_substep(&boundary_gains(1.0, 1e-3));
+    let extended = ExtendedHighGainObserver::max_substep(&boundary_gains(3.0, 3e-3));
+    let beyond = ExtendedHighGainObserver::max_substep(&boundary_gains(3.0, 0.002));
+    for (name, h, max_substep, n, t_end) in [
+        ("plant, internal_step = h = 5e-5", 5e-5, 5e-5, 1.0, 10.0),
+        ("plant, internal_step = h = 0.01", 0.01, 0.01, 1.0, 200.0),
+        ("paper observer, h = max_substep", paper, paper, 1.0, 10.0),
+        ("extended observer, h = 2 max_substep", 2.0 * extended, extended, 2.0, 10.0),
+        ("beyond observer (eps 2 ms), h = 5e-5", 5e-5, beyond, 2.0, 10.0),
+    ] {
+        assert_eq!(substep_count(h, max_substep), Ok(n), "{name}: exact h");
+        let times = accumulated_times(h, (t_end / h).round() as usize);
+        let mut worst = 0.0f64;
+        for (t, hk) in steps_of(&times) {
+            worst = worst.max((hk / h - 1.0).abs());
+            assert_eq!(substep_count(hk, max_substep), Ok(n), "{name}: t = {t}, h_k = {hk:e}");
+        }
+        eprintln!("{name}: max |h_k/h - 1| = {worst:.1e} over {t_end} s, always {n} substep(s)");
+        // at 50 µs, more than the slack of the old rule ceil(h/max_substep·(1 − 1e-12))
+        assert!(h > 1e-3 || worst > 1e-12, "{name}: {worst:e}");
+    }
+}
+
+/// The same through the model API (`Model::do_step` with t_k, h_k as OMSimulator calls it):
+/// TwoLinkArm with internal_step = h is bitwise the plant forced to one substep per step, and
+/// OftcController (paper and extended law) is bitwise its equations integrated in the count of
+/// the exact h.
+#[test]
+fn models_take_the_exact_h_substep_count_under_round_off() {
+    use closed_loop::{Value::*, set};
+    use robot_arm_fmu::fmi::model::{Model, with_start_values};
+    use robot_arm_fmu::models::{OftcController, TwoLinkArm};
+
+    for (h, t_end) in [(5e-5, 4.0), (0.01, 200.0)] {
+        let times = accumulated_times(h, (t_end / h).round() as usize);
+        let mut a: TwoLinkArm = with_start_values();
+        set(&mut a, "internal_step", Real(h));
+        let mut one = a.clone();
+        one.internal_step = 1.0; // one substep per step whatever h_k
+        a.initialize(0.0).unwrap();
+        one.initialize(0.0).unwrap();
+        for (t, hk) in steps_of(&times) {
+            let tau = v(0.3 * (2.0 * t).sin(), 0.01 * (3.0 * t).cos());
+            a.tau = tau;
+            one.tau = tau;
+            a.do_step(t, hk).unwrap();
+            one.do_step(t, hk).unwrap();
+            assert_eq!(a.state, one.state, "h = {h}, t = {t}");
+        }
+    }
+
+    /// OftcController with `params` against its equations with `n` substeps per step.
+    fn check<O: Observer>(params: &[(&str, closed_loop::Value)], h: f64, n: f64) {
+        let mut m: OftcController = with_start_values();
+        for &(name, value) in params {
+            set(&mut m, name, value);
+        }
+        let q_at = |t: f64| v(0.2 + 0.8 * (6.0 * t).sin(), 0.2 + 0.9 * (6.5 * t).sin());
+        m.q = q_at(0.0);
+        m.reference = Reference::paper(0.0);
+        m.initialize(0.0).unwrap();
+        let model = scaled_inertia(&m.nominal, m.model_inertia_scale);
+        let mut obs = O::from_estimate(&ObserverEstimate::new(q_at(0.0)));
+        for (t, hk) in steps_of(&accumulated_times(h, (2.0 / h).round() as usize)) {
+            let (q, r) = (q_at(t), Reference::paper(t));
+            m.q = q;
+            m.reference = r;
+            m.do_step(t, hk).unwrap();
+            let at = NominalAt::new(&model, &q);
+            let tau = oftc_torque(&at, &m.gains, &m.options, obs.qd_hat(), obs.lumped_uncertainty(), &r);
+            let held = HeldInputs::new(&at, &m.observer_gains, m.observer_friction, &tau);
+            obs = obs.advanced(&held, hk, hk / n).unwrap();
+            assert_eq!(m.tau, tau, "t = {t}");
+            assert_eq!(m.observer, obs.estimate(), "t = {t}");
+        }
+    }
+    let g = boundary_gains(1.0, 1e-3);
+    check::<HighGainObserver>(&[("epsilon", Real(g.epsilon))], HighGainObserver::max_substep(&g), 1.0);
+    let g = boundary_gains(3.0, 3e-3);
+    let extended = [("law", Integer(1)), ("h1", Real(3.0)), ("h2", Real(3.0)), ("epsilon", Real(g.epsilon))];
+    check::<ExtendedHighGainObserver>(&extended, 2.0 * ExtendedHighGainObserver::max_substep(&g), 2.0);
+    let beyond = [
+        ("law", Integer(1)), ("h1", Real(3.0)), ("h2", Real(3.0)), ("epsilon", Real(0.002)),
+        ("model_inertia_scale", Real(0.175)), ("Kd[1]", Real(12.5)), ("Kd[2]", Real(12.5)),
+        ("observer_friction", Boolean(true)), ("friction_compensation", Boolean(true)), ("tau_max", Real(250.0)),
+    ];
+    check::<ExtendedHighGainObserver>(&beyond, 5e-5, 2.0);
+}
