@@ -11,8 +11,9 @@
 //!
 //! [`integrate_arm`] advances the arm over one communication step `[t, t + h]` with the
 //! control torque τ held constant and the disturbance τ_d(t) evaluated in continuous time. It
-//! uses classic fourth-order Runge–Kutta on [`substep_count`] `n ≈ ceil(h / max_substep)` equal substeps, so the
-//! internal time points are `t + k·h/n` and τ_d is evaluated at the RK4 stage times.
+//! uses classic fourth-order Runge–Kutta on n ≈ ceil(h / max_substep) equal substeps
+//! ([`substep_count`], shared with the observers), so the internal time points are `t + k·h/n`
+//! and τ_d is evaluated at the RK4 stage times.
 //!
 //! # Coulomb friction: a hybrid (stick–slip) model
 //!
@@ -535,15 +536,15 @@ impl Plant<'_> {
     fn locate_velocity_crossing(&self, seg: &Segment, end: &Rk4Step, modes: &[Mode; 2]) -> CrossingSearch {
         let mut earliest: Option<Event> = None;
         let rem = seg.remaining;
-        for i in 0..2 {
-            if !modes[i].reversed(end.qd[i]) {
+        for (i, mode) in modes.iter().enumerate() {
+            if !mode.reversed(end.qd[i]) {
                 continue;
             }
             let (v0, v1, a0) = (seg.qd[i], end.qd[i], end.accel_at_start[i]);
             let after = if v0 != 0.0 {
                 // secant on the velocity
                 rem * v0 / (v0 - v1)
-            } else if modes[i].coulomb_sign() * a0 > 0.0 {
+            } else if mode.coulomb_sign() * a0 > 0.0 {
                 // started from rest: q̇_i ≈ a0 τ + c τ² through q̇_i(remaining)
                 rem * rem * a0 / (a0 * rem - v1)
             } else {
@@ -652,11 +653,7 @@ impl Plant<'_> {
                 }
             };
             // Any other slipping joint that has crossed by now is at rest too.
-            for j in 0..2 {
-                if modes[j].reversed(landing.qd[j]) {
-                    landing.qd[j] = 0.0;
-                }
-            }
+            rest_if_reversed(&modes, &mut landing.qd);
             seg.q = landing.q;
             seg.qd = landing.qd;
             seg.t += landing.after;
@@ -675,12 +672,18 @@ impl Plant<'_> {
         // Pathological: too many events in one substep. Finish it in the current modes and
         // put any joint that crossed again at rest.
         let mut end = self.rk4(&seg.q, &seg.qd, seg.remaining, &modes, &seg.u);
-        for i in 0..2 {
-            if modes[i].reversed(end.qd[i]) {
-                end.qd[i] = 0.0;
-            }
-        }
+        rest_if_reversed(&modes, &mut end.qd);
         (end.q, end.qd, modes)
+    }
+}
+
+/// Puts at rest (q̇_i = 0) every slipping joint whose velocity is against its slip direction.
+#[inline]
+fn rest_if_reversed(modes: &[Mode; 2], qd: &mut Vec2) {
+    for (mode, v) in modes.iter().zip(qd.iter_mut()) {
+        if mode.reversed(*v) {
+            *v = 0.0;
+        }
     }
 }
 
