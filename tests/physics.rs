@@ -767,10 +767,11 @@ fn initial_torques_match_hand_values() {
     let q = v(0.2, 0.2);
     let r = Reference::paper(0.0);
     let oftc = oftc_torque(
-        &ArmParameters::NOMINAL,
+        &NominalAt::new(&ArmParameters::NOMINAL, &q),
         &FiniteTimeGains::OFTC_PAPER,
-        &q,
+        &OftcOptions::PAPER,
         &v(0.0, 0.0),
+        None,
         &r,
     );
     let fidc = fidc_torque(
@@ -819,7 +820,8 @@ fn controllers_match_their_equations() {
         - Mat2::from_diagonal(&g.kd) * sigv(qd - r.qd, g.alpha2())
         + m0 * r.qdd
         + p0.coriolis_matrix(&q, &r.qd) * r.qd;
-    assert!((oftc_torque(&p0, &g, &q, &qd, &r) - want).amax() < 1e-12);
+    let oftc = oftc_torque(&NominalAt::new(&p0, &q), &g, &OftcOptions::PAPER, &qd, None, &r);
+    assert!((oftc - want).amax() < 1e-12);
     let g = FiniteTimeGains::FIDC_PAPER;
     let want = m0
         * (r.qdd
@@ -851,6 +853,7 @@ fn observer_matches_matrix_exponential_solution() {
             h1: 2.0,
             h2: 1.5,
             epsilon: 0.004,
+            ..ObserverGains::PAPER
         },
     ] {
         let obs0 = HighGainObserver {
@@ -858,9 +861,9 @@ fn observer_matches_matrix_exponential_solution() {
             qd_hat: v(0.5, -1.0),
         };
         let h = 0.05;
-        let obs = obs0
-            .advanced(&p0, &g, false, &q, &tau, h, OBSERVER_MAX_SUBSTEP)
-            .unwrap();
+        // the FMU's substep rule
+        let held = HeldInputs::new(&NominalAt::new(&p0, &q), &g, false, &tau);
+        let obs = obs0.advanced(&held, h, HighGainObserver::max_substep(&g)).unwrap();
         let (k1, k2) = (g.h1 / g.epsilon, g.h2 / (g.epsilon * g.epsilon));
         for i in 0..2 {
             let a = Matrix3::new(
@@ -883,8 +886,9 @@ fn observer_matches_matrix_exponential_solution() {
                 g.epsilon,
                 i + 1
             );
-            // states of order 10 rad/s: ~1e-10 relative
-            assert!(err < 2e-9, "joint {i}, {g:?}: {err:e}");
+            // At the FMU's substep (|λ|·substep ≤ 0.05 here) and states of order 10 rad/s:
+            // ~4e-8 relative, far below the estimation error of the paper's loop (~1 rad/s).
+            assert!(err < 2e-6, "joint {i}, {g:?}: {err:e}");
         }
     }
 }
@@ -897,8 +901,9 @@ fn observer_friction_variant_subtracts_f0() {
         qd_hat: v(0.7, -1.2),
     };
     let (q, tau) = (v(0.2, 0.2), v(0.3, 0.1));
-    let (a1, a2) = obs.derivative(&p0, &ObserverGains::PAPER, false, &q, &tau);
-    let (b1, b2) = obs.derivative(&p0, &ObserverGains::PAPER, true, &q, &tau);
+    let at = NominalAt::new(&p0, &q);
+    let (a1, a2) = obs.derivative(&HeldInputs::new(&at, &ObserverGains::PAPER, false, &tau));
+    let (b1, b2) = obs.derivative(&HeldInputs::new(&at, &ObserverGains::PAPER, true, &tau));
     assert_eq!(a1, b1);
     let minv_f = p0.mass_matrix(&q).try_inverse().unwrap() * p0.friction(&obs.qd_hat);
     assert!((a2 - b2 - minv_f).amax() < 1e-10);
@@ -916,16 +921,8 @@ fn observer_friction_variant_subtracts_f0() {
         }
     );
     assert!(
-        obs.advanced(
-            &p0,
-            &ObserverGains::PAPER,
-            false,
-            &q,
-            &v(f64::NAN, 0.0),
-            5e-5,
-            1e-4
-        )
-        .is_err()
+        obs.advanced(&HeldInputs::new(&at, &ObserverGains::PAPER, false, &v(f64::NAN, 0.0)), 5e-5, 1e-4)
+            .is_err()
     );
 }
 
@@ -949,17 +946,8 @@ fn observer_run(
     for k in 0..n {
         let t = k as f64 * t_comm;
         let tau = v(0.05 * (3.0 * t).sin(), 0.02 * (2.0 * t).cos());
-        obs = obs
-            .advanced(
-                &ArmParameters::NOMINAL,
-                &g,
-                false,
-                &s.q,
-                &tau,
-                t_comm,
-                OBSERVER_MAX_SUBSTEP,
-            )
-            .unwrap();
+        let held = HeldInputs::new(&NominalAt::new(&ArmParameters::NOMINAL, &s.q), &g, false, &tau);
+        obs = obs.advanced(&held, t_comm, HighGainObserver::max_substep(&g)).unwrap();
         s = integrate_arm(plant, d, &s, &tau, t, t_comm, DEFAULT_MAX_SUBSTEP).unwrap();
         let t1 = (k + 1) as f64 * t_comm;
         let err = (obs.qd_hat - s.qd).amax();
@@ -1059,8 +1047,308 @@ fn absurdly_long_step_is_refused_quickly() {
 fn observer_refuses_a_step_needing_too_many_substeps() {
     let observer = HighGainObserver::new(Vec2::new(0.2, 0.2));
     let q = Vec2::new(0.2, 0.2);
-    let err = observer
-        .advanced(&ArmParameters::NOMINAL, &ObserverGains::PAPER, false, &q, &Vec2::zeros(), 5e-5, 5e-14)
-        .expect_err("refused");
+    let held = HeldInputs::new(&NominalAt::new(&ArmParameters::NOMINAL, &q), &ObserverGains::PAPER, false, &Vec2::zeros());
+    let err = observer.advanced(&held, 5e-5, 5e-14).expect_err("refused");
     assert!(err.contains("internal steps"), "{err}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Bitwise regression: the paper's closed loops through the model API
+// ---------------------------------------------------------------------------------------------
+
+mod closed_loop {
+    use robot_arm_fmu::control::Reference;
+    use robot_arm_fmu::dynamics::Vec2;
+    use robot_arm_fmu::fmi::model::{Access, Causality, Model, with_start_values};
+    use robot_arm_fmu::models::{FidcController, OftcController, TwoLinkArm};
+
+    /// A parameter value, set by name through the model's declaration.
+    #[derive(Clone, Copy)]
+    pub enum Value {
+        Real(f64),
+        Integer(i32),
+        Boolean(bool),
+    }
+
+    pub fn set<M: Model>(m: &mut M, name: &str, value: Value) {
+        let var = M::VARIABLES.iter().find(|v| v.name == name).unwrap_or_else(|| panic!("no variable {name}"));
+        match (&var.access, value) {
+            (Access::Real { set: Some(s), .. }, Value::Real(x)) => s(m, x),
+            (Access::Integer { set: Some(s), .. }, Value::Integer(i)) => s(m, i),
+            (Access::Boolean { set: Some(s), .. }, Value::Boolean(b)) => s(m, b),
+            _ => panic!("{name}: wrong type or not settable"),
+        }
+    }
+
+    pub fn get<M: Model>(m: &M, name: &str) -> f64 {
+        match M::VARIABLES.iter().find(|v| v.name == name).map(|v| &v.access) {
+            Some(Access::Real { get, .. }) => get(m),
+            _ => panic!("no Real {name}"),
+        }
+    }
+
+    /// FNV-1a over the bits of every Real output and the internal state of `m`.
+    pub fn fold<M: Model>(hash: &mut u64, m: &M) {
+        let mut eat = |x: f64| {
+            for byte in x.to_bits().to_le_bytes() {
+                *hash = (*hash ^ byte as u64).wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        };
+        for v in M::VARIABLES.iter().filter(|v| v.causality == Causality::Output) {
+            if let Access::Real { get, .. } = v.access {
+                eat(get(m));
+            }
+        }
+        let mut state = vec![0.0; M::INTERNAL_STATE_LEN];
+        m.internal_state(&mut state);
+        state.into_iter().for_each(eat);
+    }
+
+    const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+    /// Controller inputs: the plant's angles (and velocities), the paper's reference at t.
+    pub trait Controller: Model {
+        fn sample(&mut self, plant: &TwoLinkArm, t: f64);
+        fn tau(&self) -> Vec2;
+    }
+
+    fn sample_common<M: Model>(c: &mut M, plant: &TwoLinkArm, t: f64) {
+        let r = Reference::paper(t);
+        for (name, x) in [
+            ("q[1]", plant.state.q[0]), ("q[2]", plant.state.q[1]),
+            ("q_ref[1]", r.q[0]), ("q_ref[2]", r.q[1]),
+            ("qd_ref[1]", r.qd[0]), ("qd_ref[2]", r.qd[1]),
+            ("qdd_ref[1]", r.qdd[0]), ("qdd_ref[2]", r.qdd[1]),
+        ] {
+            set(c, name, Value::Real(x));
+        }
+    }
+
+    impl Controller for OftcController {
+        fn sample(&mut self, plant: &TwoLinkArm, t: f64) {
+            sample_common(self, plant, t);
+        }
+        fn tau(&self) -> Vec2 {
+            Vec2::new(get(self, "tau[1]"), get(self, "tau[2]"))
+        }
+    }
+
+    impl Controller for FidcController {
+        fn sample(&mut self, plant: &TwoLinkArm, t: f64) {
+            sample_common(self, plant, t);
+            set(self, "qd[1]", Value::Real(plant.state.qd[0]));
+            set(self, "qd[2]", Value::Real(plant.state.qd[1]));
+        }
+        fn tau(&self) -> Vec2 {
+            Vec2::new(get(self, "tau[1]"), get(self, "tau[2]"))
+        }
+    }
+
+    /// The paper's Gauss–Seidel loop (controller, then plant) at the start values except
+    /// `params`, over the communication steps (t_k, h_k) of `steps`; the FNV hash of every
+    /// output and internal state after initialization and after every step.
+    pub fn run<C: Controller>(params: &[(&str, Value)], steps: &[(f64, f64)]) -> u64 {
+        let mut plant: TwoLinkArm = with_start_values();
+        let mut ctl: C = with_start_values();
+        for &(name, value) in params {
+            set(&mut ctl, name, value);
+        }
+        plant.initialize(0.0).unwrap();
+        ctl.sample(&plant, 0.0);
+        ctl.initialize(0.0).unwrap();
+        let mut hash = FNV_OFFSET;
+        fold(&mut hash, &ctl);
+        fold(&mut hash, &plant);
+        for &(t, h) in steps {
+            ctl.sample(&plant, t);
+            ctl.do_step(t, h).unwrap();
+            let tau = ctl.tau();
+            set(&mut plant, "tau[1]", Value::Real(tau[0]));
+            set(&mut plant, "tau[2]", Value::Real(tau[1]));
+            plant.do_step(t, h).unwrap();
+            fold(&mut hash, &ctl);
+            fold(&mut hash, &plant);
+        }
+        hash
+    }
+
+    /// (t_k, h) with t_k = k h and h itself, k < n (as fmpy and the tools call fmi2DoStep).
+    pub fn exact_steps(h: f64, n: usize) -> Vec<(f64, f64)> {
+        (0..n).map(|k| (k as f64 * h, h)).collect()
+    }
+}
+
+/// Hashes of every output of 2 s of the paper's closed loops at h = 5e-5, recorded on the code
+/// before the redesign of issues 8 and 9: refactoring must not change a single bit.
+#[test]
+fn closed_loops_are_bitwise_unchanged() {
+    use closed_loop::{Value::*, exact_steps, run};
+    use robot_arm_fmu::models::{FidcController, OftcController};
+    let times = exact_steps(5e-5, 40_000);
+    let beyond = [
+        ("law", Integer(1)), ("h1", Real(3.0)), ("h2", Real(3.0)), ("h3", Real(1.0)),
+        ("epsilon", Real(0.002)), ("model_inertia_scale", Real(0.175)),
+        ("Kd[1]", Real(12.5)), ("Kd[2]", Real(12.5)),
+        ("observer_friction", Boolean(true)), ("friction_compensation", Boolean(true)),
+        ("tau_max", Real(250.0)),
+    ];
+    let got = [
+        ("OFTC paper", run::<OftcController>(&[], &times)),
+        ("OFTC observer_friction", run::<OftcController>(&[("observer_friction", Boolean(true))], &times)),
+        ("OFTC extended", run::<OftcController>(&[("law", Integer(1)), ("h1", Real(3.0)), ("h2", Real(3.0)), ("h3", Real(1.0))], &times)),
+        ("OFTC beyond", run::<OftcController>(&beyond, &times)),
+        ("FIDC paper", run::<FidcController>(&[], &times)),
+    ];
+    let want: [u64; 5] = [0xed02c4f18fe1e6d9, 0x75144a5fc363a1f5, 0x4d72d5684471d4a8, 0xd2a04e9de2e2c0c9, 0x7cc8aa2580d60c71];
+    for (name, hash) in &got {
+        println!("{name}: {hash:#018x}");
+    }
+    for ((name, hash), want) in got.iter().zip(want) {
+        assert_eq!(*hash, want, "{name}: {hash:#018x}");
+    }
+}
+
+/// The same for the plant through stick–slip cycles (break-aways, crossings, both joints at
+/// rest), at the default substep and at coarse ones that put several events in one substep.
+#[test]
+fn stick_slip_integration_is_bitwise_unchanged() {
+    let mut got = Vec::new();
+    for (amp, max_substep) in [(v(1.0, 0.1), 5e-5), (v(1.0, 0.1), 1e-3), (v(0.8, 0.004), 2.5e-4), (v(0.0, 0.01), 1e-4)] {
+        let d = Disturbance { amplitude: amp, frequency: 10.0 };
+        let mut s = ArmState::new(v(0.2, 0.2), v(0.0, 0.0));
+        let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+        let comm = 1e-3;
+        for k in 0..3000 {
+            let t = k as f64 * comm;
+            let tau = v(0.3 * (2.0 * t).sin(), 0.0);
+            s = integrate_arm(&ArmParameters::TRUE, &d, &s, &tau, t, comm, max_substep).unwrap();
+            for x in [s.q[0], s.q[1], s.qd[0], s.qd[1], s.stuck[0] as u8 as f64, s.stuck[1] as u8 as f64] {
+                for byte in x.to_bits().to_le_bytes() {
+                    hash = (hash ^ byte as u64).wrapping_mul(0x0000_0100_0000_01b3);
+                }
+            }
+        }
+        got.push(hash);
+    }
+    println!("{got:#018x?}");
+    let want: [u64; 4] = [0x4d49158ed3a4f55c, 0x6922ab44b155ccb1, 0xbd514f02292c5582, 0x9b2792f122a4c0ca];
+    assert_eq!(got, want, "{got:#018x?}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Issue 9: substep counts robust to round-off in h
+// ---------------------------------------------------------------------------------------------
+
+/// t_{k+1} = fl(t_k + h) from t_0 = 0, k = 0..=n: the communication points of OMSimulator,
+/// whose steps h_k = t_{k+1} − t_k differ from h by up to ~1e-11 relative.
+fn accumulated_times(h: f64, n: usize) -> Vec<f64> {
+    let mut t = vec![0.0; n + 1];
+    for k in 0..n {
+        t[k + 1] = t[k] + h;
+    }
+    t
+}
+
+/// (t_k, h_k) of a sequence of communication points.
+fn steps_of(times: &[f64]) -> impl Iterator<Item = (f64, f64)> + '_ {
+    times.windows(2).map(|w| (w[0], w[1] - w[0]))
+}
+
+/// Gains whose substep is exactly h/n for h = `h_over_n`·n (the count is on a boundary).
+fn boundary_gains(h1: f64, epsilon: f64) -> ObserverGains {
+    ObserverGains { h1, h2: h1, h3: 1.0, epsilon }
+}
+
+/// Every h_k of the OMSimulator sequences gets the substep count of the exact h: for the plant
+/// (internal_step = h = 5e-5 and = 0.01) and for both observers at their FMU substep, with
+/// counts exactly on a boundary (h = n·max_substep).
+#[test]
+fn substep_counts_are_robust_to_round_off_in_h() {
+    let paper = HighGainObserver::max_substep(&boundary_gains(1.0, 1e-3));
+    let extended = ExtendedHighGainObserver::max_substep(&boundary_gains(3.0, 3e-3));
+    let beyond = ExtendedHighGainObserver::max_substep(&boundary_gains(3.0, 0.002));
+    for (name, h, max_substep, n, t_end) in [
+        ("plant, internal_step = h = 5e-5", 5e-5, 5e-5, 1.0, 10.0),
+        ("plant, internal_step = h = 0.01", 0.01, 0.01, 1.0, 200.0),
+        ("paper observer, h = max_substep", paper, paper, 1.0, 10.0),
+        ("extended observer, h = 2 max_substep", 2.0 * extended, extended, 2.0, 10.0),
+        ("beyond observer (eps 2 ms), h = 5e-5", 5e-5, beyond, 2.0, 10.0),
+    ] {
+        assert_eq!(substep_count(h, max_substep), Ok(n), "{name}: exact h");
+        let times = accumulated_times(h, (t_end / h).round() as usize);
+        let mut worst = 0.0f64;
+        for (t, hk) in steps_of(&times) {
+            worst = worst.max((hk / h - 1.0).abs());
+            assert_eq!(substep_count(hk, max_substep), Ok(n), "{name}: t = {t}, h_k = {hk:e}");
+        }
+        eprintln!("{name}: max |h_k/h - 1| = {worst:.1e} over {t_end} s, always {n} substep(s)");
+        // at 50 µs, more than the slack of the old rule ceil(h/max_substep·(1 − 1e-12))
+        assert!(h > 1e-3 || worst > 1e-12, "{name}: {worst:e}");
+    }
+}
+
+/// The same through the model API (`Model::do_step` with t_k, h_k as OMSimulator calls it):
+/// TwoLinkArm with internal_step = h is bitwise the plant forced to one substep per step, and
+/// OftcController (paper and extended law) is bitwise its equations integrated in the count of
+/// the exact h.
+#[test]
+fn models_take_the_exact_h_substep_count_under_round_off() {
+    use closed_loop::{Value::*, set};
+    use robot_arm_fmu::fmi::model::{Model, with_start_values};
+    use robot_arm_fmu::models::{OftcController, TwoLinkArm};
+
+    for (h, t_end) in [(5e-5, 4.0), (0.01, 200.0)] {
+        let times = accumulated_times(h, (t_end / h).round() as usize);
+        let mut a: TwoLinkArm = with_start_values();
+        set(&mut a, "internal_step", Real(h));
+        let mut one = a.clone();
+        one.internal_step = 1.0; // one substep per step whatever h_k
+        a.initialize(0.0).unwrap();
+        one.initialize(0.0).unwrap();
+        for (t, hk) in steps_of(&times) {
+            let tau = v(0.3 * (2.0 * t).sin(), 0.01 * (3.0 * t).cos());
+            a.tau = tau;
+            one.tau = tau;
+            a.do_step(t, hk).unwrap();
+            one.do_step(t, hk).unwrap();
+            assert_eq!(a.state, one.state, "h = {h}, t = {t}");
+        }
+    }
+
+    /// OftcController with `params` against its equations with `n` substeps per step.
+    fn check<O: Observer>(params: &[(&str, closed_loop::Value)], h: f64, n: f64) {
+        let mut m: OftcController = with_start_values();
+        for &(name, value) in params {
+            set(&mut m, name, value);
+        }
+        let q_at = |t: f64| v(0.2 + 0.8 * (6.0 * t).sin(), 0.2 + 0.9 * (6.5 * t).sin());
+        m.q = q_at(0.0);
+        m.reference = Reference::paper(0.0);
+        m.initialize(0.0).unwrap();
+        let model = scaled_inertia(&m.nominal, m.model_inertia_scale);
+        let mut obs = O::from_estimate(&ObserverEstimate::new(q_at(0.0)));
+        for (t, hk) in steps_of(&accumulated_times(h, (2.0 / h).round() as usize)) {
+            let (q, r) = (q_at(t), Reference::paper(t));
+            m.q = q;
+            m.reference = r;
+            m.do_step(t, hk).unwrap();
+            let at = NominalAt::new(&model, &q);
+            let tau = oftc_torque(&at, &m.gains, &m.options, obs.qd_hat(), obs.lumped_uncertainty(), &r);
+            let held = HeldInputs::new(&at, &m.observer_gains, m.observer_friction, &tau);
+            obs = obs.advanced(&held, hk, hk / n).unwrap();
+            assert_eq!(m.tau, tau, "t = {t}");
+            assert_eq!(m.observer, obs.estimate(), "t = {t}");
+        }
+    }
+    let g = boundary_gains(1.0, 1e-3);
+    check::<HighGainObserver>(&[("epsilon", Real(g.epsilon))], HighGainObserver::max_substep(&g), 1.0);
+    let g = boundary_gains(3.0, 3e-3);
+    let extended = [("law", Integer(1)), ("h1", Real(3.0)), ("h2", Real(3.0)), ("epsilon", Real(g.epsilon))];
+    check::<ExtendedHighGainObserver>(&extended, 2.0 * ExtendedHighGainObserver::max_substep(&g), 2.0);
+    let beyond = [
+        ("law", Integer(1)), ("h1", Real(3.0)), ("h2", Real(3.0)), ("epsilon", Real(0.002)),
+        ("model_inertia_scale", Real(0.175)), ("Kd[1]", Real(12.5)), ("Kd[2]", Real(12.5)),
+        ("observer_friction", Boolean(true)), ("friction_compensation", Boolean(true)), ("tau_max", Real(250.0)),
+    ];
+    check::<ExtendedHighGainObserver>(&beyond, 5e-5, 2.0);
 }
