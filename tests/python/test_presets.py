@@ -9,6 +9,7 @@ from fmpy import read_model_description
 from lxml import etree
 
 from armfmu import scenarios
+from armfmu.paths import MODELS
 
 SCHEMA = Path(fmpy.__file__).parent / "ssp" / "schema" / "SystemStructureParameterValues.xsd"
 SETS = scenarios.parameter_sets()
@@ -24,6 +25,9 @@ def test_every_file_is_read():
     assert sorted(s.path for s in SETS) == files and len(files) >= 12
     assert {"oftc", "oftc_friction", "fidc", "oftc_tuned", "oftc_eso", "oftc_beyond"} <= set(scenarios.controller_names())
     assert "nominal" in scenarios.plant_scenarios()
+    assert set(scenarios.references()) == {"sine", "point-to-point with hold"}
+    # every model's folder is read (a folder missing from scenarios.MODEL_DIRS is caught above)
+    assert {s.model for s in SETS} == set(MODELS)
 
 
 @pytest.mark.parametrize("pset", SETS, ids=lambda s: f"{s.path.parent.parent.name}/{s.path.name}")

@@ -1,7 +1,8 @@
-"""Controller presets and plant scenarios, read from the SSP 1.0 parameter sets in the repository.
+"""Controller presets, plant scenarios and reference trajectories, read from the SSP 1.0 parameter sets in the repository.
 
 ``fmu/<crate>/presets/*.ssv`` (``ssv:ParameterSet``): the set's ``name`` is the run key
-(``oftc``, ``oftc_beyond``, ``fidc``; plant: ``nominal``, ``disturbance x5``, ...), the text of
+(``oftc``, ``oftc_beyond``, ``fidc``; plant: ``nominal``, ``disturbance x5``, ...; reference
+(TrajectoryGenerator): ``sine``, ``point-to-point with hold``), the text of
 its ``description`` before the first ':' is the label used in tables and figures, and the
 model is given by the folder (``fmu/oftc_controller`` -> ``OftcController``). Parameters keep
 the order of the file (the plant checks p1 p2 > p3^2 + p4^2 at every set, so the inertia
@@ -20,7 +21,10 @@ from .paths import FMU_SOURCES, PLANT
 
 NS = {"ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
 # folder under fmu/ -> model identifier
-MODEL_DIRS = {"two_link_arm": "TwoLinkArm", "oftc_controller": "OftcController", "fidc_controller": "FidcController"}
+MODEL_DIRS = {"two_link_arm": "TwoLinkArm", "oftc_controller": "OftcController", "fidc_controller": "FidcController",
+              "trajectory_generator": "TrajectoryGenerator"}
+CONTROLLERS = ("OftcController", "FidcController")
+REFERENCE = "TrajectoryGenerator"
 _TYPES = {"Real": float, "Integer": int, "Boolean": lambda s: s.strip() in ("true", "1")}
 
 
@@ -68,7 +72,7 @@ def _all() -> tuple:
             out.append((path.stem != "paper", model, path))
     sets = [read_ssv(path, model) for _, model, path in
             sorted(out, key=lambda x: (list(MODEL_DIRS.values()).index(x[1]), x[0], x[2].name))]
-    names = [(s.model == PLANT, s.name) for s in sets]
+    names = [(s.model if s.model in (PLANT, REFERENCE) else "controller", s.name) for s in sets]
     dup = {n for n in names if names.count(n) > 1}
     if dup:
         raise ValueError(f"parameter set names used twice: {sorted(dup)}")
@@ -82,7 +86,7 @@ def parameter_sets() -> list[ParameterSet]:
 
 def controllers() -> dict[str, ParameterSet]:
     """Controller presets by run key (OftcController's, then FidcController's)."""
-    return {s.name: s for s in _all() if s.model != PLANT}
+    return {s.name: s for s in _all() if s.model in CONTROLLERS}
 
 
 def controller_names() -> list[str]:
@@ -112,3 +116,16 @@ def plant_scenario(name: str) -> dict:
     if name not in scen:
         raise ValueError(f"plant scenario must be one of {sorted(scen)}, not {name!r}")
     return dict(scen[name].parameters)
+
+
+def references() -> dict[str, ParameterSet]:
+    """TrajectoryGenerator parameter sets by name (``sine``, ``point-to-point with hold``)."""
+    return {s.name: s for s in _all() if s.model == REFERENCE}
+
+
+def reference(name: str) -> dict:
+    """The TrajectoryGenerator parameters of reference ``name`` (file order)."""
+    refs = references()
+    if name not in refs:
+        raise ValueError(f"reference must be one of {sorted(refs)}, not {name!r}")
+    return dict(refs[name].parameters)
