@@ -2,8 +2,12 @@
  * Drives one FMI 2.0 Co-Simulation FMU binary (dlopen of the extracted <id>.so) through its
  * whole life cycle, for valgrind (memory errors, leaks) and for resident-set growth.
  *
- *   lifecycle LIB.so GUID MODE [--inputs 0,1] [--outputs 2,3] [--steps N] [--cycles N]
+ *   lifecycle LIB.so GUID MODE --inputs 0,1 --outputs 2,3 [--steps N] [--cycles N]
  *             [--warmup N] [--h H]
+ *
+ * --inputs may be empty ("--inputs ''") for a model without inputs (TrajectoryGenerator): the
+ * inputs are then set with empty fmi2SetReal calls, and the one case that needs an input (a NaN
+ * input) is skipped; "skipped_cases" in the JSON line counts it.
  *
  * MODE
  *   lifecycle      instantiate, debug logging, setup, initialize, N steps with inputs set and
@@ -85,7 +89,8 @@ static void *lib;
 static const char *guid;
 static fmi2ValueReference inputs[64], outputs[64];
 static size_t n_inputs, n_outputs;
-static long messages, error_messages;
+static long messages, error_messages, skipped_cases;
+static int inputs_given;
 static char last_message[1024];
 
 static void logger(void *env, const char *name, fmi2Status status, const char *category, const char *fmt, ...)
@@ -282,7 +287,8 @@ static void lifecycle(long steps, double h)
         if (k == steps / 2) {
             /* rejected calls, each followed by a restore from Error */
             EXPECT(DoStep(c, t + 1.0, h, 1), fmi2Error); recover(c);
-            EXPECT(SetReal(c, inputs, 1, &tau), fmi2Error); recover(c);
+            if (n_inputs) { EXPECT(SetReal(c, inputs, 1, &tau), fmi2Error); recover(c); }
+            else skipped_cases++; /* no input to set to NaN */
             EXPECT(DoStep(c, t, -h, 1), fmi2Error); recover(c);
             EXPECT(EnterInitializationMode(c), fmi2Error); recover(c);
             EXPECT(SetReal(c, outputs, 1, &tau), fmi2Error); recover(c);
@@ -376,7 +382,7 @@ int main(int argc, char **argv)
     long steps = 200, n_cycles = 2000, warmup = 200;
     double h = 1e-3;
     for (int i = 4; i + 1 < argc; i += 2) {
-        if (!strcmp(argv[i], "--inputs")) n_inputs = parse_vrs(argv[i + 1], inputs);
+        if (!strcmp(argv[i], "--inputs")) { n_inputs = parse_vrs(argv[i + 1], inputs); inputs_given = 1; }
         else if (!strcmp(argv[i], "--outputs")) n_outputs = parse_vrs(argv[i + 1], outputs);
         else if (!strcmp(argv[i], "--steps")) steps = atol(argv[i + 1]);
         else if (!strcmp(argv[i], "--cycles")) n_cycles = atol(argv[i + 1]);
@@ -384,8 +390,8 @@ int main(int argc, char **argv)
         else if (!strcmp(argv[i], "--h")) h = atof(argv[i + 1]);
         else { fprintf(stderr, "lifecycle: unknown option %s\n", argv[i]); return 2; }
     }
-    if (!n_inputs || !n_outputs) {
-        fprintf(stderr, "lifecycle: --inputs and --outputs are required\n");
+    if (!inputs_given || !n_outputs) {
+        fprintf(stderr, "lifecycle: --inputs (possibly empty) and --outputs (not empty) are required\n");
         return 2;
     }
     load(argv[1]);
@@ -399,7 +405,8 @@ int main(int argc, char **argv)
         return 2;
     }
     printf("{\"mode\": \"%s\", \"steps\": %ld, \"cycles\": %ld, \"messages\": %ld, \"error_messages\": %ld, "
-           "\"rss_warm_kib\": %ld, \"rss_end_kib\": %ld, \"checksum\": %.17g}\n",
-           mode, steps, strcmp(mode, "cycles") ? 0 : n_cycles, messages, error_messages, rss_warm, rss_end, checksum);
+           "\"rss_warm_kib\": %ld, \"rss_end_kib\": %ld, \"checksum\": %.17g, \"inputs\": %zu, \"skipped_cases\": %ld}\n",
+           mode, steps, strcmp(mode, "cycles") ? 0 : n_cycles, messages, error_messages, rss_warm, rss_end, checksum,
+           n_inputs, skipped_cases);
     return 0;
 }

@@ -57,6 +57,7 @@ def valgrind():
 
 def harness_args(model):
     lib = library(model)
+    # (--inputs may be empty: TrajectoryGenerator has none)
     return [str(lib.so_path), lib.guid, "--inputs", ",".join(str(v.vr) for v in lib.inputs),
             "--outputs", ",".join(str(v.vr) for v in lib.outputs)]
 
@@ -91,6 +92,12 @@ def run_valgrind(valgrind, harness, model, mode, steps):
 def test_lifecycle_under_valgrind(model, valgrind, harness):
     summary = run_valgrind(valgrind, harness, model, "lifecycle", VALGRIND_STEPS)
     assert summary["error_messages"] > 0, "the rejected calls of the life cycle logged nothing"
+    # the NaN-input case is skipped only for a model without inputs (TrajectoryGenerator)
+    lib = library(model)
+    assert summary["inputs"] == len(lib.inputs)
+    assert summary["skipped_cases"] == (0 if lib.inputs else 1), summary
+    FIGURES[f"{model}/lifecycle"].update(error_messages=summary["error_messages"],
+                                         skipped_cases=summary["skipped_cases"])
 
 
 @pytest.mark.parametrize("model", MODELS)
