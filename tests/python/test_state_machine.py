@@ -59,9 +59,12 @@ class Probe:
 def probes(lib):
     """All probes for one FMU (variants where the allowed states depend on the variable)."""
     out_vr = lib.outputs[0].vr
-    in_vr, in_start = lib.inputs[0].vr, lib.inputs[0].start
+    inp = lib.inputs[0] if lib.inputs else None
     tunable = lib.tunable[0] if lib.tunable else None
     fixed = lib.fixed[0]
+    # The unsupported derivative functions are refused whatever the variable; a model without
+    # inputs (TrajectoryGenerator) names a fixed parameter as the "known" one.
+    in_vr = inp.vr if inp is not None else fixed.vr
     boolean = lib.booleans[0] if lib.booleans else None
     buf = lambda n=4: (c_double * n)()  # noqa: E731
     ibuf = lambda n=4: (c_int * n)()  # noqa: E731
@@ -122,8 +125,6 @@ def probes(lib):
         P("GetInteger(empty)", "fmi2GetInteger", lambda i: i("fmi2GetInteger", uints([]), 0, ibuf()), GETS),
         P("GetBoolean(empty)", "fmi2GetBoolean", lambda i: i("fmi2GetBoolean", uints([]), 0, ibuf()), GETS),
         P("GetString(empty)", "fmi2GetString", lambda i: i("fmi2GetString", uints([]), 0, (c_char_p * 1)()), GETS),
-        P("SetReal(input)", "fmi2SetReal", lambda i: i("fmi2SetReal", uints([in_vr]), 1, doubles([in_start])), SETS,
-          leniency="inputs may be set in Instantiated"),
         P("SetReal(empty)", "fmi2SetReal", lambda i: i("fmi2SetReal", uints([]), 0, doubles([])), SETS),
         P("SetReal(fixed parameter)", "fmi2SetReal",
           lambda i: i("fmi2SetReal", uints([fixed.vr]), 1, doubles([fixed.start])), {INST, INIT},
@@ -159,6 +160,10 @@ def probes(lib):
         P("GetStringStatus", "fmi2GetStringStatus", lambda i: i("fmi2GetStringStatus", 1, byref(c_char_p())),
           STATUS_FNS, status=DISCARD),
     ]
+    if inp is not None:
+        ps.append(P("SetReal(input)", "fmi2SetReal",
+                    lambda i: i("fmi2SetReal", uints([inp.vr]), 1, doubles([inp.start])), SETS,
+                    leniency="inputs may be set in Instantiated"))
     if tunable is not None:
         ps.append(P("SetReal(tunable parameter)", "fmi2SetReal",
                     lambda i: i("fmi2SetReal", uints([tunable.vr]), 1, doubles([tunable.start])), SETS))
@@ -173,6 +178,31 @@ def probes(lib):
         if p.function in UNSUPPORTED:
             p.reason = r"not supported|illegal call sequence"
     return ps
+
+
+def skipped_probes(lib) -> list[str]:
+    """The variable-specific probes a model has no variable for (explicit, reported)."""
+    return ([] if lib.inputs else ["SetReal(input)"]) + ([] if lib.tunable else ["SetReal(tunable parameter)"]) \
+        + ([] if lib.booleans else ["GetBoolean(parameter)", "SetBoolean(parameter)"])
+
+
+# Probes per model (the variable-specific ones depend on the model's variables). TwoLinkArm and
+# OftcController: no Boolean parameter / tunable ones; TrajectoryGenerator has no input and
+# no tunable parameter: "SetReal(input)" is skipped (SetReal in Instantiated, Initialization
+# Mode and stepComplete is still probed by SetReal(empty) and SetReal(fixed parameter)).
+PROBE_COUNTS = {"TwoLinkArm": 36, "OftcController": 38, "FidcController": 36, "TrajectoryGenerator": 34}
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_probe_count_per_model(model):
+    lib = library(model)
+    labels = [p.label for p in probes(lib)]
+    assert len(labels) == len(set(labels)), labels
+    skipped = skipped_probes(lib)
+    assert not set(skipped) & set(labels)
+    PER_MODEL[model] = {"probes": len(labels), "cells": len(labels) * len(STATE_CASES), "skipped": skipped}
+    print(f"\n{model}: {len(labels)} probes x {len(STATE_CASES)} states; skipped (no such variable): {skipped}")
+    assert len(labels) == PROBE_COUNTS[model], labels
 
 
 # Every function of the 34 has a probe, or is covered by a dedicated test below.
@@ -202,6 +232,8 @@ TO_ERROR = {INST: lambda i: i.do_step(0.0, 1e-3), INIT: lambda i: i.do_step(0.0,
 
 STATE_CASES = [(s, None) for s in INSTANCE_STATES] + [(ERR, s) for s in INSTANCE_STATES]
 COUNTS = {"illegal": Counter(), "legal": Counter(), "null_component": Counter()}
+PER_MODEL: dict = {}
+CELLS: dict = {}  # model -> {"legal": n, "illegal": n} (probe, state) cells
 
 
 def enter_state(lib, state, origin):
@@ -245,6 +277,7 @@ def test_every_function_in_state(model, state, origin):
                     problems.append(f"{where}: returned {STATUS_NAMES[status]}, expected {STATUS_NAMES[expected]}: "
                                     f"{[str(r) for r in logged]}")
                 COUNTS["legal"].add(ok, where)
+                CELLS.setdefault(model, {"legal": 0, "illegal": 0})["legal"] += 1
                 want = probe.next or state
                 if want == "good":
                     want = inst.good
@@ -258,6 +291,7 @@ def test_every_function_in_state(model, state, origin):
                     problems.append(f"{where}: not allowed by the spec, returned {STATUS_NAMES[status]}, "
                                     f"log {[str(r) for r in logged]}")
                 COUNTS["illegal"].add(ok, where)
+                CELLS.setdefault(model, {"legal": 0, "illegal": 0})["illegal"] += 1
                 want = ERR
             got, good = classify(inst)
             if got != want:
@@ -339,6 +373,8 @@ def test_types_platform_and_version_in_every_state(model, state):
 @pytest.mark.parametrize("model", MODELS)
 def test_leniency_get_right_after_set_returns_current_values(model):
     lib = library(model)
+    if not lib.inputs:
+        pytest.skip(f"{model} has no inputs (and no tunable parameters): the leniency is about inputs")
     inst = reach(lib, SC)
     try:
         before = inst.outputs()
@@ -357,6 +393,8 @@ def test_leniency_get_right_after_set_returns_current_values(model):
 def test_leniency_inputs_in_instantiated_are_used(model):
     """An input set in Instantiated (fmpy, Reference FMUs) is the value Initialization sees."""
     lib = library(model)
+    if not lib.inputs:
+        pytest.skip(f"{model} has no inputs: the leniency is about inputs")
     a, b = Instance(lib, "a"), Instance(lib, "b")
     try:
         vrs = [v.vr for v in lib.inputs]
@@ -378,6 +416,7 @@ def test_leniency_inputs_in_instantiated_are_used(model):
 def test_zz_counts():
     """Writes the tallies (runs last in this module)."""
     data = {k: {"tried": c.tried, "as_expected": c.rejected, "failures": c.failures[:20]} for k, c in COUNTS.items()}
+    data["per_model"] = {m: dict(PER_MODEL.get(m, {}), cells_run=CELLS.get(m)) for m in MODELS}
     write_report("state_machine", data)
     assert COUNTS["illegal"].tried > 0
     assert not COUNTS["illegal"].failures and not COUNTS["legal"].failures and not COUNTS["null_component"].failures
