@@ -38,6 +38,15 @@ NAN, INF = math.nan, math.inf
 BAD_NUMBERS = [("NaN", NAN), ("+Inf", INF), ("-Inf", -INF), ("1e300", 1e300), ("-1e300", -1e300)]
 
 COUNT = Counter()
+# Cases that need a valid settable Real (an input; for a model without inputs a parameter
+# settable in the phase); skipped where there is none (TrajectoryGenerator in stepComplete:
+# no inputs, no tunable parameters). Reported per model in hostile_input.json.
+NEEDS_SETTABLE = ["SetReal(value=NULL)", "SetReal([input, unknown])", "SetReal([input, output])",
+                  "SetReal([input = 0.123, input = NaN])"]
+SKIPPED: dict = {}
+# Cases per model (test_hostile_calls_are_rejected_and_lose_nothing).
+CASE_COUNTS = {"TwoLinkArm": 472, "OftcController": 741, "FidcController": 601, "TrajectoryGenerator": 384}
+PER_MODEL: dict = {}
 INSTANTIATE_COUNT = Counter()
 
 
@@ -66,18 +75,27 @@ class Ctx:
 def cases_for(lib) -> list[Case]:
     cs: list[Case] = []
     add = lambda label, phase, action, reason: cs.append(Case(label, phase, action, reason))  # noqa: E731
-    out, inp = lib.outputs[0], lib.inputs[0]
+    out = lib.outputs[0]
     unknown = lib.unknown_vr("Real")
     unknown_b = lib.unknown_vr("Boolean")
     buf = lambda: (c_double * 4)()  # noqa: E731
     NULLP = r"NULL"
 
     for phase in (INST, INIT, SC):
+        # The Real the "valid variable + one bad thing" cases set: an input, or for a model
+        # without inputs (TrajectoryGenerator) a parameter settable in this phase (a tunable
+        # one in stepComplete); none -> those cases are skipped for this phase (reported).
+        settable = lib.inputs + (lib.parameters if phase != SC else lib.tunable)
+        inp = settable[0] if settable else None
+        last = (lib.inputs or settable or [None])[-1]
+        if inp is None:
+            SKIPPED.setdefault(lib.model, []).extend(f"{label} in {phase}" for label in NEEDS_SETTABLE)
         # --- NULL arrays and pointers --------------------------------------------------------
         add("GetReal(vr=NULL)", phase, lambda i, x: i("fmi2GetReal", None, 1, buf()), NULLP if phase != INST else r".")
         add("GetReal(value=NULL)", phase, lambda i, x: i("fmi2GetReal", uints([out.vr]), 1, None), NULLP if phase != INST else r".")
         add("SetReal(vr=NULL)", phase, lambda i, x: i("fmi2SetReal", None, 1, doubles([0.0])), NULLP)
-        add("SetReal(value=NULL)", phase, lambda i, x: i("fmi2SetReal", uints([inp.vr]), 1, None), NULLP)
+        if inp is not None:
+            add("SetReal(value=NULL)", phase, lambda i, x, inp=inp: i("fmi2SetReal", uints([inp.vr]), 1, None), NULLP)
         add("SetReal(both NULL, n=2**40)", phase, lambda i, x: i("fmi2SetReal", None, 1 << 40, None), NULLP)
         add("GetBoolean(vr=NULL)", phase, lambda i, x: i("fmi2GetBoolean", None, 1, ints([0])), NULLP if phase != INST else r".")
         add("SetBoolean(value=NULL)", phase, lambda i, x: i("fmi2SetBoolean", uints([0]), 1, None), NULLP)
@@ -124,9 +142,10 @@ def cases_for(lib) -> list[Case]:
             lambda i, x: i("fmi2GetReal", uints([out.vr, unknown]), 2, buf()), get_reason)
         add("SetReal(unknown vr)", phase, lambda i, x: i("fmi2SetReal", uints([unknown]), 1, doubles([0.0])),
             r"unknown Real value reference")
-        add("SetReal([input, unknown])", phase,
-            lambda i, x: i("fmi2SetReal", uints([inp.vr, unknown]), 2, doubles([0.123, 0.0])),
-            r"unknown Real value reference")
+        if inp is not None:
+            add("SetReal([input, unknown])", phase,
+                lambda i, x, inp=inp: i("fmi2SetReal", uints([inp.vr, unknown]), 2, doubles([0.123, 0.0])),
+                r"unknown Real value reference")
         add("GetBoolean(unknown vr)", phase, lambda i, x: i("fmi2GetBoolean", uints([unknown_b]), 1, ints([0])),
             r"unknown Boolean value reference" if phase != INST else r"illegal call sequence")
         add("SetBoolean(unknown vr)", phase, lambda i, x: i("fmi2SetBoolean", uints([unknown_b]), 1, ints([1])),
@@ -143,10 +162,10 @@ def cases_for(lib) -> list[Case]:
         for v in lib.outputs:
             add(f"SetReal(output {v.name})", phase, lambda i, x, v=v: i("fmi2SetReal", uints([v.vr]), 1, doubles([0.5])),
                 r"output")
-        add("SetReal([input, output])", phase,
-            lambda i, x: i("fmi2SetReal", uints([inp.vr, out.vr]), 2, doubles([0.123, 0.5])), r"output")
+        if inp is not None:
+            add("SetReal([input, output])", phase,
+                lambda i, x, inp=inp: i("fmi2SetReal", uints([inp.vr, out.vr]), 2, doubles([0.123, 0.5])), r"output")
         # --- non-finite, absurd and out-of-range values --------------------------------------
-        settable = lib.inputs + (lib.parameters if phase != SC else lib.tunable)
         for v in settable:
             for label, value in BAD_NUMBERS:
                 add(f"SetReal({v.name} = {label})", phase,
@@ -159,8 +178,10 @@ def cases_for(lib) -> list[Case]:
             add(f"SetReal({v.name} just below min)", phase,
                 lambda i, x, v=v, b=below: i("fmi2SetReal", uints([v.vr]), 1, doubles([b])), r"outside its range")
         # a good value and a bad one in one call: the good one must not be applied either
-        add("SetReal([input = 0.123, input = NaN])", phase,
-            lambda i, x: i("fmi2SetReal", uints([inp.vr, lib.inputs[-1].vr]), 2, doubles([0.123, NAN])), r"not finite")
+        if inp is not None:
+            add("SetReal([input = 0.123, input = NaN])", phase,
+                lambda i, x, a=inp, b=last: i("fmi2SetReal", uints([a.vr, b.vr]), 2, doubles([0.123, NAN])),
+                r"not finite")
         # --- logging -------------------------------------------------------------------------
         for cat in (b"noSuchCategory", b"logevents", b"", b"%s%n%d"):
             add(f"SetDebugLogging({cat!r})", phase, lambda i, x, cat=cat: i("fmi2SetDebugLogging", 1, 1, (c_char_p * 1)(cat)),
@@ -295,7 +316,11 @@ def test_hostile_calls_are_rejected_and_lose_nothing(model, foreign_states):
     reference = sc.reference()
     assert bits(reference) == bits(sc.reference()), "the scenario itself is not deterministic"
     problems = []
-    for n, case in enumerate(cases_for(lib)):
+    cases = cases_for(lib)
+    PER_MODEL[model] = {"cases": len(cases), "skipped": sorted(set(SKIPPED.get(model, [])))}
+    print(f"\n{model}: {len(cases)} hostile cases; skipped: {PER_MODEL[model]['skipped']}")
+    assert len(cases) == CASE_COUNTS[model], f"{model}: {len(cases)} cases, expected {CASE_COUNTS[model]}"
+    for n, case in enumerate(cases):
         problems += run_case(lib, sc, reference, case, foreign_states[model], "error" if n % 2 == 0 else "before")
     assert not problems, f"{len(problems)} problems:\n" + "\n".join(problems[:60])
 
@@ -508,6 +533,7 @@ def test_format_sequences_are_logged_literally(model):
 def test_zz_counts():
     data = {"hostile_calls": {"tried": COUNT.tried, "rejected": COUNT.rejected, "failures": COUNT.failures[:20]},
             "instantiation": {"tried": INSTANTIATE_COUNT.tried, "rejected": INSTANTIATE_COUNT.rejected,
-                              "failures": INSTANTIATE_COUNT.failures[:20]}}
+                              "failures": INSTANTIATE_COUNT.failures[:20]},
+            "per_model": PER_MODEL}
     write_report("hostile_input", data)
     assert COUNT.tried > 0 and not COUNT.failures and not INSTANTIATE_COUNT.failures
