@@ -28,6 +28,7 @@ K = 40  # steps before the snapshot
 M = 60  # steps after it
 HEADER = 8 + 4 + 8 + 4
 COUNT = Counter()
+PER_MODEL: dict = {}  # model -> corrupt deserializations tried
 
 
 def scenario(lib):
@@ -237,6 +238,7 @@ def expect_rejected(inst, data, what, reason=None):
     if reason is not None:
         ok = ok and any(reason in r.text for r in logged)
     COUNT.add(ok, f"{inst.lib.model}: {what}")
+    PER_MODEL[inst.lib.model] = PER_MODEL.get(inst.lib.model, 0) + 1
     if slot.value:
         inst.free_state(slot.value)
     return None if ok else f"{what}: status {status}, slot {slot.value}, log {[str(r) for r in logged]}"
@@ -308,7 +310,10 @@ def test_corrupt_bytes_are_refused(model):
         status, s = inst.deserialize(rechecksum(data))
         assert status == OK, "rechecksum() of valid bytes was refused: the corruptions above prove nothing"
         inst.free_state(s)
-        v, at = next((v, at) for v, at in lay["vars"] if v.causality == "input")
+        # (an input; a model without inputs, TrajectoryGenerator: its first Real parameter that
+        # admits the value)
+        v, at = next((v, at) for v, at in lay["vars"] if v.causality == "input") if lib.inputs else \
+            next((v, at) for v, at in lay["vars"] if v.type == "Real" and v.min <= 0.125 <= v.max)
         status, s = inst.deserialize(patched(data, at, "<d", 0.125))
         assert status == OK
         assert inst.set_state(s) == OK and inst.get_real([v.vr])[1] == [0.125]
@@ -341,5 +346,5 @@ def test_rejected_deserialization_keeps_the_instance(model):
 
 def test_zz_counts():
     write_report("fmu_state", {"corrupt_deserializations": {"tried": COUNT.tried, "rejected": COUNT.rejected,
-                                                            "failures": COUNT.failures[:20]}})
+                                                            "failures": COUNT.failures[:20], "per_model": PER_MODEL}})
     assert COUNT.tried > 0 and not COUNT.failures
