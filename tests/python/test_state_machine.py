@@ -186,9 +186,9 @@ def skipped_probes(lib) -> list[str]:
         + ([] if lib.booleans else ["GetBoolean(parameter)", "SetBoolean(parameter)"])
 
 
-# Probes per model (the variable-specific ones depend on the model's variables). TwoLinkArm and
-# OftcController: no Boolean parameter / tunable ones; TrajectoryGenerator has no input and
-# no tunable parameter: "SetReal(input)" is skipped (SetReal in Instantiated, Initialization
+# Probes per model (the variable-specific ones depend on the model's variables): TwoLinkArm and
+# FidcController have no Boolean parameter; TrajectoryGenerator has no input, no tunable and no
+# Boolean parameter: "SetReal(input)" is skipped for it (SetReal in Instantiated, Initialization
 # Mode and stepComplete is still probed by SetReal(empty) and SetReal(fixed parameter)).
 PROBE_COUNTS = {"TwoLinkArm": 36, "OftcController": 38, "FidcController": 36, "TrajectoryGenerator": 34}
 
