@@ -32,7 +32,7 @@
     <Category name="logStatusError" description="Calls that returned fmi2Error, with the reason"/>
     <Category name="logAll" description="All of the above"/>
   </LogCategories>
-  <DefaultExperiment startTime="0.0" stopTime="10.0" stepSize="5e-5"/>
+  <DefaultExperiment startTime="0.0" stopTime="10.0" tolerance="1e-9" stepSize="5e-5"/>
   <ModelVariables>
     <ScalarVariable name="q[1]" valueReference="0" description="Measured angle of joint 1, sampled at the start of each step" causality="input" variability="continuous">
       <Real unit="rad" displayUnit="deg" start="0.0" min="-10000.0" max="10000.0"/>

@@ -26,7 +26,7 @@
     <Category name="logStatusError" description="Calls that returned fmi2Error, with the reason"/>
     <Category name="logAll" description="All of the above"/>
   </LogCategories>
-  <DefaultExperiment startTime="0.0" stopTime="10.0" stepSize="5e-5"/>
+  <DefaultExperiment startTime="0.0" stopTime="10.0" tolerance="1e-9" stepSize="5e-5"/>
   <ModelVariables>
     <ScalarVariable name="q_ref[1]" valueReference="0" description="Reference angle of joint 1 at the end of the last step (at the start time in Initialization Mode)" causality="output" variability="continuous">
       <Real unit="rad" displayUnit="deg"/>

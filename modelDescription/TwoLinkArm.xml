@@ -29,7 +29,7 @@
     <Category name="logStatusError" description="Calls that returned fmi2Error, with the reason"/>
     <Category name="logAll" description="All of the above"/>
   </LogCategories>
-  <DefaultExperiment startTime="0.0" stopTime="10.0" stepSize="5e-5"/>
+  <DefaultExperiment startTime="0.0" stopTime="10.0" tolerance="1e-9" stepSize="5e-5"/>
   <ModelVariables>
     <ScalarVariable name="tau[1]" valueReference="0" description="Control torque on joint 1, held over each communication step" causality="input" variability="continuous">
       <Real unit="N.m" start="0.0" min="-1000000.0" max="1000000.0"/>

@@ -13,6 +13,10 @@ use robot_arm_fmu::fmi::model::{Causality, Model, Start, Unit, Variability, guid
 pub const DEFAULT_START_TIME: f64 = 0.0;
 pub const DEFAULT_STOP_TIME: f64 = 10.0;
 pub const DEFAULT_STEP_SIZE: f64 = 5e-5;
+/// Relative tolerance the results are good to: the plant's fixed-step RK4 at `internal_step`
+/// = 5e-5 s is within 1e-11 rad of the step-halved limit (README), so 1e-9 is met with margin;
+/// an importer's variable-step solver (Model Exchange) may use it as its rtol.
+pub const DEFAULT_TOLERANCE: f64 = 1e-9;
 
 /// Shortest text that reads back as the same double.
 fn real(x: f64) -> String {
@@ -134,6 +138,7 @@ pub fn model_description<M: Model>() -> String {
     empty(&mut w, "DefaultExperiment", &[
         ("startTime", &real(DEFAULT_START_TIME)),
         ("stopTime", &real(DEFAULT_STOP_TIME)),
+        ("tolerance", &real(DEFAULT_TOLERANCE)),
         ("stepSize", &real(DEFAULT_STEP_SIZE)),
     ]);
 

@@ -87,6 +87,7 @@ fn check_xml<M: Model>() {
     let experiment = &els.iter().find(|(n, _)| n == "DefaultExperiment").unwrap().1;
     assert_eq!((experiment["startTime"].as_str(), experiment["stopTime"].as_str()), ("0.0", "10.0"));
     assert_eq!(experiment["stepSize"].parse::<f64>().unwrap(), 5e-5);
+    assert_eq!(experiment["tolerance"].parse::<f64>().unwrap(), 1e-9); // FMI Library 3 warns without one
 
     // ScalarVariable i is declaration i, with its type element right after it.
     let scalar: Vec<usize> = (0..els.len()).filter(|&i| els[i].0 == "ScalarVariable").collect();
