@@ -3,8 +3,11 @@
 //! Run through `tools/package`, which builds the libraries first.
 //!
 //! ```text
-//! package-fmus [--lib-dir target/release] [--out target/fmu] [--presets <repo>/fmu]
+//! package-fmus [--lib-dir target/release] [--out target/fmu] [--presets <repo>/fmu] [--ssp-out DIR]
 //! ```
+//!
+//! With `--ssp-out`, also the SSP packages of the closed loops, `DIR/{OftcArm,FidcArm}.ssp`
+//! (`robot_arm_host::ssp_package`), from the FMUs just written.
 
 #![forbid(unsafe_code)]
 
@@ -14,6 +17,7 @@ use std::process::ExitCode;
 use robot_arm_fmu::fmi::Model;
 use robot_arm_fmu::models::{FidcController, OftcController, TrajectoryGenerator, TwoLinkArm};
 use robot_arm_host::packaging::write_fmu;
+use robot_arm_host::ssp_package;
 use robot_arm_host::ssp::DEFAULT_PRESET_DIR;
 
 fn package<M: Model>(lib_dir: &Path, crate_name: &str, presets: &Path, out: &Path) -> std::io::Result<()> {
@@ -34,6 +38,15 @@ fn main() -> ExitCode {
         .and_then(|()| package::<OftcController>(&lib_dir, "oftc_controller", &presets, &out))
         .and_then(|()| package::<FidcController>(&lib_dir, "fidc_controller", &presets, &out))
         .and_then(|()| package::<TrajectoryGenerator>(&lib_dir, "trajectory_generator", &presets, &out));
+    let ssp_out = args.iter().position(|a| a == "--ssp-out").and_then(|i| args.get(i + 1)).map(PathBuf::from);
+    let result = result.and_then(|()| match &ssp_out {
+        None => Ok(()),
+        Some(dir) => ssp_package::write_all(&out, &presets, dir).map(|paths| {
+            for p in paths {
+                println!("wrote {}", p.display());
+            }
+        }),
+    });
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -1,0 +1,267 @@
+//! Writing the SSP 1.0 packages of the closed loops (`target/ssp/{OftcArm,FidcArm}.ssp`).
+//!
+//! Each package is a zip with `SystemStructure.ssd` at the root, the three FMUs as
+//! `resources/<modelIdentifier>.fmu` and the controller's presets as `resources/<file>.ssv`.
+//! Everything in the `.ssd` comes from the models' declarations
+//! (`robot_arm_fmu::models::*::VARIABLES`): one `ssd:Connector` per input and output with its
+//! kind and type, and the connections by name — every input is connected to the one output
+//! of the same name among the other components (arm `q`/`qd` → controller, controller `tau` →
+//! arm, trajectory `q_ref`/`qd_ref`/`qdd_ref` → controller). The controller binds the
+//! paper's parameter set (`ssd:ParameterBinding` on the component, parameter names without
+//! a prefix: what libcosim applies; fmpy's `simulate_ssp` takes a set with names
+//! `controller.NAME` as an argument instead); the other sets are shipped unbound, for
+//! `cosim FILE.ssp --parameter-set NAME`. Fixed zip timestamps: the same inputs give the
+//! same bytes.
+
+#![forbid(unsafe_code)]
+
+use std::fs::File;
+use std::io::{self, Write};
+use std::path::{Path, PathBuf};
+
+use quick_xml::Writer;
+use quick_xml::events::{BytesDecl, BytesEnd, BytesStart, Event};
+use zip::write::SimpleFileOptions;
+use zip::{CompressionMethod, DateTime, ZipWriter};
+
+use robot_arm_fmu::fmi::model::{BaseType, Causality, Model};
+use robot_arm_fmu::models::{FidcController, OftcController, TrajectoryGenerator, TwoLinkArm};
+
+use crate::packaging::read_presets;
+
+pub const NS_SSD: &str = "http://ssp-standard.org/SSP1/SystemStructureDescription";
+pub const NS_SSC: &str = "http://ssp-standard.org/SSP1/SystemStructureCommon";
+
+/// One declared connector: name, kind ("input"/"output"), type ("Real", ...).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DeclaredConnector {
+    pub name: String,
+    pub kind: &'static str,
+    pub type_name: &'static str,
+}
+
+/// The inputs and outputs of a model, from its declaration, in declaration order.
+pub fn connectors_of<M: Model>() -> Vec<DeclaredConnector> {
+    M::VARIABLES
+        .iter()
+        .filter_map(|v| {
+            let kind = match v.causality {
+                Causality::Input => "input",
+                Causality::Output => "output",
+                Causality::Parameter => return None,
+            };
+            let type_name = match v.base_type() {
+                BaseType::Real => "Real",
+                BaseType::Integer => "Integer",
+                BaseType::Boolean => "Boolean",
+            };
+            Some(DeclaredConnector { name: v.name.to_string(), kind, type_name })
+        })
+        .collect()
+}
+
+/// A component of a system to write.
+pub struct ComponentSpec {
+    pub name: &'static str,
+    pub model: &'static str,
+    pub connectors: Vec<DeclaredConnector>,
+    /// `resources/<file>.ssv` bound to the component, in order.
+    pub bindings: Vec<String>,
+}
+
+/// (startElement, startConnector, endElement, endConnector).
+pub type Connection = (String, String, String, String);
+
+/// Every input connected to the unique output of the same name among the other components
+/// (in element order, then connector order). Err if an input has no or several sources.
+pub fn connections_by_name(components: &[ComponentSpec]) -> Result<Vec<Connection>, String> {
+    let mut out = Vec::new();
+    for c in components {
+        for input in c.connectors.iter().filter(|k| k.kind == "input") {
+            let sources: Vec<&ComponentSpec> = components
+                .iter()
+                .filter(|o| o.name != c.name)
+                .filter(|o| o.connectors.iter().any(|k| k.kind == "output" && k.name == input.name && k.type_name == input.type_name))
+                .collect();
+            match sources.as_slice() {
+                [s] => out.push((s.name.to_string(), input.name.clone(), c.name.to_string(), input.name.clone())),
+                [] => return Err(format!("{}.{}: no output of that name to connect", c.name, input.name)),
+                _ => return Err(format!("{}.{}: more than one output of that name", c.name, input.name)),
+            }
+        }
+    }
+    Ok(out)
+}
+
+type W = Writer<Vec<u8>>;
+
+fn start(w: &mut W, name: &str, attributes: &[(&str, &str)], empty: bool) {
+    let mut e = BytesStart::new(name);
+    for (k, v) in attributes {
+        e.push_attribute((*k, *v));
+    }
+    let event = if empty { Event::Empty(e) } else { Event::Start(e) };
+    w.write_event(event).expect("writing to memory");
+}
+
+fn end(w: &mut W, name: &str) {
+    w.write_event(Event::End(BytesEnd::new(name))).expect("writing to memory");
+}
+
+/// The text of `SystemStructure.ssd`.
+pub fn system_structure(name: &str, description: &str, components: &[ComponentSpec], connections: &[Connection], stop: f64) -> String {
+    let mut w = Writer::new_with_indent(Vec::new(), b' ', 2);
+    w.write_event(Event::Decl(BytesDecl::new("1.0", Some("UTF-8"), None))).expect("writing to memory");
+    let tool = concat!("robot_arm_host ", env!("CARGO_PKG_VERSION"));
+    start(&mut w, "ssd:SystemStructureDescription", &[
+        ("xmlns:ssc", NS_SSC),
+        ("xmlns:ssd", NS_SSD),
+        ("version", "1.0"),
+        ("name", name),
+        ("description", description),
+        ("generationTool", tool),
+    ], false);
+    start(&mut w, "ssd:System", &[("name", name)], false);
+    start(&mut w, "ssd:Elements", &[], false);
+    for c in components {
+        let source = format!("resources/{}.fmu", c.model);
+        start(&mut w, "ssd:Component", &[("name", c.name), ("type", "application/x-fmu-sharedlibrary"), ("source", &source)], false);
+        start(&mut w, "ssd:Connectors", &[], false);
+        for k in &c.connectors {
+            start(&mut w, "ssd:Connector", &[("name", &k.name), ("kind", k.kind)], false);
+            start(&mut w, &format!("ssc:{}", k.type_name), &[], true);
+            end(&mut w, "ssd:Connector");
+        }
+        end(&mut w, "ssd:Connectors");
+        if !c.bindings.is_empty() {
+            start(&mut w, "ssd:ParameterBindings", &[], false);
+            for b in &c.bindings {
+                start(&mut w, "ssd:ParameterBinding", &[("type", "application/x-ssp-parameter-set"), ("source", b)], true);
+            }
+            end(&mut w, "ssd:ParameterBindings");
+        }
+        end(&mut w, "ssd:Component");
+    }
+    end(&mut w, "ssd:Elements");
+    start(&mut w, "ssd:Connections", &[], false);
+    for (se, sc, ee, ec) in connections {
+        start(&mut w, "ssd:Connection", &[("startElement", se), ("startConnector", sc), ("endElement", ee), ("endConnector", ec)], true);
+    }
+    end(&mut w, "ssd:Connections");
+    end(&mut w, "ssd:System");
+    start(&mut w, "ssd:DefaultExperiment", &[("startTime", "0.0"), ("stopTime", &format!("{stop:?}"))], true);
+    end(&mut w, "ssd:SystemStructureDescription");
+    let mut text = String::from_utf8(w.into_inner()).expect("UTF-8");
+    text.push('\n');
+    text
+}
+
+/// The closed loop of one controller model: trajectory, controller, arm.
+pub fn closed_loop_components<C: Model>(controller_bindings: Vec<String>) -> Vec<ComponentSpec> {
+    vec![
+        ComponentSpec {
+            name: "trajectory",
+            model: TrajectoryGenerator::MODEL_IDENTIFIER,
+            connectors: connectors_of::<TrajectoryGenerator>(),
+            bindings: vec![],
+        },
+        ComponentSpec { name: "controller", model: C::MODEL_IDENTIFIER, connectors: connectors_of::<C>(), bindings: controller_bindings },
+        ComponentSpec { name: "arm", model: TwoLinkArm::MODEL_IDENTIFIER, connectors: connectors_of::<TwoLinkArm>(), bindings: vec![] },
+    ]
+}
+
+/// Writes `<out_dir>/<name>.ssp` for controller model `C`: the FMUs from `fmu_dir`, the
+/// presets of `presets_dir` (the set named `default_set` bound to the controller).
+pub fn write_closed_loop_ssp<C: Model>(
+    name: &str,
+    description: &str,
+    fmu_dir: &Path,
+    presets_dir: &Path,
+    default_set: &str,
+    out_dir: &Path,
+) -> io::Result<PathBuf> {
+    let invalid = |m: String| io::Error::new(io::ErrorKind::InvalidData, m);
+    let presets = read_presets(presets_dir)?;
+    let default = presets
+        .iter()
+        .find(|p| p.set.name == default_set)
+        .ok_or_else(|| invalid(format!("{}: no parameter set named {default_set:?}", presets_dir.display())))?;
+    let components = closed_loop_components::<C>(vec![format!("resources/{}", default.file)]);
+    let connections = connections_by_name(&components).map_err(invalid)?;
+    let ssd = system_structure(name, description, &components, &connections, 10.0);
+
+    std::fs::create_dir_all(out_dir)?;
+    let path = out_dir.join(format!("{name}.ssp"));
+    let mut zip = ZipWriter::new(File::create(&path)?);
+    let options = SimpleFileOptions::default()
+        .compression_method(CompressionMethod::Deflated)
+        .last_modified_time(DateTime::default())
+        .unix_permissions(0o644);
+    let mut entries: Vec<(String, Vec<u8>)> = vec![("SystemStructure.ssd".into(), ssd.into_bytes())];
+    for c in &components {
+        let fmu = fmu_dir.join(format!("{}.fmu", c.model));
+        let bytes = std::fs::read(&fmu).map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", fmu.display())))?;
+        entries.push((format!("resources/{}.fmu", c.model), bytes));
+    }
+    for p in &presets {
+        entries.push((format!("resources/{}", p.file), p.text.clone().into_bytes()));
+    }
+    for (entry, bytes) in entries {
+        // the FMUs are zips already
+        let o = if entry.ends_with(".fmu") { options.compression_method(CompressionMethod::Stored) } else { options };
+        zip.start_file(entry, o).map_err(io::Error::other)?;
+        zip.write_all(&bytes)?;
+    }
+    zip.finish().map_err(io::Error::other)?;
+    Ok(path)
+}
+
+/// Both packages: `OftcArm.ssp` (the paper's OFTC bound) and `FidcArm.ssp` (FIDC).
+pub fn write_all(fmu_dir: &Path, presets_root: &Path, out_dir: &Path) -> io::Result<Vec<PathBuf>> {
+    Ok(vec![
+        write_closed_loop_ssp::<OftcController>(
+            "OftcArm",
+            "TwoLinkArm under OftcController (output feedback + high-gain observer) tracking the TrajectoryGenerator's reference",
+            fmu_dir,
+            &presets_root.join("oftc_controller").join("presets"),
+            "oftc",
+            out_dir,
+        )?,
+        write_closed_loop_ssp::<FidcController>(
+            "FidcArm",
+            "TwoLinkArm under FidcController (state feedback) tracking the TrajectoryGenerator's reference",
+            fmu_dir,
+            &presets_root.join("fidc_controller").join("presets"),
+            "fidc",
+            out_dir,
+        )?,
+    ])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn connections_from_the_declarations() {
+        let oftc = connections_by_name(&closed_loop_components::<OftcController>(vec![])).unwrap();
+        let fidc = connections_by_name(&closed_loop_components::<FidcController>(vec![])).unwrap();
+        assert_eq!(oftc.len(), 10);
+        assert_eq!(fidc.len(), 12);
+        let has = |c: &[Connection], s: &str, v: &str, e: &str| c.iter().any(|(a, b, x, y)| a == s && b == v && x == e && y == v);
+        assert!(has(&oftc, "arm", "q[1]", "controller") && has(&oftc, "controller", "tau[2]", "arm"));
+        assert!(has(&oftc, "trajectory", "qdd_ref[2]", "controller") && !has(&oftc, "arm", "qd[1]", "controller"));
+        assert!(has(&fidc, "arm", "qd[2]", "controller"));
+    }
+
+    #[test]
+    fn the_ssd_is_deterministic_and_lists_what_it_binds() {
+        let comps = closed_loop_components::<OftcController>(vec!["resources/paper.ssv".into()]);
+        let conns = connections_by_name(&comps).unwrap();
+        let a = system_structure("OftcArm", "d", &comps, &conns, 10.0);
+        assert_eq!(a, system_structure("OftcArm", "d", &comps, &conns, 10.0));
+        assert!(a.contains(r#"<ssd:ParameterBinding type="application/x-ssp-parameter-set" source="resources/paper.ssv"/>"#));
+        assert!(a.contains(r#"<ssd:DefaultExperiment startTime="0.0" stopTime="10.0"/>"#));
+        assert!(a.contains(r#"<ssd:Connector name="tau[1]" kind="output">"#));
+    }
+}
