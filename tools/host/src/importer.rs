@@ -144,6 +144,9 @@ pub struct ModelDescription {
     pub default_stop: Option<f64>,
     pub default_step: Option<f64>,
     pub variables: Vec<ScalarVariable>,
+    /// ModelStructure/Outputs: (index of the output, 1-based into `variables`; the indices
+    /// it depends on, `None` when the attribute is absent = on every input).
+    pub output_dependencies: Vec<(usize, Option<Vec<usize>>)>,
 }
 
 impl ModelDescription {
@@ -160,14 +163,19 @@ impl ModelDescription {
             default_stop: None,
             default_step: None,
             variables: Vec::new(),
+            output_dependencies: Vec::new(),
         };
         let mut current: Option<ScalarVariable> = None;
+        let mut in_outputs = false;
         loop {
             let event = reader.read_event().map_err(|e| format!("modelDescription.xml: {e}"))?;
             let (element, is_empty) = match &event {
                 Event::Start(e) => (e, false),
                 Event::Empty(e) => (e, true),
                 Event::End(e) => {
+                    if e.name().as_ref() == "Outputs" {
+                        in_outputs = false;
+                    }
                     if e.name().as_ref() == "ScalarVariable" {
                         let v = current.take().ok_or("unbalanced ScalarVariable")?;
                         md.variables.push(v);
@@ -223,6 +231,23 @@ impl ModelDescription {
                         return Err(format!("{}: ScalarVariable without a type element", v.name));
                     }
                     current = Some(v);
+                }
+                "Outputs" => in_outputs = !is_empty,
+                "Unknown" if in_outputs => {
+                    let index = get("index")
+                        .ok_or("ModelStructure/Outputs/Unknown without index")?
+                        .trim()
+                        .parse::<usize>()
+                        .map_err(|e| format!("Outputs/Unknown index: {e}"))?;
+                    let deps = match get("dependencies") {
+                        None => None,
+                        Some(d) => Some(
+                            d.split_whitespace()
+                                .map(|x| x.parse::<usize>().map_err(|e| format!("Outputs/Unknown dependencies: {e}")))
+                                .collect::<Result<Vec<_>, _>>()?,
+                        ),
+                    };
+                    md.output_dependencies.push((index, deps));
                 }
                 tag @ ("Real" | "Integer" | "Boolean" | "String" | "Enumeration") => {
                     if let Some(v) = current.as_mut() {

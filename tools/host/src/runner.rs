@@ -110,7 +110,7 @@ impl Component {
 }
 
 /// `[a, b]` for NAME → (NAME[1], a), (NAME[2], b); anything else as it is.
-fn expand(name: &str, value: &str) -> Vec<(String, String)> {
+pub fn expand(name: &str, value: &str) -> Vec<(String, String)> {
     let v = value.trim();
     if v.starts_with('[') && v.ends_with(']') {
         v[1..v.len() - 1].split(',').enumerate().map(|(i, x)| (format!("{name}[{}]", i + 1), x.trim().to_string())).collect()
@@ -184,8 +184,32 @@ impl Config {
         self.controller_kind() == Ok(ControllerKind::Oftc)
     }
 
+    fn grid(&self) -> Grid {
+        Grid { start: self.start, stop: self.stop, step: self.step }
+    }
+
     /// Number of communication steps; Err if stop - start is not a multiple of step
     /// (the same rule as cosim.run_closed_loop).
+    pub fn steps(&self) -> Result<usize, String> {
+        self.grid().steps()
+    }
+
+    /// t_k as numpy computes `start + step * arange(n + 1)` with t_n = stop.
+    pub fn time(&self, k: usize, n: usize) -> f64 {
+        self.grid().time(k, n)
+    }
+}
+
+/// The communication points t_k = start + step·k, t_n = stop.
+#[derive(Clone, Copy, Debug)]
+pub struct Grid {
+    pub start: f64,
+    pub stop: f64,
+    pub step: f64,
+}
+
+impl Grid {
+    /// Number of communication steps; Err if stop - start is not a multiple of step.
     pub fn steps(&self) -> Result<usize, String> {
         if self.step.is_nan() || self.step <= 0.0 || self.stop.is_nan() || self.start.is_nan() || self.stop <= self.start {
             return Err("need step > 0 and stop > start".into());
@@ -201,6 +225,17 @@ impl Config {
     pub fn time(&self, k: usize, n: usize) -> f64 {
         if k == n { self.stop } else { self.start + self.step * k as f64 }
     }
+}
+
+/// What the metrics JSON says about the run besides the numbers.
+pub struct Header<'a> {
+    pub controller: &'a str,
+    pub label: &'a str,
+    pub plant: &'a str,
+    pub scheme: Scheme,
+    pub step: f64,
+    pub is_oftc: bool,
+    pub master: &'a str,
 }
 
 /// The reference of the paper at t, as cosim.reference computes it with numpy.
@@ -315,21 +350,34 @@ impl Metrics {
 
     /// The metrics JSON object, with the keys of cosim.metrics() (+ loop_time_s, steps).
     pub fn json(&self, cfg: &Config, n: usize, wall_time: f64, loop_time: f64) -> String {
+        self.json_with(&Header {
+            controller: cfg.controller.key(),
+            label: cfg.controller.preset.set.label(),
+            plant: cfg.plant.key(),
+            scheme: cfg.scheme,
+            step: cfg.step,
+            is_oftc: cfg.is_oftc(),
+            master: "native (tools/host/src/bin/cosim.rs)",
+        }, n, wall_time, loop_time)
+    }
+
+    /// The same for any run described by `h`.
+    pub fn json_with(&self, h: &Header<'_>, n: usize, wall_time: f64, loop_time: f64) -> String {
         let pair = |v: Option<[f64; 2]>| match v {
             Some([a, b]) => format!("[{}, {}]", num(a), num(b)),
             None => "[null, null]".into(),
         };
-        let obs = if cfg.is_oftc() { pair(self.obs.rms()) } else { "null".into() };
+        let obs = if h.is_oftc { pair(self.obs.rms()) } else { "null".into() };
         format!(
             "{{\n  \"controller\": {},\n  \"label\": {},\n  \"plant\": {},\n  \"scheme\": \"{}\",\n  \"step_s\": {},\n  \"stop_s\": {},\n  \
              \"rms_e_0_10\": {},\n  \"rms_e_2_10\": {},\n  \"max_abs_e_2_10\": {},\n  \"peak_abs_tau\": {},\n  \
              \"rms_tau\": {},\n  \"rms_obs_qd_err\": {},\n  \"wall_time_s\": {},\n  \"loop_time_s\": {},\n  \"steps\": {},\n  \
-             \"master\": \"native (tools/host/src/bin/cosim.rs)\"\n}}\n",
-            json_string(cfg.controller.key()),
-            json_string(cfg.controller.preset.set.label()),
-            json_string(cfg.plant.key()),
-            cfg.scheme.name(),
-            num(cfg.step),
+             \"master\": {}\n}}\n",
+            json_string(h.controller),
+            json_string(h.label),
+            json_string(h.plant),
+            h.scheme.name(),
+            num(h.step),
             num(self.stop),
             pair(self.e_all.rms()),
             pair(self.e_ss.rms()),
@@ -339,7 +387,8 @@ impl Metrics {
             obs,
             num(wall_time),
             num(loop_time),
-            n
+            n,
+            json_string(h.master)
         )
     }
 }
@@ -376,7 +425,7 @@ pub struct Failure {
 
 /// Sets each start value with the `fmi2SetXXX` of the variable's type. A typed value (from
 /// a parameter set) must have the variable's type; a text value is parsed as that type.
-fn set_start_values(inst: &mut Instance<'_>, values: &[StartValue]) -> Result<(), Error> {
+pub fn set_start_values(inst: &mut Instance<'_>, values: &[StartValue]) -> Result<(), Error> {
     for StartValue { name, value, origin } in values {
         let var = inst
             .fmu()

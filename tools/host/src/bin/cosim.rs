@@ -5,6 +5,8 @@
 //! does, and writes the recorded signals (CSV) and the metrics of `cosim.metrics()` (JSON).
 //!
 //! ```text
+//! cosim FILE.ssp [--step H] [--stop T] [--start T0] [--scheme gauss-seidel|jacobi]
+//!       [--parameter-set NAME]... [--set COMPONENT.VAR=VALUE]... [--csv FILE] [--metrics FILE] [--quiet]
 //! cosim [--controller PRESET] [--plant PRESET] [--step H] [--stop T] [--start T0]
 //!       [--fmu-dir DIR] [--presets DIR] [--set plant.NAME=VALUE]... [--set controller.NAME=VALUE]...
 //!       [--scheme gauss-seidel|jacobi] [--csv FILE] [--metrics FILE] [--quiet] [--list]
@@ -17,6 +19,16 @@
 //! failed or a start value could not be set (the reason and the FMUs' log on stderr; the CSV
 //! holds the rows up to the failure and the metrics file says `"status": "failed"`), 1 for
 //! usage errors (an unknown preset among them).
+//!
+//! With an `.ssp` file (any SSP 1.0 system of FMI 2.0 Co-Simulation FMUs;
+//! `robot_arm_host::system` documents the order, the initialization and the checks) the
+//! components, connections and parameter sets come from the package; the CSV has `t` and
+//! every output connector (`component.variable`) at each communication point; the metrics
+//! JSON is written when the system is a TwoLinkArm with one of our controllers. Exit 1 for
+//! a bad SSP or option (missing FMU, unknown connector, type mismatch, algebraic loop, zip
+//! slip, truncated zip), 2 when an FMI call fails. `--controller`/`--plant` keep their own
+//! two-FMU loop (reference computed by the runner); on `target/ssp/{OftcArm,FidcArm}.ssp`
+//! the SSP path gives the same numbers bit for bit (tests/python/test_ssp.py).
 
 #![forbid(unsafe_code)]
 
@@ -26,8 +38,10 @@ use std::process::ExitCode;
 
 use robot_arm_host::runner::{self, Component, Config, CsvSink, DEFAULT_PLANT, PLANT_MODEL, Scheme, Sink};
 use robot_arm_host::ssp::{DEFAULT_PRESET_DIR, Presets};
+use robot_arm_host::system;
 
-const USAGE: &str = "usage: cosim [--controller PRESET] [--plant PRESET] [--step H] [--stop T] [--start T0] \
+const USAGE: &str = "usage: cosim FILE.ssp [--step H] [--stop T] [--start T0] [--scheme gauss-seidel|jacobi] \
+[--parameter-set NAME]... [--set COMPONENT.VAR=VALUE]... [--csv FILE] [--metrics FILE] [--quiet]\n   or: cosim [--controller PRESET] [--plant PRESET] [--step H] [--stop T] [--start T0] \
 [--fmu-dir DIR] [--presets DIR] [--set plant.NAME=VALUE]... [--set controller.NAME=VALUE]... \
 [--scheme gauss-seidel|jacobi] [--csv FILE] [--metrics FILE] [--quiet] [--list]";
 
@@ -126,7 +140,115 @@ impl Sink for Out {
     }
 }
 
+/// `cosim FILE.ssp ...`
+fn run_ssp_main(argv: &[String]) -> ExitCode {
+    let usage = |e: String| {
+        eprintln!("cosim: {e}\n{USAGE}");
+        ExitCode::from(1)
+    };
+    let mut opts = system::Options::default();
+    let (mut file, mut csv, mut metrics, mut quiet) = (None, None, None, false);
+    let mut it = argv.iter().cloned();
+    while let Some(a) = it.next() {
+        let (flag, inline) = match a.split_once('=') {
+            Some((f, v)) if f.starts_with("--") && f != "--set" => (f.to_string(), Some(v.to_string())),
+            _ => (a.clone(), None),
+        };
+        let mut value = || -> Result<String, String> { inline.clone().or_else(|| it.next()).ok_or_else(|| format!("{flag} needs a value")) };
+        let real = |s: String| -> Result<f64, String> { s.trim().parse::<f64>().map_err(|_| format!("{flag}: not a number: {s:?}")) };
+        let r: Result<(), String> = (|| {
+            match flag.as_str() {
+                "--step" => opts.step = Some(real(value()?)?),
+                "--stop" => opts.stop = Some(real(value()?)?),
+                "--start" => opts.start = Some(real(value()?)?),
+                "--scheme" => {
+                    opts.scheme = Some(match value()?.as_str() {
+                        "gauss-seidel" => Scheme::GaussSeidel,
+                        "jacobi" => Scheme::Jacobi,
+                        v => return Err(format!("unknown scheme {v:?} (gauss-seidel, jacobi)")),
+                    })
+                }
+                "--parameter-set" => opts.parameter_sets.push(value()?),
+                "--set" => {
+                    let v = value()?;
+                    let (target, rest) = v.split_once('.').ok_or_else(|| format!("--set {v}: use COMPONENT.NAME=VALUE"))?;
+                    let (name, val) = rest.split_once('=').ok_or_else(|| format!("--set {v}: missing =VALUE"))?;
+                    opts.sets.push((target.to_string(), name.to_string(), val.to_string()));
+                }
+                "--csv" => csv = Some(PathBuf::from(value()?)),
+                "--metrics" => metrics = Some(PathBuf::from(value()?)),
+                "--quiet" => quiet = true,
+                "-h" | "--help" => {
+                    println!("{USAGE}");
+                    std::process::exit(0);
+                }
+                f if !f.starts_with("--") && file.is_none() => file = Some(PathBuf::from(f)),
+                other => return Err(format!("unknown argument {other:?}")),
+            }
+            Ok(())
+        })();
+        if let Err(e) = r {
+            return usage(e);
+        }
+    }
+    let Some(file) = file else { return usage("no .ssp file".into()) };
+    let mut out = match &csv {
+        None => None,
+        Some(p) => match std::fs::File::create(p) {
+            Ok(f) => Some(BufWriter::with_capacity(1 << 20, f)),
+            Err(e) => return usage(format!("{}: {e}", p.display())),
+        },
+    };
+    let result = system::run_ssp(&file, &opts, out.as_mut().map(|w| w as &mut dyn Write));
+    match result {
+        Ok(o) => {
+            let mut ok = true;
+            if let Some(json) = &o.metrics {
+                match &metrics {
+                    Some(p) => {
+                        if let Err(e) = std::fs::write(p, json) {
+                            eprintln!("cosim: {}: {e}", p.display());
+                            ok = false;
+                        }
+                    }
+                    None if !quiet => {
+                        let _ = std::io::stdout().write_all(json.as_bytes());
+                    }
+                    None => {}
+                }
+            }
+            if !quiet {
+                eprintln!(
+                    "cosim: {} ({}), order {}, step {} s, {} steps: wall {:.4} s (loop {:.4} s)",
+                    file.display(),
+                    o.scheme.name(),
+                    o.order.join(", "),
+                    o.step,
+                    o.steps,
+                    o.wall_time,
+                    o.loop_time
+                );
+                for m in &o.messages {
+                    eprintln!("  {m}");
+                }
+            }
+            if ok { ExitCode::SUCCESS } else { ExitCode::from(1) }
+        }
+        Err(e) => {
+            eprintln!("cosim: {}: {e}", file.display());
+            match e {
+                system::SysError::Invalid(_) => ExitCode::from(1),
+                system::SysError::Fmi { .. } => ExitCode::from(2),
+            }
+        }
+    }
+}
+
 fn main() -> ExitCode {
+    let argv: Vec<String> = std::env::args().skip(1).collect();
+    if argv.iter().any(|a| a.ends_with(".ssp") && !a.starts_with("--")) {
+        return run_ssp_main(&argv);
+    }
     let args = match parse_args() {
         Ok(a) => a,
         Err(e) => {
