@@ -1,5 +1,10 @@
-"""Every controller preset, 1 s at 50 us, Gauss-Seidel and Jacobi: bit for bit what the FMUs and
-the master gave before the Python redesign (issue 8).
+"""Every controller preset, 1 s at 50 us, Gauss-Seidel and Jacobi: bit for bit the recorded runs.
+
+History: first recorded before the redesign (issue 8) and unchanged through it. Re-recorded once, for
+issue 9: the master passes h_k = t_k+1 - t_k (round-off of up to ~2e-12 relative, as OMSimulator does),
+and the plant's old substep rule ceil(h/max_substep * (1 - 1e-12)) then took 2 RK4 substeps instead of
+1 on 34,608 of the 200,000 steps of a 10 s run; with the 1e-9 slack it takes 1 on every step, as with
+exact h. That moved q by at most 6.1e-12 rad (FIDC, 10 s) and nothing else changed.
 
 The hashes were recorded with the pre-redesign master (tools/cosim.py at commit 17c3009, presets
 as Python dicts, ``extended_observer`` instead of ``law``) over the FMUs of that commit; here the
@@ -16,18 +21,18 @@ from armfmu import master, scenarios
 
 STOP = 1.0
 BEFORE = {
-    "oftc/gauss-seidel": "043859a865dafada8ce5f84f337aa452f2b04757f5f213343af4d8e9a1a86fc2",
-    "oftc_friction/gauss-seidel": "7b18abc74ef110e121c325a63cbe1480b08c0b4484235a7a7e9d4b3a4452219e",
-    "fidc/gauss-seidel": "add4d82ad4ed2e48a7dd9d9c06fb7609300e093c8ecb1825e9a94fd77ca2537d",
-    "oftc_tuned/gauss-seidel": "879629bad3e9c1379b75d8c92b71945e615db3a9cbd5edc901f2e8aac19e6a8d",
-    "oftc_eso/gauss-seidel": "bf8ba63413d6cecb60513d3026c67186b2eec6835c8a5d2f29b5491f6d50e85e",
-    "oftc_beyond/gauss-seidel": "ae3e8ec1fef6218658b8fb92fb4767c9f72c367431e11eef5e63e3414a339406",
-    "oftc/jacobi": "991195794bcd401fa46ad5151b13d5b0138b96019c2870ed6136fedcef5da7fe",
-    "oftc_friction/jacobi": "2aa550b9879e7de1cb991db79381e8618b0ca51c27156a4c70486fc89c9ed982",
-    "fidc/jacobi": "890730a53c0f8017529298c75da27c8c24a73a4a8e0c3cd3936640d347b07e22",
-    "oftc_tuned/jacobi": "1f70e948337ac2b48bc2034f94d6c8cee3c9b58914d41f73b77c453255cbc04a",
-    "oftc_eso/jacobi": "010c54d4b54e5dcdbadf4c07a0ccd7afeadb3a0d800a145a8a93dea249083cf4",
-    "oftc_beyond/jacobi": "97529a9ef9507c7ec1a22a2d5e60de47ee74505a2a948a94b8384daa31e57feb",
+    "oftc/gauss-seidel": "569461eb2ee54d27ec6e4e68c53632c8decae509ec3a59fcf29015a8aba93fcd",
+    "oftc_friction/gauss-seidel": "b7df6f0c6157961667a8b92f455c0e3509d671728d680f8e411677d8c94107c4",
+    "fidc/gauss-seidel": "9d77b5413b0538a02049a0dff16c2d4d30c02b62cddf4210338cbe21a444db8a",
+    "oftc_tuned/gauss-seidel": "0bb674edc8ad9da68e0a9e7ce51dad03ee2ab1486ae8c0a0cee7afdd9dfd3c36",
+    "oftc_eso/gauss-seidel": "778f600bd401a54cf79a59b32b3a7ca0538c7f07539f96937e9b04248175bd0b",
+    "oftc_beyond/gauss-seidel": "7104f8a001448829f0eae2da25fc62106d5e60b5086625fd5051c76772cc2424",
+    "oftc/jacobi": "8ee9fb4cd53459b9c7081131d9c6233f03ebadf1ebe65863d44211ece14eeb02",
+    "oftc_friction/jacobi": "1586fedbd8b77dc2ca4917316bb765556d03ac955363338fb2c04ab871f07c69",
+    "fidc/jacobi": "0e35144f8bba1ab3c3b8ba4893f4ac98b4032b7597ddc3c44c088d5b5d8b13dd",
+    "oftc_tuned/jacobi": "2b37788f98d232f6e2aadb3b2e12822892753837925c7467c239cb22b18c3789",
+    "oftc_eso/jacobi": "41efcc88d09b3863603c2ee7062b685d97cbedfa73941cf74afee76f94d36fc6",
+    "oftc_beyond/jacobi": "c1dd45bfd1347c2150e9803efb10292a56025bb4776821309fd297c5ae8e070f",
 }
 
 
