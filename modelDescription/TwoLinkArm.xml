@@ -1,5 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="TwoLinkArm" guid="{668a900f-cfd7-6300-1d17-1ef399fd5e25}" description="Planar 2-joint robot arm (inertia coupling, Coriolis, viscous + Coulomb friction, sinusoidal disturbance torque)" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="TwoLinkArm" guid="{f1f15131-41c7-5fd5-3b22-f0b62a024264}" description="Planar 2-joint robot arm (inertia coupling, Coriolis, viscous + Coulomb friction, sinusoidal disturbance torque)" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="4">
+  <ModelExchange modelIdentifier="TwoLinkArm" needsExecutionTool="false" completedIntegratorStepNotNeeded="true" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="true"/>
   <CoSimulation modelIdentifier="TwoLinkArm" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="rad">
@@ -9,6 +10,9 @@
     <Unit name="rad/s">
       <BaseUnit s="-1" rad="1"/>
       <DisplayUnit name="deg/s" factor="57.29577951308232"/>
+    </Unit>
+    <Unit name="rad/s2">
+      <BaseUnit s="-2" rad="1"/>
     </Unit>
     <Unit name="N.m">
       <BaseUnit kg="1" m="2" s="-2"/>
@@ -97,19 +101,41 @@
     <ScalarVariable name="internal_step" valueReference="21" description="Longest internal RK4 step; each communication step is split into equal steps no longer than this" causality="parameter" variability="fixed">
       <Real unit="s" start="5e-5" min="1e-8" max="0.01"/>
     </ScalarVariable>
+    <ScalarVariable name="der(q[1])" valueReference="22" description="Derivative of q[1]: qd[1], or 0 while joint 1 is stuck" causality="local" variability="continuous">
+      <Real unit="rad/s" displayUnit="deg/s" derivative="3"/>
+    </ScalarVariable>
+    <ScalarVariable name="der(q[2])" valueReference="23" description="Derivative of q[2]: qd[2], or 0 while joint 2 is stuck" causality="local" variability="continuous">
+      <Real unit="rad/s" displayUnit="deg/s" derivative="4"/>
+    </ScalarVariable>
+    <ScalarVariable name="der(qd[1])" valueReference="24" description="Acceleration of joint 1 from eq. (24) in the current stick/slip modes" causality="local" variability="continuous">
+      <Real unit="rad/s2" derivative="5"/>
+    </ScalarVariable>
+    <ScalarVariable name="der(qd[2])" valueReference="25" description="Acceleration of joint 2 from eq. (24) in the current stick/slip modes" causality="local" variability="continuous">
+      <Real unit="rad/s2" derivative="6"/>
+    </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
-      <Unknown index="3" dependencies=""/>
-      <Unknown index="4" dependencies=""/>
-      <Unknown index="5" dependencies=""/>
-      <Unknown index="6" dependencies=""/>
+      <Unknown index="3" dependencies="3" dependenciesKind="dependent"/>
+      <Unknown index="4" dependencies="4" dependenciesKind="dependent"/>
+      <Unknown index="5" dependencies="5" dependenciesKind="dependent"/>
+      <Unknown index="6" dependencies="6" dependenciesKind="dependent"/>
     </Outputs>
+    <Derivatives>
+      <Unknown index="23" dependencies="5" dependenciesKind="dependent"/>
+      <Unknown index="24" dependencies="6" dependenciesKind="dependent"/>
+      <Unknown index="25" dependencies="1 2 4 5 6" dependenciesKind="dependent dependent dependent dependent dependent"/>
+      <Unknown index="26" dependencies="1 2 4 5 6" dependenciesKind="dependent dependent dependent dependent dependent"/>
+    </Derivatives>
     <InitialUnknowns>
       <Unknown index="3" dependencies="18" dependenciesKind="dependent"/>
       <Unknown index="4" dependencies="19" dependenciesKind="dependent"/>
       <Unknown index="5" dependencies="20" dependenciesKind="dependent"/>
       <Unknown index="6" dependencies="21" dependenciesKind="dependent"/>
+      <Unknown index="23" dependencies="20" dependenciesKind="dependent"/>
+      <Unknown index="24" dependencies="21" dependenciesKind="dependent"/>
+      <Unknown index="25" dependencies="1 2 7 8 9 10 11 12 13 14 15 16 17 19 20 21" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
+      <Unknown index="26" dependencies="1 2 7 8 9 10 11 12 13 14 15 16 17 19 20 21" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

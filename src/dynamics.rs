@@ -317,9 +317,10 @@ pub fn acceleration(params: &ArmParameters, q: &Vec2, qd: &Vec2, torque: &Vec2) 
     m.solve(&(torque - m.coriolis(qd, qd) - params.friction(qd)))
 }
 
-/// Friction mode of one joint, frozen over a (part of a) substep.
+/// Friction mode of one joint, frozen over a (part of a) substep (and, in Model Exchange, the
+/// joint's discrete state between events).
 #[derive(Clone, Copy, Debug, PartialEq)]
-enum Mode {
+pub enum Mode {
     /// No Coulomb friction on this joint (fc_i = 0): a smooth system, no events.
     Frictionless,
     /// Slipping: Coulomb torque fc_i·direction, direction ∈ {−1, +1}.
@@ -850,4 +851,131 @@ pub fn integrate_arm(
         qd,
         stuck: [modes[0].is_stuck(), modes[1].is_stuck()],
     })
+}
+
+// ---- the same equations for Model Exchange ------------------------------------------------------
+//
+// An ME importer integrates the state itself; the stick/slip mode of each joint is a discrete
+// state that changes only in Event Mode. These are the CS integrator's own functions
+// (`Plant::decide`, `Plant::accel`, `Plant::holding`), exposed with the modes frozen by the
+// caller, plus the analytic Jacobian of the acceleration.
+
+impl Mode {
+    /// The mode as a number for serialized states: 0 frictionless, ±1 slipping, 2 stuck.
+    pub fn code(self) -> f64 {
+        match self {
+            Mode::Frictionless => 0.0,
+            Mode::Slipping { direction } => direction,
+            Mode::Stuck => 2.0,
+        }
+    }
+
+    /// Inverse of [`Mode::code`].
+    pub fn from_code(x: f64) -> Option<Mode> {
+        match x {
+            0.0 => Some(Mode::Frictionless),
+            1.0 | -1.0 => Some(Mode::Slipping { direction: x }),
+            2.0 => Some(Mode::Stuck),
+            _ => None,
+        }
+    }
+
+    /// Whether the joint is held at zero velocity.
+    pub fn stuck(self) -> bool {
+        self == Mode::Stuck
+    }
+}
+
+/// The modes of the Coulomb law at (q, q̇) with τ + τ_d = `applied`: moving joints slip in the
+/// direction of their velocity, joints at rest are decided from their holding torque (module
+/// docs), and a joint at rest that is decided to slip but whose acceleration in that mode does not
+/// point that way (a tie at the threshold) is held, as the CS integrator does.
+pub fn decide_modes(params: &ArmParameters, q: &Vec2, qd: &Vec2, applied: &Vec2) -> [Mode; 2] {
+    let plant = Plant { p: params, d: &Disturbance::NONE, tau: *applied };
+    let mut modes = plant.decide(q, qd, applied);
+    for _ in 0..2 {
+        let a = plant.accel(q, qd, applied, &modes);
+        let mut held = false;
+        for i in 0..2 {
+            if let Mode::Slipping { direction } = modes[i] {
+                if qd[i] == 0.0 && direction * a[i] <= 0.0 {
+                    modes[i] = Mode::Stuck;
+                    held = true;
+                }
+            }
+        }
+        if !held {
+            break;
+        }
+    }
+    modes
+}
+
+/// The velocities the equations see in `modes`: a stuck joint's velocity is exactly 0.
+#[inline]
+pub fn held_velocities(qd: &Vec2, modes: &[Mode; 2]) -> Vec2 {
+    Vec2::new(if modes[0].stuck() { 0.0 } else { qd[0] }, if modes[1].stuck() { 0.0 } else { qd[1] })
+}
+
+/// q̈ in frozen `modes` (stuck joints: q̈_i = 0, q̇_i taken as 0), τ + τ_d = `applied`.
+pub fn acceleration_in_modes(params: &ArmParameters, q: &Vec2, qd: &Vec2, applied: &Vec2, modes: &[Mode; 2]) -> Vec2 {
+    let plant = Plant { p: params, d: &Disturbance::NONE, tau: *applied };
+    plant.accel(q, &held_velocities(qd, modes), applied, modes)
+}
+
+/// Holding torques λ of the stuck joints in frozen `modes` (0 for the others).
+pub fn holding_torques(params: &ArmParameters, q: &Vec2, qd: &Vec2, applied: &Vec2, modes: &[Mode; 2]) -> Vec2 {
+    let plant = Plant { p: params, d: &Disturbance::NONE, tau: *applied };
+    plant.holding(q, &held_velocities(qd, modes), applied, modes)
+}
+
+/// ∂q̈/∂(q1, q2, q̇1, q̇2, u1, u2) of [`acceleration_in_modes`] (u = τ + τ_d), exactly: row i
+/// is joint i. With M(q2) a = r, r = u − C(q2, v) v − fv∘v − fc∘s:
+/// ∂a = M⁻¹(∂r − (∂M) a) with ∂M/∂q2 = [[−2b, −b], [−b, 0]], ∂b/∂q2 = p3 cos q2 − p4 sin q2;
+/// a stuck joint has a row of zeros and its velocity column is zero (it is held at 0); with
+/// one joint j free, a_j = r_j / m_jj.
+pub fn acceleration_jacobian(params: &ArmParameters, q: &Vec2, qd: &Vec2, modes: &[Mode; 2], applied: &Vec2) -> [[f64; 6]; 2] {
+    let v = held_velocities(qd, modes);
+    let a = acceleration_in_modes(params, q, qd, applied, modes);
+    let m = params.inertia(q[1]);
+    let [_, _, p3, p4] = params.p;
+    let (s, c) = q[1].sin_cos();
+    let db = p3 * c - p4 * s;
+    let (b, (v1, v2)) = (m.b, (v[0], v[1]));
+    // columns of ∂r: q1, q2, v1, v2, u1, u2
+    let mut dr = [
+        [0.0, db * v2 * (2.0 * v1 + v2), 2.0 * b * v2 - params.fv[0], 2.0 * b * (v1 + v2), 1.0, 0.0],
+        [0.0, -db * v1 * v1, -2.0 * b * v1, -params.fv[1], 0.0, 1.0],
+    ];
+    for (k, mode) in modes.iter().enumerate() {
+        if mode.stuck() {
+            dr[0][2 + k] = 0.0;
+            dr[1][2 + k] = 0.0;
+        }
+    }
+    // ∂M/∂q2 a, only in the q2 column
+    let dm_a = [-2.0 * m.b * a[0] - m.b * a[1], -m.b * a[0]];
+    let mut out = [[0.0; 6]; 2];
+    match (modes[0].stuck(), modes[1].stuck()) {
+        (false, false) => {
+            for col in 0..6 {
+                let rhs = Vec2::new(dr[0][col] - if col == 1 { dm_a[0] } else { 0.0 }, dr[1][col] - if col == 1 { dm_a[1] } else { 0.0 });
+                let x = m.solve(&rhs);
+                out[0][col] = x[0];
+                out[1][col] = x[1];
+            }
+        }
+        (true, false) => {
+            for col in 0..6 {
+                out[1][col] = dr[1][col] / m.m22; // ∂m22 = 0
+            }
+        }
+        (false, true) => {
+            for col in 0..6 {
+                out[0][col] = (dr[0][col] - if col == 1 { -2.0 * m.b * a[0] } else { 0.0 }) / m.m11;
+            }
+        }
+        (true, true) => {}
+    }
+    out
 }

@@ -20,6 +20,7 @@ fn running<M: Model>(prepare: impl FnOnce(&mut M)) -> Snapshot<M> {
         experiment: Some(Experiment { start: 0.0, stop: Some(10.0) }),
         time: 100.0 * 5e-5,
         initial_outputs_stale: false,
+        model_exchange: false,
     }
 }
 

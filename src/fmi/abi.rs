@@ -51,3 +51,15 @@ impl Fmi2Type {
 pub const FMI2_MODEL_EXCHANGE: c_int = Fmi2Type::ModelExchange as c_int;
 pub const FMI2_CO_SIMULATION: c_int = Fmi2Type::CoSimulation as c_int;
 
+
+/// `fmi2EventInfo`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct EventInfo {
+    pub new_discrete_states_needed: c_int,
+    pub terminate_simulation: c_int,
+    pub nominals_of_continuous_states_changed: c_int,
+    pub values_of_continuous_states_changed: c_int,
+    pub next_event_time_defined: c_int,
+    pub next_event_time: f64,
+}

@@ -12,7 +12,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 use super::fmu_state::{Snapshot, serialize};
 use super::instance::{Instance, Log};
-use super::model::{Model, guid};
+use super::model::{Model, ModelExchange, guid};
 use super::status::{Status, StatusKind};
 use super::uri::resource_path;
 
@@ -205,8 +205,40 @@ pub mod entry {
         fmu_guid: Fmi2String,
         resource_location: Fmi2String,
         functions: *const CallbackFunctions,
+        visible: c_int,
+        logging_on: c_int,
+    ) -> Component {
+        // SAFETY: passed on, same contract.
+        unsafe { instantiate_with::<M>(instance_name, fmu_type, fmu_guid, resource_location, functions, visible, logging_on, None) }
+    }
+
+    /// fmi2Instantiate of a model with both interfaces: fmuType picks the state machine.
+    pub unsafe fn instantiate_model_exchange<M: ModelExchange>(
+        instance_name: Fmi2String,
+        fmu_type: c_int,
+        fmu_guid: Fmi2String,
+        resource_location: Fmi2String,
+        functions: *const CallbackFunctions,
+        visible: c_int,
+        logging_on: c_int,
+    ) -> Component {
+        // SAFETY: passed on, same contract.
+        unsafe {
+            instantiate_with::<M>(instance_name, fmu_type, fmu_guid, resource_location, functions, visible, logging_on,
+                Some(Instance::<M>::new_model_exchange))
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn instantiate_with<M: Model>(
+        instance_name: Fmi2String,
+        fmu_type: c_int,
+        fmu_guid: Fmi2String,
+        resource_location: Fmi2String,
+        functions: *const CallbackFunctions,
         _visible: c_int,
         logging_on: c_int,
+        model_exchange: Option<fn(Log, bool) -> Instance<M>>,
     ) -> Component {
         let made = catch_unwind(AssertUnwindSafe(|| {
             // SAFETY: NULL or the importer's callback struct, valid during this call; the
@@ -231,7 +263,8 @@ pub mod entry {
             if name.trim().is_empty() {
                 return fail("instanceName is NULL or empty".into());
             }
-            if fmu_type != Fmi2Type::CoSimulation as c_int {
+            let me = fmu_type == Fmi2Type::ModelExchange as c_int && model_exchange.is_some();
+            if fmu_type != Fmi2Type::CoSimulation as c_int && !me {
                 let kind = if fmu_type == Fmi2Type::ModelExchange as c_int { Fmi2Type::ModelExchange.name() } else { "an unknown fmuType" };
                 return fail(format!("{kind} ({fmu_type}) requested, but this FMU supports only fmi2CoSimulation"));
             }
@@ -247,7 +280,10 @@ pub mod entry {
             if let Some(Err(why)) = unsafe { string(resource_location) }.map(resource_path) {
                 logger.log(Status::Warning, "logStatusWarning", &format!("fmi2Instantiate: fmuResourceLocation ignored: {why}"));
             }
-            let instance = Instance::<M>::new(logger.into_log(), logging_on != 0);
+            let instance = match model_exchange {
+                Some(new) if me => new(logger.into_log(), logging_on != 0),
+                _ => Instance::<M>::new(logger.into_log(), logging_on != 0),
+            };
             Some(Box::new(Wrapper { tag: tag::<M>(), instance, fmu_states: FmuStates::default() }))
         }));
         match made {
@@ -520,10 +556,7 @@ pub mod entry {
         // SAFETY: `c` per the FMI contract; `s` a handle of this FMU or invalid (tag check).
         unsafe {
             with_instance::<M>(c, "fmi2SetFMUstate", |inst| match state_box::<M>(s) {
-                Some(b) => {
-                    inst.restore(&b.snapshot);
-                    Status::Ok
-                }
+                Some(b) => inst.restore(&b.snapshot),
                 None => inst.reject("fmi2SetFMUstate", "FMUstate is NULL or not an FMU state of this FMU"),
             })
         }
@@ -608,13 +641,203 @@ pub mod entry {
     }
 }
 
-/// Exports the 34 FMI 2.0 Co-Simulation functions for one model type.
+
+/// Generic bodies of the ten Model Exchange functions and the ME form of
+/// fmi2GetDirectionalDerivative; see [`crate::export_fmi2`].
+pub mod entry_me {
+    #![allow(clippy::missing_safety_doc)] // each function's contract is the FMI 2.0 API's
+
+    use super::*;
+    use crate::fmi::abi::EventInfo as CEventInfo;
+    use crate::fmi::instance::model_exchange::EventInfo;
+
+    pub unsafe fn set_time<M: ModelExchange>(c: Component, t: f64) -> c_int {
+        // SAFETY: `c` per the FMI contract.
+        unsafe { with_instance::<M>(c, "fmi2SetTime", |i| i.set_time(t)) }
+    }
+
+    pub unsafe fn set_continuous_states<M: ModelExchange>(c: Component, x: *const f64, n: usize) -> c_int {
+        // SAFETY: `c` per the FMI contract; `x` holds `n` values if non-NULL.
+        unsafe {
+            with_instance::<M>(c, "fmi2SetContinuousStates", |inst| match slice(x, n) {
+                Some(x) => inst.set_continuous_states(x),
+                None => inst.reject("fmi2SetContinuousStates", "x is NULL"),
+            })
+        }
+    }
+
+    /// fmi2GetContinuousStates, fmi2GetDerivatives, fmi2GetEventIndicators,
+    /// fmi2GetNominalsOfContinuousStates: fill an array of `n` values.
+    pub unsafe fn get_array<M: ModelExchange>(c: Component, function: &'static str, out: *mut f64, n: usize,
+        body: fn(&mut Instance<M>, &mut [f64]) -> Status) -> c_int {
+        // SAFETY: `c` per the FMI contract; `out` holds `n` writable values if non-NULL.
+        unsafe {
+            with_instance::<M>(c, function, |inst| match slice_mut(out, n) {
+                Some(values) => body(inst, values),
+                None => inst.reject(function, "the array is NULL"),
+            })
+        }
+    }
+
+    pub unsafe fn enter_event_mode<M: ModelExchange>(c: Component) -> c_int {
+        // SAFETY: `c` per the FMI contract.
+        unsafe { with_instance::<M>(c, "fmi2EnterEventMode", |i| i.enter_event_mode()) }
+    }
+
+    pub unsafe fn enter_continuous_time_mode<M: ModelExchange>(c: Component) -> c_int {
+        // SAFETY: `c` per the FMI contract.
+        unsafe { with_instance::<M>(c, "fmi2EnterContinuousTimeMode", |i| i.enter_continuous_time_mode()) }
+    }
+
+    pub unsafe fn new_discrete_states<M: ModelExchange>(c: Component, info: *mut CEventInfo) -> c_int {
+        // SAFETY: `c` per the FMI contract; `info` NULL or one writable fmi2EventInfo.
+        unsafe {
+            with_instance::<M>(c, "fmi2NewDiscreteStates", |inst| match info.as_mut() {
+                Some(out) => {
+                    let mut e = EventInfo::default();
+                    let status = inst.new_discrete_states(&mut e);
+                    if status == Status::Ok {
+                        *out = CEventInfo {
+                            new_discrete_states_needed: e.new_discrete_states_needed as c_int,
+                            terminate_simulation: e.terminate_simulation as c_int,
+                            nominals_of_continuous_states_changed: e.nominals_of_continuous_states_changed as c_int,
+                            values_of_continuous_states_changed: e.values_of_continuous_states_changed as c_int,
+                            next_event_time_defined: e.next_event_time_defined as c_int,
+                            next_event_time: e.next_event_time,
+                        };
+                    }
+                    status
+                }
+                None => inst.reject("fmi2NewDiscreteStates", "fmi2EventInfo is NULL"),
+            })
+        }
+    }
+
+    pub unsafe fn completed_integrator_step<M: ModelExchange>(c: Component, _no_set_prior: c_int, enter: *mut c_int, terminate: *mut c_int) -> c_int {
+        // SAFETY: `c` per the FMI contract; `enter`, `terminate` NULL or one writable int each.
+        unsafe {
+            with_instance::<M>(c, "fmi2CompletedIntegratorStep", |inst| match (enter.as_mut(), terminate.as_mut()) {
+                (Some(enter), Some(terminate)) => {
+                    let (mut e, mut t) = (false, false);
+                    let status = inst.completed_integrator_step(&mut e, &mut t);
+                    if status == Status::Ok {
+                        *enter = e as c_int;
+                        *terminate = t as c_int;
+                    }
+                    status
+                }
+                _ => inst.reject("fmi2CompletedIntegratorStep", "enterEventMode or terminateSimulation is NULL"),
+            })
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub unsafe fn get_directional_derivative<M: ModelExchange>(c: Component, unknowns: *const ValueReference, n_unknown: usize,
+        knowns: *const ValueReference, n_known: usize, dv_known: *const f64, dv_unknown: *mut f64) -> c_int {
+        // SAFETY: `c` per the FMI contract; the arrays hold n_unknown / n_known elements if non-NULL.
+        unsafe {
+            with_instance::<M>(c, "fmi2GetDirectionalDerivative", |inst| {
+                match (slice(unknowns, n_unknown), slice(knowns, n_known), slice(dv_known, n_known), slice_mut(dv_unknown, n_unknown)) {
+                    (Some(u), Some(k), Some(dv), Some(out)) => inst.get_directional_derivative_me(u, k, dv, out),
+                    _ => inst.reject("fmi2GetDirectionalDerivative", "vUnknown_ref, vKnown_ref, dvKnown or dvUnknown is NULL"),
+                }
+            })
+        }
+    }
+}
+
+/// Exports the 34 FMI 2.0 Co-Simulation functions for one model type; with
+/// `export_fmi2!(Model, model_exchange)` (the model implements
+/// [`ModelExchange`](crate::fmi::model::ModelExchange)) all 44 functions of an FMU with both
+/// interfaces: fmi2Instantiate's fmuType picks the state machine.
 #[macro_export]
 macro_rules! export_fmi2 {
     ($model:ty) => {
+        $crate::__export_fmi2_common!($model);
+        const _: () = {
+            use std::ffi::c_int;
+            use $crate::fmi::ffi::{CallbackFunctions, Component, Fmi2String, ValueReference, entry};
+            type M = $model;
+
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2Instantiate(name: Fmi2String, kind: c_int, guid: Fmi2String, res: Fmi2String,
+                functions: *const CallbackFunctions, visible: c_int, logging_on: c_int) -> Component {
+                unsafe { entry::instantiate::<M>(name, kind, guid, res, functions, visible, logging_on) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetDirectionalDerivative(c: Component, _u: *const ValueReference, _nu: usize,
+                _k: *const ValueReference, _nk: usize, _dk: *const f64, _du: *mut f64) -> c_int {
+                unsafe { entry::no_arguments::<M>(c, "fmi2GetDirectionalDerivative", |i| i.get_directional_derivative()) }
+            }
+        };
+    };
+    ($model:ty, model_exchange) => {
+        $crate::__export_fmi2_common!($model);
+        const _: () = {
+            use std::ffi::c_int;
+            use $crate::fmi::ffi::{CallbackFunctions, Component, Fmi2String, ValueReference, entry_me};
+            use $crate::fmi::abi::EventInfo;
+            use $crate::fmi::instance::Instance;
+            type M = $model;
+
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2Instantiate(name: Fmi2String, kind: c_int, guid: Fmi2String, res: Fmi2String,
+                functions: *const CallbackFunctions, visible: c_int, logging_on: c_int) -> Component {
+                unsafe { $crate::fmi::ffi::entry::instantiate_model_exchange::<M>(name, kind, guid, res, functions, visible, logging_on) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetDirectionalDerivative(c: Component, u: *const ValueReference, nu: usize,
+                k: *const ValueReference, nk: usize, dk: *const f64, du: *mut f64) -> c_int {
+                unsafe { entry_me::get_directional_derivative::<M>(c, u, nu, k, nk, dk, du) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetTime(c: Component, t: f64) -> c_int { unsafe { entry_me::set_time::<M>(c, t) } }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetContinuousStates(c: Component, x: *const f64, n: usize) -> c_int {
+                unsafe { entry_me::set_continuous_states::<M>(c, x, n) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetContinuousStates(c: Component, x: *mut f64, n: usize) -> c_int {
+                unsafe { entry_me::get_array::<M>(c, "fmi2GetContinuousStates", x, n, Instance::get_continuous_states) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetDerivatives(c: Component, dx: *mut f64, n: usize) -> c_int {
+                unsafe { entry_me::get_array::<M>(c, "fmi2GetDerivatives", dx, n, Instance::get_derivatives) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetEventIndicators(c: Component, z: *mut f64, n: usize) -> c_int {
+                unsafe { entry_me::get_array::<M>(c, "fmi2GetEventIndicators", z, n, Instance::get_event_indicators) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetNominalsOfContinuousStates(c: Component, x: *mut f64, n: usize) -> c_int {
+                unsafe { entry_me::get_array::<M>(c, "fmi2GetNominalsOfContinuousStates", x, n, Instance::get_nominals) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2EnterEventMode(c: Component) -> c_int { unsafe { entry_me::enter_event_mode::<M>(c) } }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2NewDiscreteStates(c: Component, info: *mut EventInfo) -> c_int {
+                unsafe { entry_me::new_discrete_states::<M>(c, info) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2EnterContinuousTimeMode(c: Component) -> c_int {
+                unsafe { entry_me::enter_continuous_time_mode::<M>(c) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2CompletedIntegratorStep(c: Component, no_set_prior: c_int, enter: *mut c_int,
+                terminate: *mut c_int) -> c_int {
+                unsafe { entry_me::completed_integrator_step::<M>(c, no_set_prior, enter, terminate) }
+            }
+        };
+    };
+}
+
+#[macro_export]
+#[doc(hidden)]
+macro_rules! __export_fmi2_common {
+    ($model:ty) => {
         const _: () = {
             use std::ffi::{c_char, c_int};
-            use $crate::fmi::ffi::{CallbackFunctions, Component, FmuState, Fmi2String, ValueReference, entry};
+            use $crate::fmi::ffi::{Component, FmuState, Fmi2String, ValueReference, entry};
             type M = $model;
 
             #[unsafe(no_mangle)]
@@ -624,11 +847,6 @@ macro_rules! export_fmi2 {
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SetDebugLogging(c: Component, on: c_int, n: usize, cats: *const Fmi2String) -> c_int {
                 unsafe { entry::set_debug_logging::<M>(c, on, n, cats) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2Instantiate(name: Fmi2String, kind: c_int, guid: Fmi2String, res: Fmi2String,
-                functions: *const CallbackFunctions, visible: c_int, logging_on: c_int) -> Component {
-                unsafe { entry::instantiate::<M>(name, kind, guid, res, functions, visible, logging_on) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2FreeInstance(c: Component) { unsafe { entry::free_instance::<M>(c) } }
@@ -699,11 +917,6 @@ macro_rules! export_fmi2 {
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2DeSerializeFMUstate(c: Component, bytes: *const c_char, size: usize, s: *mut FmuState) -> c_int {
                 unsafe { entry::deserialize_fmu_state::<M>(c, bytes, size, s) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetDirectionalDerivative(c: Component, _u: *const ValueReference, _nu: usize,
-                _k: *const ValueReference, _nk: usize, _dk: *const f64, _du: *mut f64) -> c_int {
-                unsafe { entry::no_arguments::<M>(c, "fmi2GetDirectionalDerivative", |i| i.get_directional_derivative()) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SetRealInputDerivatives(c: Component, _vr: *const ValueReference, _n: usize,

@@ -7,18 +7,24 @@
 //! version u32      FORMAT_VERSION
 //! guid    u64      FNV-1a of the FMU's GUID: another FMU's (or version's) bytes are refused
 //! length  u32      bytes of the payload
-//! payload          FMI state u8, flags u8 (experiment, stop time, stale outputs),
+//! payload          FMI state u8, flags u8 (experiment, stop time, stale outputs, Model Exchange),
 //!                  start f64, stop f64, time f64,
 //!                  every settable variable in declaration order (Real: f64, Integer: i32, Boolean: u8),
-//!                  count u32 + internal state f64s
+//!                  count u32 + internal state f64s,
+//!                  count u32 + discrete state f64s (format 2)
 //! check   u64      FNV-1a of everything before it
 //! ```
+//!
+//! Version 2 added the Model Exchange states (Event Mode 5, Continuous-Time Mode 6), the flag
+//! bit 3 (the instance is a Model Exchange one) and the discrete state after the internal state
+//! (TwoLinkArm: the time and the stick/slip mode of each joint; empty for the others).
+//! Version 1 states are refused.
 
 use super::model::{Access, Model, guid};
 use super::status::State;
 
 const MAGIC: &[u8; 8] = b"RAFMUST\0";
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 const HEADER: usize = 8 + 4 + 8 + 4;
 
 /// The experiment of fmi2SetupExperiment.
@@ -37,6 +43,8 @@ pub struct Snapshot<M: Model> {
     pub experiment: Option<Experiment>,
     pub time: f64,
     pub initial_outputs_stale: bool,
+    /// Taken from a Model Exchange instance (restored only into one).
+    pub model_exchange: bool,
 }
 
 fn fnv1a(bytes: &[u8]) -> u64 {
@@ -50,6 +58,8 @@ fn state_code(s: State) -> u8 {
         State::StepComplete => 2,
         State::Terminated => 3,
         State::Error => 4,
+        State::EventMode => 5,
+        State::ContinuousTimeMode => 6,
     }
 }
 
@@ -57,7 +67,8 @@ pub fn serialize<M: Model>(snapshot: &Snapshot<M>) -> Vec<u8> {
     let mut payload = Vec::with_capacity(256);
     let flags = snapshot.experiment.is_some() as u8
         | (snapshot.experiment.and_then(|e| e.stop).is_some() as u8) << 1
-        | (snapshot.initial_outputs_stale as u8) << 2;
+        | (snapshot.initial_outputs_stale as u8) << 2
+        | (snapshot.model_exchange as u8) << 3;
     payload.extend_from_slice(&[state_code(snapshot.state), flags]);
     let (start, stop) = snapshot.experiment.map_or((0.0, 0.0), |e| (e.start, e.stop.unwrap_or(0.0)));
     for x in [start, stop, snapshot.time] {
@@ -75,6 +86,12 @@ pub fn serialize<M: Model>(snapshot: &Snapshot<M>) -> Vec<u8> {
     snapshot.model.internal_state(&mut internal);
     payload.extend_from_slice(&(internal.len() as u32).to_le_bytes());
     for x in internal {
+        payload.extend_from_slice(&x.to_le_bytes());
+    }
+    let mut discrete = vec![0.0; M::DISCRETE_STATE_LEN];
+    snapshot.model.discrete_state(&mut discrete);
+    payload.extend_from_slice(&(discrete.len() as u32).to_le_bytes());
+    for x in discrete {
         payload.extend_from_slice(&x.to_le_bytes());
     }
 
@@ -142,11 +159,22 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
         1 => State::InitializationMode,
         2 => State::StepComplete,
         3 => State::Terminated,
+        5 => State::EventMode,
+        6 => State::ContinuousTimeMode,
         other => return Err(format!("serialized FMU state has an invalid FMI state {other}")),
     };
     let flags = c.u8()?;
-    if flags & !0b111 != 0 {
+    if flags & !0b1111 != 0 {
         return Err(format!("serialized FMU state has invalid flags 0x{flags:02x}"));
+    }
+    let model_exchange = flags & 8 != 0;
+    if model_exchange && M::MODEL_EXCHANGE.is_none() {
+        return Err(format!("serialized FMU state is a Model Exchange state, but {} has no Model Exchange interface", M::MODEL_IDENTIFIER));
+    }
+    let me_state = matches!(state, State::EventMode | State::ContinuousTimeMode);
+    if (me_state && !model_exchange) || (state == State::StepComplete && model_exchange) {
+        let kind = if model_exchange { "Model Exchange" } else { "Co-Simulation" };
+        return Err(format!("serialized FMU state: state {state} does not occur in a {kind} instance"));
     }
     let (start, stop, time) = (c.f64()?, c.f64()?, c.f64()?);
     if ![start, stop, time].iter().all(|x| x.is_finite()) {
@@ -180,7 +208,7 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
     }
     // Before initialization the set may be incomplete, hence inconsistent (it is checked at
     // fmi2ExitInitializationMode); from step mode on it was checked when it was applied.
-    if matches!(state, State::StepComplete | State::Terminated) {
+    if matches!(state, State::StepComplete | State::Terminated | State::EventMode | State::ContinuousTimeMode) {
         model.validate_parameters().map_err(|e| format!("serialized FMU state: {e}"))?;
     }
     let n = c.u32()? as usize;
@@ -192,8 +220,17 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
         *x = c.f64()?;
     }
     model.set_internal_state(&internal).map_err(|e| format!("serialized FMU state: {e}"))?;
+    let n = c.u32()? as usize;
+    if n != M::DISCRETE_STATE_LEN {
+        return Err(format!("serialized FMU state has {n} discrete-state values, expected {}", M::DISCRETE_STATE_LEN));
+    }
+    let mut discrete = vec![0.0; n];
+    for x in discrete.iter_mut() {
+        *x = c.f64()?;
+    }
+    model.set_discrete_state(&discrete).map_err(|e| format!("serialized FMU state: {e}"))?;
     if c.at != HEADER + length {
         return Err("serialized FMU state payload has trailing bytes".into());
     }
-    Ok(Snapshot { state, model, experiment, time, initial_outputs_stale: flags & 4 != 0 })
+    Ok(Snapshot { state, model, experiment, time, initial_outputs_stale: flags & 4 != 0, model_exchange })
 }

@@ -32,14 +32,21 @@ const LOG_WARNING: u8 = 1 << 1;
 const LOG_ERROR: u8 = 1 << 2;
 const LOG_ALL: u8 = LOG_EVENTS | LOG_WARNING | LOG_ERROR;
 
-use State::{Error as ERR, InitializationMode as INIT, Instantiated as INST, StepComplete as SC, Terminated as TERM};
+use State::{
+    ContinuousTimeMode as CT, Error as ERR, EventMode as EV, InitializationMode as INIT, Instantiated as INST,
+    StepComplete as SC, Terminated as TERM,
+};
 
-/// Every state an instance can be in.
-const LIVE: [State; 5] = State::ALL;
+pub mod model_exchange;
+
+/// Every state an instance can be in. The sets below are the rows of both tables (CS and ME);
+/// a Co-Simulation instance is never in Event or Continuous-Time Mode, a Model Exchange one
+/// never in Step Complete, and the messages name only the states of the instance's interface.
+const LIVE: [State; 7] = [INST, INIT, SC, EV, CT, TERM, ERR];
 /// fmi2GetXXX (Error "for debugging"), fmi2GetDirectionalDerivative.
-const READABLE: [State; 4] = [INIT, SC, TERM, ERR];
+const READABLE: [State; 6] = [INIT, SC, EV, CT, TERM, ERR];
 /// fmi2SetXXX, fmi2SetRealInputDerivatives (which variables: [`Instance::check_settable`]).
-const SETTABLE: [State; 3] = [INST, INIT, SC];
+const SETTABLE: [State; 5] = [INST, INIT, SC, EV, CT];
 /// fmi2GetRealOutputDerivatives.
 const OUTPUT_DERIVATIVES: [State; 3] = [SC, TERM, ERR];
 /// fmi2Get*Status (and stepInProgress, stepFailed, which never occur here).
@@ -47,8 +54,25 @@ const STATUS_READABLE: [State; 2] = [SC, TERM];
 /// fmi2CancelStep: only in stepInProgress, which a synchronous FMU never enters.
 const NOWHERE: [State; 0] = [];
 
+/// Which interface fmi2Instantiate asked for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Interface {
+    CoSimulation,
+    ModelExchange,
+}
+
+impl Interface {
+    fn states(self) -> &'static [State] {
+        match self {
+            Interface::CoSimulation => &State::ALL,
+            Interface::ModelExchange => &State::MODEL_EXCHANGE,
+        }
+    }
+}
+
 pub struct Instance<M: Model> {
     log: Log,
+    interface: Interface,
     state: State,
     /// The last state before an error: a rejected call changed nothing, so a snapshot taken
     /// in Error resumes from here.
@@ -94,6 +118,7 @@ impl<M: Model> Instance<M> {
         }
         Instance {
             log,
+            interface: Interface::CoSimulation,
             state: State::Instantiated,
             good_state: State::Instantiated,
             model: with_start_values::<M>(),
@@ -104,6 +129,21 @@ impl<M: Model> Instance<M> {
             experiment: None,
             time: 0.0,
             initial_outputs_stale: true,
+        }
+    }
+
+    /// The interface this instance was instantiated for.
+    pub fn interface(&self) -> Interface {
+        self.interface
+    }
+
+    /// Ok for a Co-Simulation instance; a Model Exchange one refuses the CS functions.
+    fn require_co_simulation(&self, function: &str) -> Outcome {
+        match self.interface {
+            Interface::CoSimulation => Ok(()),
+            Interface::ModelExchange => Err(format!(
+                "{function} is a Co-Simulation function; this instance was instantiated as fmi2ModelExchange"
+            )),
         }
     }
 
@@ -167,7 +207,8 @@ impl<M: Model> Instance<M> {
         if allowed.contains(&self.state) {
             Ok(())
         } else {
-            Err(illegal_call_sequence(self.state, allowed))
+            let mine: Vec<State> = allowed.iter().copied().filter(|s| self.interface.states().contains(s)).collect();
+            Err(illegal_call_sequence(self.state, &mine))
         }
     }
 
@@ -259,18 +300,21 @@ impl<M: Model> Instance<M> {
             self.model.validate_parameters()?;
             self.refresh_initial_outputs()?;
             self.time = self.start_time();
-            self.state = SC;
+            self.state = match self.interface {
+                Interface::CoSimulation => SC,
+                Interface::ModelExchange => EV,
+            };
             Ok(())
         });
         if outcome.is_ok() {
-            self.log_event(&format!("fmi2ExitInitializationMode: Step Complete at t = {}", Num(self.time)));
+            self.log_event(&format!("fmi2ExitInitializationMode: {} at t = {}", self.state, Num(self.time)));
         }
         self.finish("fmi2ExitInitializationMode", outcome)
     }
 
     /// fmi2Terminate: Step Complete.
     pub fn terminate(&mut self) -> Status {
-        let outcome = self.require(&[SC]).map(|()| self.state = TERM);
+        let outcome = self.require(&[SC, EV, CT]).map(|()| self.state = TERM);
         self.finish("fmi2Terminate", outcome)
     }
 
@@ -370,7 +414,7 @@ impl<M: Model> Instance<M> {
     /// mode, where only inputs and tunable parameters can be set, if the parameters stay
     /// consistent.
     fn commit(&mut self, next: M, touches_parameter: bool) -> Outcome {
-        if self.state == SC && touches_parameter {
+        if matches!(self.state, SC | EV | CT) && touches_parameter {
             next.validate_parameters()?;
         }
         self.model = next;
@@ -416,9 +460,19 @@ impl<M: Model> Instance<M> {
                 return Err(format!("\"{}\" is an output and cannot be set", variable.name));
             }
             (INST | INIT, _, _) => true,
-            (SC, Causality::Input, _) => true,
-            (SC, Causality::Parameter, Variability::Tunable) => true,
-            (SC, Causality::Parameter, _) => {
+            (_, Causality::Local, _) => {
+                return Err(format!("\"{}\" is a local variable and cannot be set", variable.name));
+            }
+            (SC | EV, Causality::Input, _) => true,
+            (SC | EV, Causality::Parameter, Variability::Tunable) => true,
+            (CT, Causality::Input, Variability::Continuous) => true,
+            (CT, Causality::Parameter, Variability::Tunable) => {
+                return Err(format!(
+                    "\"{}\" is a tunable parameter: it can change in Event Mode only, not in Continuous-Time Mode",
+                    variable.name
+                ));
+            }
+            (SC | EV | CT, Causality::Parameter, _) => {
                 return Err(format!(
                     "\"{}\" is a fixed parameter and cannot be changed after initialization",
                     variable.name
@@ -445,7 +499,7 @@ impl<M: Model> Instance<M> {
         // an empty call.
         self.require(&SETTABLE)?;
         let mut touches_parameter = false;
-        let step_mode = self.state == SC;
+        let step_mode = self.state == SC || self.state == EV;
         for (&vr, &value) in vrs.iter().zip(values) {
             let Some(slot) = self.reals.get(vr as usize) else {
                 return Err(unknown_reference("Real", vr));
@@ -462,7 +516,7 @@ impl<M: Model> Instance<M> {
             return Ok(());
         }
         let reals = &self.reals;
-        if step_mode && touches_parameter {
+        if (step_mode || self.state == CT) && touches_parameter {
             // Tunable parameters may be inconsistent with the others: try them on a copy.
             let mut next = self.model.clone();
             apply_reals(&mut next, reals, vrs, values);
@@ -513,7 +567,7 @@ impl<M: Model> Instance<M> {
 
     /// fmi2DoStep: Step Complete.
     pub fn do_step(&mut self, t: f64, h: f64) -> Status {
-        let outcome = self.require(&[SC]).and_then(|()| {
+        let outcome = self.require_co_simulation("fmi2DoStep").and_then(|()| self.require(&[SC])).and_then(|()| {
             if !(t.is_finite() && h.is_finite()) {
                 return Err(format!("communication point t = {} and step h = {} must be finite", Num(t), Num(h)));
             }
@@ -563,8 +617,9 @@ impl<M: Model> Instance<M> {
     /// A function for a capability this FMU declares false: fmi2Error wherever it is called,
     /// with the reason why in the states the table allows it.
     fn unsupported(&mut self, function: &str, allowed: &[State], capability: &str) -> Status {
-        let outcome = self
-            .require(allowed)
+        let cs_only = function != "fmi2GetDirectionalDerivative";
+        let outcome = (if cs_only { self.require_co_simulation(function) } else { Ok(()) })
+            .and_then(|()| self.require(allowed))
             .and_then(|()| Err(format!("not supported ({capability} is false in modelDescription.xml)")));
         self.finish(function, outcome)
     }
@@ -588,7 +643,7 @@ impl<M: Model> Instance<M> {
     }
 
     fn no_status(&mut self, function: &str) -> Status {
-        match self.require(&STATUS_READABLE) {
+        match self.require_co_simulation(function).and_then(|()| self.require(&STATUS_READABLE)) {
             Ok(()) => Status::Discard,
             Err(reason) => self.finish(function, Err(reason)),
         }
@@ -597,7 +652,7 @@ impl<M: Model> Instance<M> {
     /// fmi2GetRealStatus: as [`Instance::status`]; fmi2LastSuccessfulTime is the time of the
     /// last communication point, every other kind is fmi2Discard.
     pub fn real_status(&mut self, kind: Option<StatusKind>, value: &mut f64) -> Status {
-        match self.require(&STATUS_READABLE) {
+        match self.require_co_simulation("fmi2GetRealStatus").and_then(|()| self.require(&STATUS_READABLE)) {
             Err(reason) => self.finish("fmi2GetRealStatus", Err(reason)),
             Ok(()) if kind == Some(StatusKind::LastSuccessfulTime) => {
                 *value = self.time;
@@ -610,7 +665,7 @@ impl<M: Model> Instance<M> {
     /// fmi2GetBooleanStatus: as [`Instance::status`]; fmi2Terminated is false (the FMU never
     /// ends a simulation by itself), every other kind is fmi2Discard.
     pub fn boolean_status(&mut self, kind: Option<StatusKind>, value: &mut bool) -> Status {
-        match self.require(&STATUS_READABLE) {
+        match self.require_co_simulation("fmi2GetBooleanStatus").and_then(|()| self.require(&STATUS_READABLE)) {
             Err(reason) => self.finish("fmi2GetBooleanStatus", Err(reason)),
             Ok(()) if kind == Some(StatusKind::Terminated) => {
                 *value = false;
@@ -633,11 +688,16 @@ impl<M: Model> Instance<M> {
             experiment: self.experiment,
             time: self.time,
             initial_outputs_stale: self.initial_outputs_stale,
+            model_exchange: self.interface == Interface::ModelExchange,
         }
     }
 
-    /// fmi2SetFMUstate.
-    pub fn restore(&mut self, snapshot: &Snapshot<M>) {
+    /// fmi2SetFMUstate: fmi2Error if the snapshot is of the other interface.
+    pub fn restore(&mut self, snapshot: &Snapshot<M>) -> Status {
+        if snapshot.model_exchange != (self.interface == Interface::ModelExchange) {
+            let (theirs, ours) = if snapshot.model_exchange { ("Model Exchange", "Co-Simulation") } else { ("Co-Simulation", "Model Exchange") };
+            return self.reject("fmi2SetFMUstate", &format!("the FMU state is of a {theirs} instance, this is a {ours} instance"));
+        }
         self.state = snapshot.state;
         self.good_state = snapshot.state;
         self.model = snapshot.model.clone();
@@ -645,6 +705,7 @@ impl<M: Model> Instance<M> {
         self.time = snapshot.time;
         self.initial_outputs_stale = snapshot.initial_outputs_stale;
         self.log_event(&format!("fmi2SetFMUstate: restored, in {} at t = {}", self.state, Num(self.time)));
+        Status::Ok
     }
 
     /// fmi2DeSerializeFMUstate: the snapshot `bytes` encode, or fmi2Error with the reason.

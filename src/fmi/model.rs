@@ -11,6 +11,8 @@ pub enum Causality {
     Parameter,
     Input,
     Output,
+    /// Not visible to a connection: state derivatives (Model Exchange).
+    Local,
 }
 
 /// FMI 2.0 variability (only the ones our FMUs use).
@@ -153,6 +155,11 @@ pub struct Variable<M> {
     /// (the InitialUnknowns dependencies). After initialization every output depends on
     /// nothing set at the current communication point (no direct feed-through).
     pub initial_dependencies: &'static [&'static str],
+    /// For a state derivative: the name of its state (`derivative` in the XML, Model Exchange).
+    pub derivative_of: Option<&'static str>,
+    /// For a state derivative: the states and inputs it depends on after initialization
+    /// (ModelStructure/Derivatives).
+    pub dependencies: &'static [&'static str],
 }
 
 impl<M> Variable<M> {
@@ -202,6 +209,67 @@ pub trait Model: Clone + Send + 'static {
 
     /// Restores what [`Model::internal_state`] wrote; `Err` if it is not a possible state.
     fn set_internal_state(&mut self, state: &[f64]) -> Result<(), String>;
+
+    /// Length of [`Model::discrete_state`] (serialized FMU states from format 2 on).
+    const DISCRETE_STATE_LEN: usize = 0;
+
+    /// The time and discrete state the model's equations are evaluated with (Model Exchange
+    /// modes), as plain numbers for serialized FMU states.
+    fn discrete_state(&self, _out: &mut [f64]) {}
+
+    /// Restores what [`Model::discrete_state`] wrote; `Err` if it is not a possible state.
+    fn set_discrete_state(&mut self, _state: &[f64]) -> Result<(), String> {
+        Ok(())
+    }
+
+    /// `Some` if the model also implements [`ModelExchange`] (what the XML declares of it).
+    const MODEL_EXCHANGE: Option<MeDeclaration> = None;
+}
+
+/// What a Model Exchange model declares beyond its variables.
+#[derive(Clone, Copy, Debug)]
+pub struct MeDeclaration {
+    /// The continuous states, by variable name, in the order of the state vector x.
+    pub states: &'static [&'static str],
+    /// The event indicators z: (name, definition), for the documentation.
+    pub event_indicators: &'static [(&'static str, &'static str)],
+}
+
+/// What fmi2NewDiscreteStates reports (fmi2EventInfo; no time events here).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DiscreteUpdate {
+    /// An event reset continuous states (valuesOfContinuousStatesChanged).
+    pub values_changed: bool,
+    /// A discrete state (mode) changed.
+    pub modes_changed: bool,
+}
+
+/// The Model Exchange side of a model: a hybrid ODE x' = f(x, u, t, m) whose discrete state m
+/// (kept in the model) changes only in Event Mode, with event indicators z(x, u, t, m).
+/// Variables keep their meaning: states are declared variables (see [`MeDeclaration`]).
+pub trait ModelExchange: Model {
+    /// Sets the independent variable (fmi2SetTime).
+    fn set_time(&mut self, t: f64);
+    /// x (fmi2GetContinuousStates).
+    fn continuous_states(&self, x: &mut [f64]);
+    /// Sets x (fmi2SetContinuousStates); each value is finite. `Err` if not a possible state.
+    fn set_continuous_states(&mut self, x: &[f64]) -> Result<(), String>;
+    /// Nominal magnitudes of x.
+    fn nominals(&self, out: &mut [f64]) {
+        out.fill(1.0);
+    }
+    /// x' in the current discrete state; `Err` if the state is not physical.
+    fn derivatives(&self, dx: &mut [f64]) -> Result<(), String>;
+    /// z in the current discrete state: a sign change from > 0 to <= 0 is an event.
+    fn event_indicators(&self, z: &mut [f64]);
+    /// The event iteration at the current time and state (fmi2NewDiscreteStates): one call
+    /// reaches the consistent discrete state.
+    fn update_discrete_states(&mut self) -> Result<DiscreteUpdate, String>;
+    /// A short description of the discrete state, for logEvents.
+    fn describe_discrete_state(&self) -> String;
+    /// fmi2GetDirectionalDerivative: `out = J dv` for the unknowns (derivatives, outputs) and
+    /// knowns (states, inputs) given by Real value reference; `Err` for other references.
+    fn directional_derivative(&self, unknowns: &[u32], knowns: &[u32], dv: &[f64], out: &mut [f64]) -> Result<(), String>;
 }
 
 /// Declares a Real variable with a setter, reading and writing one place of the model.
@@ -225,6 +293,8 @@ macro_rules! real {
                 set: Some(|$m, value| $place = value),
             },
             initial_dependencies: &[],
+            derivative_of: None,
+            dependencies: &[],
         }
     };
 }
@@ -246,6 +316,8 @@ macro_rules! real_output {
             max: f64::INFINITY,
             access: $crate::fmi::model::Access::Real { get: |$m| $place, set: None },
             initial_dependencies: &$deps,
+            derivative_of: None,
+            dependencies: &[],
         }
     };
 }
@@ -268,6 +340,8 @@ macro_rules! boolean_parameter {
                 set: Some(|$m, value| $place = value),
             },
             initial_dependencies: &[],
+            derivative_of: None,
+            dependencies: &[],
         }
     };
 }
@@ -292,6 +366,8 @@ macro_rules! integer_parameter {
                 set: Some(|$m, value| $place = value),
             },
             initial_dependencies: &[],
+            derivative_of: None,
+            dependencies: &[],
         }
     };
 }
@@ -339,6 +415,23 @@ pub fn guid<M: Model>() -> String {
         for d in v.initial_dependencies {
             feed(d.as_bytes());
         }
+        // Model Exchange attributes only where present: CS-only FMUs keep their GUIDs.
+        if let Some(state) = v.derivative_of {
+            feed(b"derivative");
+            feed(state.as_bytes());
+            for d in v.dependencies {
+                feed(d.as_bytes());
+            }
+        }
+    }
+    if let Some(me) = M::MODEL_EXCHANGE {
+        feed(b"ModelExchange");
+        for s in me.states {
+            feed(s.as_bytes());
+        }
+        for (name, _) in me.event_indicators {
+            feed(name.as_bytes());
+        }
     }
     format!(
         "{{{:08x}-{:04x}-{:04x}-{:04x}-{:012x}}}",
@@ -348,4 +441,27 @@ pub fn guid<M: Model>() -> String {
         b >> 48,
         b & 0xffff_ffff_ffff
     )
+}
+
+/// Declares a state derivative of Model Exchange: a Real local variable with `derivative`.
+///
+/// `real_derivative!(name, unit, of "state", |m| value, [dependencies], [initial dependencies], "description")`
+#[macro_export]
+macro_rules! real_derivative {
+    ($name:literal, $unit:expr, of $state:literal, |$m:ident| $value:expr, $deps:expr, $init:expr, $desc:literal) => {
+        $crate::fmi::model::Variable {
+            name: $name,
+            description: $desc,
+            causality: $crate::fmi::model::Causality::Local,
+            variability: $crate::fmi::model::Variability::Continuous,
+            unit: $unit,
+            start: None,
+            min: f64::NEG_INFINITY,
+            max: f64::INFINITY,
+            access: $crate::fmi::model::Access::Real { get: |$m| $value, set: None },
+            initial_dependencies: &$init,
+            derivative_of: Some($state),
+            dependencies: &$deps,
+        }
+    };
 }

@@ -35,21 +35,37 @@ impl StatusKind {
     }
 }
 
-/// The states of the spec's table (FMI 2.0.5, section 4.2.4) that a synchronous FMU can be in.
+/// The states of the spec's tables (FMI 2.0.5, 4.2.4 for Co-Simulation, 3.2.3 for Model
+/// Exchange) that a synchronous FMU can be in.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum State {
     Instantiated,
     InitializationMode,
     StepComplete,
     Terminated,
+    /// Model Exchange: discrete states may change (fmi2NewDiscreteStates).
+    EventMode,
+    /// Model Exchange: the importer integrates; the discrete states are frozen.
+    ContinuousTimeMode,
     /// After any `fmi2Error`: only Reset, FreeInstance, the FMU-state functions and debug
     /// reads are accepted.
     Error,
 }
 
 impl State {
+    /// The states of a Co-Simulation instance.
     pub const ALL: [State; 5] =
         [State::Instantiated, State::InitializationMode, State::StepComplete, State::Terminated, State::Error];
+
+    /// The states of a Model Exchange instance.
+    pub const MODEL_EXCHANGE: [State; 6] = [
+        State::Instantiated,
+        State::InitializationMode,
+        State::EventMode,
+        State::ContinuousTimeMode,
+        State::Terminated,
+        State::Error,
+    ];
 
     /// The state's name as the standard writes it.
     pub const fn name(self) -> &'static str {
@@ -58,6 +74,8 @@ impl State {
             State::InitializationMode => "Initialization Mode",
             State::StepComplete => "Step Complete",
             State::Terminated => "Terminated",
+            State::EventMode => "Event Mode",
+            State::ContinuousTimeMode => "Continuous-Time Mode",
             State::Error => "Error",
         }
     }

@@ -5,6 +5,7 @@ pub mod fidc_controller;
 pub mod oftc_controller;
 pub mod trajectory_generator;
 pub mod two_link_arm;
+mod two_link_arm_me;
 
 pub use fidc_controller::FidcController;
 pub use oftc_controller::OftcController;

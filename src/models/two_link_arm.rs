@@ -1,9 +1,11 @@
 //! TwoLinkArm: the plant, eq. (24), with the disturbance torque added to the input.
 
 use crate::dynamics::{ArmParameters, ArmState, Disturbance, Vec2, integrate_arm};
-use crate::fmi::model::{Model, Unit::*, Variable};
+use crate::fmi::model::{MeDeclaration, Model, Unit::*, Variable};
+
+pub use super::two_link_arm_me::{DER_QD_INITIAL_DEPENDENCIES, EVENT_INDICATORS, Hybrid};
 use crate::models::nonfinite;
-use crate::{real, real_output};
+use crate::{real, real_derivative, real_output};
 
 #[derive(Clone, Debug)]
 pub struct TwoLinkArm {
@@ -14,6 +16,8 @@ pub struct TwoLinkArm {
     pub qd0: Vec2,
     pub internal_step: f64,
     pub state: ArmState,
+    /// Time and stick/slip modes of the state (the discrete state of Model Exchange).
+    pub hybrid: Hybrid,
 }
 
 impl Model for TwoLinkArm {
@@ -58,6 +62,17 @@ impl Model for TwoLinkArm {
         real!("qd0[2]", Parameter, Fixed, Some(RadPerSecond), 0.0, [-1e4, 1e4], |m| m.qd0[1], "Initial velocity of joint 2"),
         real!("internal_step", Parameter, Fixed, Some(Second), 5e-5, [1e-8, 1e-2], |m| m.internal_step,
             "Longest internal RK4 step; each communication step is split into equal steps no longer than this"),
+        // ---- Model Exchange: the state derivatives (appended: earlier value references stay) ----
+        real_derivative!("der(q[1])", Some(RadPerSecond), of "q[1]", |m| m.state_derivative(0), ["qd[1]"], ["qd0[1]"],
+            "Derivative of q[1]: qd[1], or 0 while joint 1 is stuck"),
+        real_derivative!("der(q[2])", Some(RadPerSecond), of "q[2]", |m| m.state_derivative(1), ["qd[2]"], ["qd0[2]"],
+            "Derivative of q[2]: qd[2], or 0 while joint 2 is stuck"),
+        real_derivative!("der(qd[1])", Some(RadPerSecondSquared), of "qd[1]", |m| m.state_derivative(2),
+            ["q[2]", "qd[1]", "qd[2]", "tau[1]", "tau[2]"], DER_QD_INITIAL_DEPENDENCIES,
+            "Acceleration of joint 1 from eq. (24) in the current stick/slip modes"),
+        real_derivative!("der(qd[2])", Some(RadPerSecondSquared), of "qd[2]", |m| m.state_derivative(3),
+            ["q[2]", "qd[1]", "qd[2]", "tau[1]", "tau[2]"], DER_QD_INITIAL_DEPENDENCIES,
+            "Acceleration of joint 2 from eq. (24) in the current stick/slip modes"),
     ];
 
     fn blank() -> Self {
@@ -69,6 +84,7 @@ impl Model for TwoLinkArm {
             qd0: Vec2::zeros(),
             internal_step: 1e-5,
             state: ArmState::new(Vec2::zeros(), Vec2::zeros()),
+            hybrid: Hybrid::default(),
         }
     }
 
@@ -78,11 +94,15 @@ impl Model for TwoLinkArm {
 
     fn initialize(&mut self, _start_time: f64) -> Result<(), String> {
         self.state = ArmState::new(self.q0, self.qd0);
+        self.hybrid.t = _start_time;
+        self.decide_modes();
         Ok(())
     }
 
     fn do_step(&mut self, t: f64, h: f64) -> Result<(), String> {
         self.state = integrate_arm(&self.params, &self.disturbance, &self.state, &self.tau, t, h, self.internal_step)?;
+        self.hybrid.t = t + h;
+        self.decide_modes();
         Ok(())
     }
 
@@ -105,4 +125,20 @@ impl Model for TwoLinkArm {
         self.state = state;
         Ok(())
     }
+
+    const DISCRETE_STATE_LEN: usize = 3;
+
+    fn discrete_state(&self, out: &mut [f64]) {
+        self.hybrid.write(out);
+    }
+
+    fn set_discrete_state(&mut self, x: &[f64]) -> Result<(), String> {
+        self.hybrid = Hybrid::read(x)?;
+        Ok(())
+    }
+
+    const MODEL_EXCHANGE: Option<MeDeclaration> = Some(MeDeclaration {
+        states: &["q[1]", "q[2]", "qd[1]", "qd[2]"],
+        event_indicators: EVENT_INDICATORS,
+    });
 }

@@ -24,6 +24,7 @@ fn causality(c: Causality) -> &'static str {
         Causality::Parameter => "parameter",
         Causality::Input => "input",
         Causality::Output => "output",
+        Causality::Local => "local",
     }
 }
 
@@ -88,8 +89,20 @@ pub fn model_description<M: Model>() -> String {
         ("version", env!("CARGO_PKG_VERSION")),
         ("generationTool", tool),
         ("variableNamingConvention", "structured"),
-        ("numberOfEventIndicators", "0"),
+        ("numberOfEventIndicators", &M::MODEL_EXCHANGE.map_or(0, |me| me.event_indicators.len()).to_string()),
     ]);
+    if M::MODEL_EXCHANGE.is_some() {
+        empty(&mut w, "ModelExchange", &[
+            ("modelIdentifier", M::MODEL_IDENTIFIER),
+            ("needsExecutionTool", "false"),
+            ("completedIntegratorStepNotNeeded", "true"),
+            ("canBeInstantiatedOnlyOncePerProcess", "false"),
+            ("canNotUseMemoryManagementFunctions", "true"),
+            ("canGetAndSetFMUstate", "true"),
+            ("canSerializeFMUstate", "true"),
+            ("providesDirectionalDerivative", "true"),
+        ]);
+    }
     empty(&mut w, "CoSimulation", &[
         ("modelIdentifier", M::MODEL_IDENTIFIER),
         ("needsExecutionTool", "false"),
@@ -168,6 +181,9 @@ pub fn model_description<M: Model>() -> String {
         if v.max.is_finite() {
             attrs.push(("max", bound(v.max)));
         }
+        if let Some(state) = v.derivative_of {
+            attrs.push(("derivative", index_of::<M>(state).to_string()));
+        }
         let attrs: Vec<(&str, &str)> = attrs.iter().map(|(k, s)| (*k, s.as_str())).collect();
         let type_name = v.base_type().name();
         empty(&mut w, type_name, &attrs);
@@ -181,15 +197,46 @@ pub fn model_description<M: Model>() -> String {
         .filter(|(_, v)| v.causality == Causality::Output)
         .map(|(i, v)| (i + 1, v.initial_dependencies))
         .collect();
+    // Model Exchange: the state derivatives, and the states among the outputs.
+    let derivatives: Vec<(usize, &'static [&'static str], &'static [&'static str])> = M::VARIABLES
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.derivative_of.is_some())
+        .map(|(i, v)| (i + 1, v.dependencies, v.initial_dependencies))
+        .collect();
+    let is_state = |index: usize| M::VARIABLES.iter().any(|v| v.derivative_of.is_some_and(|s| index_of::<M>(s) == index));
+    let list = |deps: &[&str]| {
+        let mut indices: Vec<usize> = deps.iter().map(|d| index_of::<M>(d)).collect();
+        indices.sort_unstable();
+        let kinds = vec!["dependent"; indices.len()].join(" ");
+        (indices.iter().map(usize::to_string).collect::<Vec<_>>().join(" "), kinds)
+    };
     open(&mut w, "ModelStructure", &[]);
     open(&mut w, "Outputs", &[]);
     for (index, _) in &outputs {
-        // Outputs come from the state reached by the last step: no direct feed-through.
-        empty(&mut w, "Unknown", &[("index", &index.to_string()), ("dependencies", "")]);
+        // Outputs come from the state reached by the last step: no direct feed-through. An
+        // output that is a continuous state (Model Exchange) is that state.
+        if is_state(*index) {
+            let i = index.to_string();
+            empty(&mut w, "Unknown", &[("index", &i), ("dependencies", &i), ("dependenciesKind", "dependent")]);
+        } else {
+            empty(&mut w, "Unknown", &[("index", &index.to_string()), ("dependencies", "")]);
+        }
     }
     close(&mut w, "Outputs");
+    if !derivatives.is_empty() {
+        open(&mut w, "Derivatives", &[]);
+        for (index, deps, _) in &derivatives {
+            let (deps, kinds) = list(deps);
+            empty(&mut w, "Unknown", &[("index", &index.to_string()), ("dependencies", &deps), ("dependenciesKind", &kinds)]);
+        }
+        close(&mut w, "Derivatives");
+    }
+    let mut initial: Vec<(usize, &'static [&'static str])> = outputs.clone();
+    initial.extend(derivatives.iter().map(|(i, _, init)| (*i, *init)));
+    initial.sort_by_key(|(i, _)| *i);
     open(&mut w, "InitialUnknowns", &[]);
-    for (index, deps) in &outputs {
+    for (index, deps) in &initial {
         let mut indices: Vec<usize> = deps.iter().map(|d| index_of::<M>(d)).collect();
         indices.sort_unstable();
         let list = indices.iter().map(usize::to_string).collect::<Vec<_>>().join(" ");

@@ -117,6 +117,7 @@ pub fn documentation<M: Model>(presets: &[ShippedPreset]) -> String {
             (Causality::Parameter, _) => "parameter (fixed)",
             (Causality::Input, _) => "input",
             (Causality::Output, _) => "output",
+            (Causality::Local, _) => "local (state derivative, Model Exchange)",
         };
         rows.push_str(&format!(
             "<tr><td><code>{}</code></td><td>{}</td><td>{kind}</td><td>{causality}</td><td>{}</td><td>{start}</td><td>{}</td></tr>\n",

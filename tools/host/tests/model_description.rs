@@ -45,7 +45,7 @@ fn check_declaration<M: Model>() {
     for (i, v) in vars.iter().enumerate() {
         assert!(!v.description.is_empty(), "{} has no description", v.name);
         match v.causality {
-            Causality::Output => assert!(v.start.is_none(), "output {} must be calculated", v.name),
+            Causality::Output | Causality::Local => assert!(v.start.is_none(), "output {} must be calculated", v.name),
             _ => assert!(v.start.is_some(), "{} needs a start value", v.name),
         }
         if let Some(Start::Real(x)) = v.start {
@@ -110,25 +110,50 @@ fn check_xml<M: Model>() {
         }
     }
 
-    // ModelStructure: Outputs without dependencies; InitialUnknowns = the declared ones.
+    // ModelStructure: Outputs without dependencies (a continuous state of Model Exchange
+    // depends on itself); Derivatives as declared; InitialUnknowns = outputs and derivatives,
+    // with the declared dependencies.
+    let names = |u: &Attributes, key: &str| -> HashSet<&str> {
+        u[key].split_whitespace().map(|d| M::VARIABLES[d.parse::<usize>().unwrap() - 1].name).collect()
+    };
+    let section = |name: &str| -> Vec<&Attributes> {
+        let Some(start) = els.iter().position(|(n, _)| n == name) else { return vec![] };
+        els[start + 1..].iter().take_while(|(n, _)| n == "Unknown").map(|(_, a)| a).collect()
+    };
+    let states: HashSet<&str> = M::VARIABLES.iter().filter_map(|v| v.derivative_of).collect();
     let outputs: Vec<usize> =
         M::VARIABLES.iter().enumerate().filter(|(_, v)| v.causality == Causality::Output).map(|(i, _)| i + 1).collect();
-    let unknowns: Vec<&Attributes> = els.iter().filter(|(n, _)| n == "Unknown").map(|(_, a)| a).collect();
-    assert_eq!(unknowns.len(), 2 * outputs.len());
-    let (in_outputs, in_initial) = unknowns.split_at(outputs.len());
+    let in_outputs = section("Outputs");
+    assert_eq!(in_outputs.len(), outputs.len());
     for (u, &index) in in_outputs.iter().zip(&outputs) {
         assert_eq!(u["index"], index.to_string());
-        assert_eq!(u["dependencies"], "");
+        let name = M::VARIABLES[index - 1].name;
+        if states.contains(name) {
+            assert_eq!(names(u, "dependencies"), HashSet::from([name]));
+        } else {
+            assert_eq!(u["dependencies"], "");
+        }
     }
-    for (u, &index) in in_initial.iter().zip(&outputs) {
+    let derivatives: Vec<usize> =
+        M::VARIABLES.iter().enumerate().filter(|(_, v)| v.derivative_of.is_some()).map(|(i, _)| i + 1).collect();
+    let in_derivatives = section("Derivatives");
+    assert_eq!(in_derivatives.len(), derivatives.len());
+    for (u, &index) in in_derivatives.iter().zip(&derivatives) {
         assert_eq!(u["index"], index.to_string());
-        let listed: HashSet<&str> = u["dependencies"]
-            .split_whitespace()
-            .map(|d| M::VARIABLES[d.parse::<usize>().unwrap() - 1].name)
-            .collect();
-        let declared: HashSet<&str> = M::VARIABLES[index - 1].initial_dependencies.iter().copied().collect();
-        assert_eq!(listed, declared, "InitialUnknowns of {}", M::VARIABLES[index - 1].name);
+        let declared: HashSet<&str> = M::VARIABLES[index - 1].dependencies.iter().copied().collect();
+        assert_eq!(names(u, "dependencies"), declared);
     }
+    let mut initial = outputs.clone();
+    initial.extend(&derivatives);
+    initial.sort_unstable();
+    let in_initial = section("InitialUnknowns");
+    assert_eq!(in_initial.len(), initial.len());
+    for (u, &index) in in_initial.iter().zip(&initial) {
+        assert_eq!(u["index"], index.to_string());
+        let declared: HashSet<&str> = M::VARIABLES[index - 1].initial_dependencies.iter().copied().collect();
+        assert_eq!(names(u, "dependencies"), declared, "InitialUnknowns of {}", M::VARIABLES[index - 1].name);
+    }
+    assert_eq!(M::MODEL_EXCHANGE.is_some(), els.iter().any(|(n, _)| n == "ModelExchange"));
 }
 
 /// modelDescription/<id>.xml is the committed copy of the generated XML, for review.
