@@ -1,6 +1,6 @@
-//! The C ABI of FMI 2.0 Co-Simulation: the logger callback, the FMU-state handles, and the
-//! generic bodies of the 34 functions that [`export_fmi2!`](crate::export_fmi2) exports for
-//! one model.
+//! The C ABI of FMI 2.0 Co-Simulation (and Model Exchange): the logger callback, the FMU-state
+//! handles, and the generic bodies of the 34 functions that [`export_fmi2!`](crate::export_fmi2)
+//! exports for one model, or 44 with `export_fmi2!(Model, model_exchange)`.
 //!
 //! Every body checks its pointers, runs inside `catch_unwind` (no panic crosses into C) and
 //! hands plain Rust values to [`Instance`], which decides everything else (states, values,

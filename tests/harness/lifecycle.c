@@ -247,7 +247,11 @@ static void lifecycle(long steps, double h)
 
     /* failing instantiations: NULL with a logged reason */
     if (Instantiate("x", 1, "{wrong-guid}", NULL, &callbacks, 0, 0)) fail("wrong GUID accepted", 1, 0);
-    if (Instantiate("x", 0, guid, NULL, &callbacks, 0, 0)) fail("fmi2ModelExchange accepted", 1, 0);
+    /* fmi2ModelExchange: refused by a Co-Simulation-only FMU; an FMU with both interfaces
+       (it exports fmi2SetTime) gives an instance, freed right away */
+    fmi2Component me = Instantiate("x", 0, guid, NULL, &callbacks, 0, 0);
+    if (me && !dlsym(lib, "fmi2SetTime")) fail("fmi2ModelExchange accepted", 1, 0);
+    if (me) FreeInstance(me);
     if (Instantiate("", 1, guid, NULL, &callbacks, 0, 0)) fail("empty name accepted", 1, 0);
     if (Instantiate("x", 1, guid, NULL, NULL, 0, 0)) fail("NULL callbacks accepted", 1, 0);
     FreeInstance(NULL);

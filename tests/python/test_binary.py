@@ -23,6 +23,13 @@ FMI2_CS_FUNCTIONS = {
     "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives", "fmi2DoStep", "fmi2CancelStep",
     "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus", "fmi2GetBooleanStatus", "fmi2GetStringStatus",
 }
+FMI2_ME_FUNCTIONS = {
+    "fmi2EnterEventMode", "fmi2NewDiscreteStates", "fmi2EnterContinuousTimeMode", "fmi2CompletedIntegratorStep",
+    "fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetDerivatives", "fmi2GetEventIndicators",
+    "fmi2GetContinuousStates", "fmi2GetNominalsOfContinuousStates",
+}
+# TwoLinkArm has both interfaces (44 functions); the controllers are Co-Simulation only (34).
+DUAL_INTERFACE = {"TwoLinkArm"}
 # The README's "Platform" line: linux64 binaries built against the glibc 2.17 baseline
 # (manylinux2014) by tools/package, so they load on RHEL 7/8, Debian 10+, Ubuntu 18.04+.
 MAX_GLIBC = (2, 17)
@@ -50,8 +57,10 @@ def test_exports_exactly_the_fmi2_cs_functions(shared_library):
     listing = subprocess.run([tool("nm"), "-D", "--defined-only", str(shared_library)],
                              capture_output=True, text=True, check=True).stdout
     exported = {line.split()[-1] for line in listing.splitlines() if line.split()[1:2] in (["T"], ["W"], ["D"], ["B"])}
-    assert len(FMI2_CS_FUNCTIONS) == 34
-    assert exported == FMI2_CS_FUNCTIONS, f"extra {sorted(exported - FMI2_CS_FUNCTIONS)}, missing {sorted(FMI2_CS_FUNCTIONS - exported)}"
+    assert len(FMI2_CS_FUNCTIONS) == 34 and len(FMI2_ME_FUNCTIONS) == 10
+    expected = FMI2_CS_FUNCTIONS | (FMI2_ME_FUNCTIONS if shared_library.stem in DUAL_INTERFACE else set())
+    assert len(expected) == (44 if shared_library.stem in DUAL_INTERFACE else 34)
+    assert exported == expected, f"extra {sorted(exported - expected)}, missing {sorted(expected - exported)}"
 
 
 def test_needs_no_newer_glibc_than_documented(shared_library):

@@ -374,7 +374,9 @@ def test_instantiate_rejects_with_a_logged_reason(model):
         ("GUID without braces", dict(guid=lib.guid.strip("{}")), r"wrong GUID"),
         ("empty GUID", dict(guid=""), r"wrong GUID"),
         ("NULL GUID", dict(guid=False), r"fmuGUID is NULL"),
+    ] + ([] if model == "TwoLinkArm" else [  # TwoLinkArm also offers Model Exchange
         ("fmi2ModelExchange", dict(fmu_type=0), r"fmi2ModelExchange"),
+    ]) + [
         ("fmuType 2", dict(fmu_type=2), r"unknown fmuType"),
         ("fmuType -1", dict(fmu_type=-1), r"unknown fmuType"),
         ("fmuType INT_MAX", dict(fmu_type=2**31 - 1), r"unknown fmuType"),

@@ -1,0 +1,63 @@
+"""TwoLinkArm.fmu as Model Exchange (fmpy's CVode and explicit Euler) against the same FMU as
+Co-Simulation: free swing (tau = 0, friction and disturbance on) and a constant torque that
+makes joint 1 stick and break away repeatedly. Events are counted as fmi2EnterEventMode calls."""
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+from fmpy.validation import validate_fmu
+
+from conftest import FMU_DIR
+
+FMU = str(FMU_DIR / "TwoLinkArm.fmu")
+STOP = 10.0
+CASES = {
+    "free swing": {"q0[1]": 0.2, "qd0[1]": 3.0, "qd0[2]": -2.0},
+    "stick-slip": {"tau[1]": 0.55, "dist_amp[1]": 0.3, "dist_freq": 3.0},
+}
+OUT = ["q[1]", "q[2]", "qd[1]", "qd[2]"]
+
+
+def me_run(start, solver, **kw):
+    calls = []
+    logger = lambda msg: calls.append(msg)  # noqa: E731
+    r = simulate_fmu(FMU, fmi_type="ModelExchange", solver=solver, start_values=start, stop_time=STOP,
+                     output=OUT, fmi_call_logger=logger, **kw)
+    events = sum(1 for c in calls if c.startswith("fmi2EnterEventMode"))
+    return r, events
+
+
+@pytest.fixture(scope="module")
+def cs_runs():
+    return {name: simulate_fmu(FMU, fmi_type="CoSimulation", start_values=s, stop_time=STOP, step_size=5e-5,
+                               output_interval=1e-2, output=OUT) for name, s in CASES.items()}
+
+
+def test_validate_fmu_is_clean():
+    assert validate_fmu(FMU) == []
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_cvode_agrees_with_co_simulation(cs_runs, name):
+    me, events = me_run(CASES[name], "CVode", relative_tolerance=1e-11, output_interval=1e-2)
+    cs = cs_runs[name]
+    dq = max(np.max(np.abs(np.interp(cs["time"], me["time"], me[k]) - cs[k])) for k in ("q[1]", "q[2]"))
+    print(f"{name}: max |dq| ME(CVode) vs CS = {dq:.2e} rad, {events} events")
+    assert dq < 1e-6
+    # one event per velocity reversal / stick / break-away: a few per disturbance period at most
+    assert 1 <= events < 200
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_euler_is_close_and_does_not_chatter(cs_runs, name):
+    counts, errors = [], []
+    for h in (1e-3, 5e-4, 2.5e-4):  # fmpy's Euler steps once per output interval
+        me, events = me_run(CASES[name], "Euler", step_size=h, output_interval=h)
+        cs = cs_runs[name]
+        errors.append(max(np.max(np.abs(me[k] - np.interp(me["time"], cs["time"], cs[k]))) for k in ("q[1]", "q[2]")))
+        counts.append(events)
+    print(f"{name}: Euler max |dq| {errors}, events {counts}")
+    assert max(errors[1:]) < 0.05 and errors[0] > max(errors[1:]), errors  # close, and closer than at 1 ms
+    # fmpy's Euler keeps the indicator from before an event's reset, so it reports every real
+    # event twice (the second changes nothing); the count is the same at every step size.
+    assert max(counts) <= min(counts) + 4, counts  # no chattering: the count does not grow as h shrinks
