@@ -6,9 +6,7 @@ and the plant's old substep rule ceil(h/max_substep * (1 - 1e-12)) then took 2 R
 1 on 34,608 of the 200,000 steps of a 10 s run; with the 1e-9 slack it takes 1 on every step, as with
 exact h. That moved q by at most 6.1e-12 rad (FIDC, 10 s) and nothing else changed.
 
-The hashes were recorded with the pre-redesign master (tools/cosim.py at commit 17c3009, presets
-as Python dicts, ``extended_observer`` instead of ``law``) over the FMUs of that commit; here the
-same runs go through armfmu.master with the presets read from fmu/*/presets/*.ssv. A hash covers
+The runs go through armfmu.master with the presets read from fmu/*/presets/*.ssv. A hash covers
 the bytes of t, q, qd, tau, q_hat, qd_hat (the latter two for OFTC only).
 """
 
