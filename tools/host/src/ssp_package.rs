@@ -48,7 +48,7 @@ pub fn connectors_of<M: Model>() -> Vec<DeclaredConnector> {
             let kind = match v.causality {
                 Causality::Input => "input",
                 Causality::Output => "output",
-                Causality::Parameter => return None,
+                Causality::Parameter | Causality::Local => return None,
             };
             let type_name = match v.base_type() {
                 BaseType::Real => "Real",
