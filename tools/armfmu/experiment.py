@@ -12,6 +12,10 @@ the changed plants the scenarios of fmu/two_link_arm/presets (armfmu.scenarios).
 
 Usage: python -m armfmu.experiment [--out DIR] [--step H] [--stop T] [--fmu-dir DIR]
                                    [--no-figures] [--no-sweep] [--no-verify] [--paper-only]
+                                   [--workers N] [--scheduler ADDRESS] [--backend native|fmpy]
+Every run (and the six independent integrations of the verification) goes to a dask
+LocalCluster of ``--workers`` processes (default 2) through armfmu.study, with the native
+runner (target/release/cosim) by default; ``--workers 0`` runs them one after the other here.
 (tools/run-experiment builds the FMUs and the venv first, then runs this.)
 Exit status: 0 if every run of the paper and beyond-paper tables completed, 2 otherwise
 (ablation runs are expected to fail or oscillate and do not count).
@@ -26,13 +30,14 @@ import os
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 import numpy as np  # noqa: E402
 
-from . import plots, scenarios, sweep  # noqa: E402
+from . import plots, scenarios, study, sweep  # noqa: E402
 from .fmi import CosimError, status_name  # noqa: E402
 from .master import run_closed_loop  # noqa: E402
 from .metrics import metrics  # noqa: E402
@@ -168,12 +173,7 @@ class Progress:
             self.stream.flush()
 
 
-def observer_peak(result, t1=0.1):
-    """max |q̇ - q̂̇| over [0, t1] per joint (observer peaking), None for FIDC."""
-    if result.qd_hat is None:
-        return None
-    w = result.t <= t1 + 1e-12
-    return np.max(np.abs(result.qd - result.qd_hat)[w], axis=0).tolist()
+observer_peak = study.observer_peak
 
 
 def run_rows(configs, args, results, tag):
@@ -214,6 +214,46 @@ def run_rows(configs, args, results, tag):
             m["plant_parameters"] = plant_params
         rows.append(m)
     return rows
+
+
+def rows_from_outcomes(configs, args, results, outcomes, tag):
+    """The rows of ``run_rows`` from runs done on the cluster (``outcomes``: task id -> outcome
+    of armfmu.study.run_task): the same dicts, in the same order."""
+    rows = []
+    for i, (key, label, controller, params, *plant) in enumerate(configs, start=1):
+        plant_params = plant[0] if plant else None
+        head = f"[{tag} {i}/{len(configs)}] {label}"
+        o = outcomes[_task(controller, args, params, plant_params)["id"]]
+        if o["status"] != "ok":
+            short = f"{o['model']} {o['function']} -> {status_name(o['fmi_status'])} at t = {o['failed_at_s']:.6g} s"
+            print(f"{head}: FAILED after {o['wall_time_s']:.1f} s: {short}", file=sys.stderr, flush=True)
+            results[key] = None
+            rows.append({"controller": key, "label": label, "status": "failed", "scheme": "gauss-seidel",
+                         "step_s": args.step, "stop_s": args.stop, "error": o["error"],
+                         "error_short": short, "failed_at_s": o["failed_at_s"], "parameters": params or {}})
+            continue
+        results[key] = o["result"]
+        m = {k: v for k, v in o["metrics"].items() if k != "growth"}
+        m["controller"] = key
+        m["label"] = label
+        m["status"] = "ok"
+        m["error"] = None
+        m["preset"] = controller
+        m["parameters"] = dict(scenarios.preset(controller).parameters, **(params or {}))
+        if plant_params:
+            m["plant_parameters"] = plant_params
+        rows.append(m)
+    return rows
+
+
+def _task(controller, args, params=None, plant_params=None, step=None):
+    return study.make_task(controller, args.step if step is None else step, args.stop,
+                           controller_params=params, plant_params=plant_params)
+
+
+def _sweep_indicators(m):
+    keys = ("rms_e_2_10", "max_abs_e_2_10", "peak_abs_tau", "rms_tau", "rms_obs_qd_err", "hf_tau", "growth")
+    return {k: m[k] for k in keys}
 
 
 def robustness_table(nominal_rows, scenario_rows):
@@ -259,7 +299,17 @@ def main(argv=None):
     ap.add_argument("--no-verify", action="store_true", help="skip the comparison with the independent integration")
     ap.add_argument("--paper-only", action="store_true",
                     help="only the paper's three runs (no beyond-paper, ablation, robustness, sweep, verification)")
+    ap.add_argument("--workers", type=int, default=2,
+                    help="dask LocalCluster worker processes for the runs (default 2; 0: every run in this process)")
+    ap.add_argument("--scheduler", default=None, help="address of an existing dask scheduler instead of a LocalCluster")
+    ap.add_argument("--backend", choices=study.BACKENDS, default="native",
+                    help="native (target/release/cosim) or fmpy; the same bits (default native)")
     args = ap.parse_args(argv)
+    if args.scheduler and args.workers == 0:
+        args.workers = 1
+    if args.workers > 0 and args.backend == "native" and not study.NATIVE.is_file():
+        print(f"{study.NATIVE} not built (cargo build --release --bin cosim): fmpy backend", file=sys.stderr)
+        args.backend = "fmpy"
 
     wall0 = time.perf_counter()
     out = Path(args.out)
@@ -273,7 +323,42 @@ def main(argv=None):
           f"{args.stop:g} s ({n} steps per run)", file=sys.stderr)
     results = {}
     runs = PAPER_RUNS if args.paper_only else RUNS
-    rows = run_rows([(c, scenarios.label(c), c, None) for c in runs], args, results, "run")
+    main_cfg = [(c, scenarios.label(c), c, None) for c in runs]
+    ablation_cfg = [(k, lab, c, p) for k, (lab, c, p, _) in ABLATION.items()]
+    robust_cfg = {scen: [(c, scenarios.label(c), c, None, scenarios.plant_scenario(scen)) for c in ROBUSTNESS_RUNS]
+                  for scen in ROBUSTNESS_SCENARIOS}
+    do_sweep = not (args.no_sweep or args.paper_only)
+    do_verify = not (args.no_verify or args.paper_only) and args.step == 5e-5
+    cluster = outcomes = vfutures = None
+    if args.workers > 0:
+        # every run of the job at once on a dask LocalCluster (armfmu.study); rows and tables
+        # are assembled below in the order of the serial job
+        configs = main_cfg + ([] if args.paper_only else ablation_cfg + [c for v in robust_cfg.values() for c in v])
+        tasks = [_task(c, args, p, *pl) for _, _, c, p, *pl in configs]
+        if do_sweep:
+            tasks += [_task(c, args, step=h) for c in SWEEP_RUNS for h in sweep.STEPS]
+        keep = [_task(c, args)["id"] for c in FIGURE_RUNS if c in runs]
+        t0 = time.perf_counter()
+        cluster = study.Cluster(args.workers, args.scheduler, args.backend, args.fmu_dir)
+        if do_verify:
+            from . import verify
+
+            # the independent integrations are the longest tasks: submitted first, high priority
+            vfutures = [cluster.client.submit(verify.verify_one, c, kind, stop, step=args.step, pure=False,
+                                              priority=10, retries=2)
+                        for c, kind, stop in verify.units(min(2.0, args.stop), args.stop)]
+        tasks = study.unique(tasks)
+        print(f"{len(tasks)} runs{' + 6 verification integrations' if vfutures else ''} on "
+              f"{args.workers} dask workers ({args.backend} backend)", file=sys.stderr, flush=True)
+        bar = study.Bar(len(tasks), desc="runs")
+        try:
+            outcomes = study.execute(cluster.client, tasks, args.backend, keep=keep, bar=bar)
+        finally:
+            bar.close()
+        print(f"runs done in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+        rows = rows_from_outcomes(main_cfg, args, results, outcomes, "run")
+    else:
+        rows = run_rows(main_cfg, args, results, "run")
     print(table(rows, args.stop))
     rat = ratios(rows)
     if rat:
@@ -282,16 +367,21 @@ def main(argv=None):
 
     ablation_rows, robustness = [], {}
     if not args.paper_only:
-        ablation_rows = run_rows([(k, lab, c, p) for k, (lab, c, p, _) in ABLATION.items()], args, {}, "ablation")
+        if outcomes is not None:
+            ablation_rows = rows_from_outcomes(ablation_cfg, args, {}, outcomes, "ablation")
+        else:
+            ablation_rows = run_rows(ablation_cfg, args, {}, "ablation")
         for r in ablation_rows:
             r["why"] = ABLATION[r["controller"]][3]
         print()
         print("Ablation and sensitivity of the beyond-paper configuration (what did not work):")
         print(table(ablation_rows, args.stop))
         for i, scen in enumerate(ROBUSTNESS_SCENARIOS, start=1):
-            plant = scenarios.plant_scenario(scen)
-            robustness[scen] = run_rows([(c, scenarios.label(c), c, None, plant) for c in ROBUSTNESS_RUNS],
-                                        args, {}, f"robustness {i}/{len(ROBUSTNESS_SCENARIOS)}")
+            tag = f"robustness {i}/{len(ROBUSTNESS_SCENARIOS)}"
+            if outcomes is not None:
+                robustness[scen] = rows_from_outcomes(robust_cfg[scen], args, {}, outcomes, tag)
+            else:
+                robustness[scen] = run_rows(robust_cfg[scen], args, {}, tag)
         print()
         print("Robustness: the same controllers (same parameters) on a changed plant")
         print(robustness_table([r for r in rows if r["controller"] in ROBUSTNESS_RUNS], robustness))
@@ -329,7 +419,19 @@ def main(argv=None):
     if not (args.no_sweep or args.paper_only):
         print(f"Communication-step sweep: {len(SWEEP_RUNS)} controllers x {len(sweep.STEPS)} steps, "
               f"{args.stop:g} s each", file=sys.stderr, flush=True)
-        srows = sweep.run_sweep(SWEEP_RUNS, stop=args.stop, fmu_dir=args.fmu_dir, progress=lambda lab: Progress("  sweep: " + lab))
+        if outcomes is not None:
+            def looked_up(c, key, params, label, h):
+                o = outcomes[_task(key, args, params, step=h)["id"]]
+                if o["status"] == "ok":
+                    return _sweep_indicators(o["metrics"]), None, o["wall_time_s"]
+                err = SimpleNamespace(model=o["model"], function=o["function"], status=o["fmi_status"],
+                                      time=o["failed_at_s"])
+                return None, err, o["wall_time_s"]
+
+            srows = sweep.assemble(SWEEP_RUNS, looked_up, stop=args.stop)
+        else:
+            srows = sweep.run_sweep(SWEEP_RUNS, stop=args.stop, fmu_dir=args.fmu_dir,
+                                    progress=lambda lab: Progress("  sweep: " + lab))
         print()
         print("Communication-step sweep (class; RMS e 2-%g s joint 1/2). Rule: %s" % (
             args.stop, " ".join(sweep.classify.__doc__.split())))
@@ -343,9 +445,15 @@ def main(argv=None):
         from . import verify
 
         print("Verification against the independent scipy integration (armfmu.verify) ...", file=sys.stderr, flush=True)
-        vrows = verify.verification(args.fmu_dir, step=args.step, sampled_stop=min(2.0, args.stop),
-                                    continuous_stop=args.stop,
-                                    log=lambda m: print("  " + m, file=sys.stderr, flush=True))
+        if vfutures is not None:
+            vrows = cluster.client.gather(vfutures)
+            for row in vrows:
+                print(f"  {row['controller']} {row['loop']}: max rel. metric diff {row['max_rel_metric_diff']:.1e}",
+                      file=sys.stderr, flush=True)
+        else:
+            vrows = verify.verification(args.fmu_dir, step=args.step, sampled_stop=min(2.0, args.stop),
+                                        continuous_stop=args.stop,
+                                        log=lambda m: print("  " + m, file=sys.stderr, flush=True))
         print()
         print("Verification: FMU co-simulation vs. independent integration (sampled-data loop over "
               f"{min(2.0, args.stop):g} s, continuous loop over {args.stop:g} s; regularised Coulomb sgn, delta 1e-4 rad/s)")
@@ -353,6 +461,8 @@ def main(argv=None):
         (out / "verification.json").write_text(json.dumps(vrows, indent=2) + "\n")
         written.append(out / "verification.json")
 
+    if cluster is not None:
+        cluster.close()
     print(f"wrote {', '.join(str(p) for p in written)} ({time.perf_counter() - wall0:.0f} s)", file=sys.stderr)
     return 0 if all(r["status"] == "ok" for r in rows) else 2
 

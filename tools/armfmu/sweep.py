@@ -102,8 +102,34 @@ def classify(ind, ref):
 
 
 def run_sweep(controllers, steps=STEPS, stop=10.0, fmu_dir=None, progress=None, configs=None):
-    """Run every (controller, step); returns a list of row dicts. ``configs`` maps a row name to
-    (controller preset, controller_params, label); default: the controllers as they are."""
+    """Run every (controller, step) serially here; returns a list of row dicts. ``configs`` maps a
+    row name to (controller preset, controller_params, label); default: the controllers as they
+    are. (The main job runs the same runs on a dask cluster: armfmu.study, then ``assemble``.)"""
+
+    def run(c, key, params, label, h):
+        cb = progress(f"{label}, step {h * 1e6:g} us") if progress else None
+        try:
+            r = run_closed_loop(key, step=h, stop=stop, fmu_dir=fmu_dir,
+                                controller_params=params, progress=cb or False)
+            return indicators(r), None
+        except CosimError as err:
+            return None, err
+        finally:
+            if cb is not None:
+                cb.close()
+
+    return assemble(controllers, run, steps, stop, configs)
+
+
+def error_text(err):
+    """The row's ``error``: ``<model> <function> -> <status> at t = <t> s``."""
+    return f"{err.model} {err.function} -> {status_name(err.status)} at t = {err.time:.6g} s"
+
+
+def assemble(controllers, run, steps=STEPS, stop=10.0, configs=None):
+    """The sweep's rows from ``run(config, preset, params, label, step)`` -> (indicators, None)
+    or (None, error with .model .function .status .time) [, wall time]; classified against the smallest
+    step. ``run`` may run the co-simulation or look up one already run elsewhere."""
     configs = configs or {}
     rows = []
     for c in controllers:
@@ -112,25 +138,20 @@ def run_sweep(controllers, steps=STEPS, stop=10.0, fmu_dir=None, progress=None, 
         for h in sorted(steps):
             w0 = time.perf_counter()
             row = {"config": c, "controller": key, "label": label, "step_s": h, "stop_s": stop}
-            cb = progress(f"{label}, step {h * 1e6:g} us") if progress else None
-            try:
-                r = run_closed_loop(key, step=h, stop=stop, fmu_dir=fmu_dir,
-                                    controller_params=params, progress=cb or False)
-                ind = indicators(r)
+            res = run(c, key, params, label, h)
+            ind, err = res[0], res[1]
+            wall = res[2] if len(res) > 2 else None  # the run's own wall time, if run elsewhere
+            if ind is not None:
                 row.update(ind)
                 row["failed_at_s"] = None
                 row["error"] = None
-            except CosimError as err:
-                ind = None
+            else:
                 row["failed_at_s"] = err.time
-                row["error"] = f"{err.model} {err.function} -> {status_name(err.status)} at t = {err.time:.6g} s"
-            finally:
-                if cb is not None:
-                    cb.close()
+                row["error"] = error_text(err)
             if ref is None and ind is not None and h == min(steps):
                 ref = ind
             row["class"] = classify(ind, ref)
-            row["wall_time_s"] = time.perf_counter() - w0
+            row["wall_time_s"] = wall if wall is not None else time.perf_counter() - w0
             rows.append(row)
     return rows
 

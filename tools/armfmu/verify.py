@@ -264,31 +264,46 @@ def compare(a, b):
 CHECKPOINTS = [0.0, 0.05, 0.25, 0.5, 1.0, 1.5, 1.99]  # s
 
 
+def units(sampled_stop=2.0, continuous_stop=10.0):
+    """The comparisons of ``verification``, in order: (controller, loop, stop)."""
+    return [(c, kind, stop) for c in CONFIGS
+            for kind, stop in (("sampled", sampled_stop), ("continuous", continuous_stop))]
+
+
+def verify_one(c, kind, stop, fmu_dir=None, step=5e-5, delta=1e-4):
+    """One comparison (a row of ``verification``); independent of the others, so that the main
+    job can run them in parallel (armfmu.study's cluster)."""
+    from .master import run_closed_loop
+
+    fn, ss, cks = ((sampled, 1.0, CHECKPOINTS) if kind == "sampled"
+                   else (continuous, 2.0, [t for t in CHECKPOINTS if t >= 0.25]))
+    if fmu_dir is None:
+        from . import study
+
+        fmu_dir = study._SHIPPED.get("fmu_dir")  # on a study worker: the shipped FMUs
+    r = run_closed_loop(c, step=step, stop=stop, fmu_dir=fmu_dir)
+    ind = fn(c, stop=stop, step=step, delta=delta)
+    k = [int(round(t / step)) for t in cks]
+    m_ind, m_fmu = metrics(ind, ss_start=ss), metrics(r, ss_start=ss)
+    diffs = compare(m_ind, m_fmu)
+    return {"controller": c, "loop": kind, "stop_s": stop, "steady_window_s": [ss, stop],
+            "checkpoints_s": cks, "delta": delta,
+            "max_abs_dq_rad": float(np.max(np.abs(ind.q[k] - r.q[k]))),
+            "max_abs_dtau_Nm": float(np.max(np.abs(ind.tau[k] - r.tau[k]))),
+            "max_rel_metric_diff": max(diffs.values()), "rel_metric_diff": diffs,
+            "independent_wall_s": ind.wall_time}
+
+
 def verification(fmu_dir=None, step=5e-5, sampled_stop=2.0, continuous_stop=10.0, delta=1e-4, log=None):
     """Both comparisons for the paper's three controllers; returns one dict per (controller,
     loop): the largest relative metric difference (and per metric), the largest |Δq| and |Δτ|
     at the checkpoints (t >= 0.25 s for the continuous loop), wall times."""
-    from .master import run_closed_loop
-
     out = []
-    for c in CONFIGS:
-        for kind, stop, fn, ss, cks in (("sampled", sampled_stop, sampled, 1.0, CHECKPOINTS),
-                                        ("continuous", continuous_stop, continuous, 2.0,
-                                         [t for t in CHECKPOINTS if t >= 0.25])):
-            r = run_closed_loop(c, step=step, stop=stop, fmu_dir=fmu_dir)
-            ind = fn(c, stop=stop, step=step, delta=delta)
-            k = [int(round(t / step)) for t in cks]
-            m_ind, m_fmu = metrics(ind, ss_start=ss), metrics(r, ss_start=ss)
-            diffs = compare(m_ind, m_fmu)
-            row = {"controller": c, "loop": kind, "stop_s": stop, "steady_window_s": [ss, stop],
-                   "checkpoints_s": cks, "delta": delta,
-                   "max_abs_dq_rad": float(np.max(np.abs(ind.q[k] - r.q[k]))),
-                   "max_abs_dtau_Nm": float(np.max(np.abs(ind.tau[k] - r.tau[k]))),
-                   "max_rel_metric_diff": max(diffs.values()), "rel_metric_diff": diffs,
-                   "independent_wall_s": ind.wall_time}
-            out.append(row)
-            if log:
-                log(f"{c} {kind}: max rel. metric diff {row['max_rel_metric_diff']:.1e}")
+    for c, kind, stop in units(sampled_stop, continuous_stop):
+        row = verify_one(c, kind, stop, fmu_dir=fmu_dir, step=step, delta=delta)
+        out.append(row)
+        if log:
+            log(f"{c} {kind}: max rel. metric diff {row['max_rel_metric_diff']:.1e}")
     return out
 
 

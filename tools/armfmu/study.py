@@ -1,0 +1,750 @@
+"""Studies at scale: many closed-loop runs on dask.distributed, results streamed to Parquet.
+
+A *study* is a named list of *tasks*; a task is one closed-loop run (controller preset, its
+parameter overrides, plant parameters, communication step, stop time, master scheme, seed).
+Its id is a hash of that content, so the same run always has the same id: a study stored
+in ``<out>/<name>/part-*.parquet`` can be resumed (``--resume``) without running any task
+twice, and a task cannot be stored twice. Tasks run on a dask.distributed cluster: a
+``LocalCluster`` (one single-threaded worker process per core by default, ``--workers N``)
+or an existing scheduler (``--scheduler tcp://host:8786``). The FMUs, the preset files and,
+for the native backend, the ``cosim`` binary are shipped to every worker by a WorkerPlugin
+(no shared file system assumed); with ``--scheduler`` the armfmu package is uploaded too.
+
+Backends (``--backend``): ``native`` runs ``target/release/cosim`` (the Rust runner; its
+``--csv`` output, piped, is parsed in the worker and the metrics are computed from it by the
+same Python code as for fmpy: the runner's own metrics JSON has no high-frequency torque);
+``fmpy`` runs ``armfmu.master.run_closed_loop``. Both give the same bits
+(tests/python/test_study.py).
+
+A run that an FMU ends with fmi2Error is a result (status "diverged", with the FMU's reason
+and the time reached), not a lost task. Exceptions (a crashed runner, a lost worker) are
+retried by dask (``retries``); a task that still fails is counted as an error, not stored,
+and runs again on ``--resume``.
+
+Built-in studies: ``montecarlo`` (N draws of the plant's p, fv, fc within +-30 %, disturbance
+amplitude 0..5x, per controller preset, plus each preset on the nominal plant as reference),
+``steps`` (the communication-step sweep of the main job, both master schemes), ``gains`` (a grid
+over the OFTC gains Kp, Kd and epsilon). Or a JSON file ``{"name": ..., "base": {...},
+"tasks": [{...}, ...]}`` whose tasks have the keys of ``make_task``.
+
+Usage: tools/study NAME|FILE.json [--n N] [--seed S] [--stop T] [--backend native|fmpy]
+                   [--workers N] [--scheduler ADDRESS] [--out DIR] [--resume | --fresh]
+(after a study: the per-preset table, the worst draws, ECDF plots; ``--report-only``.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import itertools
+import json
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import numpy as np  # noqa: E402
+
+from . import scenarios, sweep  # noqa: E402
+from .fmi import CosimError, status_name  # noqa: E402
+from .master import Result, reference, run_closed_loop  # noqa: E402
+from .metrics import metrics  # noqa: E402
+from .paths import DEFAULT_FMU_DIR, DEFAULT_OUT, FMU_SOURCES, MODELS, PLANT, REPO_ROOT, fmu_path  # noqa: E402
+
+NATIVE = REPO_ROOT / "target" / "release" / "cosim"
+BACKENDS = ("native", "fmpy")
+PAIRS = ("rms_e_0_10", "rms_e_2_10", "max_abs_e_2_10", "peak_abs_tau", "rms_tau", "rms_obs_qd_err",
+         "peak_obs_qd_err_0_01", "hf_tau", "growth")
+
+
+# ---- tasks ------------------------------------------------------------------------------------
+def _canon(x) -> str:
+    return json.dumps(x, separators=(",", ":"), allow_nan=True)
+
+
+def make_task(preset, step=5e-5, stop=10.0, scheme="gauss-seidel", controller_params=None,
+              plant_params=None, seed=None, meta=None) -> dict:
+    """One run. ``controller_params``/``plant_params``: name -> value, set in this order after
+    the preset (``{"Kp": [10, 10]}`` expands to Kp[1], Kp[2]). ``meta``: descriptive only
+    (draw number, config name; not part of the id). The id is a hash of everything else."""
+    scenarios.preset(preset)  # validates the name
+    if scheme not in ("gauss-seidel", "jacobi"):
+        raise ValueError(f"scheme {scheme!r}")
+    content = {"preset": preset, "controller_params": dict(controller_params or {}),
+               "plant_params": dict(plant_params or {}), "step": float(step), "stop": float(stop),
+               "scheme": scheme, "seed": seed}
+    tid = hashlib.sha256(_canon(content).encode()).hexdigest()[:20]
+    return {"id": tid, **content, "meta": dict(meta or {})}
+
+
+def unique(tasks):
+    """Tasks with duplicate ids dropped (same content = same run), order kept."""
+    seen, out = set(), []
+    for t in tasks:
+        if t["id"] not in seen:
+            seen.add(t["id"])
+            out.append(t)
+    return out
+
+
+def plant_defaults(fmu_dir=None) -> dict:
+    """Start values of TwoLinkArm's parameters (the true plant), from its modelDescription."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu_path(PLANT, fmu_dir)))
+    return {v.name: float(v.start) for v in md.modelVariables if v.causality == "parameter" and v.start is not None}
+
+
+def _pd_ok(p, margin=1e-3):
+    return p[0] * p[1] > (1.0 + margin) * (p[2] * p[2] + p[3] * p[3])
+
+
+def _set_order(p_from, p_to):
+    """An order of p[1..4] such that the inertia matrix stays positive definite after every
+    single set (the plant checks p1 p2 > p3^2 + p4^2 at each), or None."""
+    for perm in itertools.permutations(range(4)):
+        cur = list(p_from)
+        ok = True
+        for i in perm:
+            cur[i] = p_to[i]
+            if not _pd_ok(cur):
+                ok = False
+                break
+        if ok:
+            return [i + 1 for i in perm]
+    return None
+
+
+def montecarlo_draw(seed: int, i: int, nominal: dict, spread=0.3, dist_max=5.0):
+    """Draw ``i`` of the study with ``seed`` (independent of N: draw i is the same for any N).
+    Returns (plant parameters in a safe set order, meta). Redraws until p1 p2 > p3^2 + p4^2
+    with a 0.1 % margin, and a set order keeping that true at every step, exists."""
+    rng = np.random.default_rng([seed, i])
+    p_nom = [nominal[f"p[{k}]"] for k in range(1, 5)]
+    for redraw in range(1000):
+        f = rng.uniform(1.0 - spread, 1.0 + spread, 8)
+        dist = rng.uniform(0.0, dist_max)
+        p = [p_nom[k] * f[k] for k in range(4)]
+        order = _set_order(p_nom, p) if _pd_ok(p) else None
+        if order is not None:
+            break
+    else:  # pragma: no cover
+        raise RuntimeError("no positive definite draw")
+    params = {f"p[{k}]": float(p[k - 1]) for k in order}
+    params.update({"fv[1]": float(nominal["fv[1]"] * f[4]), "fv[2]": float(nominal["fv[2]"] * f[5]),
+                   "fc[1]": float(nominal["fc[1]"] * f[6]), "fc[2]": float(nominal["fc[2]"] * f[7]),
+                   "dist_amp[1]": float(nominal["dist_amp[1]"] * dist), "dist_amp[2]": float(nominal["dist_amp[2]"] * dist)})
+    return params, {"draw": i, "redraws": redraw, "dist_scale": float(dist)}
+
+
+def montecarlo(n=1000, seed=1, presets=None, stop=10.0, step=5e-5, fmu_dir=None):
+    nominal = plant_defaults(fmu_dir)
+    tasks = []
+    for c in presets or scenarios.controller_names():
+        tasks.append(make_task(c, step, stop, meta={"draw": -1, "preset": c}))  # the reference
+        for i in range(n):
+            params, meta = montecarlo_draw(seed, i, nominal)
+            tasks.append(make_task(c, step, stop, plant_params=params, seed=seed, meta=dict(meta, preset=c)))
+    return tasks
+
+
+def steps_study(stop=10.0, controllers=None):
+    from .experiment import SWEEP_RUNS
+
+    return [make_task(c, h, stop, scheme=s, meta={"config": c})
+            for s in ("gauss-seidel", "jacobi") for c in (controllers or SWEEP_RUNS) for h in sweep.STEPS]
+
+
+def gains_study(stop=10.0, step=5e-5):
+    grid = itertools.product([50.0, 100.0, 200.0], [25.0, 50.0, 100.0], [0.005, 0.01, 0.02])
+    return [make_task("oftc", step, stop, controller_params={"Kp": [kp, kp], "Kd": [kd, kd], "epsilon": eps},
+                      meta={"Kp": kp, "Kd": kd, "epsilon": eps}) for kp, kd, eps in grid]
+
+
+def from_file(path):
+    spec = json.loads(Path(path).read_text())
+    base = spec.get("base", {})
+    return spec.get("name", Path(path).stem), [make_task(**dict(base, **t)) for t in spec["tasks"]]
+
+
+def build(name, n=1000, seed=1, stop=10.0, fmu_dir=None):
+    if name == "montecarlo":
+        return name, montecarlo(n, seed, stop=stop, fmu_dir=fmu_dir)
+    if name == "steps":
+        return name, steps_study(stop)
+    if name == "gains":
+        return name, gains_study(stop)
+    if Path(name).suffix == ".json" and Path(name).is_file():
+        return from_file(name)
+    raise SystemExit(f"study: unknown study {name!r} (montecarlo, steps, gains, or a .json file)")
+
+
+# ---- one task, in a worker --------------------------------------------------------------------
+_SHIPPED = {}  # set by ShipFiles on a worker: fmu_dir, cosim
+
+
+def _paths(fmu_dir=None, cosim=None):
+    fmu_dir = fmu_dir or _SHIPPED.get("fmu_dir") or DEFAULT_FMU_DIR
+    cosim = cosim or _SHIPPED.get("cosim") or NATIVE
+    return Path(fmu_dir), Path(cosim)
+
+
+def observer_peak(result, t1=0.1):
+    """max |q̇ - q̂̇| over [0, t1] per joint (observer peaking), None for FIDC."""
+    if result.qd_hat is None:
+        return None
+    w = result.t <= t1 + 1e-12
+    return np.max(np.abs(result.qd - result.qd_hat)[w], axis=0).tolist()
+
+
+def evaluate(r: Result) -> dict:
+    """The metrics a study stores (armfmu.metrics + observer peak, HF torque, growth)."""
+    m = metrics(r)
+    m["peak_obs_qd_err_0_01"] = observer_peak(r)
+    if r.t[-1] > 2.0 + 2 * sweep.SMOOTH_WINDOW:
+        m["hf_tau"] = sweep.hf_torque(r)
+        # as sweep.indicators: RMS e of the last quarter of [2, stop] vs the first quarter
+        e = r.e[sweep.steady(r.t)]
+        k = len(e) // 4
+        rms = lambda x: np.sqrt(np.mean(x**2, axis=0))  # noqa: E731
+        m["growth"] = (rms(e[-k:]) / np.maximum(rms(e[:k]), 1e-12)).tolist()
+    else:
+        m["hf_tau"] = m["growth"] = None
+    return m
+
+
+def _fmt(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    if isinstance(v, int):
+        return str(v)
+    return repr(float(v))
+
+
+class NativeFailure(Exception):
+    def __init__(self, model, function, status, time_reached, messages, text):
+        super().__init__(text)
+        self.model, self.function, self.status, self.time, self.messages = model, function, status, time_reached, messages
+
+
+def run_native(task, fmu_dir=None, cosim=None) -> Result:
+    """The task through the native runner; the trajectory piped as CSV, parsed here."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    fmu_dir, cosim = _paths(fmu_dir, cosim)
+    pre = scenarios.preset(task["preset"])
+    base = "oftc" if pre.model == "OftcController" else "fidc"
+    with tempfile.TemporaryDirectory(prefix="armfmu-task-") as tmp:
+        mpath = Path(tmp) / "metrics.json"
+        cmd = [str(cosim), "--controller", base, "--step", repr(task["step"]), "--stop", repr(task["stop"]),
+               "--scheme", task["scheme"], "--fmu-dir", str(fmu_dir), "--csv", "/dev/stdout",
+               "--metrics", str(mpath), "--quiet"]
+        for k, v in task["plant_params"].items():
+            cmd += ["--set", f"plant.{k}={_fmt(v)}"]
+        for k, v in list(pre.parameters.items()) + list(task["controller_params"].items()):
+            cmd += ["--set", f"controller.{k}={_fmt(v)}"]
+        t0 = time.perf_counter()
+        p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        info = json.loads(mpath.read_text()) if mpath.is_file() else None
+    if p.returncode == 2 and info and info.get("status") == "failed":
+        text = info["error"]
+        model = text.split(":", 1)[0]
+        st = re.search(r"returned (?:fmi2)?(\w+)", text)
+        names = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+        status = names.index(st.group(1)) if st and st.group(1) in names else 3
+        msgs = text.split("; FMU log:\n  ", 1)[1].split("\n  ") if "; FMU log:\n  " in text else []
+        # the log lines as the fmpy layer writes them ("[Error] ..." rather than "[ERROR] ...")
+        msgs = [re.sub(r"^\[([A-Z]+)\]", lambda m: "[" + m.group(1).title() + "]", x) for x in msgs]
+        raise NativeFailure(model, info["function"], status, info["failed_at_s"], msgs, text)
+    if p.returncode != 0:
+        raise RuntimeError(f"cosim exited with {p.returncode}: {p.stderr.decode(errors='replace')[-2000:]}")
+    # only the recorded signals are parsed; t and the reference are computed here exactly as
+    # the fmpy master computes them (test_study.py checks that the metrics are the same bits)
+    oftc = pre.model == "OftcController"
+    names = [f"{n}[{j}]" for n in ("q", "qd", "tau") + (("q_hat", "qd_hat") if oftc else ()) for j in (1, 2)]
+    tab = pacsv.read_csv(pa.py_buffer(p.stdout), read_options=pacsv.ReadOptions(use_threads=False),
+                         convert_options=pacsv.ConvertOptions(column_types={n: pa.float64() for n in names},
+                                                              include_columns=names))
+    del p
+    col = lambda name: tab.column(name).to_numpy(zero_copy_only=False)  # noqa: E731
+    pair = lambda name: np.stack([col(f"{name}[1]"), col(f"{name}[2]")], axis=1)  # noqa: E731
+    n = tab.num_rows - 1
+    t = 0.0 + task["step"] * np.arange(n + 1)
+    t[-1] = task["stop"]
+    q_ref, qd_ref, qdd_ref = reference(t)
+    return Result(controller=task["preset"], label=pre.label, scheme=task["scheme"], step=task["step"],
+                  stop=task["stop"], t=t, q=pair("q"), qd=pair("qd"), q_ref=q_ref, qd_ref=qd_ref,
+                  qdd_ref=qdd_ref, tau=np.ascontiguousarray(pair("tau")[:n]),
+                  q_hat=pair("q_hat") if oftc else None, qd_hat=pair("qd_hat") if oftc else None,
+                  wall_time=time.perf_counter() - t0, loop_time=info.get("loop_time_s", 0.0) if info else 0.0)
+
+
+def run_fmpy(task, fmu_dir=None) -> Result:
+    fmu_dir, _ = _paths(fmu_dir)
+    return run_closed_loop(task["preset"], step=task["step"], stop=task["stop"], fmu_dir=fmu_dir,
+                           controller_params=task["controller_params"] or None,
+                           plant_params=task["plant_params"] or None, scheme=task["scheme"])
+
+
+def run_task(task, backend="native", keep_result=False, fmu_dir=None, cosim=None) -> dict:
+    """Run one task; returns its outcome: ``{"id", "status": "ok"|"diverged", "metrics"
+    (evaluate()), "model", "function", "fmi_status", "failed_at_s", "error" (full text with the
+    FMU's log), "reason" (the FMU's log lines), "wall_time_s", "backend", "result" (if kept)}``."""
+    t0 = time.perf_counter()
+    out = {"id": task["id"], "backend": backend}
+    try:
+        r = run_native(task, fmu_dir, cosim) if backend == "native" else run_fmpy(task, fmu_dir)
+    except (CosimError, NativeFailure) as err:
+        if isinstance(err, CosimError):
+            text = str(err)
+        else:  # the same text as the fmpy master's CosimError
+            text = str(CosimError(err.model, err.function, err.status, err.time, err.messages))
+        out.update(status="diverged", metrics=None, model=err.model, function=err.function, fmi_status=err.status,
+                   failed_at_s=err.time, error=text, reason="\n".join(err.messages) or text, result=None)
+    else:
+        out.update(status="ok", metrics=evaluate(r), model=None, function=None, fmi_status=None, failed_at_s=None,
+                   error=None, reason=None, result=r if keep_result else None)
+    out["wall_time_s"] = time.perf_counter() - t0
+    return out
+
+
+def flat(task, outcome, study="") -> dict:
+    """One Parquet row."""
+    row = {"id": task["id"], "study": study, "preset": task["preset"], "step": task["step"], "stop": task["stop"],
+           "scheme": task["scheme"], "seed": task["seed"],
+           "controller_params": _canon(task["controller_params"]), "plant_params": _canon(task["plant_params"]),
+           "meta": _canon(task["meta"]), "backend": outcome["backend"], "status": outcome["status"],
+           "failed_function": outcome["function"], "failed_at_s": outcome["failed_at_s"],
+           "reason": outcome["reason"], "error": outcome["error"]}
+    m = outcome["metrics"] or {}
+    for k in PAIRS:
+        v = m.get(k)
+        for j in (0, 1):
+            row[f"{k}_j{j + 1}"] = None if v is None or v[j] is None else float(v[j])
+    row["wall_time_s"] = outcome["wall_time_s"]
+    return row
+
+
+# ---- shipping files to workers ----------------------------------------------------------------
+def _payload(backend, fmu_dir=None, cosim=None) -> dict:
+    fmu_dir, cosim = _paths(fmu_dir, cosim)
+    files = {f"fmus/{m}.fmu": fmu_path(m, fmu_dir).read_bytes() for m in MODELS}
+    for ssv in sorted(FMU_SOURCES.glob("*/presets/*.ssv")):
+        files["fmu/" + str(ssv.relative_to(FMU_SOURCES))] = ssv.read_bytes()
+    if backend == "native":
+        files["bin/cosim"] = cosim.read_bytes()
+    return files
+
+
+try:
+    from distributed.diagnostics.plugin import WorkerPlugin
+except ImportError:  # pragma: no cover
+    WorkerPlugin = object
+
+
+class ShipFiles(WorkerPlugin):
+    """Writes the FMUs, the presets and the cosim binary into the worker's local directory
+    and points armfmu there (re-run on every worker that joins, e.g. one restarted by its
+    nanny after a crash)."""
+
+    name = "armfmu-ship"
+
+    def __init__(self, files: dict):
+        self.files = files
+        h = hashlib.sha256()
+        for k in sorted(files):
+            h.update(k.encode())
+            h.update(files[k])
+        self.digest = h.hexdigest()[:12]
+
+    def setup(self, worker):
+        root = Path(worker.local_directory) / f"armfmu-{self.digest}"
+        for rel, data in self.files.items():
+            path = root / rel
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(path.name + ".tmp")
+            tmp.write_bytes(data)
+            if rel.startswith("bin/"):
+                tmp.chmod(0o755)
+            os.replace(tmp, path)
+        _SHIPPED["fmu_dir"] = root / "fmus"
+        if (root / "bin" / "cosim").is_file():
+            _SHIPPED["cosim"] = root / "bin" / "cosim"
+        scenarios.FMU_SOURCES = root / "fmu"
+        scenarios._all.cache_clear()
+
+
+def _upload_package(client):
+    """For a remote cluster: the armfmu package as a zip (client.upload_file)."""
+    import zipfile
+
+    pkg = Path(__file__).resolve().parent
+    tmp = Path(tempfile.mkdtemp(prefix="armfmu-pkg-")) / "armfmu_pkg.zip"
+    with zipfile.ZipFile(tmp, "w") as z:
+        for f in pkg.rglob("*.py"):
+            z.write(f, "armfmu/" + str(f.relative_to(pkg)))
+    client.upload_file(str(tmp))
+
+
+def _worker_run(task, backend, keep_result):
+    return run_task(task, backend, keep_result)
+
+
+class Cluster:
+    """A dask client: a LocalCluster (``workers`` single-threaded processes, default one per
+    core) or an existing scheduler (``scheduler``), with the files shipped. A context manager."""
+
+    def __init__(self, workers=None, scheduler=None, backend="native", fmu_dir=None, cosim=None, quiet=True):
+        import logging
+
+        from distributed import Client, LocalCluster
+
+        if quiet:
+            logging.getLogger("distributed").setLevel(logging.ERROR)
+        self.cluster = None
+        if scheduler:
+            self.client = Client(scheduler)
+            _upload_package(self.client)
+        else:
+            n = workers or os.cpu_count() or 1
+            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                        dashboard_address=None, silence_logs=logging.ERROR if quiet else logging.WARNING)
+            self.client = Client(self.cluster)
+        self.client.register_plugin(ShipFiles(_payload(backend, fmu_dir, cosim)))
+
+    def close(self):
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class Bar:
+    """Progress bar (tqdm): tasks done (ok / diverged), errors, ETA."""
+
+    def __init__(self, total, initial=0, desc="study", enabled=True):
+        self.counts = {"ok": 0, "diverged": 0, "error": 0}
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, initial=initial, desc=desc, unit="run", file=sys.stderr,
+                            dynamic_ncols=True, mininterval=0.5)
+
+    def update(self, status):
+        self.counts[status] += 1
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix(self.counts, refresh=False)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def execute(client, tasks, backend="native", keep=(), retries=2, on_done=None, bar=None, stop_after=None):
+    """Submit ``tasks`` (key = task id: dask itself cannot run two futures for one id) and call
+    ``on_done(task, outcome)`` as they complete; returns {id: outcome} of those that did not
+    fail. ``stop_after``: raise KeyboardInterrupt after that many (a simulated Ctrl-C, tests)."""
+    from distributed import as_completed
+
+    by_id = {t["id"]: t for t in tasks}
+    keep = set(keep)
+    futures = [client.submit(_worker_run, t, backend, t["id"] in keep, key=f"armfmu-run-{t['id']}-{backend}",
+                             retries=retries, pure=False) for t in tasks]
+    out = {}
+    done = 0
+    try:
+        for fut in as_completed(futures):
+            tid = fut.key.split("-")[2]
+            if fut.status == "error":
+                if bar:
+                    bar.update("error")
+                print(f"study: task {tid} failed: {fut.exception()!r}", file=sys.stderr)
+                continue
+            o = fut.result()
+            out[tid] = o
+            fut.release()
+            if on_done is not None:
+                on_done(by_id[tid], o)
+            if bar:
+                bar.update(o["status"])
+            done += 1
+            if stop_after is not None and done >= stop_after:
+                raise KeyboardInterrupt
+    except BaseException:
+        client.cancel(futures)
+        raise
+    return out
+
+
+def run_many(tasks, backend="native", workers=2, scheduler=None, keep=(), progress=True, client=None,
+             fmu_dir=None):
+    """Run tasks on a cluster, results in memory: {id: outcome} (used by the main job)."""
+    tasks = unique(tasks)
+    bar = Bar(len(tasks), desc="runs", enabled=progress)
+    try:
+        if client is not None:
+            return execute(client, tasks, backend, keep, bar=bar)
+        with Cluster(workers, scheduler, backend, fmu_dir) as c:
+            return execute(c.client, tasks, backend, keep, bar=bar)
+    finally:
+        bar.close()
+
+
+def run_serial(tasks, backend="native", fmu_dir=None):
+    return {t["id"]: run_task(t, backend, fmu_dir=fmu_dir) for t in unique(tasks)}
+
+
+# ---- the store --------------------------------------------------------------------------------
+class Store:
+    """``<dir>/part-NNNNNN.parquet``, each written atomically (temp file + rename). Rows are
+    buffered and flushed every ``flush_rows`` rows or ``flush_s`` seconds. A part that cannot be
+    read (truncated, corrupt) is moved aside as ``*.bad`` and its tasks count as not done."""
+
+    def __init__(self, directory, flush_rows=100, flush_s=5.0):
+        import pyarrow.parquet as pq
+
+        self.dir = Path(directory)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.flush_rows, self.flush_s = flush_rows, flush_s
+        self.buf, self.last = [], time.monotonic()
+        self.done, self.bad = set(), []
+        seq = -1
+        for f in sorted(self.dir.glob("part-*.parquet")):
+            seq = max(seq, int(f.stem.split("-")[1]))
+            try:
+                ids = pq.read_table(f, columns=["id"]).column("id").to_pylist()
+            except Exception as exc:  # noqa: BLE001  (truncated or corrupt: redo its tasks)
+                print(f"study: {f.name} unreadable ({type(exc).__name__}); its tasks run again", file=sys.stderr)
+                f.rename(f.with_suffix(".bad"))
+                self.bad.append(f.name)
+                continue
+            dup = self.done.intersection(ids)
+            if dup or len(set(ids)) != len(ids):
+                raise RuntimeError(f"{f}: task ids stored twice: {sorted(dup)[:5]}")
+            self.done.update(ids)
+        for tmp in self.dir.glob(".part-*.tmp"):
+            tmp.unlink()  # a write interrupted before its rename
+        self.seq = seq + 1
+
+    def add(self, row):
+        if row["id"] in self.done:
+            return  # cannot happen (done tasks are not submitted); never store twice
+        self.done.add(row["id"])
+        self.buf.append(row)
+        if len(self.buf) >= self.flush_rows or time.monotonic() - self.last >= self.flush_s:
+            self.flush()
+
+    def flush(self):
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        self.last = time.monotonic()
+        if not self.buf:
+            return
+        name = f"part-{self.seq:06d}.parquet"
+        tmp = self.dir / f".{name}.tmp"
+        pq.write_table(pa.Table.from_pylist(self.buf, schema=SCHEMA), tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, self.dir / name)
+        self.seq += 1
+        self.buf = []
+
+
+def _schema():
+    import pyarrow as pa
+
+    fields = [("id", pa.string()), ("study", pa.string()), ("preset", pa.string()), ("step", pa.float64()),
+              ("stop", pa.float64()), ("scheme", pa.string()), ("seed", pa.int64()),
+              ("controller_params", pa.string()), ("plant_params", pa.string()), ("meta", pa.string()),
+              ("backend", pa.string()), ("status", pa.string()), ("failed_function", pa.string()),
+              ("failed_at_s", pa.float64()), ("reason", pa.string()), ("error", pa.string())]
+    fields += [(f"{k}_j{j}", pa.float64()) for k in PAIRS for j in (1, 2)]
+    fields.append(("wall_time_s", pa.float64()))
+    return pa.schema(fields)
+
+
+try:
+    SCHEMA = _schema()
+except ImportError:  # pragma: no cover
+    SCHEMA = None
+
+
+def load(directory):
+    """All stored rows of a study as a pyarrow Table (unreadable parts skipped)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tables = []
+    for f in sorted(Path(directory).glob("part-*.parquet")):
+        try:
+            tables.append(pq.read_table(f))
+        except Exception:  # noqa: BLE001
+            continue
+    return pa.concat_tables(tables) if tables else SCHEMA.empty_table()
+
+
+def run_study(name, tasks, out_dir, backend="native", workers=None, scheduler=None, resume=False,
+              fresh=False, client=None, progress=True, stop_after=None, flush_rows=100, retries=2):
+    """Run a study into ``out_dir``; returns (tasks run now, Store)."""
+    tasks = unique(tasks)
+    out_dir = Path(out_dir)
+    if fresh and out_dir.exists():
+        shutil.rmtree(out_dir)
+    if not resume and any(out_dir.glob("part-*.parquet")):
+        raise SystemExit(f"study: {out_dir} holds results; --resume to continue, --fresh to start over")
+    store = Store(out_dir, flush_rows=flush_rows)
+    (out_dir / "study.json").write_text(json.dumps({"name": name, "backend": backend, "tasks": tasks}) + "\n")
+    todo = [t for t in tasks if t["id"] not in store.done]
+    bar = Bar(len(tasks), initial=len(tasks) - len(todo), desc=name, enabled=progress)
+    on_done = lambda t, o: store.add(flat(t, o, name))  # noqa: E731
+    try:
+        if todo:
+            if client is not None:
+                execute(client, todo, backend, on_done=on_done, bar=bar, stop_after=stop_after, retries=retries)
+            else:
+                with Cluster(workers, scheduler, backend) as c:
+                    execute(c.client, todo, backend, on_done=on_done, bar=bar, stop_after=stop_after, retries=retries)
+    finally:
+        store.flush()  # what completed is kept, also on Ctrl-C
+        bar.close()
+    return todo, store
+
+
+# ---- report -----------------------------------------------------------------------------------
+def classify_rows(rows):
+    """Class of each stored row (the sweep's rule, the preset's nominal-plant run as reference)."""
+    ref = {}
+    for r in rows:
+        meta = json.loads(r["meta"])
+        if meta.get("draw") == -1 and r["status"] == "ok":
+            ref[(r["preset"], r["step"], r["scheme"])] = r
+    out = []
+    for r in rows:
+        ind = None
+        if r["status"] == "ok" and r["hf_tau_j1"] is not None:
+            ind = {k: [r[f"{k}_j1"], r[f"{k}_j2"]] for k in ("rms_e_2_10", "max_abs_e_2_10", "hf_tau", "growth")}
+        rr = ref.get((r["preset"], r["step"], r["scheme"]))
+        rind = None if rr is None else {k: [rr[f"{k}_j1"], rr[f"{k}_j2"]] for k in ("rms_e_2_10", "hf_tau")}
+        out.append("diverged" if r["status"] != "ok" else ("n/a" if ind is None else sweep.classify(ind, rind)))
+    return out
+
+
+def report(directory, worst=5, figure=True):
+    """Per preset: draws, fraction diverged / unstable / limit cycle, RMS e 2-10 s quantiles;
+    the worst draws with their parameters. Markdown, printed and written to report.md; ECDF
+    of RMS e per preset to ecdf.png."""
+    directory = Path(directory)
+    rows = load(directory).to_pylist()
+    classes = classify_rows(rows)
+    for r, c in zip(rows, classes):
+        r["class"] = c
+        r["rms"] = None if r["rms_e_2_10_j1"] is None else max(r["rms_e_2_10_j1"], r["rms_e_2_10_j2"])
+    presets = list(dict.fromkeys(r["preset"] for r in rows))
+    lines = ["| preset | draws | diverged | unstable | limit cycle | degraded | RMS e 2-10 s median | p90 | max | nominal |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    worst_lines = []
+    ecdf = {}
+    for p in presets:
+        rr = [r for r in rows if r["preset"] == p and json.loads(r["meta"]).get("draw", 0) != -1]
+        nom = [r for r in rows if r["preset"] == p and json.loads(r["meta"]).get("draw") == -1]
+        if not rr:
+            continue
+        n = len(rr)
+        frac = lambda c: f"{100 * sum(r['class'] == c for r in rr) / n:.1f} %"  # noqa: E731
+        vals = np.array([r["rms"] for r in rr if r["rms"] is not None])
+        ecdf[p] = np.sort(vals)
+        q = (lambda x: f"{np.quantile(vals, x):.3g}") if len(vals) else (lambda x: "-")
+        nomv = f"{nom[0]['rms']:.3g}" if nom and nom[0]["rms"] is not None else "-"
+        lines.append(f"| {scenarios.label(p) if p in scenarios.controllers() else p} | {n} | {frac('diverged')} | "
+                     f"{frac('unstable')} | {frac('limit cycle')} | {frac('degraded')} | {q(0.5)} | {q(0.9)} | "
+                     f"{(f'{vals.max():.3g}' if len(vals) else '-')} | {nomv} |")
+        key = lambda r: (r["class"] != "diverged", -(r["rms"] or 0.0))  # noqa: E731
+        for r in sorted(rr, key=key)[:worst]:
+            meta = json.loads(r["meta"])
+            pp = json.loads(r["plant_params"])
+            ps = ", ".join(f"{k}={v:.4g}" for k, v in pp.items() if not k.startswith("dist_amp"))
+            res = (f"diverged t={r['failed_at_s']:.3g} s" if r["status"] != "ok"
+                   else f"{r['class']}, RMS e {r['rms']:.3g}, HF tau {max(r['hf_tau_j1'] or 0, r['hf_tau_j2'] or 0):.3g}")
+            worst_lines.append(f"| {p} | {meta.get('draw')} | {res} | {meta.get('dist_scale', 0):.2f} | {ps} |")
+    text = "\n".join(lines)
+    if worst_lines:
+        text += ("\n\nWorst draws (diverged first, then by RMS e 2-10 s, worse joint):\n\n"
+                 "| preset | draw | outcome | dist x | plant parameters |\n|---|---|---|---|---|\n" + "\n".join(worst_lines))
+    (directory / "report.md").write_text(text + "\n")
+    if figure and ecdf:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        for p, v in ecdf.items():
+            if len(v):
+                ax.step(v, np.arange(1, len(v) + 1) / len(v), where="post", label=p)
+        ax.set_xscale("log")
+        ax.set_xlabel("RMS e 2-10 s, worse joint [rad]")
+        ax.set_ylabel("fraction of draws (diverged runs: never)")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+        ax.set_title(f"{directory.name}: ECDF per preset")
+        fig.tight_layout()
+        fig.savefig(directory / "ecdf.png", dpi=110)
+        plt.close(fig)
+    return text
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("study", nargs="?", default="montecarlo", help="montecarlo, steps, gains or FILE.json")
+    ap.add_argument("--n", type=int, default=1000, help="Monte Carlo draws per preset (default 1000)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--stop", type=float, default=10.0)
+    ap.add_argument("--backend", choices=BACKENDS, default="native")
+    ap.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default: one per core)")
+    ap.add_argument("--scheduler", default=None, help="address of an existing dask scheduler (tcp://host:8786)")
+    ap.add_argument("--out", default=str(DEFAULT_OUT / "study"))
+    ap.add_argument("--resume", action="store_true", help="skip the tasks already stored")
+    ap.add_argument("--fresh", action="store_true", help="delete stored results first")
+    ap.add_argument("--report-only", action="store_true")
+    ap.add_argument("--bench", action="store_true", help="run armfmu.bench.study_bench instead")
+    args = ap.parse_args(argv)
+    if args.bench:
+        from .bench import study_bench
+
+        return study_bench.main([])
+    name, tasks = build(args.study, args.n, args.seed, args.stop)
+    out = Path(args.out) / name
+    if not args.report_only:
+        t0 = time.perf_counter()
+        try:
+            todo, store = run_study(name, tasks, out, args.backend, args.workers, args.scheduler, args.resume, args.fresh)
+        except KeyboardInterrupt:
+            print(f"\nstudy: interrupted; what completed is stored in {out}; continue with --resume", file=sys.stderr)
+            return 130
+        print(f"study {name}: {len(tasks)} tasks, {len(todo)} run now in {time.perf_counter() - t0:.1f} s, "
+              f"{len(store.done)} stored in {out}", file=sys.stderr)
+    print(report(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
