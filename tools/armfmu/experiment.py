@@ -345,7 +345,7 @@ def main(argv=None):
 
             # the independent integrations are the longest tasks: submitted first, high priority
             vfutures = [cluster.client.submit(verify.verify_one, c, kind, stop, step=args.step, pure=False,
-                                              priority=10, retries=2)
+                                              priority=10**6, retries=2)
                         for c, kind, stop in verify.units(min(2.0, args.stop), args.stop)]
         tasks = study.unique(tasks)
         print(f"{len(tasks)} runs{' + 6 verification integrations' if vfutures else ''} on "

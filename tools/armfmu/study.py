@@ -254,10 +254,30 @@ def run_native(task, fmu_dir=None, cosim=None) -> Result:
             cmd += ["--set", f"plant.{k}={_fmt(v)}"]
         for k, v in list(pre.parameters.items()) + list(task["controller_params"].items()):
             cmd += ["--set", f"controller.{k}={_fmt(v)}"]
+        # the CSV is parsed as it streams from the runner (bounded memory, parse overlaps the run);
+        # only the recorded signals are parsed: t and the reference are computed here exactly as
+        # the fmpy master computes them (test_study.py checks that the metrics are the same bits)
+        oftc = pre.model == "OftcController"
+        names = [f"{n}[{j}]" for n in ("q", "qd", "tau") + (("q_hat", "qd_hat") if oftc else ()) for j in (1, 2)]
         t0 = time.perf_counter()
-        p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        with open(Path(tmp) / "stderr", "w+b") as errf:
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=errf)
+            tab = None
+            try:
+                tab = pacsv.open_csv(proc.stdout, read_options=pacsv.ReadOptions(use_threads=False, block_size=1 << 22),
+                                     convert_options=pacsv.ConvertOptions(
+                                         column_types={n: pa.float64() for n in names}, include_columns=names)).read_all()
+            except Exception:  # noqa: BLE001  (a failed run's partial CSV: not needed)
+                tab = None
+            finally:
+                while proc.stdout.read(1 << 20):
+                    pass
+                proc.stdout.close()
+                rc = proc.wait()
+            errf.seek(0)
+            stderr = errf.read()
         info = json.loads(mpath.read_text()) if mpath.is_file() else None
-    if p.returncode == 2 and info and info.get("status") == "failed":
+    if rc == 2 and info and info.get("status") == "failed":
         text = info["error"]
         model = text.split(":", 1)[0]
         st = re.search(r"returned (?:fmi2)?(\w+)", text)
@@ -267,16 +287,8 @@ def run_native(task, fmu_dir=None, cosim=None) -> Result:
         # the log lines as the fmpy layer writes them ("[Error] ..." rather than "[ERROR] ...")
         msgs = [re.sub(r"^\[([A-Z]+)\]", lambda m: "[" + m.group(1).title() + "]", x) for x in msgs]
         raise NativeFailure(model, info["function"], status, info["failed_at_s"], msgs, text)
-    if p.returncode != 0:
-        raise RuntimeError(f"cosim exited with {p.returncode}: {p.stderr.decode(errors='replace')[-2000:]}")
-    # only the recorded signals are parsed; t and the reference are computed here exactly as
-    # the fmpy master computes them (test_study.py checks that the metrics are the same bits)
-    oftc = pre.model == "OftcController"
-    names = [f"{n}[{j}]" for n in ("q", "qd", "tau") + (("q_hat", "qd_hat") if oftc else ()) for j in (1, 2)]
-    tab = pacsv.read_csv(pa.py_buffer(p.stdout), read_options=pacsv.ReadOptions(use_threads=False),
-                         convert_options=pacsv.ConvertOptions(column_types={n: pa.float64() for n in names},
-                                                              include_columns=names))
-    del p
+    if rc != 0 or tab is None:
+        raise RuntimeError(f"cosim exited with {rc}: {stderr.decode(errors='replace')[-2000:]}")
     col = lambda name: tab.column(name).to_numpy(zero_copy_only=False)  # noqa: E731
     pair = lambda name: np.stack([col(f"{name}[1]"), col(f"{name}[2]")], axis=1)  # noqa: E731
     n = tab.num_rows - 1
@@ -466,8 +478,10 @@ def execute(client, tasks, backend="native", keep=(), retries=2, on_done=None, b
 
     by_id = {t["id"]: t for t in tasks}
     keep = set(keep)
+    # longest runs first (priority = number of steps), so that the tail is short
     futures = [client.submit(_worker_run, t, backend, t["id"] in keep, key=f"armfmu-run-{t['id']}-{backend}",
-                             retries=retries, pure=False) for t in tasks]
+                             retries=retries, pure=False, priority=int(round(t["stop"] / t["step"])) // 1000)
+               for t in tasks]
     out = {}
     done = 0
     try:
