@@ -1,0 +1,194 @@
+"""armfmu.study: studies on a dask LocalCluster, results in Parquet parts, faults survived.
+
+One 2-worker LocalCluster (native backend: the FMUs, the presets and target/release/cosim are
+shipped to the workers by the study's WorkerPlugin) serves the module. Runs are short (1-2.5 s
+of simulated time) so the module takes a few seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from armfmu import study
+from conftest import REPO_ROOT
+
+METRIC_COLS = [f"{k}_j{j}" for k in study.PAIRS for j in (1, 2)]
+
+
+@pytest.fixture(scope="module")
+def cosim():
+    subprocess.run(["cargo", "build", "--release", "--quiet", "--bin", "cosim"], cwd=REPO_ROOT, check=True)
+    assert study.NATIVE.is_file()
+    return study.NATIVE
+
+
+@pytest.fixture(scope="module")
+def cluster(cosim, fmu_dir):
+    with study.Cluster(workers=2, backend="native", fmu_dir=fmu_dir) as c:
+        yield c
+
+
+def sample_tasks(n=20, stop=1.0):
+    """A mix: presets, drawn plants, both schemes, one run that diverges (1 ms, paper's OFTC)."""
+    nominal = study.plant_defaults()
+    presets = ["oftc", "fidc", "oftc_friction", "oftc_beyond", "oftc_eso", "oftc_tuned"]
+    tasks = [study.make_task("oftc", step=1e-3, stop=stop, meta={"why": "diverges"})]
+    for i in range(n - 1):
+        plant, meta = study.montecarlo_draw(7, i, nominal)
+        tasks.append(study.make_task(presets[i % len(presets)], stop=stop, plant_params=plant, seed=7,
+                                     scheme="jacobi" if i % 3 == 2 else "gauss-seidel", meta=meta))
+    return tasks
+
+
+def bits(x):
+    return None if x is None else np.float64(x).view(np.uint64)
+
+
+def stored(directory):
+    rows = study.load(directory).to_pylist()
+    return {r["id"]: r for r in rows}, [r["id"] for r in rows]
+
+
+def test_task_ids_are_content_hashes_and_draws_are_reproducible():
+    a = study.make_task("oftc", plant_params={"p[1]": 0.03}, meta={"x": 1})
+    b = study.make_task("oftc", plant_params={"p[1]": 0.03}, meta={"x": 2})  # meta is not content
+    c = study.make_task("oftc", plant_params={"p[1]": 0.0300001})
+    assert a["id"] == b["id"] != c["id"]
+    t1, t2 = study.montecarlo(n=30, seed=3, presets=["oftc"]), study.montecarlo(n=60, seed=3, presets=["oftc"])
+    assert [t["id"] for t in t1] == [t["id"] for t in t2[:31]]  # draw i does not depend on N
+    assert len({t["id"] for t in t2}) == 61
+    nominal = study.plant_defaults()
+    for t in t2[1:]:
+        pp = t["plant_params"]
+        p = [pp[f"p[{k}]"] for k in range(1, 5)]
+        assert p[0] * p[1] > p[2] ** 2 + p[3] ** 2
+        # each single set in the stored order keeps the inertia matrix positive definite
+        cur = [nominal[f"p[{k}]"] for k in range(1, 5)]
+        for k in [int(n[2]) for n in pp if n.startswith("p[")]:
+            cur[k - 1] = pp[f"p[{k}]"]
+            assert cur[0] * cur[1] > cur[2] ** 2 + cur[3] ** 2
+        for n in ("p[1]", "fv[1]", "fc[2]"):
+            assert 0.7 <= pp[n] / nominal[n] <= 1.3
+        assert 0 <= pp["dist_amp[1]"] / nominal["dist_amp[1]"] <= 5
+
+
+def test_cluster_study_equals_serial_bitwise(cluster, fmu_dir, tmp_path):
+    tasks = sample_tasks(20)
+    todo, store = study.run_study("sample", tasks, tmp_path / "s", client=cluster.client, progress=False)
+    assert len(todo) == 20
+    rows, ids = stored(tmp_path / "s")
+    assert sorted(ids) == sorted(t["id"] for t in tasks)
+    serial = study.run_serial(tasks, "native", fmu_dir=fmu_dir)
+    for t in tasks:
+        want = study.flat(t, serial[t["id"]])
+        got = rows[t["id"]]
+        assert got["status"] == want["status"]
+        for col in METRIC_COLS + ["failed_at_s"]:
+            assert bits(got[col]) == bits(want[col]), (t["preset"], col, got[col], want[col])
+        assert got["reason"] == want["reason"]
+
+
+def test_diverged_run_is_a_stored_result_with_the_reason(cluster, tmp_path):
+    t = study.make_task("oftc", step=1e-3, stop=1.0)
+    study.run_study("div", [t], tmp_path / "d", client=cluster.client, progress=False)
+    (row,) = study.load(tmp_path / "d").to_pylist()
+    assert row["status"] == "diverged" and row["failed_function"] == "fmi2DoStep"
+    assert 0 < row["failed_at_s"] < 0.1
+    assert "diverged" in row["reason"] and "TwoLinkArm" in row["error"]
+    assert row["rms_e_0_10_j1"] is None
+
+
+def test_native_and_fmpy_backends_same_bits(cosim, fmu_dir):
+    nominal = study.plant_defaults()
+    plant, _ = study.montecarlo_draw(11, 0, nominal)
+    tasks = [study.make_task("oftc", stop=2.5, plant_params=plant),  # > 2.02 s: HF torque and growth too
+             study.make_task("fidc", stop=2.5, scheme="jacobi", plant_params=plant),
+             study.make_task("oftc_beyond", stop=1.0, controller_params={"epsilon": 0.0025}),
+             study.make_task("oftc", step=1e-3, stop=1.0)]
+    for t in tasks:
+        a, b = study.run_task(t, "native", fmu_dir=fmu_dir), study.run_task(t, "fmpy", fmu_dir=fmu_dir)
+        fa, fb = study.flat(t, a), study.flat(t, b)
+        assert fa["status"] == fb["status"] and fa["reason"] == fb["reason"] and fa["error"] == fb["error"]
+        for col in METRIC_COLS + ["failed_at_s"]:
+            assert bits(fa[col]) == bits(fb[col]), (t["preset"], col, fa[col], fb[col])
+    assert fa["status"] == "diverged"
+
+
+def test_killed_worker_study_completes_every_task_once(cluster, tmp_path):
+    client = cluster.client
+    tasks = sample_tasks(24, stop=2.0)
+    pids = client.run(os.getpid)
+    victim = sorted(pids.values())[0]
+    killed = threading.Event()
+    when = {}
+
+    def kill():
+        time.sleep(1.0)
+        os.kill(victim, signal.SIGKILL)
+        when["kill"] = time.monotonic()
+        killed.set()
+
+    th = threading.Thread(target=kill)
+    th.start()
+    todo, store = study.run_study("kill", tasks, tmp_path / "k", client=client, progress=False, flush_rows=3)
+    end = time.monotonic()
+    th.join()
+    assert killed.is_set() and when["kill"] < end - 0.2, "the worker was not killed mid-study"
+    rows, ids = stored(tmp_path / "k")
+    assert len(ids) == len(set(ids)) == 24 and set(ids) == {t["id"] for t in tasks}
+    assert sum(r["status"] == "ok" for r in rows.values()) == 23
+    client.wait_for_workers(2, timeout=60)
+    assert victim not in client.run(os.getpid).values()  # the nanny restarted it
+
+
+def test_interrupt_and_resume_runs_each_task_once(cluster, tmp_path):
+    tasks = sample_tasks(12)
+    d = tmp_path / "r"
+    with pytest.raises(KeyboardInterrupt):
+        study.run_study("resume", tasks, d, client=cluster.client, progress=False, stop_after=5, flush_rows=2)
+    _, ids = stored(d)
+    assert len(ids) == 5
+    with pytest.raises(SystemExit):  # results present: --resume or --fresh, nothing silently redone
+        study.run_study("resume", tasks, d, client=cluster.client, progress=False)
+    todo, _ = study.run_study("resume", tasks, d, client=cluster.client, progress=False, resume=True)
+    assert {t["id"] for t in todo} == {t["id"] for t in tasks} - set(ids)  # none twice, none lost
+    _, ids2 = stored(d)
+    assert len(ids2) == len(set(ids2)) == 12
+    todo, _ = study.run_study("resume", tasks, d, client=cluster.client, progress=False, resume=True)
+    assert todo == []
+
+
+def test_truncated_part_is_detected_and_its_tasks_redone(cluster, tmp_path):
+    tasks = sample_tasks(8)
+    d = tmp_path / "t"
+    study.run_study("trunc", tasks, d, client=cluster.client, progress=False, flush_rows=3)
+    parts = sorted(d.glob("part-*.parquet"))
+    assert len(parts) >= 2
+    import pyarrow.parquet as pq
+
+    lost = set(pq.read_table(parts[0]).column("id").to_pylist())
+    data = parts[0].read_bytes()
+    parts[0].write_bytes(data[: len(data) // 2])  # a crash mid-write without the temp+rename
+    todo, _ = study.run_study("trunc", tasks, d, client=cluster.client, progress=False, resume=True)
+    assert {t["id"] for t in todo} == lost
+    assert (d / (parts[0].stem + ".bad")).is_file()
+    _, ids = stored(d)
+    assert len(ids) == len(set(ids)) == 8
+
+
+def test_report_table_and_figure(cluster, tmp_path):
+    tasks = study.montecarlo(n=3, seed=1, presets=["oftc", "fidc"], stop=2.5)
+    study.run_study("montecarlo", tasks, tmp_path / "m", client=cluster.client, progress=False)
+    text = study.report(tmp_path / "m")
+    assert "| OFTC + HGO (paper) | 3 |" in text and "| FIDC | 3 |" in text and "Worst draws" in text
+    assert (tmp_path / "m" / "report.md").read_text().strip() == text.strip()
+    assert (tmp_path / "m" / "ecdf.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    json.loads((tmp_path / "m" / "study.json").read_text())
