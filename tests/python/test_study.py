@@ -25,7 +25,7 @@ METRIC_COLS = [f"{k}_j{j}" for k in study.PAIRS for j in (1, 2)]
 
 @pytest.fixture(scope="module")
 def cosim():
-    subprocess.run(["cargo", "build", "--release", "--quiet", "--bin", "cosim"], cwd=REPO_ROOT, check=True)
+    subprocess.run(["cargo", "build", "--release", "--quiet", "-p", "robot_arm_host", "--bin", "cosim"], cwd=REPO_ROOT, check=True)
     assert study.NATIVE.is_file()
     return study.NATIVE
 

@@ -308,7 +308,7 @@ def main(argv=None):
     if args.scheduler and args.workers == 0:
         args.workers = 1
     if args.workers > 0 and args.backend == "native" and not study.NATIVE.is_file():
-        print(f"{study.NATIVE} not built (cargo build --release --bin cosim): fmpy backend", file=sys.stderr)
+        print(f"{study.NATIVE} not built (cargo build --release -p robot_arm_host --bin cosim): fmpy backend", file=sys.stderr)
         args.backend = "fmpy"
 
     wall0 = time.perf_counter()

@@ -35,6 +35,7 @@ Usage: tools/study NAME|FILE.json [--n N] [--seed S] [--stop T] [--backend nativ
 from __future__ import annotations
 
 import argparse
+import atexit
 import hashlib
 import itertools
 import json
@@ -59,7 +60,7 @@ from .master import Result, reference, run_closed_loop  # noqa: E402
 from .metrics import metrics  # noqa: E402
 from .paths import DEFAULT_FMU_DIR, DEFAULT_OUT, FMU_SOURCES, MODELS, PLANT, REPO_ROOT, fmu_path  # noqa: E402
 
-NATIVE = REPO_ROOT / "target" / "release" / "cosim"
+NATIVE = REPO_ROOT / "target" / "release" / "cosim"  # cargo build --release -p robot_arm_host --bin cosim
 BACKENDS = ("native", "fmpy")
 PAIRS = ("rms_e_0_10", "rms_e_2_10", "max_abs_e_2_10", "peak_abs_tau", "rms_tau", "rms_obs_qd_err",
          "peak_obs_qd_err_0_01", "hf_tau", "growth")
@@ -237,6 +238,35 @@ class NativeFailure(Exception):
         self.model, self.function, self.status, self.time, self.messages = model, function, status, time_reached, messages
 
 
+EMPTY_PLANT = "armfmu-fmu-defaults"
+_native_presets_dirs = {}
+
+
+def native_presets(sources=None) -> Path:
+    """A presets folder for the runner: the repository's (or shipped) .ssv files plus an empty
+    plant set ``EMPTY_PLANT``. The runner merges ``--set`` into its plant preset like
+    dict.update (keys keep the preset's order); with the empty set the task's plant parameters
+    are set in the task's order from the FMU's defaults, exactly as the fmpy master sets them
+    (the order matters: the plant checks p1 p2 > p3^2 + p4^2 at every set)."""
+    sources = Path(sources or scenarios.FMU_SOURCES)
+    d = _native_presets_dirs.get(sources)
+    if d is None or not d.is_dir():
+        d = Path(tempfile.mkdtemp(prefix="armfmu-presets-"))
+        atexit.register(shutil.rmtree, d, True)
+        for ssv in sorted(sources.glob("*/presets/*.ssv")):
+            dst = d / ssv.relative_to(sources)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(ssv, dst)
+        (d / "two_link_arm" / "presets").mkdir(parents=True, exist_ok=True)
+        (d / "two_link_arm" / "presets" / "zz_armfmu_fmu_defaults.ssv").write_text(
+            '<?xml version="1.0" encoding="UTF-8"?>\n<ssv:ParameterSet xmlns:ssv='
+            '"http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" '
+            f'name="{EMPTY_PLANT}" description="the FMU\'s start values (armfmu.study)">\n'
+            '  <ssv:Parameters>\n  </ssv:Parameters>\n</ssv:ParameterSet>\n')
+        _native_presets_dirs[sources] = d
+    return d
+
+
 def run_native(task, fmu_dir=None, cosim=None) -> Result:
     """The task through the native runner; the trajectory piped as CSV, parsed here."""
     import pyarrow as pa
@@ -244,15 +274,17 @@ def run_native(task, fmu_dir=None, cosim=None) -> Result:
 
     fmu_dir, cosim = _paths(fmu_dir, cosim)
     pre = scenarios.preset(task["preset"])
-    base = "oftc" if pre.model == "OftcController" else "fidc"
     with tempfile.TemporaryDirectory(prefix="armfmu-task-") as tmp:
         mpath = Path(tmp) / "metrics.json"
-        cmd = [str(cosim), "--controller", base, "--step", repr(task["step"]), "--stop", repr(task["stop"]),
+        # the runner reads the controller preset itself from the (shipped) .ssv files, then the
+        # task's parameters in their order (see native_presets)
+        cmd = [str(cosim), "--controller", task["preset"], "--plant", EMPTY_PLANT, "--presets", str(native_presets()),
+               "--step", repr(task["step"]), "--stop", repr(task["stop"]),
                "--scheme", task["scheme"], "--fmu-dir", str(fmu_dir), "--csv", "/dev/stdout",
                "--metrics", str(mpath), "--quiet"]
         for k, v in task["plant_params"].items():
             cmd += ["--set", f"plant.{k}={_fmt(v)}"]
-        for k, v in list(pre.parameters.items()) + list(task["controller_params"].items()):
+        for k, v in task["controller_params"].items():
             cmd += ["--set", f"controller.{k}={_fmt(v)}"]
         # the CSV is parsed as it streams from the runner (bounded memory, parse overlaps the run);
         # only the recorded signals are parsed: t and the reference are computed here exactly as
