@@ -463,7 +463,7 @@ class Cluster:
         else:
             n = workers or os.cpu_count() or 1
             self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                        dashboard_address=None, silence_logs=logging.ERROR if quiet else logging.WARNING)
+                                        dashboard_address=":0", silence_logs=logging.ERROR if quiet else logging.WARNING)
             self.client = Client(self.cluster)
         self.client.register_plugin(ShipFiles(_payload(backend, fmu_dir, cosim)))
 
