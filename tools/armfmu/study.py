@@ -728,8 +728,12 @@ def report(directory, worst=5, figure=True):
             meta = json.loads(r["meta"])
             pp = json.loads(r["plant_params"])
             ps = ", ".join(f"{k}={v:.4g}" for k, v in pp.items() if not k.startswith("dist_amp"))
-            res = (f"diverged t={r['failed_at_s']:.3g} s" if r["status"] != "ok"
-                   else f"{r['class']}, RMS e {r['rms']:.3g}, HF tau {max(r['hf_tau_j1'] or 0, r['hf_tau_j2'] or 0):.3g}")
+            if r["status"] != "ok":
+                res = f"diverged t={r['failed_at_s']:.3g} s"
+            elif r["rms"] is None:
+                res = f"{r['class']} (run shorter than 2 s)"
+            else:
+                res = f"{r['class']}, RMS e {r['rms']:.3g}, HF tau {max(r['hf_tau_j1'] or 0, r['hf_tau_j2'] or 0):.3g}"
             worst_lines.append(f"| {p} | {meta.get('draw')} | {res} | {meta.get('dist_scale', 0):.2f} | {ps} |")
     text = "\n".join(lines)
     if worst_lines:
