@@ -57,6 +57,26 @@ def on_cluster(tasks, workers):
         return time.perf_counter() - t0
 
 
+def _noop(i):
+    return i
+
+
+def noop_overhead(n=2000, repeat=3):
+    """dask's own cost per task (no-op tasks, 1 worker, collected with as_completed as
+    study.execute does): robust to a loaded machine, unlike differences of run times."""
+    from distributed import as_completed
+
+    with study.Cluster(workers=1, backend="fmpy") as c:
+        c.client.submit(_noop, -1).result()
+        res = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            for f in as_completed([c.client.submit(_noop, i, pure=False) for i in range(n)]):
+                f.result()
+            res.append((time.perf_counter() - t0) / n)
+    return statistics.median(res)
+
+
 def memory(n_tasks, stop=1.0, workers=2):
     import psutil
 
@@ -98,7 +118,12 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--memory-tasks", type=int, default=1000)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--noop-only", action="store_true", help="only dask's per-task cost (no-op tasks)")
     args = ap.parse_args(argv)
+    noop = noop_overhead()
+    print(json.dumps({"dask_noop_task_ms": 1e3 * noop}), flush=True)
+    if args.noop_only:
+        return 0
     tasks = study.montecarlo(n=args.m, seed=5, presets=["oftc"])[1:]
     res = {"m": args.m, "bare": [], "serial": [], "w1": [], "w2": []}
     for r in range(args.repeat):
@@ -119,6 +144,7 @@ def main(argv=None):
         "task_cost_s": cost, "bare_runner_s": med["bare"] / m,
         "dask_overhead_per_task_s": overhead, "dask_overhead_pct_of_task": 100 * overhead / cost,
         "task_vs_bare_runner": med["serial"] / med["bare"],
+        "dask_noop_task_ms": 1e3 * noop, "dask_noop_pct_of_task": 100 * noop / cost,
         "cluster_1w_vs_bare_runner": med["w1"] / med["bare"],
     }
     print(json.dumps(summary, indent=2))
@@ -126,10 +152,10 @@ def main(argv=None):
     if mem:
         print(json.dumps(mem, indent=2))
     # extrapolation (a model): N tasks on C cores; compute N*cost/C, the scheduler handles one
-    # task in ~s_sched (dask's docs: about 1 ms of scheduler time per task; measured here as the
-    # per-task overhead with one worker, which includes it) and runs concurrently with compute
+    # task in ~s_sched (dask's docs: about 1 ms of scheduler time per task; measured here with
+    # no-op tasks, which includes client and comm) and runs concurrently with compute
     n, cores = 100_000, 64
-    s_sched = max(overhead, 1e-3)
+    s_sched = max(noop, 1e-3)
     compute = n * cost / cores
     sched = n * s_sched
     ext = {"tasks": n, "cores": cores, "task_cost_s": cost, "compute_s": compute, "scheduler_s": sched,
