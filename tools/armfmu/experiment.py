@@ -39,7 +39,7 @@ import numpy as np  # noqa: E402
 
 from . import plots, scenarios, study, sweep  # noqa: E402
 from .fmi import CosimError, status_name  # noqa: E402
-from .master import run_closed_loop  # noqa: E402
+from .master import SCHEMES, run_closed_loop  # noqa: E402
 from .metrics import metrics  # noqa: E402
 from .paths import DEFAULT_FMU_DIR, DEFAULT_OUT, MODELS, fmu_path  # noqa: E402
 
@@ -246,8 +246,8 @@ def rows_from_outcomes(configs, args, results, outcomes, tag):
     return rows
 
 
-def _task(controller, args, params=None, plant_params=None, step=None):
-    return study.make_task(controller, args.step if step is None else step, args.stop,
+def _task(controller, args, params=None, plant_params=None, step=None, scheme="gauss-seidel"):
+    return study.make_task(controller, args.step if step is None else step, args.stop, scheme=scheme,
                            controller_params=params, plant_params=plant_params)
 
 
@@ -336,7 +336,8 @@ def main(argv=None):
         configs = main_cfg + ([] if args.paper_only else ablation_cfg + [c for v in robust_cfg.values() for c in v])
         tasks = [_task(c, args, p, *pl) for _, _, c, p, *pl in configs]
         if do_sweep:
-            tasks += [_task(c, args, step=h) for c in SWEEP_RUNS for h in sweep.STEPS]
+            tasks += [_task(c, args, step=h, scheme=sch) for c in SWEEP_RUNS for h in sweep.STEPS
+                      for sch in SCHEMES]
         keep = [_task(c, args)["id"] for c in FIGURE_RUNS if c in runs]
         t0 = time.perf_counter()
         cluster = study.Cluster(args.workers, args.scheduler, args.backend, args.fmu_dir)
@@ -417,28 +418,30 @@ def main(argv=None):
         written += plots.figures(results, out, FIGURE_RUNS)
 
     if not (args.no_sweep or args.paper_only):
-        print(f"Communication-step sweep: {len(SWEEP_RUNS)} controllers x {len(sweep.STEPS)} steps, "
+        sweep_rows, sweep_configs = sweep.with_jacobi(SWEEP_RUNS), sweep.jacobi_configs(SWEEP_RUNS)
+        print(f"Communication-step sweep: {len(SWEEP_RUNS)} controllers x {len(sweep.STEPS)} steps x 2 master schemes, "
               f"{args.stop:g} s each", file=sys.stderr, flush=True)
         if outcomes is not None:
             def looked_up(c, key, params, label, h):
-                o = outcomes[_task(key, args, params, step=h)["id"]]
+                o = outcomes[_task(key, args, params, step=h, scheme=sweep.scheme_of(c))["id"]]
                 if o["status"] == "ok":
                     return _sweep_indicators(o["metrics"]), None, o["wall_time_s"]
                 err = SimpleNamespace(model=o["model"], function=o["function"], status=o["fmi_status"],
                                       time=o["failed_at_s"])
                 return None, err, o["wall_time_s"]
 
-            srows = sweep.assemble(SWEEP_RUNS, looked_up, stop=args.stop)
+            srows = sweep.assemble(sweep_rows, looked_up, stop=args.stop, configs=sweep_configs)
         else:
-            srows = sweep.run_sweep(SWEEP_RUNS, stop=args.stop, fmu_dir=args.fmu_dir,
+            srows = sweep.run_sweep(sweep_rows, stop=args.stop, fmu_dir=args.fmu_dir, configs=sweep_configs,
                                     progress=lambda lab: Progress("  sweep: " + lab))
         print()
         print("Communication-step sweep (class; RMS e 2-%g s joint 1/2). Rule: %s" % (
             args.stop, " ".join(sweep.classify.__doc__.split())))
         print(sweep.table(srows))
-        print("largest step at which the controller (and every smaller step) tracks: " + ", ".join(
-            f"{scenarios.label(c)} {sweep.fmt_step(h) if h else 'none'}"
-            for c, h in ((c, sweep.largest_ok_step(srows, c)) for c in SWEEP_RUNS)))
+        print("largest step at which the controller (and every smaller step) tracks, Gauss-Seidel / Jacobi: "
+              + ", ".join(f"{scenarios.label(c)} {sweep.fmt_step(g) if g else 'none'} / {sweep.fmt_step(j) if j else 'none'}"
+                          for c, g, j in ((c, sweep.largest_ok_step(srows, c), sweep.largest_ok_step(srows, c + sweep.JACOBI))
+                                          for c in SWEEP_RUNS)))
         written += sweep.write(srows, out, with_figure=not args.no_figures)
 
     if not (args.no_verify or args.paper_only) and args.step == 5e-5:

@@ -101,15 +101,34 @@ def classify(ind, ref):
     return "tracks"
 
 
+JACOBI = "/jacobi"  # suffix of a row name: the same controller under a Jacobi master
+
+
+def scheme_of(config):
+    """The master scheme of a sweep row name: ``"fidc"`` -> Gauss-Seidel, ``"fidc/jacobi"`` -> Jacobi."""
+    return "jacobi" if config.endswith(JACOBI) else "gauss-seidel"
+
+
+def with_jacobi(controllers):
+    """The row names of a sweep under both master schemes: each controller, then its Jacobi twin."""
+    return [c for base in controllers for c in (base, base + JACOBI)]
+
+
+def jacobi_configs(controllers):
+    """``configs`` for ``assemble``/``run_sweep``: the Jacobi rows run the base preset."""
+    return {base + JACOBI: (base, None, scenarios.label(base) + " (Jacobi)") for base in controllers}
+
+
 def run_sweep(controllers, steps=STEPS, stop=10.0, fmu_dir=None, progress=None, configs=None):
     """Run every (controller, step) serially here; returns a list of row dicts. ``configs`` maps a
     row name to (controller preset, controller_params, label); default: the controllers as they
-    are. (The main job runs the same runs on a dask cluster: armfmu.study, then ``assemble``.)"""
+    are; a row name ending in "/jacobi" runs under a Jacobi master (``with_jacobi``). (The main job
+    runs the same runs on a dask cluster: armfmu.study, then ``assemble``.)"""
 
     def run(c, key, params, label, h):
         cb = progress(f"{label}, step {h * 1e6:g} us") if progress else None
         try:
-            r = run_closed_loop(key, step=h, stop=stop, fmu_dir=fmu_dir,
+            r = run_closed_loop(key, step=h, stop=stop, fmu_dir=fmu_dir, scheme=scheme_of(c),
                                 controller_params=params, progress=cb or False)
             return indicators(r), None
         except CosimError as err:
@@ -137,7 +156,7 @@ def assemble(controllers, run, steps=STEPS, stop=10.0, configs=None):
         ref = None
         for h in sorted(steps):
             w0 = time.perf_counter()
-            row = {"config": c, "controller": key, "label": label, "step_s": h, "stop_s": stop}
+            row = {"config": c, "controller": key, "label": label, "scheme": scheme_of(c), "step_s": h, "stop_s": stop}
             res = run(c, key, params, label, h)
             ind, err = res[0], res[1]
             wall = res[2] if len(res) > 2 else None  # the run's own wall time, if run elsewhere
@@ -222,13 +241,15 @@ def figure(rows, path):
     configs = list(dict.fromkeys(r["config"] for r in rows))
     markers = {"tracks": "o", "degraded": "s", "limit cycle": "^", "unstable": "X", "diverged": "x"}
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
-    for ci, c in enumerate(configs):
+    bases = list(dict.fromkeys(c.removesuffix(JACOBI) for c in configs))
+    for c in configs:
         rr = sorted((r for r in rows if r["config"] == c), key=lambda r: r["step_s"])
-        color = f"C{ci}"
+        color = f"C{bases.index(c.removesuffix(JACOBI))}"  # a controller's Jacobi row: same colour, dashed
+        style = "--" if scheme_of(c) == "jacobi" else "-"
         for ax, key, j in ((axes[0], "rms_e_2_10", None), (axes[1], "hf_tau", None), (axes[2], "peak_abs_tau", None)):
             xs = [r["step_s"] for r in rr if r.get(key) is not None]
             ys = [max(r[key]) for r in rr if r.get(key) is not None]
-            ax.plot(xs, ys, "-", color=color, lw=1, label=rr[0]["label"] if ax is axes[0] else None)
+            ax.plot(xs, ys, style, color=color, lw=1, label=rr[0]["label"] if ax is axes[0] else None)
             for r in rr:
                 if r.get(key) is not None:
                     ax.plot(r["step_s"], max(r[key]), markers[r["class"]], color=color, ms=8, mfc="none" if r["class"] != "tracks" else color)
