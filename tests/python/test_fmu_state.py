@@ -203,13 +203,14 @@ def test_states_of_every_phase_resume_there(model, phase):
 # --- corrupt bytes ---------------------------------------------------------------------------
 def layout(lib, data):
     """Offsets of the documented payload fields: {"state", "flags", "start", "stop", "time",
-    "vars": [(var, offset)], "count", "internal": [offsets]}."""
+    "vars": [(var, offset)], "count", "internal": [offsets], "discrete_count", "discrete": [offsets]}
+    (format 2: the discrete state -- TwoLinkArm's time and stick/slip modes -- after the internal one)."""
     at = HEADER
     out = {"state": at, "flags": at + 1, "start": at + 2, "stop": at + 10, "time": at + 18}
     at += 26
     out["vars"] = []
     for v in lib.vars:
-        if v.causality == "output":
+        if v.causality in ("output", "local"):  # not settable: not in the payload
             continue
         out["vars"].append((v, at))
         at += {"Real": 8, "Integer": 4}.get(v.type, 1)  # Boolean: u8
@@ -217,6 +218,11 @@ def layout(lib, data):
     (n,) = struct.unpack_from("<I", data, at)
     at += 4
     out["internal"] = [at + 8 * i for i in range(n)]
+    at += 8 * n
+    out["discrete_count"] = at
+    (n,) = struct.unpack_from("<I", data, at)
+    at += 4
+    out["discrete"] = [at + 8 * i for i in range(n)]
     at += 8 * n
     assert at == len(data) - 8, "the layout of src/fmi/fmu_state.rs changed"
     return out
@@ -287,7 +293,9 @@ def test_corrupt_bytes_are_refused(model):
         lay = layout(lib, data)
         for code in (4, 5, 255):
             problems.append(expect_rejected(inst, patched(data, lay["state"], "<B", code), f"FMI state {code}"))
-        problems.append(expect_rejected(inst, patched(data, lay["flags"], "<B", 0x08), "unknown flag"))
+        # 0x08 marks a Model Exchange instance's state: refused by a Co-Simulation instance too
+        for flag in (0x08, 0x10):
+            problems.append(expect_rejected(inst, patched(data, lay["flags"], "<B", flag), f"flag {flag:#04x}"))
         for field in ("start", "stop", "time"):
             for x in (float("nan"), float("inf")):
                 problems.append(expect_rejected(inst, patched(data, lay[field], "<d", x), f"{field} = {x}"))
@@ -306,6 +314,12 @@ def test_corrupt_bytes_are_refused(model):
         for k, at in enumerate(lay["internal"]):
             for x in (float("nan"), float("inf")):
                 problems.append(expect_rejected(inst, patched(data, at, "<d", x), f"internal[{k}] = {x}"))
+        for n in (len(lay["discrete"]) + 1, 2**32 - 1):
+            problems.append(expect_rejected(inst, patched(data, lay["discrete_count"], "<I", n), f"discrete count {n}"))
+        for k, at in enumerate(lay["discrete"]):
+            # TwoLinkArm: [0] is the Model Exchange time (any finite time), [1], [2] mode codes
+            for x in (float("nan"), float("inf")) + ((1e300, 0.5) if k > 0 else ()):
+                problems.append(expect_rejected(inst, patched(data, at, "<d", x), f"discrete[{k}] = {x}"))
         # positive controls: the recomputed checksum is right, and a valid edit is accepted
         status, s = inst.deserialize(rechecksum(data))
         assert status == OK, "rechecksum() of valid bytes was refused: the corruptions above prove nothing"
