@@ -68,9 +68,15 @@ def test_no_unexpected_inputs_or_outputs(model, model_description):
     assert actual == declared
 
 
-def test_capabilities_and_default_experiment(model_description):
+# The plant is also Model Exchange (one binary, both interfaces); the controllers and the
+# trajectory generator are Co-Simulation only.
+MODEL_EXCHANGE = {"TwoLinkArm"}
+
+
+def test_capabilities_and_default_experiment(model, model_description):
     cs = model_description.coSimulation
-    assert cs is not None and model_description.modelExchange is None
+    assert cs is not None
+    assert (model_description.modelExchange is not None) == (model in MODEL_EXCHANGE)
     assert cs.canHandleVariableCommunicationStepSize is True
     assert cs.canNotUseMemoryManagementFunctions is True
     de = model_description.defaultExperiment
@@ -83,11 +89,15 @@ def test_capabilities_and_default_experiment(model_description):
 def test_outputs_have_no_direct_feedthrough(model_description):
     # Outputs after fmi2DoStep are state-derived (the controllers output the torque they held
     # over the step): no output depends directly on an input at the same communication point.
+    # An output that is a continuous state of the Model Exchange interface (the arm's q, qd)
+    # lists that state as its one dependency (a known of ME, not an input).
     assert model_description.outputs, "no <Outputs> declared"
+    states = {d.variable.derivative.name for d in (model_description.derivatives or [])}
     for u in model_description.outputs:
-        assert u.dependencies == [], (
-            f"{u.variable.name}: Outputs dependencies = "
-            f"{None if u.dependencies is None else [d.name for d in u.dependencies]}, expected []")
+        deps = None if u.dependencies is None else [d.name for d in u.dependencies]
+        expected = [u.variable.name] if u.variable.name in states else []
+        assert deps == expected, f"{u.variable.name}: Outputs dependencies = {deps}, expected {expected}"
+        assert not [d for d in u.dependencies if d.causality == "input"], f"{u.variable.name} feeds through an input"
 
 
 def test_structured_names_and_identifier(model, fmu_file):

@@ -15,7 +15,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
-from armfmu import scenarios
+from armfmu import fmi, scenarios
 from armfmu.fmi import ERROR as FMI2_ERROR
 
 MODEL = "TwoLinkArm"
@@ -81,27 +81,24 @@ def test_simulate_fmu_start_values_with_scaled_inertia(fmu_dir, scale):
     assert np.isfinite(result["q[1]"]).all() and len(result) > 100
 
 
-def test_inconsistent_set_is_refused_at_initialization_with_the_reason(arm, capfd):
-    path, md, unzipped, vr = arm
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=MODEL, instanceName="bad")
-    fmu.instantiate(loggingOn=False)  # fmpy's default logger prints the FMU's messages
-    fmu.setupExperiment(startTime=0.0, stopTime=1.0)
-    # p3^2 + p4^2 > p1 p2: M(q) is indefinite for some q2; each value alone is in range
-    for name, value in {"p[1]": 0.001, "p[2]": 0.001, "p[3]": 0.01, "p[4]": 0.01}.items():
-        fmu.setReal([vr[name]], [value])
-    fmu.enterInitializationMode()
-    with pytest.raises(FMICallException) as refused:
+def test_inconsistent_set_is_refused_at_initialization_with_the_reason(fmu_dir):
+    with fmi.Slave(fmu_dir / f"{MODEL}.fmu") as s:
+        fmu, vr = s.fmu, s.vr
+        fmu.setupExperiment(startTime=0.0, stopTime=1.0)
+        # p3^2 + p4^2 > p1 p2: M(q) is indefinite for some q2; each value alone is in range
+        for name, value in {"p[1]": 0.001, "p[2]": 0.001, "p[3]": 0.01, "p[4]": 0.01}.items():
+            fmu.setReal([vr[name]], [value])
+        fmu.enterInitializationMode()
+        with pytest.raises(FMICallException) as refused:
+            fmu.exitInitializationMode()
+        assert refused.value.status == FMI2_ERROR
+        text = " ".join(str(m) for m in s.messages)
+        assert "fmi2ExitInitializationMode" in text and "p1 p2 > p3² + p4²" in text, text
+        # the instance keeps its last good state: a state taken in Error resumes Initialization
+        # Mode, where a consistent p[1] makes the set whole and initialization completes
+        state = fmu.getFMUstate()
+        fmu.setFMUstate(state)
+        fmu.freeFMUstate(state)
+        fmu.setReal([vr["p[1]"]], [1.0])
         fmu.exitInitializationMode()
-    assert refused.value.status == FMI2_ERROR
-    out = capfd.readouterr().out
-    assert "fmi2ExitInitializationMode" in out and "p1 p2 > p3² + p4²" in out, out
-    # the instance keeps its last good state: a state taken in Error resumes Initialization
-    # Mode, where a consistent p[1] makes the set whole and initialization completes
-    state = fmu.getFMUstate()
-    fmu.setFMUstate(state)
-    fmu.freeFMUstate(state)
-    fmu.setReal([vr["p[1]"]], [1.0])
-    fmu.exitInitializationMode()
-    fmu.doStep(0.0, 5e-5)
-    fmu.terminate()
-    fmu.freeInstance()
+        fmu.doStep(0.0, 5e-5)

@@ -225,13 +225,21 @@ class Fuzzer:
             (name or b"").decode("utf-8")
         except UnicodeDecodeError:
             valid_name = False
-        should = kind in ("full", "no-memory") and valid_name and fmu_type == 1 and guid == lib.guid.encode()
+        # fmi2CoSimulation (1) always; fmi2ModelExchange (0) where the FMU declares it (TwoLinkArm)
+        type_ok = fmu_type == 1 or (fmu_type == 0 and lib.md.modelExchange is not None)
+        should = kind in ("full", "no-memory") and valid_name and type_ok and guid == lib.guid.encode()
         if bool(c) != should:
             self.violation("fmi2Instantiate " + ("accepted invalid arguments" if c else "refused valid arguments"),
                            name=repr(name), fmu_type=fmu_type, guid_ok=guid == lib.guid.encode(), callbacks=kind)
         if not c and kind in ("full", "no-memory") and not [x for x in sink if x.status == ERROR]:
             self.violation("fmi2Instantiate returned NULL without a logged reason", name=repr(name))
-        if c:
+        if c and fmu_type == 0:
+            # a Model Exchange instance: the Co-Simulation state model below does not apply to it
+            # (tests/python/test_model_exchange.py covers it); free it at once
+            self.call(None, "fmi2FreeInstance", lib.fn["fmi2FreeInstance"], (c,), "ME instance", component=False)
+            self.instances_made += 1
+            fh._SINKS.pop(env, None)
+        elif c:
             inst.c = c
             self.instances_made += 1
             self.live.append(probe)
