@@ -152,7 +152,7 @@ def assemble(controllers, run, steps=STEPS, stop=10.0, configs=None):
     configs = configs or {}
     rows = []
     for c in controllers:
-        key, params, label = configs.get(c, (c, None, scenarios.label(c)))
+        key, params, label = configs[c] if c in configs else (c, None, scenarios.label(c))
         ref = None
         for h in sorted(steps):
             w0 = time.perf_counter()
