@@ -47,7 +47,7 @@ PAPER_RUNS = ["oftc", "oftc_friction", "fidc"]
 BEYOND_RUNS = ["oftc_tuned", "oftc_eso", "oftc_beyond"]
 RUNS = PAPER_RUNS + BEYOND_RUNS
 FIGURE_RUNS = PAPER_RUNS + ["oftc_beyond"]
-SWEEP_RUNS = ["oftc", "oftc_friction", "fidc", "oftc_eso", "oftc_beyond"]
+SWEEP_RUNS = sweep.CONTROLLERS
 
 # Ablation and sensitivity of the beyond-paper configuration (what did not work, and what each
 # ingredient brings): key -> (label, base preset, parameter overrides on top of it, what it shows)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .master import Result
 
 
 def _window(t, a, b):
@@ -16,7 +15,7 @@ def _rms(x, axis=0):
     return np.sqrt(np.mean(np.square(x), axis=axis))
 
 
-def metrics(result: Result) -> dict:
+def metrics(result: "armfmu.master.Result") -> dict:  # noqa: F821 (annotation only)
     """Scalar metrics of a closed-loop run (lists are per joint [joint 1, joint 2]).
 
     rms_e_0_10 / rms_e_2_10: RMS of e = q - q_ref (rad) over [0, stop] / [2, stop];

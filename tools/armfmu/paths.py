@@ -23,3 +23,8 @@ MODELS = ["TwoLinkArm", "OftcController", "FidcController", "TrajectoryGenerator
 def fmu_path(model: str, fmu_dir=None) -> Path:
     """Path of ``<fmu_dir>/<model>.fmu`` (default fmu_dir: ``DEFAULT_FMU_DIR``)."""
     return Path(fmu_dir if fmu_dir is not None else DEFAULT_FMU_DIR) / f"{model}.fmu"
+
+
+# On a dask worker of a study (armfmu.study.ShipFiles): where the shipped FMUs ("fmu_dir") and the
+# native runner ("cosim") were written; empty elsewhere.
+SHIPPED: dict = {}

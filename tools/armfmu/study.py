@@ -58,7 +58,7 @@ from . import scenarios, sweep  # noqa: E402
 from .fmi import CosimError, status_name  # noqa: E402
 from .master import Result, reference, run_closed_loop  # noqa: E402
 from .metrics import metrics  # noqa: E402
-from .paths import DEFAULT_FMU_DIR, DEFAULT_OUT, FMU_SOURCES, MODELS, PLANT, REPO_ROOT, fmu_path  # noqa: E402
+from .paths import DEFAULT_FMU_DIR, DEFAULT_OUT, FMU_SOURCES, MODELS, PLANT, REPO_ROOT, SHIPPED, fmu_path  # noqa: E402
 
 NATIVE = REPO_ROOT / "target" / "release" / "cosim"  # cargo build --release -p robot_arm_host --bin cosim
 BACKENDS = ("native", "fmpy")
@@ -158,10 +158,9 @@ def montecarlo(n=1000, seed=1, presets=None, stop=10.0, step=5e-5, fmu_dir=None)
 
 
 def steps_study(stop=10.0, controllers=None):
-    from .experiment import SWEEP_RUNS
 
     return [make_task(c, h, stop, scheme=s, meta={"config": c})
-            for s in ("gauss-seidel", "jacobi") for c in (controllers or SWEEP_RUNS) for h in sweep.STEPS]
+            for s in ("gauss-seidel", "jacobi") for c in (controllers or sweep.CONTROLLERS) for h in sweep.STEPS]
 
 
 def gains_study(stop=10.0, step=5e-5):
@@ -189,12 +188,11 @@ def build(name, n=1000, seed=1, stop=10.0, fmu_dir=None):
 
 
 # ---- one task, in a worker --------------------------------------------------------------------
-_SHIPPED = {}  # set by ShipFiles on a worker: fmu_dir, cosim
 
 
 def _paths(fmu_dir=None, cosim=None):
-    fmu_dir = fmu_dir or _SHIPPED.get("fmu_dir") or DEFAULT_FMU_DIR
-    cosim = cosim or _SHIPPED.get("cosim") or NATIVE
+    fmu_dir = fmu_dir or SHIPPED.get("fmu_dir") or DEFAULT_FMU_DIR
+    cosim = cosim or SHIPPED.get("cosim") or NATIVE
     return Path(fmu_dir), Path(cosim)
 
 
@@ -422,9 +420,9 @@ class ShipFiles(WorkerPlugin):
             if rel.startswith("bin/"):
                 tmp.chmod(0o755)
             os.replace(tmp, path)
-        _SHIPPED["fmu_dir"] = root / "fmus"
+        SHIPPED["fmu_dir"] = root / "fmus"
         if (root / "bin" / "cosim").is_file():
-            _SHIPPED["cosim"] = root / "bin" / "cosim"
+            SHIPPED["cosim"] = root / "bin" / "cosim"
         scenarios.FMU_SOURCES = root / "fmu"
         scenarios._all.cache_clear()
 
@@ -775,12 +773,7 @@ def main(argv=None):
     ap.add_argument("--resume", action="store_true", help="skip the tasks already stored")
     ap.add_argument("--fresh", action="store_true", help="delete stored results first")
     ap.add_argument("--report-only", action="store_true")
-    ap.add_argument("--bench", action="store_true", help="run armfmu.bench.study_bench instead")
     args = ap.parse_args(argv)
-    if args.bench:
-        from .bench import study_bench
-
-        return study_bench.main([])
     name, tasks = build(args.study, args.n, args.seed, args.stop)
     out = Path(args.out) / name
     if not args.report_only:

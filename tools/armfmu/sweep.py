@@ -30,6 +30,8 @@ from .master import run_closed_loop  # noqa: E402
 from .metrics import metrics  # noqa: E402
 from .paths import DEFAULT_FMU_DIR, DEFAULT_OUT  # noqa: E402
 
+# the controllers of the main job's sweep (and of `tools/study steps`)
+CONTROLLERS = ["oftc", "oftc_friction", "fidc", "oftc_eso", "oftc_beyond"]
 STEPS = [1e-5, 2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3]
 CLASSES = ["tracks", "degraded", "limit cycle", "unstable", "diverged"]
 

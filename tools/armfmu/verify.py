@@ -278,9 +278,9 @@ def verify_one(c, kind, stop, fmu_dir=None, step=5e-5, delta=1e-4):
     fn, ss, cks = ((sampled, 1.0, CHECKPOINTS) if kind == "sampled"
                    else (continuous, 2.0, [t for t in CHECKPOINTS if t >= 0.25]))
     if fmu_dir is None:
-        from . import study
+        from .paths import SHIPPED
 
-        fmu_dir = study._SHIPPED.get("fmu_dir")  # on a study worker: the shipped FMUs
+        fmu_dir = SHIPPED.get("fmu_dir")  # on a study worker: the shipped FMUs
     r = run_closed_loop(c, step=step, stop=stop, fmu_dir=fmu_dir)
     ind = fn(c, stop=stop, step=step, delta=delta)
     k = [int(round(t / step)) for t in cks]
