@@ -11,7 +11,7 @@ for the native backend, the ``cosim`` binary are shipped to every worker by a Wo
 (no shared file system assumed); with ``--scheduler`` the armfmu package is uploaded too.
 
 Backends (``--backend``): ``native`` runs ``target/release/cosim`` (the Rust runner; its
-``--csv`` output, piped, is parsed in the worker and the metrics are computed from it by the
+``--raw`` output (the trajectory as f64 rows), piped, is read in the worker and the metrics are computed from it by the
 same Python code as for fmpy: the runner's own metrics JSON has no high-frequency torque);
 ``fmpy`` runs ``armfmu.master.run_closed_loop``. Both give the same bits
 (tests/python/test_study.py).
@@ -266,10 +266,8 @@ def native_presets(sources=None) -> Path:
 
 
 def run_native(task, fmu_dir=None, cosim=None) -> Result:
-    """The task through the native runner; the trajectory piped as CSV, parsed here."""
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
-
+    """The task through the native runner; the trajectory piped as raw f64 rows (``cosim --raw``:
+    the exact bits, nothing formatted or parsed), read here."""
     fmu_dir, cosim = _paths(fmu_dir, cosim)
     pre = scenarios.preset(task["preset"])
     with tempfile.TemporaryDirectory(prefix="armfmu-task-") as tmp:
@@ -278,32 +276,23 @@ def run_native(task, fmu_dir=None, cosim=None) -> Result:
         # task's parameters in their order (see native_presets)
         cmd = [str(cosim), "--controller", task["preset"], "--plant", EMPTY_PLANT, "--presets", str(native_presets()),
                "--step", repr(task["step"]), "--stop", repr(task["stop"]),
-               "--scheme", task["scheme"], "--fmu-dir", str(fmu_dir), "--csv", "/dev/stdout",
+               "--scheme", task["scheme"], "--fmu-dir", str(fmu_dir), "--raw", "/dev/stdout",
                "--metrics", str(mpath), "--quiet"]
         for k, v in task["plant_params"].items():
             cmd += ["--set", f"plant.{k}={_fmt(v)}"]
         for k, v in task["controller_params"].items():
             cmd += ["--set", f"controller.{k}={_fmt(v)}"]
-        # the CSV is parsed as it streams from the runner (bounded memory, parse overlaps the run);
-        # only the recorded signals are parsed: t and the reference are computed here exactly as
-        # the fmpy master computes them (test_study.py checks that the metrics are the same bits)
+        # columns of `cosim --raw` (= its CSV): t, q, qd, q_ref, qd_ref, qdd_ref, tau [, q_hat, qd_hat];
+        # t and the reference are computed here exactly as the fmpy master computes them
+        # (test_study.py checks that the metrics are the same bits)
         oftc = pre.model == "OftcController"
-        names = [f"{n}[{j}]" for n in ("q", "qd", "tau") + (("q_hat", "qd_hat") if oftc else ()) for j in (1, 2)]
+        cols = 17 if oftc else 13
         t0 = time.perf_counter()
         with open(Path(tmp) / "stderr", "w+b") as errf:
-            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=errf)
-            tab = None
-            try:
-                tab = pacsv.open_csv(proc.stdout, read_options=pacsv.ReadOptions(use_threads=False, block_size=1 << 22),
-                                     convert_options=pacsv.ConvertOptions(
-                                         column_types={n: pa.float64() for n in names}, include_columns=names)).read_all()
-            except Exception:  # noqa: BLE001  (a failed run's partial CSV: not needed)
-                tab = None
-            finally:
-                while proc.stdout.read(1 << 20):
-                    pass
-                proc.stdout.close()
-                rc = proc.wait()
+            proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=errf)
+            rc = proc.returncode
+            data = np.frombuffer(proc.stdout, dtype="<f8")
+            tab = data.reshape(-1, cols) if len(data) % cols == 0 and len(data) else None
             errf.seek(0)
             stderr = errf.read()
         info = json.loads(mpath.read_text()) if mpath.is_file() else None
@@ -319,9 +308,9 @@ def run_native(task, fmu_dir=None, cosim=None) -> Result:
         raise NativeFailure(model, info["function"], status, info["failed_at_s"], msgs, text)
     if rc != 0 or tab is None:
         raise RuntimeError(f"cosim exited with {rc}: {stderr.decode(errors='replace')[-2000:]}")
-    col = lambda name: tab.column(name).to_numpy(zero_copy_only=False)  # noqa: E731
-    pair = lambda name: np.stack([col(f"{name}[1]"), col(f"{name}[2]")], axis=1)  # noqa: E731
-    n = tab.num_rows - 1
+    at = {"q": 1, "qd": 3, "tau": 11, "q_hat": 13, "qd_hat": 15}
+    pair = lambda name: np.ascontiguousarray(tab[:, at[name]:at[name] + 2])  # noqa: E731
+    n = tab.shape[0] - 1
     t = 0.0 + task["step"] * np.arange(n + 1)
     t[-1] = task["stop"]
     q_ref, qd_ref, qdd_ref = reference(t)

@@ -698,6 +698,49 @@ impl CsvSink {
     }
 }
 
+/// Writes the rows as raw little-endian f64 values, no header: the CSV's columns (13, or 17 for
+/// OFTC) in the same order, NaN where the CSV has an empty field. For programs that read the
+/// trajectory back (the study runner): no formatting or parsing, the exact bits.
+pub struct RawSink<W: std::io::Write> {
+    out: W,
+    cols: usize,
+    error: Option<std::io::Error>,
+}
+
+impl<W: std::io::Write> RawSink<W> {
+    pub fn new(out: W, oftc: bool) -> Self {
+        RawSink { out, cols: if oftc { 17 } else { 13 }, error: None }
+    }
+
+    pub fn finish(mut self) -> std::io::Result<()> {
+        match self.error.take() {
+            Some(e) => Err(e),
+            None => self.out.flush(),
+        }
+    }
+}
+
+impl<W: std::io::Write> Sink for RawSink<W> {
+    #[inline]
+    fn row(&mut self, row: &Row<'_>) {
+        if self.error.is_some() {
+            return;
+        }
+        let r = row.rec;
+        let nan = f64::NAN;
+        let [t1, t2] = row.tau.unwrap_or([nan, nan]);
+        let h = row.hat.unwrap_or([nan; 4]);
+        let values = [row.t, r[2], r[3], r[0], r[1], r[4], r[5], r[6], r[7], r[8], r[9], t1, t2, h[0], h[1], h[2], h[3]];
+        let mut bytes = [0u8; 17 * 8];
+        for (chunk, x) in bytes.chunks_exact_mut(8).zip(&values[..self.cols]) {
+            chunk.copy_from_slice(&x.to_le_bytes());
+        }
+        if let Err(e) = self.out.write_all(&bytes[..self.cols * 8]) {
+            self.error = Some(e);
+        }
+    }
+}
+
 impl Sink for CsvSink {
     #[inline]
     fn row(&mut self, row: &Row<'_>) {

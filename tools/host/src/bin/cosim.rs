@@ -36,18 +36,20 @@ use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use robot_arm_host::runner::{self, Component, Config, CsvSink, DEFAULT_PLANT, PLANT_MODEL, Scheme, Sink};
+use robot_arm_host::runner::{self, Component, Config, CsvSink, DEFAULT_PLANT, RawSink, PLANT_MODEL, Scheme, Sink};
 use robot_arm_host::ssp::{DEFAULT_PRESET_DIR, Presets};
 use robot_arm_host::system;
 
 const USAGE: &str = "usage: cosim FILE.ssp [--step H] [--stop T] [--start T0] [--scheme gauss-seidel|jacobi] \
 [--parameter-set NAME]... [--set COMPONENT.VAR=VALUE]... [--csv FILE] [--metrics FILE] [--quiet]\n   or: cosim [--controller PRESET] [--plant PRESET] [--step H] [--stop T] [--start T0] \
 [--fmu-dir DIR] [--presets DIR] [--set plant.NAME=VALUE]... [--set controller.NAME=VALUE]... \
-[--scheme gauss-seidel|jacobi] [--csv FILE] [--metrics FILE] [--quiet] [--list]";
+[--scheme gauss-seidel|jacobi] [--csv FILE | --raw FILE] [--metrics FILE] [--quiet] [--list]\n\
+   --raw FILE: the --csv columns as little-endian f64 rows, no header (13 columns, 17 for OFTC)";
 
 struct Args {
     cfg: Config,
     csv: Option<PathBuf>,
+    raw: Option<PathBuf>,
     metrics: Option<PathBuf>,
     quiet: bool,
 }
@@ -59,6 +61,7 @@ fn parse_args() -> Result<Args, String> {
     let (mut plant_sets, mut controller_sets) = (Vec::new(), Vec::new());
     let mut scheme = Scheme::GaussSeidel;
     let (mut csv, mut metrics, mut quiet, mut list) = (None, None, false, false);
+    let mut raw = None;
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
         let (flag, inline) = match a.split_once('=') {
@@ -96,6 +99,7 @@ fn parse_args() -> Result<Args, String> {
                 }
             }
             "--csv" => csv = Some(PathBuf::from(value()?)),
+            "--raw" => raw = Some(PathBuf::from(value()?)),
             "--metrics" => metrics = Some(PathBuf::from(value()?)),
             "--quiet" => quiet = true,
             "--list" => list = true,
@@ -123,19 +127,25 @@ fn parse_args() -> Result<Args, String> {
     cfg.stop = stop.unwrap_or(cfg.stop);
     cfg.start = start.unwrap_or(cfg.start);
     cfg.steps()?;
-    Ok(Args { cfg, csv, metrics, quiet })
+    if csv.is_some() && raw.is_some() {
+        return Err("--csv and --raw: give one".into());
+    }
+    Ok(Args { cfg, csv, raw, metrics, quiet })
 }
 
 enum Out {
     None,
     Csv(CsvSink),
+    Raw(RawSink<BufWriter<std::fs::File>>),
 }
 
 impl Sink for Out {
     #[inline]
     fn row(&mut self, row: &runner::Row<'_>) {
-        if let Out::Csv(c) = self {
-            c.row(row);
+        match self {
+            Out::Csv(c) => c.row(row),
+            Out::Raw(r) => r.row(row),
+            Out::None => {}
         }
     }
 }
@@ -257,19 +267,21 @@ fn main() -> ExitCode {
         }
     };
     let cfg = &args.cfg;
-    let mut out = match &args.csv {
-        None => Out::None,
-        Some(p) => match std::fs::File::create(p) {
-            Ok(f) => Out::Csv(CsvSink::new(BufWriter::with_capacity(1 << 20, f), cfg.is_oftc())),
+    let mut out = match (&args.csv, &args.raw) {
+        (Some(p), _) | (_, Some(p)) => match std::fs::File::create(p) {
+            Ok(f) if args.csv.is_some() => Out::Csv(CsvSink::new(BufWriter::with_capacity(1 << 20, f), cfg.is_oftc())),
+            Ok(f) => Out::Raw(RawSink::new(BufWriter::with_capacity(1 << 20, f), cfg.is_oftc())),
             Err(e) => {
                 eprintln!("cosim: {}: {e}", p.display());
                 return ExitCode::from(1);
             }
         },
+        (None, None) => Out::None,
     };
     let result = runner::run(cfg, &mut out);
     let csv_ok = match out {
         Out::Csv(c) => c.finish().map_err(|e| eprintln!("cosim: writing the CSV: {e}")).is_ok(),
+        Out::Raw(r) => r.finish().map_err(|e| eprintln!("cosim: writing the raw trajectory: {e}")).is_ok(),
         Out::None => true,
     };
     let write_metrics = |text: &str| -> bool {
