@@ -8,6 +8,7 @@
 
 pub mod observer;
 pub mod oftc;
+pub mod sampled;
 
 pub use observer::{
     ExtendedHighGainObserver, HeldInputs, HighGainObserver, Observer, ObserverEstimate, ObserverGains, observer_max_substep,

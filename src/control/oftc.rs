@@ -14,6 +14,9 @@ pub enum Law {
     Paper = 0,
     /// Khalil's extended high-gain observer; the law cancels its σ̂.
     Extended = 1,
+    /// Sampled-data law: discrete ESO for the communication step, computed torque with
+    /// online identification ([`super::sampled`]).
+    Sampled = 2,
 }
 
 impl Law {
@@ -22,7 +25,8 @@ impl Law {
         match law {
             0 => Ok(Law::Paper),
             1 => Ok(Law::Extended),
-            _ => Err(format!("law = {law} is not a law (0 = paper, 1 = extended observer)")),
+            2 => Ok(Law::Sampled),
+            _ => Err(format!("law = {law} is not a law (0 = paper, 1 = extended observer, 2 = sampled-data)")),
         }
     }
 }

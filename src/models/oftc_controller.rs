@@ -5,6 +5,9 @@ use crate::control::{
     ExtendedHighGainObserver, FiniteTimeGains, HeldInputs, HighGainObserver, Law, NominalAt, Observer, ObserverEstimate,
     ObserverGains, OftcOptions, Reference, oftc_torque, scaled_inertia,
 };
+use crate::control::sampled::{
+    self, AdaptOptions, ParameterBox, SAMPLED_STATE_LEN, SampledGains, SampledState, params_theta, theta_params,
+};
 use crate::dynamics::{ArmParameters, Vec2};
 use crate::fmi::model::{Model, Unit::*, Variable};
 use crate::models::nonfinite;
@@ -28,6 +31,11 @@ pub struct OftcController {
     /// Scale s of the inertial parameters used by observer and control-law model terms.
     pub model_inertia_scale: f64,
     pub options: OftcOptions,
+    // --- issue 10: law = 2, sampled-data output feedback -----------------------------
+    pub sampled_gains: SampledGains,
+    pub adapt: AdaptOptions,
+    /// ESO, parameter estimate, covariance and filters of law 2 (zeros unless law = 2).
+    pub sampled: SampledState,
 }
 
 /// tau[i] in Initialization Mode: eq. (23) with q̂̇ = 0, row i (σ̂ = 0 and F0(0) = 0 there, so the
@@ -45,6 +53,8 @@ macro_rules! tau_dependencies {
 pub const LAW_PAPER: i32 = Law::Paper as i32;
 /// `law` = 1: Khalil's extended high-gain observer (third state sigma_hat, cancelled in τ).
 pub const LAW_EXTENDED: i32 = Law::Extended as i32;
+/// `law` = 2: the sampled-data law (discrete ESO, computed torque, online identification).
+pub const LAW_SAMPLED: i32 = Law::Sampled as i32;
 
 /// What the controller does at a communication point.
 #[derive(Clone, Copy)]
@@ -52,7 +62,7 @@ enum Action {
     /// τ(t0) from the inputs (Initialization Mode).
     Initialize,
     /// τ(t) held over [t, t+h] and the observer across the step.
-    Step { h: f64 },
+    Step { t: f64, h: f64 },
 }
 
 impl OftcController {
@@ -62,7 +72,68 @@ impl OftcController {
         match Law::from_parameter(self.law)? {
             Law::Paper => self.act_with::<HighGainObserver>(action),
             Law::Extended => self.act_with::<ExtendedHighGainObserver>(action),
+            Law::Sampled => self.act_sampled(action),
         }
+    }
+
+    /// Law 2 ([`crate::control::sampled`]): at t_k the ESO's measurement update with q(t_k);
+    /// the torque from the corrected estimate (delay_steps = 0) or from the one-step
+    /// prediction and the reference at t_k+1 (delay_steps = 1); the ESO's time update with
+    /// the torque applied over [t_k, t_k+1]; then the estimator. On Err nothing is changed.
+    fn act_sampled(&mut self, action: Action) -> Result<(), String> {
+        let g = self.sampled_gains.at(self.sampled.filter.count * match action {
+            Action::Step { h, .. } => h,
+            Action::Initialize => 0.0,
+        });
+        let lim = (self.options.sigma_hat_max, self.options.tau_max);
+        let Action::Step { t, h } = action else {
+            let bounds = ParameterBox::new(&self.nominal, self.adapt.range);
+            let mut theta0 = params_theta(&self.nominal, self.model_inertia_scale);
+            bounds.project(&mut theta0);
+            let st = SampledState::new(self.q, theta0, &bounds.p0());
+            let z = Vec2::zeros();
+            let tau = sampled::sampled_torque(&theta_params(&theta0), &g, &self.q, &z, &z, lim.0, lim.1, &self.reference);
+            nonfinite("tau", &tau)?;
+            (self.sampled, self.tau, self.observer) = (st, tau, ObserverEstimate::new(self.q));
+            return Ok(());
+        };
+        let mut st = self.sampled;
+        let model = theta_params(&st.theta);
+        let l = sampled::eso_gain(h, g.omega_obs);
+        let (qb, vb, sb) = sampled::eso_correct(&st, &l, &self.q);
+        let (applied, tau) = if g.delay_steps == 0 {
+            let tau = sampled::sampled_torque(&model, &g, &qb, &vb, &sb, lim.0, lim.1, &self.reference);
+            (tau, tau)
+        } else {
+            (self.tau, Vec2::zeros())
+        };
+        let u = sampled::model_acceleration(&model, &qb, &vb, &applied);
+        let (qn, vn, sn) = sampled::eso_predict(&qb, &vb, &sb, &u, h);
+        let tau = if g.delay_steps == 0 {
+            tau
+        } else {
+            let r = sampled::reference_ahead(&self.reference, h);
+            sampled::sampled_torque(&model, &g, &qn, &vn, &sn, lim.0, lim.1, &r)
+        };
+        (st.q_hat, st.v_hat, st.sigma_hat) = (qn, vn, sn);
+        // identification data: q_k and the torque applied over [t_k−1, t_k]
+        let beta = (-self.adapt.omega_f * h).exp();
+        let (q2, dq, ddq, tau_f) = st.filter.update(&self.q, beta);
+        st.filter.applied = [applied, st.filter.applied[0]];
+        let warm = st.filter.count * self.adapt.omega_f * h >= 10.0;
+        if self.adapt.adapt == 1 && t < self.adapt.until && warm && h > 0.0 {
+            let y = sampled::regressor(q2, &(dq * (0.5 / h)), &(ddq * (1.0 / (h * h))));
+            let bounds = ParameterBox::new(&self.nominal, self.adapt.range);
+            let lambda = (-h / self.adapt.memory).exp();
+            sampled::rls_update(&mut st.theta, &mut st.p, &y, &tau_f, lambda, &self.adapt, &bounds, &bounds.p0());
+        }
+        nonfinite("tau", &tau)?;
+        nonfinite("q_hat", &qn)?;
+        nonfinite("qd_hat", &vn)?;
+        nonfinite("sigma_hat", &sn)?;
+        self.observer = ObserverEstimate { q_hat: qn, qd_hat: vn, sigma_hat: sn };
+        (self.sampled, self.tau) = (st, tau);
+        Ok(())
     }
 
     /// τ from the estimate at t by the one torque [`oftc_torque`]; then, for a step, the
@@ -74,7 +145,7 @@ impl OftcController {
         let observer = O::from_estimate(&self.observer);
         let tau = oftc_torque(&at, &self.gains, &self.options, observer.qd_hat(), observer.lumped_uncertainty(), &self.reference);
         nonfinite("tau", &tau)?;
-        if let Action::Step { h } = action {
+        if let Action::Step { h, .. } = action {
             let held = HeldInputs::new(&at, &self.observer_gains, self.observer_friction, &tau);
             self.observer = observer.advanced(&held, h, O::max_substep(&self.observer_gains))?.estimate();
         }
@@ -128,8 +199,8 @@ impl Model for OftcController {
         boolean_parameter!("observer_friction", Fixed, false, |m| m.observer_friction,
             "If true, the observer's H also subtracts the nominal friction F0(p2_hat); false is the paper's eq. (22)"),
         // --- beyond the paper: the defaults keep eqs. (22), (23) exactly -------------------
-        integer_parameter!("law", Fixed, LAW_PAPER, [LAW_PAPER, LAW_EXTENDED], |m| m.law,
-            "Observer and control law: 0 = the paper's high-gain observer eq. (22) with OFTC eq. (23); 1 = Khalil's extended high-gain observer: a third state sigma_hat (dsigma_hat/dt = (h3/epsilon^3)(q - p1_hat), added to dp2_hat/dt) estimates the lumped uncertainty, and tau -= M(q) sat(sigma_hat) cancels it"),
+        integer_parameter!("law", Fixed, LAW_PAPER, [LAW_PAPER, LAW_SAMPLED], |m| m.law,
+            "Observer and control law: 0 = the paper's high-gain observer eq. (22) with OFTC eq. (23); 1 = Khalil's extended high-gain observer: a third state sigma_hat (dsigma_hat/dt = (h3/epsilon^3)(q - p1_hat), added to dp2_hat/dt) estimates the lumped uncertainty, and tau -= M(q) sat(sigma_hat) cancels it; 2 = sampled-data law for the communication step h: discrete extended-state observer (ZOH-exact, poles exp(-omega_obs h)), computed torque with online identification of p, fv, fc (adapt), delay compensation (delay_steps)"),
         real!("h3", Parameter, Tunable, None, 1.0, [1e-6, 1e6], |m| m.observer_gains.h3,
             "Extended observer gain h3 (s^3 + h1 s^2 + h2 s + h3 Hurwitz: h1 h2 > h3 > 0; critically damped: h1 = h2 = 3, h3 = 1)"),
         boolean_parameter!("friction_compensation", Fixed, false, |m| m.options.friction_compensation,
@@ -146,6 +217,43 @@ impl Model for OftcController {
             "Extended observer estimate of the lumped uncertainty (acceleration) of joint 1 at the end of the step; 0 unless law = 1"),
         real_output!("sigma_hat[2]", Some(RadPerSecondSquared), |m| m.observer.sigma_hat[1], [],
             "Extended observer estimate of the lumped uncertainty of joint 2; 0 unless law = 1"),
+        // --- issue 10: law = 2, sampled-data output feedback; no effect unless law = 2 ----
+        real!("omega_obs", Parameter, Tunable, Some(RadPerSecond), 300.0, [1e-3, 1e6], |m| m.sampled_gains.omega_obs,
+            "law 2: discrete ESO bandwidth; its three poles per joint are at exp(-omega_obs h) for the communication step h"),
+        real!("omega_c", Parameter, Tunable, Some(RadPerSecond), 50.0, [0.0, 1e5], |m| m.sampled_gains.omega_c,
+            "law 2: PD bandwidth, Kp = omega_c^2, Kd = 2 omega_c (acceleration units, through the estimated inertia)"),
+        integer_parameter!("delay_steps", Fixed, 0, [0, 1], |m| m.sampled_gains.delay_steps,
+            "law 2: steps between computing and applying tau: 0 = Gauss-Seidel master; 1 = Jacobi master (the ESO uses the torque already on its way and tau is computed from the one-step prediction)"),
+        integer_parameter!("adapt", Fixed, 0, [0, 1], |m| m.adapt.adapt,
+            "law 2: online identification of p, fv, fc (RLS with forgetting on the filtered regressor, projected): 0 = off (the model is s p_nom, fv_nom, fc_nom), 1 = on"),
+        real!("adapt_until", Parameter, Tunable, Some(Second), 1e9, [-1e12, 1e12], |m| m.adapt.until,
+            "law 2: the estimate is frozen from this time on"),
+        real!("adapt_memory", Parameter, Tunable, Some(Second), 2.0, [1e-3, 1e9], |m| m.adapt.memory,
+            "law 2: forgetting time constant T of the RLS (lambda = exp(-h/T))"),
+        real!("adapt_filter", Parameter, Tunable, Some(RadPerSecond), 20.0, [1e-3, 1e6], |m| m.adapt.omega_f,
+            "law 2: pole of the first-order low-pass filter applied to regressor and torque"),
+        real!("adapt_dead_zone", Parameter, Tunable, Some(NewtonMetre), 0.0, [0.0, 1e6], |m| m.adapt.dead_zone,
+            "law 2: no update while the filtered prediction error is below this on both joints"),
+        real!("adapt_excitation", Parameter, Tunable, Some(NewtonMetre), 0.05, [0.0, 1e6], |m| m.adapt.excitation,
+            "law 2: no update (and no forgetting) while the filtered regressor could explain less torque than this over the parameter box"),
+        real!("adapt_range", Parameter, Fixed, None, 20.0, [1.0, 1e6], |m| m.adapt.range,
+            "law 2: parameter box: p1, p2 in [p_nom/r, r p_nom], |p3|, |p4| <= r sqrt(p1_nom p2_nom), friction in [0, 4 nominal]; M_hat kept positive definite (p1 p2 >= (p3^2 + p4^2)/0.95)"),
+        real!("omega_obs0", Parameter, Tunable, Some(RadPerSecond), 100.0, [1e-3, 1e6], |m| m.sampled_gains.omega_obs0,
+            "law 2: start-up ESO bandwidth, ramped linearly to omega_obs over [ramp_start, ramp_start + ramp_time] after initialization"),
+        real!("omega_c0", Parameter, Tunable, Some(RadPerSecond), 20.0, [0.0, 1e5], |m| m.sampled_gains.omega_c0,
+            "law 2: start-up PD bandwidth, ramped to omega_c likewise"),
+        real!("ramp_start", Parameter, Tunable, Some(Second), 0.0, [0.0, 1e9], |m| m.sampled_gains.ramp_start,
+            "law 2: time after initialization at which the gains start to ramp from the start-up values (0 with ramp_time 0: no start-up phase)"),
+        real!("ramp_time", Parameter, Tunable, Some(Second), 0.0, [0.0, 1e9], |m| m.sampled_gains.ramp_time,
+            "law 2: duration of the linear gain ramp"),
+        real_output!("p_hat[1]", Some(KilogramMetreSquared), |m| m.sampled.theta[0], [], "law 2: estimate of p1 (0 unless law = 2)"),
+        real_output!("p_hat[2]", Some(KilogramMetreSquared), |m| m.sampled.theta[1], [], "law 2: estimate of p2"),
+        real_output!("p_hat[3]", Some(KilogramMetreSquared), |m| m.sampled.theta[2], [], "law 2: estimate of p3"),
+        real_output!("p_hat[4]", Some(KilogramMetreSquared), |m| m.sampled.theta[3], [], "law 2: estimate of p4"),
+        real_output!("fv_hat[1]", Some(NewtonMetreSecondPerRad), |m| m.sampled.theta[4], [], "law 2: estimate of fv1"),
+        real_output!("fv_hat[2]", Some(NewtonMetreSecondPerRad), |m| m.sampled.theta[5], [], "law 2: estimate of fv2"),
+        real_output!("fc_hat[1]", Some(NewtonMetre), |m| m.sampled.theta[6], [], "law 2: estimate of fc1"),
+        real_output!("fc_hat[2]", Some(NewtonMetre), |m| m.sampled.theta[7], [], "law 2: estimate of fc2"),
     ];
 
     fn blank() -> Self {
@@ -161,6 +269,11 @@ impl Model for OftcController {
             law: LAW_PAPER,
             model_inertia_scale: 1.0,
             options: OftcOptions::PAPER,
+            sampled_gains: SampledGains {
+                omega_obs: 300.0, omega_c: 50.0, delay_steps: 0, omega_obs0: 100.0, omega_c0: 20.0, ramp_start: 0.0, ramp_time: 0.0,
+            },
+            adapt: AdaptOptions::DEFAULT,
+            sampled: SampledState::zeros(),
         }
     }
 
@@ -175,16 +288,18 @@ impl Model for OftcController {
         self.act(Action::Initialize)
     }
 
-    fn do_step(&mut self, _t: f64, h: f64) -> Result<(), String> {
-        self.act(Action::Step { h })
+    fn do_step(&mut self, t: f64, h: f64) -> Result<(), String> {
+        self.act(Action::Step { t, h })
     }
 
-    const INTERNAL_STATE_LEN: usize = 8;
+    /// The observer estimate, τ, σ̂ (8), then law 2's state ([`SampledState::write`]).
+    const INTERNAL_STATE_LEN: usize = 8 + SAMPLED_STATE_LEN;
 
     fn internal_state(&self, out: &mut [f64]) {
         let (o, t) = (&self.observer, &self.tau);
         let s = &o.sigma_hat;
-        out.copy_from_slice(&[o.q_hat[0], o.q_hat[1], o.qd_hat[0], o.qd_hat[1], t[0], t[1], s[0], s[1]]);
+        out[..8].copy_from_slice(&[o.q_hat[0], o.q_hat[1], o.qd_hat[0], o.qd_hat[1], t[0], t[1], s[0], s[1]]);
+        self.sampled.write(&mut out[8..]);
     }
 
     fn set_internal_state(&mut self, x: &[f64]) -> Result<(), String> {
@@ -198,7 +313,8 @@ impl Model for OftcController {
         nonfinite("qd_hat", &observer.qd_hat)?;
         nonfinite("tau", &tau)?;
         nonfinite("sigma_hat", &observer.sigma_hat)?;
-        (self.observer, self.tau) = (observer, tau);
+        let sampled = SampledState::read(&x[8..])?;
+        (self.observer, self.tau, self.sampled) = (observer, tau, sampled);
         Ok(())
     }
 }
@@ -279,7 +395,7 @@ mod tests {
         let last = rows.last().unwrap();
         assert!(last[6] != 0.0 && last[7] != 0.0 && last.iter().all(|x| x.is_finite()));
         // σ̂ is part of the FMU state (get/set/serialize)
-        let mut internal = [0.0; 8];
+        let mut internal = [0.0; OftcController::INTERNAL_STATE_LEN];
         m.internal_state(&mut internal);
         let mut n: OftcController = with_start_values();
         n.set_internal_state(&internal).unwrap();

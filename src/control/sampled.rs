@@ -1,0 +1,531 @@
+//! `law = 2`: a sampled-data output-feedback law designed in discrete time for the
+//! communication step h (issue 10). Angles only.
+//!
+//! Per joint i, the arm is written as q̈ = ū + σ with ū = M̂(q)⁻¹[τ − Ĉ(q, v̂) v̂ − F̂(v̂)] (the
+//! model with the current parameter estimate θ̂) and σ the lumped rest (mismatch, disturbance).
+//! With τ held over [t_k, t_k + h] the exact ZOH discretisation of the triple integrator
+//! x = (q, v, σ) is
+//!
+//! ```text
+//! x_{k+1} = A x_k + B ū_k,   A = [[1, h, h²/2], [0, 1, h], [0, 0, 1]],  B = [h²/2, h, 0]ᵀ,  y = C x = q
+//! ```
+//!
+//! and the discrete ESO is the current estimator (measurement update, then time update):
+//!
+//! ```text
+//! x̄_k   = x̂_k + L (y_k − q̂_k)            L = A⁻¹ Lp,  eig(A − Lp C) = e^{−ω_o h} (triple)
+//! x̂_{k+1} = A x̄_k + B ū_k                  ū_k from the torque applied over [t_k, t_k+1]
+//! ```
+//!
+//! Law (computed torque with the estimates; in Jacobi masters, `delay_steps = 1`, the torque
+//! computed at t_k is applied over [t_k+1, t_k+2]: it is computed from the one-step prediction
+//! x̂_{k+1}, itself propagated with the torque already on its way, and the reference at t_k+1):
+//!
+//! ```text
+//! w = q̈_d + 2ω_c (q̇_d − v̂) + ω_c² (q_d − q̂) − sat(σ̂)
+//! τ = sat( M̂(q̂) w + Ĉ(q̂, v̂) v̂ + F̂(v̂), tau_max )     F̂(v) = f̂v v + f̂c sat(v / v_s)
+//! ```
+//!
+//! The ESO always gets the torque actually applied (saturated): that is the anti-windup (σ̂
+//! is the only integrator).
+//!
+//! Estimator: τ = Y(q, q̇, q̈) θ, θ = [p1..p4, fv1, fv2, fc1, fc2], on the measured angles and
+//! the applied torque filtered alike by [`IdFilter`] (triple pole e^{−ω_f h}; q̇, q̈ by central
+//! differences of the filtered q); recursive least squares with forgetting
+//! λ = e^{−h/T}, and the safeguards: dead zone on the prediction error, update only under
+//! excitation (Σ_j P0_jj Y_f,ij² ≥ e_min²), covariance capped at P0, projection onto a box
+//! around p_nom and onto p1 p2 ≥ (p3² + p4²)/(1 − δ) (M̂ positive definite with margin δ);
+//! off (`adapt` = 0) or frozen after `adapt_until`.
+
+use super::Reference;
+use crate::dynamics::{ArmParameters, Vec2};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+
+/// Number of estimated parameters.
+pub const NTHETA: usize = 8;
+pub type Theta = SVector<f64, NTHETA>;
+pub type Cov = SMatrix<f64, NTHETA, NTHETA>;
+pub type Regressor = SMatrix<f64, 2, NTHETA>;
+
+/// Velocity scale of the smooth Coulomb sign sat(v / V_S) in regressor and compensation.
+pub const V_S: f64 = 0.05;
+/// Relative margin δ of the positive-definiteness projection.
+pub const PD_MARGIN: f64 = 0.05;
+
+/// Tuning of law 2 (FMU parameters).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SampledGains {
+    /// ESO poles at e^{−ω_o h} (rad/s).
+    pub omega_obs: f64,
+    /// PD: Kp = ω_c², Kd = 2 ω_c (rad/s).
+    pub omega_c: f64,
+    /// 0: the torque computed at t_k is applied over [t_k, t_k+1] (Gauss–Seidel); 1: over
+    /// [t_k+1, t_k+2] (Jacobi).
+    pub delay_steps: i32,
+    /// Start-up gains (ω_o0, ω_c0), ramped linearly to (ω_o, ω_c) over
+    /// [ramp_start, ramp_start + ramp_time] after initialization (while the model is learnt).
+    pub omega_obs0: f64,
+    pub omega_c0: f64,
+    pub ramp_start: f64,
+    pub ramp_time: f64,
+}
+
+impl SampledGains {
+    /// The gains `elapsed` seconds after initialization.
+    pub fn at(&self, elapsed: f64) -> SampledGains {
+        let f = if elapsed >= self.ramp_start + self.ramp_time {
+            1.0
+        } else {
+            ((elapsed - self.ramp_start) / self.ramp_time).clamp(0.0, 1.0)
+        };
+        if f == 1.0 {
+            return *self;
+        }
+        SampledGains {
+            omega_obs: self.omega_obs0 + (self.omega_obs - self.omega_obs0) * f,
+            omega_c: self.omega_c0 + (self.omega_c - self.omega_c0) * f,
+            ..*self
+        }
+    }
+}
+
+/// Tuning and safeguards of the parameter estimator.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AdaptOptions {
+    /// 0 = off, 1 = RLS.
+    pub adapt: i32,
+    /// No update at or after this time (s).
+    pub until: f64,
+    /// Forgetting time constant T (s): λ = e^{−h/T}.
+    pub memory: f64,
+    /// Identification filter pole ω_f (rad/s), [`IdFilter`].
+    pub omega_f: f64,
+    /// Dead zone on |τ_f − Y_f θ̂|∞ (N·m).
+    pub dead_zone: f64,
+    /// Excitation threshold e_min (N·m).
+    pub excitation: f64,
+    /// Box: p1, p2 ∈ [p_nom/ρ, ρ p_nom], |p3|, |p4| ≤ ρ max(|p3_nom|, |p4_nom|, √(p1n p2n)/ρ)…
+    /// see [`ParameterBox::new`]; friction in [0, ρ_f nominal].
+    pub range: f64,
+}
+
+impl AdaptOptions {
+    pub const DEFAULT: Self =
+        AdaptOptions { adapt: 0, until: 1e9, memory: 2.0, omega_f: 50.0, dead_zone: 0.0, excitation: 0.05, range: 20.0 };
+}
+
+/// Lower and upper bounds of θ.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParameterBox {
+    pub lo: Theta,
+    pub hi: Theta,
+}
+
+/// Friction coefficients may be estimated in [0, FRICTION_RANGE × nominal].
+pub const FRICTION_RANGE: f64 = 4.0;
+
+impl ParameterBox {
+    /// p1 ∈ [p1n/ρ, ρ p1n], p2 likewise; p3, p4 ∈ ±√(p1_max p2_max) (the PD projection does
+    /// the rest); fv, fc ∈ [0, 4 nominal].
+    pub fn new(nominal: &ArmParameters, range: f64) -> Self {
+        let p = nominal.p;
+        let rho = range.max(1.0);
+        let (p1hi, p2hi) = (p[0].abs() * rho, p[1].abs() * rho);
+        let c = (p1hi * p2hi).sqrt();
+        let lo = Theta::from_column_slice(&[p[0].abs() / rho, p[1].abs() / rho, -c, -c, 0.0, 0.0, 0.0, 0.0]);
+        let f = FRICTION_RANGE;
+        let hi = Theta::from_column_slice(&[
+            p1hi, p2hi, c, c, f * nominal.fv[0], f * nominal.fv[1], f * nominal.fc[0], f * nominal.fc[1],
+        ]);
+        ParameterBox { lo, hi }
+    }
+
+    /// Clamp into the box, then scale (p3, p4) radially so that p3² + p4² ≤ (1 − δ) p1 p2:
+    /// M(q) ≻ 0 for every q2 with det M ≥ δ p1 p2.
+    pub fn project(&self, theta: &mut Theta) {
+        for j in 0..NTHETA {
+            theta[j] = theta[j].clamp(self.lo[j], self.hi[j]);
+        }
+        let limit = (1.0 - PD_MARGIN) * theta[0] * theta[1];
+        let r2 = theta[2] * theta[2] + theta[3] * theta[3];
+        if r2 > limit {
+            let s = (limit / r2).sqrt();
+            theta[2] *= s;
+            theta[3] *= s;
+        }
+    }
+
+    /// Half-widths squared: the initial covariance P0 = diag(((hi − lo)/2)²).
+    pub fn p0(&self) -> Theta {
+        (self.hi - self.lo).map(|w| 0.25 * w * w)
+    }
+}
+
+/// θ as the arm parameters of the model.
+pub fn theta_params(theta: &Theta) -> ArmParameters {
+    ArmParameters {
+        p: [theta[0], theta[1], theta[2], theta[3]],
+        fv: Vec2::new(theta[4], theta[5]),
+        fc: Vec2::new(theta[6], theta[7]),
+    }
+}
+
+/// θ of arm parameters with the inertial ones multiplied by `scale`.
+pub fn params_theta(p: &ArmParameters, scale: f64) -> Theta {
+    Theta::from_column_slice(&[
+        p.p[0] * scale, p.p[1] * scale, p.p[2] * scale, p.p[3] * scale, p.fv[0], p.fv[1], p.fc[0], p.fc[1],
+    ])
+}
+
+#[inline]
+fn smooth_sign(v: f64) -> f64 {
+    (v / V_S).clamp(-1.0, 1.0)
+}
+
+/// F̂(v) = fv v + fc sat(v / v_s)
+#[inline]
+pub fn smooth_friction(p: &ArmParameters, v: &Vec2) -> Vec2 {
+    Vec2::new(p.fv[0] * v[0] + p.fc[0] * smooth_sign(v[0]), p.fv[1] * v[1] + p.fc[1] * smooth_sign(v[1]))
+}
+
+/// Y(q, v, a) with M(q) a + C(q, v) v + F̂(v) = Y θ (src/dynamics.rs: m11 = p1 + p2 + 2k,
+/// m12 = p2 + k, m22 = p2, k = p3 cos q2 − p4 sin q2, C v = [−b v2 (2 v1 + v2), b v1²],
+/// b = p3 sin q2 + p4 cos q2).
+pub fn regressor(q2: f64, v: &Vec2, a: &Vec2) -> Regressor {
+    let (s, c) = q2.sin_cos();
+    let w = v[1] * (2.0 * v[0] + v[1]);
+    let v1sq = v[0] * v[0];
+    Regressor::from_row_slice(&[
+        a[0], a[0] + a[1], c * (2.0 * a[0] + a[1]) - s * w, -s * (2.0 * a[0] + a[1]) - c * w, v[0], 0.0, smooth_sign(v[0]), 0.0,
+        0.0, a[0] + a[1], c * a[0] + s * v1sq, -s * a[0] + c * v1sq, 0.0, v[1], 0.0, smooth_sign(v[1]),
+    ])
+}
+
+/// The ESO gain L = A⁻¹ Lp (current-estimator form) for the step h, Lp by Ackermann for a
+/// triple pole at β = e^{−ω_o h}.
+pub fn eso_gain(h: f64, omega_obs: f64) -> Vector3<f64> {
+    let a = Matrix3::new(1.0, h, 0.5 * h * h, 0.0, 1.0, h, 0.0, 0.0, 1.0);
+    let beta = (-omega_obs * h).exp();
+    let shifted = a - Matrix3::identity() * beta;
+    let phi = shifted * shifted * shifted;
+    // observability matrix [C; CA; CA²], C = [1, 0, 0]
+    let o = Matrix3::new(1.0, 0.0, 0.0, 1.0, h, 0.5 * h * h, 1.0, 2.0 * h, 2.0 * h * h);
+    let oinv = o.try_inverse().unwrap_or_else(Matrix3::zeros);
+    let lp = phi * oinv * Vector3::new(0.0, 0.0, 1.0);
+    let ainv = Matrix3::new(1.0, -h, 0.5 * h * h, 0.0, 1.0, -h, 0.0, 0.0, 1.0);
+    ainv * lp
+}
+
+/// The identification filter: H(z) = ((1 − β)/(1 − β z⁻¹))³, β = e^{−ω_f h}, applied to the
+/// measured q and to the applied torque; the filtered q is differentiated by central
+/// differences at k − 1, and the torque paired with it is (τ_{k−2} + τ_{k−1})/2 (the second
+/// difference of q over [t_{k−2}, t_k] sees both held torques equally). No model, no
+/// observer in the loop: the estimate cannot bias itself.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IdFilter {
+    /// The three stages of H on q.
+    pub qf: [Vec2; 3],
+    /// H q at k − 1 and k − 2.
+    pub hist: [Vec2; 2],
+    /// The three stages of H on the averaged torque.
+    pub tf: [Vec2; 3],
+    /// Torque applied over [t_{k−1}, t_k] (the last step) and over [t_{k−2}, t_{k−1}].
+    pub applied: [Vec2; 2],
+    /// Steps since initialization (warm-up), saturating.
+    pub count: f64,
+}
+
+impl IdFilter {
+    /// At rest at q0 with no torque history.
+    pub fn new(q0: Vec2) -> Self {
+        let z = Vec2::zeros();
+        IdFilter { qf: [q0; 3], hist: [q0; 2], tf: [z; 3], applied: [z; 2], count: 0.0 }
+    }
+
+    /// Takes q_k (and the torque applied over [t_{k−1}, t_k], already in `applied[0]`) and
+    /// returns (q2, v, a, τ) at k − 1, all filtered by H.
+    pub fn update(&mut self, q: &Vec2, beta: f64) -> (f64, Vec2, Vec2, Vec2) {
+        let g = 1.0 - beta;
+        self.qf[0] = self.qf[0] * beta + q * g;
+        self.qf[1] = self.qf[1] * beta + self.qf[0] * g;
+        self.qf[2] = self.qf[2] * beta + self.qf[1] * g;
+        let avg = (self.applied[0] + self.applied[1]) * 0.5;
+        self.tf[0] = self.tf[0] * beta + avg * g;
+        self.tf[1] = self.tf[1] * beta + self.tf[0] * g;
+        self.tf[2] = self.tf[2] * beta + self.tf[1] * g;
+        let (now, mid, old) = (self.qf[2], self.hist[0], self.hist[1]);
+        self.hist = [now, mid];
+        self.count = (self.count + 1.0).min(1e9);
+        (mid[1], (now - old), (now - mid * 2.0 + old), self.tf[2])
+    }
+
+    fn write(&self, put: &mut impl FnMut(f64)) {
+        for v in self.qf.iter().chain(&self.hist).chain(&self.tf).chain(&self.applied) {
+            put(v[0]);
+            put(v[1]);
+        }
+        put(self.count);
+    }
+}
+
+/// Everything law 2 carries from step to step (part of the FMU state).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SampledState {
+    /// Predicted ESO state at the current communication point: q̂, v̂, σ̂ per joint.
+    pub q_hat: Vec2,
+    pub v_hat: Vec2,
+    pub sigma_hat: Vec2,
+    pub theta: Theta,
+    pub p: Cov,
+    pub filter: IdFilter,
+}
+
+/// Length of [`SampledState::write`]: 6 + 8 + 36 + 21.
+pub const SAMPLED_STATE_LEN: usize = 6 + NTHETA + NTHETA * (NTHETA + 1) / 2 + 21;
+
+impl SampledState {
+    pub fn new(q0: Vec2, theta0: Theta, p0: &Theta) -> Self {
+        SampledState {
+            q_hat: q0,
+            v_hat: Vec2::zeros(),
+            sigma_hat: Vec2::zeros(),
+            theta: theta0,
+            p: Cov::from_diagonal(p0),
+            filter: IdFilter::new(q0),
+        }
+    }
+
+    pub fn zeros() -> Self {
+        SampledState::new(Vec2::zeros(), Theta::zeros(), &Theta::zeros())
+    }
+
+    pub fn write(&self, out: &mut [f64]) {
+        let mut k = 0;
+        let mut put = |x: f64| {
+            out[k] = x;
+            k += 1;
+        };
+        for v in [&self.q_hat, &self.v_hat, &self.sigma_hat] {
+            put(v[0]);
+            put(v[1]);
+        }
+        self.theta.iter().for_each(|&x| put(x));
+        for i in 0..NTHETA {
+            for j in i..NTHETA {
+                put(self.p[(i, j)]);
+            }
+        }
+        self.filter.write(&mut put);
+    }
+
+    pub fn read(x: &[f64]) -> Result<Self, String> {
+        if x.len() != SAMPLED_STATE_LEN || x.iter().any(|v| !v.is_finite()) {
+            return Err("law 2 state is not finite".into());
+        }
+        let mut s = SampledState::zeros();
+        let mut k = 0;
+        let mut take = || {
+            k += 1;
+            x[k - 1]
+        };
+        let mut vec = || Vec2::new(take(), take());
+        s.q_hat = vec();
+        s.v_hat = vec();
+        s.sigma_hat = vec();
+        let mut k = 6;
+        for j in 0..NTHETA {
+            s.theta[j] = x[k];
+            k += 1;
+        }
+        for i in 0..NTHETA {
+            for j in i..NTHETA {
+                s.p[(i, j)] = x[k];
+                s.p[(j, i)] = x[k];
+                k += 1;
+            }
+        }
+        let mut vec = || {
+            k += 2;
+            Vec2::new(x[k - 2], x[k - 1])
+        };
+        let f = &mut s.filter;
+        f.qf = [vec(), vec(), vec()];
+        f.hist = [vec(), vec()];
+        f.tf = [vec(), vec(), vec()];
+        f.applied = [vec(), vec()];
+        f.count = x[k];
+        Ok(s)
+    }
+}
+
+/// One RLS update of θ̂ and P from the filtered pair (Y_f, τ_f) with the safeguards; returns
+/// whether it updated. `lambda` ∈ (0, 1], `p0` the cap of P's diagonal.
+pub fn rls_update(
+    theta: &mut Theta,
+    p: &mut Cov,
+    y: &Regressor,
+    tau: &Vec2,
+    lambda: f64,
+    opts: &AdaptOptions,
+    bounds: &ParameterBox,
+    p0: &Theta,
+) -> bool {
+    let err = tau - y * *theta;
+    if err.amax() <= opts.dead_zone {
+        return false;
+    }
+    // excitation: the torque the regressor can explain over the parameter range
+    let mut excitation = 0.0f64;
+    for i in 0..2 {
+        let mut s = 0.0;
+        for j in 0..NTHETA {
+            s += p0[j] * y[(i, j)] * y[(i, j)];
+        }
+        excitation = excitation.max(s);
+    }
+    if excitation < opts.excitation * opts.excitation {
+        return false;
+    }
+    let py = *p * y.transpose(); // 8×2
+    let s = nalgebra::Matrix2::identity() * lambda + y * py;
+    let Some(sinv) = s.try_inverse() else { return false };
+    let k = py * sinv; // 8×2
+    let next_theta = *theta + k * err;
+    let mut next_p = *p - k * py.transpose();
+    // forgetting only while P stays below its initial size (no covariance windup)
+    let capped = (0..NTHETA).any(|j| next_p[(j, j)] / lambda > p0[j]);
+    if !capped {
+        next_p /= lambda;
+    }
+    next_p = (next_p + next_p.transpose()) * 0.5;
+    if !(next_theta.iter().all(|x| x.is_finite()) && next_p.iter().all(|x| x.is_finite())) {
+        return false;
+    }
+    *theta = next_theta;
+    bounds.project(theta);
+    *p = next_p;
+    true
+}
+
+/// Reference at t + h by its second-order Taylor expansion (delay compensation).
+pub fn reference_ahead(r: &Reference, h: f64) -> Reference {
+    Reference { q: r.q + r.qd * h + r.qdd * (0.5 * h * h), qd: r.qd + r.qdd * h, qdd: r.qdd }
+}
+
+/// w and τ of the law from an estimate (q̂, v̂, σ̂) and θ̂.
+pub fn sampled_torque(
+    model: &ArmParameters,
+    gains: &SampledGains,
+    q: &Vec2,
+    v: &Vec2,
+    sigma: &Vec2,
+    sigma_max: f64,
+    tau_max: f64,
+    r: &Reference,
+) -> Vec2 {
+    let (kp, kd) = (gains.omega_c * gains.omega_c, 2.0 * gains.omega_c);
+    let s = Vec2::new(sigma[0].clamp(-sigma_max, sigma_max), sigma[1].clamp(-sigma_max, sigma_max));
+    let w = r.qdd + (r.qd - v) * kd + (r.q - q) * kp - s;
+    let m = model.inertia(q[1]);
+    let tau = m.mul(&w) + m.coriolis(v, v) + smooth_friction(model, v);
+    Vec2::new(tau[0].clamp(-tau_max, tau_max), tau[1].clamp(-tau_max, tau_max))
+}
+
+/// ū = M̂(q)⁻¹ [τ − Ĉ(q, v) v − F̂(v)]
+pub fn model_acceleration(model: &ArmParameters, q: &Vec2, v: &Vec2, tau: &Vec2) -> Vec2 {
+    let m = model.inertia(q[1]);
+    m.solve(&(tau - m.coriolis(v, v) - smooth_friction(model, v)))
+}
+
+/// The ESO's measurement update x̄ = x̂ + L (y − q̂), per joint.
+pub fn eso_correct(s: &SampledState, l: &Vector3<f64>, y: &Vec2) -> (Vec2, Vec2, Vec2) {
+    let e = y - s.q_hat;
+    (s.q_hat + e * l[0], s.v_hat + e * l[1], s.sigma_hat + e * l[2])
+}
+
+/// The ESO's time update x̂⁺ = A x̄ + B ū over h.
+pub fn eso_predict(q: &Vec2, v: &Vec2, sigma: &Vec2, u: &Vec2, h: f64) -> (Vec2, Vec2, Vec2) {
+    let acc = u + sigma;
+    (q + v * h + acc * (0.5 * h * h), v + acc * h, *sigma)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn nominal_box() -> ParameterBox {
+        ParameterBox::new(&ArmParameters::NOMINAL, 20.0)
+    }
+
+    #[test]
+    fn projection_keeps_the_inertia_positive_definite() {
+        let b = nominal_box();
+        for raw in [[0.03, 0.003, 0.5, -0.5], [1e-9, 1e-9, 0.01, 0.01], [0.02, 0.002, -0.0069, 0.0069], [5.0, 5.0, 5.0, 5.0]] {
+            let mut th = Theta::from_column_slice(&[raw[0], raw[1], raw[2], raw[3], 0.5, 0.0, 0.7, 0.0]);
+            b.project(&mut th);
+            assert!(th[0] * th[1] - th[2] * th[2] - th[3] * th[3] >= PD_MARGIN * th[0] * th[1] * (1.0 - 1e-12));
+            assert!((0..NTHETA).all(|j| th[j] >= b.lo[j] && th[j] <= b.hi[j]));
+            theta_params(&th).validate().unwrap();
+        }
+        // the true parameters and the inertia scenarios ×0.5 … ×2 are inside and untouched
+        for s in [0.5, 0.7, 1.0, 2.0] {
+            let t = params_theta(&ArmParameters::TRUE, s);
+            let mut u = t;
+            b.project(&mut u);
+            assert_eq!(t, u, "scale {s}");
+        }
+    }
+
+    #[test]
+    fn rls_converges_and_holds_without_excitation() {
+        const N_STEPS: usize = 20000;
+        let truth = params_theta(&ArmParameters::TRUE, 1.0);
+        let b = nominal_box();
+        let p0 = b.p0();
+        let opts = AdaptOptions { adapt: 1, ..AdaptOptions::DEFAULT };
+        let mut th = params_theta(&ArmParameters::NOMINAL, 0.2);
+        let mut p = Cov::from_diagonal(&p0);
+        let lambda = (-1e-3f64 / opts.memory).exp();
+        for k in 0..N_STEPS {
+            let t = k as f64 * 1e-3;
+            let w = 2.0 * std::f64::consts::PI;
+            let q2 = (w * t).sin();
+            let v = Vec2::new(w * (w * t).cos(), w * (1.3 * w * t).cos());
+            let a = Vec2::new(-w * w * (w * t).sin(), -1.3 * w * w * (1.3 * w * t).sin());
+            let y = regressor(q2, &v, &a);
+            rls_update(&mut th, &mut p, &y, &(y * truth), lambda, &opts, &b, &p0);
+        }
+        assert!((th - truth).amax() < 1e-5, "{:?}", th - truth);
+        // zero excitation: nothing changes, bit for bit, however long
+        let (th1, p1) = (th, p);
+        for _ in 0..100_000 {
+            let y = regressor(0.3, &Vec2::zeros(), &Vec2::zeros());
+            assert!(!rls_update(&mut th, &mut p, &y, &Vec2::new(0.2, 0.1), lambda, &opts, &b, &p0));
+        }
+        assert_eq!((th, p), (th1, p1));
+    }
+
+    #[test]
+    fn eso_gain_places_the_poles() {
+        let (h, w) = (1e-3, 300.0);
+        let l = eso_gain(h, w);
+        let a = Matrix3::new(1.0, h, 0.5 * h * h, 0.0, 1.0, h, 0.0, 0.0, 1.0);
+        let c = nalgebra::RowVector3::new(1.0, 0.0, 0.0);
+        let cl = a - a * l * c;
+        let beta = (-w * h).exp();
+        // (z − β)³: trace 3β, det β³
+        assert!((cl.trace() - 3.0 * beta).abs() < 1e-9 && (cl.determinant() - beta.powi(3)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn state_round_trip_is_bitwise() {
+        let mut s = SampledState::new(Vec2::new(0.1, -0.2), params_theta(&ArmParameters::TRUE, 1.0), &nominal_box().p0());
+        s.p[(1, 3)] = 1.25e-7;
+        s.p[(3, 1)] = 1.25e-7;
+        s.filter.tf[2] = Vec2::new(-3.5, 1e-300);
+        s.filter.count = 17.0;
+        let mut buf = [0.0; SAMPLED_STATE_LEN];
+        s.write(&mut buf);
+        assert_eq!(SampledState::read(&buf).unwrap(), s);
+    }
+}
