@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="OftcController" guid="{bc2b0604-7fd0-e303-56e8-1676b57ffb19}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="OftcController" guid="{afcb2893-909e-529b-3219-05f7134cc4c5}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="OftcController" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="rad">
@@ -127,8 +127,8 @@
     <ScalarVariable name="observer_friction" valueReference="0" description="If true, the observer&apos;s H also subtracts the nominal friction F0(p2_hat); false is the paper&apos;s eq. (22)" causality="parameter" variability="fixed">
       <Boolean start="false"/>
     </ScalarVariable>
-    <ScalarVariable name="law" valueReference="0" description="Observer and control law: 0 = the paper&apos;s high-gain observer eq. (22) with OFTC eq. (23); 1 = Khalil&apos;s extended high-gain observer: a third state sigma_hat (dsigma_hat/dt = (h3/epsilon^3)(q - p1_hat), added to dp2_hat/dt) estimates the lumped uncertainty, and tau -= M(q) sat(sigma_hat) cancels it" causality="parameter" variability="fixed">
-      <Integer start="0" min="0" max="1"/>
+    <ScalarVariable name="law" valueReference="0" description="Observer and control law: 0 = the paper&apos;s high-gain observer eq. (22) with OFTC eq. (23); 1 = Khalil&apos;s extended high-gain observer: a third state sigma_hat (dsigma_hat/dt = (h3/epsilon^3)(q - p1_hat), added to dp2_hat/dt) estimates the lumped uncertainty, and tau -= M(q) sat(sigma_hat) cancels it; 2 = sampled-data law for the communication step h: discrete extended-state observer (ZOH-exact, poles exp(-omega_obs h)), computed torque with online identification of p, fv, fc (adapt), delay compensation (delay_steps)" causality="parameter" variability="fixed">
+      <Integer start="0" min="0" max="2"/>
     </ScalarVariable>
     <ScalarVariable name="h3" valueReference="30" description="Extended observer gain h3 (s^3 + h1 s^2 + h2 s + h3 Hurwitz: h1 h2 &gt; h3 &gt; 0; critically damped: h1 = h2 = 3, h3 = 1)" causality="parameter" variability="tunable">
       <Real start="1.0" min="1e-6" max="1000000.0"/>
@@ -154,6 +154,72 @@
     <ScalarVariable name="sigma_hat[2]" valueReference="36" description="Extended observer estimate of the lumped uncertainty of joint 2; 0 unless law = 1" causality="output" variability="continuous">
       <Real unit="rad/s2"/>
     </ScalarVariable>
+    <ScalarVariable name="omega_obs" valueReference="37" description="law 2: discrete ESO bandwidth; its three poles per joint are at exp(-omega_obs h) for the communication step h" causality="parameter" variability="tunable">
+      <Real unit="rad/s" displayUnit="deg/s" start="300.0" min="0.001" max="1000000.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="omega_c" valueReference="38" description="law 2: PD bandwidth, Kp = omega_c^2, Kd = 2 omega_c (acceleration units, through the estimated inertia)" causality="parameter" variability="tunable">
+      <Real unit="rad/s" displayUnit="deg/s" start="50.0" min="0.0" max="100000.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="delay_steps" valueReference="1" description="law 2: steps between computing and applying tau: 0 = Gauss-Seidel master; 1 = Jacobi master (the ESO uses the torque already on its way and tau is computed from the one-step prediction)" causality="parameter" variability="fixed">
+      <Integer start="0" min="0" max="1"/>
+    </ScalarVariable>
+    <ScalarVariable name="adapt" valueReference="2" description="law 2: online identification of p, fv, fc (RLS with forgetting on the filtered regressor, projected): 0 = off (the model is s p_nom, fv_nom, fc_nom), 1 = on" causality="parameter" variability="fixed">
+      <Integer start="0" min="0" max="1"/>
+    </ScalarVariable>
+    <ScalarVariable name="adapt_until" valueReference="39" description="law 2: the estimate is frozen from this time on" causality="parameter" variability="tunable">
+      <Real unit="s" start="1000000000.0" min="-1000000000000.0" max="1000000000000.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="adapt_memory" valueReference="40" description="law 2: forgetting time constant T of the RLS (lambda = exp(-h/T))" causality="parameter" variability="tunable">
+      <Real unit="s" start="2.0" min="0.001" max="1000000000.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="adapt_filter" valueReference="41" description="law 2: pole of the first-order low-pass filter applied to regressor and torque" causality="parameter" variability="tunable">
+      <Real unit="rad/s" displayUnit="deg/s" start="20.0" min="0.001" max="1000000.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="adapt_dead_zone" valueReference="42" description="law 2: no update while the filtered prediction error is below this on both joints" causality="parameter" variability="tunable">
+      <Real unit="N.m" start="0.0" min="0.0" max="1000000.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="adapt_excitation" valueReference="43" description="law 2: no update (and no forgetting) while the filtered regressor could explain less torque than this over the parameter box" causality="parameter" variability="tunable">
+      <Real unit="N.m" start="0.05" min="0.0" max="1000000.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="adapt_range" valueReference="44" description="law 2: parameter box: p1, p2 in [p_nom/r, r p_nom], |p3|, |p4| &lt;= r sqrt(p1_nom p2_nom), friction in [0, 4 nominal]; M_hat kept positive definite (p1 p2 &gt;= (p3^2 + p4^2)/0.95)" causality="parameter" variability="fixed">
+      <Real start="20.0" min="1.0" max="1000000.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="omega_obs0" valueReference="45" description="law 2: start-up ESO bandwidth, ramped linearly to omega_obs over [ramp_start, ramp_start + ramp_time] after initialization" causality="parameter" variability="tunable">
+      <Real unit="rad/s" displayUnit="deg/s" start="100.0" min="0.001" max="1000000.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="omega_c0" valueReference="46" description="law 2: start-up PD bandwidth, ramped to omega_c likewise" causality="parameter" variability="tunable">
+      <Real unit="rad/s" displayUnit="deg/s" start="20.0" min="0.0" max="100000.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="ramp_start" valueReference="47" description="law 2: time after initialization at which the gains start to ramp from the start-up values (0 with ramp_time 0: no start-up phase)" causality="parameter" variability="tunable">
+      <Real unit="s" start="0.0" min="0.0" max="1000000000.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="ramp_time" valueReference="48" description="law 2: duration of the linear gain ramp" causality="parameter" variability="tunable">
+      <Real unit="s" start="0.0" min="0.0" max="1000000000.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="p_hat[1]" valueReference="49" description="law 2: estimate of p1 (0 unless law = 2)" causality="output" variability="continuous">
+      <Real unit="kg.m2"/>
+    </ScalarVariable>
+    <ScalarVariable name="p_hat[2]" valueReference="50" description="law 2: estimate of p2" causality="output" variability="continuous">
+      <Real unit="kg.m2"/>
+    </ScalarVariable>
+    <ScalarVariable name="p_hat[3]" valueReference="51" description="law 2: estimate of p3" causality="output" variability="continuous">
+      <Real unit="kg.m2"/>
+    </ScalarVariable>
+    <ScalarVariable name="p_hat[4]" valueReference="52" description="law 2: estimate of p4" causality="output" variability="continuous">
+      <Real unit="kg.m2"/>
+    </ScalarVariable>
+    <ScalarVariable name="fv_hat[1]" valueReference="53" description="law 2: estimate of fv1" causality="output" variability="continuous">
+      <Real unit="N.m.s/rad"/>
+    </ScalarVariable>
+    <ScalarVariable name="fv_hat[2]" valueReference="54" description="law 2: estimate of fv2" causality="output" variability="continuous">
+      <Real unit="N.m.s/rad"/>
+    </ScalarVariable>
+    <ScalarVariable name="fc_hat[1]" valueReference="55" description="law 2: estimate of fc1" causality="output" variability="continuous">
+      <Real unit="N.m"/>
+    </ScalarVariable>
+    <ScalarVariable name="fc_hat[2]" valueReference="56" description="law 2: estimate of fc2" causality="output" variability="continuous">
+      <Real unit="N.m"/>
+    </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -165,6 +231,14 @@
       <Unknown index="14" dependencies=""/>
       <Unknown index="39" dependencies=""/>
       <Unknown index="40" dependencies=""/>
+      <Unknown index="55" dependencies=""/>
+      <Unknown index="56" dependencies=""/>
+      <Unknown index="57" dependencies=""/>
+      <Unknown index="58" dependencies=""/>
+      <Unknown index="59" dependencies=""/>
+      <Unknown index="60" dependencies=""/>
+      <Unknown index="61" dependencies=""/>
+      <Unknown index="62" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="9" dependencies="1 2 3 5 6 7 8 15 17 19 23 24 25 26 35" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
@@ -175,6 +249,14 @@
       <Unknown index="14" dependencies="" dependenciesKind=""/>
       <Unknown index="39" dependencies="" dependenciesKind=""/>
       <Unknown index="40" dependencies="" dependenciesKind=""/>
+      <Unknown index="55" dependencies="" dependenciesKind=""/>
+      <Unknown index="56" dependencies="" dependenciesKind=""/>
+      <Unknown index="57" dependencies="" dependenciesKind=""/>
+      <Unknown index="58" dependencies="" dependenciesKind=""/>
+      <Unknown index="59" dependencies="" dependenciesKind=""/>
+      <Unknown index="60" dependencies="" dependenciesKind=""/>
+      <Unknown index="61" dependencies="" dependenciesKind=""/>
+      <Unknown index="62" dependencies="" dependenciesKind=""/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

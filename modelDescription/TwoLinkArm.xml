@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="TwoLinkArm" guid="{668a900f-cfd7-6300-1d17-1ef399fd5e25}" description="Planar 2-joint robot arm (inertia coupling, Coriolis, viscous + Coulomb friction, sinusoidal disturbance torque)" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="TwoLinkArm" guid="{f5b2fc8d-77bf-4810-4b1d-08953d2d0d49}" description="Planar 2-joint robot arm (inertia coupling, Coriolis, viscous + Coulomb friction, sinusoidal disturbance torque)" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="TwoLinkArm" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="rad">
@@ -97,6 +97,24 @@
     <ScalarVariable name="internal_step" valueReference="21" description="Longest internal RK4 step; each communication step is split into equal steps no longer than this" causality="parameter" variability="fixed">
       <Real unit="s" start="5e-5" min="1e-8" max="0.01"/>
     </ScalarVariable>
+    <ScalarVariable name="encoder_counts" valueReference="0" description="Encoder resolution: q_meas is the nearest of encoder_counts counts per revolution (0 = ideal sensor)" causality="parameter" variability="fixed">
+      <Integer start="0" min="0" max="1073741824"/>
+    </ScalarVariable>
+    <ScalarVariable name="noise_std[1]" valueReference="22" description="Standard deviation of the Gaussian measurement noise added to q_meas[1] (0 = none)" causality="parameter" variability="fixed">
+      <Real unit="rad" displayUnit="deg" start="0.0" min="0.0" max="1.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="noise_std[2]" valueReference="23" description="Standard deviation of the Gaussian measurement noise added to q_meas[2]" causality="parameter" variability="fixed">
+      <Real unit="rad" displayUnit="deg" start="0.0" min="0.0" max="1.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="noise_seed" valueReference="1" description="Seed of the noise generator (xorshift64*, Box-Muller): the same seed gives the same noise, across reset and FMU-state restore" causality="parameter" variability="fixed">
+      <Integer start="1" min="-2147483648" max="2147483647"/>
+    </ScalarVariable>
+    <ScalarVariable name="q_meas[1]" valueReference="24" description="Measured angle of joint 1 at the end of the last step: q[1] quantized to encoder_counts plus noise (= q[1] with the defaults)" causality="output" variability="continuous">
+      <Real unit="rad" displayUnit="deg"/>
+    </ScalarVariable>
+    <ScalarVariable name="q_meas[2]" valueReference="25" description="Measured angle of joint 2 at the end of the last step (= q[2] with the defaults)" causality="output" variability="continuous">
+      <Real unit="rad" displayUnit="deg"/>
+    </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -104,12 +122,16 @@
       <Unknown index="4" dependencies=""/>
       <Unknown index="5" dependencies=""/>
       <Unknown index="6" dependencies=""/>
+      <Unknown index="27" dependencies=""/>
+      <Unknown index="28" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="3" dependencies="18" dependenciesKind="dependent"/>
       <Unknown index="4" dependencies="19" dependenciesKind="dependent"/>
       <Unknown index="5" dependencies="20" dependenciesKind="dependent"/>
       <Unknown index="6" dependencies="21" dependenciesKind="dependent"/>
+      <Unknown index="27" dependencies="18 23 24 25 26" dependenciesKind="dependent dependent dependent dependent dependent"/>
+      <Unknown index="28" dependencies="19 23 24 25 26" dependenciesKind="dependent dependent dependent dependent dependent"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -1087,20 +1087,36 @@ mod closed_loop {
         }
     }
 
-    /// FNV-1a over the bits of every Real output and the internal state of `m`.
+    /// Outputs declared after the hashes were recorded (issue 10); they are not hashed.
+    const NEWER_OUTPUTS: [&str; 10] = [
+        "q_meas[1]", "q_meas[2]", "p_hat[1]", "p_hat[2]", "p_hat[3]", "p_hat[4]", "fv_hat[1]", "fv_hat[2]", "fc_hat[1]", "fc_hat[2]",
+    ];
+    /// The internal-state length of each model when the hashes were recorded (issue 10 appended
+    /// law 2's state to OftcController's and the encoder's to TwoLinkArm's).
+    fn recorded_state_len(model: &str, len: usize) -> usize {
+        match model {
+            "OftcController" => 8,
+            "TwoLinkArm" => 6,
+            _ => len,
+        }
+    }
+
+    /// FNV-1a over the bits of every Real output and the internal state of `m` (those that
+    /// existed when the hashes were recorded).
     pub fn fold<M: Model>(hash: &mut u64, m: &M) {
         let mut eat = |x: f64| {
             for byte in x.to_bits().to_le_bytes() {
                 *hash = (*hash ^ byte as u64).wrapping_mul(0x0000_0100_0000_01b3);
             }
         };
-        for v in M::VARIABLES.iter().filter(|v| v.causality == Causality::Output) {
+        for v in M::VARIABLES.iter().filter(|v| v.causality == Causality::Output && !NEWER_OUTPUTS.contains(&v.name)) {
             if let Access::Real { get, .. } = v.access {
                 eat(get(m));
             }
         }
         let mut state = vec![0.0; M::INTERNAL_STATE_LEN];
         m.internal_state(&mut state);
+        state.truncate(recorded_state_len(M::MODEL_IDENTIFIER, M::INTERNAL_STATE_LEN));
         state.into_iter().for_each(eat);
     }
 

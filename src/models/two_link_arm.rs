@@ -3,7 +3,7 @@
 use crate::dynamics::{ArmParameters, ArmState, Disturbance, Vec2, integrate_arm};
 use crate::fmi::model::{Model, Unit::*, Variable};
 use crate::models::nonfinite;
-use crate::{real, real_output};
+use crate::{integer_parameter, real, real_output};
 
 #[derive(Clone, Debug)]
 pub struct TwoLinkArm {
@@ -14,6 +14,62 @@ pub struct TwoLinkArm {
     pub qd0: Vec2,
     pub internal_step: f64,
     pub state: ArmState,
+    // --- issue 10: encoder model (opt-in; the defaults give q_meas = q bit for bit) -------
+    pub encoder: Encoder,
+    /// The measured angles at the end of the last step.
+    pub q_meas: Vec2,
+}
+
+/// An angle encoder: the nearest of `counts` counts per revolution (0 = ideal), plus seeded
+/// Gaussian noise of standard deviation `noise_std` (xorshift64* and Box–Muller).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Encoder {
+    pub counts: i32,
+    pub noise_std: Vec2,
+    pub seed: i32,
+    /// Generator state (part of the FMU state).
+    pub rng: u64,
+}
+
+impl Encoder {
+    /// The generator state of a seed (splitmix64; never 0).
+    pub fn seeded(seed: i32) -> u64 {
+        let mut z = (seed as i64 as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        if z == 0 { 1 } else { z }
+    }
+
+    fn next_u64(&mut self) -> u64 {
+        let mut x = self.rng;
+        x ^= x >> 12;
+        x ^= x << 25;
+        x ^= x >> 27;
+        self.rng = x;
+        x.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+
+    /// Uniform in (0, 1].
+    fn uniform(&mut self) -> f64 {
+        ((self.next_u64() >> 11) as f64 + 1.0) * (1.0 / (1u64 << 53) as f64)
+    }
+
+    /// The measurement of q: itself unless an encoder or noise is configured.
+    pub fn measure(&mut self, q: &Vec2) -> Vec2 {
+        let mut y = *q;
+        if self.counts > 0 {
+            let delta = 2.0 * std::f64::consts::PI / self.counts as f64;
+            y = y.map(|x| (x / delta).round() * delta);
+        }
+        if self.noise_std[0] != 0.0 || self.noise_std[1] != 0.0 {
+            let (u1, u2) = (self.uniform(), self.uniform());
+            let r = (-2.0 * u1.ln()).sqrt();
+            let (s, c) = (2.0 * std::f64::consts::PI * u2).sin_cos();
+            y += Vec2::new(self.noise_std[0] * r * c, self.noise_std[1] * r * s);
+        }
+        y
+    }
 }
 
 impl Model for TwoLinkArm {
@@ -58,6 +114,19 @@ impl Model for TwoLinkArm {
         real!("qd0[2]", Parameter, Fixed, Some(RadPerSecond), 0.0, [-1e4, 1e4], |m| m.qd0[1], "Initial velocity of joint 2"),
         real!("internal_step", Parameter, Fixed, Some(Second), 5e-5, [1e-8, 1e-2], |m| m.internal_step,
             "Longest internal RK4 step; each communication step is split into equal steps no longer than this"),
+        // --- issue 10: encoder model; the defaults leave q_meas = q bit for bit ---------------
+        integer_parameter!("encoder_counts", Fixed, 0, [0, 1 << 30], |m| m.encoder.counts,
+            "Encoder resolution: q_meas is the nearest of encoder_counts counts per revolution (0 = ideal sensor)"),
+        real!("noise_std[1]", Parameter, Fixed, Some(Rad), 0.0, [0.0, 1.0], |m| m.encoder.noise_std[0],
+            "Standard deviation of the Gaussian measurement noise added to q_meas[1] (0 = none)"),
+        real!("noise_std[2]", Parameter, Fixed, Some(Rad), 0.0, [0.0, 1.0], |m| m.encoder.noise_std[1],
+            "Standard deviation of the Gaussian measurement noise added to q_meas[2]"),
+        integer_parameter!("noise_seed", Fixed, 1, [i32::MIN, i32::MAX], |m| m.encoder.seed,
+            "Seed of the noise generator (xorshift64*, Box-Muller): the same seed gives the same noise, across reset and FMU-state restore"),
+        real_output!("q_meas[1]", Some(Rad), |m| m.q_meas[0], ["q0[1]", "encoder_counts", "noise_std[1]", "noise_std[2]", "noise_seed"],
+            "Measured angle of joint 1 at the end of the last step: q[1] quantized to encoder_counts plus noise (= q[1] with the defaults)"),
+        real_output!("q_meas[2]", Some(Rad), |m| m.q_meas[1], ["q0[2]", "encoder_counts", "noise_std[1]", "noise_std[2]", "noise_seed"],
+            "Measured angle of joint 2 at the end of the last step (= q[2] with the defaults)"),
     ];
 
     fn blank() -> Self {
@@ -69,6 +138,8 @@ impl Model for TwoLinkArm {
             qd0: Vec2::zeros(),
             internal_step: 1e-5,
             state: ArmState::new(Vec2::zeros(), Vec2::zeros()),
+            encoder: Encoder { counts: 0, noise_std: Vec2::zeros(), seed: 1, rng: 1 },
+            q_meas: Vec2::zeros(),
         }
     }
 
@@ -78,19 +149,28 @@ impl Model for TwoLinkArm {
 
     fn initialize(&mut self, _start_time: f64) -> Result<(), String> {
         self.state = ArmState::new(self.q0, self.qd0);
+        self.encoder.rng = Encoder::seeded(self.encoder.seed);
+        self.q_meas = self.encoder.measure(&self.state.q);
         Ok(())
     }
 
     fn do_step(&mut self, t: f64, h: f64) -> Result<(), String> {
         self.state = integrate_arm(&self.params, &self.disturbance, &self.state, &self.tau, t, h, self.internal_step)?;
+        self.q_meas = self.encoder.measure(&self.state.q);
         Ok(())
     }
 
-    const INTERNAL_STATE_LEN: usize = 6;
+    /// q, qd, the stick flags (6), then q_meas and the noise generator's state as two exact
+    /// 32-bit halves (4).
+    const INTERNAL_STATE_LEN: usize = 10;
 
     fn internal_state(&self, out: &mut [f64]) {
         let s = &self.state;
-        out.copy_from_slice(&[s.q[0], s.q[1], s.qd[0], s.qd[1], s.stuck[0] as u8 as f64, s.stuck[1] as u8 as f64]);
+        let (hi, lo) = ((self.encoder.rng >> 32) as f64, (self.encoder.rng & 0xFFFF_FFFF) as f64);
+        out.copy_from_slice(&[
+            s.q[0], s.q[1], s.qd[0], s.qd[1], s.stuck[0] as u8 as f64, s.stuck[1] as u8 as f64,
+            self.q_meas[0], self.q_meas[1], hi, lo,
+        ]);
     }
 
     fn set_internal_state(&mut self, x: &[f64]) -> Result<(), String> {
@@ -102,7 +182,17 @@ impl Model for TwoLinkArm {
         if (stuck[0] && state.qd[0] != 0.0) || (stuck[1] && state.qd[1] != 0.0) {
             return Err("a stuck joint must have zero velocity".into());
         }
+        let half = |v: f64| {
+            if v >= 0.0 && v < 4294967296.0 && v.fract() == 0.0 { Ok(v as u64) } else { Err(format!("noise generator word {v} is not a 32-bit integer")) }
+        };
+        let rng = half(x[8])? << 32 | half(x[9])?;
+        let q_meas = Vec2::new(x[6], x[7]);
+        nonfinite("q_meas", &q_meas)?;
+        if rng == 0 {
+            return Err("noise generator state 0".into());
+        }
         self.state = state;
+        (self.q_meas, self.encoder.rng) = (q_meas, rng);
         Ok(())
     }
 }

@@ -40,8 +40,12 @@ def run_hash(controller, scheme, fmu_dir):
     return h.hexdigest()
 
 
+# presets added after the redesign, with no "before" to compare with (covered by their own tests)
+NEWER = {"sampled_1ms"}  # tests/python/test_sampled_control.py
+
+
 def test_every_preset_is_covered():
-    assert {k.split("/")[0] for k in BEFORE} == set(scenarios.controller_names())
+    assert {k.split("/")[0] for k in BEFORE} == set(scenarios.controller_names()) - NEWER
 
 
 @pytest.mark.parametrize("scheme", master.SCHEMES)

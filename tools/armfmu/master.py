@@ -116,6 +116,8 @@ def run_closed_loop(
     scheme: str = "gauss-seidel",
     start: float = 0.0,
     times=None,
+    reference=None,
+    measured: bool = False,
 ) -> Result:
     """Co-simulate the controller preset ``controller`` (``scenarios.controller_names()``:
     "oftc", "oftc_friction", "fidc", ...) with TwoLinkArm.
@@ -130,6 +132,10 @@ def run_closed_loop(
     ``stop`` are then its ends, h_k = t_k+1 - t_k; e.g. libcosim's integer-nanosecond grid).
     ``progress``: True prints progress to stderr; a callable is called as
     ``progress(steps_done, n)`` about 100 times per run.
+    ``reference``: optional callable ``reference(t) -> (q, qd, qdd)`` (arrays of shape
+    (len(t), 2)) instead of the paper's sine (the default, bit for bit).
+    ``measured``: True feeds the controller TwoLinkArm's ``q_meas`` (encoder and noise)
+    instead of ``q``; the recorded ``q`` stays the true angle.
     Raises ``CosimError`` (with the FMUs' log and the time reached) if an FMI call fails.
     """
     preset = scenarios.preset(controller)
@@ -157,10 +163,15 @@ def run_closed_loop(
     plant = ctrl = None
     now = start
     k = -1
-    q_ref, qd_ref, qdd_ref = reference(t)
+    q_ref, qd_ref, qdd_ref = (globals()["reference"] if reference is None else reference)(t)
     is_oftc = model == "OftcController"
-    rec = np.zeros((n + 1, 10))  # [qd1, qd2, q1, q2, q_ref(2), qd_ref(2), qdd_ref(2)]
-    rec[:, 4:6], rec[:, 6:8], rec[:, 8:10] = q_ref, qd_ref, qdd_ref
+    # [qd1, qd2, q1, q2, q_ref(2), qd_ref(2), qdd_ref(2)]; measured: [qd1, qd2, q1, q2, q_meas1,
+    # q_meas2, q_ref(2), ...] and OFTC reads its 8 inputs from column 4 on
+    if measured and not is_oftc:
+        raise ValueError("measured=True needs the angles-only controller (OftcController)")
+    rc = 6 if measured else 4
+    rec = np.zeros((n + 1, rc + 6))
+    rec[:, rc:rc + 2], rec[:, rc + 2:rc + 4], rec[:, rc + 4:rc + 6] = q_ref, qd_ref, qdd_ref
     c_out_names = _OFTC_OUT if is_oftc else _FIDC_OUT
     n_cout = len(c_out_names)
     # crec[0] = controller outputs after initialization [tau(t0), hat(t0)];
@@ -171,7 +182,7 @@ def run_closed_loop(
         """Result with the samples up to communication point index ``upto``."""
         m = max(upto, 0)
         return _make_result(controller, scheme, step, stop, t[: m + 1], rec[: m + 1],
-                            crec[: m + 1], is_oftc, time.perf_counter() - wall0, 0.0, [])
+                            crec[: m + 1], is_oftc, time.perf_counter() - wall0, 0.0, [], rc)
 
     def messages():
         return merged_messages(ctrl, plant)
@@ -200,20 +211,22 @@ def run_closed_loop(
         rec_base = rec.ctypes.data
         crec_base = crec.ctypes.data
         row_bytes, crow_bytes = rec.strides[0], crec.strides[0]
-        p_out_vr = plant.vr_array(_PLANT_OUT)
+        p_out_vr = plant.vr_array(_PLANT_OUT + (["q_meas[1]", "q_meas[2]"] if measured else []))
+        n_pout = len(p_out_vr)
         p_tau_vr = plant.vr_array(_TAU)
         c_in_names = _OFTC_IN if is_oftc else _FIDC_IN
         c_in_vr = ctrl.vr_array(c_in_names)
+
         c_out_vr = ctrl.vr_array(c_out_names)
         n_cin = len(c_in_names)
-        in_off = (2 if is_oftc else 0) * rec.strides[1]
+        in_off = (4 if measured else 2 if is_oftc else 0) * rec.strides[1]
 
         def check(slave, fname, status, t_now):
             if status > WARNING:
                 slave.status = status
                 raise CosimError(slave.model, fname, status, t_now, messages(), None)
 
-        check(plant, "fmi2GetReal", plant.get_real_raw(plant.component, ctypes.addressof(p_out_vr), 4, rec_base), start)
+        check(plant, "fmi2GetReal", plant.get_real_raw(plant.component, ctypes.addressof(p_out_vr), n_pout, rec_base), start)
         check(ctrl, "fmi2SetReal", ctrl.set_real_raw(ctrl.component, ctypes.addressof(c_in_vr), n_cin, rec_base + in_off), start)
         check(ctrl, "fmi2GetReal", ctrl.get_real_raw(ctrl.component, ctypes.addressof(c_out_vr), n_cout, crec_base), start)
         check(plant, "fmi2SetReal", plant.set_real_raw(plant.component, ctypes.addressof(p_tau_vr), 2, crec_base), start)
@@ -259,7 +272,7 @@ def run_closed_loop(
             st = p_step(p_comp, now, h, 1)
             if st > 1:
                 check(plant, "fmi2DoStep", st, now)
-            st = p_get(p_comp, p_out_p, 4, oa)
+            st = p_get(p_comp, p_out_p, n_pout, oa)
             if st > 1:
                 check(plant, "fmi2GetReal", st, now)
             if k % report_every == report_every - 1:
@@ -288,14 +301,14 @@ def run_closed_loop(
     for s in (ctrl, plant):
         s.close()
     res = _make_result(controller, scheme, step, stop, t, rec, crec, is_oftc,
-                       time.perf_counter() - wall0, loop_time, msgs)
+                       time.perf_counter() - wall0, loop_time, msgs, rc)
     if scheme == "jacobi":
         # the torque applied over [t_k, t_k+1] was the controller's previous output
         res.tau = crec[:n, 0:2].copy()
     return res
 
 
-def _make_result(controller, scheme, step, stop, t, rec, crec, is_oftc, wall, loop, msgs):
+def _make_result(controller, scheme, step, stop, t, rec, crec, is_oftc, wall, loop, msgs, rc=4):
     m = len(t) - 1
     return Result(
         controller=controller,
@@ -306,9 +319,9 @@ def _make_result(controller, scheme, step, stop, t, rec, crec, is_oftc, wall, lo
         t=t.copy(),
         q=rec[:, 2:4].copy(),
         qd=rec[:, 0:2].copy(),
-        q_ref=rec[:, 4:6].copy(),
-        qd_ref=rec[:, 6:8].copy(),
-        qdd_ref=rec[:, 8:10].copy(),
+        q_ref=rec[:, rc:rc + 2].copy(),
+        qd_ref=rec[:, rc + 2:rc + 4].copy(),
+        qdd_ref=rec[:, rc + 4:rc + 6].copy(),
         tau=crec[1 : m + 1, 0:2].copy(),
         q_hat=crec[:, 2:4].copy() if is_oftc else None,
         qd_hat=crec[:, 4:6].copy() if is_oftc else None,
