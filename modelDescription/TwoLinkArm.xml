@@ -1,5 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="TwoLinkArm" guid="{f5b2fc8d-77bf-4810-4b1d-08953d2d0d49}" description="Planar 2-joint robot arm (inertia coupling, Coriolis, viscous + Coulomb friction, sinusoidal disturbance torque)" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="TwoLinkArm" guid="{e5a8d614-fa78-0645-abcd-96d1c74b903f}" description="Planar 2-joint robot arm (inertia coupling, Coriolis, viscous + Coulomb friction, sinusoidal disturbance torque)" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="4">
+  <ModelExchange modelIdentifier="TwoLinkArm" needsExecutionTool="false" completedIntegratorStepNotNeeded="true" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="true"/>
   <CoSimulation modelIdentifier="TwoLinkArm" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="rad">
@@ -9,6 +10,9 @@
     <Unit name="rad/s">
       <BaseUnit s="-1" rad="1"/>
       <DisplayUnit name="deg/s" factor="57.29577951308232"/>
+    </Unit>
+    <Unit name="rad/s2">
+      <BaseUnit s="-2" rad="1"/>
     </Unit>
     <Unit name="N.m">
       <BaseUnit kg="1" m="2" s="-2"/>
@@ -29,7 +33,7 @@
     <Category name="logStatusError" description="Calls that returned fmi2Error, with the reason"/>
     <Category name="logAll" description="All of the above"/>
   </LogCategories>
-  <DefaultExperiment startTime="0.0" stopTime="10.0" stepSize="5e-5"/>
+  <DefaultExperiment startTime="0.0" stopTime="10.0" tolerance="1e-9" stepSize="5e-5"/>
   <ModelVariables>
     <ScalarVariable name="tau[1]" valueReference="0" description="Control torque on joint 1, held over each communication step" causality="input" variability="continuous">
       <Real unit="N.m" start="0.0" min="-1000000.0" max="1000000.0"/>
@@ -97,41 +101,63 @@
     <ScalarVariable name="internal_step" valueReference="21" description="Longest internal RK4 step; each communication step is split into equal steps no longer than this" causality="parameter" variability="fixed">
       <Real unit="s" start="5e-5" min="1e-8" max="0.01"/>
     </ScalarVariable>
+    <ScalarVariable name="der(q[1])" valueReference="22" description="Derivative of q[1]: qd[1], or 0 while joint 1 is stuck" causality="local" variability="continuous">
+      <Real unit="rad/s" displayUnit="deg/s" derivative="3"/>
+    </ScalarVariable>
+    <ScalarVariable name="der(q[2])" valueReference="23" description="Derivative of q[2]: qd[2], or 0 while joint 2 is stuck" causality="local" variability="continuous">
+      <Real unit="rad/s" displayUnit="deg/s" derivative="4"/>
+    </ScalarVariable>
+    <ScalarVariable name="der(qd[1])" valueReference="24" description="Acceleration of joint 1 from eq. (24) in the current stick/slip modes" causality="local" variability="continuous">
+      <Real unit="rad/s2" derivative="5"/>
+    </ScalarVariable>
+    <ScalarVariable name="der(qd[2])" valueReference="25" description="Acceleration of joint 2 from eq. (24) in the current stick/slip modes" causality="local" variability="continuous">
+      <Real unit="rad/s2" derivative="6"/>
+    </ScalarVariable>
     <ScalarVariable name="encoder_counts" valueReference="0" description="Encoder resolution: q_meas is the nearest of encoder_counts counts per revolution (0 = ideal sensor)" causality="parameter" variability="fixed">
       <Integer start="0" min="0" max="1073741824"/>
     </ScalarVariable>
-    <ScalarVariable name="noise_std[1]" valueReference="22" description="Standard deviation of the Gaussian measurement noise added to q_meas[1] (0 = none)" causality="parameter" variability="fixed">
+    <ScalarVariable name="noise_std[1]" valueReference="26" description="Standard deviation of the Gaussian measurement noise added to q_meas[1] (0 = none)" causality="parameter" variability="fixed">
       <Real unit="rad" displayUnit="deg" start="0.0" min="0.0" max="1.0"/>
     </ScalarVariable>
-    <ScalarVariable name="noise_std[2]" valueReference="23" description="Standard deviation of the Gaussian measurement noise added to q_meas[2]" causality="parameter" variability="fixed">
+    <ScalarVariable name="noise_std[2]" valueReference="27" description="Standard deviation of the Gaussian measurement noise added to q_meas[2]" causality="parameter" variability="fixed">
       <Real unit="rad" displayUnit="deg" start="0.0" min="0.0" max="1.0"/>
     </ScalarVariable>
     <ScalarVariable name="noise_seed" valueReference="1" description="Seed of the noise generator (xorshift64*, Box-Muller): the same seed gives the same noise, across reset and FMU-state restore" causality="parameter" variability="fixed">
       <Integer start="1" min="-2147483648" max="2147483647"/>
     </ScalarVariable>
-    <ScalarVariable name="q_meas[1]" valueReference="24" description="Measured angle of joint 1 at the end of the last step: q[1] quantized to encoder_counts plus noise (= q[1] with the defaults)" causality="output" variability="continuous">
+    <ScalarVariable name="q_meas[1]" valueReference="28" description="Measured angle of joint 1 at the end of the last step: q[1] quantized to encoder_counts plus noise (= q[1] with the defaults)" causality="output" variability="continuous">
       <Real unit="rad" displayUnit="deg"/>
     </ScalarVariable>
-    <ScalarVariable name="q_meas[2]" valueReference="25" description="Measured angle of joint 2 at the end of the last step (= q[2] with the defaults)" causality="output" variability="continuous">
+    <ScalarVariable name="q_meas[2]" valueReference="29" description="Measured angle of joint 2 at the end of the last step (= q[2] with the defaults)" causality="output" variability="continuous">
       <Real unit="rad" displayUnit="deg"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
-      <Unknown index="3" dependencies=""/>
-      <Unknown index="4" dependencies=""/>
-      <Unknown index="5" dependencies=""/>
-      <Unknown index="6" dependencies=""/>
-      <Unknown index="27" dependencies=""/>
-      <Unknown index="28" dependencies=""/>
+      <Unknown index="3" dependencies="3" dependenciesKind="dependent"/>
+      <Unknown index="4" dependencies="4" dependenciesKind="dependent"/>
+      <Unknown index="5" dependencies="5" dependenciesKind="dependent"/>
+      <Unknown index="6" dependencies="6" dependenciesKind="dependent"/>
+      <Unknown index="31" dependencies=""/>
+      <Unknown index="32" dependencies=""/>
     </Outputs>
+    <Derivatives>
+      <Unknown index="23" dependencies="5" dependenciesKind="dependent"/>
+      <Unknown index="24" dependencies="6" dependenciesKind="dependent"/>
+      <Unknown index="25" dependencies="1 2 4 5 6" dependenciesKind="dependent dependent dependent dependent dependent"/>
+      <Unknown index="26" dependencies="1 2 4 5 6" dependenciesKind="dependent dependent dependent dependent dependent"/>
+    </Derivatives>
     <InitialUnknowns>
       <Unknown index="3" dependencies="18" dependenciesKind="dependent"/>
       <Unknown index="4" dependencies="19" dependenciesKind="dependent"/>
       <Unknown index="5" dependencies="20" dependenciesKind="dependent"/>
       <Unknown index="6" dependencies="21" dependenciesKind="dependent"/>
-      <Unknown index="27" dependencies="18 23 24 25 26" dependenciesKind="dependent dependent dependent dependent dependent"/>
-      <Unknown index="28" dependencies="19 23 24 25 26" dependenciesKind="dependent dependent dependent dependent dependent"/>
+      <Unknown index="23" dependencies="20" dependenciesKind="dependent"/>
+      <Unknown index="24" dependencies="21" dependenciesKind="dependent"/>
+      <Unknown index="25" dependencies="1 2 7 8 9 10 11 12 13 14 15 16 17 19 20 21" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
+      <Unknown index="26" dependencies="1 2 7 8 9 10 11 12 13 14 15 16 17 19 20 21" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
+      <Unknown index="31" dependencies="18 27 28 29 30" dependenciesKind="dependent dependent dependent dependent dependent"/>
+      <Unknown index="32" dependencies="19 27 28 29 30" dependenciesKind="dependent dependent dependent dependent dependent"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>
