@@ -1087,36 +1087,65 @@ mod closed_loop {
         }
     }
 
-    /// Outputs declared after the hashes were recorded (issue 10); they are not hashed.
+    /// Outputs declared after the hashes were recorded (issue 10); they are not hashed, but
+    /// [`fold`] checks that the paper's configurations leave them neutral.
     const NEWER_OUTPUTS: [&str; 10] = [
         "q_meas[1]", "q_meas[2]", "p_hat[1]", "p_hat[2]", "p_hat[3]", "p_hat[4]", "fv_hat[1]", "fv_hat[2]", "fc_hat[1]", "fc_hat[2]",
     ];
-    /// The internal-state length of each model when the hashes were recorded (issue 10 appended
-    /// law 2's state to OftcController's and the encoder's to TwoLinkArm's).
-    fn recorded_state_len(model: &str, len: usize) -> usize {
+    /// The Real outputs and internal-state length of each model when the hashes were recorded
+    /// (issue 10 appended law 2's state to OftcController's and the encoder's to TwoLinkArm's).
+    fn recorded(model: &str) -> Option<(usize, usize)> {
         match model {
-            "OftcController" => 8,
-            "TwoLinkArm" => 6,
-            _ => len,
+            "OftcController" => Some((8, 8)),
+            "TwoLinkArm" => Some((4, 6)),
+            _ => None,
         }
     }
 
-    /// FNV-1a over the bits of every Real output and the internal state of `m` (those that
-    /// existed when the hashes were recorded).
-    pub fn fold<M: Model>(hash: &mut u64, m: &M) {
+    /// FNV-1a over the bits of every Real output and the internal state of `m` that existed
+    /// when the hashes were recorded. What was added since is checked instead of hashed:
+    /// q_meas is q bit for bit (ideal encoder, no noise), law 2's outputs are 0, and the rest
+    /// of the internal state (law 2's, the noise generator's) is the same at every call with
+    /// the same `tail` (it does not evolve), so that no addition can hide a paper change.
+    pub fn fold<M: Model>(hash: &mut u64, tail: &mut Option<Vec<f64>>, m: &M) {
         let mut eat = |x: f64| {
             for byte in x.to_bits().to_le_bytes() {
                 *hash = (*hash ^ byte as u64).wrapping_mul(0x0000_0100_0000_01b3);
             }
         };
-        for v in M::VARIABLES.iter().filter(|v| v.causality == Causality::Output && !NEWER_OUTPUTS.contains(&v.name)) {
+        let mut outputs = 0;
+        for v in M::VARIABLES.iter().filter(|v| v.causality == Causality::Output) {
             if let Access::Real { get, .. } = v.access {
-                eat(get(m));
+                if !NEWER_OUTPUTS.contains(&v.name) {
+                    eat(get(m));
+                    outputs += 1;
+                } else if let Some(i) = v.name.strip_prefix("q_meas") {
+                    let q = self::get(m, &format!("q{i}"));
+                    assert_eq!(get(m).to_bits(), q.to_bits(), "{} is not q{i} in a paper configuration", v.name);
+                } else {
+                    assert_eq!(get(m).to_bits(), 0.0f64.to_bits(), "{} is not 0 in a paper configuration", v.name);
+                }
             }
         }
         let mut state = vec![0.0; M::INTERNAL_STATE_LEN];
         m.internal_state(&mut state);
-        state.truncate(recorded_state_len(M::MODEL_IDENTIFIER, M::INTERNAL_STATE_LEN));
+        let (recorded_outputs, recorded_len) = recorded(M::MODEL_IDENTIFIER).unwrap_or((outputs, state.len()));
+        assert_eq!(outputs, recorded_outputs, "{}: hashed outputs", M::MODEL_IDENTIFIER);
+        let mut rest = state.split_off(recorded_len);
+        if M::MODEL_IDENTIFIER == "TwoLinkArm" {
+            // q_meas[1], q_meas[2], then the generator's state
+            assert_eq!([rest[0].to_bits(), rest[1].to_bits()], [state[0].to_bits(), state[1].to_bits()], "q_meas is not q");
+            rest.drain(..2);
+        }
+        match tail {
+            Some(first) => assert_eq!(
+                first.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                rest.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                "{}: state added after the hashes were recorded evolves in a paper configuration",
+                M::MODEL_IDENTIFIER
+            ),
+            None => *tail = Some(rest),
+        }
         state.into_iter().for_each(eat);
     }
 
@@ -1173,8 +1202,9 @@ mod closed_loop {
         ctl.sample(&plant, 0.0);
         ctl.initialize(0.0).unwrap();
         let mut hash = FNV_OFFSET;
-        fold(&mut hash, &ctl);
-        fold(&mut hash, &plant);
+        let (mut ctl_tail, mut plant_tail) = (None, None);
+        fold(&mut hash, &mut ctl_tail, &ctl);
+        fold(&mut hash, &mut plant_tail, &plant);
         for &(t, h) in steps {
             ctl.sample(&plant, t);
             ctl.do_step(t, h).unwrap();
@@ -1182,8 +1212,8 @@ mod closed_loop {
             set(&mut plant, "tau[1]", Value::Real(tau[0]));
             set(&mut plant, "tau[2]", Value::Real(tau[1]));
             plant.do_step(t, h).unwrap();
-            fold(&mut hash, &ctl);
-            fold(&mut hash, &plant);
+            fold(&mut hash, &mut ctl_tail, &ctl);
+            fold(&mut hash, &mut plant_tail, &plant);
         }
         hash
     }
