@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="TwoLinkArm" guid="{e5a8d614-fa78-0645-abcd-96d1c74b903f}" description="Planar 2-joint robot arm (inertia coupling, Coriolis, viscous + Coulomb friction, sinusoidal disturbance torque)" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="4">
+<fmiModelDescription fmiVersion="2.0" modelName="TwoLinkArm" guid="{60b548b0-9e6f-352a-4468-a472a50076cc}" description="Planar 2-joint robot arm (inertia coupling, Coriolis, viscous + Coulomb friction, sinusoidal disturbance torque)" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="4">
   <ModelExchange modelIdentifier="TwoLinkArm" needsExecutionTool="false" completedIntegratorStepNotNeeded="true" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="true"/>
   <CoSimulation modelIdentifier="TwoLinkArm" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
@@ -156,8 +156,8 @@
       <Unknown index="24" dependencies="21" dependenciesKind="dependent"/>
       <Unknown index="25" dependencies="1 2 7 8 9 10 11 12 13 14 15 16 17 19 20 21" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
       <Unknown index="26" dependencies="1 2 7 8 9 10 11 12 13 14 15 16 17 19 20 21" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
-      <Unknown index="31" dependencies="18 27 28 29 30" dependenciesKind="dependent dependent dependent dependent dependent"/>
-      <Unknown index="32" dependencies="19 27 28 29 30" dependenciesKind="dependent dependent dependent dependent dependent"/>
+      <Unknown index="31" dependencies="18 27 28 30" dependenciesKind="dependent dependent dependent dependent"/>
+      <Unknown index="32" dependencies="19 27 29 30" dependenciesKind="dependent dependent dependent dependent"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

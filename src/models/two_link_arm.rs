@@ -138,9 +138,9 @@ impl Model for TwoLinkArm {
             "Standard deviation of the Gaussian measurement noise added to q_meas[2]"),
         integer_parameter!("noise_seed", Fixed, 1, [i32::MIN, i32::MAX], |m| m.encoder.seed,
             "Seed of the noise generator (xorshift64*, Box-Muller): the same seed gives the same noise, across reset and FMU-state restore"),
-        real_output!("q_meas[1]", Some(Rad), |m| m.q_meas[0], ["q0[1]", "encoder_counts", "noise_std[1]", "noise_std[2]", "noise_seed"],
+        real_output!("q_meas[1]", Some(Rad), |m| m.q_meas[0], ["q0[1]", "encoder_counts", "noise_std[1]", "noise_seed"],
             "Measured angle of joint 1 at the end of the last step: q[1] quantized to encoder_counts plus noise (= q[1] with the defaults)"),
-        real_output!("q_meas[2]", Some(Rad), |m| m.q_meas[1], ["q0[2]", "encoder_counts", "noise_std[1]", "noise_std[2]", "noise_seed"],
+        real_output!("q_meas[2]", Some(Rad), |m| m.q_meas[1], ["q0[2]", "encoder_counts", "noise_std[2]", "noise_seed"],
             "Measured angle of joint 2 at the end of the last step (= q[2] with the defaults)"),
     ];
 

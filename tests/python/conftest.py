@@ -48,6 +48,11 @@ CONTRACT = {
         + _vec("qd0", "parameter", [0.0, 0.0], "rad/s")
         # start not prescribed exactly: "small" = 0 < start <= the paper's 50 us step
         + [("internal_step", "parameter", "small", "s", None)]
+        # issue 10: encoder model; the defaults give q_meas = q bit for bit
+        + [("encoder_counts", "parameter", 0, None, "fixed")]
+        + _vec("noise_std", "parameter", [0.0, 0.0], "rad", "fixed")
+        + [("noise_seed", "parameter", 1, None, "fixed")]
+        + _vec("q_meas", "output", [None, None], "rad")
     ),
     "OftcController": (
         _vec("q", "input", [0.0, 0.0], "rad")
@@ -75,6 +80,24 @@ CONTRACT = {
            ("sigma_hat_max", "parameter", 1e9, "rad/s2", "tunable"),
            ("tau_max", "parameter", 1e9, "N.m", "tunable")]
         + _vec("sigma_hat", "output", [None, None], "rad/s2")
+        # issue 10: law 2 (sampled-data output feedback); inactive unless law = 2
+        + [("omega_obs", "parameter", 300.0, "rad/s", "tunable"),
+           ("omega_c", "parameter", 50.0, "rad/s", "tunable"),
+           ("delay_steps", "parameter", 0, None, "fixed"),
+           ("adapt", "parameter", 0, None, "fixed"),
+           ("adapt_until", "parameter", 1e9, "s", "tunable"),
+           ("adapt_memory", "parameter", 2.0, "s", "tunable"),
+           ("adapt_filter", "parameter", 20.0, "rad/s", "tunable"),
+           ("adapt_dead_zone", "parameter", 0.0, "N.m", "tunable"),
+           ("adapt_excitation", "parameter", 0.05, "N.m", "tunable"),
+           ("adapt_range", "parameter", 20.0, None, "fixed"),
+           ("omega_obs0", "parameter", 100.0, "rad/s", "tunable"),
+           ("omega_c0", "parameter", 20.0, "rad/s", "tunable"),
+           ("ramp_start", "parameter", 0.0, "s", "tunable"),
+           ("ramp_time", "parameter", 0.0, "s", "tunable")]
+        + _vec("p_hat", "output", [None] * 4, "kg.m2")
+        + _vec("fv_hat", "output", [None, None], "N.m.s/rad")
+        + _vec("fc_hat", "output", [None, None], "N.m")
     ),
     "FidcController": (
         _vec("q", "input", [0.0, 0.0], "rad")

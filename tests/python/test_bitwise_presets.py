@@ -34,8 +34,8 @@ BEFORE = {
 }
 
 
-def run_hash(controller, scheme, fmu_dir):
-    r = master.run_closed_loop(controller, step=5e-5, stop=STOP, scheme=scheme, fmu_dir=fmu_dir)
+def run_hash(controller, scheme, fmu_dir, step=5e-5):
+    r = master.run_closed_loop(controller, step=step, stop=STOP, scheme=scheme, fmu_dir=fmu_dir)
     h = hashlib.sha256()
     for a in (r.t, r.q, r.qd, r.tau, r.q_hat, r.qd_hat):
         if a is not None:
@@ -43,15 +43,28 @@ def run_hash(controller, scheme, fmu_dir):
     return h.hexdigest()
 
 
-# presets added after the redesign, with no "before" to compare with (covered by their own tests)
-NEWER = {"sampled_1ms"}  # tests/python/test_sampled_control.py
+# Presets added after the redesign (issue 10), with no "before": recorded when they were added, at
+# the communication step they are tuned for; a later change must not move a bit of them either.
+LATER = {
+    "sampled_1ms/gauss-seidel": (1e-3, "564c50377862a867fdcebb9f5036fc6f8b12e925e510361379cd69a209552b58"),
+    "sampled_1ms/jacobi": (1e-3, "1ca7519069a62ee19014a6335e97e1dd79d536825f0e54845ededdd2b8741e67"),
+}
 
 
 def test_every_preset_is_covered():
-    assert {k.split("/")[0] for k in BEFORE} == set(scenarios.controller_names()) - NEWER
+    assert not {k.split("/")[0] for k in BEFORE} & {k.split("/")[0] for k in LATER}
+    assert {k.split("/")[0] for k in (*BEFORE, *LATER)} == set(scenarios.controller_names())
+    assert set(BEFORE) | set(LATER) == {f"{c}/{s}" for c in scenarios.controller_names() for s in master.SCHEMES}
 
 
 @pytest.mark.parametrize("scheme", master.SCHEMES)
 @pytest.mark.parametrize("controller", sorted({k.split("/")[0] for k in BEFORE}))
 def test_preset_run_is_bitwise_unchanged(fmu_dir, controller, scheme):
     assert run_hash(controller, scheme, fmu_dir) == BEFORE[f"{controller}/{scheme}"]
+
+
+@pytest.mark.parametrize("key", sorted(LATER))
+def test_later_preset_run_is_bitwise_unchanged(fmu_dir, key):
+    controller, scheme = key.split("/")
+    step, digest = LATER[key]
+    assert run_hash(controller, scheme, fmu_dir, step) == digest

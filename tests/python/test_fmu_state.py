@@ -303,8 +303,8 @@ def test_corrupt_bytes_are_refused(model):
             if v.type == "Boolean":
                 problems.append(expect_rejected(inst, patched(data, at, "<B", 2), f"{v.name} = 2"))
                 continue
-            if v.type == "Integer":  # i32, outside [min, max]
-                for x in (int(v.max) + 1, int(v.min) - 1):
+            if v.type == "Integer":  # i32, outside [min, max] (none for a full-range i32, e.g. noise_seed)
+                for x in (x for x in (int(v.max) + 1, int(v.min) - 1) if -2**31 <= x < 2**31):
                     problems.append(expect_rejected(inst, patched(data, at, "<i", x), f"{v.name} = {x}"))
                 continue
             for x in (float("nan"), float("inf"), -float("inf"), 1e300, v.max + abs(v.max) + 1, v.min - abs(v.min) - 1):

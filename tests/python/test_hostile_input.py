@@ -44,8 +44,9 @@ COUNT = Counter()
 NEEDS_SETTABLE = ["SetReal(value=NULL)", "SetReal([input, unknown])", "SetReal([input, output])",
                   "SetReal([input = 0.123, input = NaN])"]
 SKIPPED: dict = {}
-# Cases per model (test_hostile_calls_are_rejected_and_lose_nothing).
-CASE_COUNTS = {"TwoLinkArm": 472, "OftcController": 741, "FidcController": 601, "TrajectoryGenerator": 384}
+# Cases per model (test_hostile_calls_are_rejected_and_lose_nothing); issue 10 added the encoder
+# variables (TwoLinkArm) and law 2's (OftcController).
+CASE_COUNTS = {"TwoLinkArm": 508, "OftcController": 1011, "FidcController": 601, "TrajectoryGenerator": 384}
 PER_MODEL: dict = {}
 INSTANTIATE_COUNT = Counter()
 

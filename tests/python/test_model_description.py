@@ -70,7 +70,9 @@ def test_no_unexpected_inputs_or_outputs(model, model_description):
 
 def test_capabilities_and_default_experiment(model_description):
     cs = model_description.coSimulation
-    assert cs is not None and model_description.modelExchange is None
+    assert cs is not None
+    # Model Exchange: TwoLinkArm only (the controllers are sampled-data, Co-Simulation only)
+    assert (model_description.modelExchange is not None) == (model_description.modelName == "TwoLinkArm")
     assert cs.canHandleVariableCommunicationStepSize is True
     assert cs.canNotUseMemoryManagementFunctions is True
     de = model_description.defaultExperiment
@@ -83,11 +85,13 @@ def test_capabilities_and_default_experiment(model_description):
 def test_outputs_have_no_direct_feedthrough(model_description):
     # Outputs after fmi2DoStep are state-derived (the controllers output the torque they held
     # over the step): no output depends directly on an input at the same communication point.
+    # (With Model Exchange, a state output lists itself, the continuous state: still no input.)
     assert model_description.outputs, "no <Outputs> declared"
+    states = {d.variable.derivative.name for d in model_description.derivatives}
     for u in model_description.outputs:
-        assert u.dependencies == [], (
-            f"{u.variable.name}: Outputs dependencies = "
-            f"{None if u.dependencies is None else [d.name for d in u.dependencies]}, expected []")
+        deps = [d.name for d in u.dependencies] if u.dependencies is not None else None
+        allowed = [u.variable.name] if u.variable.name in states else []
+        assert deps in ([], allowed), f"{u.variable.name}: Outputs dependencies = {deps}, expected [] or {allowed}"
 
 
 def test_structured_names_and_identifier(model, fmu_file):

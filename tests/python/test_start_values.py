@@ -37,9 +37,10 @@ def test_start_values_in_initialization_mode(fmu_file, model_description):
         got = read_back(s, list(expected))
         bad = mismatches(expected, got)
         assert not bad, "\n".join(bad)
-        # every variable without a start value is an output (initial="calculated")
+        # every variable without a start value is an output or a local (the Model Exchange
+        # derivatives) (initial="calculated")
         no_start = [v.name for v in model_description.modelVariables
-                    if v.start is None and v.causality != "output"]
+                    if v.start is None and v.causality not in ("output", "local")]
         assert no_start == []
 
 

@@ -225,13 +225,19 @@ class Fuzzer:
             (name or b"").decode("utf-8")
         except UnicodeDecodeError:
             valid_name = False
-        should = kind in ("full", "no-memory") and valid_name and fmu_type == 1 and guid == lib.guid.encode()
+        # Co-Simulation, or Model Exchange where the FMU declares it (TwoLinkArm)
+        me = fmu_type == 0 and lib.md.modelExchange is not None
+        should = kind in ("full", "no-memory") and valid_name and (fmu_type == 1 or me) and guid == lib.guid.encode()
         if bool(c) != should:
             self.violation("fmi2Instantiate " + ("accepted invalid arguments" if c else "refused valid arguments"),
                            name=repr(name), fmu_type=fmu_type, guid_ok=guid == lib.guid.encode(), callbacks=kind)
         if not c and kind in ("full", "no-memory") and not [x for x in sink if x.status == ERROR]:
             self.violation("fmi2Instantiate returned NULL without a logged reason", name=repr(name))
-        if c:
+        if c and fmu_type == 0:  # the fuzzer drives Co-Simulation calls: a Model Exchange instance goes at once
+            inst.c = c
+            self.call(probe, "fmi2FreeInstance", lib.fn["fmi2FreeInstance"], (), "", component=c)
+            fh._SINKS.pop(env, None)
+        elif c:
             inst.c = c
             self.instances_made += 1
             self.live.append(probe)
@@ -370,14 +376,31 @@ class Fuzzer:
     def act_integer_string(self, tr):
         fname = self.pick(["fmi2GetInteger", "fmi2SetInteger", "fmi2GetString", "fmi2SetString"])
         n = self.pick([0, 0, 1, 2])
-        vrs, _ = self.arrays(n, ctypes.c_uint, [self.rng.randrange(0, 5) for _ in range(n)])
+        chosen = [self.rng.randrange(0, 5) for _ in range(n)]
+        vrs, _ = self.arrays(n, ctypes.c_uint, chosen)
         if "String" in fname:
             vals = (c_char_p * max(n, 1))(*([b"s", None][: n] if n else []))
         else:
-            vals = (c_int * max(n, 1))()
+            vals = (c_int * max(n, 1))()  # zeros
         if n and self.rng.random() < 0.1:
             vals = None
         illegal = "a value reference of a type the FMU has none of" if n else None
+        if "Integer" in fname and n:
+            # the Integer parameters (law, encoder_counts, noise_seed, ...) are real targets
+            ints = {v.vr: v for v in tr.lib.vars if v.type == "Integer"}
+            picks = [ints.get(vr) for vr in chosen]
+            if vrs is None or vals is None:
+                illegal = "a NULL array"
+            elif any(v is None for v in picks):
+                illegal = "an unknown Integer value reference"
+            elif fname == "fmi2SetInteger" and any(v.causality == "output" for v in picks):
+                illegal = "a value for an output"
+            elif fname == "fmi2SetInteger" and any(not v.min <= 0 <= v.max for v in picks):
+                illegal = "an out-of-range value"
+            elif fname == "fmi2SetInteger" and tr.state == SC and any(v.variability == "fixed" for v in picks):
+                illegal = "a fixed parameter after initialization"
+            else:
+                illegal = None
         self.simple(tr, fname, (vrs, n, vals), f"n={n}", illegal=illegal)
 
     def handle_choice(self, tr):
