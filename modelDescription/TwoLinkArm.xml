@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="TwoLinkArm" guid="{f1f15131-41c7-5fd5-3b22-f0b62a024264}" description="Planar 2-joint robot arm (inertia coupling, Coriolis, viscous + Coulomb friction, sinusoidal disturbance torque)" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="4">
+<fmiModelDescription fmiVersion="2.0" modelName="TwoLinkArm" guid="{60b548b0-9e6f-352a-4468-a472a50076cc}" description="Planar 2-joint robot arm (inertia coupling, Coriolis, viscous + Coulomb friction, sinusoidal disturbance torque)" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="4">
   <ModelExchange modelIdentifier="TwoLinkArm" needsExecutionTool="false" completedIntegratorStepNotNeeded="true" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="true"/>
   <CoSimulation modelIdentifier="TwoLinkArm" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
@@ -113,6 +113,24 @@
     <ScalarVariable name="der(qd[2])" valueReference="25" description="Acceleration of joint 2 from eq. (24) in the current stick/slip modes" causality="local" variability="continuous">
       <Real unit="rad/s2" derivative="6"/>
     </ScalarVariable>
+    <ScalarVariable name="encoder_counts" valueReference="0" description="Encoder resolution: q_meas is the nearest of encoder_counts counts per revolution (0 = ideal sensor)" causality="parameter" variability="fixed">
+      <Integer start="0" min="0" max="1073741824"/>
+    </ScalarVariable>
+    <ScalarVariable name="noise_std[1]" valueReference="26" description="Standard deviation of the Gaussian measurement noise added to q_meas[1] (0 = none)" causality="parameter" variability="fixed">
+      <Real unit="rad" displayUnit="deg" start="0.0" min="0.0" max="1.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="noise_std[2]" valueReference="27" description="Standard deviation of the Gaussian measurement noise added to q_meas[2]" causality="parameter" variability="fixed">
+      <Real unit="rad" displayUnit="deg" start="0.0" min="0.0" max="1.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="noise_seed" valueReference="1" description="Seed of the noise generator (xorshift64*, Box-Muller): the same seed gives the same noise, across reset and FMU-state restore" causality="parameter" variability="fixed">
+      <Integer start="1" min="-2147483648" max="2147483647"/>
+    </ScalarVariable>
+    <ScalarVariable name="q_meas[1]" valueReference="28" description="Measured angle of joint 1 at the end of the last step: q[1] quantized to encoder_counts plus noise (= q[1] with the defaults)" causality="output" variability="continuous">
+      <Real unit="rad" displayUnit="deg"/>
+    </ScalarVariable>
+    <ScalarVariable name="q_meas[2]" valueReference="29" description="Measured angle of joint 2 at the end of the last step (= q[2] with the defaults)" causality="output" variability="continuous">
+      <Real unit="rad" displayUnit="deg"/>
+    </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -120,6 +138,8 @@
       <Unknown index="4" dependencies="4" dependenciesKind="dependent"/>
       <Unknown index="5" dependencies="5" dependenciesKind="dependent"/>
       <Unknown index="6" dependencies="6" dependenciesKind="dependent"/>
+      <Unknown index="31" dependencies=""/>
+      <Unknown index="32" dependencies=""/>
     </Outputs>
     <Derivatives>
       <Unknown index="23" dependencies="5" dependenciesKind="dependent"/>
@@ -136,6 +156,8 @@
       <Unknown index="24" dependencies="21" dependenciesKind="dependent"/>
       <Unknown index="25" dependencies="1 2 7 8 9 10 11 12 13 14 15 16 17 19 20 21" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
       <Unknown index="26" dependencies="1 2 7 8 9 10 11 12 13 14 15 16 17 19 20 21" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
+      <Unknown index="31" dependencies="18 27 28 30" dependenciesKind="dependent dependent dependent dependent"/>
+      <Unknown index="32" dependencies="19 27 29 30" dependenciesKind="dependent dependent dependent dependent"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -378,14 +378,31 @@ class Fuzzer:
     def act_integer_string(self, tr):
         fname = self.pick(["fmi2GetInteger", "fmi2SetInteger", "fmi2GetString", "fmi2SetString"])
         n = self.pick([0, 0, 1, 2])
-        vrs, _ = self.arrays(n, ctypes.c_uint, [self.rng.randrange(0, 5) for _ in range(n)])
+        chosen = [self.rng.randrange(0, 5) for _ in range(n)]
+        vrs, _ = self.arrays(n, ctypes.c_uint, chosen)
         if "String" in fname:
             vals = (c_char_p * max(n, 1))(*([b"s", None][: n] if n else []))
         else:
-            vals = (c_int * max(n, 1))()
+            vals = (c_int * max(n, 1))()  # zeros
         if n and self.rng.random() < 0.1:
             vals = None
         illegal = "a value reference of a type the FMU has none of" if n else None
+        if "Integer" in fname and n:
+            # the Integer parameters (law, encoder_counts, noise_seed, ...) are real targets
+            ints = {v.vr: v for v in tr.lib.vars if v.type == "Integer"}
+            picks = [ints.get(vr) for vr in chosen]
+            if vrs is None or vals is None:
+                illegal = "a NULL array"
+            elif any(v is None for v in picks):
+                illegal = "an unknown Integer value reference"
+            elif fname == "fmi2SetInteger" and any(v.causality == "output" for v in picks):
+                illegal = "a value for an output"
+            elif fname == "fmi2SetInteger" and any(not v.min <= 0 <= v.max for v in picks):
+                illegal = "an out-of-range value"
+            elif fname == "fmi2SetInteger" and tr.state == SC and any(v.variability == "fixed" for v in picks):
+                illegal = "a fixed parameter after initialization"
+            else:
+                illegal = None
         self.simple(tr, fname, (vrs, n, vals), f"n={n}", illegal=illegal)
 
     def handle_choice(self, tr):
