@@ -344,3 +344,21 @@ fn fmu_states_round_trip_with_the_modes() {
     assert!(model.set_discrete_state(&[f64::NAN, 1.0, 0.0]).is_err());
     let _ = Vec2::zeros();
 }
+
+/// In Model Exchange the encoder output follows the continuous state: q quantized to the
+/// encoder's resolution (no noise: Model Exchange has no sample instants).
+#[test]
+fn model_exchange_q_meas_is_the_quantized_state() {
+    let mut arm: TwoLinkArm = with_start_values();
+    arm.encoder.counts = 4096;
+    arm.encoder.noise_std = Vec2::new(1e-3, 1e-3); // ignored in ME
+    let x = [0.123456, -0.654321, 1.0, -2.0];
+    arm.set_continuous_states(&x).unwrap();
+    let delta = 2.0 * std::f64::consts::PI / 4096.0;
+    for i in 0..2 {
+        assert_eq!(arm.q_meas[i].to_bits(), ((x[i] / delta).round() * delta).to_bits());
+    }
+    arm.encoder.counts = 0;
+    arm.set_continuous_states(&x).unwrap();
+    assert_eq!((arm.q_meas[0], arm.q_meas[1]), (x[0], x[1]));
+}

@@ -59,13 +59,19 @@ impl Encoder {
         ((self.next_u64() >> 11) as f64 + 1.0) * (1.0 / (1u64 << 53) as f64)
     }
 
-    /// The measurement of q: itself unless an encoder or noise is configured.
-    pub fn measure(&mut self, q: &Vec2) -> Vec2 {
-        let mut y = *q;
+    /// q rounded to the encoder's resolution (itself for an ideal sensor).
+    pub fn quantize(&self, q: &Vec2) -> Vec2 {
         if self.counts > 0 {
             let delta = 2.0 * std::f64::consts::PI / self.counts as f64;
-            y = y.map(|x| (x / delta).round() * delta);
+            q.map(|x| (x / delta).round() * delta)
+        } else {
+            *q
         }
+    }
+
+    /// The measurement of q at a sample instant: itself unless an encoder or noise is configured.
+    pub fn measure(&mut self, q: &Vec2) -> Vec2 {
+        let mut y = self.quantize(q);
         if self.noise_std[0] != 0.0 || self.noise_std[1] != 0.0 {
             let (u1, u2) = (self.uniform(), self.uniform());
             let r = (-2.0 * u1.ln()).sqrt();
@@ -139,7 +145,7 @@ impl Model for TwoLinkArm {
         integer_parameter!("noise_seed", Fixed, 1, [i32::MIN, i32::MAX], |m| m.encoder.seed,
             "Seed of the noise generator (xorshift64*, Box-Muller): the same seed gives the same noise, across reset and FMU-state restore"),
         real_output!("q_meas[1]", Some(Rad), |m| m.q_meas[0], ["q0[1]", "encoder_counts", "noise_std[1]", "noise_seed"],
-            "Measured angle of joint 1 at the end of the last step: q[1] quantized to encoder_counts plus noise (= q[1] with the defaults)"),
+            "Measured angle of joint 1 at the end of the last step: q[1] quantized to encoder_counts plus noise (= q[1] with the defaults; in Model Exchange q[1] quantized, without noise)"),
         real_output!("q_meas[2]", Some(Rad), |m| m.q_meas[1], ["q0[2]", "encoder_counts", "noise_std[2]", "noise_seed"],
             "Measured angle of joint 2 at the end of the last step (= q[2] with the defaults)"),
     ];

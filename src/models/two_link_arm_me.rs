@@ -135,6 +135,8 @@ impl ModelExchange for TwoLinkArm {
         }
         self.state.q = Vec2::new(x[0], x[1]);
         self.state.qd = Vec2::new(x[2], x[3]);
+        // Model Exchange has no sample instants: q_meas is the quantized angle, without noise
+        self.q_meas = self.encoder.quantize(&self.state.q);
         Ok(())
     }
 
