@@ -110,9 +110,11 @@ def test_layout_and_schema(ctl):
     assert comps == ["trajectory", "controller", "arm"]
     conns = {(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
              for c in ssd.findall("ssd:System/ssd:Connections/ssd:Connection", ns)}
-    measured = ["q[1]", "q[2]"] + (["qd[1]", "qd[2]"] if ctl == "fidc" else [])
+    # the angles from the arm's encoder output q_meas (= q bit for bit with the defaults)
+    measured = {("arm", f"q_meas[{i}]", "controller", f"q[{i}]") for i in (1, 2)}
+    velocities = ["qd[1]", "qd[2]"] if ctl == "fidc" else []
     refs = ["q_ref[1]", "q_ref[2]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]"]
-    assert conns == ({("arm", v, "controller", v) for v in measured}
+    assert conns == (measured | {("arm", v, "controller", v) for v in velocities}
                      | {("controller", v, "arm", v) for v in ("tau[1]", "tau[2]")}
                      | {("trajectory", v, "controller", v) for v in refs})
     bound = [b.get("source") for b in ssd.findall(".//ssd:Component[@name='controller']/ssd:ParameterBindings/ssd:ParameterBinding", ns)]

@@ -5,7 +5,8 @@
 //! Everything in the `.ssd` comes from the models' declarations
 //! (`robot_arm_fmu::models::*::VARIABLES`): one `ssd:Connector` per input and output with its
 //! kind and type, and the connections by name — every input is connected to the one output
-//! of the same name among the other components (arm `q`/`qd` → controller, controller `tau` →
+//! of the same name among the other components, or its measured twin where one exists (arm
+//! `q_meas`, the encoder output, → controller `q`; arm `qd` → FIDC; controller `tau` →
 //! arm, trajectory `q_ref`/`qd_ref`/`qdd_ref` → controller). The controller binds the
 //! paper's parameter set (`ssd:ParameterBinding` on the component, parameter names without
 //! a prefix: what libcosim applies; fmpy's `simulate_ssp` takes a set with names
@@ -72,19 +73,33 @@ pub struct ComponentSpec {
 /// (startElement, startConnector, endElement, endConnector).
 pub type Connection = (String, String, String, String);
 
+/// The measured twin of a variable name: `q[1]` -> `q_meas[1]` (the arm's encoder output).
+fn measured(name: &str) -> String {
+    match name.split_once('[') {
+        Some((base, rest)) => format!("{base}_meas[{rest}"),
+        None => format!("{name}_meas"),
+    }
+}
+
 /// Every input connected to the unique output of the same name among the other components
-/// (in element order, then connector order). Err if an input has no or several sources.
+/// (in element order, then connector order); where a component has a measured output of that
+/// name (`q_meas[i]` for `q[i]`), the input takes the measurement: a controller reads the
+/// sensor, not the state. Err if an input has no or several sources.
 pub fn connections_by_name(components: &[ComponentSpec]) -> Result<Vec<Connection>, String> {
     let mut out = Vec::new();
     for c in components {
         for input in c.connectors.iter().filter(|k| k.kind == "input") {
-            let sources: Vec<&ComponentSpec> = components
-                .iter()
-                .filter(|o| o.name != c.name)
-                .filter(|o| o.connectors.iter().any(|k| k.kind == "output" && k.name == input.name && k.type_name == input.type_name))
-                .collect();
+            let provides = |o: &ComponentSpec, name: &str| {
+                o.connectors.iter().any(|k| k.kind == "output" && k.name == name && k.type_name == input.type_name)
+            };
+            let meas = measured(&input.name);
+            let others = || components.iter().filter(|o| o.name != c.name);
+            let (source_name, sources): (String, Vec<&ComponentSpec>) = match others().filter(|o| provides(o, &meas)).collect::<Vec<_>>() {
+                m if !m.is_empty() => (meas, m),
+                _ => (input.name.clone(), others().filter(|o| provides(o, &input.name)).collect()),
+            };
             match sources.as_slice() {
-                [s] => out.push((s.name.to_string(), input.name.clone(), c.name.to_string(), input.name.clone())),
+                [s] => out.push((s.name.to_string(), source_name, c.name.to_string(), input.name.clone())),
                 [] => return Err(format!("{}.{}: no output of that name to connect", c.name, input.name)),
                 _ => return Err(format!("{}.{}: more than one output of that name", c.name, input.name)),
             }
@@ -249,7 +264,12 @@ mod tests {
         assert_eq!(oftc.len(), 10);
         assert_eq!(fidc.len(), 12);
         let has = |c: &[Connection], s: &str, v: &str, e: &str| c.iter().any(|(a, b, x, y)| a == s && b == v && x == e && y == v);
-        assert!(has(&oftc, "arm", "q[1]", "controller") && has(&oftc, "controller", "tau[2]", "arm"));
+        let measured = |c: &[Connection], i: u32| {
+            c.iter().any(|(a, b, x, y)| a == "arm" && *b == format!("q_meas[{i}]") && x == "controller" && *y == format!("q[{i}]"))
+        };
+        // the controllers read the encoder output q_meas (= q bit for bit with the arm's defaults)
+        assert!(measured(&oftc, 1) && measured(&oftc, 2) && measured(&fidc, 1) && !has(&oftc, "arm", "q[1]", "controller"));
+        assert!(has(&oftc, "controller", "tau[2]", "arm"));
         assert!(has(&oftc, "trajectory", "qdd_ref[2]", "controller") && !has(&oftc, "arm", "qd[1]", "controller"));
         assert!(has(&fidc, "arm", "qd[2]", "controller"));
     }
