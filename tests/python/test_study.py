@@ -124,14 +124,17 @@ def test_native_and_fmpy_backends_same_bits(cosim, fmu_dir):
 
 def test_killed_worker_study_completes_every_task_once(cluster, tmp_path):
     client = cluster.client
-    tasks = sample_tasks(24, stop=2.0)
+    tasks = sample_tasks(24, stop=5.0)
     pids = client.run(os.getpid)
     victim = sorted(pids.values())[0]
     killed = threading.Event()
     when = {}
 
     def kill():
-        time.sleep(1.0)
+        # mid-study by construction, not by a guessed delay: as soon as the first part is stored
+        deadline = time.monotonic() + 60
+        while not list((tmp_path / "k").glob("part-*.parquet")) and time.monotonic() < deadline:
+            time.sleep(0.005)
         os.kill(victim, signal.SIGKILL)
         when["kill"] = time.monotonic()
         killed.set()
