@@ -182,7 +182,7 @@ impl Model for TwoLinkArm {
         self.state = integrate_arm(&self.params, &self.disturbance, &self.state, &self.tau, t, h, self.internal_step)?;
         self.q_meas = self.encoder.measure(&self.state.q);
         self.hybrid.t = t + h;
-        self.decide_modes();
+        self.hybrid.stale = true; // decided when asked for (der(...), FMU state), not every step
         Ok(())
     }
 
@@ -225,7 +225,7 @@ impl Model for TwoLinkArm {
     const DISCRETE_STATE_LEN: usize = 3;
 
     fn discrete_state(&self, out: &mut [f64]) {
-        self.hybrid.write(out);
+        Hybrid { modes: self.modes(), stale: false, ..self.hybrid }.write(out);
     }
 
     fn set_discrete_state(&mut self, x: &[f64]) -> Result<(), String> {

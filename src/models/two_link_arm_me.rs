@@ -33,11 +33,14 @@ pub const EVENT_INDICATORS: &[(&str, &str)] = &[
 pub struct Hybrid {
     pub t: f64,
     pub modes: [Mode; 2],
+    /// `modes` not decided since the last Co-Simulation step: [`TwoLinkArm::modes`] decides them
+    /// on demand (a CS step needs no modes; deciding them costs a sin and a sincos per step).
+    pub stale: bool,
 }
 
 impl Default for Hybrid {
     fn default() -> Self {
-        Hybrid { t: 0.0, modes: [Mode::Frictionless; 2] }
+        Hybrid { t: 0.0, modes: [Mode::Frictionless; 2], stale: false }
     }
 }
 
@@ -54,7 +57,7 @@ impl Hybrid {
         for i in 0..2 {
             modes[i] = Mode::from_code(x[1 + i]).ok_or_else(|| format!("joint {} mode code {} is not 0, ±1 or 2", i + 1, x[1 + i]))?;
         }
-        Ok(Hybrid { t: x[0], modes })
+        Ok(Hybrid { t: x[0], modes, stale: false })
     }
 }
 
@@ -87,11 +90,21 @@ impl TwoLinkArm {
     /// The modes of the Coulomb law at the current state and time.
     pub(super) fn decide_modes(&mut self) {
         self.hybrid.modes = decide_modes(&self.params, &self.state.q, &self.state.qd, &self.applied());
+        self.hybrid.stale = false;
+    }
+
+    /// The current modes: the discrete state, or decided now after a Co-Simulation step.
+    pub fn modes(&self) -> [Mode; 2] {
+        if self.hybrid.stale {
+            decide_modes(&self.params, &self.state.q, &self.state.qd, &self.applied())
+        } else {
+            self.hybrid.modes
+        }
     }
 
     /// x'[k] in the current modes (k = 0, 1: der(q); 2, 3: der(qd)).
     pub fn state_derivative(&self, k: usize) -> f64 {
-        let modes = &self.hybrid.modes;
+        let modes = &self.modes();
         match k {
             0 | 1 => if modes[k].stuck() { 0.0 } else { self.state.qd[k] },
             _ => acceleration_in_modes(&self.params, &self.state.q, &self.state.qd, &self.applied(), modes)[k - 2],
@@ -100,7 +113,7 @@ impl TwoLinkArm {
 
     /// The full Jacobian ∂(UNKNOWNS)/∂(KNOWNS) in the current modes.
     fn jacobian(&self) -> [[f64; 6]; 8] {
-        let modes = &self.hybrid.modes;
+        let modes = &self.modes();
         let da = acceleration_jacobian(&self.params, &self.state.q, &self.state.qd, modes, &self.applied());
         let mut j = [[0.0; 6]; 8];
         for i in 0..2 {
@@ -151,7 +164,7 @@ impl ModelExchange for TwoLinkArm {
     }
 
     fn event_indicators(&self, z: &mut [f64]) {
-        let modes = &self.hybrid.modes;
+        let modes = &self.modes();
         let lambda = holding_torques(&self.params, &self.state.q, &self.state.qd, &self.applied(), modes);
         for i in 0..2 {
             z[i] = match modes[i] {
@@ -163,7 +176,7 @@ impl ModelExchange for TwoLinkArm {
     }
 
     fn update_discrete_states(&mut self) -> Result<DiscreteUpdate, String> {
-        let old = self.hybrid.modes;
+        let old = self.modes();
         let applied = self.applied();
         let lambda = holding_torques(&self.params, &self.state.q, &self.state.qd, &applied, &old);
         let mut values_changed = false;
@@ -190,7 +203,8 @@ impl ModelExchange for TwoLinkArm {
     }
 
     fn describe_discrete_state(&self) -> String {
-        format!("joint 1 {}, joint 2 {}", describe(self.hybrid.modes[0]), describe(self.hybrid.modes[1]))
+        let modes = self.modes();
+        format!("joint 1 {}, joint 2 {}", describe(modes[0]), describe(modes[1]))
     }
 
     fn directional_derivative(&self, unknowns: &[u32], knowns: &[u32], dv: &[f64], out: &mut [f64]) -> Result<(), String> {
