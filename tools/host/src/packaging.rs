@@ -43,9 +43,41 @@ pub const PLATFORM: &str = "linux64";
 /// `binaries/linux64/<modelIdentifier>.so` and the `*.ssv` files of `presets_dir` as
 /// `resources/presets/`. Entries carry a fixed date so that the same build gives the same
 /// archive.
-pub fn write_fmu<M: Model>(shared_library: &Path, presets_dir: &Path, out_dir: &Path) -> io::Result<PathBuf> {
+/// The glibc baseline users need (manylinux2014): what `tools/package` builds against.
+pub const MAX_GLIBC: (u32, u32) = (2, 17);
+
+/// The newest `GLIBC_x.y` symbol version a shared library names (its dynamic string table
+/// holds one string per version it needs), or None if it names none.
+pub fn newest_glibc(library: &[u8]) -> Option<(u32, u32)> {
+    let tag = b"GLIBC_";
+    let mut newest = None;
+    for i in 0..library.len().saturating_sub(tag.len()) {
+        if &library[i..i + tag.len()] != tag {
+            continue;
+        }
+        let rest = &library[i + tag.len()..];
+        let end = rest.iter().position(|&b| !(b.is_ascii_digit() || b == b'.')).unwrap_or(rest.len());
+        let mut parts = std::str::from_utf8(&rest[..end]).unwrap_or("").split('.').map(|x| x.parse::<u32>());
+        if let (Some(Ok(major)), Some(Ok(minor))) = (parts.next(), parts.next()) {
+            newest = newest.max(Some((major, minor)));
+        }
+    }
+    newest
+}
+
+/// Writes `<out_dir>/<modelIdentifier>.fmu`. `max_glibc`: refuse a library that needs a newer
+/// glibc (a host build instead of the baseline build), `None` to accept any (local profiling).
+pub fn write_fmu<M: Model>(shared_library: &Path, presets_dir: &Path, out_dir: &Path, max_glibc: Option<(u32, u32)>) -> io::Result<PathBuf> {
     let library = std::fs::read(shared_library)
         .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", shared_library.display())))?;
+    if let (Some(max), Some(needs)) = (max_glibc, newest_glibc(&library)) {
+        if needs > max {
+            return Err(io::Error::other(format!(
+                "{} needs glibc {}.{}, newer than the {}.{} baseline users have: build it with tools/package (cargo zigbuild --target x86_64-unknown-linux-gnu.2.17)",
+                shared_library.display(), needs.0, needs.1, max.0, max.1
+            )));
+        }
+    }
     std::fs::create_dir_all(out_dir)?;
     let path = out_dir.join(format!("{}.fmu", M::MODEL_IDENTIFIER));
     let mut zip = ZipWriter::new(File::create(&path)?);
@@ -190,7 +222,7 @@ mod tests {
         let lib = dir.join("libfake.so");
         std::fs::write(&lib, b"not a library").unwrap();
         let presets = Path::new(crate::ssp::DEFAULT_PRESET_DIR).join("oftc_controller/presets");
-        let fmu = write_fmu::<OftcController>(&lib, &presets, &dir).unwrap();
+        let fmu = write_fmu::<OftcController>(&lib, &presets, &dir, Some(MAX_GLIBC)).unwrap();
         let mut zip = zip::ZipArchive::new(File::open(&fmu).unwrap()).unwrap();
         let names: Vec<String> = zip.file_names().map(|n| n.unwrap().into_owned()).collect();
         for f in ["beyond", "extended", "observer_friction", "paper", "tuned"] {
@@ -203,7 +235,22 @@ mod tests {
         let mut html = String::new();
         zip.by_name("documentation/index.html").unwrap().read_to_string(&mut html).unwrap();
         assert!(html.contains("<code>resources/presets/paper.ssv</code></td><td><code>oftc</code>"));
-        assert!(write_fmu::<OftcController>(&lib, &dir.join("nope"), &dir).is_err());
+        assert!(write_fmu::<OftcController>(&lib, &dir.join("nope"), &dir, Some(MAX_GLIBC)).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_library_above_the_glibc_baseline_is_refused() {
+        assert_eq!(newest_glibc(b"\0GLIBC_2.2.5\0GLIBC_2.14\0GLIBC_PRIVATE\0"), Some((2, 14)));
+        assert_eq!(newest_glibc(b"no versions"), None);
+        let dir = std::env::temp_dir().join(format!("robot-arm-host-glibc-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let lib = dir.join("libnew.so");
+        std::fs::write(&lib, b"\0GLIBC_2.2.5\0GLIBC_2.33\0").unwrap();
+        let presets = Path::new(crate::ssp::DEFAULT_PRESET_DIR).join("oftc_controller/presets");
+        let refused = write_fmu::<OftcController>(&lib, &presets, &dir, Some(MAX_GLIBC)).unwrap_err();
+        assert!(refused.to_string().contains("needs glibc 2.33"), "{refused}");
+        assert!(write_fmu::<OftcController>(&lib, &presets, &dir, None).is_ok()); // local profiling copies
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
