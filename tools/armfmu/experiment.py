@@ -202,17 +202,9 @@ def run_rows(configs, args, results, tag):
         print(f"{head}: done in {r.wall_time:.1f} s", file=sys.stderr, flush=True)
         results[key] = r
         m = metrics(r)
-        m["controller"] = key
-        m["label"] = label
         m["peak_obs_qd_err_0_01"] = observer_peak(r)
         m["hf_tau"] = sweep.hf_torque(r) if r.t[-1] > 2.0 + 2 * sweep.SMOOTH_WINDOW else None
-        m["status"] = "ok"
-        m["error"] = None
-        m["preset"] = controller
-        m["parameters"] = dict(scenarios.preset(controller).parameters, **(params or {}))
-        if plant_params:
-            m["plant_parameters"] = plant_params
-        rows.append(m)
+        rows.append(_ok_row(m, key, label, controller, params, plant_params))
     return rows
 
 
@@ -234,16 +226,19 @@ def rows_from_outcomes(configs, args, results, outcomes, tag):
             continue
         results[key] = o["result"]
         m = {k: v for k, v in o["metrics"].items() if k != "growth"}
-        m["controller"] = key
-        m["label"] = label
-        m["status"] = "ok"
-        m["error"] = None
-        m["preset"] = controller
-        m["parameters"] = dict(scenarios.preset(controller).parameters, **(params or {}))
-        if plant_params:
-            m["plant_parameters"] = plant_params
-        rows.append(m)
+        rows.append(_ok_row(m, key, label, controller, params, plant_params))
     return rows
+
+
+def _ok_row(m, key, label, controller, params, plant_params):
+    """A successful run's row: its metrics ``m`` and what identifies the run (the same keys in the
+    serial and the cluster job)."""
+    m = dict(m)
+    m.update(controller=key, label=label, status="ok", error=None, preset=controller,
+             parameters=dict(scenarios.preset(controller).parameters, **(params or {})))
+    if plant_params:
+        m["plant_parameters"] = plant_params
+    return m
 
 
 def _task(controller, args, params=None, plant_params=None, step=None, scheme="gauss-seidel"):

@@ -65,7 +65,8 @@ pub struct ParameterSet {
     pub parameters: Vec<Parameter>,
 }
 
-fn attribute(e: &BytesStart<'_>, key: &str) -> Result<Option<String>, String> {
+/// The unescaped value of attribute `key` (by local name, namespace prefix ignored).
+pub(crate) fn attribute(e: &BytesStart<'_>, key: &str) -> Result<Option<String>, String> {
     for a in e.attributes() {
         let a = a.map_err(|e| e.to_string())?;
         let local = a.key.local_name();

@@ -44,12 +44,11 @@ use std::path::{Component as PathPart, Path, PathBuf};
 use std::time::Instant;
 
 use quick_xml::Reader;
-use quick_xml::escape::unescape;
 use quick_xml::events::{BytesStart, Event};
 
 use crate::importer::{Error, Fmu, Instance, VarType};
 use crate::runner::{self, CONTROLLER_MODELS, Metrics, PLANT_MODEL, Row, Scheme, Setting, StartValue};
-use crate::ssp::{ParameterSet, Value};
+use crate::ssp::{ParameterSet, Value, attribute as attr};
 
 /// A connector of a component in the `.ssd`.
 #[derive(Clone, Debug, PartialEq)]
@@ -87,18 +86,6 @@ pub struct Ssd {
     pub system_bindings: Vec<String>,
     pub start: Option<f64>,
     pub stop: Option<f64>,
-}
-
-fn attr(e: &BytesStart<'_>, key: &str) -> Result<Option<String>, String> {
-    for a in e.attributes() {
-        let a = a.map_err(|e| e.to_string())?;
-        let local = a.key.local_name();
-        let k: &str = local.as_ref();
-        if k == key {
-            return Ok(Some(unescape(&a.value).map_err(|e| e.to_string())?.into_owned()));
-        }
-    }
-    Ok(None)
 }
 
 fn need(e: &BytesStart<'_>, key: &str, what: &str) -> Result<String, String> {
