@@ -181,7 +181,7 @@ state at t+h.</li>
 sampled-data loop with no delay. A Jacobi master (both FMUs step with the other's previous outputs) adds one step of
 delay.</li>
 <li>The loops are stiff through the held torque: use communication steps of about 50&nbsp;&micro;s (FIDC) to
-100&nbsp;&micro;s (OFTC) or smaller. At 1&nbsp;ms the loop goes unstable.</li>
+100&nbsp;&micro;s (OFTC, laws 0 and 1) or smaller; at 1&nbsp;ms those loops go unstable. OftcController's law 2 (preset <code>sampled_1ms</code>) is designed for 1&nbsp;ms steps.</li>
 <li>A step whose result would be non-finite or absurd returns <code>fmi2Error</code> with the reason in the log and
 leaves the outputs of the last good step in place.</li>
 </ul>
