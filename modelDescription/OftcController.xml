@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="OftcController" guid="{afcb2893-909e-529b-3219-05f7134cc4c5}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="OftcController" guid="{9c576a93-c001-7757-a3a0-e5721ff80288}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="OftcController" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="rad">
@@ -190,10 +190,10 @@
     <ScalarVariable name="omega_c0" valueReference="46" description="law 2: start-up PD bandwidth, ramped to omega_c likewise" causality="parameter" variability="tunable">
       <Real unit="rad/s" displayUnit="deg/s" start="20.0" min="0.0" max="100000.0"/>
     </ScalarVariable>
-    <ScalarVariable name="ramp_start" valueReference="47" description="law 2: time after initialization at which the gains start to ramp from the start-up values (0 with ramp_time 0: no start-up phase)" causality="parameter" variability="tunable">
+    <ScalarVariable name="ramp_start" valueReference="47" description="law 2: time after initialization at which the gains start to ramp from the start-up values, and the loop&apos;s model from the start model (model_inertia_scale p_nom, nominal friction) to the estimate (0 with ramp_time 0: no start-up phase)" causality="parameter" variability="tunable">
       <Real unit="s" start="0.0" min="0.0" max="1000000000.0"/>
     </ScalarVariable>
-    <ScalarVariable name="ramp_time" valueReference="48" description="law 2: duration of the linear gain ramp" causality="parameter" variability="tunable">
+    <ScalarVariable name="ramp_time" valueReference="48" description="law 2: duration of the linear ramp of gains and model" causality="parameter" variability="tunable">
       <Real unit="s" start="0.0" min="0.0" max="1000000000.0"/>
     </ScalarVariable>
     <ScalarVariable name="p_hat[1]" valueReference="49" description="law 2: estimate of p1 (0 unless law = 2)" causality="output" variability="continuous">

@@ -36,6 +36,19 @@
 //! excitation (Σ_j P0_jj Y_f,ij² ≥ e_min²), covariance capped at P0, projection onto a box
 //! around p_nom and onto p1 p2 ≥ (p3² + p4²)/(1 − δ) (M̂ positive definite with margin δ);
 //! off (`adapt` = 0) or frozen after `adapt_until`.
+//!
+//! Start-up: the estimate enters the loop gradually. With f the start-up ramp ([`SampledGains::ramp`],
+//! 0 until `ramp_start`, 1 from `ramp_start + ramp_time`) the gains go from (ω_o0, ω_c0) to (ω_o, ω_c)
+//! and the loop's model from the start model θ0 (`model_inertia_scale` × p_nom, nominal friction) to θ̂:
+//!
+//! ```text
+//! θ_loop = θ0 + f (θ̂ − θ0)
+//! ```
+//!
+//! M(q; θ) is linear in θ, so M̂_loop is a convex combination of two positive-definite matrices.
+//! Until f > 0 the loop runs on θ0 with the start-up gains, whose window of loop gains
+//! λ(M⁻¹ M̂) is wide (low ω_c0, ω_o0 ≫ ω_c0) while the estimator learns from the arm's motion;
+//! the first, poorly conditioned estimates never reach the torque.
 
 use super::Reference;
 use crate::dynamics::{ArmParameters, Vec2};
@@ -71,13 +84,19 @@ pub struct SampledGains {
 }
 
 impl SampledGains {
-    /// The gains `elapsed` seconds after initialization.
-    pub fn at(&self, elapsed: f64) -> SampledGains {
-        let f = if elapsed >= self.ramp_start + self.ramp_time {
+    /// The start-up phase's progress `elapsed` seconds after initialization: 0 before
+    /// `ramp_start`, 1 from `ramp_start + ramp_time` on, linear in between.
+    pub fn ramp(&self, elapsed: f64) -> f64 {
+        if elapsed >= self.ramp_start + self.ramp_time {
             1.0
         } else {
             ((elapsed - self.ramp_start) / self.ramp_time).clamp(0.0, 1.0)
-        };
+        }
+    }
+
+    /// The gains `elapsed` seconds after initialization.
+    pub fn at(&self, elapsed: f64) -> SampledGains {
+        let f = self.ramp(elapsed);
         if f == 1.0 {
             return *self;
         }
@@ -503,6 +522,20 @@ mod tests {
             assert!(!rls_update(&mut th, &mut p, &y, &Vec2::new(0.2, 0.1), lambda, &opts, &b, &p0));
         }
         assert_eq!((th, p), (th1, p1));
+    }
+
+    #[test]
+    fn start_up_ramp_runs_from_zero_to_one() {
+        let g = SampledGains {
+            omega_obs: 400.0, omega_c: 60.0, delay_steps: 0, omega_obs0: 100.0, omega_c0: 6.0, ramp_start: 1.0, ramp_time: 0.5,
+        };
+        assert_eq!([g.ramp(0.0), g.ramp(1.0), g.ramp(1.25), g.ramp(1.5), g.ramp(9.0)], [0.0, 0.0, 0.5, 1.0, 1.0]);
+        assert_eq!((g.at(0.3).omega_obs, g.at(0.3).omega_c), (100.0, 6.0));
+        assert_eq!((g.at(1.25).omega_obs, g.at(1.25).omega_c), (250.0, 33.0));
+        assert_eq!(g.at(2.0), g);
+        // no start-up phase: the final gains (and the estimate) from the first step
+        let none = SampledGains { ramp_start: 0.0, ramp_time: 0.0, ..g };
+        assert_eq!(none.ramp(0.0), 1.0);
     }
 
     #[test]

@@ -81,10 +81,11 @@ impl OftcController {
     /// prediction and the reference at t_k+1 (delay_steps = 1); the ESO's time update with
     /// the torque applied over [t_k, t_k+1]; then the estimator. On Err nothing is changed.
     fn act_sampled(&mut self, action: Action) -> Result<(), String> {
-        let g = self.sampled_gains.at(self.sampled.filter.count * match action {
+        let elapsed = self.sampled.filter.count * match action {
             Action::Step { h, .. } => h,
             Action::Initialize => 0.0,
-        });
+        };
+        let g = self.sampled_gains.at(elapsed);
         let lim = (self.options.sigma_hat_max, self.options.tau_max);
         let Action::Step { t, h } = action else {
             let bounds = ParameterBox::new(&self.nominal, self.adapt.range);
@@ -98,7 +99,16 @@ impl OftcController {
             return Ok(());
         };
         let mut st = self.sampled;
-        let model = theta_params(&st.theta);
+        // the loop's model moves from the start model to the estimate with the gains
+        let bounds = ParameterBox::new(&self.nominal, self.adapt.range);
+        let f = self.sampled_gains.ramp(elapsed);
+        let model = if f == 1.0 {
+            theta_params(&st.theta)
+        } else {
+            let mut theta0 = params_theta(&self.nominal, self.model_inertia_scale);
+            bounds.project(&mut theta0);
+            theta_params(&(theta0 + (st.theta - theta0) * f))
+        };
         let l = sampled::eso_gain(h, g.omega_obs);
         let (qb, vb, sb) = sampled::eso_correct(&st, &l, &self.q);
         let (applied, tau) = if g.delay_steps == 0 {
@@ -123,7 +133,6 @@ impl OftcController {
         let warm = st.filter.count * self.adapt.omega_f * h >= 10.0;
         if self.adapt.adapt == 1 && t < self.adapt.until && warm && h > 0.0 {
             let y = sampled::regressor(q2, &(dq * (0.5 / h)), &(ddq * (1.0 / (h * h))));
-            let bounds = ParameterBox::new(&self.nominal, self.adapt.range);
             let lambda = (-h / self.adapt.memory).exp();
             sampled::rls_update(&mut st.theta, &mut st.p, &y, &tau_f, lambda, &self.adapt, &bounds, &bounds.p0());
         }
@@ -243,9 +252,9 @@ impl Model for OftcController {
         real!("omega_c0", Parameter, Tunable, Some(RadPerSecond), 20.0, [0.0, 1e5], |m| m.sampled_gains.omega_c0,
             "law 2: start-up PD bandwidth, ramped to omega_c likewise"),
         real!("ramp_start", Parameter, Tunable, Some(Second), 0.0, [0.0, 1e9], |m| m.sampled_gains.ramp_start,
-            "law 2: time after initialization at which the gains start to ramp from the start-up values (0 with ramp_time 0: no start-up phase)"),
+            "law 2: time after initialization at which the gains start to ramp from the start-up values, and the loop's model from the start model (model_inertia_scale p_nom, nominal friction) to the estimate (0 with ramp_time 0: no start-up phase)"),
         real!("ramp_time", Parameter, Tunable, Some(Second), 0.0, [0.0, 1e9], |m| m.sampled_gains.ramp_time,
-            "law 2: duration of the linear gain ramp"),
+            "law 2: duration of the linear ramp of gains and model"),
         real_output!("p_hat[1]", Some(KilogramMetreSquared), |m| m.sampled.theta[0], [], "law 2: estimate of p1 (0 unless law = 2)"),
         real_output!("p_hat[2]", Some(KilogramMetreSquared), |m| m.sampled.theta[1], [], "law 2: estimate of p2"),
         real_output!("p_hat[3]", Some(KilogramMetreSquared), |m| m.sampled.theta[2], [], "law 2: estimate of p3"),

@@ -45,9 +45,11 @@ def run_hash(controller, scheme, fmu_dir, step=5e-5):
 
 # Presets added after the redesign (issue 10), with no "before": recorded when they were added, at
 # the communication step they are tuned for; a later change must not move a bit of them either.
+# sampled_1ms re-recorded once, when law 2's start-up was redesigned (the estimate enters the loop
+# with the gain ramp) and the preset retuned (issue 10).
 LATER = {
-    "sampled_1ms/gauss-seidel": (1e-3, "564c50377862a867fdcebb9f5036fc6f8b12e925e510361379cd69a209552b58"),
-    "sampled_1ms/jacobi": (1e-3, "1ca7519069a62ee19014a6335e97e1dd79d536825f0e54845ededdd2b8741e67"),
+    "sampled_1ms/gauss-seidel": (1e-3, "9c1116571f8fa9cae4aa484121e1de20ce560a0d628f4963ce3ee5c4ff988606"),
+    "sampled_1ms/jacobi": (1e-3, "8d565f47e89a3f7f2be0614dde5ea38f5196b0662c1f16a9e47487be1cd491a0"),
 }
 
 

@@ -4,26 +4,78 @@ TwoLinkArm's encoder outputs (issue 10)."""
 import numpy as np
 import pytest
 
-from armfmu import robustness
+from armfmu import robustness, scenarios
 from armfmu.fmi import Slave
 from armfmu.master import run_alone, run_closed_loop
 from armfmu.paths import fmu_path
 
 
 @pytest.mark.parametrize("scheme", ["gauss-seidel", "jacobi"])
-def test_sampled_1ms_nominal_beats_fidc_at_50us(fmu_dir, scheme):
-    r = robustness.cell("sampled_1ms", scheme, 1e-3, "nominal", fmu_dir=fmu_dir)
+def test_sampled_1ms_nominal_beats_fidc_at_50us_in_fmpy(fmu_dir, scheme):
+    r = robustness.cell("sampled_1ms", scheme, 1e-3, "nominal", backend="fmpy", fmu_dir=fmu_dir)
     assert "failed" not in r, r
-    # measured 0.42/0.28 (Gauss-Seidel), 0.49/0.33 (Jacobi) of FIDC's error at 50 us
-    assert max(r["ratio_to_fidc"]) < 0.7, r
-    assert max(r["hf_tau"]) < 0.5 and max(r["peak_tau_after_0_1"]) < 30.0, r
+    # measured (docs/results.md): 0.76/0.85 of FIDC's error at 50 us (Gauss-Seidel), 0.50/0.41 (Jacobi)
+    assert max(r["ratio_to_fidc"]) < 0.95, r
+    assert max(r["hf_tau"]) < 0.2 and max(r["peak_tau_after_0_1"]) < 30.0, r
 
 
-@pytest.mark.xfail(strict=True, reason="measured: inertia x0.5 under Jacobi falls into a torque limit cycle "
-                   "(5x / 12x FIDC, HF tau 8 N.m) with sampled_1ms; not reached (report of issue 10)")
-def test_inertia_half_jacobi_tracks(fmu_dir):
-    r = robustness.cell("sampled_1ms", "jacobi", 1e-3, "inertia x0.5", fmu_dir=fmu_dir)
-    assert "failed" not in r and max(r["ratio_to_fidc"]) < 2.0 and max(r["hf_tau"]) < 1.0, r
+def test_inertia_half_jacobi_tracks_in_fmpy(fmu_dir):
+    r = robustness.cell("sampled_1ms", "jacobi", 1e-3, "inertia x0.5", backend="fmpy", fmu_dir=fmu_dir)
+    # measured 0.37/0.50 of FIDC's error, HF tau 0.03 N.m, peak 11 N.m
+    assert "failed" not in r and max(r["ratio_to_fidc"]) < 0.8 and max(r["hf_tau"]) < 0.2, r
+    assert max(r["peak_tau_after_0_1"]) < 30.0, r
+
+
+@pytest.mark.parametrize("scheme,plant", [("jacobi", "nominal"), ("gauss-seidel", "encoder 2^12 + noise 1e-4"),
+                                          ("jacobi", "point-to-point with hold")])
+def test_native_ssp_cell_equals_the_fmpy_loop(fmu_dir, scheme, plant):
+    """The matrix runs the SSP in the native runner; the same cell in fmpy gives the same angles."""
+    a = robustness.cell("sampled_1ms", scheme, 1e-3, plant)
+    b = robustness.cell("sampled_1ms", scheme, 1e-3, plant, backend="fmpy", fmu_dir=fmu_dir)
+    assert "failed" not in a and "failed" not in b, (a, b)
+    assert a["rms_e_2_10"] == b["rms_e_2_10"], (a, b)
+
+
+def test_goal_of_issue_10_at_1ms_both_masters():
+    """sampled_1ms at 1 ms: every plant scenario, the 2^16 encoder and the hold under both
+    masters, against FIDC's own cells at 50 us (the matrix measures them again)."""
+    rows = robustness.matrix(presets=["sampled_1ms"], steps=[1e-3])
+    fidc = {r["plant"]: r for r in rows if r["preset"] == "fidc"}
+    for plant, ref in robustness.FIDC_50US.items():
+        assert np.allclose(fidc[plant]["rms_e_2_10"], ref, rtol=5e-3), (plant, fidc[plant]["rms_e_2_10"])
+    goal = robustness.goal(rows)
+    assert len(goal) == 2 * len(robustness.PLANTS)
+    missed = [g for g in goal if not g[2]]
+    assert not missed, missed
+    # the smallest margin measured is 1.02 (2^12 counts + noise, HF tau; no goal of its own);
+    # the goal's cells have at least 1.08
+    assert min(g[3] for g in goal if g[1] != "encoder 2^12 + noise 1e-4") > 1.05, goal
+    # the hold: the estimates stay in the parameter box and (almost) put over 7-10 s; measured: not
+    # a bit under Gauss-Seidel (no excitation, no update), <= 1.7 % of the box under Jacobi
+    pre = scenarios.preset("sampled_1ms").parameters
+    nom = [pre[f"p_nom[{i}]"] for i in (1, 2, 3, 4)] + [pre["fv_nom[1]"], pre["fv_nom[2]"], pre["fc_nom[1]"], pre["fc_nom[2]"]]
+    rng = 20.0  # adapt_range's default (src/control/sampled.rs ParameterBox)
+    c = (rng * nom[0] * rng * nom[1]) ** 0.5
+    lo = [nom[0] / rng, nom[1] / rng, -c, -c, 0, 0, 0, 0]
+    hi = [rng * nom[0], rng * nom[1], c, c] + [4 * x for x in nom[4:]]
+    for r in (r for r in rows if r["plant"] == robustness.HOLD and r["preset"] == "sampled_1ms"):
+        assert all(lo[j] <= x <= hi[j] for j, x in enumerate(r["estimates_end"])), r
+        drift = [d / (hi[j] - lo[j]) for j, d in enumerate(r["estimates_spread_7_10"])]
+        assert max(drift) < (1e-12 if r["scheme"] == "gauss-seidel" else 0.03), (r["scheme"], drift)
+
+
+def test_goal_flags_a_miss():
+    """goal() is a check that can fail: a cell worse than FIDC, a limit cycle, a divergence."""
+    base = {"preset": "sampled_1ms", "step": 1e-3, "scheme": "jacobi", "peak_tau_after_0_1": [10.0, 5.0]}
+    rows = [dict(base, plant="nominal", ratio_to_fidc=[1.3, 0.5], hf_tau=[0.1, 0.1]),
+            dict(base, plant="friction x2", ratio_to_fidc=[0.5, 0.5], hf_tau=[2.0, 0.1]),
+            dict(base, plant="inertia x2", failed="tau[1] = NaN"),
+            dict(base, plant="inertia x0.7", ratio_to_fidc=[0.5, 0.25], hf_tau=[0.1, 0.1])]
+    got = {g[1]: g for g in robustness.goal(rows)}
+    assert not got["nominal"][2] and got["nominal"][4] == "RMS e <= FIDC's"
+    assert not got["friction x2"][2] and got["friction x2"][4] == "HF tau <= 1 N.m"
+    assert not got["inertia x2"][2]
+    assert got["inertia x0.7"][2] and got["inertia x0.7"][3] == 2.0
 
 
 def _q_meas(fmu_dir, params, n=200, h=1e-3):

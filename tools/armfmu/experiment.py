@@ -7,11 +7,13 @@ beyond-the-paper configurations of OftcController (docs/results.md), and the abl
 figures fig2_tracking.png, fig3_velocity_error.png, fig4_tracking_error.png, fig5_torque.png;
 the robustness runs (changed plant); then the communication-step sweep (armfmu.sweep:
 sweep.json, sweep.csv, sweep.png) and the comparison with the independent scipy integration
-(armfmu.verify: verification.json). Controllers are the presets of fmu/*_controller/presets,
-the changed plants the scenarios of fmu/two_link_arm/presets (armfmu.scenarios).
+(armfmu.verify: verification.json), and the robustness matrix of every preset over masters, steps
+and plants (armfmu.robustness: metrics.json "robustness_matrix", robustness_matrix.png).
+Controllers are the presets of fmu/*_controller/presets, the changed plants the scenarios of
+fmu/two_link_arm/presets (armfmu.scenarios).
 
 Usage: python -m armfmu.experiment [--out DIR] [--step H] [--stop T] [--fmu-dir DIR]
-                                   [--no-figures] [--no-sweep] [--no-verify] [--paper-only]
+                                   [--no-figures] [--no-sweep] [--no-verify] [--no-matrix] [--paper-only]
                                    [--workers N] [--scheduler ADDRESS] [--backend native|fmpy]
 Every run (and the six independent integrations of the verification) goes to a dask
 LocalCluster of ``--workers`` processes (default 2) through armfmu.study, with the native
@@ -37,7 +39,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 import numpy as np  # noqa: E402
 
-from . import plots, scenarios, study, sweep  # noqa: E402
+from . import plots, robustness, scenarios, study, sweep  # noqa: E402
 from .fmi import CosimError, status_name  # noqa: E402
 from .master import SCHEMES, run_closed_loop  # noqa: E402
 from .metrics import metrics  # noqa: E402
@@ -292,6 +294,7 @@ def main(argv=None):
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     ap.add_argument("--no-sweep", action="store_true", help="skip the communication-step sweep")
     ap.add_argument("--no-verify", action="store_true", help="skip the comparison with the independent integration")
+    ap.add_argument("--no-matrix", action="store_true", help="skip the robustness matrix (armfmu.robustness)")
     ap.add_argument("--paper-only", action="store_true",
                     help="only the paper's three runs (no beyond-paper, ablation, robustness, sweep, verification)")
     ap.add_argument("--workers", type=int, default=2,
@@ -458,6 +461,27 @@ def main(argv=None):
         print(verify.verification_table(vrows))
         (out / "verification.json").write_text(json.dumps(vrows, indent=2) + "\n")
         written.append(out / "verification.json")
+
+    if not (args.no_matrix or args.paper_only):
+        print(f"Robustness matrix (armfmu.robustness): {len(robustness.PRESETS)} presets x 2 masters x "
+              f"{len(robustness.STEPS)} steps x {len(robustness.PLANTS)} plants, native SSP runner ...",
+              file=sys.stderr, flush=True)
+        t0 = time.perf_counter()
+        mrows = robustness.matrix(client=cluster.client if cluster is not None else None, stop=args.stop)
+        print(f"  {len(mrows)} cells in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+        print()
+        print(f"Robustness matrix at {robustness.GOAL_STEP * 1e3:g} ms: {robustness.GOAL_PRESET} (angles only) "
+              "beside FIDC at 50 us Gauss-Seidel with true velocity; RMS e 2-%g s joint 1/2, ratio to FIDC, "
+              "peak |tau| after 0.1 s / HF tau, margin of the goal (> 1 met; what binds)" % args.stop)
+        print(robustness.goal_table(mrows))
+        metrics = json.loads((out / "metrics.json").read_text())
+        metrics["robustness_matrix"] = {
+            "cells": mrows,
+            "goal": [dict(zip(("scheme", "plant", "met", "margin", "binds"), g)) for g in robustness.goal(mrows)],
+        }
+        (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        if not args.no_figures:
+            written.append(robustness.figure(mrows, out / "robustness_matrix.png"))
 
     if cluster is not None:
         cluster.close()

@@ -398,6 +398,8 @@ pub struct Options {
     pub parameter_sets: Vec<String>,
     /// `--set COMPONENT.VAR=VALUE`: (component, variable, value).
     pub sets: Vec<(String, String, String)>,
+    /// The trajectory as little-endian f64 rows (the CSV's columns, no header) instead of CSV.
+    pub raw: bool,
 }
 
 /// Why a run did not finish: a problem of the SSP or the options (exit 1) or an FMI call
@@ -813,13 +815,26 @@ pub fn run_ssp(path: &Path, opts: &Options, csv: Option<&mut dyn Write>) -> Resu
     // the loop
     let mut csv = csv;
     let io = |e: std::io::Error| inv(format!("writing the CSV: {e}"));
-    if let Some(w) = csv.as_deref_mut() {
+    let raw = opts.raw;
+    if let (Some(w), false) = (csv.as_deref_mut(), raw) {
         let header: Vec<String> = std::iter::once("t".to_string())
             .chain(slots.iter().map(|(c, name, _)| format!("{}.{name}", ssd.components[*c].name)))
             .collect();
         writeln!(w, "{}", header.join(",")).map_err(io)?;
     }
     let write_row = |w: &mut dyn Write, t: f64, cache: &[Value]| -> std::io::Result<()> {
+        if raw {
+            w.write_all(&t.to_le_bytes())?;
+            for v in cache {
+                let x = match v {
+                    Value::Real(x) => *x,
+                    Value::Integer(i) => f64::from(*i),
+                    Value::Boolean(b) => f64::from(u8::from(*b)),
+                };
+                w.write_all(&x.to_le_bytes())?;
+            }
+            return Ok(());
+        }
         let mut line = format!("{t:?}");
         for v in cache {
             match v {

@@ -6,7 +6,7 @@
 //!
 //! ```text
 //! cosim FILE.ssp [--step H] [--stop T] [--start T0] [--scheme gauss-seidel|jacobi]
-//!       [--parameter-set NAME]... [--set COMPONENT.VAR=VALUE]... [--csv FILE] [--metrics FILE] [--quiet]
+//!       [--parameter-set NAME]... [--set COMPONENT.VAR=VALUE]... [--csv FILE | --raw FILE] [--metrics FILE] [--quiet]
 //! cosim [--controller PRESET] [--plant PRESET] [--step H] [--stop T] [--start T0]
 //!       [--fmu-dir DIR] [--presets DIR] [--set plant.NAME=VALUE]... [--set controller.NAME=VALUE]...
 //!       [--scheme gauss-seidel|jacobi] [--csv FILE] [--metrics FILE] [--quiet] [--list]
@@ -41,10 +41,11 @@ use robot_arm_host::ssp::{DEFAULT_PRESET_DIR, Presets};
 use robot_arm_host::system;
 
 const USAGE: &str = "usage: cosim FILE.ssp [--step H] [--stop T] [--start T0] [--scheme gauss-seidel|jacobi] \
-[--parameter-set NAME]... [--set COMPONENT.VAR=VALUE]... [--csv FILE] [--metrics FILE] [--quiet]\n   or: cosim [--controller PRESET] [--plant PRESET] [--step H] [--stop T] [--start T0] \
+[--parameter-set NAME]... [--set COMPONENT.VAR=VALUE]... [--csv FILE | --raw FILE] [--metrics FILE] [--quiet]\n   or: cosim [--controller PRESET] [--plant PRESET] [--step H] [--stop T] [--start T0] \
 [--fmu-dir DIR] [--presets DIR] [--set plant.NAME=VALUE]... [--set controller.NAME=VALUE]... \
 [--scheme gauss-seidel|jacobi] [--csv FILE | --raw FILE] [--metrics FILE] [--quiet] [--list]\n\
-   --raw FILE: the --csv columns as little-endian f64 rows, no header (13 columns, 17 for OFTC)";
+   --raw FILE: the --csv columns as little-endian f64 rows, no header (13 columns, 17 for OFTC; for an SSP: t and\n\
+   every output connector, Integer and Boolean as f64)";
 
 struct Args {
     cfg: Config,
@@ -186,6 +187,10 @@ fn run_ssp_main(argv: &[String]) -> ExitCode {
                     opts.sets.push((target.to_string(), name.to_string(), val.to_string()));
                 }
                 "--csv" => csv = Some(PathBuf::from(value()?)),
+                "--raw" => {
+                    csv = Some(PathBuf::from(value()?));
+                    opts.raw = true;
+                }
                 "--metrics" => metrics = Some(PathBuf::from(value()?)),
                 "--quiet" => quiet = true,
                 "-h" | "--help" => {
