@@ -39,7 +39,8 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 import numpy as np  # noqa: E402
 
-from . import plots, robustness, scenarios, study, sweep  # noqa: E402
+from . import plots, scenarios, study, sweep  # noqa: E402
+from . import robustness as robustness_matrix  # noqa: E402
 from .fmi import CosimError, status_name  # noqa: E402
 from .master import SCHEMES, run_closed_loop  # noqa: E402
 from .metrics import metrics  # noqa: E402
@@ -327,7 +328,7 @@ def main(argv=None):
                   for scen in ROBUSTNESS_SCENARIOS}
     do_sweep = not (args.no_sweep or args.paper_only)
     do_verify = not (args.no_verify or args.paper_only) and args.step == 5e-5
-    cluster = outcomes = vfutures = None
+    cluster = outcomes = vfutures = mfutures = None
     if args.workers > 0:
         # every run of the job at once on a dask LocalCluster (armfmu.study); rows and tables
         # are assembled below in the order of the serial job
@@ -346,6 +347,9 @@ def main(argv=None):
             vfutures = [cluster.client.submit(verify.verify_one, c, kind, stop, step=args.step, pure=False,
                                               priority=10**6, retries=2)
                         for c, kind, stop in verify.units(min(2.0, args.stop), args.stop)]
+        do_matrix = not (args.no_matrix or args.paper_only)
+        # the robustness matrix fills the workers' idle time (after the runs, beside the integrations)
+        mfutures = robustness_matrix.submit(cluster.client, stop=args.stop, priority=-1) if do_matrix else None
         tasks = study.unique(tasks)
         print(f"{len(tasks)} runs{' + 6 verification integrations' if vfutures else ''} on "
               f"{args.workers} dask workers ({args.backend} backend)", file=sys.stderr, flush=True)
@@ -463,25 +467,26 @@ def main(argv=None):
         written.append(out / "verification.json")
 
     if not (args.no_matrix or args.paper_only):
-        print(f"Robustness matrix (armfmu.robustness): {len(robustness.PRESETS)} presets x 2 masters x "
-              f"{len(robustness.STEPS)} steps x {len(robustness.PLANTS)} plants, native SSP runner ...",
+        print(f"Robustness matrix (armfmu.robustness): {len(robustness_matrix.PRESETS)} presets x 2 masters x "
+              f"{len(robustness_matrix.STEPS)} steps x {len(robustness_matrix.PLANTS)} plants, native SSP runner ...",
               file=sys.stderr, flush=True)
         t0 = time.perf_counter()
-        mrows = robustness.matrix(client=cluster.client if cluster is not None else None, stop=args.stop)
+        mrows = robustness_matrix.gather_rows(cluster.client, mfutures) if mfutures is not None else \
+            robustness_matrix.matrix(stop=args.stop)
         print(f"  {len(mrows)} cells in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
         print()
-        print(f"Robustness matrix at {robustness.GOAL_STEP * 1e3:g} ms: {robustness.GOAL_PRESET} (angles only) "
+        print(f"Robustness matrix at {robustness_matrix.GOAL_STEP * 1e3:g} ms: {robustness_matrix.GOAL_PRESET} (angles only) "
               "beside FIDC at 50 us Gauss-Seidel with true velocity; RMS e 2-%g s joint 1/2, ratio to FIDC, "
               "peak |tau| after 0.1 s / HF tau, margin of the goal (> 1 met; what binds)" % args.stop)
-        print(robustness.goal_table(mrows))
+        print(robustness_matrix.goal_table(mrows))
         metrics = json.loads((out / "metrics.json").read_text())
         metrics["robustness_matrix"] = {
             "cells": mrows,
-            "goal": [dict(zip(("scheme", "plant", "met", "margin", "binds"), g)) for g in robustness.goal(mrows)],
+            "goal": [dict(zip(("scheme", "plant", "met", "margin", "binds"), g)) for g in robustness_matrix.goal(mrows)],
         }
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
         if not args.no_figures:
-            written.append(robustness.figure(mrows, out / "robustness_matrix.png"))
+            written.append(robustness_matrix.figure(mrows, out / "robustness_matrix.png"))
 
     if cluster is not None:
         cluster.close()

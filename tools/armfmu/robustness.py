@@ -191,20 +191,27 @@ def _cell_args(c, stop):
     return cell(*c, stop=stop)
 
 
-def matrix(presets=PRESETS, steps=STEPS, schemes=SCHEMES, plants=PLANTS, client=None, stop=STOP):
-    """All cells (on a dask ``client`` if given, longest first), with the ratios filled in."""
+def submit(client, presets=PRESETS, steps=STEPS, schemes=SCHEMES, plants=PLANTS, stop=STOP, priority=0):
+    """The cells as dask futures (longest first); ``gather_rows`` collects them."""
     todo = cells(presets, steps, schemes, plants)
-    if client is not None:
-        order = sorted(range(len(todo)), key=lambda i: todo[i][2])  # 50 us first
-        futures = client.map(_cell_args, [todo[i] for i in order], stop=stop, pure=False, retries=1,
-                             priority=10**5)
-        got = client.gather(futures)
-        rows = [None] * len(todo)
-        for i, r in zip(order, got):
-            rows[i] = r
-    else:
-        rows = [cell(*c, stop=stop) for c in todo]
+    order = sorted(range(len(todo)), key=lambda i: todo[i][2])  # 50 us first
+    futures = client.map(_cell_args, [todo[i] for i in order], stop=stop, pure=False, retries=1, priority=priority)
+    return order, futures
+
+
+def gather_rows(client, submitted):
+    order, futures = submitted
+    rows = [None] * len(order)
+    for i, r in zip(order, client.gather(futures)):
+        rows[i] = r
     return add_ratios(rows)
+
+
+def matrix(presets=PRESETS, steps=STEPS, schemes=SCHEMES, plants=PLANTS, client=None, stop=STOP):
+    """All cells (on a dask ``client`` if given), with the ratios filled in."""
+    if client is not None:
+        return gather_rows(client, submit(client, presets, steps, schemes, plants, stop))
+    return add_ratios([cell(*c, stop=stop) for c in cells(presets, steps, schemes, plants)])
 
 
 def add_ratios(rows):
