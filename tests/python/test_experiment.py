@@ -46,6 +46,13 @@ def test_experiment_writes_table_metrics_and_figures(fmu_dir, tmp_path):
     assert len(table) == len(data["runs"]) + len(data["ablation"]) + n_robust
     assert [r["table"] for r in table[:len(data["runs"])]] == ["main"] * len(data["runs"])
     assert float(table[2]["rms_e_2_10_j1"]) < 0.02
+    # the robustness matrix: every preset x master x step x plant, the goal's 18 cells at 1 ms, its figure
+    cells = data["robustness_matrix"]["cells"]
+    assert len(cells) == 7 * 2 * 4 * 9 and len({(c["preset"], c["scheme"], c["step"], c["plant"]) for c in cells}) == len(cells)
+    assert len(data["robustness_matrix"]["goal"]) == 18
+    assert all("failed" in c for c in cells if c["preset"] == "oftc" and c["step"] == 1e-3)  # the paper's law at 1 ms
+    assert not any("failed" in c for c in cells if c["preset"] == "sampled_1ms")
+    assert (tmp_path / "robustness_matrix.png").stat().st_size > 20_000
     for name in FIGURES:
         png = tmp_path / name
         assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

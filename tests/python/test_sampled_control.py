@@ -60,7 +60,7 @@ def test_goal_of_issue_10_at_1ms_both_masters():
     hi = [rng * nom[0], rng * nom[1], c, c] + [4 * x for x in nom[4:]]
     for r in (r for r in rows if r["plant"] == robustness.HOLD and r["preset"] == "sampled_1ms"):
         assert all(lo[j] <= x <= hi[j] for j, x in enumerate(r["estimates_end"])), r
-        drift = [d / (hi[j] - lo[j]) for j, d in enumerate(r["estimates_spread_7_10"])]
+        drift = [d / (hi[j] - lo[j]) for j, d in enumerate(r["estimates_spread_last_3s"])]
         assert max(drift) < (1e-12 if r["scheme"] == "gauss-seidel" else 0.03), (r["scheme"], drift)
 
 

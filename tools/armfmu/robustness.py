@@ -3,7 +3,7 @@
 preset x {Gauss-Seidel, Jacobi} x step {50 us, 0.2 ms, 1 ms, 2 ms} x plant {the six plant
 presets, encoder 2^16, encoder 2^12 + noise 1e-4 rad, point-to-point with a 3 s hold} -> RMS e
 over 2-10 s, peak |tau| after 0.1 s, HF tau (``sweep.hf_torque``'s definition), and for law 2
-the spread of its estimates over the hold (7-10 s).
+the spread of its estimates over the last 3 s (the hold: 7-10 s).
 
 Each cell runs the closed-loop SSP (``target/ssp/{OftcArm,FidcArm}.ssp``: TrajectoryGenerator,
 controller, TwoLinkArm; the controller reads the arm's encoder output ``q_meas``) through the
@@ -157,10 +157,10 @@ def indicators(data, step):
            "peak_tau_after_0_1": np.max(np.abs(tau[tt >= 0.1 - 1e-12]), axis=0).tolist(),
            "hf_tau": np.sqrt(np.mean((tau - smooth)[w] ** 2, axis=0)).tolist()}
     if all(f"controller.{p}" in data for p in ESTIMATES) and data["controller.p_hat[1]"][0] != 0.0:
-        late = t >= 7.0 - 1e-12
+        late = t >= t[-1] - 3.0 - 1e-12  # the hold: the last 3 s of the 10 s run
         est = np.stack([data[f"controller.{p}"] for p in ESTIMATES], axis=1)
         out["estimates_end"] = est[-1].tolist()
-        out["estimates_spread_7_10"] = (est[late].max(axis=0) - est[late].min(axis=0)).tolist()
+        out["estimates_spread_last_3s"] = (est[late].max(axis=0) - est[late].min(axis=0)).tolist()
     return out
 
 
