@@ -89,8 +89,7 @@ impl OftcController {
         let lim = (self.options.sigma_hat_max, self.options.tau_max);
         let Action::Step { t, h } = action else {
             let bounds = ParameterBox::new(&self.nominal, self.adapt.range);
-            let mut theta0 = params_theta(&self.nominal, self.model_inertia_scale);
-            bounds.project(&mut theta0);
+            let theta0 = self.start_theta(&bounds);
             let st = SampledState::new(self.q, theta0, &bounds.p0());
             let z = Vec2::zeros();
             let tau = sampled::sampled_torque(&theta_params(&theta0), &g, &self.q, &z, &z, lim.0, lim.1, &self.reference);
@@ -105,8 +104,7 @@ impl OftcController {
         let model = if f == 1.0 {
             theta_params(&st.theta)
         } else {
-            let mut theta0 = params_theta(&self.nominal, self.model_inertia_scale);
-            bounds.project(&mut theta0);
+            let theta0 = self.start_theta(&bounds);
             theta_params(&(theta0 + (st.theta - theta0) * f))
         };
         let l = sampled::eso_gain(h, g.omega_obs);
@@ -143,6 +141,13 @@ impl OftcController {
         self.observer = ObserverEstimate { q_hat: qn, qd_hat: vn, sigma_hat: sn };
         (self.sampled, self.tau) = (st, tau);
         Ok(())
+    }
+
+    /// Law 2's start model θ0: `model_inertia_scale` × p_nom with the nominal friction, in the box.
+    fn start_theta(&self, bounds: &ParameterBox) -> sampled::Theta {
+        let mut theta0 = params_theta(&self.nominal, self.model_inertia_scale);
+        bounds.project(&mut theta0);
+        theta0
     }
 
     /// τ from the estimate at t by the one torque [`oftc_torque`]; then, for a step, the

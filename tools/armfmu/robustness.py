@@ -26,13 +26,15 @@ import functools
 import json
 import subprocess
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
 from . import scenarios
 from .master import SCHEMES, run_alone, run_closed_loop
 from .paths import REPO_ROOT, SHIPPED
-from .sweep import SMOOTH_WINDOW
+from .study import _fmt
+from .sweep import hf_torque, steady
 
 STEPS = (5e-5, 2e-4, 1e-3, 2e-3)
 STOP = 10.0
@@ -91,10 +93,6 @@ def _columns(ssp: str, runner: str) -> tuple:
     return tuple(out.splitlines()[0].split(","))
 
 
-def _fmt(v) -> str:
-    return repr(float(v)) if isinstance(v, float) else str(int(v)) if isinstance(v, (bool, int)) else str(v)
-
-
 def run_native(preset, scheme, step, plant, stop=STOP):
     """One cell through ``cosim FILE.ssp --raw`` -> (columns dict, None) or (None, reason)."""
     ssp, runner = str(_ssp(preset)), str(cosim())
@@ -148,14 +146,9 @@ def indicators(data, step):
     t = data["t"]
     e = np.stack([data[f"arm.q[{i}]"] - data[f"trajectory.q_ref[{i}]"] for i in (1, 2)], axis=1)
     tau = np.stack([data[f"controller.tau[{i}]"] for i in (1, 2)], axis=1)[:-1]  # tau over [t_k, t_k+1]
-    tt = t[:-1]
-    n = max(int(round(SMOOTH_WINDOW / step)), 1)
-    kernel = np.ones(n) / n
-    smooth = np.stack([np.convolve(tau[:, j], kernel, mode="same") for j in range(2)], axis=1)
-    w = (tt >= 2.0 - 1e-12) & (tt <= tt[-1] - SMOOTH_WINDOW)
-    out = {"rms_e_2_10": np.sqrt(np.mean(e[t >= 2.0 - 1e-12] ** 2, axis=0)).tolist(),
-           "peak_tau_after_0_1": np.max(np.abs(tau[tt >= 0.1 - 1e-12]), axis=0).tolist(),
-           "hf_tau": np.sqrt(np.mean((tau - smooth)[w] ** 2, axis=0)).tolist()}
+    out = {"rms_e_2_10": np.sqrt(np.mean(e[steady(t)] ** 2, axis=0)).tolist(),
+           "peak_tau_after_0_1": np.max(np.abs(tau[steady(t[:-1], 0.1)]), axis=0).tolist(),
+           "hf_tau": hf_torque(SimpleNamespace(t=t, tau=tau, step=step))}
     if all(f"controller.{p}" in data for p in ESTIMATES) and data["controller.p_hat[1]"][0] != 0.0:
         late = t >= t[-1] - 3.0 - 1e-12  # the hold: the last 3 s of the 10 s run
         est = np.stack([data[f"controller.{p}"] for p in ESTIMATES], axis=1)
@@ -305,7 +298,7 @@ def figure(rows, path):
     import matplotlib.pyplot as plt
 
     presets = [p for p in PRESETS if any(r["preset"] == p for r in rows)]
-    steps = sorted({r["step"] for r in rows if r["preset"] != "fidc" or r["scheme"] != "gauss-seidel"} | set())
+    steps = sorted({r["step"] for r in rows})
     at = {(r["preset"], r["scheme"], r["step"], r["plant"]): r for r in rows}
     fig, axes = plt.subplots(len(SCHEMES), 1, figsize=(16, 3.2 * len(SCHEMES) + 1), constrained_layout=True)
     for ax, s in zip(np.atleast_1d(axes), SCHEMES):

@@ -186,10 +186,12 @@ fn run_ssp_main(argv: &[String]) -> ExitCode {
                     let (name, val) = rest.split_once('=').ok_or_else(|| format!("--set {v}: missing =VALUE"))?;
                     opts.sets.push((target.to_string(), name.to_string(), val.to_string()));
                 }
-                "--csv" => csv = Some(PathBuf::from(value()?)),
-                "--raw" => {
+                "--csv" | "--raw" => {
+                    if csv.is_some() {
+                        return Err("--csv and --raw: give one".into());
+                    }
                     csv = Some(PathBuf::from(value()?));
-                    opts.raw = true;
+                    opts.raw = flag == "--raw";
                 }
                 "--metrics" => metrics = Some(PathBuf::from(value()?)),
                 "--quiet" => quiet = true,
