@@ -74,6 +74,7 @@
 //! Everything here works on fixed-size nalgebra types and allocates nothing (only the `Err`
 //! paths format a message).
 
+use crate::math;
 use nalgebra::{Matrix2, Vector2};
 
 pub type Vec2 = Vector2<f64>;
@@ -178,7 +179,7 @@ impl ArmParameters {
 
     #[inline]
     pub(crate) fn inertia(&self, q2: f64) -> Inertia {
-        let (s, c) = q2.sin_cos();
+        let (s, c) = math::sin_cos(q2);
         let [p1, p2, p3, p4] = self.p;
         let k = p3 * c - p4 * s;
         Inertia {
@@ -283,7 +284,7 @@ impl Disturbance {
         if self.amplitude[0] == 0.0 && self.amplitude[1] == 0.0 {
             return Vec2::zeros();
         }
-        self.amplitude * (self.frequency * t).sin()
+        self.amplitude * math::sin(self.frequency * t)
     }
 }
 
@@ -939,7 +940,7 @@ pub fn acceleration_jacobian(params: &ArmParameters, q: &Vec2, qd: &Vec2, modes:
     let a = acceleration_in_modes(params, q, qd, applied, modes);
     let m = params.inertia(q[1]);
     let [_, _, p3, p4] = params.p;
-    let (s, c) = q[1].sin_cos();
+    let (s, c) = math::sin_cos(q[1]);
     let db = p3 * c - p4 * s;
     let (b, (v1, v2)) = (m.b, (v[0], v[1]));
     // columns of ∂r: q1, q2, v1, v2, u1, u2

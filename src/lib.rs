@@ -5,6 +5,7 @@
 //! - [`dynamics`]: the arm, eq. (24), and its integrator (plain Rust, no FMI);
 //! - [`control`]: sig, the high-gain observer eq. (22), OFTC eq. (23), FIDC eq. (25);
 //! - [`models`]: the three FMUs as plain structs with one variable declaration each;
+//! - [`math`]: sin, exp, pow… from the `libm` crate, the same bits on every platform;
 //! - [`fmi`]: the one generic FMI 2.0 CS layer (state machine, get/set, logging, C ABI).
 //!
 //! Nothing here is host-side: modelDescription.xml, the `.fmu` archives, the importer and the
@@ -17,4 +18,5 @@
 pub mod control;
 pub mod dynamics;
 pub mod fmi;
+pub mod math;
 pub mod models;

@@ -754,7 +754,8 @@ fn reference_derivatives_are_consistent() {
     let d = 1e-5;
     for &t in &[0.0, 0.13, 0.25, 1.7] {
         let r = Reference::paper(t);
-        assert_eq!(r.q, v((2.0 * PI * t).sin(), (2.0 * PI * t).sin()));
+        let s = robot_arm_fmu::math::sin(2.0 * PI * t);
+        assert_eq!(r.q, v(s, s));
         let qd_fd = (Reference::paper(t + d).q - Reference::paper(t - d).q) / (2.0 * d);
         let qdd_fd = (Reference::paper(t + d).qd - Reference::paper(t - d).qd) / (2.0 * d);
         assert!((r.qd - qd_fd).amax() < 1e-7 && (r.qdd - qdd_fd).amax() < 1e-6);
@@ -1225,7 +1226,8 @@ mod closed_loop {
 }
 
 /// Hashes of every output of 2 s of the paper's closed loops at h = 5e-5, recorded on the code
-/// before the redesign of issues 8 and 9: refactoring must not change a single bit.
+/// before the redesign of issues 8 and 9 and re-recorded once when the maths moved to the `libm`
+/// crate (src/math.rs): refactoring must not change a single bit.
 #[test]
 fn closed_loops_are_bitwise_unchanged() {
     use closed_loop::{Value::*, exact_steps, run};
@@ -1245,7 +1247,7 @@ fn closed_loops_are_bitwise_unchanged() {
         ("OFTC beyond", run::<OftcController>(&beyond, &times)),
         ("FIDC paper", run::<FidcController>(&[], &times)),
     ];
-    let want: [u64; 5] = [0xed02c4f18fe1e6d9, 0x75144a5fc363a1f5, 0x4d72d5684471d4a8, 0xd2a04e9de2e2c0c9, 0x7cc8aa2580d60c71];
+    let want: [u64; 5] = [0x4bcfb58a416ea8fd, 0x28f1e9cf6fe697cd, 0x46925c45706662a4, 0xbc99ae6119a5d709, 0x3ee93fbb29d5d15d];
     for (name, hash) in &got {
         println!("{name}: {hash:#018x}");
     }
@@ -1266,7 +1268,7 @@ fn stick_slip_integration_is_bitwise_unchanged() {
         let comm = 1e-3;
         for k in 0..3000 {
             let t = k as f64 * comm;
-            let tau = v(0.3 * (2.0 * t).sin(), 0.0);
+            let tau = v(0.3 * robot_arm_fmu::math::sin(2.0 * t), 0.0);
             s = integrate_arm(&ArmParameters::TRUE, &d, &s, &tau, t, comm, max_substep).unwrap();
             for x in [s.q[0], s.q[1], s.qd[0], s.qd[1], s.stuck[0] as u8 as f64, s.stuck[1] as u8 as f64] {
                 for byte in x.to_bits().to_le_bytes() {
@@ -1277,7 +1279,7 @@ fn stick_slip_integration_is_bitwise_unchanged() {
         got.push(hash);
     }
     println!("{got:#018x?}");
-    let want: [u64; 4] = [0x4d49158ed3a4f55c, 0x6922ab44b155ccb1, 0xbd514f02292c5582, 0x9b2792f122a4c0ca];
+    let want: [u64; 4] = [0x6b6ddefa7137c56b, 0xb13583b8c9974332, 0x5749410e590568f8, 0x5e09927bafea2396];
     assert_eq!(got, want, "{got:#018x?}");
 }
 

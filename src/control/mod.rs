@@ -15,12 +15,13 @@ pub use observer::{
 };
 pub use oftc::{Law, NominalAt, OftcOptions, oftc_torque, scaled_inertia};
 
+use crate::math;
 use crate::dynamics::{ArmParameters, Vec2, sgn};
 
 /// sig^α(x) = sgn(x)|x|^α (eq. 5)
 #[inline]
 pub fn sig(x: f64, alpha: f64) -> f64 {
-    sgn(x) * x.abs().powf(alpha)
+    sgn(x) * math::powf(x.abs(), alpha)
 }
 
 /// sig^α applied elementwise (eq. 5)
@@ -41,7 +42,7 @@ impl Reference {
     /// The paper's reference q_d1 = q_d2 = sin(2πt).
     pub fn paper(t: f64) -> Self {
         const W: f64 = 2.0 * std::f64::consts::PI;
-        let (s, c) = (W * t).sin_cos();
+        let (s, c) = math::sin_cos(W * t);
         Reference {
             q: Vec2::new(s, s),
             qd: Vec2::new(W * c, W * c),

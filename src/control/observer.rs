@@ -3,6 +3,7 @@
 //! [`integrate`], in substeps of [`observer_max_substep`] (the one rule) counted by
 //! [`crate::dynamics::substep_count`] (the one count, shared with the plant).
 
+use crate::math;
 use super::oftc::NominalAt;
 use crate::dynamics::Vec2;
 
@@ -26,7 +27,7 @@ impl ObserverGains {
 /// gains of the observer's order (`gains[k]` is h_{k+1}; at most three). By Fujiwara's bound
 /// the error dynamics' poles have |λ| ≤ 2 max_k h_k^{1/k} / ε, so |λ|·substep ≤ 0.1.
 pub fn observer_max_substep(epsilon: f64, gains: &[f64]) -> f64 {
-    let roots: [fn(f64) -> f64; 3] = [|h| h, f64::sqrt, f64::cbrt];
+    let roots: [fn(f64) -> f64; 3] = [|h| h, f64::sqrt, math::cbrt];
     let rate = gains.iter().zip(roots).fold(1.0f64, |rate, (&h, root)| rate.max(root(h)));
     0.05 * epsilon / rate
 }

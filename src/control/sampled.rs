@@ -50,6 +50,7 @@
 //! λ(M⁻¹ M̂) is wide (low ω_c0, ω_o0 ≫ ω_c0) while the estimator learns from the arm's motion;
 //! the first, poorly conditioned estimates never reach the torque.
 
+use crate::math;
 use super::Reference;
 use crate::dynamics::{ArmParameters, Vec2};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
@@ -211,7 +212,7 @@ pub fn smooth_friction(p: &ArmParameters, v: &Vec2) -> Vec2 {
 /// m12 = p2 + k, m22 = p2, k = p3 cos q2 − p4 sin q2, C v = [−b v2 (2 v1 + v2), b v1²],
 /// b = p3 sin q2 + p4 cos q2).
 pub fn regressor(q2: f64, v: &Vec2, a: &Vec2) -> Regressor {
-    let (s, c) = q2.sin_cos();
+    let (s, c) = math::sin_cos(q2);
     let w = v[1] * (2.0 * v[0] + v[1]);
     let v1sq = v[0] * v[0];
     Regressor::from_row_slice(&[
@@ -224,7 +225,7 @@ pub fn regressor(q2: f64, v: &Vec2, a: &Vec2) -> Regressor {
 /// triple pole at β = e^{−ω_o h}.
 pub fn eso_gain(h: f64, omega_obs: f64) -> Vector3<f64> {
     let a = Matrix3::new(1.0, h, 0.5 * h * h, 0.0, 1.0, h, 0.0, 0.0, 1.0);
-    let beta = (-omega_obs * h).exp();
+    let beta = math::exp(-omega_obs * h);
     let shifted = a - Matrix3::identity() * beta;
     let phi = shifted * shifted * shifted;
     // observability matrix [C; CA; CA²], C = [1, 0, 0]
@@ -504,13 +505,13 @@ mod tests {
         let opts = AdaptOptions { adapt: 1, ..AdaptOptions::DEFAULT };
         let mut th = params_theta(&ArmParameters::NOMINAL, 0.2);
         let mut p = Cov::from_diagonal(&p0);
-        let lambda = (-1e-3f64 / opts.memory).exp();
+        let lambda = math::exp(-1e-3f64 / opts.memory);
         for k in 0..N_STEPS {
             let t = k as f64 * 1e-3;
             let w = 2.0 * std::f64::consts::PI;
-            let q2 = (w * t).sin();
-            let v = Vec2::new(w * (w * t).cos(), w * (1.3 * w * t).cos());
-            let a = Vec2::new(-w * w * (w * t).sin(), -1.3 * w * w * (1.3 * w * t).sin());
+            let q2 = math::sin(w * t);
+            let v = Vec2::new(w * math::cos(w * t), w * math::cos(1.3 * w * t));
+            let a = Vec2::new(-w * w * math::sin(w * t), -1.3 * w * w * math::sin(1.3 * w * t));
             let y = regressor(q2, &v, &a);
             rls_update(&mut th, &mut p, &y, &(y * truth), lambda, &opts, &b, &p0);
         }
@@ -545,7 +546,7 @@ mod tests {
         let a = Matrix3::new(1.0, h, 0.5 * h * h, 0.0, 1.0, h, 0.0, 0.0, 1.0);
         let c = nalgebra::RowVector3::new(1.0, 0.0, 0.0);
         let cl = a - a * l * c;
-        let beta = (-w * h).exp();
+        let beta = math::exp(-w * h);
         // (z − β)³: trace 3β, det β³
         assert!((cl.trace() - 3.0 * beta).abs() < 1e-9 && (cl.determinant() - beta.powi(3)).abs() < 1e-9);
     }

@@ -8,6 +8,7 @@ use crate::control::{
 use crate::control::sampled::{
     self, AdaptOptions, ParameterBox, SAMPLED_STATE_LEN, SampledGains, SampledState, params_theta, theta_params,
 };
+use crate::math;
 use crate::dynamics::{ArmParameters, Vec2};
 use crate::fmi::model::{Model, Unit::*, Variable};
 use crate::models::nonfinite;
@@ -125,13 +126,13 @@ impl OftcController {
         };
         (st.q_hat, st.v_hat, st.sigma_hat) = (qn, vn, sn);
         // identification data: q_k and the torque applied over [t_k−1, t_k]
-        let beta = (-self.adapt.omega_f * h).exp();
+        let beta = math::exp(-self.adapt.omega_f * h);
         let (q2, dq, ddq, tau_f) = st.filter.update(&self.q, beta);
         st.filter.applied = [applied, st.filter.applied[0]];
         let warm = st.filter.count * self.adapt.omega_f * h >= 10.0;
         if self.adapt.adapt == 1 && t < self.adapt.until && warm && h > 0.0 {
             let y = sampled::regressor(q2, &(dq * (0.5 / h)), &(ddq * (1.0 / (h * h))));
-            let lambda = (-h / self.adapt.memory).exp();
+            let lambda = math::exp(-h / self.adapt.memory);
             sampled::rls_update(&mut st.theta, &mut st.p, &y, &tau_f, lambda, &self.adapt, &bounds, &bounds.p0());
         }
         nonfinite("tau", &tau)?;
@@ -346,7 +347,7 @@ mod tests {
         let mut out = Vec::new();
         for k in 0..steps {
             let t = k as f64 * h;
-            m.q = Vec2::new(0.2 + 0.8 * (6.0 * t).sin(), 0.2 + 0.9 * (6.5 * t).sin());
+            m.q = Vec2::new(0.2 + 0.8 * math::sin(6.0 * t), 0.2 + 0.9 * math::sin(6.5 * t));
             m.reference = Reference::paper(t);
             m.do_step(t, h).unwrap();
             let o = &m.observer;
@@ -368,7 +369,7 @@ mod tests {
             let h = 5e-5;
             for (k, row) in got.iter().enumerate() {
                 let t = k as f64 * h;
-                let q = Vec2::new(0.2 + 0.8 * (6.0 * t).sin(), 0.2 + 0.9 * (6.5 * t).sin());
+                let q = Vec2::new(0.2 + 0.8 * math::sin(6.0 * t), 0.2 + 0.9 * math::sin(6.5 * t));
                 let at = NominalAt::new(&nominal, &q);
                 let tau = oftc_torque(&at, &gains, &OftcOptions::PAPER, &obs.qd_hat, None, &Reference::paper(t));
                 obs = obs.advanced(&HeldInputs::new(&at, &og, friction, &tau), h, 0.05 * og.epsilon).unwrap();

@@ -8,6 +8,7 @@
 //! master that sets the controller's inputs at t_k therefore feeds it the reference at t_k, in
 //! Gauss–Seidel and in Jacobi order alike.
 
+use crate::math;
 use std::f64::consts::PI;
 
 use crate::dynamics::Vec2;
@@ -57,7 +58,7 @@ impl TrajectoryGenerator {
     fn sine(&self, i: usize, t: f64) -> Sample {
         let (a, w) = (self.amplitude[i], 2.0 * PI * self.frequency[i]);
         let arg = w * t + self.phase[i];
-        let (s, c) = (arg.sin(), arg.cos());
+        let (s, c) = math::sin_cos(arg);
         (a * s + self.offset[i], a * w * c, -(a * w * w) * s)
     }
 
@@ -218,7 +219,7 @@ mod tests {
 
     /// The formulas of tools/cosim.py `reference(t)`, bit for bit.
     fn paper(t: f64) -> [f64; 3] {
-        let (s, c) = ((W * t).sin(), (W * t).cos());
+        let (s, c) = math::sin_cos(W * t);
         [s, W * c, -(W * W) * s]
     }
 
@@ -262,9 +263,9 @@ mod tests {
         for i in 0..2 {
             let (a, w, p, o) = (m.amplitude[i], 2.0 * PI * m.frequency[i], m.phase[i], m.offset[i]);
             let x = w * 0.4 + p;
-            assert_eq!(m.q[i], a * x.sin() + o);
-            assert_eq!(m.qd[i], a * w * x.cos());
-            assert_eq!(m.qdd[i], -(a * w * w) * x.sin());
+            assert_eq!(m.q[i], a * math::sin(x) + o);
+            assert_eq!(m.qd[i], a * w * math::cos(x));
+            assert_eq!(m.qdd[i], -(a * w * w) * math::sin(x));
         }
     }
 

@@ -1,5 +1,6 @@
 //! TwoLinkArm: the plant, eq. (24), with the disturbance torque added to the input.
 
+use crate::math;
 use crate::dynamics::{ArmParameters, ArmState, Disturbance, Vec2, integrate_arm};
 use crate::fmi::model::{MeDeclaration, Model, Unit::*, Variable};
 
@@ -74,8 +75,8 @@ impl Encoder {
         let mut y = self.quantize(q);
         if self.noise_std[0] != 0.0 || self.noise_std[1] != 0.0 {
             let (u1, u2) = (self.uniform(), self.uniform());
-            let r = (-2.0 * u1.ln()).sqrt();
-            let (s, c) = (2.0 * std::f64::consts::PI * u2).sin_cos();
+            let r = (-2.0 * math::ln(u1)).sqrt();
+            let (s, c) = math::sin_cos(2.0 * std::f64::consts::PI * u2);
             y += Vec2::new(self.noise_std[0] * r * c, self.noise_std[1] * r * s);
         }
         y

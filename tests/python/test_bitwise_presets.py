@@ -4,7 +4,10 @@ History: first recorded before the redesign (issue 8) and unchanged through it. 
 issue 9: the master passes h_k = t_k+1 - t_k (round-off of up to ~2e-12 relative, as OMSimulator does),
 and the plant's old substep rule ceil(h/max_substep * (1 - 1e-12)) then took 2 RK4 substeps instead of
 1 on 34,608 of the 200,000 steps of a 10 s run; with the 1e-9 slack it takes 1 on every step, as with
-exact h. That moved q by at most 6.1e-12 rad (FIDC, 10 s) and nothing else changed.
+exact h. That moved q by at most 6.1e-12 rad (FIDC, 10 s) and nothing else changed. Re-recorded once
+more, for deterministic maths: every sin/cos/exp/ln/pow/cbrt from the `libm` crate (src/math.rs) instead
+of the platform's C library, so the bits are the same on linux64, win64 and aarch64-linux (the commit
+message has the before/after differences).
 
 The runs go through armfmu.master with the presets read from fmu/*/presets/*.ssv. A hash covers
 the bytes of t, q, qd, tau, q_hat, qd_hat (the latter two for OFTC only).
@@ -19,18 +22,18 @@ from armfmu import master, scenarios
 
 STOP = 1.0
 BEFORE = {
-    "oftc/gauss-seidel": "569461eb2ee54d27ec6e4e68c53632c8decae509ec3a59fcf29015a8aba93fcd",
-    "oftc_friction/gauss-seidel": "b7df6f0c6157961667a8b92f455c0e3509d671728d680f8e411677d8c94107c4",
-    "fidc/gauss-seidel": "9d77b5413b0538a02049a0dff16c2d4d30c02b62cddf4210338cbe21a444db8a",
-    "oftc_tuned/gauss-seidel": "0bb674edc8ad9da68e0a9e7ce51dad03ee2ab1486ae8c0a0cee7afdd9dfd3c36",
-    "oftc_eso/gauss-seidel": "778f600bd401a54cf79a59b32b3a7ca0538c7f07539f96937e9b04248175bd0b",
-    "oftc_beyond/gauss-seidel": "7104f8a001448829f0eae2da25fc62106d5e60b5086625fd5051c76772cc2424",
-    "oftc/jacobi": "8ee9fb4cd53459b9c7081131d9c6233f03ebadf1ebe65863d44211ece14eeb02",
-    "oftc_friction/jacobi": "1586fedbd8b77dc2ca4917316bb765556d03ac955363338fb2c04ab871f07c69",
-    "fidc/jacobi": "0e35144f8bba1ab3c3b8ba4893f4ac98b4032b7597ddc3c44c088d5b5d8b13dd",
-    "oftc_tuned/jacobi": "2b37788f98d232f6e2aadb3b2e12822892753837925c7467c239cb22b18c3789",
-    "oftc_eso/jacobi": "41efcc88d09b3863603c2ee7062b685d97cbedfa73941cf74afee76f94d36fc6",
-    "oftc_beyond/jacobi": "c1dd45bfd1347c2150e9803efb10292a56025bb4776821309fd297c5ae8e070f",
+    "oftc/gauss-seidel": "d60e0978ff68e97474ca657d7f79278672d8e7d09095ffe6ce43067b7bd26ac6",
+    "oftc_friction/gauss-seidel": "c4b005cf20f866cc304be41d6dc864b6ac864e827628773601e3ede7cc41d418",
+    "fidc/gauss-seidel": "65b985333af67b05278e5283689f482511fc5a0e6eb252dce8479dc04095c653",
+    "oftc_tuned/gauss-seidel": "051de7456b8fe438559fea2587655f6d7e1369d2cae2488d5ec086b4b6bbb006",
+    "oftc_eso/gauss-seidel": "009da8b8fc0db0dcc01577b24d303e6f2acf2598c1e1e56d3ee0ca558efae446",
+    "oftc_beyond/gauss-seidel": "1a344ab541de7b7b2c697a39793c2307a5a5d1e84483409da670d94c1d01708f",
+    "oftc/jacobi": "d426ef8c0e6fc0f9f98458d45d854725b4bf8c264428df7d826ee9678bd76350",
+    "oftc_friction/jacobi": "5f22c4bf20fd9a1253b04bfcbda312e432e5b399251b98499c5cf24340aa3f12",
+    "fidc/jacobi": "9715837b61d876eecab10b29670148459ac48c56fec75854607ec468fe205aa5",
+    "oftc_tuned/jacobi": "734ab284bc867845945f20fd3f69b6261dad5aaa5713cfd3adc897b14e5ad24e",
+    "oftc_eso/jacobi": "69a03a282ebdcd714f62a4a60937ef36f5bd748f399248a7944cef894f68d648",
+    "oftc_beyond/jacobi": "674edb1a6f87653cb9b2cb791152131007754c5822b862a0b1791d5dc3c2531e",
 }
 
 
@@ -48,8 +51,8 @@ def run_hash(controller, scheme, fmu_dir, step=5e-5):
 # sampled_1ms re-recorded once, when law 2's start-up was redesigned (the estimate enters the loop
 # with the gain ramp) and the preset retuned (issue 10).
 LATER = {
-    "sampled_1ms/gauss-seidel": (1e-3, "9c1116571f8fa9cae4aa484121e1de20ce560a0d628f4963ce3ee5c4ff988606"),
-    "sampled_1ms/jacobi": (1e-3, "8d565f47e89a3f7f2be0614dde5ea38f5196b0662c1f16a9e47487be1cd491a0"),
+    "sampled_1ms/gauss-seidel": (1e-3, "7e0a73b0271234522e764ddc6e87d0a0d4708908433b052b0244a998be3587e7"),
+    "sampled_1ms/jacobi": (1e-3, "360d6bda591952fb2c6b9e10e7901a4b749259cdc2c26f39df12bea19e8066a1"),
 }
 
 

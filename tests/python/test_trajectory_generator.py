@@ -1,6 +1,7 @@
 """TrajectoryGenerator's behaviour, through fmpy (its FMU2Slave, simulate_fmu, validate_fmu).
 
-- shape 0 (the default) is the paper's reference ``armfmu.master.reference(t)`` bit for bit: at
+- shape 0 (the default) is the paper's reference ``armfmu.master.reference(t)`` bit for bit (both
+  take sin and cos from libm: the FMU from the Rust crate, the host from ``armfmu.libm``): at
   t0 in Initialization Mode and, after each fmi2DoStep(t_k, h_k), at t_k + h_k, on the master's
   1 s grid of 50 us (``t_k = k h`` as ``master.run_closed_loop`` computes it);
 - the quintic preset (fmu/trajectory_generator/presets/point_to_point.ssv, applied through
@@ -21,7 +22,7 @@ from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
-from armfmu import master, scenarios
+from armfmu import libm, master, scenarios
 
 MODEL = "TrajectoryGenerator"
 OUTPUTS = ["q_ref[1]", "q_ref[2]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]"]
@@ -120,6 +121,26 @@ def test_default_sine_is_the_papers_reference_bitwise(tg, t0):
         assert first_difference(rows, ref[1:]) is None, f"after doStep: {first_difference(rows, ref[1:])}"
     finally:
         g.close()
+
+
+@pytest.mark.parametrize("frequency", [1.0, 37.3, 1000.0])
+def test_armfmu_libm_is_the_fmus_sine_bitwise(tg, frequency):
+    """armfmu.libm (the hosts' reference) against the FMU's own sin/cos (the libm crate), where the
+    arguments 2 pi f t reach ~6e3 rad: every branch of the argument reduction, 20,000 points."""
+    g = Generator(tg)
+    try:
+        t = grid(1.0)
+        g.start({"frequency[1]": frequency, "frequency[2]": frequency, "phase[2]": 0.25})
+        rows = g.run(t)
+    finally:
+        g.close()
+    w = 2.0 * np.pi * frequency
+    for j, phase in ((0, 0.0), (1, 0.25)):
+        s, c = libm.sin_cos(w * t[1:] + phase)
+        assert first_difference(rows[:, j], s) is None, f"sin, joint {j + 1}"
+        assert first_difference(rows[:, 2 + j], w * c) is None, f"cos, joint {j + 1}"
+    # and numpy's (the C library's) would not have done: the check can fail
+    assert first_difference(rows[:, 0], np.sin(w * t[1:])) is not None
 
 
 def test_the_sine_preset_is_the_default(tg):

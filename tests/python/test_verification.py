@@ -114,10 +114,11 @@ def test_independent_torque_at_t0_is_the_hand_computed_value():
 # --- beyond the paper: OftcController's new parameters keep the paper's law by default -------
 # sha256 of the outputs [tau, q_hat, qd_hat] of OftcController driven alone (prescribed q(t),
 # 10,000 steps of 50 us), recorded with the FMU built BEFORE the beyond-paper parameters were
-# added (commit 6f530d4). The defaults must reproduce them bit for bit.
+# added (commit 6f530d4), re-recorded once when the maths moved to the `libm` crate (src/math.rs).
+# The defaults must reproduce them bit for bit.
 BASELINE_SHA256 = {
-    "default": "80b1a6d10e7fa3f42c6831bee429819407a7c1a6172f1ce0a0f2d9082e10933c",
-    "observer_friction": "ca255866ec86c52e8267a811695e4693d4123c30b94158fe7adaffee20209c3f",
+    "default": "fd8f7b9d9843e79e84a2095ab930a4a500e4c90ccdd6e4044a2ba122334dc17c",
+    "observer_friction": "42a8e9f342ec3cc0ceee6a02c34709fec9ef85287055762400da790705dbd2ee",
 }
 
 

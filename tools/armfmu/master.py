@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
-from . import scenarios
+from . import libm, scenarios
 from .fmi import WARNING, CosimError, Slave, merged_messages
 from .paths import DEFAULT_FMU_DIR, PLANT, REPO_ROOT, fmu_path  # noqa: F401  (re-exported)
 
@@ -84,9 +84,10 @@ class Result:
 
 
 def reference(t):
-    """Reference of the paper: q_d = sin(2 pi t) for both joints, and its derivatives."""
+    """Reference of the paper: q_d = sin(2 pi t) for both joints, and its derivatives, with the
+    bits of the TrajectoryGenerator FMU (sin and cos of the FMUs' libm, armfmu.libm)."""
     t = np.asarray(t, dtype=float)
-    s, c = np.sin(TWO_PI * t), np.cos(TWO_PI * t)
+    s, c = libm.sin_cos(TWO_PI * t)
     q = np.stack([s, s], axis=-1)
     qd = np.stack([TWO_PI * c, TWO_PI * c], axis=-1)
     qdd = np.stack([-TWO_PI**2 * s, -TWO_PI**2 * s], axis=-1)

@@ -238,11 +238,11 @@ pub struct Header<'a> {
     pub master: &'a str,
 }
 
-/// The reference of the paper at t, as cosim.reference computes it with numpy.
+/// The reference of the paper at t, as armfmu.master.reference computes it: with the FMUs' libm
+/// (`robot_arm_fmu::math`), so the same bits as the TrajectoryGenerator FMU on every platform.
 #[inline]
 pub fn reference(t: f64) -> (f64, f64, f64) {
-    let x = TWO_PI * t;
-    let (s, c) = (x.sin(), x.cos());
+    let (s, c) = robot_arm_fmu::math::sin_cos(TWO_PI * t);
     (s, TWO_PI * c, -(TWO_PI * TWO_PI) * s)
 }
 
