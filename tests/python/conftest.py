@@ -177,3 +177,17 @@ def gs_oftc(fmu_dir):
 def gs_fidc(fmu_dir):
     """FidcController + TwoLinkArm, Gauss-Seidel, 50 us, 10 s (paper's scenario)."""
     return master.run_closed_loop("fidc", step=PAPER_STEP, stop=PAPER_STOP, fmu_dir=fmu_dir)
+
+
+@pytest.fixture(scope="session")
+def cross():
+    """The module `platforms`, with wine's prefix started once for the session (win64 and
+    aarch64-linux binaries run here under wine64 and qemu-aarch64)."""
+    import platforms
+
+    missing = platforms.missing_tools()
+    if missing:
+        pytest.fail(f"missing {', '.join(missing)} to run the win64 and aarch64 binaries: run tools/system-deps")
+    platforms.boot_wine()
+    yield platforms
+    platforms.stop_wine()

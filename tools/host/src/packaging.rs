@@ -36,13 +36,44 @@ pub fn read_presets(dir: &Path) -> io::Result<Vec<ShippedPreset>> {
     Ok(out)
 }
 
-/// The FMI 2.0 platform folder of this build.
-pub const PLATFORM: &str = "linux64";
+/// A platform an FMU ships a binary for: its folder under `binaries/`, the Rust target that builds it
+/// and the file cargo writes for a cdylib crate there.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Platform {
+    /// FMI 2.0 platform folder (`aarch64-linux`: FMI 2.0 names no ARM platform; FMI 2.0.4 advises the
+    /// FMI 3.0 platform tuple)
+    pub folder: &'static str,
+    pub rust_target: &'static str,
+    /// cargo's file name of crate `name`'s cdylib is `{prefix}{name}{suffix}`
+    pub prefix: &'static str,
+    pub suffix: &'static str,
+    /// an ELF library linked against glibc, held to [`MAX_GLIBC`]
+    pub glibc: bool,
+}
 
-/// Writes `<out_dir>/<modelIdentifier>.fmu` with the given shared library as
-/// `binaries/linux64/<modelIdentifier>.so` and the `*.ssv` files of `presets_dir` as
-/// `resources/presets/`. Entries carry a fixed date so that the same build gives the same
-/// archive.
+impl Platform {
+    /// The name cargo gives crate `crate_name`'s cdylib for this platform.
+    pub fn cargo_library(&self, crate_name: &str) -> String {
+        format!("{}{crate_name}{}", self.prefix, self.suffix)
+    }
+
+    /// The library's path inside the FMU.
+    pub fn fmu_entry(&self, model_identifier: &str) -> String {
+        format!("binaries/{}/{model_identifier}{}", self.folder, self.suffix)
+    }
+
+    pub fn by_folder(folder: &str) -> Option<&'static Platform> {
+        PLATFORMS.iter().find(|p| p.folder == folder)
+    }
+}
+
+/// Every platform `tools/package` builds, in the order the archive lists them.
+pub const PLATFORMS: [Platform; 3] = [
+    Platform { folder: "linux64", rust_target: "x86_64-unknown-linux-gnu", prefix: "lib", suffix: ".so", glibc: true },
+    Platform { folder: "win64", rust_target: "x86_64-pc-windows-gnu", prefix: "", suffix: ".dll", glibc: false },
+    Platform { folder: "aarch64-linux", rust_target: "aarch64-unknown-linux-gnu", prefix: "lib", suffix: ".so", glibc: true },
+];
+
 /// The glibc baseline users need (manylinux2014): what `tools/package` builds against.
 pub const MAX_GLIBC: (u32, u32) = (2, 17);
 
@@ -65,19 +96,35 @@ pub fn newest_glibc(library: &[u8]) -> Option<(u32, u32)> {
     newest
 }
 
-/// Writes `<out_dir>/<modelIdentifier>.fmu`. `max_glibc`: refuse a library that needs a newer
-/// glibc (a host build instead of the baseline build), `None` to accept any (local profiling).
-pub fn write_fmu<M: Model>(shared_library: &Path, presets_dir: &Path, out_dir: &Path, max_glibc: Option<(u32, u32)>) -> io::Result<PathBuf> {
-    let library = std::fs::read(shared_library)
-        .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", shared_library.display())))?;
-    if let (Some(max), Some(needs)) = (max_glibc, newest_glibc(&library)) {
-        if needs > max {
-            return Err(io::Error::other(format!(
-                "{} needs glibc {}.{}, newer than the {}.{} baseline users have: build it with tools/package (cargo zigbuild --target x86_64-unknown-linux-gnu.2.17)",
-                shared_library.display(), needs.0, needs.1, max.0, max.1
-            )));
-        }
+/// Writes `<out_dir>/<modelIdentifier>.fmu` with one shared library per platform (`libraries`,
+/// in archive order) and the `*.ssv` files of `presets_dir` as `resources/presets/`. Entries carry
+/// a fixed date so that the same build gives the same archive. `max_glibc`: refuse an ELF library
+/// that needs a newer glibc (a host build instead of the baseline build), `None` to accept any
+/// (local profiling).
+pub fn write_fmu<M: Model>(
+    libraries: &[(&Platform, PathBuf)],
+    presets_dir: &Path,
+    out_dir: &Path,
+    max_glibc: Option<(u32, u32)>,
+) -> io::Result<PathBuf> {
+    if libraries.is_empty() {
+        return Err(io::Error::other(format!("{}: no platform library given", M::MODEL_IDENTIFIER)));
     }
+    let mut binaries = Vec::new();
+    for (platform, shared_library) in libraries {
+        let library = std::fs::read(shared_library)
+            .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", shared_library.display())))?;
+        if let (true, Some(max), Some(needs)) = (platform.glibc, max_glibc, newest_glibc(&library)) {
+            if needs > max {
+                return Err(io::Error::other(format!(
+                    "{} needs glibc {}.{}, newer than the {}.{} baseline users have: build it with tools/package (cargo zigbuild --target {}.2.17)",
+                    shared_library.display(), needs.0, needs.1, max.0, max.1, platform.rust_target
+                )));
+            }
+        }
+        binaries.push((platform.fmu_entry(M::MODEL_IDENTIFIER), library));
+    }
+    let folders: Vec<&str> = libraries.iter().map(|(p, _)| p.folder).collect();
     std::fs::create_dir_all(out_dir)?;
     let path = out_dir.join(format!("{}.fmu", M::MODEL_IDENTIFIER));
     let mut zip = ZipWriter::new(File::create(&path)?);
@@ -88,9 +135,9 @@ pub fn write_fmu<M: Model>(shared_library: &Path, presets_dir: &Path, out_dir: &
     let presets = read_presets(presets_dir)?;
     let mut entries: Vec<(String, Vec<u8>)> = vec![
         ("modelDescription.xml".into(), model_description::<M>().into_bytes()),
-        (format!("binaries/{PLATFORM}/{}.so", M::MODEL_IDENTIFIER), library),
-        ("documentation/index.html".into(), documentation::<M>(&presets).into_bytes()),
     ];
+    entries.extend(binaries);
+    entries.push(("documentation/index.html".into(), documentation::<M>(&presets, &folders).into_bytes()));
     for p in &presets {
         entries.push((format!("resources/presets/{}", p.file), p.text.clone().into_bytes()));
     }
@@ -134,7 +181,7 @@ fn presets_html(presets: &[ShippedPreset]) -> String {
 
 /// documentation/index.html: the model's equations, the common sampling semantics, the
 /// variable table of the declaration and the shipped presets.
-pub fn documentation<M: Model>(presets: &[ShippedPreset]) -> String {
+pub fn documentation<M: Model>(presets: &[ShippedPreset], platforms: &[&str]) -> String {
     let mut rows = String::new();
     for (i, v) in M::VARIABLES.iter().enumerate() {
         let kind = v.base_type().name();
@@ -166,7 +213,7 @@ pub fn documentation<M: Model>(presets: &[ShippedPreset]) -> String {
 table{{border-collapse:collapse}}td,th{{border:1px solid #bbb;padding:.2em .5em;text-align:left;vertical-align:top}}
 code{{background:#f4f4f4}}</style></head><body>
 <h1>{id}</h1>
-<p>{description}. FMI 2.0 Co-Simulation, platform <code>{platform}</code>, generated by robot_arm_fmu {version}.</p>
+<p>{description}. FMI 2.0 Co-Simulation, binaries for {platform} (the same results bit for bit on each), generated by robot_arm_fmu {version}.</p>
 {model}
 <h2>Sampling semantics</h2>
 <ul>
@@ -202,7 +249,7 @@ and NULL arrays are rejected with <code>fmi2Error</code>; a rejected call change
 "#,
         id = M::MODEL_IDENTIFIER,
         description = escape(M::DESCRIPTION),
-        platform = PLATFORM,
+        platform = platforms.iter().map(|p| format!("<code>{p}</code>")).collect::<Vec<_>>().join(", "),
         version = env!("CARGO_PKG_VERSION"),
         model = M::DOCUMENTATION_HTML,
         presets = presets_html(presets),
@@ -222,7 +269,10 @@ mod tests {
         let lib = dir.join("libfake.so");
         std::fs::write(&lib, b"not a library").unwrap();
         let presets = Path::new(crate::ssp::DEFAULT_PRESET_DIR).join("oftc_controller/presets");
-        let fmu = write_fmu::<OftcController>(&lib, &presets, &dir, Some(MAX_GLIBC)).unwrap();
+        let dll = dir.join("fake.dll");
+        std::fs::write(&dll, b"not a DLL either").unwrap();
+        let libraries = [(&PLATFORMS[0], lib.clone()), (&PLATFORMS[1], dll)];
+        let fmu = write_fmu::<OftcController>(&libraries, &presets, &dir, Some(MAX_GLIBC)).unwrap();
         let mut zip = zip::ZipArchive::new(File::open(&fmu).unwrap()).unwrap();
         let names: Vec<String> = zip.file_names().map(|n| n.unwrap().into_owned()).collect();
         for f in ["beyond", "extended", "observer_friction", "paper", "tuned"] {
@@ -232,10 +282,15 @@ mod tests {
             zip.by_name(&entry).unwrap().read_to_string(&mut shipped).unwrap();
             assert_eq!(shipped, std::fs::read_to_string(presets.join(format!("{f}.ssv"))).unwrap());
         }
+        assert!(names.contains(&"binaries/linux64/OftcController.so".to_string()), "{names:?}");
+        assert!(names.contains(&"binaries/win64/OftcController.dll".to_string()), "{names:?}");
+        assert!(!names.iter().any(|n| n.starts_with("binaries/aarch64-linux")), "{names:?}");
         let mut html = String::new();
         zip.by_name("documentation/index.html").unwrap().read_to_string(&mut html).unwrap();
         assert!(html.contains("<code>resources/presets/paper.ssv</code></td><td><code>oftc</code>"));
-        assert!(write_fmu::<OftcController>(&lib, &dir.join("nope"), &dir, Some(MAX_GLIBC)).is_err());
+        assert!(html.contains("binaries for <code>linux64</code>, <code>win64</code>"), "{html}");
+        assert!(write_fmu::<OftcController>(&libraries, &dir.join("nope"), &dir, Some(MAX_GLIBC)).is_err());
+        assert!(write_fmu::<OftcController>(&[], &presets, &dir, Some(MAX_GLIBC)).is_err());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -248,9 +303,14 @@ mod tests {
         let lib = dir.join("libnew.so");
         std::fs::write(&lib, b"\0GLIBC_2.2.5\0GLIBC_2.33\0").unwrap();
         let presets = Path::new(crate::ssp::DEFAULT_PRESET_DIR).join("oftc_controller/presets");
-        let refused = write_fmu::<OftcController>(&lib, &presets, &dir, Some(MAX_GLIBC)).unwrap_err();
-        assert!(refused.to_string().contains("needs glibc 2.33"), "{refused}");
-        assert!(write_fmu::<OftcController>(&lib, &presets, &dir, None).is_ok()); // local profiling copies
+        for platform in PLATFORMS.iter().filter(|p| p.glibc) {
+            let refused = write_fmu::<OftcController>(&[(platform, lib.clone())], &presets, &dir, Some(MAX_GLIBC)).unwrap_err();
+            assert!(refused.to_string().contains("needs glibc 2.33"), "{refused}");
+            assert!(refused.to_string().contains(platform.rust_target), "{refused}");
+        }
+        // a DLL does not link glibc: the strings mean nothing there
+        assert!(write_fmu::<OftcController>(&[(&PLATFORMS[1], lib.clone())], &presets, &dir, Some(MAX_GLIBC)).is_ok());
+        assert!(write_fmu::<OftcController>(&[(&PLATFORMS[0], lib.clone())], &presets, &dir, None).is_ok()); // local profiling copies
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

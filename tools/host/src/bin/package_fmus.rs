@@ -1,13 +1,14 @@
-//! Writes target/fmu/<modelIdentifier>.fmu for the three FMUs from release cdylibs, each
-//! with the presets of `fmu/<crate>/presets/` as `resources/presets/`.
+//! Writes target/fmu/<modelIdentifier>.fmu for the four FMUs from release cdylibs, each with
+//! one binary per platform and the presets of `fmu/<crate>/presets/` as `resources/presets/`.
 //! Run through `tools/package`, which builds the libraries first.
 //!
 //! ```text
-//! package-fmus [--lib-dir DIR] [--out target/fmu] [--presets <repo>/fmu] [--ssp-out DIR] [--any-glibc]
+//! package-fmus [--lib-dir [PLATFORM=]DIR]... [--out target/fmu] [--presets <repo>/fmu] [--ssp-out DIR] [--any-glibc]
 //! ```
 //!
-//! `--lib-dir` defaults to the glibc 2.17 baseline build of `tools/package`
-//! (`target/x86_64-unknown-linux-gnu/release`); a library that needs a newer glibc is refused
+//! PLATFORM is a folder of `packaging::PLATFORMS` (`linux64`, `win64`, `aarch64-linux`); a bare DIR
+//! is linux64's. Without `--lib-dir`, every platform from the builds of `tools/package`
+//! (`target/<rust target>/release`). A Linux library that needs a glibc newer than 2.17 is refused
 //! unless `--any-glibc` (for local profiling copies that never leave the machine).
 //!
 //! With `--ssp-out`, also the SSP packages of the closed loops, `DIR/{OftcArm,FidcArm}.ssp`
@@ -20,15 +21,40 @@ use std::process::ExitCode;
 
 use robot_arm_fmu::fmi::Model;
 use robot_arm_fmu::models::{FidcController, OftcController, TrajectoryGenerator, TwoLinkArm};
-use robot_arm_host::packaging::{MAX_GLIBC, write_fmu};
+use robot_arm_host::packaging::{MAX_GLIBC, PLATFORMS, Platform, write_fmu};
 use robot_arm_host::ssp_package;
 use robot_arm_host::ssp::DEFAULT_PRESET_DIR;
 
-fn package<M: Model>(lib_dir: &Path, crate_name: &str, presets: &Path, out: &Path, max_glibc: Option<(u32, u32)>) -> std::io::Result<()> {
-    let library = lib_dir.join(format!("lib{crate_name}.so"));
-    let fmu = write_fmu::<M>(&library, &presets.join(crate_name).join("presets"), out, max_glibc)?;
+type LibDirs = Vec<(&'static Platform, PathBuf)>;
+
+fn package<M: Model>(lib_dirs: &LibDirs, crate_name: &str, presets: &Path, out: &Path, max_glibc: Option<(u32, u32)>) -> std::io::Result<()> {
+    let libraries: Vec<(&Platform, PathBuf)> = lib_dirs.iter().map(|(p, dir)| (*p, dir.join(p.cargo_library(crate_name)))).collect();
+    let fmu = write_fmu::<M>(&libraries, &presets.join(crate_name).join("presets"), out, max_glibc)?;
     println!("wrote {}", fmu.display());
     Ok(())
+}
+
+/// The `--lib-dir [PLATFORM=]DIR` options, or every platform's default build folder.
+fn lib_dirs(args: &[String]) -> Result<LibDirs, String> {
+    let given: Vec<&String> = args.windows(2).filter(|w| w[0] == "--lib-dir").map(|w| &w[1]).collect();
+    if given.is_empty() {
+        return Ok(PLATFORMS.iter().map(|p| (p, PathBuf::from(format!("target/{}/release", p.rust_target)))).collect());
+    }
+    let mut dirs = LibDirs::new();
+    for value in given {
+        let (folder, dir) = value.split_once('=').unwrap_or(("linux64", value));
+        let platform = Platform::by_folder(folder).ok_or_else(|| {
+            let known: Vec<&str> = PLATFORMS.iter().map(|p| p.folder).collect();
+            format!("--lib-dir {value}: unknown platform {folder:?} (known: {})", known.join(", "))
+        })?;
+        if dirs.iter().any(|(p, _)| *p == platform) {
+            return Err(format!("--lib-dir: {folder} given twice"));
+        }
+        dirs.push((platform, dir.into()));
+    }
+    // archive order: as PLATFORMS lists them, whatever the order on the command line
+    dirs.sort_by_key(|(p, _)| PLATFORMS.iter().position(|q| q == *p));
+    Ok(dirs)
 }
 
 fn main() -> ExitCode {
@@ -36,13 +62,20 @@ fn main() -> ExitCode {
     let arg = |flag: &str, default: &str| -> PathBuf {
         args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).map_or(default, |v| v.as_str()).into()
     };
-    let (lib_dir, out) = (arg("--lib-dir", "target/x86_64-unknown-linux-gnu/release"), arg("--out", "target/fmu"));
+    let lib_dirs = match lib_dirs(&args) {
+        Ok(dirs) => dirs,
+        Err(e) => {
+            eprintln!("package-fmus: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let out = arg("--out", "target/fmu");
     let presets = arg("--presets", DEFAULT_PRESET_DIR);
     let glibc = (!args.iter().any(|a| a == "--any-glibc")).then_some(MAX_GLIBC);
-    let result = package::<TwoLinkArm>(&lib_dir, "two_link_arm", &presets, &out, glibc)
-        .and_then(|()| package::<OftcController>(&lib_dir, "oftc_controller", &presets, &out, glibc))
-        .and_then(|()| package::<FidcController>(&lib_dir, "fidc_controller", &presets, &out, glibc))
-        .and_then(|()| package::<TrajectoryGenerator>(&lib_dir, "trajectory_generator", &presets, &out, glibc));
+    let result = package::<TwoLinkArm>(&lib_dirs, "two_link_arm", &presets, &out, glibc)
+        .and_then(|()| package::<OftcController>(&lib_dirs, "oftc_controller", &presets, &out, glibc))
+        .and_then(|()| package::<FidcController>(&lib_dirs, "fidc_controller", &presets, &out, glibc))
+        .and_then(|()| package::<TrajectoryGenerator>(&lib_dirs, "trajectory_generator", &presets, &out, glibc));
     let ssp_out = args.iter().position(|a| a == "--ssp-out").and_then(|i| args.get(i + 1)).map(PathBuf::from);
     let result = result.and_then(|()| match &ssp_out {
         None => Ok(()),
