@@ -2,12 +2,15 @@
 //!
 //! [`Fmu::load`] unzips a `.fmu` into a fresh temporary folder, reads `guid`,
 //! `modelIdentifier` and the variables (name → value reference) from `modelDescription.xml`
-//! (quick-xml), `dlopen`s `binaries/linux64/<modelIdentifier>.so` and resolves the FMI 2.0
-//! functions into a typed table. [`Fmu::instantiate`] gives an [`Instance`] with safe
-//! wrappers for the calls a co-simulation master makes; its logger callback collects the
-//! FMU's messages ([`Instance::messages`]). Dropping an `Instance` frees it
-//! (`fmi2FreeInstance`); dropping the `Fmu` `dlclose`s the library and removes the folder.
-//! The borrow of the `Fmu` by its instances makes "free every instance before dlclose" a
+//! (quick-xml), loads the binary of the platform it was compiled for ([`PLATFORM`]:
+//! `binaries/linux64/<modelIdentifier>.so`, `binaries/win64/<modelIdentifier>.dll` or
+//! `binaries/aarch64-linux/<modelIdentifier>.so`) with the `libloading` crate (`dlopen`,
+//! `LoadLibraryExW`) and resolves the FMI 2.0 functions into a typed table.
+//! [`Fmu::instantiate`] gives an [`Instance`] with safe wrappers for the calls a
+//! co-simulation master makes; its logger callback collects the FMU's messages
+//! ([`Instance::messages`]). Dropping an `Instance` frees it
+//! (`fmi2FreeInstance`); dropping the `Fmu` unloads the library and removes the folder.
+//! The borrow of the `Fmu` by its instances makes "free every instance before unloading" a
 //! compile-time rule.
 //!
 //! Nothing in the per-step wrappers ([`Instance::set_real`], [`Instance::get_real`],
@@ -325,36 +328,64 @@ pub const FMI2_CS_FUNCTIONS: [&str; 34] = [
     "fmi2GetBooleanStatus", "fmi2GetStringStatus",
 ];
 
-/// A `dlopen`ed shared library; `dlclose`d on drop.
-struct Library {
-    handle: *mut c_void,
+// ---- the platform and the loader ---------------------------------------------------------
+
+/// The FMI 2.0 platform folder under `binaries/` and the library suffix of the platform
+/// this importer was compiled for (chosen at compile time: an importer loads the binary of
+/// its own platform). FMI 2.0 names no ARM platform; for aarch64 Linux FMI 2.0.4 advises
+/// the FMI 3.0 platform tuple, `aarch64-linux`.
+#[cfg(all(target_os = "linux", target_arch = "x86_64"))]
+pub const PLATFORM: (&str, &str) = ("linux64", ".so");
+#[cfg(all(target_os = "windows", target_arch = "x86_64"))]
+pub const PLATFORM: (&str, &str) = ("win64", ".dll");
+#[cfg(all(target_os = "linux", target_arch = "aarch64"))]
+pub const PLATFORM: (&str, &str) = ("aarch64-linux", ".so");
+#[cfg(not(any(
+    all(target_os = "linux", target_arch = "x86_64"),
+    all(target_os = "windows", target_arch = "x86_64"),
+    all(target_os = "linux", target_arch = "aarch64")
+)))]
+compile_error!("the importer knows the FMU binaries of x86-64 Linux (linux64), x86-64 Windows (win64) and aarch64 Linux (aarch64-linux) only");
+
+/// `binaries/<platform>/<model_identifier><suffix>` of an unzipped FMU in `dir`.
+pub fn binary_path(dir: &Path, model_identifier: &str) -> PathBuf {
+    let (folder, suffix) = PLATFORM;
+    dir.join("binaries").join(folder).join(format!("{model_identifier}{suffix}"))
 }
 
-fn dl_error() -> String {
-    // SAFETY: dlerror returns NULL or a NUL-terminated string owned by the C library, valid
-    // until the next dl* call on this thread; it is copied at once.
-    unsafe {
-        let e = libc::dlerror();
-        if e.is_null() { "unknown dlerror".into() } else { CStr::from_ptr(e).to_string_lossy().into_owned() }
-    }
+/// A loaded shared library (unloaded on drop). The loader is the `libloading` crate, the
+/// well-kept portable wrapper of `dlopen`/`dlsym`/`dlclose` and
+/// `LoadLibraryExW`/`GetProcAddress`/`FreeLibrary`.
+struct Library {
+    lib: libloading::Library,
 }
 
 impl Library {
+    #[cfg(unix)]
     fn open(path: &Path) -> Result<Library, String> {
-        let c_path = CString::new(path.as_os_str().as_encoded_bytes()).map_err(|_| "path contains NUL".to_string())?;
-        // SAFETY: `c_path` is a NUL-terminated path; dlopen runs the library's initialisers,
-        // which is what loading an FMU means (the FMU is trusted code, as in any importer).
-        let handle = unsafe { libc::dlopen(c_path.as_ptr(), libc::RTLD_NOW | libc::RTLD_LOCAL) };
-        if handle.is_null() {
-            return Err(format!("dlopen {}: {}", path.display(), dl_error()));
-        }
-        Ok(Library { handle })
+        use libloading::os::unix::{Library as Unix, RTLD_LOCAL, RTLD_NOW};
+        // SAFETY: dlopen of a path runs the library's initialisers, which is what loading an
+        // FMU means (the FMU is trusted code, as in any importer). RTLD_NOW: every symbol
+        // resolved at load, so a broken binary fails here and not in the middle of a step.
+        let lib = unsafe { Unix::open(Some(path), RTLD_NOW | RTLD_LOCAL) }.map_err(|e| format!("dlopen {}: {e}", path.display()))?;
+        Ok(Library { lib: lib.into() })
+    }
+
+    #[cfg(windows)]
+    fn open(path: &Path) -> Result<Library, String> {
+        use libloading::os::windows::{LOAD_WITH_ALTERED_SEARCH_PATH, Library as Windows};
+        // SAFETY: LoadLibraryExW runs the DLL's initialisers (DllMain), which is what loading
+        // an FMU means (trusted code, as in any importer). LOAD_WITH_ALTERED_SEARCH_PATH with
+        // the absolute path: DLLs the FMU depends on are looked up beside it first.
+        let lib = unsafe { Windows::load_with_flags(path, LOAD_WITH_ALTERED_SEARCH_PATH) }
+            .map_err(|e| format!("LoadLibraryExW {}: {e}", path.display()))?;
+        Ok(Library { lib: lib.into() })
     }
 
     fn symbol(&self, name: &str) -> Result<*mut c_void, String> {
-        let c_name = CString::new(name).map_err(|_| "symbol name contains NUL".to_string())?;
-        // SAFETY: `handle` is a live dlopen handle and `c_name` a NUL-terminated string.
-        let p = unsafe { libc::dlsym(self.handle, c_name.as_ptr()) };
+        // SAFETY: the symbol is read as an untyped address (a data pointer, valid for any
+        // symbol); it is checked for NULL here and typed only by `functions`.
+        let p = unsafe { self.lib.get::<*mut c_void>(name.as_bytes()) }.map(|s| *s).map_err(|_| format!("undefined symbol: {name}"))?;
         if p.is_null() { Err(format!("undefined symbol: {name}")) } else { Ok(p) }
     }
 
@@ -366,7 +397,8 @@ impl Library {
             ($name:literal, $ty:ty) => {{
                 let p = self.symbol($name)?;
                 // SAFETY: `p` is the non-NULL address of the exported FMI 2.0 function `$name`,
-                // whose C prototype (fmi2FunctionTypes.h) is exactly `$ty`.
+                // whose C prototype (fmi2FunctionTypes.h) is exactly `$ty`; the library stays
+                // loaded while the `Fmu` holding these pointers exists (see `Fmu`).
                 unsafe { std::mem::transmute::<*mut c_void, $ty>(p) }
             }};
         }
@@ -388,16 +420,6 @@ impl Library {
             get_boolean: f!("fmi2GetBoolean", GetIntFn),
             do_step: f!("fmi2DoStep", DoStepFn),
         })
-    }
-}
-
-impl Drop for Library {
-    fn drop(&mut self) {
-        // SAFETY: `handle` came from dlopen and is closed exactly once; every instance that
-        // used it borrowed the owning `Fmu` and has been dropped (freed) before this runs.
-        unsafe {
-            libc::dlclose(self.handle);
-        }
     }
 }
 
@@ -496,7 +518,9 @@ pub struct Fmu {
 
 impl Fmu {
     /// Unzips `path` into a new temporary folder, reads the model description and loads
-    /// `binaries/linux64/<modelIdentifier>.so` with all 34 FMI 2.0 CS functions.
+    /// the binary of this platform ([`binary_path`]: `binaries/linux64/<modelIdentifier>.so`,
+    /// `binaries/win64/<modelIdentifier>.dll`, `binaries/aarch64-linux/<modelIdentifier>.so`)
+    /// with all 34 FMI 2.0 CS functions.
     pub fn load(path: impl AsRef<Path>) -> Result<Fmu, Error> {
         let path = path.as_ref().to_path_buf();
         let what = path.display().to_string();
@@ -511,7 +535,7 @@ impl Fmu {
         let xml = std::fs::read_to_string(dir.join("modelDescription.xml"))
             .map_err(|e| cleanup(load_error(&what, format!("modelDescription.xml: {e}"))))?;
         let description = ModelDescription::parse(&xml).map_err(|e| cleanup(load_error(&what, e)))?;
-        let so = dir.join("binaries").join("linux64").join(format!("{}.so", description.model_identifier));
+        let so = binary_path(&dir, &description.model_identifier);
         let library = Library::open(&so).map_err(|e| cleanup(load_error(&description.model_identifier, e)))?;
         let functions = match library.functions() {
             Ok(f) => f,
@@ -534,15 +558,7 @@ impl Fmu {
 
     /// `file:` URI of the unzipped `resources/` folder (percent-encoded), as fmpy passes it.
     pub fn resource_uri(&self) -> String {
-        let p = self.dir.join("resources");
-        let mut uri = String::from("file://");
-        for b in p.as_os_str().as_encoded_bytes() {
-            match *b {
-                b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'/' | b'-' | b'_' | b'.' | b'~' => uri.push(*b as char),
-                other => uri.push_str(&format!("%{other:02X}")),
-            }
-        }
-        uri
+        file_uri(&self.dir.join("resources"))
     }
 
     /// Value reference of a variable by name.
@@ -599,6 +615,28 @@ impl Fmu {
         }
         Ok(instance)
     }
+}
+
+/// The `file:` URI of an absolute local path, percent-encoded (RFC 8089): `/tmp/a b` gives
+/// `file:///tmp/a%20b`; on Windows `C:\Temp\a` gives `file:///C:/Temp/a` (separators as `/`,
+/// the drive letter's colon kept, a `\\?\` verbatim prefix dropped).
+pub fn file_uri(path: &Path) -> String {
+    let bytes = path.as_os_str().as_encoded_bytes();
+    let mut uri = String::from("file://");
+    let windows = cfg!(windows);
+    let bytes = if windows { bytes.strip_prefix(br"\\?\").unwrap_or(bytes) } else { bytes };
+    if windows && bytes.get(1) == Some(&b':') {
+        uri.push('/');
+    }
+    for (i, b) in bytes.iter().enumerate() {
+        match *b {
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'/' | b'-' | b'_' | b'.' | b'~' => uri.push(*b as char),
+            b'\\' if windows => uri.push('/'),
+            b':' if windows && i == 1 => uri.push(':'),
+            other => uri.push_str(&format!("%{other:02X}")),
+        }
+    }
+    uri
 }
 
 fn new_temp_dir() -> std::io::Result<PathBuf> {
@@ -837,6 +875,18 @@ mod tests {
         unsafe { logger_callback()(sink_env(&sink), c"i".as_ptr(), 1, c"c".as_ptr(), c"%s".as_ptr(), long.as_ptr()) };
         let m = sink.messages.lock().unwrap();
         assert!(m[0].ends_with(&"x".repeat(5000)));
+    }
+
+    #[test]
+    fn file_uris() {
+        assert_eq!(PLATFORM.0, if cfg!(windows) { "win64" } else if cfg!(target_arch = "aarch64") { "aarch64-linux" } else { "linux64" });
+        if cfg!(windows) {
+            assert_eq!(file_uri(Path::new(r"C:\Temp\a b\resources")), "file:///C:/Temp/a%20b/resources");
+            assert_eq!(file_uri(Path::new(r"\\?\C:\Temp\x")), "file:///C:/Temp/x");
+        } else {
+            assert_eq!(file_uri(Path::new("/tmp/a b:c/resources")), "file:///tmp/a%20b%3Ac/resources");
+        }
+        assert_eq!(binary_path(Path::new("d"), "M"), Path::new("d").join("binaries").join(PLATFORM.0).join(format!("M{}", PLATFORM.1)));
     }
 
     #[test]

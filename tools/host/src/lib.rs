@@ -1,7 +1,7 @@
 //! Host-side tools for the robot-arm FMUs; none of this runs inside an FMU (the product
 //! crate `robot_arm_fmu` has physics, control, the models and the FMI export layer only).
 //!
-//! - [`importer`]: a small FMI 2.0 Co-Simulation importer (unzip, `dlopen`, the C ABI of
+//! - [`importer`]: a small FMI 2.0 Co-Simulation importer (unzip, `libloading`, the C ABI of
 //!   [`robot_arm_fmu::fmi::abi`]); the only module with `unsafe` (and `src/logger.c`);
 //! - [`ssp`]: SSP 1.0 parameter sets (`.ssv`), the presets and plant scenarios committed
 //!   under `fmu/<crate>/presets/`;

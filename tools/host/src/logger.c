@@ -2,6 +2,13 @@
  * define on stable, so it is C: format with vsnprintf exactly as C does for any format and
  * arguments, then hand the text to the Rust sink (importer.rs, robot_arm_host_log_sink). */
 
+/* mingw-w64 (Windows): the C99-conforming printf family of its static libmingwex rather than
+ * msvcrt's (which writes "%g" of 1e-5 as "1e-005" and lacks "%zu"), so messages read the same
+ * on every platform; it adds no DLL import. */
+#if defined(__MINGW32__) && !defined(__USE_MINGW_ANSI_STDIO)
+#define __USE_MINGW_ANSI_STDIO 1
+#endif
+
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>

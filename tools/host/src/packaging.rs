@@ -291,6 +291,7 @@ mod tests {
         assert!(html.contains("binaries for <code>linux64</code>, <code>win64</code>"), "{html}");
         assert!(write_fmu::<OftcController>(&libraries, &dir.join("nope"), &dir, Some(MAX_GLIBC)).is_err());
         assert!(write_fmu::<OftcController>(&[], &presets, &dir, Some(MAX_GLIBC)).is_err());
+        drop(zip); // Windows removes no folder with a file still open in it
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
