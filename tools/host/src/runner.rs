@@ -409,7 +409,7 @@ pub fn num(x: f64) -> String {
 pub struct Outcome {
     pub steps: usize,
     pub metrics: Metrics,
-    /// Whole run: load (unzip, dlopen), instantiate, initialize, loop, free (as cosim's wall_time).
+    /// Whole run: load (unzip, dlopen/LoadLibrary), instantiate, initialize, loop, free (as cosim's wall_time).
     pub wall_time: f64,
     /// The stepping loop alone.
     pub loop_time: f64,

@@ -1,5 +1,5 @@
 //! `cosim`: the native co-simulation runner. Loads TwoLinkArm.fmu and a controller FMU the
-//! way any importer does (unzip, dlopen, the FMI 2.0 C ABI; `robot_arm_host::importer`),
+//! way any importer does (unzip, dlopen or LoadLibrary, the FMI 2.0 C ABI; `robot_arm_host::importer`),
 //! configures both from the SSP parameter sets under `fmu/<crate>/presets/` (plus `--set`
 //! overrides), couples them Gauss–Seidel (controller first) exactly as `tools/cosim.py`
 //! does, and writes the recorded signals (CSV) and the metrics of `cosim.metrics()` (JSON).
