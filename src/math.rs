@@ -6,43 +6,74 @@
 //! ships for. `sqrt`, `abs`, `floor` and the like are exact everywhere and stay `f64` methods;
 //! `mul_add` is not used. `tests/deterministic_math.rs` keeps the rest of the crate off the
 //! platform's functions.
+//!
+//! The feature `platform-maths` routes these to the C library instead, only so that
+//! `tools/bench --maths` can measure what libm costs per step; no shipped build enables it.
+
+#[cfg(not(feature = "platform-maths"))]
+use libm as imp;
+
+#[cfg(feature = "platform-maths")]
+mod imp {
+    pub fn sin(x: f64) -> f64 {
+        x.sin()
+    }
+    pub fn cos(x: f64) -> f64 {
+        x.cos()
+    }
+    pub fn sincos(x: f64) -> (f64, f64) {
+        x.sin_cos()
+    }
+    pub fn exp(x: f64) -> f64 {
+        x.exp()
+    }
+    pub fn log(x: f64) -> f64 {
+        x.ln()
+    }
+    pub fn pow(x: f64, y: f64) -> f64 {
+        x.powf(y)
+    }
+    pub fn cbrt(x: f64) -> f64 {
+        x.cbrt()
+    }
+}
 
 #[inline]
 pub fn sin(x: f64) -> f64 {
-    libm::sin(x)
+    imp::sin(x)
 }
 
 #[inline]
 pub fn cos(x: f64) -> f64 {
-    libm::cos(x)
+    imp::cos(x)
 }
 
 /// (sin x, cos x), the same bits as [`sin`] and [`cos`] apart.
 #[inline]
 pub fn sin_cos(x: f64) -> (f64, f64) {
-    libm::sincos(x)
+    imp::sincos(x)
 }
 
 #[inline]
 pub fn exp(x: f64) -> f64 {
-    libm::exp(x)
+    imp::exp(x)
 }
 
 /// Natural logarithm.
 #[inline]
 pub fn ln(x: f64) -> f64 {
-    libm::log(x)
+    imp::log(x)
 }
 
 /// x^y
 #[inline]
 pub fn powf(x: f64, y: f64) -> f64 {
-    libm::pow(x, y)
+    imp::pow(x, y)
 }
 
 #[inline]
 pub fn cbrt(x: f64) -> f64 {
-    libm::cbrt(x)
+    imp::cbrt(x)
 }
 
 #[cfg(test)]
@@ -50,6 +81,7 @@ mod tests {
     use super::*;
 
     #[test]
+    #[cfg(not(feature = "platform-maths"))]
     fn sin_cos_is_sin_and_cos_bit_for_bit() {
         for k in -2000..2000 {
             let x = k as f64 * 0.37 + 1e-3;
