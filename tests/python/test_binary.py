@@ -202,6 +202,22 @@ def test_dll_imports_only_windows_system_dlls(dll):
     assert not problems, f"win64/{dll.name}: {problems}"
 
 
+def pe_link_timestamp(path) -> int:
+    """The COFF header's TimeDateStamp (0: the linker wrote no link time)."""
+    import struct
+    from pathlib import Path
+
+    data = Path(path).read_bytes()
+    pe = struct.unpack_from("<I", data, 0x3C)[0]
+    assert data[pe:pe + 4] == b"PE\0\0", f"{path}: no PE signature"
+    return struct.unpack_from("<I", data, pe + 8)[0]
+
+
+def test_dll_has_no_link_timestamp(dll):
+    """Two builds give the same bytes: no link time in the header (tools/package.d/mingw-gcc)."""
+    assert pe_link_timestamp(dll) == 0, f"win64/{dll.name}: link timestamp {pe_link_timestamp(dll):#x}"
+
+
 # --- the checks themselves can fail -------------------------------------------------------------------
 BAD_SOURCE = r"""
 #include <stddef.h>
@@ -241,6 +257,7 @@ def test_checks_reject_a_broken_binary(platform, tmp_path):
         problems = dll_problems(lib)
         assert len(problems) == 1 and "USER32.dll" in problems[0], problems
         assert {"kernel32.dll", "user32.dll"} <= {d.lower() for d in dll_imports(lib)}
+        assert pe_link_timestamp(lib) != 0  # plain mingw gcc writes the link time
     else:
         problems = elf_problems(lib, platform)
         assert any("2.25" in x for x in problems) and any("libother.so" in x for x in problems), problems

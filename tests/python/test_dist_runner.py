@@ -243,7 +243,7 @@ def test_win64_exe_imports_only_windows_system_dlls(dist):
     assert data[:2] == b"MZ" and data[pe:pe + 4] == b"PE\0\0"
     machine, _, timestamp = struct.unpack_from("<HHI", data, pe + 4)
     assert machine == 0x8664, f"machine {machine:#x}, not x86-64"
-    assert timestamp == 0, "the PE header has a link timestamp: two builds would differ (tools/host/build.rs)"
+    assert timestamp == 0, "the PE header has a link timestamp: two builds would differ (tools/package.d/mingw-gcc)"
     dump = output(OBJDUMP["win64"], "-p", exe)
     imports = {n.lower() for n in re.findall(r"DLL Name: (\S+)", dump)}
     assert "kernel32.dll" in imports, dump[:2000]  # the parse found the import table

@@ -4,12 +4,7 @@
 
 fn main() {
     println!("cargo::rerun-if-changed=src/logger.c");
-    let os = std::env::var("CARGO_CFG_TARGET_OS").unwrap_or_default();
-    let env = std::env::var("CARGO_CFG_TARGET_ENV").unwrap_or_default();
-    if os == "windows" && env == "gnu" {
-        // GNU ld writes the link time into the PE header (TimeDateStamp); without it two
-        // builds of cosim.exe give the same bytes.
-        println!("cargo::rustc-link-arg-bins=-Wl,--no-insert-timestamp");
-    }
+    // Windows: the linker of .cargo/config.toml (tools/package.d/mingw-gcc) leaves the link time out
+    // of the PE header, so two builds of cosim.exe give the same bytes.
     cc::Build::new().file("src/logger.c").warnings(true).extra_warnings(true).compile("robot_arm_host_logger");
 }
