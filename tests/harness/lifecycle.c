@@ -792,6 +792,19 @@ static void continue_steps(FILE *out, fmi2Component c, long more, double h, doub
     }
 }
 
+/* The instance's current FMU state, serialized (malloc'd, *size bytes). */
+static char *serialized_state(fmi2Component c, size_t *size)
+{
+    fmi2FMUstate s = NULL;
+    EXPECT(GetFMUstate(c, &s), fmi2OK);
+    EXPECT(SerializedFMUstateSize(c, s, size), fmi2OK);
+    char *bytes = malloc(*size);
+    if (bytes == NULL) fail("malloc for the serialized state", 0, 1);
+    EXPECT(SerializeFMUstate(c, s, bytes, *size), fmi2OK);
+    EXPECT(FreeFMUstate(c, &s), fmi2OK);
+    return bytes;
+}
+
 static void save_state(long steps, long more, double h, const char *state_path, const char *out_path)
 {
     fmi2Component c = make("saver", 0);
@@ -802,13 +815,8 @@ static void save_state(long steps, long more, double h, const char *state_path, 
         t += h;
     }
     if (memcmp(&t, &t_n, sizeof t)) fail("time after N steps", 0, 1);
-    fmi2FMUstate s = NULL;
     size_t size = 0;
-    EXPECT(GetFMUstate(c, &s), fmi2OK);
-    EXPECT(SerializedFMUstateSize(c, s, &size), fmi2OK);
-    char *bytes = malloc(size);
-    EXPECT(SerializeFMUstate(c, s, bytes, size), fmi2OK);
-    EXPECT(FreeFMUstate(c, &s), fmi2OK);
+    char *bytes = serialized_state(c, &size);
     FILE *f = open_file(state_path, "wb");
     if (fwrite(bytes, 1, size, f) != size || fclose(f)) fail("writing the state file", 0, 1);
     free(bytes);
@@ -841,11 +849,7 @@ static void restore_state(long steps, long more, double h, const char *state_pat
     }
     /* the restored instance serializes back to the same bytes */
     size_t again_size = 0;
-    EXPECT(GetFMUstate(c, &s), fmi2OK);
-    EXPECT(SerializedFMUstateSize(c, s, &again_size), fmi2OK);
-    char *again = malloc(again_size);
-    EXPECT(SerializeFMUstate(c, s, again, again_size), fmi2OK);
-    EXPECT(FreeFMUstate(c, &s), fmi2OK);
+    char *again = serialized_state(c, &again_size);
     int identical = again_size == size && !memcmp(again, bytes, size);
     free(again);
     FILE *out = open_file(out_path, "wb");

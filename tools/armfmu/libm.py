@@ -61,29 +61,28 @@ def _exponent(x):
     return ((x.view(np.uint64) >> np.uint64(52)) & np.uint64(0x7FF)).astype(np.int64)
 
 
+def _refine(f_n, r, p, pt):
+    """One more round of rem_pio2's Cody-Waite reduction with pi/2 = ... + p + pt: (r, w, y0)."""
+    w = f_n * p
+    r2 = r - w
+    w = f_n * pt - ((r - r2) - w)
+    return r2, w, r2 - w
+
+
 def _medium(x, ix):
     f_n = (x * _INV_PIO2 + _TO_INT) - _TO_INT
     n = f_n.astype(np.int64)
     r = x - f_n * _PIO2_1
-    w = f_n * _PIO2_1T
+    w = f_n * _PIO2_1T  # 1st round, good to 85 bits
     y0 = r - w
     ex = ix >> 20
-    second = ex - _exponent(y0) > 16
-    if second.any():
-        t = r
-        w2 = f_n * _PIO2_2
-        r2 = t - w2
-        w2 = f_n * _PIO2_2T - ((t - r2) - w2)
-        y02 = r2 - w2
-        third = second & (ex - _exponent(y02) > 49)
-        if third.any():
-            t3 = r2
-            w3 = f_n * _PIO2_3
-            r3 = t3 - w3
-            w3 = f_n * _PIO2_3T - ((t3 - r3) - w3)
-            y03 = r3 - w3
-            r2, w2, y02 = np.where(third, r3, r2), np.where(third, w3, w2), np.where(third, y03, y02)
-        r, w, y0 = np.where(second, r2, r), np.where(second, w2, w), np.where(second, y02, y0)
+    # 2nd round (118 bits) where the 1st cancelled more than 16 bits, 3rd (151 bits) past 49
+    for p, pt, lost in ((_PIO2_2, _PIO2_2T, 16), (_PIO2_3, _PIO2_3T, 49)):
+        more = ex - _exponent(y0) > lost
+        if not more.any():
+            break
+        r2, w2, y02 = _refine(f_n, r, p, pt)
+        r, w, y0 = np.where(more, r2, r), np.where(more, w2, w), np.where(more, y02, y0)
     y1 = (r - y0) - w
     return n, y0, y1
 
