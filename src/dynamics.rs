@@ -130,10 +130,7 @@ impl Inertia {
     /// M x
     #[inline]
     pub fn mul(&self, x: &Vec2) -> Vec2 {
-        Vec2::new(
-            self.m11 * x[0] + self.m12 * x[1],
-            self.m12 * x[0] + self.m22 * x[1],
-        )
+        Vec2::new(self.m11 * x[0] + self.m12 * x[1], self.m12 * x[0] + self.m22 * x[1])
     }
 
     /// M⁻¹ r by Cramer's rule.
@@ -170,11 +167,7 @@ impl ArmParameters {
 
     /// The same inertia with both friction terms removed.
     pub const fn frictionless(&self) -> ArmParameters {
-        ArmParameters {
-            p: self.p,
-            fv: Vec2::new(0.0, 0.0),
-            fc: Vec2::new(0.0, 0.0),
-        }
+        ArmParameters { p: self.p, fv: Vec2::new(0.0, 0.0), fc: Vec2::new(0.0, 0.0) }
     }
 
     #[inline]
@@ -182,12 +175,7 @@ impl ArmParameters {
         let (s, c) = math::sin_cos(q2);
         let [p1, p2, p3, p4] = self.p;
         let k = p3 * c - p4 * s;
-        Inertia {
-            m11: p1 + p2 + 2.0 * k,
-            m12: p2 + k,
-            m22: p2,
-            b: p3 * s + p4 * c,
-        }
+        Inertia { m11: p1 + p2 + 2.0 * k, m12: p2 + k, m22: p2, b: p3 * s + p4 * c }
     }
 
     /// M(q)
@@ -210,10 +198,7 @@ impl ArmParameters {
     /// F(q̇) = fv∘q̇ + fc∘sgn(q̇)
     #[inline]
     pub fn friction(&self, qd: &Vec2) -> Vec2 {
-        Vec2::new(
-            self.fv[0] * qd[0] + self.fc[0] * sgn(qd[0]),
-            self.fv[1] * qd[1] + self.fc[1] * sgn(qd[1]),
-        )
+        Vec2::new(self.fv[0] * qd[0] + self.fc[0] * sgn(qd[0]), self.fv[1] * qd[1] + self.fc[1] * sgn(qd[1]))
     }
 
     /// ½ q̇ᵀ M(q) q̇
@@ -228,9 +213,7 @@ impl ArmParameters {
     /// p1, p2 > 0 and p3² + p4² < p1 p2 ≤ ((p1 + p2)/2)².
     pub fn validate(&self) -> Result<(), String> {
         let [p1, p2, p3, p4] = self.p;
-        let all = [
-            p1, p2, p3, p4, self.fv[0], self.fv[1], self.fc[0], self.fc[1],
-        ];
+        let all = [p1, p2, p3, p4, self.fv[0], self.fv[1], self.fc[0], self.fc[1]];
         if all.iter().any(|x| !x.is_finite()) {
             return Err(format!("arm parameters must be finite: {self:?}"));
         }
@@ -268,16 +251,10 @@ pub struct Disturbance {
 
 impl Disturbance {
     /// The paper's τ_d = [0.2 sin 10t, 0.1 sin 10t].
-    pub const PAPER: Disturbance = Disturbance {
-        amplitude: Vec2::new(0.2, 0.1),
-        frequency: 10.0,
-    };
+    pub const PAPER: Disturbance = Disturbance { amplitude: Vec2::new(0.2, 0.1), frequency: 10.0 };
 
     /// No disturbance.
-    pub const NONE: Disturbance = Disturbance {
-        amplitude: Vec2::new(0.0, 0.0),
-        frequency: 0.0,
-    };
+    pub const NONE: Disturbance = Disturbance { amplitude: Vec2::new(0.0, 0.0), frequency: 0.0 };
 
     #[inline]
     pub fn at(&self, t: f64) -> Vec2 {
@@ -303,11 +280,7 @@ pub struct ArmState {
 
 impl ArmState {
     pub fn new(q: Vec2, qd: Vec2) -> Self {
-        ArmState {
-            q,
-            qd,
-            stuck: [false; 2],
-        }
+        ArmState { q, qd, stuck: [false; 2] }
     }
 }
 
@@ -434,10 +407,7 @@ impl Plant<'_> {
         let m = self.p.inertia(q[1]);
         let r = self.smooth_rhs(&m, qd, applied);
         let fc = &self.p.fc;
-        let r = Vec2::new(
-            r[0] - fc[0] * modes[0].coulomb_sign(),
-            r[1] - fc[1] * modes[1].coulomb_sign(),
-        );
+        let r = Vec2::new(r[0] - fc[0] * modes[0].coulomb_sign(), r[1] - fc[1] * modes[1].coulomb_sign());
         accel_in_modes(&m, &r, modes)
     }
 
@@ -487,12 +457,8 @@ impl Plant<'_> {
         let fc = &self.p.fc;
         match (modes[0].is_stuck(), modes[1].is_stuck()) {
             (true, true) => r,
-            (true, false) => {
-                Vec2::new(r[0] - m.m12 * (r[1] - fc[1] * modes[1].coulomb_sign()) / m.m22, 0.0)
-            }
-            (false, true) => {
-                Vec2::new(0.0, r[1] - m.m12 * (r[0] - fc[0] * modes[0].coulomb_sign()) / m.m11)
-            }
+            (true, false) => Vec2::new(r[0] - m.m12 * (r[1] - fc[1] * modes[1].coulomb_sign()) / m.m22, 0.0),
+            (false, true) => Vec2::new(0.0, r[1] - m.m12 * (r[0] - fc[0] * modes[0].coulomb_sign()) / m.m11),
             (false, false) => Vec2::zeros(),
         }
     }
@@ -520,11 +486,7 @@ impl Plant<'_> {
     /// τ + τ_d at the RK4 stage times of [t, t + dt].
     #[inline]
     fn stage_torques(&self, t: f64, dt: f64) -> [Vec2; 3] {
-        [
-            self.applied(t),
-            self.applied(t + 0.5 * dt),
-            self.applied(t + dt),
-        ]
+        [self.applied(t), self.applied(t + 0.5 * dt), self.applied(t + dt)]
     }
 
     /// The segment integrated from its start over `dt` ≤ `remaining` in frozen modes.
@@ -579,7 +541,8 @@ impl Plant<'_> {
             // secant on g = direction·λ_i − fc_i (g_start ≤ 0 < g_end)
             let after = seg.remaining * (g_start / (g_start - g_end)).clamp(0.0, 1.0);
             if after < earliest.map_or(f64::INFINITY, |e| e.after) {
-                earliest = Some(Event { kind: EventKind::BreakAway { joint: i, direction, g_start, g_end }, after });
+                earliest =
+                    Some(Event { kind: EventKind::BreakAway { joint: i, direction, g_start, g_end }, after });
             }
         }
         earliest
@@ -587,7 +550,13 @@ impl Plant<'_> {
 
     /// The zero crossing refined once by a Newton step on q̇_i(τ) with the frozen-mode
     /// acceleration at the first estimate; the joint's velocity is set to exactly 0 there.
-    fn refine_velocity_crossing(&self, seg: &Segment, joint: usize, estimate: f64, modes: &[Mode; 2]) -> Landing {
+    fn refine_velocity_crossing(
+        &self,
+        seg: &Segment,
+        joint: usize,
+        estimate: f64,
+        modes: &[Mode; 2],
+    ) -> Landing {
         let at = self.rk4_part(seg, estimate, modes);
         let a = self.accel(&at.q, &at.qd, &self.applied(seg.t + estimate), modes)[joint];
         let refined = estimate - at.qd[joint] / a;
@@ -707,20 +676,14 @@ fn decide_both(m: &Inertia, r: &Vec2, fc: &Vec2) -> [Mode; 2] {
     if r[0].abs() <= fc[0] && r[1].abs() <= fc[1] {
         return [Mode::Stuck, Mode::Stuck];
     }
-    const CHOICES: [Mode; 3] = [
-        Mode::Stuck,
-        Mode::Slipping { direction: 1.0 },
-        Mode::Slipping { direction: -1.0 },
-    ];
+    const CHOICES: [Mode; 3] =
+        [Mode::Stuck, Mode::Slipping { direction: 1.0 }, Mode::Slipping { direction: -1.0 }];
     let mut best = [Mode::Stuck, Mode::Stuck];
     let mut best_phi = 0.0; // Φ(0)
     for m0 in CHOICES {
         for m1 in CHOICES {
             let modes = [m0, m1];
-            let rs = Vec2::new(
-                r[0] - fc[0] * m0.coulomb_sign(),
-                r[1] - fc[1] * m1.coulomb_sign(),
-            );
+            let rs = Vec2::new(r[0] - fc[0] * m0.coulomb_sign(), r[1] - fc[1] * m1.coulomb_sign());
             let a = accel_in_modes(m, &rs, &modes);
             let phi = 0.5 * a.dot(&m.mul(&a)) - r.dot(&a) + fc[0] * a[0].abs() + fc[1] * a[1].abs();
             if phi < best_phi {
@@ -814,10 +777,7 @@ pub fn integrate_arm(
         return Err(format!("max_substep must be positive, got {max_substep}"));
     }
     if !(tau[0].is_finite() && tau[1].is_finite()) {
-        return Err(format!(
-            "control torque is not finite: [{}, {}] at t = {t} s",
-            tau[0], tau[1]
-        ));
+        return Err(format!("control torque is not finite: [{}, {}] at t = {t} s", tau[0], tau[1]));
     }
     if !state_ok(&state.q, &state.qd) {
         check_state(&state.q, &state.qd, t)?;
@@ -828,11 +788,7 @@ pub fn integrate_arm(
     let n = substep_count(h, max_substep)?;
     let hs = h / n;
     let n = n as usize;
-    let plant = Plant {
-        p: params,
-        d: disturbance,
-        tau: *tau,
-    };
+    let plant = Plant { p: params, d: disturbance, tau: *tau };
     let (mut q, mut qd) = (state.q, state.qd);
     let mut modes = [Mode::Frictionless; 2];
     let mut u_start = plant.applied(t);
@@ -847,11 +803,7 @@ pub fn integrate_arm(
         }
         u_start = u[2];
     }
-    Ok(ArmState {
-        q,
-        qd,
-        stuck: [modes[0].is_stuck(), modes[1].is_stuck()],
-    })
+    Ok(ArmState { q, qd, stuck: [modes[0].is_stuck(), modes[1].is_stuck()] })
 }
 
 // ---- the same equations for Model Exchange ------------------------------------------------------
@@ -919,13 +871,25 @@ pub fn held_velocities(qd: &Vec2, modes: &[Mode; 2]) -> Vec2 {
 }
 
 /// q̈ in frozen `modes` (stuck joints: q̈_i = 0, q̇_i taken as 0), τ + τ_d = `applied`.
-pub fn acceleration_in_modes(params: &ArmParameters, q: &Vec2, qd: &Vec2, applied: &Vec2, modes: &[Mode; 2]) -> Vec2 {
+pub fn acceleration_in_modes(
+    params: &ArmParameters,
+    q: &Vec2,
+    qd: &Vec2,
+    applied: &Vec2,
+    modes: &[Mode; 2],
+) -> Vec2 {
     let plant = Plant { p: params, d: &Disturbance::NONE, tau: *applied };
     plant.accel(q, &held_velocities(qd, modes), applied, modes)
 }
 
 /// Holding torques λ of the stuck joints in frozen `modes` (0 for the others).
-pub fn holding_torques(params: &ArmParameters, q: &Vec2, qd: &Vec2, applied: &Vec2, modes: &[Mode; 2]) -> Vec2 {
+pub fn holding_torques(
+    params: &ArmParameters,
+    q: &Vec2,
+    qd: &Vec2,
+    applied: &Vec2,
+    modes: &[Mode; 2],
+) -> Vec2 {
     let plant = Plant { p: params, d: &Disturbance::NONE, tau: *applied };
     plant.holding(q, &held_velocities(qd, modes), applied, modes)
 }
@@ -935,7 +899,13 @@ pub fn holding_torques(params: &ArmParameters, q: &Vec2, qd: &Vec2, applied: &Ve
 /// ∂a = M⁻¹(∂r − (∂M) a) with ∂M/∂q2 = [[−2b, −b], [−b, 0]], ∂b/∂q2 = p3 cos q2 − p4 sin q2;
 /// a stuck joint has a row of zeros and its velocity column is zero (it is held at 0); with
 /// one joint j free, a_j = r_j / m_jj.
-pub fn acceleration_jacobian(params: &ArmParameters, q: &Vec2, qd: &Vec2, modes: &[Mode; 2], applied: &Vec2) -> [[f64; 6]; 2] {
+pub fn acceleration_jacobian(
+    params: &ArmParameters,
+    q: &Vec2,
+    qd: &Vec2,
+    modes: &[Mode; 2],
+    applied: &Vec2,
+) -> [[f64; 6]; 2] {
     let v = held_velocities(qd, modes);
     let a = acceleration_in_modes(params, q, qd, applied, modes);
     let m = params.inertia(q[1]);
@@ -960,7 +930,10 @@ pub fn acceleration_jacobian(params: &ArmParameters, q: &Vec2, qd: &Vec2, modes:
     match (modes[0].stuck(), modes[1].stuck()) {
         (false, false) => {
             for col in 0..6 {
-                let rhs = Vec2::new(dr[0][col] - if col == 1 { dm_a[0] } else { 0.0 }, dr[1][col] - if col == 1 { dm_a[1] } else { 0.0 });
+                let rhs = Vec2::new(
+                    dr[0][col] - if col == 1 { dm_a[0] } else { 0.0 },
+                    dr[1][col] - if col == 1 { dm_a[1] } else { 0.0 },
+                );
                 let x = m.solve(&rhs);
                 out[0][col] = x[0];
                 out[1][col] = x[1];

@@ -7,9 +7,9 @@ use std::path::Path;
 /// `f64` methods whose results depend on the platform (exact ones such as sqrt, abs, floor are fine;
 /// `log(base)` is left out: loggers have a `log` method too, and `ln` covers what the models use).
 const PLATFORM_DEPENDENT: &[&str] = &[
-    "sin", "cos", "tan", "sin_cos", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh", "asinh", "acosh",
-    "atanh", "exp", "exp2", "exp_m1", "ln", "log2", "log10", "ln_1p", "powf", "cbrt", "hypot", "mul_add",
-    "gamma", "ln_gamma",
+    "sin", "cos", "tan", "sin_cos", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh", "asinh",
+    "acosh", "atanh", "exp", "exp2", "exp_m1", "ln", "log2", "log10", "ln_1p", "powf", "cbrt", "hypot",
+    "mul_add", "gamma", "ln_gamma",
 ];
 
 /// The calls of `name` in `code` as a method (`.name(`) or a path (`f64::name`).
@@ -58,7 +58,11 @@ fn only_src_math_calls_platform_maths() {
         for line in code.lines().filter(|l| !l.trim_start().starts_with("//")) {
             for name in PLATFORM_DEPENDENT {
                 if calls(line, name) > 0 {
-                    offenders.push(format!("{}: {name}: {}", file.strip_prefix(root).unwrap().display(), line.trim()));
+                    offenders.push(format!(
+                        "{}: {name}: {}",
+                        file.strip_prefix(root).unwrap().display(),
+                        line.trim()
+                    ));
                 }
             }
         }

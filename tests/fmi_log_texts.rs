@@ -12,8 +12,20 @@ type Logged = Arc<Mutex<Vec<(Status, String, String)>>>;
 
 /// Rust formatting that an FMI user should never read.
 const ARTEFACTS: &[&str] = &[
-    "Some(", "None", "{", "}", "[", "]", " :: ", "::", "Ok(", "Err(", "StepComplete", "InitializationMode",
-    "Experiment", "Snapshot",
+    "Some(",
+    "None",
+    "{",
+    "}",
+    "[",
+    "]",
+    " :: ",
+    "::",
+    "Ok(",
+    "Err(",
+    "StepComplete",
+    "InitializationMode",
+    "Experiment",
+    "Snapshot",
 ];
 
 /// The message without its quoted parts (variable names such as "tau[1]", category names)
@@ -40,10 +52,15 @@ fn lifecycle<M: Model>(extra: impl FnOnce(&mut Instance<M>)) -> Vec<(Status, Str
     let fixed = reals
         .iter()
         .find(|(_, v)| v.causality == Causality::Parameter && v.variability == Variability::Fixed)
-        .map(|&(vr, v)| (vr, match v.access {
-            Access::Real { get, .. } => get(&robot_arm_fmu::fmi::model::with_start_values::<M>()),
-            _ => unreachable!(),
-        }))
+        .map(|&(vr, v)| {
+            (
+                vr,
+                match v.access {
+                    Access::Real { get, .. } => get(&robot_arm_fmu::fmi::model::with_start_values::<M>()),
+                    _ => unreachable!(),
+                },
+            )
+        })
         .expect("a fixed parameter");
     let all: Vec<u32> = reals.iter().map(|(vr, _)| *vr).collect();
     let mut values = vec![0.0; all.len()];
@@ -132,7 +149,11 @@ fn check(model: &str, log: &[(Status, String, String)]) {
         "fmi2SetFMUstate: restored, in Step Complete",
         "fmi2ExitInitializationMode: Step Complete at t = 0",
     ] {
-        assert!(all.iter().any(|m| m.contains(expected)), "{model}: nothing says \"{expected}\":\n{}", all.join("\n"));
+        assert!(
+            all.iter().any(|m| m.contains(expected)),
+            "{model}: nothing says \"{expected}\":\n{}",
+            all.join("\n")
+        );
     }
 }
 

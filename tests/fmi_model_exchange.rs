@@ -13,7 +13,10 @@ use robot_arm_fmu::fmi::model::{Model, ModelExchange, value_reference, with_star
 use robot_arm_fmu::fmi::status::{State, Status};
 use robot_arm_fmu::models::TwoLinkArm;
 
-use State::{ContinuousTimeMode as CT, Error as ERR, EventMode as EV, InitializationMode as INIT, Instantiated as INST, Terminated as TERM};
+use State::{
+    ContinuousTimeMode as CT, Error as ERR, EventMode as EV, InitializationMode as INIT,
+    Instantiated as INST, Terminated as TERM,
+};
 
 type Logged = Arc<Mutex<Vec<(Status, String)>>>;
 
@@ -74,28 +77,43 @@ fn table() -> Vec<(&'static str, Call, Vec<State>)> {
     vec![
         ("fmi2SetTime", |i| i.set_time(0.0), vec![EV, CT]),
         ("fmi2SetContinuousStates", |i| i.set_continuous_states(&[0.2, 0.2, 0.0, 0.0]), vec![CT]),
-        ("fmi2GetContinuousStates", |i| i.get_continuous_states(&mut [0.0; 4]), vec![INIT, EV, CT, TERM, ERR]),
+        (
+            "fmi2GetContinuousStates",
+            |i| i.get_continuous_states(&mut [0.0; 4]),
+            vec![INIT, EV, CT, TERM, ERR],
+        ),
         ("fmi2GetDerivatives", |i| i.get_derivatives(&mut [0.0; 4]), vec![EV, CT, TERM, ERR]),
         ("fmi2GetEventIndicators", |i| i.get_event_indicators(&mut [0.0; 4]), vec![INIT, EV, CT, TERM, ERR]),
-        ("fmi2GetNominalsOfContinuousStates", |i| i.get_nominals(&mut [0.0; 4]), vec![INST, EV, CT, TERM, ERR]),
+        (
+            "fmi2GetNominalsOfContinuousStates",
+            |i| i.get_nominals(&mut [0.0; 4]),
+            vec![INST, EV, CT, TERM, ERR],
+        ),
         ("fmi2EnterEventMode", |i| i.enter_event_mode(), vec![EV, CT]),
         ("fmi2NewDiscreteStates", |i| i.new_discrete_states(&mut EventInfo::default()), vec![EV]),
         ("fmi2EnterContinuousTimeMode", |i| i.enter_continuous_time_mode(), vec![EV]),
         ("fmi2CompletedIntegratorStep", |i| i.completed_integrator_step(&mut false, &mut false), vec![CT]),
-        ("fmi2GetDirectionalDerivative", |i| i.get_directional_derivative_me(&[vr("der(qd[1])")], &[vr("tau[1]")], &[1.0], &mut [0.0]),
-            vec![INIT, EV, CT, TERM, ERR]),
+        (
+            "fmi2GetDirectionalDerivative",
+            |i| i.get_directional_derivative_me(&[vr("der(qd[1])")], &[vr("tau[1]")], &[1.0], &mut [0.0]),
+            vec![INIT, EV, CT, TERM, ERR],
+        ),
         ("fmi2Terminate", |i| i.terminate(), vec![EV, CT]),
         ("fmi2GetReal", |i| i.get_real(&[vr("q[1]")], &mut [0.0]), vec![INIT, EV, CT, TERM, ERR]),
         ("fmi2SetReal(tau)", |i| i.set_real(&[vr("tau[1]")], &[0.1]), vec![INST, INIT, EV, CT]),
         ("fmi2SetReal(dist_freq)", |i| i.set_real(&[vr("dist_freq")], &[5.0]), vec![INST, INIT, EV]),
         ("fmi2SetReal(fc[1])", |i| i.set_real(&[vr("fc[1]")], &[0.5]), vec![INST, INIT]),
         ("fmi2SetupExperiment", |i| i.setup_experiment(0.0, None), vec![INST]),
-        ("fmi2EnterInitializationMode", |i| {
-            if i.state() == INST {
-                i.setup_experiment(0.0, None);
-            }
-            i.enter_initialization_mode()
-        }, vec![INST]),
+        (
+            "fmi2EnterInitializationMode",
+            |i| {
+                if i.state() == INST {
+                    i.setup_experiment(0.0, None);
+                }
+                i.enter_initialization_mode()
+            },
+            vec![INST],
+        ),
         ("fmi2ExitInitializationMode", |i| i.exit_initialization_mode(), vec![INIT]),
         ("fmi2DoStep", |i| i.do_step(0.0, 1e-3), vec![]),
         ("fmi2GetRealStatus", |i| i.real_status(None, &mut 0.0), vec![]),
@@ -116,14 +134,28 @@ fn every_cell_of_the_model_exchange_table() {
             let status = call(&mut inst);
             let ok = allowed.contains(&state);
             if ok {
-                assert!(status <= Status::Warning, "{name} in {state}: {status:?} {:?}", logged.lock().unwrap());
+                assert!(
+                    status <= Status::Warning,
+                    "{name} in {state}: {status:?} {:?}",
+                    logged.lock().unwrap()
+                );
             } else {
                 assert_eq!(status, Status::Error, "{name} in {state} must be refused");
                 assert_eq!(inst.state(), ERR, "{name} in {state}");
-                let errors: Vec<String> = logged.lock().unwrap()[n..].iter().filter(|(s, _)| *s == Status::Error).map(|(_, m)| m.clone()).collect();
-                assert!(errors.iter().any(|m| m.starts_with(name.split('(').next().unwrap())), "{name} in {state}: {errors:?}");
+                let errors: Vec<String> = logged.lock().unwrap()[n..]
+                    .iter()
+                    .filter(|(s, _)| *s == Status::Error)
+                    .map(|(_, m)| m.clone())
+                    .collect();
+                assert!(
+                    errors.iter().any(|m| m.starts_with(name.split('(').next().unwrap())),
+                    "{name} in {state}: {errors:?}"
+                );
                 if allowed.is_empty() {
-                    assert!(errors.iter().any(|m| m.contains("Co-Simulation function")), "{name}: {errors:?}");
+                    assert!(
+                        errors.iter().any(|m| m.contains("Co-Simulation function")),
+                        "{name}: {errors:?}"
+                    );
                 }
                 // a rejected call changes nothing
                 assert_eq!(serialize(&inst.snapshot()), before, "{name} in {state} changed the instance");
@@ -157,7 +189,10 @@ fn co_simulation_instances_refuse_model_exchange_calls() {
         assert_eq!(call(&mut inst), Status::Error, "{name}");
         let log = logged.lock().unwrap();
         let (_, last) = log.iter().rev().find(|(s, _)| *s == Status::Error).unwrap();
-        assert!(last.starts_with(name) && (last.contains("Model Exchange") || last.contains("Co-Simulation")), "{last}");
+        assert!(
+            last.starts_with(name) && (last.contains("Model Exchange") || last.contains("Co-Simulation")),
+            "{last}"
+        );
     }
 }
 
@@ -174,10 +209,18 @@ fn hostile_arguments_are_refused_and_change_nothing() {
         ("unknown VR", |i| i.get_real(&[999], &mut [0.0])),
         ("NaN input", |i| i.set_real(&[vr("tau[1]")], &[f64::NAN])),
         ("set a derivative", |i| i.set_real(&[vr("der(q[1])")], &[1.0])),
-        ("Jacobian: parameter as known", |i| i.get_directional_derivative_me(&[vr("der(qd[1])")], &[vr("p[1]")], &[1.0], &mut [0.0])),
-        ("Jacobian: input as unknown", |i| i.get_directional_derivative_me(&[vr("tau[1]")], &[vr("q[1]")], &[1.0], &mut [0.0])),
-        ("Jacobian: NaN seed", |i| i.get_directional_derivative_me(&[vr("der(qd[1])")], &[vr("q[2]")], &[f64::NAN], &mut [0.0])),
-        ("Jacobian: unknown VR", |i| i.get_directional_derivative_me(&[12345], &[vr("q[2]")], &[1.0], &mut [0.0])),
+        ("Jacobian: parameter as known", |i| {
+            i.get_directional_derivative_me(&[vr("der(qd[1])")], &[vr("p[1]")], &[1.0], &mut [0.0])
+        }),
+        ("Jacobian: input as unknown", |i| {
+            i.get_directional_derivative_me(&[vr("tau[1]")], &[vr("q[1]")], &[1.0], &mut [0.0])
+        }),
+        ("Jacobian: NaN seed", |i| {
+            i.get_directional_derivative_me(&[vr("der(qd[1])")], &[vr("q[2]")], &[f64::NAN], &mut [0.0])
+        }),
+        ("Jacobian: unknown VR", |i| {
+            i.get_directional_derivative_me(&[12345], &[vr("q[2]")], &[1.0], &mut [0.0])
+        }),
     ];
     for (label, call) in cases {
         let (mut inst, _) = reach(CT);
@@ -231,7 +274,8 @@ fn derivatives(inst: &mut Instance<TwoLinkArm>) -> [f64; 4] {
 /// states, in slip and in stick (joint 1 stuck) modes.
 #[test]
 fn jacobian_matches_central_finite_differences() {
-    let unknowns = ["der(q[1])", "der(q[2])", "der(qd[1])", "der(qd[2])", "q[1]", "q[2]", "qd[1]", "qd[2]"].map(vr);
+    let unknowns =
+        ["der(q[1])", "der(q[2])", "der(qd[1])", "der(qd[2])", "q[1]", "q[2]", "qd[1]", "qd[2]"].map(vr);
     let knowns = ["q[1]", "q[2]", "qd[1]", "qd[2]", "tau[1]", "tau[2]"];
     let mut seed = 0x2545_f491_4f6c_dd1du64;
     let mut rnd = move |a: f64, b: f64| {
@@ -248,7 +292,10 @@ fn jacobian_matches_central_finite_differences() {
         let (qd, tau) = if stuck_case {
             ([0.0, rnd(-3.0, 3.0)], [rnd(-0.3, 0.3), rnd(-0.5, 0.5)])
         } else {
-            ([rnd(0.5, 3.0) * if k % 4 == 0 { 1.0 } else { -1.0 }, rnd(-3.0, 3.0)], [rnd(-2.0, 2.0), rnd(-2.0, 2.0)])
+            (
+                [rnd(0.5, 3.0) * if k % 4 == 0 { 1.0 } else { -1.0 }, rnd(-3.0, 3.0)],
+                [rnd(-2.0, 2.0), rnd(-2.0, 2.0)],
+            )
         };
         let m = model_at(q, qd, tau, rnd(0.0, 10.0));
         let modes = m.hybrid.modes;
@@ -265,7 +312,11 @@ fn jacobian_matches_central_finite_differences() {
                 let mut p = m.clone();
                 let mut x = [0.0; 4];
                 p.continuous_states(&mut x);
-                if c < 4 { x[c] += delta } else { p.tau[c - 4] += delta }
+                if c < 4 {
+                    x[c] += delta
+                } else {
+                    p.tau[c - 4] += delta
+                }
                 p.set_continuous_states(&x).unwrap();
                 let dx = model_derivatives(&p);
                 [dx[0], dx[1], dx[2], dx[3], x[0], x[1], x[2], x[3]]
@@ -275,12 +326,18 @@ fn jacobian_matches_central_finite_differences() {
                 let fd = (plus[r] - minus[r]) / (2.0 * h);
                 let err = (analytic[r] - fd).abs() / fd.abs().max(analytic[r].abs()).max(1.0);
                 worst[stuck_case as usize] = worst[stuck_case as usize].max(err);
-                assert!(err < 1e-6, "{name} -> unknown {r}: analytic {} vs fd {fd} (modes {modes:?})", analytic[r]);
+                assert!(
+                    err < 1e-6,
+                    "{name} -> unknown {r}: analytic {} vs fd {fd} (modes {modes:?})",
+                    analytic[r]
+                );
             }
         }
     }
-    println!("Jacobian vs central differences: max relative error slip {:.1e} ({} states), stuck {:.1e} ({} states)",
-        worst[0], seen[0], worst[1], seen[1]);
+    println!(
+        "Jacobian vs central differences: max relative error slip {:.1e} ({} states), stuck {:.1e} ({} states)",
+        worst[0], seen[0], worst[1], seen[1]
+    );
     assert!(seen[0] >= 50 && seen[1] >= 20, "{seen:?}");
 }
 

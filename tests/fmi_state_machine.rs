@@ -12,7 +12,9 @@ use robot_arm_fmu::fmi::status::{State, Status, StatusKind};
 use robot_arm_fmu::models::TwoLinkArm;
 use robot_arm_fmu::{boolean_parameter, integer_parameter, real, real_output};
 
-use State::{Error as ERR, InitializationMode as INIT, Instantiated as INST, StepComplete as SC, Terminated as TERM};
+use State::{
+    Error as ERR, InitializationMode as INIT, Instantiated as INST, StepComplete as SC, Terminated as TERM,
+};
 
 // ---- a small model ---------------------------------------------------------------------------
 
@@ -79,12 +81,18 @@ type Logged = Arc<Mutex<Vec<(Status, String, String)>>>;
 fn instance<M: Model>(logging_on: bool) -> (Instance<M>, Logged) {
     let logged: Logged = Arc::default();
     let sink = logged.clone();
-    let log = Box::new(move |s: Status, c: &str, m: &str| sink.lock().unwrap().push((s, c.to_string(), m.to_string())));
+    let log = Box::new(move |s: Status, c: &str, m: &str| {
+        sink.lock().unwrap().push((s, c.to_string(), m.to_string()))
+    });
     (Instance::new(log, logging_on), logged)
 }
 
 fn errors(logged: &Logged, from: usize) -> Vec<String> {
-    logged.lock().unwrap()[from..].iter().filter(|(s, ..)| *s == Status::Error).map(|(.., m)| m.clone()).collect()
+    logged.lock().unwrap()[from..]
+        .iter()
+        .filter(|(s, ..)| *s == Status::Error)
+        .map(|(.., m)| m.clone())
+        .collect()
 }
 
 fn mark(logged: &Logged) -> usize {
@@ -212,8 +220,12 @@ const SPEC_ALLOWED: &[(&str, &[State])] = &[
 ];
 
 /// Declared false in modelDescription.xml: fmi2Error with "not supported" where allowed.
-const UNSUPPORTED: &[&str] =
-    &["fmi2GetDirectionalDerivative", "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives", "fmi2CancelStep"];
+const UNSUPPORTED: &[&str] = &[
+    "fmi2GetDirectionalDerivative",
+    "fmi2SetRealInputDerivatives",
+    "fmi2GetRealOutputDerivatives",
+    "fmi2CancelStep",
+];
 
 /// The state after an accepted call.
 #[derive(Clone, Copy, PartialEq, Debug)]
@@ -239,12 +251,24 @@ const ILLEGAL: &[&str] = &["illegal call sequence"];
 
 fn probes() -> Vec<Probe> {
     use Next::*;
-    let p = |label, function, allowed, status, next, call| Probe { label, function, allowed, status, next, reason: ILLEGAL, call };
+    let p = |label, function, allowed, status, next, call| Probe {
+        label,
+        function,
+        allowed,
+        status,
+        next,
+        reason: ILLEGAL,
+        call,
+    };
     let (u, y, a, gain) = (vr::<Toy>("u"), vr::<Toy>("y"), vr::<Toy>("a"), vr::<Toy>("gain"));
     assert_eq!((u, y, a, gain), (0, 1, 2, 4));
     let mut ps = vec![
-        p("SetDebugLogging(all)", "fmi2SetDebugLogging", LIVE, Status::Ok, Same, |i, _| i.set_debug_logging(true, &[])),
-        p("SetDebugLogging(logEvents)", "fmi2SetDebugLogging", LIVE, Status::Ok, Same, |i, _| i.set_debug_logging(true, &["logEvents"])),
+        p("SetDebugLogging(all)", "fmi2SetDebugLogging", LIVE, Status::Ok, Same, |i, _| {
+            i.set_debug_logging(true, &[])
+        }),
+        p("SetDebugLogging(logEvents)", "fmi2SetDebugLogging", LIVE, Status::Ok, Same, |i, _| {
+            i.set_debug_logging(true, &["logEvents"])
+        }),
         p("FreeInstance", "fmi2FreeInstance", LIVE, Status::Ok, Same, |i, s| {
             // The Rust side of fmi2FreeInstance is drop: of an instance in the same state.
             let (mut twin, _) = instance::<Toy>(true);
@@ -256,25 +280,41 @@ fn probes() -> Vec<Probe> {
             drop(twin);
             Status::Ok
         }),
-        p("SetupExperiment", "fmi2SetupExperiment", &[INST], Status::Ok, Same, |i, _| i.setup_experiment(0.0, Some(1.0))),
-        p("EnterInitializationMode", "fmi2EnterInitializationMode", &[INST], Status::Ok, To(INIT), |i, _| i.enter_initialization_mode()),
-        p("ExitInitializationMode", "fmi2ExitInitializationMode", &[INIT], Status::Ok, To(SC), |i, _| i.exit_initialization_mode()),
+        p("SetupExperiment", "fmi2SetupExperiment", &[INST], Status::Ok, Same, |i, _| {
+            i.setup_experiment(0.0, Some(1.0))
+        }),
+        p("EnterInitializationMode", "fmi2EnterInitializationMode", &[INST], Status::Ok, To(INIT), |i, _| {
+            i.enter_initialization_mode()
+        }),
+        p("ExitInitializationMode", "fmi2ExitInitializationMode", &[INIT], Status::Ok, To(SC), |i, _| {
+            i.exit_initialization_mode()
+        }),
         p("Terminate", "fmi2Terminate", &[SC], Status::Ok, To(TERM), |i, _| i.terminate()),
         p("Reset", "fmi2Reset", LIVE, Status::Ok, To(INST), |i, _| i.reset()),
         p("GetReal(output)", "fmi2GetReal", GETS, Status::Ok, Same, |i, _| i.get_real(&[1], &mut [0.0])),
         p("GetReal(parameter)", "fmi2GetReal", GETS, Status::Ok, Same, |i, _| i.get_real(&[2], &mut [0.0])),
         p("GetReal(empty)", "fmi2GetReal", GETS, Status::Ok, Same, |i, _| i.get_real(&[], &mut [])),
-        p("GetInteger(parameter)", "fmi2GetInteger", GETS, Status::Ok, Same, |i, _| i.get_integer(&[0], &mut [0])),
+        p("GetInteger(parameter)", "fmi2GetInteger", GETS, Status::Ok, Same, |i, _| {
+            i.get_integer(&[0], &mut [0])
+        }),
         p("GetInteger(empty)", "fmi2GetInteger", GETS, Status::Ok, Same, |i, _| i.get_integer(&[], &mut [])),
-        p("GetBoolean(parameter)", "fmi2GetBoolean", GETS, Status::Ok, Same, |i, _| i.get_boolean(&[0], &mut [0])),
+        p("GetBoolean(parameter)", "fmi2GetBoolean", GETS, Status::Ok, Same, |i, _| {
+            i.get_boolean(&[0], &mut [0])
+        }),
         p("GetBoolean(empty)", "fmi2GetBoolean", GETS, Status::Ok, Same, |i, _| i.get_boolean(&[], &mut [])),
-        p("GetString(empty)", "fmi2GetString", GETS, Status::Ok, Same, |i, _| i.no_variables_of_type("fmi2GetString", "String", false, &[])),
+        p("GetString(empty)", "fmi2GetString", GETS, Status::Ok, Same, |i, _| {
+            i.no_variables_of_type("fmi2GetString", "String", false, &[])
+        }),
         p("SetReal(input)", "fmi2SetReal", SETS, Status::Ok, Same, |i, _| i.set_real(&[0], &[0.5])),
         p("SetReal(empty)", "fmi2SetReal", SETS, Status::Ok, Same, |i, _| i.set_real(&[], &[])),
-        p("SetReal(tunable parameter)", "fmi2SetReal", SETS, Status::Ok, Same, |i, _| i.set_real(&[4], &[2.0])),
+        p("SetReal(tunable parameter)", "fmi2SetReal", SETS, Status::Ok, Same, |i, _| {
+            i.set_real(&[4], &[2.0])
+        }),
         p("SetInteger(empty)", "fmi2SetInteger", SETS, Status::Ok, Same, |i, _| i.set_integer(&[], &[])),
         p("SetBoolean(empty)", "fmi2SetBoolean", SETS, Status::Ok, Same, |i, _| i.set_boolean(&[], &[])),
-        p("SetString(empty)", "fmi2SetString", SETS, Status::Ok, Same, |i, _| i.no_variables_of_type("fmi2SetString", "String", true, &[])),
+        p("SetString(empty)", "fmi2SetString", SETS, Status::Ok, Same, |i, _| {
+            i.no_variables_of_type("fmi2SetString", "String", true, &[])
+        }),
         p("GetFMUstate", "fmi2GetFMUstate", LIVE, Status::Ok, Same, |i, _| {
             let _ = i.snapshot();
             Status::Ok
@@ -295,21 +335,39 @@ fn probes() -> Vec<Probe> {
             let _ = serialize(s);
             Status::Ok
         }),
-        p("DeSerializeFMUstate", "fmi2DeSerializeFMUstate", LIVE, Status::Ok, Same, |i, s| match i.deserialize(&serialize(s)) {
-            Ok(_) => Status::Ok,
-            Err(status) => status,
+        p("DeSerializeFMUstate", "fmi2DeSerializeFMUstate", LIVE, Status::Ok, Same, |i, s| {
+            match i.deserialize(&serialize(s)) {
+                Ok(_) => Status::Ok,
+                Err(status) => status,
+            }
         }),
-        p("GetDirectionalDerivative", "fmi2GetDirectionalDerivative", GETS, Status::Error, To(ERR), |i, _| i.get_directional_derivative()),
-        p("SetRealInputDerivatives", "fmi2SetRealInputDerivatives", SETS, Status::Error, To(ERR), |i, _| i.set_real_input_derivatives()),
-        p("GetRealOutputDerivatives", "fmi2GetRealOutputDerivatives", &[SC, TERM, ERR], Status::Error, To(ERR), |i, _| {
-            i.get_real_output_derivatives()
+        p(
+            "GetDirectionalDerivative",
+            "fmi2GetDirectionalDerivative",
+            GETS,
+            Status::Error,
+            To(ERR),
+            |i, _| i.get_directional_derivative(),
+        ),
+        p("SetRealInputDerivatives", "fmi2SetRealInputDerivatives", SETS, Status::Error, To(ERR), |i, _| {
+            i.set_real_input_derivatives()
         }),
+        p(
+            "GetRealOutputDerivatives",
+            "fmi2GetRealOutputDerivatives",
+            &[SC, TERM, ERR],
+            Status::Error,
+            To(ERR),
+            |i, _| i.get_real_output_derivatives(),
+        ),
         p("DoStep", "fmi2DoStep", &[SC], Status::Ok, Same, |i, _| {
             let t = i.snapshot().time;
             i.do_step(t, H)
         }),
         p("CancelStep", "fmi2CancelStep", &[], Status::Error, To(ERR), |i, _| i.cancel_step()),
-        p("GetStatus(DoStepStatus)", "fmi2GetStatus", STATUS, Status::Discard, Same, |i, _| i.status(Some(StatusKind::DoStepStatus))),
+        p("GetStatus(DoStepStatus)", "fmi2GetStatus", STATUS, Status::Discard, Same, |i, _| {
+            i.status(Some(StatusKind::DoStepStatus))
+        }),
         p("GetRealStatus(LastSuccessfulTime)", "fmi2GetRealStatus", STATUS, Status::Ok, Same, |i, _| {
             let mut t = f64::NAN;
             let status = i.real_status(Some(StatusKind::LastSuccessfulTime), &mut t);
@@ -321,7 +379,9 @@ fn probes() -> Vec<Probe> {
         p("GetRealStatus(DoStepStatus)", "fmi2GetRealStatus", STATUS, Status::Discard, Same, |i, _| {
             i.real_status(Some(StatusKind::DoStepStatus), &mut 0.0)
         }),
-        p("GetIntegerStatus", "fmi2GetIntegerStatus", STATUS, Status::Discard, Same, |i, _| i.integer_status(Some(StatusKind::PendingStatus))),
+        p("GetIntegerStatus", "fmi2GetIntegerStatus", STATUS, Status::Discard, Same, |i, _| {
+            i.integer_status(Some(StatusKind::PendingStatus))
+        }),
         p("GetBooleanStatus(Terminated)", "fmi2GetBooleanStatus", STATUS, Status::Ok, Same, |i, _| {
             let mut terminated = true;
             let status = i.boolean_status(Some(StatusKind::Terminated), &mut terminated);
@@ -330,8 +390,12 @@ fn probes() -> Vec<Probe> {
             }
             status
         }),
-        p("GetBooleanStatus(unknown kind)", "fmi2GetBooleanStatus", STATUS, Status::Discard, Same, |i, _| i.boolean_status(None, &mut false)),
-        p("GetStringStatus", "fmi2GetStringStatus", STATUS, Status::Discard, Same, |i, _| i.string_status(Some(StatusKind::PendingStatus))),
+        p("GetBooleanStatus(unknown kind)", "fmi2GetBooleanStatus", STATUS, Status::Discard, Same, |i, _| {
+            i.boolean_status(None, &mut false)
+        }),
+        p("GetStringStatus", "fmi2GetStringStatus", STATUS, Status::Discard, Same, |i, _| {
+            i.string_status(Some(StatusKind::PendingStatus))
+        }),
     ];
     // Variable-specific: fixed parameters only before initialization (a different reason in
     // Step Complete, where setting is allowed in general).
@@ -360,7 +424,10 @@ fn probes_agree_with_the_spec_table() {
             union.extend(p.allowed);
         }
         assert!(ps.iter().any(|p| p.function == function), "{function} has no probe");
-        assert!(allowed.iter().all(|s| union.contains(s)), "{function}: the probes allow {union:?}, the table {allowed:?}");
+        assert!(
+            allowed.iter().all(|s| union.contains(s)),
+            "{function}: the probes allow {union:?}, the table {allowed:?}"
+        );
     }
     assert!(ps.iter().all(|p| SPEC_ALLOWED.iter().any(|(f, _)| *f == p.function)));
 }
@@ -390,7 +457,10 @@ fn every_function_in_every_state() {
             cells.insert((p.function, state.name()));
             if allowed {
                 if status != p.status {
-                    problems.push(format!("{at}: returned {status:?}, expected {:?}: {logged_errors:?}", p.status));
+                    problems.push(format!(
+                        "{at}: returned {status:?}, expected {:?}: {logged_errors:?}",
+                        p.status
+                    ));
                 }
                 if UNSUPPORTED.contains(&p.function) {
                     if !logged_errors.iter().any(|e| e.contains(p.function) && e.contains("not supported")) {
@@ -408,11 +478,12 @@ fn every_function_in_every_state() {
                     problems.push(format!("{at}: in {} afterwards, expected {want}", inst.state()));
                 }
             } else {
-                let explained = logged_errors
-                    .iter()
-                    .any(|e| e.starts_with(&format!("{}: ", p.function)) && p.reason.iter().any(|r| e.contains(r)));
+                let explained = logged_errors.iter().any(|e| {
+                    e.starts_with(&format!("{}: ", p.function)) && p.reason.iter().any(|r| e.contains(r))
+                });
                 if status != Status::Error || !explained {
-                    problems.push(format!("{at}: not allowed, returned {status:?}, logged {logged_errors:?}"));
+                    problems
+                        .push(format!("{at}: not allowed, returned {status:?}, logged {logged_errors:?}"));
                 }
                 if inst.state() != ERR {
                     problems.push(format!("{at}: rejected, but in {} afterwards", inst.state()));
@@ -506,11 +577,21 @@ fn a_consistent_set_applies_one_value_at_a_time_in_any_order() {
             let start = inst.model().params.p;
             assert_eq!(inst.setup_experiment(0.0, Some(1.0)), Status::Ok);
             for &k in order {
-                assert_eq!(inst.set_real(&[vrs[k]], &[start[k] * factor]), Status::Ok, "{factor} {order:?}: {:?}", errors(&logged, 0));
+                assert_eq!(
+                    inst.set_real(&[vrs[k]], &[start[k] * factor]),
+                    Status::Ok,
+                    "{factor} {order:?}: {:?}",
+                    errors(&logged, 0)
+                );
             }
             assert_eq!(inst.enter_initialization_mode(), Status::Ok);
             assert_eq!(inst.get_real(&[vr::<TwoLinkArm>("q[1]")], &mut [0.0]), Status::Ok);
-            assert_eq!(inst.exit_initialization_mode(), Status::Ok, "{factor} {order:?}: {:?}", errors(&logged, 0));
+            assert_eq!(
+                inst.exit_initialization_mode(),
+                Status::Ok,
+                "{factor} {order:?}: {:?}",
+                errors(&logged, 0)
+            );
             let mut p = [0.0; 4];
             assert_eq!(inst.get_real(&vrs, &mut p), Status::Ok);
             assert_eq!(p, start.map(|x| x * factor));
@@ -554,7 +635,10 @@ fn an_inconsistent_set_is_refused_at_initialization() {
     let m = mark(&logged);
     assert_eq!(inst.exit_initialization_mode(), Status::Error);
     let why = errors(&logged, m);
-    assert!(why.iter().any(|e| e.starts_with("fmi2ExitInitializationMode: ") && e.contains("p1 p2 > p3² + p4²")), "{why:?}");
+    assert!(
+        why.iter().any(|e| e.starts_with("fmi2ExitInitializationMode: ") && e.contains("p1 p2 > p3² + p4²")),
+        "{why:?}"
+    );
     assert_eq!(inst.state(), ERR);
     assert_eq!(bytes(&inst), before, "the refused call changed the instance");
     let s = inst.snapshot();

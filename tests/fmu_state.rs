@@ -2,8 +2,8 @@
 
 use robot_arm_fmu::dynamics::Vec2;
 use robot_arm_fmu::fmi::fmu_state::{Experiment, Snapshot, deserialize, serialize};
-use robot_arm_fmu::fmi::status::State;
 use robot_arm_fmu::fmi::model::{Model, with_start_values};
+use robot_arm_fmu::fmi::status::State;
 use robot_arm_fmu::models::{FidcController, OftcController, TwoLinkArm};
 
 /// A snapshot in the middle of a run, with non-default inputs and parameters.
@@ -42,7 +42,10 @@ fn round_trip_is_exact<M: Model>(snapshot: &Snapshot<M>) {
         a.do_step(k as f64 * 5e-5, 5e-5).unwrap();
         b.do_step(k as f64 * 5e-5, 5e-5).unwrap();
     }
-    assert_eq!(serialize(&Snapshot { model: a, ..snapshot.clone() }), serialize(&Snapshot { model: b, ..snapshot.clone() }));
+    assert_eq!(
+        serialize(&Snapshot { model: a, ..snapshot.clone() }),
+        serialize(&Snapshot { model: b, ..snapshot.clone() })
+    );
 }
 
 #[test]

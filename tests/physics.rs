@@ -38,10 +38,7 @@ fn holding_torque(p: &ArmParameters, s: &ArmState, applied: &Vec2, i: usize) -> 
 
 #[test]
 fn mass_matrix_is_spd_and_det_matches_closed_form() {
-    for (name, p) in [
-        ("TRUE", ArmParameters::TRUE),
-        ("NOMINAL", ArmParameters::NOMINAL),
-    ] {
+    for (name, p) in [("TRUE", ArmParameters::TRUE), ("NOMINAL", ArmParameters::NOMINAL)] {
         let [p1, p2, p3, p4] = p.p;
         let mut min_det = f64::INFINITY;
         let n = 20_000;
@@ -50,29 +47,18 @@ fn mass_matrix_is_spd_and_det_matches_closed_form() {
             let m = p.mass_matrix(&v(0.7, q2));
             assert_eq!(m[(0, 1)], m[(1, 0)], "{name}: M not symmetric at q2 = {q2}");
             // entries as printed in eq. (24)
-            assert!(
-                (m[(0, 0)] - (p1 + p2 + 2.0 * p3 * q2.cos() - 2.0 * p4 * q2.sin())).abs() < 1e-15
-            );
+            assert!((m[(0, 0)] - (p1 + p2 + 2.0 * p3 * q2.cos() - 2.0 * p4 * q2.sin())).abs() < 1e-15);
             assert!((m[(0, 1)] - (p2 + p3 * q2.cos() - p4 * q2.sin())).abs() < 1e-15);
             assert_eq!(m[(1, 1)], p2);
             let det_formula = p1 * p2 - (p3 * q2.cos() - p4 * q2.sin()).powi(2);
-            assert!(
-                rel(m.determinant(), det_formula) < 1e-9,
-                "{name}: det at q2 = {q2}"
-            );
+            assert!(rel(m.determinant(), det_formula) < 1e-9, "{name}: det at q2 = {q2}");
             let eig = m.symmetric_eigenvalues();
-            assert!(
-                eig.min() > 0.0,
-                "{name}: M not positive definite at q2 = {q2}: {eig:?}"
-            );
+            assert!(eig.min() > 0.0, "{name}: M not positive definite at q2 = {q2}: {eig:?}");
             min_det = min_det.min(det_formula);
         }
         // the infimum over q2 is p1 p2 − (p3² + p4²)
         let inf = p1 * p2 - (p3 * p3 + p4 * p4);
-        assert!(
-            min_det >= inf - 1e-15 && min_det < inf + 1e-9,
-            "{name}: min det {min_det} vs {inf}"
-        );
+        assert!(min_det >= inf - 1e-15 && min_det < inf + 1e-9, "{name}: min det {min_det} vs {inf}");
         eprintln!("{name}: min over q2 of det M = {min_det:.4e}");
         assert_eq!(p.validate(), Ok(()));
     }
@@ -139,10 +125,7 @@ fn coriolis_matches_christoffel_symbols_of_m() {
             }
             let c = p.coriolis_torque(&q, &qd, &qd);
             let scale = c_ref.amax().max(1e-6);
-            assert!(
-                (c - c_ref).amax() / scale < 1e-7,
-                "C q̇ = {c:?}, Christoffel {c_ref:?}"
-            );
+            assert!((c - c_ref).amax() / scale < 1e-7, "C q̇ = {c:?}, Christoffel {c_ref:?}");
             // and C(q, v) w is the matrix of eq. (24) applied to w
             let w = v(0.3, -1.7);
             let cm = p.coriolis_matrix(&q, &qd);
@@ -151,13 +134,9 @@ fn coriolis_matches_christoffel_symbols_of_m() {
             // q̇ᵀ (Ṁ − 2C) q̇ = 0, Ṁ by a finite difference along q̇
             let mdot = (p.mass_matrix(&(q + qd * d)) - p.mass_matrix(&(q - qd * d))) / (2.0 * d);
             let form = (qd.transpose() * (mdot - 2.0 * cm) * qd)[(0, 0)];
-            let size = (qd.transpose() * mdot * qd)[(0, 0)]
-                .abs()
-                .max((qd.transpose() * cm * qd)[(0, 0)].abs());
-            assert!(
-                form.abs() <= 1e-7 * size.max(1e-12),
-                "q̇ᵀ(Ṁ − 2C)q̇ = {form} (size {size})"
-            );
+            let size =
+                (qd.transpose() * mdot * qd)[(0, 0)].abs().max((qd.transpose() * cm * qd)[(0, 0)].abs());
+            assert!(form.abs() <= 1e-7 * size.max(1e-12), "q̇ᵀ(Ṁ − 2C)q̇ = {form} (size {size})");
         }
     }
 }
@@ -175,18 +154,12 @@ fn friction_sgn_and_acceleration() {
     assert!((f - v(0.5279 * 2.0 + 0.6996, -0.001 * 3.0 - 0.002)).amax() < 1e-15);
 
     // q̈ satisfies eq. (24): M q̈ + C q̇ + F = τ + τ_d (residual, no inverse involved)
-    for (q, qd, u) in [
-        (v(0.2, 0.2), v(2.0, -3.0), v(1.0, 0.5)),
-        (v(-2.0, 1.3), v(-0.1, 0.0), v(-3.0, 0.01)),
-    ] {
+    for (q, qd, u) in [(v(0.2, 0.2), v(2.0, -3.0), v(1.0, 0.5)), (v(-2.0, 1.3), v(-0.1, 0.0), v(-3.0, 0.01))]
+    {
         for p in [ArmParameters::TRUE, ArmParameters::NOMINAL] {
             let a = acceleration(&p, &q, &qd, &u);
-            let residual =
-                p.mass_matrix(&q) * a + p.coriolis_torque(&q, &qd, &qd) + p.friction(&qd) - u;
-            assert!(
-                residual.amax() < 1e-12 * u.amax().max(1.0),
-                "residual {residual:?}"
-            );
+            let residual = p.mass_matrix(&q) * a + p.coriolis_torque(&q, &qd, &qd) + p.friction(&qd) - u;
+            assert!(residual.amax() < 1e-12 * u.amax().max(1.0), "residual {residual:?}");
         }
     }
     let d = Disturbance::PAPER;
@@ -210,16 +183,7 @@ fn kinetic_energy_and_momentum_conserved_without_friction() {
     let (mut drift_e, mut drift_m) = (0.0f64, 0.0f64);
     let mut q2_range = (f64::INFINITY, f64::NEG_INFINITY);
     for k in 0..10_000 {
-        s = integrate_arm(
-            &p,
-            &Disturbance::NONE,
-            &s,
-            &v(0.0, 0.0),
-            k as f64 * comm,
-            comm,
-            sub,
-        )
-        .unwrap();
+        s = integrate_arm(&p, &Disturbance::NONE, &s, &v(0.0, 0.0), k as f64 * comm, comm, sub).unwrap();
         drift_e = drift_e.max(rel(p.kinetic_energy(&s.q, &s.qd), e0));
         drift_m = drift_m.max(rel((p.mass_matrix(&s.q) * s.qd)[0], m0));
         q2_range = (q2_range.0.min(s.q[1]), q2_range.1.max(s.q[1]));
@@ -230,10 +194,7 @@ fn kinetic_energy_and_momentum_conserved_without_friction() {
     );
     assert!(drift_e < 1e-9, "kinetic energy drift {drift_e:e}");
     assert!(drift_m < 1e-9, "momentum drift {drift_m:e}");
-    assert!(
-        q2_range.1 - q2_range.0 > 1.0,
-        "the test should exercise the q2 dependence of M"
-    );
+    assert!(q2_range.1 - q2_range.0 > 1.0, "the test should exercise the q2 dependence of M");
 }
 
 #[test]
@@ -288,32 +249,17 @@ fn break_away_of_joint2_with_joint1_held_matches_analytic_solution() {
     let mut max_hold = 0.0f64;
     for k in 0..1000 {
         let t = (k + 1) as f64 * comm;
-        s = integrate_arm(
-            &p,
-            &Disturbance::NONE,
-            &s,
-            &tau,
-            k as f64 * comm,
-            comm,
-            DEFAULT_MAX_SUBSTEP,
-        )
-        .unwrap();
+        s = integrate_arm(&p, &Disturbance::NONE, &s, &tau, k as f64 * comm, comm, DEFAULT_MAX_SUBSTEP)
+            .unwrap();
         // premise: the torque needed to hold joint 1 stays inside its friction cone
         let hold = holding_torque(&p, &s, &tau, 0);
         max_hold = max_hold.max(hold.abs());
         assert!(hold.abs() < p.fc[0]);
         assert_eq!(s.stuck, [true, false]);
-        assert_eq!(
-            (s.q[0], s.qd[0]),
-            (0.2, 0.0),
-            "joint 1 must not move at all"
-        );
+        assert_eq!((s.q[0], s.qd[0]), (0.2, 0.0), "joint 1 must not move at all");
         let qd2 = v_inf * (1.0 - (-t / big_t).exp());
         let q2 = 0.2 + v_inf * (t - big_t * (1.0 - (-t / big_t).exp()));
-        max_err = (
-            max_err.0.max((s.q[1] - q2).abs()),
-            max_err.1.max((s.qd[1] - qd2).abs()),
-        );
+        max_err = (max_err.0.max((s.q[1] - q2).abs()), max_err.1.max((s.qd[1] - qd2).abs()));
     }
     eprintln!(
         "break-away vs analytic over 1 s: |Δq2| ≤ {:.1e}, |Δq̇2| ≤ {:.1e}; max |λ1| = {max_hold:.3} < fc1",
@@ -335,21 +281,9 @@ fn coulomb_friction_brings_free_motion_to_exact_rest() {
     let mut rest_state = s;
     for k in 0..8000 {
         let t = k as f64 * comm;
-        s = integrate_arm(
-            &p,
-            &Disturbance::NONE,
-            &s,
-            &v(0.0, 0.0),
-            t,
-            comm,
-            DEFAULT_MAX_SUBSTEP,
-        )
-        .unwrap();
+        s = integrate_arm(&p, &Disturbance::NONE, &s, &v(0.0, 0.0), t, comm, DEFAULT_MAX_SUBSTEP).unwrap();
         let e = p.kinetic_energy(&s.q, &s.qd);
-        assert!(
-            e <= e_prev + 1e-14 * e0,
-            "energy increased at t = {t}: {e_prev} -> {e}"
-        );
+        assert!(e <= e_prev + 1e-14 * e0, "energy increased at t = {t}: {e_prev} -> {e}");
         e_prev = e;
         for i in 0..2 {
             if s.stuck[i] {
@@ -416,20 +350,11 @@ fn stick_mode_under_the_paper_disturbance() {
         let u = d.at(t + comm);
         max_hold1 = max_hold1.max(holding_torque(&p, &s, &u, 0).abs());
         assert!(s.stuck[0], "joint 1 slipped at t = {}", t + comm);
-        assert_eq!(
-            (s.q[0], s.qd[0]),
-            (0.2, 0.0),
-            "joint 1 moved at t = {}",
-            t + comm
-        );
+        assert_eq!((s.q[0], s.qd[0]), (0.2, 0.0), "joint 1 moved at t = {}", t + comm);
         if s.stuck[1] {
             assert_eq!(s.qd[1], 0.0);
             // both held: joint 2's holding torque is τ_d2 itself
-            assert!(
-                u[1].abs() <= p.fc[1] * (1.0 + 1e-9),
-                "joint 2 stuck with |τ_d2| = {} > fc2",
-                u[1].abs()
-            );
+            assert!(u[1].abs() <= p.fc[1] * (1.0 + 1e-9), "joint 2 stuck with |τ_d2| = {} > fc2", u[1].abs());
         }
         if before.stuck[1] && s.stuck[1] {
             assert_eq!(s.q[1], before.q[1]);
@@ -444,16 +369,10 @@ fn stick_mode_under_the_paper_disturbance() {
          sticks in {episodes} episodes (≤ {zeros_of_disturbance} zeros of sin 10t), shortest {shortest} samples of 0.1 ms",
         p.fc[0]
     );
-    assert!(
-        max_hold1 < p.fc[0],
-        "premise of the test: joint 1 can be held"
-    );
+    assert!(max_hold1 < p.fc[0], "premise of the test: joint 1 can be held");
     assert!(q2_travel > 1.0, "joint 2 should slip (0.1 > fc2)");
     assert!(episodes >= 1 && episodes <= zeros_of_disturbance);
-    assert!(
-        shortest >= 2,
-        "joint 2 chatters: a stick episode of {shortest} samples"
-    );
+    assert!(shortest >= 2, "joint 2 chatters: a stick episode of {shortest} samples");
 }
 
 /// Disturbance amplitude 1.0 > fc1 on joint 1: it alternates between sticking and slipping.
@@ -463,10 +382,7 @@ fn stick_mode_under_the_paper_disturbance() {
 #[test]
 fn stick_slip_cycles_of_joint1_are_physical() {
     let p = ArmParameters::TRUE;
-    let d = Disturbance {
-        amplitude: v(1.0, 0.1),
-        frequency: 10.0,
-    };
+    let d = Disturbance { amplitude: v(1.0, 0.1), frequency: 10.0 };
     let comm = 1e-4;
     let n = 30_000;
     let mut s = ArmState::new(v(0.2, 0.2), v(0.0, 0.0));
@@ -515,51 +431,21 @@ fn stick_slip_cycles_of_joint1_are_physical() {
 fn divergence_is_reported_with_the_joint() {
     let p = ArmParameters::TRUE;
     let s = ArmState::new(v(0.2, 0.2), v(0.0, 0.0));
-    let err = integrate_arm(
-        &p,
-        &Disturbance::PAPER,
-        &s,
-        &v(1e12, 1e12),
-        0.0,
-        5e-5,
-        DEFAULT_MAX_SUBSTEP,
-    )
-    .unwrap_err();
+    let err = integrate_arm(&p, &Disturbance::PAPER, &s, &v(1e12, 1e12), 0.0, 5e-5, DEFAULT_MAX_SUBSTEP)
+        .unwrap_err();
     eprintln!("divergence message: {err}");
     assert!(err.contains("joint"), "{err}");
     assert!(err.contains("t = "), "{err}");
-    let err = integrate_arm(
-        &p,
-        &Disturbance::NONE,
-        &s,
-        &v(0.0, 1e12),
-        0.0,
-        1e-3,
-        DEFAULT_MAX_SUBSTEP,
-    )
-    .unwrap_err();
+    let err =
+        integrate_arm(&p, &Disturbance::NONE, &s, &v(0.0, 1e12), 0.0, 1e-3, DEFAULT_MAX_SUBSTEP).unwrap_err();
     assert!(err.contains("joint"), "{err}");
     // bad inputs are errors too, never a non-finite state
-    assert!(
-        integrate_arm(
-            &p,
-            &Disturbance::NONE,
-            &s,
-            &v(f64::NAN, 0.0),
-            0.0,
-            1e-3,
-            1e-4
-        )
-        .is_err()
-    );
+    assert!(integrate_arm(&p, &Disturbance::NONE, &s, &v(f64::NAN, 0.0), 0.0, 1e-3, 1e-4).is_err());
     assert!(integrate_arm(&p, &Disturbance::NONE, &s, &v(0.0, 0.0), 0.0, -1e-3, 1e-4).is_err());
     assert!(integrate_arm(&p, &Disturbance::NONE, &s, &v(0.0, 0.0), 0.0, 1e-3, 0.0).is_err());
     let bad = ArmState::new(v(0.2, f64::INFINITY), v(0.0, 0.0));
     assert!(integrate_arm(&p, &Disturbance::NONE, &bad, &v(0.0, 0.0), 0.0, 1e-3, 1e-4).is_err());
-    assert_eq!(
-        integrate_arm(&p, &Disturbance::NONE, &s, &v(0.0, 0.0), 0.0, 0.0, 1e-4),
-        Ok(s)
-    );
+    assert_eq!(integrate_arm(&p, &Disturbance::NONE, &s, &v(0.0, 0.0), 0.0, 0.0, 1e-4), Ok(s));
 }
 
 /// n = ceil(h/max_substep) equal substeps: one call over h with substep h/4 equals four calls
@@ -575,21 +461,9 @@ fn integrate_arm_substep_grid() {
     assert_eq!(one, again);
     let mut s = s0;
     for k in 0..4 {
-        s = integrate_arm(
-            &p,
-            &Disturbance::PAPER,
-            &s,
-            &tau,
-            0.3 + k as f64 * h / 4.0,
-            h / 4.0,
-            1.0,
-        )
-        .unwrap();
+        s = integrate_arm(&p, &Disturbance::PAPER, &s, &tau, 0.3 + k as f64 * h / 4.0, h / 4.0, 1.0).unwrap();
     }
-    assert!(
-        (s.q - one.q).amax() < 1e-15 && (s.qd - one.qd).amax() < 1e-12,
-        "{s:?} vs {one:?}"
-    );
+    assert!((s.q - one.q).amax() < 1e-15 && (s.qd - one.qd).amax() < 1e-12, "{s:?} vs {one:?}");
     // 0.9·h/4 gives ceil(4.44) = 5 substeps: still close to the 4-substep result
     let five = integrate_arm(&p, &Disturbance::PAPER, &s0, &tau, 0.3, h, 0.9 * h / 4.0).unwrap();
     assert!((five.q - one.q).amax() < 1e-12);
@@ -616,26 +490,15 @@ fn fidc_closed_loop(max_substep: f64, t_end: f64) -> Vec<Vec2> {
             &s.qd,
             &Reference::paper(t),
         );
-        s = integrate_arm(
-            &ArmParameters::TRUE,
-            &Disturbance::PAPER,
-            &s,
-            &tau,
-            t,
-            t_comm,
-            max_substep,
-        )
-        .unwrap();
+        s = integrate_arm(&ArmParameters::TRUE, &Disturbance::PAPER, &s, &tau, t, t_comm, max_substep)
+            .unwrap();
         out.push(s.q);
     }
     out
 }
 
 fn max_diff(a: &[Vec2], b: &[Vec2]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).amax())
-        .fold(0.0, f64::max)
+    a.iter().zip(b).map(|(x, y)| (x - y).amax()).fold(0.0, f64::max)
 }
 
 #[test]
@@ -660,11 +523,7 @@ fn fidc_closed_loop_step_halving() {
     eprintln!("  tracking error at 2 s: {e_end:.2e} rad");
     assert!(e_end < 0.05, "the FIDC loop should track at T = 50 µs");
     // the default substep is far inside the 1e-6 rad budget ...
-    assert!(
-        est[0] < 1e-6,
-        "error estimate at the default substep: {}",
-        est[0]
-    );
+    assert!(est[0] < 1e-6, "error estimate at the default substep: {}", est[0]);
     // ... and the error falls with the substep until it reaches rounding (~1e-13 here)
     assert!(est[0] > 4.0 * est[1], "{est:?}");
     assert!(est[1] < 1e-11, "{est:?}");
@@ -677,13 +536,7 @@ fn step_halving_through_friction_events_is_fourth_order() {
     let subs = [1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5];
     let cases = [
         ("paper disturbance (joint 2 stick–slip)", Disturbance::PAPER),
-        (
-            "joint 1 break-away cycles",
-            Disturbance {
-                amplitude: v(1.0, 0.1),
-                frequency: 10.0,
-            },
-        ),
+        ("joint 1 break-away cycles", Disturbance { amplitude: v(1.0, 0.1), frequency: 10.0 }),
     ];
     for (name, d) in cases {
         let runs: Vec<Vec<Vec2>> = subs
@@ -707,21 +560,13 @@ fn step_halving_through_friction_events_is_fourth_order() {
                     .collect()
             })
             .collect();
-        let est: Vec<f64> = (0..subs.len() - 1)
-            .map(|i| max_diff(&runs[i], &runs[i + 1]))
-            .collect();
+        let est: Vec<f64> = (0..subs.len() - 1).map(|i| max_diff(&runs[i], &runs[i + 1])).collect();
         let ratios: Vec<f64> = est.windows(2).map(|w| w[0] / w[1]).collect();
-        eprintln!(
-            "{name}: max |Δq| vs half substep {}, ratios {ratios:.1?} (16 = 4th order)",
-            sci(&est)
-        );
+        eprintln!("{name}: max |Δq| vs half substep {}, ratios {ratios:.1?} (16 = 4th order)", sci(&est));
         for r in &ratios[..2] {
             assert!(*r > 6.0, "{name}: ratios {ratios:?}");
         }
-        assert!(
-            est[0] / est[3] > 2f64.powf(3.0 * 3.5),
-            "{name}: mean order below 3.5: {est:?}"
-        );
+        assert!(est[0] / est[3] > 2f64.powf(3.0 * 3.5), "{name}: mean order below 3.5: {est:?}");
     }
 }
 
@@ -775,23 +620,11 @@ fn initial_torques_match_hand_values() {
         None,
         &r,
     );
-    let fidc = fidc_torque(
-        &ArmParameters::NOMINAL,
-        &FiniteTimeGains::FIDC_PAPER,
-        &q,
-        &v(0.0, 0.0),
-        &r,
-    );
-    eprintln!(
-        "OFTC τ(0) = [{:.8}, {:.8}], FIDC τ(0) = [{:.8}, {:.8}]",
-        oftc[0], oftc[1], fidc[0], fidc[1]
-    );
-    for (got, want) in [
-        (oftc[0], 228.06702),
-        (oftc[1], 228.69372),
-        (fidc[0], 105.50586),
-        (fidc[1], 57.445432),
-    ] {
+    let fidc = fidc_torque(&ArmParameters::NOMINAL, &FiniteTimeGains::FIDC_PAPER, &q, &v(0.0, 0.0), &r);
+    eprintln!("OFTC τ(0) = [{:.8}, {:.8}], FIDC τ(0) = [{:.8}, {:.8}]", oftc[0], oftc[1], fidc[0], fidc[1]);
+    for (got, want) in
+        [(oftc[0], 228.06702), (oftc[1], 228.69372), (fidc[0], 105.50586), (fidc[1], 57.445432)]
+    {
         assert!(rel(got, want) < 1e-6, "{got} vs {want}");
     }
     // the same numbers term by term, as written in paper.md
@@ -848,45 +681,20 @@ fn observer_matches_matrix_exponential_solution() {
     assert!(p0.coriolis_torque(&q, &v(1.0, 1.0), &v(1.0, 1.0)).amax() < 1e-18);
     let tau = v(0.05, -0.02);
     let hh = p0.mass_matrix(&q).try_inverse().unwrap() * tau;
-    for g in [
-        ObserverGains::PAPER,
-        ObserverGains {
-            h1: 2.0,
-            h2: 1.5,
-            epsilon: 0.004,
-            ..ObserverGains::PAPER
-        },
-    ] {
-        let obs0 = HighGainObserver {
-            q_hat: v(0.1, q2 + 0.2),
-            qd_hat: v(0.5, -1.0),
-        };
+    for g in
+        [ObserverGains::PAPER, ObserverGains { h1: 2.0, h2: 1.5, epsilon: 0.004, ..ObserverGains::PAPER }]
+    {
+        let obs0 = HighGainObserver { q_hat: v(0.1, q2 + 0.2), qd_hat: v(0.5, -1.0) };
         let h = 0.05;
         // the FMU's substep rule
         let held = HeldInputs::new(&NominalAt::new(&p0, &q), &g, false, &tau);
         let obs = obs0.advanced(&held, h, HighGainObserver::max_substep(&g)).unwrap();
         let (k1, k2) = (g.h1 / g.epsilon, g.h2 / (g.epsilon * g.epsilon));
         for i in 0..2 {
-            let a = Matrix3::new(
-                -k1,
-                1.0,
-                k1 * q[i],
-                -k2,
-                0.0,
-                hh[i] + k2 * q[i],
-                0.0,
-                0.0,
-                0.0,
-            );
+            let a = Matrix3::new(-k1, 1.0, k1 * q[i], -k2, 0.0, hh[i] + k2 * q[i], 0.0, 0.0, 0.0);
             let x = (a * h).exp() * Vector3::new(obs0.q_hat[i], obs0.qd_hat[i], 1.0);
-            let err = (obs.q_hat[i] - x[0])
-                .abs()
-                .max((obs.qd_hat[i] - x[1]).abs());
-            eprintln!(
-                "observer vs expm over 50 ms, ε = {}, joint {}: max error {err:.1e}",
-                g.epsilon,
-                i + 1
-            );
+            let err = (obs.q_hat[i] - x[0]).abs().max((obs.qd_hat[i] - x[1]).abs());
+            eprintln!("observer vs expm over 50 ms, ε = {}, joint {}: max error {err:.1e}", g.epsilon, i + 1);
             // At the FMU's substep (|λ|·substep ≤ 0.05 here) and states of order 10 rad/s:
             // ~4e-8 relative, far below the estimation error of the paper's loop (~1 rad/s).
             assert!(err < 2e-6, "joint {i}, {g:?}: {err:e}");
@@ -897,10 +705,7 @@ fn observer_matches_matrix_exponential_solution() {
 #[test]
 fn observer_friction_variant_subtracts_f0() {
     let p0 = ArmParameters::NOMINAL;
-    let obs = HighGainObserver {
-        q_hat: v(0.21, 0.19),
-        qd_hat: v(0.7, -1.2),
-    };
+    let obs = HighGainObserver { q_hat: v(0.21, 0.19), qd_hat: v(0.7, -1.2) };
     let (q, tau) = (v(0.2, 0.2), v(0.3, 0.1));
     let at = NominalAt::new(&p0, &q);
     let (a1, a2) = obs.derivative(&HeldInputs::new(&at, &ObserverGains::PAPER, false, &tau));
@@ -910,17 +715,11 @@ fn observer_friction_variant_subtracts_f0() {
     assert!((a2 - b2 - minv_f).amax() < 1e-10);
     // eq. (22) directly
     let e = q - obs.q_hat;
-    let h = p0.mass_matrix(&q).try_inverse().unwrap()
-        * (tau - p0.coriolis_matrix(&q, &obs.qd_hat) * obs.qd_hat);
+    let h =
+        p0.mass_matrix(&q).try_inverse().unwrap() * (tau - p0.coriolis_matrix(&q, &obs.qd_hat) * obs.qd_hat);
     assert!((a1 - (obs.qd_hat + e * 100.0)).amax() < 1e-12);
     assert!((a2 - (h + e * 1e4)).amax() < 1e-9);
-    assert_eq!(
-        HighGainObserver::new(q),
-        HighGainObserver {
-            q_hat: q,
-            qd_hat: v(0.0, 0.0)
-        }
-    );
+    assert_eq!(HighGainObserver::new(q), HighGainObserver { q_hat: q, qd_hat: v(0.0, 0.0) });
     assert!(
         obs.advanced(&HeldInputs::new(&at, &ObserverGains::PAPER, false, &v(f64::NAN, 0.0)), 5e-5, 1e-4)
             .is_err()
@@ -936,10 +735,7 @@ fn observer_run(
     qd0: Vec2,
     t_comm: f64,
 ) -> (f64, f64, f64, f64) {
-    let g = ObserverGains {
-        epsilon: eps,
-        ..ObserverGains::PAPER
-    };
+    let g = ObserverGains { epsilon: eps, ..ObserverGains::PAPER };
     let mut s = ArmState::new(v(0.2, 0.2), qd0);
     let mut obs = HighGainObserver::new(s.q);
     let n = (2.0 / t_comm).round() as usize;
@@ -972,8 +768,7 @@ fn observer_run(
 #[test]
 fn observer_converges_on_exact_model() {
     let plant = ArmParameters::NOMINAL.frictionless();
-    let (at_1, late, vmax, amax) =
-        observer_run(&plant, &Disturbance::NONE, 0.01, v(1.0, -1.0), 5e-5);
+    let (at_1, late, vmax, amax) = observer_run(&plant, &Disturbance::NONE, 0.01, v(1.0, -1.0), 5e-5);
     let (at_1_half, ..) = observer_run(&plant, &Disturbance::NONE, 0.01, v(1.0, -1.0), 2.5e-5);
     eprintln!(
         "observer, exact model, T = 50 µs: |q̇ − q̇̂| = {at_1:.2e} rad/s at 1 s (max {late:.2e} over [1, 2] s), |q̇|max = {vmax:.2}, \
@@ -981,17 +776,10 @@ fn observer_converges_on_exact_model() {
         amax * 5e-5,
         at_1 / at_1_half
     );
-    assert!(
-        late <= amax * 5e-5,
-        "{late:e} > |q̈|max·T = {:e}",
-        amax * 5e-5
-    );
+    assert!(late <= amax * 5e-5, "{late:e} > |q̈|max·T = {:e}", amax * 5e-5);
     assert!(late <= 1e-4 * vmax);
     let ratio = at_1 / at_1_half;
-    assert!(
-        ratio > 1.6 && ratio < 2.5,
-        "halving T should halve the error: ratio {ratio}"
-    );
+    assert!(ratio > 1.6 && ratio < 2.5, "halving T should halve the error: ratio {ratio}");
 }
 
 /// Model mismatch: the plant gets the paper's disturbance, which the observer does not know.
@@ -1002,10 +790,7 @@ fn observer_error_is_order_epsilon_under_mismatch() {
     let plant = ArmParameters::NOMINAL.frictionless();
     let d = Disturbance::PAPER;
     let eps = [0.02, 0.01, 0.005];
-    let errs: Vec<f64> = eps
-        .iter()
-        .map(|&e| observer_run(&plant, &d, e, v(0.0, 0.0), 5e-5).1)
-        .collect();
+    let errs: Vec<f64> = eps.iter().map(|&e| observer_run(&plant, &d, e, v(0.0, 0.0), 5e-5).1).collect();
     // size of Δ = M0(q)⁻¹ τ_d along q near its start (M0 varies little over the run)
     let delta = (p0_inverse(&v(0.2, 0.2)) * d.amplitude).amax();
     eprintln!(
@@ -1016,10 +801,7 @@ fn observer_error_is_order_epsilon_under_mismatch() {
         sci(&eps.iter().map(|e| e * delta).collect::<Vec<_>>())
     );
     for w in errs.windows(2) {
-        assert!(
-            w[0] / w[1] > 1.8,
-            "halving ε should halve the error: {errs:?}"
-        );
+        assert!(w[0] / w[1] > 1.8, "halving ε should halve the error: {errs:?}");
     }
     assert!(
         errs[1] > 0.5 * 0.01 * delta && errs[1] < 2.0 * 0.01 * delta,
@@ -1038,8 +820,9 @@ fn p0_inverse(q: &Vec2) -> Mat2 {
 fn absurdly_long_step_is_refused_quickly() {
     use robot_arm_fmu::dynamics::{ArmState, Disturbance, integrate_arm};
     let state = ArmState::new(Vec2::new(0.2, 0.2), Vec2::zeros());
-    let err = integrate_arm(&ArmParameters::TRUE, &Disturbance::PAPER, &state, &Vec2::zeros(), 0.0, 1e300, 5e-5)
-        .expect_err("refused");
+    let err =
+        integrate_arm(&ArmParameters::TRUE, &Disturbance::PAPER, &state, &Vec2::zeros(), 0.0, 1e300, 5e-5)
+            .expect_err("refused");
     assert!(err.contains("internal steps"), "{err}");
 }
 
@@ -1048,7 +831,12 @@ fn absurdly_long_step_is_refused_quickly() {
 fn observer_refuses_a_step_needing_too_many_substeps() {
     let observer = HighGainObserver::new(Vec2::new(0.2, 0.2));
     let q = Vec2::new(0.2, 0.2);
-    let held = HeldInputs::new(&NominalAt::new(&ArmParameters::NOMINAL, &q), &ObserverGains::PAPER, false, &Vec2::zeros());
+    let held = HeldInputs::new(
+        &NominalAt::new(&ArmParameters::NOMINAL, &q),
+        &ObserverGains::PAPER,
+        false,
+        &Vec2::zeros(),
+    );
     let err = observer.advanced(&held, 5e-5, 5e-14).expect_err("refused");
     assert!(err.contains("internal steps"), "{err}");
 }
@@ -1072,7 +860,8 @@ mod closed_loop {
     }
 
     pub fn set<M: Model>(m: &mut M, name: &str, value: Value) {
-        let var = M::VARIABLES.iter().find(|v| v.name == name).unwrap_or_else(|| panic!("no variable {name}"));
+        let var =
+            M::VARIABLES.iter().find(|v| v.name == name).unwrap_or_else(|| panic!("no variable {name}"));
         match (&var.access, value) {
             (Access::Real { set: Some(s), .. }, Value::Real(x)) => s(m, x),
             (Access::Integer { set: Some(s), .. }, Value::Integer(i)) => s(m, i),
@@ -1091,7 +880,16 @@ mod closed_loop {
     /// Outputs declared after the hashes were recorded (issue 10); they are not hashed, but
     /// [`fold`] checks that the paper's configurations leave them neutral.
     const NEWER_OUTPUTS: [&str; 10] = [
-        "q_meas[1]", "q_meas[2]", "p_hat[1]", "p_hat[2]", "p_hat[3]", "p_hat[4]", "fv_hat[1]", "fv_hat[2]", "fc_hat[1]", "fc_hat[2]",
+        "q_meas[1]",
+        "q_meas[2]",
+        "p_hat[1]",
+        "p_hat[2]",
+        "p_hat[3]",
+        "p_hat[4]",
+        "fv_hat[1]",
+        "fv_hat[2]",
+        "fc_hat[1]",
+        "fc_hat[2]",
     ];
     /// The Real outputs and internal-state length of each model when the hashes were recorded
     /// (issue 10 appended law 2's state to OftcController's and the encoder's to TwoLinkArm's).
@@ -1122,20 +920,35 @@ mod closed_loop {
                     outputs += 1;
                 } else if let Some(i) = v.name.strip_prefix("q_meas") {
                     let q = self::get(m, &format!("q{i}"));
-                    assert_eq!(get(m).to_bits(), q.to_bits(), "{} is not q{i} in a paper configuration", v.name);
+                    assert_eq!(
+                        get(m).to_bits(),
+                        q.to_bits(),
+                        "{} is not q{i} in a paper configuration",
+                        v.name
+                    );
                 } else {
-                    assert_eq!(get(m).to_bits(), 0.0f64.to_bits(), "{} is not 0 in a paper configuration", v.name);
+                    assert_eq!(
+                        get(m).to_bits(),
+                        0.0f64.to_bits(),
+                        "{} is not 0 in a paper configuration",
+                        v.name
+                    );
                 }
             }
         }
         let mut state = vec![0.0; M::INTERNAL_STATE_LEN];
         m.internal_state(&mut state);
-        let (recorded_outputs, recorded_len) = recorded(M::MODEL_IDENTIFIER).unwrap_or((outputs, state.len()));
+        let (recorded_outputs, recorded_len) =
+            recorded(M::MODEL_IDENTIFIER).unwrap_or((outputs, state.len()));
         assert_eq!(outputs, recorded_outputs, "{}: hashed outputs", M::MODEL_IDENTIFIER);
         let mut rest = state.split_off(recorded_len);
         if M::MODEL_IDENTIFIER == "TwoLinkArm" {
             // q_meas[1], q_meas[2], then the generator's state
-            assert_eq!([rest[0].to_bits(), rest[1].to_bits()], [state[0].to_bits(), state[1].to_bits()], "q_meas is not q");
+            assert_eq!(
+                [rest[0].to_bits(), rest[1].to_bits()],
+                [state[0].to_bits(), state[1].to_bits()],
+                "q_meas is not q"
+            );
             rest.drain(..2);
         }
         match tail {
@@ -1161,10 +974,14 @@ mod closed_loop {
     fn sample_common<M: Model>(c: &mut M, plant: &TwoLinkArm, t: f64) {
         let r = Reference::paper(t);
         for (name, x) in [
-            ("q[1]", plant.state.q[0]), ("q[2]", plant.state.q[1]),
-            ("q_ref[1]", r.q[0]), ("q_ref[2]", r.q[1]),
-            ("qd_ref[1]", r.qd[0]), ("qd_ref[2]", r.qd[1]),
-            ("qdd_ref[1]", r.qdd[0]), ("qdd_ref[2]", r.qdd[1]),
+            ("q[1]", plant.state.q[0]),
+            ("q[2]", plant.state.q[1]),
+            ("q_ref[1]", r.q[0]),
+            ("q_ref[2]", r.q[1]),
+            ("qd_ref[1]", r.qd[0]),
+            ("qd_ref[2]", r.qd[1]),
+            ("qdd_ref[1]", r.qdd[0]),
+            ("qdd_ref[2]", r.qdd[1]),
         ] {
             set(c, name, Value::Real(x));
         }
@@ -1234,20 +1051,33 @@ fn closed_loops_are_bitwise_unchanged() {
     use robot_arm_fmu::models::{FidcController, OftcController};
     let times = exact_steps(5e-5, 40_000);
     let beyond = [
-        ("law", Integer(1)), ("h1", Real(3.0)), ("h2", Real(3.0)), ("h3", Real(1.0)),
-        ("epsilon", Real(0.002)), ("model_inertia_scale", Real(0.175)),
-        ("Kd[1]", Real(12.5)), ("Kd[2]", Real(12.5)),
-        ("observer_friction", Boolean(true)), ("friction_compensation", Boolean(true)),
+        ("law", Integer(1)),
+        ("h1", Real(3.0)),
+        ("h2", Real(3.0)),
+        ("h3", Real(1.0)),
+        ("epsilon", Real(0.002)),
+        ("model_inertia_scale", Real(0.175)),
+        ("Kd[1]", Real(12.5)),
+        ("Kd[2]", Real(12.5)),
+        ("observer_friction", Boolean(true)),
+        ("friction_compensation", Boolean(true)),
         ("tau_max", Real(250.0)),
     ];
     let got = [
         ("OFTC paper", run::<OftcController>(&[], &times)),
         ("OFTC observer_friction", run::<OftcController>(&[("observer_friction", Boolean(true))], &times)),
-        ("OFTC extended", run::<OftcController>(&[("law", Integer(1)), ("h1", Real(3.0)), ("h2", Real(3.0)), ("h3", Real(1.0))], &times)),
+        (
+            "OFTC extended",
+            run::<OftcController>(
+                &[("law", Integer(1)), ("h1", Real(3.0)), ("h2", Real(3.0)), ("h3", Real(1.0))],
+                &times,
+            ),
+        ),
         ("OFTC beyond", run::<OftcController>(&beyond, &times)),
         ("FIDC paper", run::<FidcController>(&[], &times)),
     ];
-    let want: [u64; 5] = [0x4bcfb58a416ea8fd, 0x28f1e9cf6fe697cd, 0x46925c45706662a4, 0xbc99ae6119a5d709, 0x3ee93fbb29d5d15d];
+    let want: [u64; 5] =
+        [0x4bcfb58a416ea8fd, 0x28f1e9cf6fe697cd, 0x46925c45706662a4, 0xbc99ae6119a5d709, 0x3ee93fbb29d5d15d];
     for (name, hash) in &got {
         println!("{name}: {hash:#018x}");
     }
@@ -1261,7 +1091,9 @@ fn closed_loops_are_bitwise_unchanged() {
 #[test]
 fn stick_slip_integration_is_bitwise_unchanged() {
     let mut got = Vec::new();
-    for (amp, max_substep) in [(v(1.0, 0.1), 5e-5), (v(1.0, 0.1), 1e-3), (v(0.8, 0.004), 2.5e-4), (v(0.0, 0.01), 1e-4)] {
+    for (amp, max_substep) in
+        [(v(1.0, 0.1), 5e-5), (v(1.0, 0.1), 1e-3), (v(0.8, 0.004), 2.5e-4), (v(0.0, 0.01), 1e-4)]
+    {
         let d = Disturbance { amplitude: amp, frequency: 10.0 };
         let mut s = ArmState::new(v(0.2, 0.2), v(0.0, 0.0));
         let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
@@ -1394,9 +1226,16 @@ fn models_take_the_exact_h_substep_count_under_round_off() {
     let extended = [("law", Integer(1)), ("h1", Real(3.0)), ("h2", Real(3.0)), ("epsilon", Real(g.epsilon))];
     check::<ExtendedHighGainObserver>(&extended, 2.0 * ExtendedHighGainObserver::max_substep(&g), 2.0);
     let beyond = [
-        ("law", Integer(1)), ("h1", Real(3.0)), ("h2", Real(3.0)), ("epsilon", Real(0.002)),
-        ("model_inertia_scale", Real(0.175)), ("Kd[1]", Real(12.5)), ("Kd[2]", Real(12.5)),
-        ("observer_friction", Boolean(true)), ("friction_compensation", Boolean(true)), ("tau_max", Real(250.0)),
+        ("law", Integer(1)),
+        ("h1", Real(3.0)),
+        ("h2", Real(3.0)),
+        ("epsilon", Real(0.002)),
+        ("model_inertia_scale", Real(0.175)),
+        ("Kd[1]", Real(12.5)),
+        ("Kd[2]", Real(12.5)),
+        ("observer_friction", Boolean(true)),
+        ("friction_compensation", Boolean(true)),
+        ("tau_max", Real(250.0)),
     ];
     check::<ExtendedHighGainObserver>(&beyond, 5e-5, 2.0);
 }

@@ -11,12 +11,13 @@ pub mod oftc;
 pub mod sampled;
 
 pub use observer::{
-    ExtendedHighGainObserver, HeldInputs, HighGainObserver, Observer, ObserverEstimate, ObserverGains, observer_max_substep,
+    ExtendedHighGainObserver, HeldInputs, HighGainObserver, Observer, ObserverEstimate, ObserverGains,
+    observer_max_substep,
 };
 pub use oftc::{Law, NominalAt, OftcOptions, oftc_torque, scaled_inertia};
 
-use crate::math;
 use crate::dynamics::{ArmParameters, Vec2, sgn};
+use crate::math;
 
 /// sig^α(x) = sgn(x)|x|^α (eq. 5)
 #[inline]
@@ -43,11 +44,7 @@ impl Reference {
     pub fn paper(t: f64) -> Self {
         const W: f64 = 2.0 * std::f64::consts::PI;
         let (s, c) = math::sin_cos(W * t);
-        Reference {
-            q: Vec2::new(s, s),
-            qd: Vec2::new(W * c, W * c),
-            qdd: Vec2::new(-W * W * s, -W * W * s),
-        }
+        Reference { q: Vec2::new(s, s), qd: Vec2::new(W * c, W * c), qdd: Vec2::new(-W * W * s, -W * W * s) }
     }
 }
 
@@ -61,18 +58,12 @@ pub struct FiniteTimeGains {
 
 impl FiniteTimeGains {
     /// OFTC gains of section 4: Kp = diag(100, 100), Kd = diag(50, 50), α1 = 0.8.
-    pub const OFTC_PAPER: Self = FiniteTimeGains {
-        kp: Vec2::new(100.0, 100.0),
-        kd: Vec2::new(50.0, 50.0),
-        alpha1: 0.8,
-    };
+    pub const OFTC_PAPER: Self =
+        FiniteTimeGains { kp: Vec2::new(100.0, 100.0), kd: Vec2::new(50.0, 50.0), alpha1: 0.8 };
 
     /// FIDC gains of section 4: Kp = diag(1000, 1000), Kd = diag(500, 500), α1 = 0.7.
-    pub const FIDC_PAPER: Self = FiniteTimeGains {
-        kp: Vec2::new(1000.0, 1000.0),
-        kd: Vec2::new(500.0, 500.0),
-        alpha1: 0.7,
-    };
+    pub const FIDC_PAPER: Self =
+        FiniteTimeGains { kp: Vec2::new(1000.0, 1000.0), kd: Vec2::new(500.0, 500.0), alpha1: 0.7 };
 
     /// α2 = 2α1/(α1+1)
     #[inline]
@@ -84,8 +75,7 @@ impl FiniteTimeGains {
     #[inline]
     fn feedback(&self, e: &Vec2, ed: &Vec2) -> Vec2 {
         let alpha2 = self.alpha2();
-        -self.kp.component_mul(&sig_vec(e, self.alpha1))
-            - self.kd.component_mul(&sig_vec(ed, alpha2))
+        -self.kp.component_mul(&sig_vec(e, self.alpha1)) - self.kd.component_mul(&sig_vec(ed, alpha2))
     }
 }
 

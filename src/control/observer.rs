@@ -3,9 +3,9 @@
 //! [`integrate`], in substeps of [`observer_max_substep`] (the one rule) counted by
 //! [`crate::dynamics::substep_count`] (the one count, shared with the plant).
 
-use crate::math;
 use super::oftc::NominalAt;
 use crate::dynamics::Vec2;
+use crate::math;
 
 /// Observer gains and the small parameter ε: h1, h2 of eq. (22) (s² + h1 s + h2 Hurwitz) and
 /// h3 of the extended observer (s³ + h1 s² + h2 s + h3 Hurwitz: h1 h2 > h3 > 0; critically
@@ -72,7 +72,8 @@ impl<'a> HeldInputs<'a> {
         let e = self.model.q - p1;
         // τ − C0(q, p̂2) p̂2 with C(q, v) v = [−b v2 (2 v1 + v2), b v1²]
         let b = self.model.m.b;
-        let mut r = Vec2::new(self.tau[0] + b * p2[1] * (2.0 * p2[0] + p2[1]), self.tau[1] - b * p2[0] * p2[0]);
+        let mut r =
+            Vec2::new(self.tau[0] + b * p2[1] * (2.0 * p2[0] + p2[1]), self.tau[1] - b * p2[0] * p2[0]);
         if self.friction {
             r -= self.model.params.friction(p2);
         }
@@ -153,17 +154,14 @@ fn integrate<const N: usize>(
             x[j] += (k1[j] + (k2[j] + k3[j]) * 2.0 + k4[j]) * sixth;
         }
     }
-    if x.iter().all(|v| v[0].is_finite() && v[1].is_finite()) {
-        Ok(x)
-    } else {
-        Err(not_finite(&x))
-    }
+    if x.iter().all(|v| v[0].is_finite() && v[1].is_finite()) { Ok(x) } else { Err(not_finite(&x)) }
 }
 
 #[cold]
 fn not_finite(x: &[Vec2]) -> String {
     const NAMES: [&str; 3] = ["q_hat", "qd_hat", "sigma_hat"];
-    let parts: Vec<String> = x.iter().zip(NAMES).map(|(v, name)| format!("{name} = [{}, {}]", v[0], v[1])).collect();
+    let parts: Vec<String> =
+        x.iter().zip(NAMES).map(|(v, name)| format!("{name} = [{}, {}]", v[0], v[1])).collect();
     format!("observer state is not finite: {}", parts.join(", "))
 }
 

@@ -26,7 +26,9 @@ impl Law {
             0 => Ok(Law::Paper),
             1 => Ok(Law::Extended),
             2 => Ok(Law::Sampled),
-            _ => Err(format!("law = {law} is not a law (0 = paper, 1 = extended observer, 2 = sampled-data)")),
+            _ => {
+                Err(format!("law = {law} is not a law (0 = paper, 1 = extended observer, 2 = sampled-data)"))
+            }
         }
     }
 }
@@ -62,12 +64,8 @@ pub struct OftcOptions {
 
 impl OftcOptions {
     /// eq. (23): no compensation, saturation limits that never act (the FMU's defaults).
-    pub const PAPER: Self = OftcOptions {
-        friction_compensation: false,
-        qd_hat_max: 1e6,
-        sigma_hat_max: 1e9,
-        tau_max: 1e9,
-    };
+    pub const PAPER: Self =
+        OftcOptions { friction_compensation: false, qd_hat_max: 1e6, sigma_hat_max: 1e9, tau_max: 1e9 };
 }
 
 /// sat(x, limit) componentwise: x itself, bit for bit, where |x_i| ≤ limit.

@@ -50,9 +50,9 @@
 //! λ(M⁻¹ M̂) is wide (low ω_c0, ω_o0 ≫ ω_c0) while the estimator learns from the arm's motion;
 //! the first, poorly conditioned estimates never reach the torque.
 
-use crate::math;
 use super::Reference;
 use crate::dynamics::{ArmParameters, Vec2};
+use crate::math;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 /// Number of estimated parameters.
@@ -130,8 +130,15 @@ pub struct AdaptOptions {
 }
 
 impl AdaptOptions {
-    pub const DEFAULT: Self =
-        AdaptOptions { adapt: 0, until: 1e9, memory: 2.0, omega_f: 50.0, dead_zone: 0.0, excitation: 0.05, range: 20.0 };
+    pub const DEFAULT: Self = AdaptOptions {
+        adapt: 0,
+        until: 1e9,
+        memory: 2.0,
+        omega_f: 50.0,
+        dead_zone: 0.0,
+        excitation: 0.05,
+        range: 20.0,
+    };
 }
 
 /// Lower and upper bounds of θ.
@@ -155,7 +162,14 @@ impl ParameterBox {
         let lo = Theta::from_column_slice(&[p[0].abs() / rho, p[1].abs() / rho, -c, -c, 0.0, 0.0, 0.0, 0.0]);
         let f = FRICTION_RANGE;
         let hi = Theta::from_column_slice(&[
-            p1hi, p2hi, c, c, f * nominal.fv[0], f * nominal.fv[1], f * nominal.fc[0], f * nominal.fc[1],
+            p1hi,
+            p2hi,
+            c,
+            c,
+            f * nominal.fv[0],
+            f * nominal.fv[1],
+            f * nominal.fc[0],
+            f * nominal.fc[1],
         ]);
         ParameterBox { lo, hi }
     }
@@ -193,7 +207,14 @@ pub fn theta_params(theta: &Theta) -> ArmParameters {
 /// θ of arm parameters with the inertial ones multiplied by `scale`.
 pub fn params_theta(p: &ArmParameters, scale: f64) -> Theta {
     Theta::from_column_slice(&[
-        p.p[0] * scale, p.p[1] * scale, p.p[2] * scale, p.p[3] * scale, p.fv[0], p.fv[1], p.fc[0], p.fc[1],
+        p.p[0] * scale,
+        p.p[1] * scale,
+        p.p[2] * scale,
+        p.p[3] * scale,
+        p.fv[0],
+        p.fv[1],
+        p.fc[0],
+        p.fc[1],
     ])
 }
 
@@ -216,8 +237,22 @@ pub fn regressor(q2: f64, v: &Vec2, a: &Vec2) -> Regressor {
     let w = v[1] * (2.0 * v[0] + v[1]);
     let v1sq = v[0] * v[0];
     Regressor::from_row_slice(&[
-        a[0], a[0] + a[1], c * (2.0 * a[0] + a[1]) - s * w, -s * (2.0 * a[0] + a[1]) - c * w, v[0], 0.0, smooth_sign(v[0]), 0.0,
-        0.0, a[0] + a[1], c * a[0] + s * v1sq, -s * a[0] + c * v1sq, 0.0, v[1], 0.0, smooth_sign(v[1]),
+        a[0],
+        a[0] + a[1],
+        c * (2.0 * a[0] + a[1]) - s * w,
+        -s * (2.0 * a[0] + a[1]) - c * w,
+        v[0],
+        0.0,
+        smooth_sign(v[0]),
+        0.0,
+        0.0,
+        a[0] + a[1],
+        c * a[0] + s * v1sq,
+        -s * a[0] + c * v1sq,
+        0.0,
+        v[1],
+        0.0,
+        smooth_sign(v[1]),
     ])
 }
 
@@ -480,10 +515,17 @@ mod tests {
     #[test]
     fn projection_keeps_the_inertia_positive_definite() {
         let b = nominal_box();
-        for raw in [[0.03, 0.003, 0.5, -0.5], [1e-9, 1e-9, 0.01, 0.01], [0.02, 0.002, -0.0069, 0.0069], [5.0, 5.0, 5.0, 5.0]] {
+        for raw in [
+            [0.03, 0.003, 0.5, -0.5],
+            [1e-9, 1e-9, 0.01, 0.01],
+            [0.02, 0.002, -0.0069, 0.0069],
+            [5.0, 5.0, 5.0, 5.0],
+        ] {
             let mut th = Theta::from_column_slice(&[raw[0], raw[1], raw[2], raw[3], 0.5, 0.0, 0.7, 0.0]);
             b.project(&mut th);
-            assert!(th[0] * th[1] - th[2] * th[2] - th[3] * th[3] >= PD_MARGIN * th[0] * th[1] * (1.0 - 1e-12));
+            assert!(
+                th[0] * th[1] - th[2] * th[2] - th[3] * th[3] >= PD_MARGIN * th[0] * th[1] * (1.0 - 1e-12)
+            );
             assert!((0..NTHETA).all(|j| th[j] >= b.lo[j] && th[j] <= b.hi[j]));
             theta_params(&th).validate().unwrap();
         }
@@ -528,9 +570,18 @@ mod tests {
     #[test]
     fn start_up_ramp_runs_from_zero_to_one() {
         let g = SampledGains {
-            omega_obs: 400.0, omega_c: 60.0, delay_steps: 0, omega_obs0: 100.0, omega_c0: 6.0, ramp_start: 1.0, ramp_time: 0.5,
+            omega_obs: 400.0,
+            omega_c: 60.0,
+            delay_steps: 0,
+            omega_obs0: 100.0,
+            omega_c0: 6.0,
+            ramp_start: 1.0,
+            ramp_time: 0.5,
         };
-        assert_eq!([g.ramp(0.0), g.ramp(1.0), g.ramp(1.25), g.ramp(1.5), g.ramp(9.0)], [0.0, 0.0, 0.5, 1.0, 1.0]);
+        assert_eq!(
+            [g.ramp(0.0), g.ramp(1.0), g.ramp(1.25), g.ramp(1.5), g.ramp(9.0)],
+            [0.0, 0.0, 0.5, 1.0, 1.0]
+        );
         assert_eq!((g.at(0.3).omega_obs, g.at(0.3).omega_c), (100.0, 6.0));
         assert_eq!((g.at(1.25).omega_obs, g.at(1.25).omega_c), (250.0, 33.0));
         assert_eq!(g.at(2.0), g);
@@ -553,7 +604,11 @@ mod tests {
 
     #[test]
     fn state_round_trip_is_bitwise() {
-        let mut s = SampledState::new(Vec2::new(0.1, -0.2), params_theta(&ArmParameters::TRUE, 1.0), &nominal_box().p0());
+        let mut s = SampledState::new(
+            Vec2::new(0.1, -0.2),
+            params_theta(&ArmParameters::TRUE, 1.0),
+            &nominal_box().p0(),
+        );
         s.p[(1, 3)] = 1.25e-7;
         s.p[(3, 1)] = 1.25e-7;
         s.filter.tf[2] = Vec2::new(-3.5, 1e-300);

@@ -51,7 +51,6 @@ impl Fmi2Type {
 pub const FMI2_MODEL_EXCHANGE: c_int = Fmi2Type::ModelExchange as c_int;
 pub const FMI2_CO_SIMULATION: c_int = Fmi2Type::CoSimulation as c_int;
 
-
 /// `fmi2EventInfo`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default)]

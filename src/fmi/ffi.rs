@@ -16,8 +16,8 @@ use super::model::{Model, ModelExchange, guid};
 use super::status::{Status, StatusKind};
 use super::uri::resource_path;
 
-pub use super::abi::{CallbackFunctions, Component, FmuState, Fmi2String, LoggerFn, ValueReference};
 use super::abi::Fmi2Type;
+pub use super::abi::{CallbackFunctions, Component, Fmi2String, FmuState, LoggerFn, ValueReference};
 
 /// The importer's logger, copied out of the callback struct at instantiation; handed to the
 /// instance as a [`Log`].
@@ -97,7 +97,9 @@ struct Wrapper<M: Model> {
 }
 
 fn tag<M: Model>() -> u64 {
-    M::MODEL_IDENTIFIER.bytes().fold(0x9e37_79b9_7f4a_7c15, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+    M::MODEL_IDENTIFIER
+        .bytes()
+        .fold(0x9e37_79b9_7f4a_7c15, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
 }
 
 /// Runs `body` on the instance behind `c`, containing panics.
@@ -105,7 +107,11 @@ fn tag<M: Model>() -> u64 {
 /// # Safety
 /// `c` must be NULL or a pointer returned by [`entry::instantiate`] for the same model and
 /// not yet freed (the FMI calling contract).
-unsafe fn with_instance<M: Model>(c: Component, function: &str, body: impl FnOnce(&mut Instance<M>) -> Status) -> c_int {
+unsafe fn with_instance<M: Model>(
+    c: Component,
+    function: &str,
+    body: impl FnOnce(&mut Instance<M>) -> Status,
+) -> c_int {
     // SAFETY: passed on, same contract.
     unsafe { with_wrapper::<M>(c, function, |w| body(&mut w.instance)) }
 }
@@ -114,7 +120,11 @@ unsafe fn with_instance<M: Model>(c: Component, function: &str, body: impl FnOnc
 ///
 /// # Safety
 /// As for [`with_instance`].
-unsafe fn with_wrapper<M: Model>(c: Component, function: &str, body: impl FnOnce(&mut Wrapper<M>) -> Status) -> c_int {
+unsafe fn with_wrapper<M: Model>(
+    c: Component,
+    function: &str,
+    body: impl FnOnce(&mut Wrapper<M>) -> Status,
+) -> c_int {
     if c.is_null() {
         return Status::Error as c_int; // no instance, hence no logger to say why
     }
@@ -209,7 +219,18 @@ pub mod entry {
         logging_on: c_int,
     ) -> Component {
         // SAFETY: passed on, same contract.
-        unsafe { instantiate_with::<M>(instance_name, fmu_type, fmu_guid, resource_location, functions, visible, logging_on, None) }
+        unsafe {
+            instantiate_with::<M>(
+                instance_name,
+                fmu_type,
+                fmu_guid,
+                resource_location,
+                functions,
+                visible,
+                logging_on,
+                None,
+            )
+        }
     }
 
     /// fmi2Instantiate of a model with both interfaces: fmuType picks the state machine.
@@ -224,8 +245,16 @@ pub mod entry {
     ) -> Component {
         // SAFETY: passed on, same contract.
         unsafe {
-            instantiate_with::<M>(instance_name, fmu_type, fmu_guid, resource_location, functions, visible, logging_on,
-                Some(Instance::<M>::new_model_exchange))
+            instantiate_with::<M>(
+                instance_name,
+                fmu_type,
+                fmu_guid,
+                resource_location,
+                functions,
+                visible,
+                logging_on,
+                Some(Instance::<M>::new_model_exchange),
+            )
         }
     }
 
@@ -249,7 +278,8 @@ pub mod entry {
             };
             // SAFETY: NULL or a NUL-terminated string valid during this call (copied).
             let name = unsafe { string(instance_name) }.unwrap_or("");
-            let logger = CLogger { callback, environment, instance_name: CString::new(name).unwrap_or_default() };
+            let logger =
+                CLogger { callback, environment, instance_name: CString::new(name).unwrap_or_default() };
             let fail = |reason: String| {
                 logger.log(Status::Error, "logStatusError", &format!("fmi2Instantiate: {reason}"));
                 None
@@ -265,20 +295,34 @@ pub mod entry {
             }
             let me = fmu_type == Fmi2Type::ModelExchange as c_int && model_exchange.is_some();
             if fmu_type != Fmi2Type::CoSimulation as c_int && !me {
-                let kind = if fmu_type == Fmi2Type::ModelExchange as c_int { Fmi2Type::ModelExchange.name() } else { "an unknown fmuType" };
-                return fail(format!("{kind} ({fmu_type}) requested, but this FMU supports only fmi2CoSimulation"));
+                let kind = if fmu_type == Fmi2Type::ModelExchange as c_int {
+                    Fmi2Type::ModelExchange.name()
+                } else {
+                    "an unknown fmuType"
+                };
+                return fail(format!(
+                    "{kind} ({fmu_type}) requested, but this FMU supports only fmi2CoSimulation"
+                ));
             }
             let expected = guid::<M>();
             // SAFETY: NULL or a NUL-terminated string valid during this call.
             match unsafe { string(fmu_guid) } {
                 Some(g) if g == expected => {}
-                Some(g) => return fail(format!("wrong GUID \"{g}\", expected \"{expected}\" (modelDescription.xml and binary do not match)")),
+                Some(g) => {
+                    return fail(format!(
+                        "wrong GUID \"{g}\", expected \"{expected}\" (modelDescription.xml and binary do not match)"
+                    ));
+                }
                 None => return fail("fmuGUID is NULL".into()),
             }
             // Our models need no resources; a location we cannot read is only worth a note.
             // SAFETY: NULL or a NUL-terminated string valid during this call.
             if let Some(Err(why)) = unsafe { string(resource_location) }.map(resource_path) {
-                logger.log(Status::Warning, "logStatusWarning", &format!("fmi2Instantiate: fmuResourceLocation ignored: {why}"));
+                logger.log(
+                    Status::Warning,
+                    "logStatusWarning",
+                    &format!("fmi2Instantiate: fmuResourceLocation ignored: {why}"),
+                );
             }
             let instance = match model_exchange {
                 Some(new) if me => new(logger.into_log(), logging_on != 0),
@@ -317,7 +361,12 @@ pub mod entry {
         }
     }
 
-    pub unsafe fn set_debug_logging<M: Model>(c: Component, on: c_int, n: usize, categories: *const Fmi2String) -> c_int {
+    pub unsafe fn set_debug_logging<M: Model>(
+        c: Component,
+        on: c_int,
+        n: usize,
+        categories: *const Fmi2String,
+    ) -> c_int {
         // SAFETY: `c` per the FMI contract; `categories` holds `n` C strings if non-NULL.
         unsafe {
             with_instance::<M>(c, "fmi2SetDebugLogging", |inst| {
@@ -336,9 +385,20 @@ pub mod entry {
         }
     }
 
-    pub unsafe fn setup_experiment<M: Model>(c: Component, _tol_defined: c_int, _tol: f64, start: f64, stop_defined: c_int, stop: f64) -> c_int {
+    pub unsafe fn setup_experiment<M: Model>(
+        c: Component,
+        _tol_defined: c_int,
+        _tol: f64,
+        start: f64,
+        stop_defined: c_int,
+        stop: f64,
+    ) -> c_int {
         // SAFETY: `c` per the FMI contract.
-        unsafe { with_instance::<M>(c, "fmi2SetupExperiment", |i| i.setup_experiment(start, (stop_defined != 0).then_some(stop))) }
+        unsafe {
+            with_instance::<M>(c, "fmi2SetupExperiment", |i| {
+                i.setup_experiment(start, (stop_defined != 0).then_some(stop))
+            })
+        }
     }
 
     pub unsafe fn enter_initialization_mode<M: Model>(c: Component) -> c_int {
@@ -361,7 +421,12 @@ pub mod entry {
         unsafe { with_instance::<M>(c, "fmi2Reset", |i| i.reset()) }
     }
 
-    pub unsafe fn get_real<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *mut f64) -> c_int {
+    pub unsafe fn get_real<M: Model>(
+        c: Component,
+        vr: *const ValueReference,
+        n: usize,
+        value: *mut f64,
+    ) -> c_int {
         // SAFETY: `c` per the FMI contract; `vr` and `value` hold `n` elements if non-NULL.
         unsafe {
             with_instance::<M>(c, "fmi2GetReal", |inst| match (slice(vr, n), slice_mut(value, n)) {
@@ -371,7 +436,12 @@ pub mod entry {
         }
     }
 
-    pub unsafe fn get_boolean<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *mut c_int) -> c_int {
+    pub unsafe fn get_boolean<M: Model>(
+        c: Component,
+        vr: *const ValueReference,
+        n: usize,
+        value: *mut c_int,
+    ) -> c_int {
         // SAFETY: as for `get_real`.
         unsafe {
             with_instance::<M>(c, "fmi2GetBoolean", |inst| match (slice(vr, n), slice_mut(value, n)) {
@@ -381,7 +451,12 @@ pub mod entry {
         }
     }
 
-    pub unsafe fn set_real<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *const f64) -> c_int {
+    pub unsafe fn set_real<M: Model>(
+        c: Component,
+        vr: *const ValueReference,
+        n: usize,
+        value: *const f64,
+    ) -> c_int {
         // SAFETY: as for `get_real`.
         unsafe {
             with_instance::<M>(c, "fmi2SetReal", |inst| match (slice(vr, n), slice(value, n)) {
@@ -391,7 +466,12 @@ pub mod entry {
         }
     }
 
-    pub unsafe fn set_boolean<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *const c_int) -> c_int {
+    pub unsafe fn set_boolean<M: Model>(
+        c: Component,
+        vr: *const ValueReference,
+        n: usize,
+        value: *const c_int,
+    ) -> c_int {
         // SAFETY: as for `get_real`.
         unsafe {
             with_instance::<M>(c, "fmi2SetBoolean", |inst| match (slice(vr, n), slice(value, n)) {
@@ -401,7 +481,12 @@ pub mod entry {
         }
     }
 
-    pub unsafe fn get_integer<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *mut c_int) -> c_int {
+    pub unsafe fn get_integer<M: Model>(
+        c: Component,
+        vr: *const ValueReference,
+        n: usize,
+        value: *mut c_int,
+    ) -> c_int {
         // SAFETY: as for `get_real`.
         unsafe {
             with_instance::<M>(c, "fmi2GetInteger", |inst| match (slice(vr, n), slice_mut(value, n)) {
@@ -411,7 +496,12 @@ pub mod entry {
         }
     }
 
-    pub unsafe fn set_integer<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *const c_int) -> c_int {
+    pub unsafe fn set_integer<M: Model>(
+        c: Component,
+        vr: *const ValueReference,
+        n: usize,
+        value: *const c_int,
+    ) -> c_int {
         // SAFETY: as for `get_real`.
         unsafe {
             with_instance::<M>(c, "fmi2SetInteger", |inst| match (slice(vr, n), slice(value, n)) {
@@ -422,12 +512,21 @@ pub mod entry {
     }
 
     /// Get/Set String: no such variables, so only empty calls succeed.
-    pub unsafe fn no_variables<M: Model>(c: Component, function: &'static str, type_name: &'static str, vr: *const ValueReference, n: usize, value: *const c_void) -> c_int {
+    pub unsafe fn no_variables<M: Model>(
+        c: Component,
+        function: &'static str,
+        type_name: &'static str,
+        vr: *const ValueReference,
+        n: usize,
+        value: *const c_void,
+    ) -> c_int {
         let setting = function.starts_with("fmi2Set");
         // SAFETY: `c` per the FMI contract; `vr` holds `n` elements if non-NULL.
         unsafe {
             with_instance::<M>(c, function, |inst| match slice(vr, n) {
-                Some(vrs) if n == 0 || !value.is_null() => inst.no_variables_of_type(function, type_name, setting, vrs),
+                Some(vrs) if n == 0 || !value.is_null() => {
+                    inst.no_variables_of_type(function, type_name, setting, vrs)
+                }
                 _ => inst.reject(function, "vr or value is NULL"),
             })
         }
@@ -439,7 +538,11 @@ pub mod entry {
     }
 
     /// Runs a body that needs no pointer: the functions of capabilities declared false.
-    pub unsafe fn no_arguments<M: Model>(c: Component, function: &'static str, body: fn(&mut Instance<M>) -> Status) -> c_int {
+    pub unsafe fn no_arguments<M: Model>(
+        c: Component,
+        function: &'static str,
+        body: fn(&mut Instance<M>) -> Status,
+    ) -> c_int {
         // SAFETY: `c` per the FMI contract.
         unsafe { with_instance::<M>(c, function, body) }
     }
@@ -519,7 +622,12 @@ pub mod entry {
     ///
     /// # Safety
     /// `out` must be non-NULL and `*out` NULL or a live handle of this FMU.
-    unsafe fn store<M: Model>(w: &mut Wrapper<M>, function: &str, out: *mut FmuState, snapshot: Snapshot<M>) -> Status {
+    unsafe fn store<M: Model>(
+        w: &mut Wrapper<M>,
+        function: &str,
+        out: *mut FmuState,
+        snapshot: Snapshot<M>,
+    ) -> Status {
         // SAFETY: `out` is non-NULL (checked by the callers) and writable per the FMI contract.
         unsafe {
             if (*out).is_null() {
@@ -587,27 +695,41 @@ pub mod entry {
     pub unsafe fn serialized_fmu_state_size<M: Model>(c: Component, s: FmuState, size: *mut usize) -> c_int {
         // SAFETY: `c` per the FMI contract; `size` NULL or writable.
         unsafe {
-            with_instance::<M>(c, "fmi2SerializedFMUstateSize", |inst| match (state_box::<M>(s), size.is_null()) {
-                (Some(b), false) => {
-                    *size = serialize(&b.snapshot).len();
-                    Status::Ok
+            with_instance::<M>(c, "fmi2SerializedFMUstateSize", |inst| {
+                match (state_box::<M>(s), size.is_null()) {
+                    (Some(b), false) => {
+                        *size = serialize(&b.snapshot).len();
+                        Status::Ok
+                    }
+                    (None, _) => inst.reject(
+                        "fmi2SerializedFMUstateSize",
+                        "FMUstate is NULL or not an FMU state of this FMU",
+                    ),
+                    (_, true) => inst.reject("fmi2SerializedFMUstateSize", "size is NULL"),
                 }
-                (None, _) => inst.reject("fmi2SerializedFMUstateSize", "FMUstate is NULL or not an FMU state of this FMU"),
-                (_, true) => inst.reject("fmi2SerializedFMUstateSize", "size is NULL"),
             })
         }
     }
 
-    pub unsafe fn serialize_fmu_state<M: Model>(c: Component, s: FmuState, bytes: *mut c_char, size: usize) -> c_int {
+    pub unsafe fn serialize_fmu_state<M: Model>(
+        c: Component,
+        s: FmuState,
+        bytes: *mut c_char,
+        size: usize,
+    ) -> c_int {
         // SAFETY: `c` per the FMI contract; `bytes` NULL or `size` writable bytes.
         unsafe {
             with_instance::<M>(c, "fmi2SerializeFMUstate", |inst| {
                 let Some(b) = state_box::<M>(s) else {
-                    return inst.reject("fmi2SerializeFMUstate", "FMUstate is NULL or not an FMU state of this FMU");
+                    return inst
+                        .reject("fmi2SerializeFMUstate", "FMUstate is NULL or not an FMU state of this FMU");
                 };
                 let encoded = serialize(&b.snapshot);
                 if encoded.len() != size {
-                    let reason = format!("buffer of {size} bytes given, the state needs {} (fmi2SerializedFMUstateSize)", encoded.len());
+                    let reason = format!(
+                        "buffer of {size} bytes given, the state needs {} (fmi2SerializedFMUstateSize)",
+                        encoded.len()
+                    );
                     return inst.reject("fmi2SerializeFMUstate", &reason);
                 }
                 match slice_mut(bytes.cast::<u8>(), size) {
@@ -621,7 +743,12 @@ pub mod entry {
         }
     }
 
-    pub unsafe fn deserialize_fmu_state<M: Model>(c: Component, bytes: *const c_char, size: usize, out: *mut FmuState) -> c_int {
+    pub unsafe fn deserialize_fmu_state<M: Model>(
+        c: Component,
+        bytes: *const c_char,
+        size: usize,
+        out: *mut FmuState,
+    ) -> c_int {
         // SAFETY: `c` per the FMI contract; `bytes` NULL or `size` readable bytes; `out`
         // NULL or a slot holding NULL or a live handle.
         unsafe {
@@ -640,7 +767,6 @@ pub mod entry {
         }
     }
 }
-
 
 /// Generic bodies of the ten Model Exchange functions and the ME form of
 /// fmi2GetDirectionalDerivative; see [`crate::export_fmi2`].
@@ -668,8 +794,13 @@ pub mod entry_me {
 
     /// fmi2GetContinuousStates, fmi2GetDerivatives, fmi2GetEventIndicators,
     /// fmi2GetNominalsOfContinuousStates: fill an array of `n` values.
-    pub unsafe fn get_array<M: ModelExchange>(c: Component, function: &'static str, out: *mut f64, n: usize,
-        body: fn(&mut Instance<M>, &mut [f64]) -> Status) -> c_int {
+    pub unsafe fn get_array<M: ModelExchange>(
+        c: Component,
+        function: &'static str,
+        out: *mut f64,
+        n: usize,
+        body: fn(&mut Instance<M>, &mut [f64]) -> Status,
+    ) -> c_int {
         // SAFETY: `c` per the FMI contract; `out` holds `n` writable values if non-NULL.
         unsafe {
             with_instance::<M>(c, function, |inst| match slice_mut(out, n) {
@@ -700,8 +831,10 @@ pub mod entry_me {
                         *out = CEventInfo {
                             new_discrete_states_needed: e.new_discrete_states_needed as c_int,
                             terminate_simulation: e.terminate_simulation as c_int,
-                            nominals_of_continuous_states_changed: e.nominals_of_continuous_states_changed as c_int,
-                            values_of_continuous_states_changed: e.values_of_continuous_states_changed as c_int,
+                            nominals_of_continuous_states_changed: e.nominals_of_continuous_states_changed
+                                as c_int,
+                            values_of_continuous_states_changed: e.values_of_continuous_states_changed
+                                as c_int,
                             next_event_time_defined: e.next_event_time_defined as c_int,
                             next_event_time: e.next_event_time,
                         };
@@ -713,33 +846,60 @@ pub mod entry_me {
         }
     }
 
-    pub unsafe fn completed_integrator_step<M: ModelExchange>(c: Component, _no_set_prior: c_int, enter: *mut c_int, terminate: *mut c_int) -> c_int {
+    pub unsafe fn completed_integrator_step<M: ModelExchange>(
+        c: Component,
+        _no_set_prior: c_int,
+        enter: *mut c_int,
+        terminate: *mut c_int,
+    ) -> c_int {
         // SAFETY: `c` per the FMI contract; `enter`, `terminate` NULL or one writable int each.
         unsafe {
-            with_instance::<M>(c, "fmi2CompletedIntegratorStep", |inst| match (enter.as_mut(), terminate.as_mut()) {
-                (Some(enter), Some(terminate)) => {
-                    let (mut e, mut t) = (false, false);
-                    let status = inst.completed_integrator_step(&mut e, &mut t);
-                    if status == Status::Ok {
-                        *enter = e as c_int;
-                        *terminate = t as c_int;
+            with_instance::<M>(c, "fmi2CompletedIntegratorStep", |inst| {
+                match (enter.as_mut(), terminate.as_mut()) {
+                    (Some(enter), Some(terminate)) => {
+                        let (mut e, mut t) = (false, false);
+                        let status = inst.completed_integrator_step(&mut e, &mut t);
+                        if status == Status::Ok {
+                            *enter = e as c_int;
+                            *terminate = t as c_int;
+                        }
+                        status
                     }
-                    status
+                    _ => inst.reject(
+                        "fmi2CompletedIntegratorStep",
+                        "enterEventMode or terminateSimulation is NULL",
+                    ),
                 }
-                _ => inst.reject("fmi2CompletedIntegratorStep", "enterEventMode or terminateSimulation is NULL"),
             })
         }
     }
 
     #[allow(clippy::too_many_arguments)]
-    pub unsafe fn get_directional_derivative<M: ModelExchange>(c: Component, unknowns: *const ValueReference, n_unknown: usize,
-        knowns: *const ValueReference, n_known: usize, dv_known: *const f64, dv_unknown: *mut f64) -> c_int {
+    pub unsafe fn get_directional_derivative<M: ModelExchange>(
+        c: Component,
+        unknowns: *const ValueReference,
+        n_unknown: usize,
+        knowns: *const ValueReference,
+        n_known: usize,
+        dv_known: *const f64,
+        dv_unknown: *mut f64,
+    ) -> c_int {
         // SAFETY: `c` per the FMI contract; the arrays hold n_unknown / n_known elements if non-NULL.
         unsafe {
             with_instance::<M>(c, "fmi2GetDirectionalDerivative", |inst| {
-                match (slice(unknowns, n_unknown), slice(knowns, n_known), slice(dv_known, n_known), slice_mut(dv_unknown, n_unknown)) {
-                    (Some(u), Some(k), Some(dv), Some(out)) => inst.get_directional_derivative_me(u, k, dv, out),
-                    _ => inst.reject("fmi2GetDirectionalDerivative", "vUnknown_ref, vKnown_ref, dvKnown or dvUnknown is NULL"),
+                match (
+                    slice(unknowns, n_unknown),
+                    slice(knowns, n_known),
+                    slice(dv_known, n_known),
+                    slice_mut(dv_unknown, n_unknown),
+                ) {
+                    (Some(u), Some(k), Some(dv), Some(out)) => {
+                        inst.get_directional_derivative_me(u, k, dv, out)
+                    }
+                    _ => inst.reject(
+                        "fmi2GetDirectionalDerivative",
+                        "vUnknown_ref, vKnown_ref, dvKnown or dvUnknown is NULL",
+                    ),
                 }
             })
         }
@@ -760,14 +920,32 @@ macro_rules! export_fmi2 {
             type M = $model;
 
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2Instantiate(name: Fmi2String, kind: c_int, guid: Fmi2String, res: Fmi2String,
-                functions: *const CallbackFunctions, visible: c_int, logging_on: c_int) -> Component {
+            pub unsafe extern "C" fn fmi2Instantiate(
+                name: Fmi2String,
+                kind: c_int,
+                guid: Fmi2String,
+                res: Fmi2String,
+                functions: *const CallbackFunctions,
+                visible: c_int,
+                logging_on: c_int,
+            ) -> Component {
                 unsafe { entry::instantiate::<M>(name, kind, guid, res, functions, visible, logging_on) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetDirectionalDerivative(c: Component, _u: *const ValueReference, _nu: usize,
-                _k: *const ValueReference, _nk: usize, _dk: *const f64, _du: *mut f64) -> c_int {
-                unsafe { entry::no_arguments::<M>(c, "fmi2GetDirectionalDerivative", |i| i.get_directional_derivative()) }
+            pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
+                c: Component,
+                _u: *const ValueReference,
+                _nu: usize,
+                _k: *const ValueReference,
+                _nk: usize,
+                _dk: *const f64,
+                _du: *mut f64,
+            ) -> c_int {
+                unsafe {
+                    entry::no_arguments::<M>(c, "fmi2GetDirectionalDerivative", |i| {
+                        i.get_directional_derivative()
+                    })
+                }
             }
         };
     };
@@ -775,30 +953,58 @@ macro_rules! export_fmi2 {
         $crate::__export_fmi2_common!($model);
         const _: () = {
             use std::ffi::c_int;
-            use $crate::fmi::ffi::{CallbackFunctions, Component, Fmi2String, ValueReference, entry_me};
             use $crate::fmi::abi::EventInfo;
+            use $crate::fmi::ffi::{CallbackFunctions, Component, Fmi2String, ValueReference, entry_me};
             use $crate::fmi::instance::Instance;
             type M = $model;
 
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2Instantiate(name: Fmi2String, kind: c_int, guid: Fmi2String, res: Fmi2String,
-                functions: *const CallbackFunctions, visible: c_int, logging_on: c_int) -> Component {
-                unsafe { $crate::fmi::ffi::entry::instantiate_model_exchange::<M>(name, kind, guid, res, functions, visible, logging_on) }
+            pub unsafe extern "C" fn fmi2Instantiate(
+                name: Fmi2String,
+                kind: c_int,
+                guid: Fmi2String,
+                res: Fmi2String,
+                functions: *const CallbackFunctions,
+                visible: c_int,
+                logging_on: c_int,
+            ) -> Component {
+                unsafe {
+                    $crate::fmi::ffi::entry::instantiate_model_exchange::<M>(
+                        name, kind, guid, res, functions, visible, logging_on,
+                    )
+                }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetDirectionalDerivative(c: Component, u: *const ValueReference, nu: usize,
-                k: *const ValueReference, nk: usize, dk: *const f64, du: *mut f64) -> c_int {
+            pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
+                c: Component,
+                u: *const ValueReference,
+                nu: usize,
+                k: *const ValueReference,
+                nk: usize,
+                dk: *const f64,
+                du: *mut f64,
+            ) -> c_int {
                 unsafe { entry_me::get_directional_derivative::<M>(c, u, nu, k, nk, dk, du) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetTime(c: Component, t: f64) -> c_int { unsafe { entry_me::set_time::<M>(c, t) } }
+            pub unsafe extern "C" fn fmi2SetTime(c: Component, t: f64) -> c_int {
+                unsafe { entry_me::set_time::<M>(c, t) }
+            }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SetContinuousStates(c: Component, x: *const f64, n: usize) -> c_int {
                 unsafe { entry_me::set_continuous_states::<M>(c, x, n) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetContinuousStates(c: Component, x: *mut f64, n: usize) -> c_int {
-                unsafe { entry_me::get_array::<M>(c, "fmi2GetContinuousStates", x, n, Instance::get_continuous_states) }
+                unsafe {
+                    entry_me::get_array::<M>(
+                        c,
+                        "fmi2GetContinuousStates",
+                        x,
+                        n,
+                        Instance::get_continuous_states,
+                    )
+                }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetDerivatives(c: Component, dx: *mut f64, n: usize) -> c_int {
@@ -806,14 +1012,36 @@ macro_rules! export_fmi2 {
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetEventIndicators(c: Component, z: *mut f64, n: usize) -> c_int {
-                unsafe { entry_me::get_array::<M>(c, "fmi2GetEventIndicators", z, n, Instance::get_event_indicators) }
+                unsafe {
+                    entry_me::get_array::<M>(
+                        c,
+                        "fmi2GetEventIndicators",
+                        z,
+                        n,
+                        Instance::get_event_indicators,
+                    )
+                }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetNominalsOfContinuousStates(c: Component, x: *mut f64, n: usize) -> c_int {
-                unsafe { entry_me::get_array::<M>(c, "fmi2GetNominalsOfContinuousStates", x, n, Instance::get_nominals) }
+            pub unsafe extern "C" fn fmi2GetNominalsOfContinuousStates(
+                c: Component,
+                x: *mut f64,
+                n: usize,
+            ) -> c_int {
+                unsafe {
+                    entry_me::get_array::<M>(
+                        c,
+                        "fmi2GetNominalsOfContinuousStates",
+                        x,
+                        n,
+                        Instance::get_nominals,
+                    )
+                }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2EnterEventMode(c: Component) -> c_int { unsafe { entry_me::enter_event_mode::<M>(c) } }
+            pub unsafe extern "C" fn fmi2EnterEventMode(c: Component) -> c_int {
+                unsafe { entry_me::enter_event_mode::<M>(c) }
+            }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2NewDiscreteStates(c: Component, info: *mut EventInfo) -> c_int {
                 unsafe { entry_me::new_discrete_states::<M>(c, info) }
@@ -823,8 +1051,12 @@ macro_rules! export_fmi2 {
                 unsafe { entry_me::enter_continuous_time_mode::<M>(c) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2CompletedIntegratorStep(c: Component, no_set_prior: c_int, enter: *mut c_int,
-                terminate: *mut c_int) -> c_int {
+            pub unsafe extern "C" fn fmi2CompletedIntegratorStep(
+                c: Component,
+                no_set_prior: c_int,
+                enter: *mut c_int,
+                terminate: *mut c_int,
+            ) -> c_int {
                 unsafe { entry_me::completed_integrator_step::<M>(c, no_set_prior, enter, terminate) }
             }
         };
@@ -837,61 +1069,127 @@ macro_rules! __export_fmi2_common {
     ($model:ty) => {
         const _: () = {
             use std::ffi::{c_char, c_int};
-            use $crate::fmi::ffi::{Component, FmuState, Fmi2String, ValueReference, entry};
+            use $crate::fmi::ffi::{Component, Fmi2String, FmuState, ValueReference, entry};
             type M = $model;
 
             #[unsafe(no_mangle)]
-            pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char { entry::get_types_platform() }
+            pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char {
+                entry::get_types_platform()
+            }
             #[unsafe(no_mangle)]
-            pub extern "C" fn fmi2GetVersion() -> *const c_char { entry::get_version() }
+            pub extern "C" fn fmi2GetVersion() -> *const c_char {
+                entry::get_version()
+            }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetDebugLogging(c: Component, on: c_int, n: usize, cats: *const Fmi2String) -> c_int {
+            pub unsafe extern "C" fn fmi2SetDebugLogging(
+                c: Component,
+                on: c_int,
+                n: usize,
+                cats: *const Fmi2String,
+            ) -> c_int {
                 unsafe { entry::set_debug_logging::<M>(c, on, n, cats) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2FreeInstance(c: Component) { unsafe { entry::free_instance::<M>(c) } }
+            pub unsafe extern "C" fn fmi2FreeInstance(c: Component) {
+                unsafe { entry::free_instance::<M>(c) }
+            }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetupExperiment(c: Component, tol_defined: c_int, tol: f64, start: f64, stop_defined: c_int, stop: f64) -> c_int {
+            pub unsafe extern "C" fn fmi2SetupExperiment(
+                c: Component,
+                tol_defined: c_int,
+                tol: f64,
+                start: f64,
+                stop_defined: c_int,
+                stop: f64,
+            ) -> c_int {
                 unsafe { entry::setup_experiment::<M>(c, tol_defined, tol, start, stop_defined, stop) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2EnterInitializationMode(c: Component) -> c_int { unsafe { entry::enter_initialization_mode::<M>(c) } }
+            pub unsafe extern "C" fn fmi2EnterInitializationMode(c: Component) -> c_int {
+                unsafe { entry::enter_initialization_mode::<M>(c) }
+            }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2ExitInitializationMode(c: Component) -> c_int { unsafe { entry::exit_initialization_mode::<M>(c) } }
+            pub unsafe extern "C" fn fmi2ExitInitializationMode(c: Component) -> c_int {
+                unsafe { entry::exit_initialization_mode::<M>(c) }
+            }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2Terminate(c: Component) -> c_int { unsafe { entry::terminate::<M>(c) } }
+            pub unsafe extern "C" fn fmi2Terminate(c: Component) -> c_int {
+                unsafe { entry::terminate::<M>(c) }
+            }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2Reset(c: Component) -> c_int { unsafe { entry::reset::<M>(c) } }
+            pub unsafe extern "C" fn fmi2Reset(c: Component) -> c_int {
+                unsafe { entry::reset::<M>(c) }
+            }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetReal(c: Component, vr: *const ValueReference, n: usize, v: *mut f64) -> c_int {
+            pub unsafe extern "C" fn fmi2GetReal(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                v: *mut f64,
+            ) -> c_int {
                 unsafe { entry::get_real::<M>(c, vr, n, v) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetInteger(c: Component, vr: *const ValueReference, n: usize, v: *mut c_int) -> c_int {
+            pub unsafe extern "C" fn fmi2GetInteger(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                v: *mut c_int,
+            ) -> c_int {
                 unsafe { entry::get_integer::<M>(c, vr, n, v) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetBoolean(c: Component, vr: *const ValueReference, n: usize, v: *mut c_int) -> c_int {
+            pub unsafe extern "C" fn fmi2GetBoolean(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                v: *mut c_int,
+            ) -> c_int {
                 unsafe { entry::get_boolean::<M>(c, vr, n, v) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetString(c: Component, vr: *const ValueReference, n: usize, v: *mut Fmi2String) -> c_int {
+            pub unsafe extern "C" fn fmi2GetString(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                v: *mut Fmi2String,
+            ) -> c_int {
                 unsafe { entry::no_variables::<M>(c, "fmi2GetString", "String", vr, n, v.cast()) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetReal(c: Component, vr: *const ValueReference, n: usize, v: *const f64) -> c_int {
+            pub unsafe extern "C" fn fmi2SetReal(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                v: *const f64,
+            ) -> c_int {
                 unsafe { entry::set_real::<M>(c, vr, n, v) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetInteger(c: Component, vr: *const ValueReference, n: usize, v: *const c_int) -> c_int {
+            pub unsafe extern "C" fn fmi2SetInteger(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                v: *const c_int,
+            ) -> c_int {
                 unsafe { entry::set_integer::<M>(c, vr, n, v) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetBoolean(c: Component, vr: *const ValueReference, n: usize, v: *const c_int) -> c_int {
+            pub unsafe extern "C" fn fmi2SetBoolean(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                v: *const c_int,
+            ) -> c_int {
                 unsafe { entry::set_boolean::<M>(c, vr, n, v) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetString(c: Component, vr: *const ValueReference, n: usize, v: *const Fmi2String) -> c_int {
+            pub unsafe extern "C" fn fmi2SetString(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                v: *const Fmi2String,
+            ) -> c_int {
                 unsafe { entry::no_variables::<M>(c, "fmi2SetString", "String", vr, n, v.cast()) }
             }
             #[unsafe(no_mangle)]
@@ -907,26 +1205,58 @@ macro_rules! __export_fmi2_common {
                 unsafe { entry::free_fmu_state::<M>(c, s) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SerializedFMUstateSize(c: Component, s: FmuState, size: *mut usize) -> c_int {
+            pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
+                c: Component,
+                s: FmuState,
+                size: *mut usize,
+            ) -> c_int {
                 unsafe { entry::serialized_fmu_state_size::<M>(c, s, size) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SerializeFMUstate(c: Component, s: FmuState, bytes: *mut c_char, size: usize) -> c_int {
+            pub unsafe extern "C" fn fmi2SerializeFMUstate(
+                c: Component,
+                s: FmuState,
+                bytes: *mut c_char,
+                size: usize,
+            ) -> c_int {
                 unsafe { entry::serialize_fmu_state::<M>(c, s, bytes, size) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2DeSerializeFMUstate(c: Component, bytes: *const c_char, size: usize, s: *mut FmuState) -> c_int {
+            pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
+                c: Component,
+                bytes: *const c_char,
+                size: usize,
+                s: *mut FmuState,
+            ) -> c_int {
                 unsafe { entry::deserialize_fmu_state::<M>(c, bytes, size, s) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetRealInputDerivatives(c: Component, _vr: *const ValueReference, _n: usize,
-                _order: *const c_int, _v: *const f64) -> c_int {
-                unsafe { entry::no_arguments::<M>(c, "fmi2SetRealInputDerivatives", |i| i.set_real_input_derivatives()) }
+            pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
+                c: Component,
+                _vr: *const ValueReference,
+                _n: usize,
+                _order: *const c_int,
+                _v: *const f64,
+            ) -> c_int {
+                unsafe {
+                    entry::no_arguments::<M>(c, "fmi2SetRealInputDerivatives", |i| {
+                        i.set_real_input_derivatives()
+                    })
+                }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(c: Component, _vr: *const ValueReference, _n: usize,
-                _order: *const c_int, _v: *mut f64) -> c_int {
-                unsafe { entry::no_arguments::<M>(c, "fmi2GetRealOutputDerivatives", |i| i.get_real_output_derivatives()) }
+            pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
+                c: Component,
+                _vr: *const ValueReference,
+                _n: usize,
+                _order: *const c_int,
+                _v: *mut f64,
+            ) -> c_int {
+                unsafe {
+                    entry::no_arguments::<M>(c, "fmi2GetRealOutputDerivatives", |i| {
+                        i.get_real_output_derivatives()
+                    })
+                }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2DoStep(c: Component, t: f64, h: f64, no_set_prior: c_int) -> c_int {
@@ -938,7 +1268,9 @@ macro_rules! __export_fmi2_common {
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetStatus(c: Component, kind: c_int, v: *mut c_int) -> c_int {
-                unsafe { entry::get_other_status::<M>(c, "fmi2GetStatus", kind, v.cast(), |i, k| i.status(k)) }
+                unsafe {
+                    entry::get_other_status::<M>(c, "fmi2GetStatus", kind, v.cast(), |i, k| i.status(k))
+                }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetRealStatus(c: Component, kind: c_int, v: *mut f64) -> c_int {
@@ -946,15 +1278,27 @@ macro_rules! __export_fmi2_common {
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetIntegerStatus(c: Component, kind: c_int, v: *mut c_int) -> c_int {
-                unsafe { entry::get_other_status::<M>(c, "fmi2GetIntegerStatus", kind, v.cast(), |i, k| i.integer_status(k)) }
+                unsafe {
+                    entry::get_other_status::<M>(c, "fmi2GetIntegerStatus", kind, v.cast(), |i, k| {
+                        i.integer_status(k)
+                    })
+                }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetBooleanStatus(c: Component, kind: c_int, v: *mut c_int) -> c_int {
                 unsafe { entry::get_boolean_status::<M>(c, kind, v) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetStringStatus(c: Component, kind: c_int, v: *mut Fmi2String) -> c_int {
-                unsafe { entry::get_other_status::<M>(c, "fmi2GetStringStatus", kind, v.cast(), |i, k| i.string_status(k)) }
+            pub unsafe extern "C" fn fmi2GetStringStatus(
+                c: Component,
+                kind: c_int,
+                v: *mut Fmi2String,
+            ) -> c_int {
+                unsafe {
+                    entry::get_other_status::<M>(c, "fmi2GetStringStatus", kind, v.cast(), |i, k| {
+                        i.string_status(k)
+                    })
+                }
             }
         };
     };

@@ -76,8 +76,12 @@ pub fn serialize<M: Model>(snapshot: &Snapshot<M>) -> Vec<u8> {
     }
     for v in M::VARIABLES {
         match v.access {
-            Access::Real { get, set: Some(_) } => payload.extend_from_slice(&get(&snapshot.model).to_le_bytes()),
-            Access::Integer { get, set: Some(_) } => payload.extend_from_slice(&get(&snapshot.model).to_le_bytes()),
+            Access::Real { get, set: Some(_) } => {
+                payload.extend_from_slice(&get(&snapshot.model).to_le_bytes())
+            }
+            Access::Integer { get, set: Some(_) } => {
+                payload.extend_from_slice(&get(&snapshot.model).to_le_bytes())
+            }
             Access::Boolean { get, set: Some(_) } => payload.push(get(&snapshot.model) as u8),
             _ => {}
         }
@@ -114,7 +118,11 @@ struct Cursor<'a> {
 
 impl<'a> Cursor<'a> {
     fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
-        let end = self.at.checked_add(n).filter(|&e| e <= self.bytes.len()).ok_or("serialized FMU state is truncated")?;
+        let end = self
+            .at
+            .checked_add(n)
+            .filter(|&e| e <= self.bytes.len())
+            .ok_or("serialized FMU state is truncated")?;
         let out = &self.bytes[self.at..end];
         self.at = end;
         Ok(out)
@@ -140,14 +148,23 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
     }
     let version = c.u32()?;
     if version != FORMAT_VERSION {
-        return Err(format!("serialized FMU state format {version} is not supported (this FMU reads {FORMAT_VERSION})"));
+        return Err(format!(
+            "serialized FMU state format {version} is not supported (this FMU reads {FORMAT_VERSION})"
+        ));
     }
     if c.u64()? != fnv1a(guid::<M>().as_bytes()) {
-        return Err(format!("serialized FMU state belongs to another FMU or version (not {})", M::MODEL_IDENTIFIER));
+        return Err(format!(
+            "serialized FMU state belongs to another FMU or version (not {})",
+            M::MODEL_IDENTIFIER
+        ));
     }
     let length = c.u32()? as usize;
     if bytes.len() != HEADER + length + 8 {
-        return Err(format!("serialized FMU state has {} bytes, its header says {}", bytes.len(), HEADER + length + 8));
+        return Err(format!(
+            "serialized FMU state has {} bytes, its header says {}",
+            bytes.len(),
+            HEADER + length + 8
+        ));
     }
     let check = u64::from_le_bytes(bytes[HEADER + length..].try_into().expect("8 bytes"));
     if check != fnv1a(&bytes[..HEADER + length]) {
@@ -169,7 +186,10 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
     }
     let model_exchange = flags & 8 != 0;
     if model_exchange && M::MODEL_EXCHANGE.is_none() {
-        return Err(format!("serialized FMU state is a Model Exchange state, but {} has no Model Exchange interface", M::MODEL_IDENTIFIER));
+        return Err(format!(
+            "serialized FMU state is a Model Exchange state, but {} has no Model Exchange interface",
+            M::MODEL_IDENTIFIER
+        ));
     }
     let me_state = matches!(state, State::EventMode | State::ContinuousTimeMode);
     if (me_state && !model_exchange) || (state == State::StepComplete && model_exchange) {
@@ -195,7 +215,10 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
             Access::Integer { set: Some(set), .. } => {
                 let i = c.u32()? as i32;
                 if !(v.min <= f64::from(i) && f64::from(i) <= v.max) {
-                    return Err(format!("serialized FMU state: Integer \"{}\" = {i} is not a valid value", v.name));
+                    return Err(format!(
+                        "serialized FMU state: Integer \"{}\" = {i} is not a valid value",
+                        v.name
+                    ));
                 }
                 set(&mut model, i);
             }
@@ -208,12 +231,16 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
     }
     // Before initialization the set may be incomplete, hence inconsistent (it is checked at
     // fmi2ExitInitializationMode); from step mode on it was checked when it was applied.
-    if matches!(state, State::StepComplete | State::Terminated | State::EventMode | State::ContinuousTimeMode) {
+    if matches!(state, State::StepComplete | State::Terminated | State::EventMode | State::ContinuousTimeMode)
+    {
         model.validate_parameters().map_err(|e| format!("serialized FMU state: {e}"))?;
     }
     let n = c.u32()? as usize;
     if n != M::INTERNAL_STATE_LEN {
-        return Err(format!("serialized FMU state has {n} internal values, expected {}", M::INTERNAL_STATE_LEN));
+        return Err(format!(
+            "serialized FMU state has {n} internal values, expected {}",
+            M::INTERNAL_STATE_LEN
+        ));
     }
     let mut internal = vec![0.0; n];
     for x in internal.iter_mut() {
@@ -222,7 +249,10 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
     model.set_internal_state(&internal).map_err(|e| format!("serialized FMU state: {e}"))?;
     let n = c.u32()? as usize;
     if n != M::DISCRETE_STATE_LEN {
-        return Err(format!("serialized FMU state has {n} discrete-state values, expected {}", M::DISCRETE_STATE_LEN));
+        return Err(format!(
+            "serialized FMU state has {n} discrete-state values, expected {}",
+            M::DISCRETE_STATE_LEN
+        ));
     }
     let mut discrete = vec![0.0; n];
     for x in discrete.iter_mut() {

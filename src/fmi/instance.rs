@@ -33,8 +33,8 @@ const LOG_ERROR: u8 = 1 << 2;
 const LOG_ALL: u8 = LOG_EVENTS | LOG_WARNING | LOG_ERROR;
 
 use State::{
-    ContinuousTimeMode as CT, Error as ERR, EventMode as EV, InitializationMode as INIT, Instantiated as INST,
-    StepComplete as SC, Terminated as TERM,
+    ContinuousTimeMode as CT, Error as ERR, EventMode as EV, InitializationMode as INIT,
+    Instantiated as INST, StepComplete as SC, Terminated as TERM,
 };
 
 pub mod model_exchange;
@@ -109,7 +109,8 @@ impl<M: Model> Instance<M> {
                     set,
                     min: v.min,
                     max: v.max,
-                    settable_in_step: v.causality == Causality::Input || v.variability == Variability::Tunable,
+                    settable_in_step: v.causality == Causality::Input
+                        || v.variability == Variability::Tunable,
                     parameter: v.causality == Causality::Parameter,
                 }),
                 Access::Integer { .. } => integer_vars.push(i),
@@ -207,7 +208,8 @@ impl<M: Model> Instance<M> {
         if allowed.contains(&self.state) {
             Ok(())
         } else {
-            let mine: Vec<State> = allowed.iter().copied().filter(|s| self.interface.states().contains(s)).collect();
+            let mine: Vec<State> =
+                allowed.iter().copied().filter(|s| self.interface.states().contains(s)).collect();
             Err(illegal_call_sequence(self.state, &mine))
         }
     }
@@ -230,7 +232,11 @@ impl<M: Model> Instance<M> {
             if categories.is_empty() {
                 mask = LOG_ALL;
             }
-            if on { self.log_mask |= mask } else { self.log_mask &= !mask }
+            if on {
+                self.log_mask |= mask
+            } else {
+                self.log_mask &= !mask
+            }
             Ok(())
         });
         self.finish("fmi2SetDebugLogging", outcome)
@@ -244,7 +250,11 @@ impl<M: Model> Instance<M> {
             }
             if let Some(stop) = stop {
                 if !(stop.is_finite() && stop >= start) {
-                    return Err(format!("stopTime {} is not a finite time >= startTime {}", Num(stop), Num(start)));
+                    return Err(format!(
+                        "stopTime {} is not a finite time >= startTime {}",
+                        Num(stop),
+                        Num(start)
+                    ));
                 }
             }
             self.experiment = Some(Experiment { start, stop });
@@ -351,18 +361,25 @@ impl<M: Model> Instance<M> {
 
     /// The Boolean variable with value reference `vr`.
     fn boolean(&self, vr: u32) -> Result<&'static Variable<M>, String> {
-        self.boolean_vars.get(vr as usize).map(|&i| &M::VARIABLES[i]).ok_or_else(|| unknown_reference("Boolean", vr))
+        self.boolean_vars
+            .get(vr as usize)
+            .map(|&i| &M::VARIABLES[i])
+            .ok_or_else(|| unknown_reference("Boolean", vr))
     }
 
     /// The Integer variable with value reference `vr`.
     fn integer(&self, vr: u32) -> Result<&'static Variable<M>, String> {
-        self.integer_vars.get(vr as usize).map(|&i| &M::VARIABLES[i]).ok_or_else(|| unknown_reference("Integer", vr))
+        self.integer_vars
+            .get(vr as usize)
+            .map(|&i| &M::VARIABLES[i])
+            .ok_or_else(|| unknown_reference("Integer", vr))
     }
 
     fn check_readable(&mut self) -> Outcome {
         self.require(&READABLE)?;
         if self.state == INIT {
-            self.refresh_initial_outputs().map_err(|e| format!("the outputs of Initialization Mode cannot be computed: {e}"))?;
+            self.refresh_initial_outputs()
+                .map_err(|e| format!("the outputs of Initialization Mode cannot be computed: {e}"))?;
         }
         Ok(())
     }
@@ -443,7 +460,9 @@ impl<M: Model> Instance<M> {
             }
             let mut next = self.model.clone();
             for (&vr, &value) in vrs.iter().zip(values) {
-                if let Access::Integer { set: Some(set), .. } = M::VARIABLES[self.integer_vars[vr as usize]].access {
+                if let Access::Integer { set: Some(set), .. } =
+                    M::VARIABLES[self.integer_vars[vr as usize]].access
+                {
                     set(&mut next, value);
                 }
             }
@@ -529,7 +548,10 @@ impl<M: Model> Instance<M> {
             self.initial_outputs_stale = true;
         }
         if self.state == INST && !touches_parameter {
-            self.log_warning("fmi2SetReal", "inputs set in Instantiated (accepted; the spec allows it from Initialization Mode)");
+            self.log_warning(
+                "fmi2SetReal",
+                "inputs set in Instantiated (accepted; the spec allows it from Initialization Mode)",
+            );
         }
         Ok(())
     }
@@ -543,7 +565,9 @@ impl<M: Model> Instance<M> {
             }
             let mut next = self.model.clone();
             for (&vr, &value) in vrs.iter().zip(values) {
-                if let Access::Boolean { set: Some(set), .. } = M::VARIABLES[self.boolean_vars[vr as usize]].access {
+                if let Access::Boolean { set: Some(set), .. } =
+                    M::VARIABLES[self.boolean_vars[vr as usize]].access
+                {
                     set(&mut next, value != 0);
                 }
             }
@@ -555,11 +579,20 @@ impl<M: Model> Instance<M> {
     /// fmi2GetString (`setting == false`: as [`Instance::get_real`]) and fmi2SetString (as
     /// [`Instance::set_real`]): these FMUs declare no String variables, so only empty calls
     /// succeed.
-    pub fn no_variables_of_type(&mut self, function: &str, type_name: &str, setting: bool, vrs: &[u32]) -> Status {
-        let outcome = self.require(if setting { &SETTABLE } else { &READABLE }).and_then(|()| match vrs.first() {
-            None => Ok(()),
-            Some(vr) => Err(format!("unknown {type_name} value reference {vr} (this FMU has no {type_name} variables)")),
-        });
+    pub fn no_variables_of_type(
+        &mut self,
+        function: &str,
+        type_name: &str,
+        setting: bool,
+        vrs: &[u32],
+    ) -> Status {
+        let outcome =
+            self.require(if setting { &SETTABLE } else { &READABLE }).and_then(|()| match vrs.first() {
+                None => Ok(()),
+                Some(vr) => Err(format!(
+                    "unknown {type_name} value reference {vr} (this FMU has no {type_name} variables)"
+                )),
+            });
         self.finish(function, outcome)
     }
 
@@ -567,30 +600,35 @@ impl<M: Model> Instance<M> {
 
     /// fmi2DoStep: Step Complete.
     pub fn do_step(&mut self, t: f64, h: f64) -> Status {
-        let outcome = self.require_co_simulation("fmi2DoStep").and_then(|()| self.require(&[SC])).and_then(|()| {
-            if !(t.is_finite() && h.is_finite()) {
-                return Err(format!("communication point t = {} and step h = {} must be finite", Num(t), Num(h)));
-            }
-            if h <= 0.0 {
-                return Err(format!("communication step h = {h:e} must be > 0"));
-            }
-            // The master's time may differ from ours by rounding; anything more is a mistake.
-            let tolerance = 1e-6 * h + 8.0 * f64::EPSILON * t.abs().max(1.0);
-            if (t - self.time).abs() > tolerance {
-                return Err(format!(
-                    "communication point t = {t:.17e} does not match the FMU's time {:.17e}",
-                    self.time
-                ));
-            }
-            if let Some(stop) = self.experiment.and_then(|e| e.stop) {
-                if t + h > stop + tolerance {
-                    return Err(format!("step to t + h = {:.17e} goes past stopTime {stop:e}", t + h));
+        let outcome =
+            self.require_co_simulation("fmi2DoStep").and_then(|()| self.require(&[SC])).and_then(|()| {
+                if !(t.is_finite() && h.is_finite()) {
+                    return Err(format!(
+                        "communication point t = {} and step h = {} must be finite",
+                        Num(t),
+                        Num(h)
+                    ));
                 }
-            }
-            self.model.do_step(t, h).map_err(|e| format!("at t = {t:e}: {e}"))?;
-            self.time = t + h;
-            Ok(())
-        });
+                if h <= 0.0 {
+                    return Err(format!("communication step h = {h:e} must be > 0"));
+                }
+                // The master's time may differ from ours by rounding; anything more is a mistake.
+                let tolerance = 1e-6 * h + 8.0 * f64::EPSILON * t.abs().max(1.0);
+                if (t - self.time).abs() > tolerance {
+                    return Err(format!(
+                        "communication point t = {t:.17e} does not match the FMU's time {:.17e}",
+                        self.time
+                    ));
+                }
+                if let Some(stop) = self.experiment.and_then(|e| e.stop) {
+                    if t + h > stop + tolerance {
+                        return Err(format!("step to t + h = {:.17e} goes past stopTime {stop:e}", t + h));
+                    }
+                }
+                self.model.do_step(t, h).map_err(|e| format!("at t = {t:e}: {e}"))?;
+                self.time = t + h;
+                Ok(())
+            });
         self.finish("fmi2DoStep", outcome)
     }
 
@@ -665,7 +703,8 @@ impl<M: Model> Instance<M> {
     /// fmi2GetBooleanStatus: as [`Instance::status`]; fmi2Terminated is false (the FMU never
     /// ends a simulation by itself), every other kind is fmi2Discard.
     pub fn boolean_status(&mut self, kind: Option<StatusKind>, value: &mut bool) -> Status {
-        match self.require_co_simulation("fmi2GetBooleanStatus").and_then(|()| self.require(&STATUS_READABLE)) {
+        match self.require_co_simulation("fmi2GetBooleanStatus").and_then(|()| self.require(&STATUS_READABLE))
+        {
             Err(reason) => self.finish("fmi2GetBooleanStatus", Err(reason)),
             Ok(()) if kind == Some(StatusKind::Terminated) => {
                 *value = false;
@@ -695,8 +734,15 @@ impl<M: Model> Instance<M> {
     /// fmi2SetFMUstate: fmi2Error if the snapshot is of the other interface.
     pub fn restore(&mut self, snapshot: &Snapshot<M>) -> Status {
         if snapshot.model_exchange != (self.interface == Interface::ModelExchange) {
-            let (theirs, ours) = if snapshot.model_exchange { ("Model Exchange", "Co-Simulation") } else { ("Co-Simulation", "Model Exchange") };
-            return self.reject("fmi2SetFMUstate", &format!("the FMU state is of a {theirs} instance, this is a {ours} instance"));
+            let (theirs, ours) = if snapshot.model_exchange {
+                ("Model Exchange", "Co-Simulation")
+            } else {
+                ("Co-Simulation", "Model Exchange")
+            };
+            return self.reject(
+                "fmi2SetFMUstate",
+                &format!("the FMU state is of a {theirs} instance, this is a {ours} instance"),
+            );
         }
         self.state = snapshot.state;
         self.good_state = snapshot.state;

@@ -21,6 +21,6 @@ pub mod model;
 pub mod status;
 pub mod uri;
 
-pub use model::{Causality, Model, Unit, Variability, Variable};
 pub use instance::LOG_CATEGORIES;
+pub use model::{Causality, Model, Unit, Variability, Variable};
 pub use status::Status;

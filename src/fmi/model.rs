@@ -269,7 +269,13 @@ pub trait ModelExchange: Model {
     fn describe_discrete_state(&self) -> String;
     /// fmi2GetDirectionalDerivative: `out = J dv` for the unknowns (derivatives, outputs) and
     /// knowns (states, inputs) given by Real value reference; `Err` for other references.
-    fn directional_derivative(&self, unknowns: &[u32], knowns: &[u32], dv: &[f64], out: &mut [f64]) -> Result<(), String>;
+    fn directional_derivative(
+        &self,
+        unknowns: &[u32],
+        knowns: &[u32],
+        dv: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), String>;
 }
 
 /// Declares a Real variable with a setter, reading and writing one place of the model.

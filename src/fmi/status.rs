@@ -54,8 +54,13 @@ pub enum State {
 
 impl State {
     /// The states of a Co-Simulation instance.
-    pub const ALL: [State; 5] =
-        [State::Instantiated, State::InitializationMode, State::StepComplete, State::Terminated, State::Error];
+    pub const ALL: [State; 5] = [
+        State::Instantiated,
+        State::InitializationMode,
+        State::StepComplete,
+        State::Terminated,
+        State::Error,
+    ];
 
     /// The states of a Model Exchange instance.
     pub const MODEL_EXCHANGE: [State; 6] = [

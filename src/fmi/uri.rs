@@ -82,7 +82,8 @@ mod tests {
 
     #[test]
     fn rejects_what_is_not_a_local_file() {
-        for uri in ["http://x/resources", "file://server/share", "resources", "file:rel/path", "file:///a%2"] {
+        for uri in ["http://x/resources", "file://server/share", "resources", "file:rel/path", "file:///a%2"]
+        {
             assert!(resource_path(uri).is_err(), "{uri}");
         }
     }

@@ -36,38 +36,255 @@ impl FidcController {
 
 impl Model for FidcController {
     const MODEL_IDENTIFIER: &'static str = "FidcController";
-    const DESCRIPTION: &'static str = "Finite-time state-feedback tracking controller (FIDC, the paper's baseline) for a 2-joint arm";
+    const DESCRIPTION: &'static str =
+        "Finite-time state-feedback tracking controller (FIDC, the paper's baseline) for a 2-joint arm";
     const DOCUMENTATION_HTML: &'static str = include_str!("fidc_controller.html");
 
     const VARIABLES: &'static [Variable<Self>] = &[
-        real!("q[1]", Input, Continuous, Some(Rad), 0.0, [-1e4, 1e4], |m| m.q[0], "Measured angle of joint 1, sampled at the start of each step"),
-        real!("q[2]", Input, Continuous, Some(Rad), 0.0, [-1e4, 1e4], |m| m.q[1], "Measured angle of joint 2, sampled at the start of each step"),
-        real!("qd[1]", Input, Continuous, Some(RadPerSecond), 0.0, [-1e5, 1e5], |m| m.qd[0], "Measured velocity of joint 1, sampled at the start of each step"),
-        real!("qd[2]", Input, Continuous, Some(RadPerSecond), 0.0, [-1e5, 1e5], |m| m.qd[1], "Measured velocity of joint 2, sampled at the start of each step"),
-        real!("q_ref[1]", Input, Continuous, Some(Rad), 0.0, [-1e4, 1e4], |m| m.reference.q[0], "Reference angle q_d of joint 1"),
-        real!("q_ref[2]", Input, Continuous, Some(Rad), 0.0, [-1e4, 1e4], |m| m.reference.q[1], "Reference angle q_d of joint 2"),
-        real!("qd_ref[1]", Input, Continuous, Some(RadPerSecond), 0.0, [-1e5, 1e5], |m| m.reference.qd[0], "Reference velocity of joint 1"),
-        real!("qd_ref[2]", Input, Continuous, Some(RadPerSecond), 0.0, [-1e5, 1e5], |m| m.reference.qd[1], "Reference velocity of joint 2"),
-        real!("qdd_ref[1]", Input, Continuous, Some(RadPerSecondSquared), 0.0, [-1e7, 1e7], |m| m.reference.qdd[0], "Reference acceleration of joint 1"),
-        real!("qdd_ref[2]", Input, Continuous, Some(RadPerSecondSquared), 0.0, [-1e7, 1e7], |m| m.reference.qdd[1], "Reference acceleration of joint 2"),
-        real_output!("tau[1]", Some(NewtonMetre), |m| m.tau[0], tau_dependencies!("fv_nom[1]", "fc_nom[1]", "p_nom[1]"),
-            "Control torque of joint 1: computed from the inputs at the step's start t and held over [t, t+h]"),
-        real_output!("tau[2]", Some(NewtonMetre), |m| m.tau[1], tau_dependencies!("fv_nom[2]", "fc_nom[2]"),
-            "Control torque of joint 2: computed from the inputs at the step's start t and held over [t, t+h]"),
-        real!("Kp[1]", Parameter, Tunable, None, 1000.0, [0.0, 1e9], |m| m.gains.kp[0], "Proportional gain of joint 1"),
-        real!("Kp[2]", Parameter, Tunable, None, 1000.0, [0.0, 1e9], |m| m.gains.kp[1], "Proportional gain of joint 2"),
-        real!("Kd[1]", Parameter, Tunable, None, 500.0, [0.0, 1e9], |m| m.gains.kd[0], "Derivative gain of joint 1"),
-        real!("Kd[2]", Parameter, Tunable, None, 500.0, [0.0, 1e9], |m| m.gains.kd[1], "Derivative gain of joint 2"),
-        real!("alpha1", Parameter, Tunable, None, 0.7, [0.01, 1.0], |m| m.gains.alpha1,
-            "Finite-time exponent alpha1 in (0, 1]; alpha2 = 2 alpha1 / (alpha1 + 1)"),
-        real!("p_nom[1]", Parameter, Fixed, Some(KilogramMetreSquared), 0.0268, [-10.0, 10.0], |m| m.nominal.p[0], "Nominal p1 of the controller's model M0, C0"),
-        real!("p_nom[2]", Parameter, Fixed, Some(KilogramMetreSquared), 0.01528, [-10.0, 10.0], |m| m.nominal.p[1], "Nominal p2"),
-        real!("p_nom[3]", Parameter, Fixed, Some(KilogramMetreSquared), -0.00025, [-10.0, 10.0], |m| m.nominal.p[2], "Nominal p3"),
-        real!("p_nom[4]", Parameter, Fixed, Some(KilogramMetreSquared), 0.0041, [-10.0, 10.0], |m| m.nominal.p[3], "Nominal p4"),
-        real!("fv_nom[1]", Parameter, Fixed, Some(NewtonMetreSecondPerRad), 0.6144, [0.0, 1e3], |m| m.nominal.fv[0], "Nominal viscous friction of joint 1 (F0)"),
-        real!("fv_nom[2]", Parameter, Fixed, Some(NewtonMetreSecondPerRad), 0.012, [0.0, 1e3], |m| m.nominal.fv[1], "Nominal viscous friction of joint 2 (F0)"),
-        real!("fc_nom[1]", Parameter, Fixed, Some(NewtonMetre), 0.8575, [0.0, 1e3], |m| m.nominal.fc[0], "Nominal Coulomb friction of joint 1 (F0)"),
-        real!("fc_nom[2]", Parameter, Fixed, Some(NewtonMetre), 0.0447, [0.0, 1e3], |m| m.nominal.fc[1], "Nominal Coulomb friction of joint 2 (F0)"),
+        real!(
+            "q[1]",
+            Input,
+            Continuous,
+            Some(Rad),
+            0.0,
+            [-1e4, 1e4],
+            |m| m.q[0],
+            "Measured angle of joint 1, sampled at the start of each step"
+        ),
+        real!(
+            "q[2]",
+            Input,
+            Continuous,
+            Some(Rad),
+            0.0,
+            [-1e4, 1e4],
+            |m| m.q[1],
+            "Measured angle of joint 2, sampled at the start of each step"
+        ),
+        real!(
+            "qd[1]",
+            Input,
+            Continuous,
+            Some(RadPerSecond),
+            0.0,
+            [-1e5, 1e5],
+            |m| m.qd[0],
+            "Measured velocity of joint 1, sampled at the start of each step"
+        ),
+        real!(
+            "qd[2]",
+            Input,
+            Continuous,
+            Some(RadPerSecond),
+            0.0,
+            [-1e5, 1e5],
+            |m| m.qd[1],
+            "Measured velocity of joint 2, sampled at the start of each step"
+        ),
+        real!(
+            "q_ref[1]",
+            Input,
+            Continuous,
+            Some(Rad),
+            0.0,
+            [-1e4, 1e4],
+            |m| m.reference.q[0],
+            "Reference angle q_d of joint 1"
+        ),
+        real!(
+            "q_ref[2]",
+            Input,
+            Continuous,
+            Some(Rad),
+            0.0,
+            [-1e4, 1e4],
+            |m| m.reference.q[1],
+            "Reference angle q_d of joint 2"
+        ),
+        real!(
+            "qd_ref[1]",
+            Input,
+            Continuous,
+            Some(RadPerSecond),
+            0.0,
+            [-1e5, 1e5],
+            |m| m.reference.qd[0],
+            "Reference velocity of joint 1"
+        ),
+        real!(
+            "qd_ref[2]",
+            Input,
+            Continuous,
+            Some(RadPerSecond),
+            0.0,
+            [-1e5, 1e5],
+            |m| m.reference.qd[1],
+            "Reference velocity of joint 2"
+        ),
+        real!(
+            "qdd_ref[1]",
+            Input,
+            Continuous,
+            Some(RadPerSecondSquared),
+            0.0,
+            [-1e7, 1e7],
+            |m| m.reference.qdd[0],
+            "Reference acceleration of joint 1"
+        ),
+        real!(
+            "qdd_ref[2]",
+            Input,
+            Continuous,
+            Some(RadPerSecondSquared),
+            0.0,
+            [-1e7, 1e7],
+            |m| m.reference.qdd[1],
+            "Reference acceleration of joint 2"
+        ),
+        real_output!(
+            "tau[1]",
+            Some(NewtonMetre),
+            |m| m.tau[0],
+            tau_dependencies!("fv_nom[1]", "fc_nom[1]", "p_nom[1]"),
+            "Control torque of joint 1: computed from the inputs at the step's start t and held over [t, t+h]"
+        ),
+        real_output!(
+            "tau[2]",
+            Some(NewtonMetre),
+            |m| m.tau[1],
+            tau_dependencies!("fv_nom[2]", "fc_nom[2]"),
+            "Control torque of joint 2: computed from the inputs at the step's start t and held over [t, t+h]"
+        ),
+        real!(
+            "Kp[1]",
+            Parameter,
+            Tunable,
+            None,
+            1000.0,
+            [0.0, 1e9],
+            |m| m.gains.kp[0],
+            "Proportional gain of joint 1"
+        ),
+        real!(
+            "Kp[2]",
+            Parameter,
+            Tunable,
+            None,
+            1000.0,
+            [0.0, 1e9],
+            |m| m.gains.kp[1],
+            "Proportional gain of joint 2"
+        ),
+        real!(
+            "Kd[1]",
+            Parameter,
+            Tunable,
+            None,
+            500.0,
+            [0.0, 1e9],
+            |m| m.gains.kd[0],
+            "Derivative gain of joint 1"
+        ),
+        real!(
+            "Kd[2]",
+            Parameter,
+            Tunable,
+            None,
+            500.0,
+            [0.0, 1e9],
+            |m| m.gains.kd[1],
+            "Derivative gain of joint 2"
+        ),
+        real!(
+            "alpha1",
+            Parameter,
+            Tunable,
+            None,
+            0.7,
+            [0.01, 1.0],
+            |m| m.gains.alpha1,
+            "Finite-time exponent alpha1 in (0, 1]; alpha2 = 2 alpha1 / (alpha1 + 1)"
+        ),
+        real!(
+            "p_nom[1]",
+            Parameter,
+            Fixed,
+            Some(KilogramMetreSquared),
+            0.0268,
+            [-10.0, 10.0],
+            |m| m.nominal.p[0],
+            "Nominal p1 of the controller's model M0, C0"
+        ),
+        real!(
+            "p_nom[2]",
+            Parameter,
+            Fixed,
+            Some(KilogramMetreSquared),
+            0.01528,
+            [-10.0, 10.0],
+            |m| m.nominal.p[1],
+            "Nominal p2"
+        ),
+        real!(
+            "p_nom[3]",
+            Parameter,
+            Fixed,
+            Some(KilogramMetreSquared),
+            -0.00025,
+            [-10.0, 10.0],
+            |m| m.nominal.p[2],
+            "Nominal p3"
+        ),
+        real!(
+            "p_nom[4]",
+            Parameter,
+            Fixed,
+            Some(KilogramMetreSquared),
+            0.0041,
+            [-10.0, 10.0],
+            |m| m.nominal.p[3],
+            "Nominal p4"
+        ),
+        real!(
+            "fv_nom[1]",
+            Parameter,
+            Fixed,
+            Some(NewtonMetreSecondPerRad),
+            0.6144,
+            [0.0, 1e3],
+            |m| m.nominal.fv[0],
+            "Nominal viscous friction of joint 1 (F0)"
+        ),
+        real!(
+            "fv_nom[2]",
+            Parameter,
+            Fixed,
+            Some(NewtonMetreSecondPerRad),
+            0.012,
+            [0.0, 1e3],
+            |m| m.nominal.fv[1],
+            "Nominal viscous friction of joint 2 (F0)"
+        ),
+        real!(
+            "fc_nom[1]",
+            Parameter,
+            Fixed,
+            Some(NewtonMetre),
+            0.8575,
+            [0.0, 1e3],
+            |m| m.nominal.fc[0],
+            "Nominal Coulomb friction of joint 1 (F0)"
+        ),
+        real!(
+            "fc_nom[2]",
+            Parameter,
+            Fixed,
+            Some(NewtonMetre),
+            0.0447,
+            [0.0, 1e3],
+            |m| m.nominal.fc[1],
+            "Nominal Coulomb friction of joint 2 (F0)"
+        ),
     ];
 
     fn blank() -> Self {

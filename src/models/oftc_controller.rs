@@ -1,16 +1,17 @@
 //! OftcController: the finite-time output-feedback controller eq. (23) with the high-gain
 //! observer eq. (22). Needs only the measured angles.
 
-use crate::control::{
-    ExtendedHighGainObserver, FiniteTimeGains, HeldInputs, HighGainObserver, Law, NominalAt, Observer, ObserverEstimate,
-    ObserverGains, OftcOptions, Reference, oftc_torque, scaled_inertia,
-};
 use crate::control::sampled::{
-    self, AdaptOptions, ParameterBox, SAMPLED_STATE_LEN, SampledGains, SampledState, params_theta, theta_params,
+    self, AdaptOptions, ParameterBox, SAMPLED_STATE_LEN, SampledGains, SampledState, params_theta,
+    theta_params,
 };
-use crate::math;
+use crate::control::{
+    ExtendedHighGainObserver, FiniteTimeGains, HeldInputs, HighGainObserver, Law, NominalAt, Observer,
+    ObserverEstimate, ObserverGains, OftcOptions, Reference, oftc_torque, scaled_inertia,
+};
 use crate::dynamics::{ArmParameters, Vec2};
 use crate::fmi::model::{Model, Unit::*, Variable};
+use crate::math;
 use crate::models::nonfinite;
 use crate::{boolean_parameter, integer_parameter, real, real_output};
 
@@ -43,11 +44,42 @@ pub struct OftcController {
 /// extended observer and the friction compensation add nothing; the saturation limits act only
 /// beyond |τ| = 228 N.m; model_inertia_scale scales M0 and C0).
 macro_rules! tau_dependencies {
-    (1) => { ["q[1]", "q[2]", "q_ref[1]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]",
-              "Kp[1]", "Kd[1]", "alpha1", "p_nom[1]", "p_nom[2]", "p_nom[3]", "p_nom[4]",
-              "model_inertia_scale"] };
-    (2) => { ["q[2]", "q_ref[2]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]",
-              "Kp[2]", "Kd[2]", "alpha1", "p_nom[2]", "p_nom[3]", "p_nom[4]", "model_inertia_scale"] };
+    (1) => {
+        [
+            "q[1]",
+            "q[2]",
+            "q_ref[1]",
+            "qd_ref[1]",
+            "qd_ref[2]",
+            "qdd_ref[1]",
+            "qdd_ref[2]",
+            "Kp[1]",
+            "Kd[1]",
+            "alpha1",
+            "p_nom[1]",
+            "p_nom[2]",
+            "p_nom[3]",
+            "p_nom[4]",
+            "model_inertia_scale",
+        ]
+    };
+    (2) => {
+        [
+            "q[2]",
+            "q_ref[2]",
+            "qd_ref[1]",
+            "qd_ref[2]",
+            "qdd_ref[1]",
+            "qdd_ref[2]",
+            "Kp[2]",
+            "Kd[2]",
+            "alpha1",
+            "p_nom[2]",
+            "p_nom[3]",
+            "p_nom[4]",
+            "model_inertia_scale",
+        ]
+    };
 }
 
 /// `law` = 0: the paper's high-gain observer eq. (22) and OFTC eq. (23).
@@ -82,10 +114,11 @@ impl OftcController {
     /// prediction and the reference at t_k+1 (delay_steps = 1); the ESO's time update with
     /// the torque applied over [t_k, t_k+1]; then the estimator. On Err nothing is changed.
     fn act_sampled(&mut self, action: Action) -> Result<(), String> {
-        let elapsed = self.sampled.filter.count * match action {
-            Action::Step { h, .. } => h,
-            Action::Initialize => 0.0,
-        };
+        let elapsed = self.sampled.filter.count
+            * match action {
+                Action::Step { h, .. } => h,
+                Action::Initialize => 0.0,
+            };
         let g = self.sampled_gains.at(elapsed);
         let lim = (self.options.sigma_hat_max, self.options.tau_max);
         let Action::Step { t, h } = action else {
@@ -93,7 +126,16 @@ impl OftcController {
             let theta0 = self.start_theta(&bounds);
             let st = SampledState::new(self.q, theta0, &bounds.p0());
             let z = Vec2::zeros();
-            let tau = sampled::sampled_torque(&theta_params(&theta0), &g, &self.q, &z, &z, lim.0, lim.1, &self.reference);
+            let tau = sampled::sampled_torque(
+                &theta_params(&theta0),
+                &g,
+                &self.q,
+                &z,
+                &z,
+                lim.0,
+                lim.1,
+                &self.reference,
+            );
             nonfinite("tau", &tau)?;
             (self.sampled, self.tau, self.observer) = (st, tau, ObserverEstimate::new(self.q));
             return Ok(());
@@ -133,7 +175,16 @@ impl OftcController {
         if self.adapt.adapt == 1 && t < self.adapt.until && warm && h > 0.0 {
             let y = sampled::regressor(q2, &(dq * (0.5 / h)), &(ddq * (1.0 / (h * h))));
             let lambda = math::exp(-h / self.adapt.memory);
-            sampled::rls_update(&mut st.theta, &mut st.p, &y, &tau_f, lambda, &self.adapt, &bounds, &bounds.p0());
+            sampled::rls_update(
+                &mut st.theta,
+                &mut st.p,
+                &y,
+                &tau_f,
+                lambda,
+                &self.adapt,
+                &bounds,
+                &bounds.p0(),
+            );
         }
         nonfinite("tau", &tau)?;
         nonfinite("q_hat", &qn)?;
@@ -158,7 +209,14 @@ impl OftcController {
         let model = scaled_inertia(&self.nominal, self.model_inertia_scale);
         let at = NominalAt::new(&model, &self.q);
         let observer = O::from_estimate(&self.observer);
-        let tau = oftc_torque(&at, &self.gains, &self.options, observer.qd_hat(), observer.lumped_uncertainty(), &self.reference);
+        let tau = oftc_torque(
+            &at,
+            &self.gains,
+            &self.options,
+            observer.qd_hat(),
+            observer.lumped_uncertainty(),
+            &self.reference,
+        );
         nonfinite("tau", &tau)?;
         if let Action::Step { h, .. } = action {
             let held = HeldInputs::new(&at, &self.observer_gains, self.observer_friction, &tau);
@@ -175,98 +233,545 @@ impl Model for OftcController {
     const DOCUMENTATION_HTML: &'static str = include_str!("oftc_controller.html");
 
     const VARIABLES: &'static [Variable<Self>] = &[
-        real!("q[1]", Input, Continuous, Some(Rad), 0.0, [-1e4, 1e4], |m| m.q[0], "Measured angle of joint 1, sampled at the start of each step"),
-        real!("q[2]", Input, Continuous, Some(Rad), 0.0, [-1e4, 1e4], |m| m.q[1], "Measured angle of joint 2, sampled at the start of each step"),
-        real!("q_ref[1]", Input, Continuous, Some(Rad), 0.0, [-1e4, 1e4], |m| m.reference.q[0], "Reference angle q_d of joint 1"),
-        real!("q_ref[2]", Input, Continuous, Some(Rad), 0.0, [-1e4, 1e4], |m| m.reference.q[1], "Reference angle q_d of joint 2"),
-        real!("qd_ref[1]", Input, Continuous, Some(RadPerSecond), 0.0, [-1e5, 1e5], |m| m.reference.qd[0], "Reference velocity of joint 1"),
-        real!("qd_ref[2]", Input, Continuous, Some(RadPerSecond), 0.0, [-1e5, 1e5], |m| m.reference.qd[1], "Reference velocity of joint 2"),
-        real!("qdd_ref[1]", Input, Continuous, Some(RadPerSecondSquared), 0.0, [-1e7, 1e7], |m| m.reference.qdd[0], "Reference acceleration of joint 1"),
-        real!("qdd_ref[2]", Input, Continuous, Some(RadPerSecondSquared), 0.0, [-1e7, 1e7], |m| m.reference.qdd[1], "Reference acceleration of joint 2"),
-        real_output!("tau[1]", Some(NewtonMetre), |m| m.tau[0], tau_dependencies!(1),
-            "Control torque of joint 1: computed from the inputs at the step's start t and held over [t, t+h]"),
-        real_output!("tau[2]", Some(NewtonMetre), |m| m.tau[1], tau_dependencies!(2),
-            "Control torque of joint 2: computed from the inputs at the step's start t and held over [t, t+h]"),
-        real_output!("q_hat[1]", Some(Rad), |m| m.observer.q_hat[0], ["q[1]"], "Observer estimate p1_hat of the angle of joint 1 at the end of the step"),
-        real_output!("q_hat[2]", Some(Rad), |m| m.observer.q_hat[1], ["q[2]"], "Observer estimate p1_hat of the angle of joint 2 at the end of the step"),
-        real_output!("qd_hat[1]", Some(RadPerSecond), |m| m.observer.qd_hat[0], [], "Observer estimate p2_hat of the velocity of joint 1 at the end of the step"),
-        real_output!("qd_hat[2]", Some(RadPerSecond), |m| m.observer.qd_hat[1], [], "Observer estimate p2_hat of the velocity of joint 2 at the end of the step"),
-        real!("Kp[1]", Parameter, Tunable, None, 100.0, [0.0, 1e9], |m| m.gains.kp[0], "Proportional gain of joint 1"),
-        real!("Kp[2]", Parameter, Tunable, None, 100.0, [0.0, 1e9], |m| m.gains.kp[1], "Proportional gain of joint 2"),
-        real!("Kd[1]", Parameter, Tunable, None, 50.0, [0.0, 1e9], |m| m.gains.kd[0], "Derivative gain of joint 1"),
-        real!("Kd[2]", Parameter, Tunable, None, 50.0, [0.0, 1e9], |m| m.gains.kd[1], "Derivative gain of joint 2"),
-        real!("alpha1", Parameter, Tunable, None, 0.8, [0.01, 1.0], |m| m.gains.alpha1,
-            "Finite-time exponent alpha1 in (0, 1]; alpha2 = 2 alpha1 / (alpha1 + 1)"),
-        real!("h1", Parameter, Tunable, None, 1.0, [1e-6, 1e6], |m| m.observer_gains.h1, "Observer gain h1 (h1, h2 > 0 make s^2 + h1 s + h2 Hurwitz)"),
+        real!(
+            "q[1]",
+            Input,
+            Continuous,
+            Some(Rad),
+            0.0,
+            [-1e4, 1e4],
+            |m| m.q[0],
+            "Measured angle of joint 1, sampled at the start of each step"
+        ),
+        real!(
+            "q[2]",
+            Input,
+            Continuous,
+            Some(Rad),
+            0.0,
+            [-1e4, 1e4],
+            |m| m.q[1],
+            "Measured angle of joint 2, sampled at the start of each step"
+        ),
+        real!(
+            "q_ref[1]",
+            Input,
+            Continuous,
+            Some(Rad),
+            0.0,
+            [-1e4, 1e4],
+            |m| m.reference.q[0],
+            "Reference angle q_d of joint 1"
+        ),
+        real!(
+            "q_ref[2]",
+            Input,
+            Continuous,
+            Some(Rad),
+            0.0,
+            [-1e4, 1e4],
+            |m| m.reference.q[1],
+            "Reference angle q_d of joint 2"
+        ),
+        real!(
+            "qd_ref[1]",
+            Input,
+            Continuous,
+            Some(RadPerSecond),
+            0.0,
+            [-1e5, 1e5],
+            |m| m.reference.qd[0],
+            "Reference velocity of joint 1"
+        ),
+        real!(
+            "qd_ref[2]",
+            Input,
+            Continuous,
+            Some(RadPerSecond),
+            0.0,
+            [-1e5, 1e5],
+            |m| m.reference.qd[1],
+            "Reference velocity of joint 2"
+        ),
+        real!(
+            "qdd_ref[1]",
+            Input,
+            Continuous,
+            Some(RadPerSecondSquared),
+            0.0,
+            [-1e7, 1e7],
+            |m| m.reference.qdd[0],
+            "Reference acceleration of joint 1"
+        ),
+        real!(
+            "qdd_ref[2]",
+            Input,
+            Continuous,
+            Some(RadPerSecondSquared),
+            0.0,
+            [-1e7, 1e7],
+            |m| m.reference.qdd[1],
+            "Reference acceleration of joint 2"
+        ),
+        real_output!(
+            "tau[1]",
+            Some(NewtonMetre),
+            |m| m.tau[0],
+            tau_dependencies!(1),
+            "Control torque of joint 1: computed from the inputs at the step's start t and held over [t, t+h]"
+        ),
+        real_output!(
+            "tau[2]",
+            Some(NewtonMetre),
+            |m| m.tau[1],
+            tau_dependencies!(2),
+            "Control torque of joint 2: computed from the inputs at the step's start t and held over [t, t+h]"
+        ),
+        real_output!(
+            "q_hat[1]",
+            Some(Rad),
+            |m| m.observer.q_hat[0],
+            ["q[1]"],
+            "Observer estimate p1_hat of the angle of joint 1 at the end of the step"
+        ),
+        real_output!(
+            "q_hat[2]",
+            Some(Rad),
+            |m| m.observer.q_hat[1],
+            ["q[2]"],
+            "Observer estimate p1_hat of the angle of joint 2 at the end of the step"
+        ),
+        real_output!(
+            "qd_hat[1]",
+            Some(RadPerSecond),
+            |m| m.observer.qd_hat[0],
+            [],
+            "Observer estimate p2_hat of the velocity of joint 1 at the end of the step"
+        ),
+        real_output!(
+            "qd_hat[2]",
+            Some(RadPerSecond),
+            |m| m.observer.qd_hat[1],
+            [],
+            "Observer estimate p2_hat of the velocity of joint 2 at the end of the step"
+        ),
+        real!(
+            "Kp[1]",
+            Parameter,
+            Tunable,
+            None,
+            100.0,
+            [0.0, 1e9],
+            |m| m.gains.kp[0],
+            "Proportional gain of joint 1"
+        ),
+        real!(
+            "Kp[2]",
+            Parameter,
+            Tunable,
+            None,
+            100.0,
+            [0.0, 1e9],
+            |m| m.gains.kp[1],
+            "Proportional gain of joint 2"
+        ),
+        real!(
+            "Kd[1]",
+            Parameter,
+            Tunable,
+            None,
+            50.0,
+            [0.0, 1e9],
+            |m| m.gains.kd[0],
+            "Derivative gain of joint 1"
+        ),
+        real!(
+            "Kd[2]",
+            Parameter,
+            Tunable,
+            None,
+            50.0,
+            [0.0, 1e9],
+            |m| m.gains.kd[1],
+            "Derivative gain of joint 2"
+        ),
+        real!(
+            "alpha1",
+            Parameter,
+            Tunable,
+            None,
+            0.8,
+            [0.01, 1.0],
+            |m| m.gains.alpha1,
+            "Finite-time exponent alpha1 in (0, 1]; alpha2 = 2 alpha1 / (alpha1 + 1)"
+        ),
+        real!(
+            "h1",
+            Parameter,
+            Tunable,
+            None,
+            1.0,
+            [1e-6, 1e6],
+            |m| m.observer_gains.h1,
+            "Observer gain h1 (h1, h2 > 0 make s^2 + h1 s + h2 Hurwitz)"
+        ),
         real!("h2", Parameter, Tunable, None, 1.0, [1e-6, 1e6], |m| m.observer_gains.h2, "Observer gain h2"),
-        real!("epsilon", Parameter, Tunable, Some(Second), 0.01, [1e-6, 10.0], |m| m.observer_gains.epsilon,
-            "Observer small parameter epsilon: error dynamics scale as 1/epsilon"),
-        real!("p_nom[1]", Parameter, Fixed, Some(KilogramMetreSquared), 0.0268, [-10.0, 10.0], |m| m.nominal.p[0], "Nominal p1 of the controller's model M0, C0"),
-        real!("p_nom[2]", Parameter, Fixed, Some(KilogramMetreSquared), 0.01528, [-10.0, 10.0], |m| m.nominal.p[1], "Nominal p2"),
-        real!("p_nom[3]", Parameter, Fixed, Some(KilogramMetreSquared), -0.00025, [-10.0, 10.0], |m| m.nominal.p[2], "Nominal p3"),
-        real!("p_nom[4]", Parameter, Fixed, Some(KilogramMetreSquared), 0.0041, [-10.0, 10.0], |m| m.nominal.p[3], "Nominal p4"),
-        real!("fv_nom[1]", Parameter, Fixed, Some(NewtonMetreSecondPerRad), 0.6144, [0.0, 1e3], |m| m.nominal.fv[0],
-            "Nominal viscous friction of joint 1 (used by the observer if observer_friction)"),
-        real!("fv_nom[2]", Parameter, Fixed, Some(NewtonMetreSecondPerRad), 0.012, [0.0, 1e3], |m| m.nominal.fv[1], "Nominal viscous friction of joint 2"),
-        real!("fc_nom[1]", Parameter, Fixed, Some(NewtonMetre), 0.8575, [0.0, 1e3], |m| m.nominal.fc[0],
-            "Nominal Coulomb friction of joint 1 (used by the observer if observer_friction)"),
-        real!("fc_nom[2]", Parameter, Fixed, Some(NewtonMetre), 0.0447, [0.0, 1e3], |m| m.nominal.fc[1], "Nominal Coulomb friction of joint 2"),
-        boolean_parameter!("observer_friction", Fixed, false, |m| m.observer_friction,
-            "If true, the observer's H also subtracts the nominal friction F0(p2_hat); false is the paper's eq. (22)"),
+        real!(
+            "epsilon",
+            Parameter,
+            Tunable,
+            Some(Second),
+            0.01,
+            [1e-6, 10.0],
+            |m| m.observer_gains.epsilon,
+            "Observer small parameter epsilon: error dynamics scale as 1/epsilon"
+        ),
+        real!(
+            "p_nom[1]",
+            Parameter,
+            Fixed,
+            Some(KilogramMetreSquared),
+            0.0268,
+            [-10.0, 10.0],
+            |m| m.nominal.p[0],
+            "Nominal p1 of the controller's model M0, C0"
+        ),
+        real!(
+            "p_nom[2]",
+            Parameter,
+            Fixed,
+            Some(KilogramMetreSquared),
+            0.01528,
+            [-10.0, 10.0],
+            |m| m.nominal.p[1],
+            "Nominal p2"
+        ),
+        real!(
+            "p_nom[3]",
+            Parameter,
+            Fixed,
+            Some(KilogramMetreSquared),
+            -0.00025,
+            [-10.0, 10.0],
+            |m| m.nominal.p[2],
+            "Nominal p3"
+        ),
+        real!(
+            "p_nom[4]",
+            Parameter,
+            Fixed,
+            Some(KilogramMetreSquared),
+            0.0041,
+            [-10.0, 10.0],
+            |m| m.nominal.p[3],
+            "Nominal p4"
+        ),
+        real!(
+            "fv_nom[1]",
+            Parameter,
+            Fixed,
+            Some(NewtonMetreSecondPerRad),
+            0.6144,
+            [0.0, 1e3],
+            |m| m.nominal.fv[0],
+            "Nominal viscous friction of joint 1 (used by the observer if observer_friction)"
+        ),
+        real!(
+            "fv_nom[2]",
+            Parameter,
+            Fixed,
+            Some(NewtonMetreSecondPerRad),
+            0.012,
+            [0.0, 1e3],
+            |m| m.nominal.fv[1],
+            "Nominal viscous friction of joint 2"
+        ),
+        real!(
+            "fc_nom[1]",
+            Parameter,
+            Fixed,
+            Some(NewtonMetre),
+            0.8575,
+            [0.0, 1e3],
+            |m| m.nominal.fc[0],
+            "Nominal Coulomb friction of joint 1 (used by the observer if observer_friction)"
+        ),
+        real!(
+            "fc_nom[2]",
+            Parameter,
+            Fixed,
+            Some(NewtonMetre),
+            0.0447,
+            [0.0, 1e3],
+            |m| m.nominal.fc[1],
+            "Nominal Coulomb friction of joint 2"
+        ),
+        boolean_parameter!(
+            "observer_friction",
+            Fixed,
+            false,
+            |m| m.observer_friction,
+            "If true, the observer's H also subtracts the nominal friction F0(p2_hat); false is the paper's eq. (22)"
+        ),
         // --- beyond the paper: the defaults keep eqs. (22), (23) exactly -------------------
-        integer_parameter!("law", Fixed, LAW_PAPER, [LAW_PAPER, LAW_SAMPLED], |m| m.law,
-            "Observer and control law: 0 = the paper's high-gain observer eq. (22) with OFTC eq. (23); 1 = Khalil's extended high-gain observer: a third state sigma_hat (dsigma_hat/dt = (h3/epsilon^3)(q - p1_hat), added to dp2_hat/dt) estimates the lumped uncertainty, and tau -= M(q) sat(sigma_hat) cancels it; 2 = sampled-data law for the communication step h: discrete extended-state observer (ZOH-exact, poles exp(-omega_obs h)), computed torque with online identification of p, fv, fc (adapt), delay compensation (delay_steps)"),
-        real!("h3", Parameter, Tunable, None, 1.0, [1e-6, 1e6], |m| m.observer_gains.h3,
-            "Extended observer gain h3 (s^3 + h1 s^2 + h2 s + h3 Hurwitz: h1 h2 > h3 > 0; critically damped: h1 = h2 = 3, h3 = 1)"),
-        boolean_parameter!("friction_compensation", Fixed, false, |m| m.options.friction_compensation,
-            "If true, tau += F0(v), the nominal friction at the (saturated) velocity estimate v; false is the paper's eq. (23)"),
-        real!("model_inertia_scale", Parameter, Fixed, None, 1.0, [1e-3, 1e3], |m| m.model_inertia_scale,
-            "Factor s on the inertial parameters p_nom used by the observer and by the control law (M, C terms and the cancellation); 1 is the paper"),
-        real!("qd_hat_max", Parameter, Tunable, Some(RadPerSecond), 1e6, [1e-3, 1e12], |m| m.options.qd_hat_max,
-            "Saturation |v_i| <= qd_hat_max of the velocity estimate used by the control law (against observer peaking); 1e6 = off"),
-        real!("sigma_hat_max", Parameter, Tunable, Some(RadPerSecondSquared), 1e9, [1e-3, 1e12], |m| m.options.sigma_hat_max,
-            "Saturation of sigma_hat in the control law's cancellation; 1e9 = off"),
-        real!("tau_max", Parameter, Tunable, Some(NewtonMetre), 1e9, [1e-3, 1e12], |m| m.options.tau_max,
-            "Saturation |tau_i| <= tau_max of the control torque; 1e9 = off"),
-        real_output!("sigma_hat[1]", Some(RadPerSecondSquared), |m| m.observer.sigma_hat[0], [],
-            "Extended observer estimate of the lumped uncertainty (acceleration) of joint 1 at the end of the step; 0 unless law = 1"),
-        real_output!("sigma_hat[2]", Some(RadPerSecondSquared), |m| m.observer.sigma_hat[1], [],
-            "Extended observer estimate of the lumped uncertainty of joint 2; 0 unless law = 1"),
+        integer_parameter!(
+            "law",
+            Fixed,
+            LAW_PAPER,
+            [LAW_PAPER, LAW_SAMPLED],
+            |m| m.law,
+            "Observer and control law: 0 = the paper's high-gain observer eq. (22) with OFTC eq. (23); 1 = Khalil's extended high-gain observer: a third state sigma_hat (dsigma_hat/dt = (h3/epsilon^3)(q - p1_hat), added to dp2_hat/dt) estimates the lumped uncertainty, and tau -= M(q) sat(sigma_hat) cancels it; 2 = sampled-data law for the communication step h: discrete extended-state observer (ZOH-exact, poles exp(-omega_obs h)), computed torque with online identification of p, fv, fc (adapt), delay compensation (delay_steps)"
+        ),
+        real!(
+            "h3",
+            Parameter,
+            Tunable,
+            None,
+            1.0,
+            [1e-6, 1e6],
+            |m| m.observer_gains.h3,
+            "Extended observer gain h3 (s^3 + h1 s^2 + h2 s + h3 Hurwitz: h1 h2 > h3 > 0; critically damped: h1 = h2 = 3, h3 = 1)"
+        ),
+        boolean_parameter!(
+            "friction_compensation",
+            Fixed,
+            false,
+            |m| m.options.friction_compensation,
+            "If true, tau += F0(v), the nominal friction at the (saturated) velocity estimate v; false is the paper's eq. (23)"
+        ),
+        real!(
+            "model_inertia_scale",
+            Parameter,
+            Fixed,
+            None,
+            1.0,
+            [1e-3, 1e3],
+            |m| m.model_inertia_scale,
+            "Factor s on the inertial parameters p_nom used by the observer and by the control law (M, C terms and the cancellation); 1 is the paper"
+        ),
+        real!(
+            "qd_hat_max",
+            Parameter,
+            Tunable,
+            Some(RadPerSecond),
+            1e6,
+            [1e-3, 1e12],
+            |m| m.options.qd_hat_max,
+            "Saturation |v_i| <= qd_hat_max of the velocity estimate used by the control law (against observer peaking); 1e6 = off"
+        ),
+        real!(
+            "sigma_hat_max",
+            Parameter,
+            Tunable,
+            Some(RadPerSecondSquared),
+            1e9,
+            [1e-3, 1e12],
+            |m| m.options.sigma_hat_max,
+            "Saturation of sigma_hat in the control law's cancellation; 1e9 = off"
+        ),
+        real!(
+            "tau_max",
+            Parameter,
+            Tunable,
+            Some(NewtonMetre),
+            1e9,
+            [1e-3, 1e12],
+            |m| m.options.tau_max,
+            "Saturation |tau_i| <= tau_max of the control torque; 1e9 = off"
+        ),
+        real_output!(
+            "sigma_hat[1]",
+            Some(RadPerSecondSquared),
+            |m| m.observer.sigma_hat[0],
+            [],
+            "Extended observer estimate of the lumped uncertainty (acceleration) of joint 1 at the end of the step; 0 unless law = 1"
+        ),
+        real_output!(
+            "sigma_hat[2]",
+            Some(RadPerSecondSquared),
+            |m| m.observer.sigma_hat[1],
+            [],
+            "Extended observer estimate of the lumped uncertainty of joint 2; 0 unless law = 1"
+        ),
         // --- issue 10: law = 2, sampled-data output feedback; no effect unless law = 2 ----
-        real!("omega_obs", Parameter, Tunable, Some(RadPerSecond), 300.0, [1e-3, 1e6], |m| m.sampled_gains.omega_obs,
-            "law 2: discrete ESO bandwidth; its three poles per joint are at exp(-omega_obs h) for the communication step h"),
-        real!("omega_c", Parameter, Tunable, Some(RadPerSecond), 50.0, [0.0, 1e5], |m| m.sampled_gains.omega_c,
-            "law 2: PD bandwidth, Kp = omega_c^2, Kd = 2 omega_c (acceleration units, through the estimated inertia)"),
-        integer_parameter!("delay_steps", Fixed, 0, [0, 1], |m| m.sampled_gains.delay_steps,
-            "law 2: steps between computing and applying tau: 0 = Gauss-Seidel master; 1 = Jacobi master (the ESO uses the torque already on its way and tau is computed from the one-step prediction)"),
-        integer_parameter!("adapt", Fixed, 0, [0, 1], |m| m.adapt.adapt,
-            "law 2: online identification of p, fv, fc (RLS with forgetting on the filtered regressor, projected): 0 = off (the model is s p_nom, fv_nom, fc_nom), 1 = on"),
-        real!("adapt_until", Parameter, Tunable, Some(Second), 1e9, [-1e12, 1e12], |m| m.adapt.until,
-            "law 2: the estimate is frozen from this time on"),
-        real!("adapt_memory", Parameter, Tunable, Some(Second), 2.0, [1e-3, 1e9], |m| m.adapt.memory,
-            "law 2: forgetting time constant T of the RLS (lambda = exp(-h/T))"),
-        real!("adapt_filter", Parameter, Tunable, Some(RadPerSecond), 20.0, [1e-3, 1e6], |m| m.adapt.omega_f,
-            "law 2: pole of the first-order low-pass filter applied to regressor and torque"),
-        real!("adapt_dead_zone", Parameter, Tunable, Some(NewtonMetre), 0.0, [0.0, 1e6], |m| m.adapt.dead_zone,
-            "law 2: no update while the filtered prediction error is below this on both joints"),
-        real!("adapt_excitation", Parameter, Tunable, Some(NewtonMetre), 0.05, [0.0, 1e6], |m| m.adapt.excitation,
-            "law 2: no update (and no forgetting) while the filtered regressor could explain less torque than this over the parameter box"),
-        real!("adapt_range", Parameter, Fixed, None, 20.0, [1.0, 1e6], |m| m.adapt.range,
-            "law 2: parameter box: p1, p2 in [p_nom/r, r p_nom], |p3|, |p4| <= r sqrt(p1_nom p2_nom), friction in [0, 4 nominal]; M_hat kept positive definite (p1 p2 >= (p3^2 + p4^2)/0.95)"),
-        real!("omega_obs0", Parameter, Tunable, Some(RadPerSecond), 100.0, [1e-3, 1e6], |m| m.sampled_gains.omega_obs0,
-            "law 2: start-up ESO bandwidth, ramped linearly to omega_obs over [ramp_start, ramp_start + ramp_time] after initialization"),
-        real!("omega_c0", Parameter, Tunable, Some(RadPerSecond), 20.0, [0.0, 1e5], |m| m.sampled_gains.omega_c0,
-            "law 2: start-up PD bandwidth, ramped to omega_c likewise"),
-        real!("ramp_start", Parameter, Tunable, Some(Second), 0.0, [0.0, 1e9], |m| m.sampled_gains.ramp_start,
-            "law 2: time after initialization at which the gains start to ramp from the start-up values, and the loop's model from the start model (model_inertia_scale p_nom, nominal friction) to the estimate (0 with ramp_time 0: no start-up phase)"),
-        real!("ramp_time", Parameter, Tunable, Some(Second), 0.0, [0.0, 1e9], |m| m.sampled_gains.ramp_time,
-            "law 2: duration of the linear ramp of gains and model"),
-        real_output!("p_hat[1]", Some(KilogramMetreSquared), |m| m.sampled.theta[0], [], "law 2: estimate of p1 (0 unless law = 2)"),
-        real_output!("p_hat[2]", Some(KilogramMetreSquared), |m| m.sampled.theta[1], [], "law 2: estimate of p2"),
-        real_output!("p_hat[3]", Some(KilogramMetreSquared), |m| m.sampled.theta[2], [], "law 2: estimate of p3"),
-        real_output!("p_hat[4]", Some(KilogramMetreSquared), |m| m.sampled.theta[3], [], "law 2: estimate of p4"),
-        real_output!("fv_hat[1]", Some(NewtonMetreSecondPerRad), |m| m.sampled.theta[4], [], "law 2: estimate of fv1"),
-        real_output!("fv_hat[2]", Some(NewtonMetreSecondPerRad), |m| m.sampled.theta[5], [], "law 2: estimate of fv2"),
+        real!(
+            "omega_obs",
+            Parameter,
+            Tunable,
+            Some(RadPerSecond),
+            300.0,
+            [1e-3, 1e6],
+            |m| m.sampled_gains.omega_obs,
+            "law 2: discrete ESO bandwidth; its three poles per joint are at exp(-omega_obs h) for the communication step h"
+        ),
+        real!(
+            "omega_c",
+            Parameter,
+            Tunable,
+            Some(RadPerSecond),
+            50.0,
+            [0.0, 1e5],
+            |m| m.sampled_gains.omega_c,
+            "law 2: PD bandwidth, Kp = omega_c^2, Kd = 2 omega_c (acceleration units, through the estimated inertia)"
+        ),
+        integer_parameter!(
+            "delay_steps",
+            Fixed,
+            0,
+            [0, 1],
+            |m| m.sampled_gains.delay_steps,
+            "law 2: steps between computing and applying tau: 0 = Gauss-Seidel master; 1 = Jacobi master (the ESO uses the torque already on its way and tau is computed from the one-step prediction)"
+        ),
+        integer_parameter!(
+            "adapt",
+            Fixed,
+            0,
+            [0, 1],
+            |m| m.adapt.adapt,
+            "law 2: online identification of p, fv, fc (RLS with forgetting on the filtered regressor, projected): 0 = off (the model is s p_nom, fv_nom, fc_nom), 1 = on"
+        ),
+        real!(
+            "adapt_until",
+            Parameter,
+            Tunable,
+            Some(Second),
+            1e9,
+            [-1e12, 1e12],
+            |m| m.adapt.until,
+            "law 2: the estimate is frozen from this time on"
+        ),
+        real!(
+            "adapt_memory",
+            Parameter,
+            Tunable,
+            Some(Second),
+            2.0,
+            [1e-3, 1e9],
+            |m| m.adapt.memory,
+            "law 2: forgetting time constant T of the RLS (lambda = exp(-h/T))"
+        ),
+        real!(
+            "adapt_filter",
+            Parameter,
+            Tunable,
+            Some(RadPerSecond),
+            20.0,
+            [1e-3, 1e6],
+            |m| m.adapt.omega_f,
+            "law 2: pole of the first-order low-pass filter applied to regressor and torque"
+        ),
+        real!(
+            "adapt_dead_zone",
+            Parameter,
+            Tunable,
+            Some(NewtonMetre),
+            0.0,
+            [0.0, 1e6],
+            |m| m.adapt.dead_zone,
+            "law 2: no update while the filtered prediction error is below this on both joints"
+        ),
+        real!(
+            "adapt_excitation",
+            Parameter,
+            Tunable,
+            Some(NewtonMetre),
+            0.05,
+            [0.0, 1e6],
+            |m| m.adapt.excitation,
+            "law 2: no update (and no forgetting) while the filtered regressor could explain less torque than this over the parameter box"
+        ),
+        real!(
+            "adapt_range",
+            Parameter,
+            Fixed,
+            None,
+            20.0,
+            [1.0, 1e6],
+            |m| m.adapt.range,
+            "law 2: parameter box: p1, p2 in [p_nom/r, r p_nom], |p3|, |p4| <= r sqrt(p1_nom p2_nom), friction in [0, 4 nominal]; M_hat kept positive definite (p1 p2 >= (p3^2 + p4^2)/0.95)"
+        ),
+        real!(
+            "omega_obs0",
+            Parameter,
+            Tunable,
+            Some(RadPerSecond),
+            100.0,
+            [1e-3, 1e6],
+            |m| m.sampled_gains.omega_obs0,
+            "law 2: start-up ESO bandwidth, ramped linearly to omega_obs over [ramp_start, ramp_start + ramp_time] after initialization"
+        ),
+        real!(
+            "omega_c0",
+            Parameter,
+            Tunable,
+            Some(RadPerSecond),
+            20.0,
+            [0.0, 1e5],
+            |m| m.sampled_gains.omega_c0,
+            "law 2: start-up PD bandwidth, ramped to omega_c likewise"
+        ),
+        real!(
+            "ramp_start",
+            Parameter,
+            Tunable,
+            Some(Second),
+            0.0,
+            [0.0, 1e9],
+            |m| m.sampled_gains.ramp_start,
+            "law 2: time after initialization at which the gains start to ramp from the start-up values, and the loop's model from the start model (model_inertia_scale p_nom, nominal friction) to the estimate (0 with ramp_time 0: no start-up phase)"
+        ),
+        real!(
+            "ramp_time",
+            Parameter,
+            Tunable,
+            Some(Second),
+            0.0,
+            [0.0, 1e9],
+            |m| m.sampled_gains.ramp_time,
+            "law 2: duration of the linear ramp of gains and model"
+        ),
+        real_output!(
+            "p_hat[1]",
+            Some(KilogramMetreSquared),
+            |m| m.sampled.theta[0],
+            [],
+            "law 2: estimate of p1 (0 unless law = 2)"
+        ),
+        real_output!(
+            "p_hat[2]",
+            Some(KilogramMetreSquared),
+            |m| m.sampled.theta[1],
+            [],
+            "law 2: estimate of p2"
+        ),
+        real_output!(
+            "p_hat[3]",
+            Some(KilogramMetreSquared),
+            |m| m.sampled.theta[2],
+            [],
+            "law 2: estimate of p3"
+        ),
+        real_output!(
+            "p_hat[4]",
+            Some(KilogramMetreSquared),
+            |m| m.sampled.theta[3],
+            [],
+            "law 2: estimate of p4"
+        ),
+        real_output!(
+            "fv_hat[1]",
+            Some(NewtonMetreSecondPerRad),
+            |m| m.sampled.theta[4],
+            [],
+            "law 2: estimate of fv1"
+        ),
+        real_output!(
+            "fv_hat[2]",
+            Some(NewtonMetreSecondPerRad),
+            |m| m.sampled.theta[5],
+            [],
+            "law 2: estimate of fv2"
+        ),
         real_output!("fc_hat[1]", Some(NewtonMetre), |m| m.sampled.theta[6], [], "law 2: estimate of fc1"),
         real_output!("fc_hat[2]", Some(NewtonMetre), |m| m.sampled.theta[7], [], "law 2: estimate of fc2"),
     ];
@@ -285,7 +790,13 @@ impl Model for OftcController {
             model_inertia_scale: 1.0,
             options: OftcOptions::PAPER,
             sampled_gains: SampledGains {
-                omega_obs: 300.0, omega_c: 50.0, delay_steps: 0, omega_obs0: 100.0, omega_c0: 20.0, ramp_start: 0.0, ramp_time: 0.0,
+                omega_obs: 300.0,
+                omega_c: 50.0,
+                delay_steps: 0,
+                omega_obs0: 100.0,
+                omega_c0: 20.0,
+                ramp_start: 0.0,
+                ramp_time: 0.0,
             },
             adapt: AdaptOptions::DEFAULT,
             sampled: SampledState::zeros(),
@@ -351,7 +862,16 @@ mod tests {
             m.reference = Reference::paper(t);
             m.do_step(t, h).unwrap();
             let o = &m.observer;
-            out.push([m.tau[0], m.tau[1], o.q_hat[0], o.q_hat[1], o.qd_hat[0], o.qd_hat[1], o.sigma_hat[0], o.sigma_hat[1]]);
+            out.push([
+                m.tau[0],
+                m.tau[1],
+                o.q_hat[0],
+                o.q_hat[1],
+                o.qd_hat[0],
+                o.qd_hat[1],
+                o.sigma_hat[0],
+                o.sigma_hat[1],
+            ]);
         }
         out
     }
@@ -364,16 +884,19 @@ mod tests {
             let mut m: OftcController = with_start_values();
             m.observer_friction = friction;
             let got = drive(&mut m, 2000);
-            let (nominal, gains, og) = (ArmParameters::NOMINAL, FiniteTimeGains::OFTC_PAPER, ObserverGains::PAPER);
+            let (nominal, gains, og) =
+                (ArmParameters::NOMINAL, FiniteTimeGains::OFTC_PAPER, ObserverGains::PAPER);
             let mut obs = HighGainObserver::new(Vec2::new(0.2, 0.2));
             let h = 5e-5;
             for (k, row) in got.iter().enumerate() {
                 let t = k as f64 * h;
                 let q = Vec2::new(0.2 + 0.8 * math::sin(6.0 * t), 0.2 + 0.9 * math::sin(6.5 * t));
                 let at = NominalAt::new(&nominal, &q);
-                let tau = oftc_torque(&at, &gains, &OftcOptions::PAPER, &obs.qd_hat, None, &Reference::paper(t));
+                let tau =
+                    oftc_torque(&at, &gains, &OftcOptions::PAPER, &obs.qd_hat, None, &Reference::paper(t));
                 obs = obs.advanced(&HeldInputs::new(&at, &og, friction, &tau), h, 0.05 * og.epsilon).unwrap();
-                let want = [tau[0], tau[1], obs.q_hat[0], obs.q_hat[1], obs.qd_hat[0], obs.qd_hat[1], 0.0, 0.0];
+                let want =
+                    [tau[0], tau[1], obs.q_hat[0], obs.q_hat[1], obs.qd_hat[0], obs.qd_hat[1], 0.0, 0.0];
                 assert_eq!(row.map(f64::to_bits), want.map(f64::to_bits), "step {k}");
             }
         }

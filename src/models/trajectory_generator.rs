@@ -109,34 +109,196 @@ impl Model for TrajectoryGenerator {
     const DOCUMENTATION_HTML: &'static str = include_str!("trajectory_generator.html");
 
     const VARIABLES: &'static [Variable<Self>] = &[
-        real_output!("q_ref[1]", Some(Rad), |m| m.q[0], dependencies!("1", "offset[1]"),
-            "Reference angle of joint 1 at the end of the last step (at the start time in Initialization Mode)"),
-        real_output!("q_ref[2]", Some(Rad), |m| m.q[1], dependencies!("2", "offset[2]"),
-            "Reference angle of joint 2 at the end of the last step (at the start time in Initialization Mode)"),
-        real_output!("qd_ref[1]", Some(RadPerSecond), |m| m.qd[0], dependencies!("1"),
-            "Reference velocity of joint 1, d q_ref[1]/dt, at the same time"),
-        real_output!("qd_ref[2]", Some(RadPerSecond), |m| m.qd[1], dependencies!("2"),
-            "Reference velocity of joint 2, d q_ref[2]/dt, at the same time"),
-        real_output!("qdd_ref[1]", Some(RadPerSecondSquared), |m| m.qdd[0], dependencies!("1"),
-            "Reference acceleration of joint 1, d2 q_ref[1]/dt2, at the same time"),
-        real_output!("qdd_ref[2]", Some(RadPerSecondSquared), |m| m.qdd[1], dependencies!("2"),
-            "Reference acceleration of joint 2, d2 q_ref[2]/dt2, at the same time"),
-        integer_parameter!("shape", Fixed, SHAPE_SINE, [SHAPE_SINE, SHAPE_QUINTIC], |m| m.shape,
-            "Trajectory shape: 0 = sine, q_ref[i] = offset[i] + amplitude[i] sin(2 pi frequency[i] t + phase[i]) (the default: the paper's q_d = sin 2 pi t); 1 = quintic, q_ref[i] moves from q_start[i] to q_goal[i] over [t_start, t_start + duration] along 10 s^3 - 15 s^4 + 6 s^5, s = (t - t_start)/duration, with zero velocity and acceleration at both ends, q_start[i] before and q_goal[i] after"),
-        real!("amplitude[1]", Parameter, Fixed, Some(Rad), 1.0, [-1e3, 1e3], |m| m.amplitude[0], "Sine: amplitude of joint 1"),
-        real!("amplitude[2]", Parameter, Fixed, Some(Rad), 1.0, [-1e3, 1e3], |m| m.amplitude[1], "Sine: amplitude of joint 2"),
-        real!("frequency[1]", Parameter, Fixed, Some(Hertz), 1.0, [0.0, 1e3], |m| m.frequency[0], "Sine: frequency of joint 1 (>= 0)"),
-        real!("frequency[2]", Parameter, Fixed, Some(Hertz), 1.0, [0.0, 1e3], |m| m.frequency[1], "Sine: frequency of joint 2 (>= 0)"),
-        real!("phase[1]", Parameter, Fixed, Some(Rad), 0.0, [-1e3, 1e3], |m| m.phase[0], "Sine: phase of joint 1"),
-        real!("phase[2]", Parameter, Fixed, Some(Rad), 0.0, [-1e3, 1e3], |m| m.phase[1], "Sine: phase of joint 2"),
-        real!("offset[1]", Parameter, Fixed, Some(Rad), 0.0, [-1e3, 1e3], |m| m.offset[0], "Sine: offset of joint 1"),
-        real!("offset[2]", Parameter, Fixed, Some(Rad), 0.0, [-1e3, 1e3], |m| m.offset[1], "Sine: offset of joint 2"),
-        real!("q_start[1]", Parameter, Fixed, Some(Rad), 0.0, [-1e3, 1e3], |m| m.q_start[0], "Quintic: angle of joint 1 up to t_start"),
-        real!("q_start[2]", Parameter, Fixed, Some(Rad), 0.0, [-1e3, 1e3], |m| m.q_start[1], "Quintic: angle of joint 2 up to t_start"),
-        real!("q_goal[1]", Parameter, Fixed, Some(Rad), 1.0, [-1e3, 1e3], |m| m.q_goal[0], "Quintic: angle of joint 1 from t_start + duration on"),
-        real!("q_goal[2]", Parameter, Fixed, Some(Rad), 1.0, [-1e3, 1e3], |m| m.q_goal[1], "Quintic: angle of joint 2 from t_start + duration on"),
-        real!("t_start", Parameter, Fixed, Some(Second), 0.0, [-1e6, 1e6], |m| m.t_start, "Quintic: time the move starts"),
-        real!("duration", Parameter, Fixed, Some(Second), 1.0, [0.0, 1e6], |m| m.duration, "Quintic: duration of the move (> 0)"),
+        real_output!(
+            "q_ref[1]",
+            Some(Rad),
+            |m| m.q[0],
+            dependencies!("1", "offset[1]"),
+            "Reference angle of joint 1 at the end of the last step (at the start time in Initialization Mode)"
+        ),
+        real_output!(
+            "q_ref[2]",
+            Some(Rad),
+            |m| m.q[1],
+            dependencies!("2", "offset[2]"),
+            "Reference angle of joint 2 at the end of the last step (at the start time in Initialization Mode)"
+        ),
+        real_output!(
+            "qd_ref[1]",
+            Some(RadPerSecond),
+            |m| m.qd[0],
+            dependencies!("1"),
+            "Reference velocity of joint 1, d q_ref[1]/dt, at the same time"
+        ),
+        real_output!(
+            "qd_ref[2]",
+            Some(RadPerSecond),
+            |m| m.qd[1],
+            dependencies!("2"),
+            "Reference velocity of joint 2, d q_ref[2]/dt, at the same time"
+        ),
+        real_output!(
+            "qdd_ref[1]",
+            Some(RadPerSecondSquared),
+            |m| m.qdd[0],
+            dependencies!("1"),
+            "Reference acceleration of joint 1, d2 q_ref[1]/dt2, at the same time"
+        ),
+        real_output!(
+            "qdd_ref[2]",
+            Some(RadPerSecondSquared),
+            |m| m.qdd[1],
+            dependencies!("2"),
+            "Reference acceleration of joint 2, d2 q_ref[2]/dt2, at the same time"
+        ),
+        integer_parameter!(
+            "shape",
+            Fixed,
+            SHAPE_SINE,
+            [SHAPE_SINE, SHAPE_QUINTIC],
+            |m| m.shape,
+            "Trajectory shape: 0 = sine, q_ref[i] = offset[i] + amplitude[i] sin(2 pi frequency[i] t + phase[i]) (the default: the paper's q_d = sin 2 pi t); 1 = quintic, q_ref[i] moves from q_start[i] to q_goal[i] over [t_start, t_start + duration] along 10 s^3 - 15 s^4 + 6 s^5, s = (t - t_start)/duration, with zero velocity and acceleration at both ends, q_start[i] before and q_goal[i] after"
+        ),
+        real!(
+            "amplitude[1]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            1.0,
+            [-1e3, 1e3],
+            |m| m.amplitude[0],
+            "Sine: amplitude of joint 1"
+        ),
+        real!(
+            "amplitude[2]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            1.0,
+            [-1e3, 1e3],
+            |m| m.amplitude[1],
+            "Sine: amplitude of joint 2"
+        ),
+        real!(
+            "frequency[1]",
+            Parameter,
+            Fixed,
+            Some(Hertz),
+            1.0,
+            [0.0, 1e3],
+            |m| m.frequency[0],
+            "Sine: frequency of joint 1 (>= 0)"
+        ),
+        real!(
+            "frequency[2]",
+            Parameter,
+            Fixed,
+            Some(Hertz),
+            1.0,
+            [0.0, 1e3],
+            |m| m.frequency[1],
+            "Sine: frequency of joint 2 (>= 0)"
+        ),
+        real!(
+            "phase[1]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            0.0,
+            [-1e3, 1e3],
+            |m| m.phase[0],
+            "Sine: phase of joint 1"
+        ),
+        real!(
+            "phase[2]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            0.0,
+            [-1e3, 1e3],
+            |m| m.phase[1],
+            "Sine: phase of joint 2"
+        ),
+        real!(
+            "offset[1]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            0.0,
+            [-1e3, 1e3],
+            |m| m.offset[0],
+            "Sine: offset of joint 1"
+        ),
+        real!(
+            "offset[2]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            0.0,
+            [-1e3, 1e3],
+            |m| m.offset[1],
+            "Sine: offset of joint 2"
+        ),
+        real!(
+            "q_start[1]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            0.0,
+            [-1e3, 1e3],
+            |m| m.q_start[0],
+            "Quintic: angle of joint 1 up to t_start"
+        ),
+        real!(
+            "q_start[2]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            0.0,
+            [-1e3, 1e3],
+            |m| m.q_start[1],
+            "Quintic: angle of joint 2 up to t_start"
+        ),
+        real!(
+            "q_goal[1]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            1.0,
+            [-1e3, 1e3],
+            |m| m.q_goal[0],
+            "Quintic: angle of joint 1 from t_start + duration on"
+        ),
+        real!(
+            "q_goal[2]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            1.0,
+            [-1e3, 1e3],
+            |m| m.q_goal[1],
+            "Quintic: angle of joint 2 from t_start + duration on"
+        ),
+        real!(
+            "t_start",
+            Parameter,
+            Fixed,
+            Some(Second),
+            0.0,
+            [-1e6, 1e6],
+            |m| m.t_start,
+            "Quintic: time the move starts"
+        ),
+        real!(
+            "duration",
+            Parameter,
+            Fixed,
+            Some(Second),
+            1.0,
+            [0.0, 1e6],
+            |m| m.duration,
+            "Quintic: duration of the move (> 0)"
+        ),
     ];
 
     fn blank() -> Self {
@@ -169,7 +331,11 @@ impl Model for TrajectoryGenerator {
         for i in 0..2 {
             let peak = 5.8 * (self.q_goal[i] - self.q_start[i]).abs() / (self.duration * self.duration);
             if !peak.is_finite() {
-                return Err(format!("duration = {:e} is too short: the acceleration of joint {} is not finite", self.duration, i + 1));
+                return Err(format!(
+                    "duration = {:e} is too short: the acceleration of joint {} is not finite",
+                    self.duration,
+                    i + 1
+                ));
             }
         }
         Ok(())
@@ -280,12 +446,15 @@ mod tests {
 
     #[test]
     fn quintic_ends_exactly() {
-        for (t_start, duration, q0, q1) in
-            [(0.0, 1.0, [0.0, 0.1], [1.0, 0.3]), (0.3, 0.7, [0.2, -0.4], [-1.3, 2.9]), (1.0 / 3.0, 0.1, [0.1, 0.2], [0.7, 0.2])]
-        {
+        for (t_start, duration, q0, q1) in [
+            (0.0, 1.0, [0.0, 0.1], [1.0, 0.3]),
+            (0.3, 0.7, [0.2, -0.4], [-1.3, 2.9]),
+            (1.0 / 3.0, 0.1, [0.1, 0.2], [0.7, 0.2]),
+        ] {
             let mut m = quintic(t_start, duration, q0, q1);
             let end = t_start + duration;
-            for (t, q) in [(t_start, q0), (t_start - 0.5, q0), (end, q1), (end + 1e-9, q1), (end + 10.0, q1)] {
+            for (t, q) in [(t_start, q0), (t_start - 0.5, q0), (end, q1), (end + 1e-9, q1), (end + 10.0, q1)]
+            {
                 m.initialize(t).unwrap();
                 assert_eq!(bits(&m.q), [q[0].to_bits(), q[1].to_bits()], "q at t = {t}");
                 assert_eq!(bits(&m.qd), [0; 2], "qd at t = {t}");

@@ -1,8 +1,8 @@
 //! TwoLinkArm: the plant, eq. (24), with the disturbance torque added to the input.
 
-use crate::math;
 use crate::dynamics::{ArmParameters, ArmState, Disturbance, Vec2, integrate_arm};
 use crate::fmi::model::{MeDeclaration, Model, Unit::*, Variable};
+use crate::math;
 
 pub use super::two_link_arm_me::{DER_QD_INITIAL_DEPENDENCIES, EVENT_INDICATORS, Hybrid};
 use crate::models::nonfinite;
@@ -89,42 +89,214 @@ impl Model for TwoLinkArm {
     const DOCUMENTATION_HTML: &'static str = include_str!("two_link_arm.html");
 
     const VARIABLES: &'static [Variable<Self>] = &[
-        real!("tau[1]", Input, Continuous, Some(NewtonMetre), 0.0, [-1e6, 1e6], |m| m.tau[0],
-            "Control torque on joint 1, held over each communication step"),
-        real!("tau[2]", Input, Continuous, Some(NewtonMetre), 0.0, [-1e6, 1e6], |m| m.tau[1],
-            "Control torque on joint 2, held over each communication step"),
-        real_output!("q[1]", Some(Rad), |m| m.state.q[0], ["q0[1]"], "Angle of joint 1 at the end of the last step"),
-        real_output!("q[2]", Some(Rad), |m| m.state.q[1], ["q0[2]"], "Angle of joint 2 at the end of the last step"),
-        real_output!("qd[1]", Some(RadPerSecond), |m| m.state.qd[0], ["qd0[1]"], "Velocity of joint 1 at the end of the last step"),
-        real_output!("qd[2]", Some(RadPerSecond), |m| m.state.qd[1], ["qd0[2]"], "Velocity of joint 2 at the end of the last step"),
-        real!("p[1]", Parameter, Fixed, Some(KilogramMetreSquared), 0.0289, [-10.0, 10.0], |m| m.params.p[0],
-            "Minimal inertial parameter p1 (m11 = p1 + p2 + 2 p3 cos q2 - 2 p4 sin q2)"),
-        real!("p[2]", Parameter, Fixed, Some(KilogramMetreSquared), 0.0029, [-10.0, 10.0], |m| m.params.p[1],
-            "Minimal inertial parameter p2 (m22 = p2)"),
-        real!("p[3]", Parameter, Fixed, Some(KilogramMetreSquared), -0.0035, [-10.0, 10.0], |m| m.params.p[2],
-            "Minimal inertial parameter p3 (cos q2 coupling)"),
-        real!("p[4]", Parameter, Fixed, Some(KilogramMetreSquared), 0.0079, [-10.0, 10.0], |m| m.params.p[3],
-            "Minimal inertial parameter p4 (sin q2 coupling)"),
-        real!("fv[1]", Parameter, Fixed, Some(NewtonMetreSecondPerRad), 0.5279, [0.0, 1e3], |m| m.params.fv[0],
-            "Viscous friction coefficient of joint 1"),
-        real!("fv[2]", Parameter, Fixed, Some(NewtonMetreSecondPerRad), 0.001, [0.0, 1e3], |m| m.params.fv[1],
-            "Viscous friction coefficient of joint 2"),
-        real!("fc[1]", Parameter, Fixed, Some(NewtonMetre), 0.6996, [0.0, 1e3], |m| m.params.fc[0],
-            "Coulomb friction torque of joint 1 (fc sgn(qd), with stiction at qd = 0)"),
-        real!("fc[2]", Parameter, Fixed, Some(NewtonMetre), 0.002, [0.0, 1e3], |m| m.params.fc[1],
-            "Coulomb friction torque of joint 2 (fc sgn(qd), with stiction at qd = 0)"),
-        real!("dist_amp[1]", Parameter, Tunable, Some(NewtonMetre), 0.2, [-1e3, 1e3], |m| m.disturbance.amplitude[0],
-            "Amplitude a1 of the disturbance a1 sin(dist_freq t) added to tau[1]"),
-        real!("dist_amp[2]", Parameter, Tunable, Some(NewtonMetre), 0.1, [-1e3, 1e3], |m| m.disturbance.amplitude[1],
-            "Amplitude a2 of the disturbance a2 sin(dist_freq t) added to tau[2]"),
-        real!("dist_freq", Parameter, Tunable, Some(RadPerSecond), 10.0, [0.0, 1e5], |m| m.disturbance.frequency,
-            "Angular frequency of the disturbance, evaluated in continuous time"),
-        real!("q0[1]", Parameter, Fixed, Some(Rad), 0.2, [-100.0, 100.0], |m| m.q0[0], "Initial angle of joint 1"),
-        real!("q0[2]", Parameter, Fixed, Some(Rad), 0.2, [-100.0, 100.0], |m| m.q0[1], "Initial angle of joint 2"),
-        real!("qd0[1]", Parameter, Fixed, Some(RadPerSecond), 0.0, [-1e4, 1e4], |m| m.qd0[0], "Initial velocity of joint 1"),
-        real!("qd0[2]", Parameter, Fixed, Some(RadPerSecond), 0.0, [-1e4, 1e4], |m| m.qd0[1], "Initial velocity of joint 2"),
-        real!("internal_step", Parameter, Fixed, Some(Second), 5e-5, [1e-8, 1e-2], |m| m.internal_step,
-            "Longest internal RK4 step; each communication step is split into equal steps no longer than this"),
+        real!(
+            "tau[1]",
+            Input,
+            Continuous,
+            Some(NewtonMetre),
+            0.0,
+            [-1e6, 1e6],
+            |m| m.tau[0],
+            "Control torque on joint 1, held over each communication step"
+        ),
+        real!(
+            "tau[2]",
+            Input,
+            Continuous,
+            Some(NewtonMetre),
+            0.0,
+            [-1e6, 1e6],
+            |m| m.tau[1],
+            "Control torque on joint 2, held over each communication step"
+        ),
+        real_output!(
+            "q[1]",
+            Some(Rad),
+            |m| m.state.q[0],
+            ["q0[1]"],
+            "Angle of joint 1 at the end of the last step"
+        ),
+        real_output!(
+            "q[2]",
+            Some(Rad),
+            |m| m.state.q[1],
+            ["q0[2]"],
+            "Angle of joint 2 at the end of the last step"
+        ),
+        real_output!(
+            "qd[1]",
+            Some(RadPerSecond),
+            |m| m.state.qd[0],
+            ["qd0[1]"],
+            "Velocity of joint 1 at the end of the last step"
+        ),
+        real_output!(
+            "qd[2]",
+            Some(RadPerSecond),
+            |m| m.state.qd[1],
+            ["qd0[2]"],
+            "Velocity of joint 2 at the end of the last step"
+        ),
+        real!(
+            "p[1]",
+            Parameter,
+            Fixed,
+            Some(KilogramMetreSquared),
+            0.0289,
+            [-10.0, 10.0],
+            |m| m.params.p[0],
+            "Minimal inertial parameter p1 (m11 = p1 + p2 + 2 p3 cos q2 - 2 p4 sin q2)"
+        ),
+        real!(
+            "p[2]",
+            Parameter,
+            Fixed,
+            Some(KilogramMetreSquared),
+            0.0029,
+            [-10.0, 10.0],
+            |m| m.params.p[1],
+            "Minimal inertial parameter p2 (m22 = p2)"
+        ),
+        real!(
+            "p[3]",
+            Parameter,
+            Fixed,
+            Some(KilogramMetreSquared),
+            -0.0035,
+            [-10.0, 10.0],
+            |m| m.params.p[2],
+            "Minimal inertial parameter p3 (cos q2 coupling)"
+        ),
+        real!(
+            "p[4]",
+            Parameter,
+            Fixed,
+            Some(KilogramMetreSquared),
+            0.0079,
+            [-10.0, 10.0],
+            |m| m.params.p[3],
+            "Minimal inertial parameter p4 (sin q2 coupling)"
+        ),
+        real!(
+            "fv[1]",
+            Parameter,
+            Fixed,
+            Some(NewtonMetreSecondPerRad),
+            0.5279,
+            [0.0, 1e3],
+            |m| m.params.fv[0],
+            "Viscous friction coefficient of joint 1"
+        ),
+        real!(
+            "fv[2]",
+            Parameter,
+            Fixed,
+            Some(NewtonMetreSecondPerRad),
+            0.001,
+            [0.0, 1e3],
+            |m| m.params.fv[1],
+            "Viscous friction coefficient of joint 2"
+        ),
+        real!(
+            "fc[1]",
+            Parameter,
+            Fixed,
+            Some(NewtonMetre),
+            0.6996,
+            [0.0, 1e3],
+            |m| m.params.fc[0],
+            "Coulomb friction torque of joint 1 (fc sgn(qd), with stiction at qd = 0)"
+        ),
+        real!(
+            "fc[2]",
+            Parameter,
+            Fixed,
+            Some(NewtonMetre),
+            0.002,
+            [0.0, 1e3],
+            |m| m.params.fc[1],
+            "Coulomb friction torque of joint 2 (fc sgn(qd), with stiction at qd = 0)"
+        ),
+        real!(
+            "dist_amp[1]",
+            Parameter,
+            Tunable,
+            Some(NewtonMetre),
+            0.2,
+            [-1e3, 1e3],
+            |m| m.disturbance.amplitude[0],
+            "Amplitude a1 of the disturbance a1 sin(dist_freq t) added to tau[1]"
+        ),
+        real!(
+            "dist_amp[2]",
+            Parameter,
+            Tunable,
+            Some(NewtonMetre),
+            0.1,
+            [-1e3, 1e3],
+            |m| m.disturbance.amplitude[1],
+            "Amplitude a2 of the disturbance a2 sin(dist_freq t) added to tau[2]"
+        ),
+        real!(
+            "dist_freq",
+            Parameter,
+            Tunable,
+            Some(RadPerSecond),
+            10.0,
+            [0.0, 1e5],
+            |m| m.disturbance.frequency,
+            "Angular frequency of the disturbance, evaluated in continuous time"
+        ),
+        real!(
+            "q0[1]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            0.2,
+            [-100.0, 100.0],
+            |m| m.q0[0],
+            "Initial angle of joint 1"
+        ),
+        real!(
+            "q0[2]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            0.2,
+            [-100.0, 100.0],
+            |m| m.q0[1],
+            "Initial angle of joint 2"
+        ),
+        real!(
+            "qd0[1]",
+            Parameter,
+            Fixed,
+            Some(RadPerSecond),
+            0.0,
+            [-1e4, 1e4],
+            |m| m.qd0[0],
+            "Initial velocity of joint 1"
+        ),
+        real!(
+            "qd0[2]",
+            Parameter,
+            Fixed,
+            Some(RadPerSecond),
+            0.0,
+            [-1e4, 1e4],
+            |m| m.qd0[1],
+            "Initial velocity of joint 2"
+        ),
+        real!(
+            "internal_step",
+            Parameter,
+            Fixed,
+            Some(Second),
+            5e-5,
+            [1e-8, 1e-2],
+            |m| m.internal_step,
+            "Longest internal RK4 step; each communication step is split into equal steps no longer than this"
+        ),
         // ---- Model Exchange: the state derivatives (appended: earlier value references stay) ----
         real_derivative!("der(q[1])", Some(RadPerSecond), of "q[1]", |m| m.state_derivative(0), ["qd[1]"], ["qd0[1]"],
             "Derivative of q[1]: qd[1], or 0 while joint 1 is stuck"),
@@ -137,18 +309,56 @@ impl Model for TwoLinkArm {
             ["q[2]", "qd[1]", "qd[2]", "tau[1]", "tau[2]"], DER_QD_INITIAL_DEPENDENCIES,
             "Acceleration of joint 2 from eq. (24) in the current stick/slip modes"),
         // --- issue 10: encoder model; the defaults leave q_meas = q bit for bit ---------------
-        integer_parameter!("encoder_counts", Fixed, 0, [0, 1 << 30], |m| m.encoder.counts,
-            "Encoder resolution: q_meas is the nearest of encoder_counts counts per revolution (0 = ideal sensor)"),
-        real!("noise_std[1]", Parameter, Fixed, Some(Rad), 0.0, [0.0, 1.0], |m| m.encoder.noise_std[0],
-            "Standard deviation of the Gaussian measurement noise added to q_meas[1] (0 = none)"),
-        real!("noise_std[2]", Parameter, Fixed, Some(Rad), 0.0, [0.0, 1.0], |m| m.encoder.noise_std[1],
-            "Standard deviation of the Gaussian measurement noise added to q_meas[2]"),
-        integer_parameter!("noise_seed", Fixed, 1, [i32::MIN, i32::MAX], |m| m.encoder.seed,
-            "Seed of the noise generator (xorshift64*, Box-Muller): the same seed gives the same noise, across reset and FMU-state restore"),
-        real_output!("q_meas[1]", Some(Rad), |m| m.q_meas[0], ["q0[1]", "encoder_counts", "noise_std[1]", "noise_seed"],
-            "Measured angle of joint 1 at the end of the last step: q[1] quantized to encoder_counts plus noise (= q[1] with the defaults; in Model Exchange q[1] quantized, without noise)"),
-        real_output!("q_meas[2]", Some(Rad), |m| m.q_meas[1], ["q0[2]", "encoder_counts", "noise_std[2]", "noise_seed"],
-            "Measured angle of joint 2 at the end of the last step (= q[2] with the defaults)"),
+        integer_parameter!(
+            "encoder_counts",
+            Fixed,
+            0,
+            [0, 1 << 30],
+            |m| m.encoder.counts,
+            "Encoder resolution: q_meas is the nearest of encoder_counts counts per revolution (0 = ideal sensor)"
+        ),
+        real!(
+            "noise_std[1]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            0.0,
+            [0.0, 1.0],
+            |m| m.encoder.noise_std[0],
+            "Standard deviation of the Gaussian measurement noise added to q_meas[1] (0 = none)"
+        ),
+        real!(
+            "noise_std[2]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            0.0,
+            [0.0, 1.0],
+            |m| m.encoder.noise_std[1],
+            "Standard deviation of the Gaussian measurement noise added to q_meas[2]"
+        ),
+        integer_parameter!(
+            "noise_seed",
+            Fixed,
+            1,
+            [i32::MIN, i32::MAX],
+            |m| m.encoder.seed,
+            "Seed of the noise generator (xorshift64*, Box-Muller): the same seed gives the same noise, across reset and FMU-state restore"
+        ),
+        real_output!(
+            "q_meas[1]",
+            Some(Rad),
+            |m| m.q_meas[0],
+            ["q0[1]", "encoder_counts", "noise_std[1]", "noise_seed"],
+            "Measured angle of joint 1 at the end of the last step: q[1] quantized to encoder_counts plus noise (= q[1] with the defaults; in Model Exchange q[1] quantized, without noise)"
+        ),
+        real_output!(
+            "q_meas[2]",
+            Some(Rad),
+            |m| m.q_meas[1],
+            ["q0[2]", "encoder_counts", "noise_std[2]", "noise_seed"],
+            "Measured angle of joint 2 at the end of the last step (= q[2] with the defaults)"
+        ),
     ];
 
     fn blank() -> Self {
@@ -180,7 +390,8 @@ impl Model for TwoLinkArm {
     }
 
     fn do_step(&mut self, t: f64, h: f64) -> Result<(), String> {
-        self.state = integrate_arm(&self.params, &self.disturbance, &self.state, &self.tau, t, h, self.internal_step)?;
+        self.state =
+            integrate_arm(&self.params, &self.disturbance, &self.state, &self.tau, t, h, self.internal_step)?;
         self.q_meas = self.encoder.measure(&self.state.q);
         self.hybrid.t = t + h;
         self.hybrid.stale = true; // decided when asked for (der(...), FMU state), not every step
@@ -195,13 +406,23 @@ impl Model for TwoLinkArm {
         let s = &self.state;
         let (hi, lo) = ((self.encoder.rng >> 32) as f64, (self.encoder.rng & 0xFFFF_FFFF) as f64);
         out.copy_from_slice(&[
-            s.q[0], s.q[1], s.qd[0], s.qd[1], s.stuck[0] as u8 as f64, s.stuck[1] as u8 as f64,
-            self.q_meas[0], self.q_meas[1], hi, lo,
+            s.q[0],
+            s.q[1],
+            s.qd[0],
+            s.qd[1],
+            s.stuck[0] as u8 as f64,
+            s.stuck[1] as u8 as f64,
+            self.q_meas[0],
+            self.q_meas[1],
+            hi,
+            lo,
         ]);
     }
 
     fn set_internal_state(&mut self, x: &[f64]) -> Result<(), String> {
-        let flag = |v: f64| if v == 0.0 || v == 1.0 { Ok(v == 1.0) } else { Err(format!("stick flag {v} is not 0 or 1")) };
+        let flag = |v: f64| {
+            if v == 0.0 || v == 1.0 { Ok(v == 1.0) } else { Err(format!("stick flag {v} is not 0 or 1")) }
+        };
         let stuck = [flag(x[4])?, flag(x[5])?];
         let state = ArmState { q: Vec2::new(x[0], x[1]), qd: Vec2::new(x[2], x[3]), stuck };
         nonfinite("q", &state.q)?;
@@ -210,7 +431,11 @@ impl Model for TwoLinkArm {
             return Err("a stuck joint must have zero velocity".into());
         }
         let half = |v: f64| {
-            if v >= 0.0 && v < 4294967296.0 && v.fract() == 0.0 { Ok(v as u64) } else { Err(format!("noise generator word {v} is not a 32-bit integer")) }
+            if v >= 0.0 && v < 4294967296.0 && v.fract() == 0.0 {
+                Ok(v as u64)
+            } else {
+                Err(format!("noise generator word {v} is not a 32-bit integer"))
+            }
         };
         let rng = half(x[8])? << 32 | half(x[9])?;
         let q_meas = Vec2::new(x[6], x[7]);

@@ -12,8 +12,22 @@ use super::TwoLinkArm;
 
 /// What der(qd[i]) depends on in Initialization Mode.
 pub const DER_QD_INITIAL_DEPENDENCIES: [&str; 16] = [
-    "tau[1]", "tau[2]", "p[1]", "p[2]", "p[3]", "p[4]", "fv[1]", "fv[2]", "fc[1]", "fc[2]", "dist_amp[1]",
-    "dist_amp[2]", "dist_freq", "q0[2]", "qd0[1]", "qd0[2]",
+    "tau[1]",
+    "tau[2]",
+    "p[1]",
+    "p[2]",
+    "p[3]",
+    "p[4]",
+    "fv[1]",
+    "fv[2]",
+    "fc[1]",
+    "fc[2]",
+    "dist_amp[1]",
+    "dist_amp[2]",
+    "dist_freq",
+    "q0[2]",
+    "qd0[1]",
+    "qd0[2]",
 ];
 
 /// Hysteresis of the velocity indicators (rad/s): a joint that starts slipping from rest at
@@ -22,9 +36,18 @@ pub const VELOCITY_HYSTERESIS: f64 = 1e-12;
 
 /// The event indicators, in the order of fmi2GetEventIndicators.
 pub const EVENT_INDICATORS: &[(&str, &str)] = &[
-    ("z1: joint 1 velocity", "slipping with direction s: s·qd[1] + 1e-12 rad/s (reverses at <= 0); otherwise 1"),
-    ("z2: joint 2 velocity", "slipping with direction s: s·qd[2] + 1e-12 rad/s (reverses at <= 0); otherwise 1"),
-    ("z3: joint 1 break-away", "stuck: fc[1] − |λ1|, λ1 the friction torque holding joint 1 (breaks away at <= 0); otherwise 1"),
+    (
+        "z1: joint 1 velocity",
+        "slipping with direction s: s·qd[1] + 1e-12 rad/s (reverses at <= 0); otherwise 1",
+    ),
+    (
+        "z2: joint 2 velocity",
+        "slipping with direction s: s·qd[2] + 1e-12 rad/s (reverses at <= 0); otherwise 1",
+    ),
+    (
+        "z3: joint 1 break-away",
+        "stuck: fc[1] − |λ1|, λ1 the friction torque holding joint 1 (breaks away at <= 0); otherwise 1",
+    ),
     ("z4: joint 2 break-away", "stuck: fc[2] − |λ2| (breaks away at <= 0); otherwise 1"),
 ];
 
@@ -55,7 +78,8 @@ impl Hybrid {
         }
         let mut modes = [Mode::Frictionless; 2];
         for i in 0..2 {
-            modes[i] = Mode::from_code(x[1 + i]).ok_or_else(|| format!("joint {} mode code {} is not 0, ±1 or 2", i + 1, x[1 + i]))?;
+            modes[i] = Mode::from_code(x[1 + i])
+                .ok_or_else(|| format!("joint {} mode code {} is not 0, ±1 or 2", i + 1, x[1 + i]))?;
         }
         Ok(Hybrid { t: x[0], modes, stale: false })
     }
@@ -77,7 +101,8 @@ fn vr(name: &str) -> u32 {
 }
 
 /// Rows of the Jacobian: the unknowns.
-const UNKNOWNS: [&str; 8] = ["der(q[1])", "der(q[2])", "der(qd[1])", "der(qd[2])", "q[1]", "q[2]", "qd[1]", "qd[2]"];
+const UNKNOWNS: [&str; 8] =
+    ["der(q[1])", "der(q[2])", "der(qd[1])", "der(qd[2])", "q[1]", "q[2]", "qd[1]", "qd[2]"];
 /// Columns: the knowns (states, then inputs).
 const KNOWNS: [&str; 6] = ["q[1]", "q[2]", "qd[1]", "qd[2]", "tau[1]", "tau[2]"];
 
@@ -106,8 +131,15 @@ impl TwoLinkArm {
     pub fn state_derivative(&self, k: usize) -> f64 {
         let modes = &self.modes();
         match k {
-            0 | 1 => if modes[k].stuck() { 0.0 } else { self.state.qd[k] },
-            _ => acceleration_in_modes(&self.params, &self.state.q, &self.state.qd, &self.applied(), modes)[k - 2],
+            0 | 1 => {
+                if modes[k].stuck() {
+                    0.0
+                } else {
+                    self.state.qd[k]
+                }
+            }
+            _ => acceleration_in_modes(&self.params, &self.state.q, &self.state.qd, &self.applied(), modes)
+                [k - 2],
         }
     }
 
@@ -142,7 +174,9 @@ impl ModelExchange for TwoLinkArm {
             if x[i].abs() > MAX_ABS_ANGLE || x[2 + i].abs() > MAX_ABS_VELOCITY {
                 return Err(format!(
                     "joint {} state q = {:e} rad, qd = {:e} rad/s is not physical (limits {MAX_ABS_ANGLE:e} rad, {MAX_ABS_VELOCITY:e} rad/s)",
-                    i + 1, x[i], x[2 + i]
+                    i + 1,
+                    x[i],
+                    x[2 + i]
                 ));
             }
         }
@@ -159,7 +193,9 @@ impl ModelExchange for TwoLinkArm {
         }
         match dx.iter().position(|d| !d.is_finite()) {
             None => Ok(()),
-            Some(k) => Err(format!("derivative {k} is not finite (state {:?}, {:?})", self.state.q, self.state.qd)),
+            Some(k) => {
+                Err(format!("derivative {k} is not finite (state {:?}, {:?})", self.state.q, self.state.qd))
+            }
         }
     }
 
@@ -195,7 +231,11 @@ impl ModelExchange for TwoLinkArm {
         self.decide_modes();
         for i in 0..2 {
             // a located break-away may sit a rounding error short of the threshold
-            if old[i].stuck() && self.hybrid.modes[i].stuck() && lambda[i].abs() >= self.params.fc[i] && lambda[i] != 0.0 {
+            if old[i].stuck()
+                && self.hybrid.modes[i].stuck()
+                && lambda[i].abs() >= self.params.fc[i]
+                && lambda[i] != 0.0
+            {
                 self.hybrid.modes[i] = Mode::Slipping { direction: lambda[i].signum() };
             }
         }
@@ -207,21 +247,35 @@ impl ModelExchange for TwoLinkArm {
         format!("joint 1 {}, joint 2 {}", describe(modes[0]), describe(modes[1]))
     }
 
-    fn directional_derivative(&self, unknowns: &[u32], knowns: &[u32], dv: &[f64], out: &mut [f64]) -> Result<(), String> {
+    fn directional_derivative(
+        &self,
+        unknowns: &[u32],
+        knowns: &[u32],
+        dv: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), String> {
         let rows: Vec<u32> = UNKNOWNS.iter().map(|n| vr(n)).collect();
         let cols: Vec<u32> = KNOWNS.iter().map(|n| vr(n)).collect();
         let mut col_of = Vec::with_capacity(knowns.len());
         for &k in knowns {
             match cols.iter().position(|&c| c == k) {
                 Some(c) => col_of.push(c),
-                None => return Err(format!("Real value reference {k} is not a known (a continuous state or an input)")),
+                None => {
+                    return Err(format!(
+                        "Real value reference {k} is not a known (a continuous state or an input)"
+                    ));
+                }
             }
         }
         let mut row_of = Vec::with_capacity(unknowns.len());
         for &u in unknowns {
             match rows.iter().position(|&r| r == u) {
                 Some(r) => row_of.push(r),
-                None => return Err(format!("Real value reference {u} is not an unknown (a state derivative or an output)")),
+                None => {
+                    return Err(format!(
+                        "Real value reference {u} is not an unknown (a state derivative or an output)"
+                    ));
+                }
             }
         }
         let j = self.jacobian();

@@ -6,5 +6,9 @@ fn main() {
     println!("cargo::rerun-if-changed=src/logger.c");
     // Windows: the linker of .cargo/config.toml (tools/package.d/mingw-gcc) leaves the link time out
     // of the PE header, so two builds of cosim.exe give the same bytes.
-    cc::Build::new().file("src/logger.c").warnings(true).extra_warnings(true).compile("robot_arm_host_logger");
+    cc::Build::new()
+        .file("src/logger.c")
+        .warnings(true)
+        .extra_warnings(true)
+        .compile("robot_arm_host_logger");
 }

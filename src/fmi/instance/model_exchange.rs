@@ -5,7 +5,7 @@
 //! fmi2GetDirectionalDerivative. Each lists its allowed states; a call outside them, or on a
 //! Co-Simulation instance, is rejected with the reason logged and puts the instance in Error.
 
-use super::{Instance, Interface, Log, Num, Outcome, CT, ERR, EV, INIT, INST, TERM};
+use super::{CT, ERR, EV, INIT, INST, Instance, Interface, Log, Num, Outcome, TERM};
 use crate::fmi::model::{DiscreteUpdate, ModelExchange};
 use crate::fmi::status::Status;
 
@@ -143,11 +143,12 @@ impl<M: ModelExchange> Instance<M> {
     /// fmi2GetNominalsOfContinuousStates: Instantiated, Event Mode, Continuous-Time Mode,
     /// Terminated, Error.
     pub fn get_nominals(&mut self, x: &mut [f64]) -> Status {
-        let outcome = self.require_me("fmi2GetNominalsOfContinuousStates", &NOMINALS_READABLE).and_then(|()| {
-            Self::check_length("nominals", x.len(), Self::number_of_states())?;
-            self.model.nominals(x);
-            Ok(())
-        });
+        let outcome =
+            self.require_me("fmi2GetNominalsOfContinuousStates", &NOMINALS_READABLE).and_then(|()| {
+                Self::check_length("nominals", x.len(), Self::number_of_states())?;
+                self.model.nominals(x);
+                Ok(())
+            });
         self.finish("fmi2GetNominalsOfContinuousStates", outcome)
     }
 
@@ -170,7 +171,10 @@ impl<M: ModelExchange> Instance<M> {
             if modes_changed || values_changed {
                 let after = self.model.describe_discrete_state();
                 let reset = if values_changed { ", continuous states reset" } else { "" };
-                self.log_event(&format!("fmi2NewDiscreteStates: t = {}: {before} -> {after}{reset}", Num(self.time)));
+                self.log_event(&format!(
+                    "fmi2NewDiscreteStates: t = {}: {before} -> {after}{reset}",
+                    Num(self.time)
+                ));
             }
             Ok(())
         });
@@ -185,7 +189,11 @@ impl<M: ModelExchange> Instance<M> {
 
     /// fmi2CompletedIntegratorStep: Continuous-Time Mode. No step events; the state must be
     /// one the derivatives can be computed at.
-    pub fn completed_integrator_step(&mut self, enter_event_mode: &mut bool, terminate_simulation: &mut bool) -> Status {
+    pub fn completed_integrator_step(
+        &mut self,
+        enter_event_mode: &mut bool,
+        terminate_simulation: &mut bool,
+    ) -> Status {
         let outcome = self.require_me("fmi2CompletedIntegratorStep", &[CT]).and_then(|()| {
             let mut dx = vec![0.0; Self::number_of_states()];
             self.model.derivatives(&mut dx).map_err(|e| format!("at t = {}: {e}", Num(self.time)))?;
@@ -198,7 +206,13 @@ impl<M: ModelExchange> Instance<M> {
 
     /// fmi2GetDirectionalDerivative of a Model Exchange instance: Initialization Mode, Event
     /// Mode, Continuous-Time Mode, Terminated, Error. `out = J dv`.
-    pub fn get_directional_derivative_me(&mut self, unknowns: &[u32], knowns: &[u32], dv: &[f64], out: &mut [f64]) -> Status {
+    pub fn get_directional_derivative_me(
+        &mut self,
+        unknowns: &[u32],
+        knowns: &[u32],
+        dv: &[f64],
+        out: &mut [f64],
+    ) -> Status {
         let outcome = (|| {
             if self.interface == Interface::CoSimulation {
                 // The Co-Simulation interface declares providesDirectionalDerivative="false".

@@ -8,7 +8,9 @@ fn main() {
     if has_callgrind_h(&build) {
         build.define("FMU_BENCH_HAVE_CALLGRIND_H", None);
     } else {
-        println!("cargo::warning=<valgrind/callgrind.h> not found: fmu_bench --callgrind is unavailable (install valgrind)");
+        println!(
+            "cargo::warning=<valgrind/callgrind.h> not found: fmu_bench --callgrind is unavailable (install valgrind)"
+        );
     }
     build.compile("fmu_bench_valgrind");
 }
@@ -19,7 +21,9 @@ fn has_callgrind_h(build: &cc::Build) -> bool {
     let Ok(compiler) = build.try_get_compiler() else { return false };
     let mut cmd = compiler.to_command();
     cmd.args(["-E", "-x", "c", "-", "-o"]).arg(if cfg!(windows) { "NUL" } else { "/dev/null" });
-    cmd.stdin(std::process::Stdio::piped()).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null());
+    cmd.stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null());
     let Ok(mut child) = cmd.spawn() else { return false };
     if let Some(mut stdin) = child.stdin.take() {
         let _ = stdin.write_all(b"#include <valgrind/callgrind.h>\n");

@@ -37,10 +37,10 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use quick_xml::Reader;
-use robot_arm_fmu::fmi::Status;
-use robot_arm_fmu::fmi::abi::{CallbackFunctions, Component, FMI2_CO_SIMULATION, LoggerFn, ValueReference};
 use quick_xml::escape::unescape;
 use quick_xml::events::Event;
+use robot_arm_fmu::fmi::Status;
+use robot_arm_fmu::fmi::abi::{CallbackFunctions, Component, FMI2_CO_SIMULATION, LoggerFn, ValueReference};
 
 /// `fmi2Status` as returned by the FMU: any int; 0..=5 are the [`Status`] values.
 pub type RawStatus = c_int;
@@ -105,7 +105,13 @@ impl fmt::Display for Error {
 impl std::error::Error for Error {}
 
 fn load_error(model: impl Into<String>, detail: impl Into<String>) -> Error {
-    Error { model: model.into(), function: "load", status: Status::Error as RawStatus, detail: detail.into(), messages: Vec::new() }
+    Error {
+        model: model.into(),
+        function: "load",
+        status: Status::Error as RawStatus,
+        detail: detail.into(),
+        messages: Vec::new(),
+    }
 }
 
 // ---- modelDescription.xml ----------------------------------------------------------------
@@ -193,12 +199,16 @@ impl ModelDescription {
                 let a = a.map_err(|e| format!("modelDescription.xml: {e}"))?;
                 let key: &str = a.key.as_ref();
                 let key = key.to_string();
-                let value = unescape(&a.value).map_err(|e| format!("modelDescription.xml: {e}"))?.into_owned();
+                let value =
+                    unescape(&a.value).map_err(|e| format!("modelDescription.xml: {e}"))?.into_owned();
                 attrs.insert(key, value);
             }
             let get = |k: &str| attrs.get(k).cloned();
             let num = |k: &str| -> Result<Option<f64>, String> {
-                attrs.get(k).map(|s| s.trim().parse::<f64>().map_err(|e| format!("{k}=\"{s}\": {e}"))).transpose()
+                attrs
+                    .get(k)
+                    .map(|s| s.trim().parse::<f64>().map_err(|e| format!("{k}=\"{s}\": {e}")))
+                    .transpose()
             };
             match element.name().as_ref() {
                 "fmiModelDescription" => {
@@ -207,8 +217,10 @@ impl ModelDescription {
                     md.guid = get("guid").ok_or("fmiModelDescription has no guid")?;
                 }
                 "CoSimulation" => {
-                    md.model_identifier = get("modelIdentifier").ok_or("CoSimulation has no modelIdentifier")?;
-                    md.can_handle_variable_step = get("canHandleVariableCommunicationStepSize").as_deref() == Some("true");
+                    md.model_identifier =
+                        get("modelIdentifier").ok_or("CoSimulation has no modelIdentifier")?;
+                    md.can_handle_variable_step =
+                        get("canHandleVariableCommunicationStepSize").as_deref() == Some("true");
                 }
                 "DefaultExperiment" => {
                     md.default_start = num("startTime")?;
@@ -246,7 +258,10 @@ impl ModelDescription {
                         None => None,
                         Some(d) => Some(
                             d.split_whitespace()
-                                .map(|x| x.parse::<usize>().map_err(|e| format!("Outputs/Unknown dependencies: {e}")))
+                                .map(|x| {
+                                    x.parse::<usize>()
+                                        .map_err(|e| format!("Outputs/Unknown dependencies: {e}"))
+                                })
                                 .collect::<Result<Vec<_>, _>>()?,
                         ),
                     };
@@ -283,8 +298,15 @@ impl ModelDescription {
 
 // ---- the C ABI ---------------------------------------------------------------------------
 
-type InstantiateFn =
-    unsafe extern "C" fn(*const c_char, c_int, *const c_char, *const c_char, *const CallbackFunctions, c_int, c_int) -> Component;
+type InstantiateFn = unsafe extern "C" fn(
+    *const c_char,
+    c_int,
+    *const c_char,
+    *const c_char,
+    *const CallbackFunctions,
+    c_int,
+    c_int,
+) -> Component;
 type FreeInstanceFn = unsafe extern "C" fn(Component);
 type SetupExperimentFn = unsafe extern "C" fn(Component, c_int, f64, f64, c_int, f64) -> c_int;
 type ComponentFn = unsafe extern "C" fn(Component) -> c_int;
@@ -318,14 +340,40 @@ struct Functions {
 
 /// The 34 functions an FMI 2.0 CS binary must export (checked at load, like fmpy does).
 pub const FMI2_CS_FUNCTIONS: [&str; 34] = [
-    "fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2SetDebugLogging", "fmi2Instantiate", "fmi2FreeInstance",
-    "fmi2SetupExperiment", "fmi2EnterInitializationMode", "fmi2ExitInitializationMode", "fmi2Terminate",
-    "fmi2Reset", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString", "fmi2SetReal",
-    "fmi2SetInteger", "fmi2SetBoolean", "fmi2SetString", "fmi2GetFMUstate", "fmi2SetFMUstate",
-    "fmi2FreeFMUstate", "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate", "fmi2DeSerializeFMUstate",
-    "fmi2GetDirectionalDerivative", "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives",
-    "fmi2DoStep", "fmi2CancelStep", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
-    "fmi2GetBooleanStatus", "fmi2GetStringStatus",
+    "fmi2GetTypesPlatform",
+    "fmi2GetVersion",
+    "fmi2SetDebugLogging",
+    "fmi2Instantiate",
+    "fmi2FreeInstance",
+    "fmi2SetupExperiment",
+    "fmi2EnterInitializationMode",
+    "fmi2ExitInitializationMode",
+    "fmi2Terminate",
+    "fmi2Reset",
+    "fmi2GetReal",
+    "fmi2GetInteger",
+    "fmi2GetBoolean",
+    "fmi2GetString",
+    "fmi2SetReal",
+    "fmi2SetInteger",
+    "fmi2SetBoolean",
+    "fmi2SetString",
+    "fmi2GetFMUstate",
+    "fmi2SetFMUstate",
+    "fmi2FreeFMUstate",
+    "fmi2SerializedFMUstateSize",
+    "fmi2SerializeFMUstate",
+    "fmi2DeSerializeFMUstate",
+    "fmi2GetDirectionalDerivative",
+    "fmi2SetRealInputDerivatives",
+    "fmi2GetRealOutputDerivatives",
+    "fmi2DoStep",
+    "fmi2CancelStep",
+    "fmi2GetStatus",
+    "fmi2GetRealStatus",
+    "fmi2GetIntegerStatus",
+    "fmi2GetBooleanStatus",
+    "fmi2GetStringStatus",
 ];
 
 // ---- the platform and the loader ---------------------------------------------------------
@@ -345,7 +393,9 @@ pub const PLATFORM: (&str, &str) = ("aarch64-linux", ".so");
     all(target_os = "windows", target_arch = "x86_64"),
     all(target_os = "linux", target_arch = "aarch64")
 )))]
-compile_error!("the importer knows the FMU binaries of x86-64 Linux (linux64), x86-64 Windows (win64) and aarch64 Linux (aarch64-linux) only");
+compile_error!(
+    "the importer knows the FMU binaries of x86-64 Linux (linux64), x86-64 Windows (win64) and aarch64 Linux (aarch64-linux) only"
+);
 
 /// `binaries/<platform>/<model_identifier><suffix>` of an unzipped FMU in `dir`.
 pub fn binary_path(dir: &Path, model_identifier: &str) -> PathBuf {
@@ -367,7 +417,8 @@ impl Library {
         // SAFETY: dlopen of a path runs the library's initialisers, which is what loading an
         // FMU means (the FMU is trusted code, as in any importer). RTLD_NOW: every symbol
         // resolved at load, so a broken binary fails here and not in the middle of a step.
-        let lib = unsafe { Unix::open(Some(path), RTLD_NOW | RTLD_LOCAL) }.map_err(|e| format!("dlopen {}: {e}", path.display()))?;
+        let lib = unsafe { Unix::open(Some(path), RTLD_NOW | RTLD_LOCAL) }
+            .map_err(|e| format!("dlopen {}: {e}", path.display()))?;
         Ok(Library { lib: lib.into() })
     }
 
@@ -385,7 +436,9 @@ impl Library {
     fn symbol(&self, name: &str) -> Result<*mut c_void, String> {
         // SAFETY: the symbol is read as an untyped address (a data pointer, valid for any
         // symbol); it is checked for NULL here and typed only by `functions`.
-        let p = unsafe { self.lib.get::<*mut c_void>(name.as_bytes()) }.map(|s| *s).map_err(|_| format!("undefined symbol: {name}"))?;
+        let p = unsafe { self.lib.get::<*mut c_void>(name.as_bytes()) }
+            .map(|s| *s)
+            .map_err(|_| format!("undefined symbol: {name}"))?;
         if p.is_null() { Err(format!("undefined symbol: {name}")) } else { Ok(p) }
     }
 
@@ -525,7 +578,8 @@ impl Fmu {
         let path = path.as_ref().to_path_buf();
         let what = path.display().to_string();
         let file = std::fs::File::open(&path).map_err(|e| load_error(&what, format!("{what}: {e}")))?;
-        let mut archive = zip::ZipArchive::new(file).map_err(|e| load_error(&what, format!("{what}: not a zip: {e}")))?;
+        let mut archive =
+            zip::ZipArchive::new(file).map_err(|e| load_error(&what, format!("{what}: not a zip: {e}")))?;
         let dir = new_temp_dir().map_err(|e| load_error(&what, format!("temporary folder: {e}")))?;
         let cleanup = |e: Error| {
             let _ = std::fs::remove_dir_all(&dir);
@@ -536,7 +590,8 @@ impl Fmu {
             .map_err(|e| cleanup(load_error(&what, format!("modelDescription.xml: {e}"))))?;
         let description = ModelDescription::parse(&xml).map_err(|e| cleanup(load_error(&what, e)))?;
         let so = binary_path(&dir, &description.model_identifier);
-        let library = Library::open(&so).map_err(|e| cleanup(load_error(&description.model_identifier, e)))?;
+        let library =
+            Library::open(&so).map_err(|e| cleanup(load_error(&description.model_identifier, e)))?;
         let functions = match library.functions() {
             Ok(f) => f,
             Err(e) => {
@@ -592,9 +647,11 @@ impl Fmu {
         let model = self.model_identifier().to_string();
         let name = instance_name.unwrap_or(&model).to_string();
         let c_name = CString::new(name).map_err(|_| load_error(&model, "instance name contains NUL"))?;
-        let c_guid = CString::new(self.description.guid.clone()).map_err(|_| load_error(&model, "guid contains NUL"))?;
+        let c_guid = CString::new(self.description.guid.clone())
+            .map_err(|_| load_error(&model, "guid contains NUL"))?;
         let c_res = CString::new(self.resource_uri()).map_err(|_| load_error(&model, "path contains NUL"))?;
-        let sink = Box::new(LogSink { model: model.clone(), max: 2000, messages: Mutex::new(VecDeque::new()) });
+        let sink =
+            Box::new(LogSink { model: model.clone(), max: 2000, messages: Mutex::new(VecDeque::new()) });
         let callbacks = Box::new(CallbackFunctions {
             logger: Some(logger_callback()),
             allocate_memory: Some(libc::calloc),
@@ -606,12 +663,26 @@ impl Fmu {
         // the sink it points to are boxed in the returned `Instance` and outlive the component
         // (some FMUs keep the callbacks pointer).
         let component = unsafe {
-            (self.functions.instantiate)(c_name.as_ptr(), FMI2_CO_SIMULATION, c_guid.as_ptr(), c_res.as_ptr(), &*callbacks, 0, logging_on as c_int)
+            (self.functions.instantiate)(
+                c_name.as_ptr(),
+                FMI2_CO_SIMULATION,
+                c_guid.as_ptr(),
+                c_res.as_ptr(),
+                &*callbacks,
+                0,
+                logging_on as c_int,
+            )
         };
         let instance = Instance { fmu: self, component, sink, _callbacks: callbacks, model };
         if component.is_null() {
             let messages = instance.messages();
-            return Err(Error { model: instance.model.clone(), function: "fmi2Instantiate", status: Status::Error as RawStatus, detail: "returned NULL".into(), messages });
+            return Err(Error {
+                model: instance.model.clone(),
+                function: "fmi2Instantiate",
+                status: Status::Error as RawStatus,
+                detail: "returned NULL".into(),
+                messages,
+            });
         }
         Ok(instance)
     }
@@ -630,7 +701,9 @@ pub fn file_uri(path: &Path) -> String {
     }
     for (i, b) in bytes.iter().enumerate() {
         match *b {
-            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'/' | b'-' | b'_' | b'.' | b'~' => uri.push(*b as char),
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'/' | b'-' | b'_' | b'.' | b'~' => {
+                uri.push(*b as char)
+            }
             b'\\' if windows => uri.push('/'),
             b':' if windows && i == 1 => uri.push(':'),
             other => uri.push_str(&format!("%{other:02X}")),
@@ -643,7 +716,9 @@ fn new_temp_dir() -> std::io::Result<PathBuf> {
     let base = std::env::temp_dir();
     loop {
         let n = TEMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.subsec_nanos());
         let dir = base.join(format!("robot-arm-fmu-{}-{nanos:x}-{n}", std::process::id()));
         match std::fs::create_dir(&dir) {
             Ok(()) => return Ok(dir),
@@ -688,7 +763,13 @@ impl Instance<'_> {
     #[cold]
     #[inline(never)]
     fn fail(&self, function: &'static str, status: RawStatus) -> Error {
-        Error { model: self.model.clone(), function, status, detail: String::new(), messages: self.messages() }
+        Error {
+            model: self.model.clone(),
+            function,
+            status,
+            detail: String::new(),
+            messages: self.messages(),
+        }
     }
 
     #[inline]
@@ -697,7 +778,12 @@ impl Instance<'_> {
     }
 
     /// `fmi2SetupExperiment`.
-    pub fn setup_experiment(&mut self, tolerance: Option<f64>, start: f64, stop: Option<f64>) -> Result<(), Error> {
+    pub fn setup_experiment(
+        &mut self,
+        tolerance: Option<f64>,
+        start: f64,
+        stop: Option<f64>,
+    ) -> Result<(), Error> {
         // SAFETY: `component` is a live instance of this library (freed only in Drop).
         let s = unsafe {
             (self.fmu.functions.setup_experiment)(
@@ -745,7 +831,8 @@ impl Instance<'_> {
     pub fn set_real(&mut self, vr: &[u32], values: &[f64]) -> Result<(), Error> {
         assert_eq!(vr.len(), values.len(), "fmi2SetReal: vr and values differ in length");
         // SAFETY: live component; both arrays hold `vr.len()` elements for the call.
-        let s = unsafe { (self.fmu.functions.set_real)(self.component, vr.as_ptr(), vr.len(), values.as_ptr()) };
+        let s =
+            unsafe { (self.fmu.functions.set_real)(self.component, vr.as_ptr(), vr.len(), values.as_ptr()) };
         self.check("fmi2SetReal", s)
     }
 
@@ -754,7 +841,9 @@ impl Instance<'_> {
     pub fn get_real(&mut self, vr: &[u32], values: &mut [f64]) -> Result<(), Error> {
         assert_eq!(vr.len(), values.len(), "fmi2GetReal: vr and values differ in length");
         // SAFETY: live component; `vr` holds and `values` has room for `vr.len()` elements.
-        let s = unsafe { (self.fmu.functions.get_real)(self.component, vr.as_ptr(), vr.len(), values.as_mut_ptr()) };
+        let s = unsafe {
+            (self.fmu.functions.get_real)(self.component, vr.as_ptr(), vr.len(), values.as_mut_ptr())
+        };
         self.check("fmi2GetReal", s)
     }
 
@@ -762,7 +851,9 @@ impl Instance<'_> {
     pub fn set_integer(&mut self, vr: &[u32], values: &[i32]) -> Result<(), Error> {
         assert_eq!(vr.len(), values.len(), "fmi2SetInteger: vr and values differ in length");
         // SAFETY: live component; both arrays hold `vr.len()` elements.
-        let s = unsafe { (self.fmu.functions.set_integer)(self.component, vr.as_ptr(), vr.len(), values.as_ptr()) };
+        let s = unsafe {
+            (self.fmu.functions.set_integer)(self.component, vr.as_ptr(), vr.len(), values.as_ptr())
+        };
         self.check("fmi2SetInteger", s)
     }
 
@@ -770,7 +861,9 @@ impl Instance<'_> {
     pub fn get_integer(&mut self, vr: &[u32], values: &mut [i32]) -> Result<(), Error> {
         assert_eq!(vr.len(), values.len(), "fmi2GetInteger: vr and values differ in length");
         // SAFETY: live component; room for `vr.len()` elements.
-        let s = unsafe { (self.fmu.functions.get_integer)(self.component, vr.as_ptr(), vr.len(), values.as_mut_ptr()) };
+        let s = unsafe {
+            (self.fmu.functions.get_integer)(self.component, vr.as_ptr(), vr.len(), values.as_mut_ptr())
+        };
         self.check("fmi2GetInteger", s)
     }
 
@@ -779,7 +872,8 @@ impl Instance<'_> {
         assert_eq!(vr.len(), values.len(), "fmi2SetBoolean: vr and values differ in length");
         let ints: Vec<c_int> = values.iter().map(|&b| b as c_int).collect();
         // SAFETY: live component; both arrays hold `vr.len()` elements.
-        let s = unsafe { (self.fmu.functions.set_boolean)(self.component, vr.as_ptr(), vr.len(), ints.as_ptr()) };
+        let s =
+            unsafe { (self.fmu.functions.set_boolean)(self.component, vr.as_ptr(), vr.len(), ints.as_ptr()) };
         self.check("fmi2SetBoolean", s)
     }
 
@@ -788,7 +882,9 @@ impl Instance<'_> {
         assert_eq!(vr.len(), values.len(), "fmi2GetBoolean: vr and values differ in length");
         let mut ints: Vec<c_int> = vec![0; vr.len()];
         // SAFETY: live component; room for `vr.len()` elements.
-        let s = unsafe { (self.fmu.functions.get_boolean)(self.component, vr.as_ptr(), vr.len(), ints.as_mut_ptr()) };
+        let s = unsafe {
+            (self.fmu.functions.get_boolean)(self.component, vr.as_ptr(), vr.len(), ints.as_mut_ptr())
+        };
         self.check("fmi2GetBoolean", s)?;
         for (v, i) in values.iter_mut().zip(ints) {
             *v = i != 0;
@@ -872,21 +968,35 @@ mod tests {
         let sink = LogSink { model: "M".into(), max: 10, messages: Mutex::new(VecDeque::new()) };
         let long = CString::new("x".repeat(5000)).unwrap();
         // SAFETY: "%s" with one string argument.
-        unsafe { logger_callback()(sink_env(&sink), c"i".as_ptr(), 1, c"c".as_ptr(), c"%s".as_ptr(), long.as_ptr()) };
+        unsafe {
+            logger_callback()(sink_env(&sink), c"i".as_ptr(), 1, c"c".as_ptr(), c"%s".as_ptr(), long.as_ptr())
+        };
         let m = sink.messages.lock().unwrap();
         assert!(m[0].ends_with(&"x".repeat(5000)));
     }
 
     #[test]
     fn file_uris() {
-        assert_eq!(PLATFORM.0, if cfg!(windows) { "win64" } else if cfg!(target_arch = "aarch64") { "aarch64-linux" } else { "linux64" });
+        assert_eq!(
+            PLATFORM.0,
+            if cfg!(windows) {
+                "win64"
+            } else if cfg!(target_arch = "aarch64") {
+                "aarch64-linux"
+            } else {
+                "linux64"
+            }
+        );
         if cfg!(windows) {
             assert_eq!(file_uri(Path::new(r"C:\Temp\a b\resources")), "file:///C:/Temp/a%20b/resources");
             assert_eq!(file_uri(Path::new(r"\\?\C:\Temp\x")), "file:///C:/Temp/x");
         } else {
             assert_eq!(file_uri(Path::new("/tmp/a b:c/resources")), "file:///tmp/a%20b%3Ac/resources");
         }
-        assert_eq!(binary_path(Path::new("d"), "M"), Path::new("d").join("binaries").join(PLATFORM.0).join(format!("M{}", PLATFORM.1)));
+        assert_eq!(
+            binary_path(Path::new("d"), "M"),
+            Path::new("d").join("binaries").join(PLATFORM.0).join(format!("M{}", PLATFORM.1))
+        );
     }
 
     #[test]

@@ -85,41 +85,56 @@ pub fn model_description<M: Model>() -> String {
     let guid = guid::<M>();
     // one workspace version: the host crate's is the product crate's
     let tool = concat!("robot_arm_fmu ", env!("CARGO_PKG_VERSION"));
-    open(&mut w, "fmiModelDescription", &[
-        ("fmiVersion", "2.0"),
-        ("modelName", M::MODEL_IDENTIFIER),
-        ("guid", &guid),
-        ("description", M::DESCRIPTION),
-        ("version", env!("CARGO_PKG_VERSION")),
-        ("generationTool", tool),
-        ("variableNamingConvention", "structured"),
-        ("numberOfEventIndicators", &M::MODEL_EXCHANGE.map_or(0, |me| me.event_indicators.len()).to_string()),
-    ]);
+    open(
+        &mut w,
+        "fmiModelDescription",
+        &[
+            ("fmiVersion", "2.0"),
+            ("modelName", M::MODEL_IDENTIFIER),
+            ("guid", &guid),
+            ("description", M::DESCRIPTION),
+            ("version", env!("CARGO_PKG_VERSION")),
+            ("generationTool", tool),
+            ("variableNamingConvention", "structured"),
+            (
+                "numberOfEventIndicators",
+                &M::MODEL_EXCHANGE.map_or(0, |me| me.event_indicators.len()).to_string(),
+            ),
+        ],
+    );
     if M::MODEL_EXCHANGE.is_some() {
-        empty(&mut w, "ModelExchange", &[
+        empty(
+            &mut w,
+            "ModelExchange",
+            &[
+                ("modelIdentifier", M::MODEL_IDENTIFIER),
+                ("needsExecutionTool", "false"),
+                ("completedIntegratorStepNotNeeded", "true"),
+                ("canBeInstantiatedOnlyOncePerProcess", "false"),
+                ("canNotUseMemoryManagementFunctions", "true"),
+                ("canGetAndSetFMUstate", "true"),
+                ("canSerializeFMUstate", "true"),
+                ("providesDirectionalDerivative", "true"),
+            ],
+        );
+    }
+    empty(
+        &mut w,
+        "CoSimulation",
+        &[
             ("modelIdentifier", M::MODEL_IDENTIFIER),
             ("needsExecutionTool", "false"),
-            ("completedIntegratorStepNotNeeded", "true"),
+            ("canHandleVariableCommunicationStepSize", "true"),
+            ("canInterpolateInputs", "false"),
+            ("maxOutputDerivativeOrder", "0"),
+            ("canRunAsynchronuously", "false"),
             ("canBeInstantiatedOnlyOncePerProcess", "false"),
             ("canNotUseMemoryManagementFunctions", "true"),
             ("canGetAndSetFMUstate", "true"),
             ("canSerializeFMUstate", "true"),
-            ("providesDirectionalDerivative", "true"),
-        ]);
-    }
-    empty(&mut w, "CoSimulation", &[
-        ("modelIdentifier", M::MODEL_IDENTIFIER),
-        ("needsExecutionTool", "false"),
-        ("canHandleVariableCommunicationStepSize", "true"),
-        ("canInterpolateInputs", "false"),
-        ("maxOutputDerivativeOrder", "0"),
-        ("canRunAsynchronuously", "false"),
-        ("canBeInstantiatedOnlyOncePerProcess", "false"),
-        ("canNotUseMemoryManagementFunctions", "true"),
-        ("canGetAndSetFMUstate", "true"),
-        ("canSerializeFMUstate", "true"),
-        ("providesDirectionalDerivative", "false"),
-    ]);
+            ("providesDirectionalDerivative", "false"),
+        ],
+    );
 
     let units = used_units::<M>();
     if !units.is_empty() {
@@ -148,23 +163,31 @@ pub fn model_description<M: Model>() -> String {
     }
     close(&mut w, "LogCategories");
 
-    empty(&mut w, "DefaultExperiment", &[
-        ("startTime", &real(DEFAULT_START_TIME)),
-        ("stopTime", &real(DEFAULT_STOP_TIME)),
-        ("tolerance", &real(DEFAULT_TOLERANCE)),
-        ("stepSize", &real(DEFAULT_STEP_SIZE)),
-    ]);
+    empty(
+        &mut w,
+        "DefaultExperiment",
+        &[
+            ("startTime", &real(DEFAULT_START_TIME)),
+            ("stopTime", &real(DEFAULT_STOP_TIME)),
+            ("tolerance", &real(DEFAULT_TOLERANCE)),
+            ("stepSize", &real(DEFAULT_STEP_SIZE)),
+        ],
+    );
 
     open(&mut w, "ModelVariables", &[]);
     for (i, v) in M::VARIABLES.iter().enumerate() {
         let vr = value_reference(M::VARIABLES, i).to_string();
-        open(&mut w, "ScalarVariable", &[
-            ("name", v.name),
-            ("valueReference", &vr),
-            ("description", v.description),
-            ("causality", causality(v.causality)),
-            ("variability", variability(v.variability)),
-        ]);
+        open(
+            &mut w,
+            "ScalarVariable",
+            &[
+                ("name", v.name),
+                ("valueReference", &vr),
+                ("description", v.description),
+                ("causality", causality(v.causality)),
+                ("variability", variability(v.variability)),
+            ],
+        );
         let mut attrs: Vec<(&str, String)> = Vec::new();
         if let Some(unit) = v.unit {
             attrs.push(("unit", unit.name().to_string()));
@@ -209,7 +232,9 @@ pub fn model_description<M: Model>() -> String {
         .filter(|(_, v)| v.derivative_of.is_some())
         .map(|(i, v)| (i + 1, v.dependencies, v.initial_dependencies))
         .collect();
-    let is_state = |index: usize| M::VARIABLES.iter().any(|v| v.derivative_of.is_some_and(|s| index_of::<M>(s) == index));
+    let is_state = |index: usize| {
+        M::VARIABLES.iter().any(|v| v.derivative_of.is_some_and(|s| index_of::<M>(s) == index))
+    };
     let list = |deps: &[&str]| {
         let mut indices: Vec<usize> = deps.iter().map(|d| index_of::<M>(d)).collect();
         indices.sort_unstable();
@@ -223,7 +248,11 @@ pub fn model_description<M: Model>() -> String {
         // output that is a continuous state (Model Exchange) is that state.
         if is_state(*index) {
             let i = index.to_string();
-            empty(&mut w, "Unknown", &[("index", &i), ("dependencies", &i), ("dependenciesKind", "dependent")]);
+            empty(
+                &mut w,
+                "Unknown",
+                &[("index", &i), ("dependencies", &i), ("dependenciesKind", "dependent")],
+            );
         } else {
             empty(&mut w, "Unknown", &[("index", &index.to_string()), ("dependencies", "")]);
         }
@@ -233,7 +262,11 @@ pub fn model_description<M: Model>() -> String {
         open(&mut w, "Derivatives", &[]);
         for (index, deps, _) in &derivatives {
             let (deps, kinds) = list(deps);
-            empty(&mut w, "Unknown", &[("index", &index.to_string()), ("dependencies", &deps), ("dependenciesKind", &kinds)]);
+            empty(
+                &mut w,
+                "Unknown",
+                &[("index", &index.to_string()), ("dependencies", &deps), ("dependenciesKind", &kinds)],
+            );
         }
         close(&mut w, "Derivatives");
     }
@@ -246,7 +279,11 @@ pub fn model_description<M: Model>() -> String {
         indices.sort_unstable();
         let list = indices.iter().map(usize::to_string).collect::<Vec<_>>().join(" ");
         let kinds = vec!["dependent"; indices.len()].join(" ");
-        empty(&mut w, "Unknown", &[("index", &index.to_string()), ("dependencies", &list), ("dependenciesKind", &kinds)]);
+        empty(
+            &mut w,
+            "Unknown",
+            &[("index", &index.to_string()), ("dependencies", &list), ("dependenciesKind", &kinds)],
+        );
     }
     close(&mut w, "InitialUnknowns");
     close(&mut w, "ModelStructure");

@@ -26,7 +26,9 @@ pub struct ShippedPreset {
 /// The `*.ssv` files of `dir` (sorted by name), each checked to parse.
 pub fn read_presets(dir: &Path) -> io::Result<Vec<ShippedPreset>> {
     let mut out = Vec::new();
-    for path in ssv_files(dir).map_err(|e| io::Error::new(e.kind(), format!("presets folder {}: {e}", dir.display())))? {
+    for path in ssv_files(dir)
+        .map_err(|e| io::Error::new(e.kind(), format!("presets folder {}: {e}", dir.display())))?
+    {
         let text = std::fs::read_to_string(&path)?;
         let set = ParameterSet::parse(&text)
             .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, format!("{}: {e}", path.display())))?;
@@ -69,9 +71,27 @@ impl Platform {
 
 /// Every platform `tools/package` builds, in the order the archive lists them.
 pub const PLATFORMS: [Platform; 3] = [
-    Platform { folder: "linux64", rust_target: "x86_64-unknown-linux-gnu", prefix: "lib", suffix: ".so", glibc: true },
-    Platform { folder: "win64", rust_target: "x86_64-pc-windows-gnu", prefix: "", suffix: ".dll", glibc: false },
-    Platform { folder: "aarch64-linux", rust_target: "aarch64-unknown-linux-gnu", prefix: "lib", suffix: ".so", glibc: true },
+    Platform {
+        folder: "linux64",
+        rust_target: "x86_64-unknown-linux-gnu",
+        prefix: "lib",
+        suffix: ".so",
+        glibc: true,
+    },
+    Platform {
+        folder: "win64",
+        rust_target: "x86_64-pc-windows-gnu",
+        prefix: "",
+        suffix: ".dll",
+        glibc: false,
+    },
+    Platform {
+        folder: "aarch64-linux",
+        rust_target: "aarch64-unknown-linux-gnu",
+        prefix: "lib",
+        suffix: ".so",
+        glibc: true,
+    },
 ];
 
 /// The glibc baseline users need (manylinux2014): what `tools/package` builds against.
@@ -118,7 +138,12 @@ pub fn write_fmu<M: Model>(
             if needs > max {
                 return Err(io::Error::other(format!(
                     "{} needs glibc {}.{}, newer than the {}.{} baseline users have: build it with tools/package (cargo zigbuild --target {}.2.17)",
-                    shared_library.display(), needs.0, needs.1, max.0, max.1, platform.rust_target
+                    shared_library.display(),
+                    needs.0,
+                    needs.1,
+                    max.0,
+                    max.1,
+                    platform.rust_target
                 )));
             }
         }
@@ -133,9 +158,8 @@ pub fn write_fmu<M: Model>(
         .last_modified_time(DateTime::default())
         .unix_permissions(0o644);
     let presets = read_presets(presets_dir)?;
-    let mut entries: Vec<(String, Vec<u8>)> = vec![
-        ("modelDescription.xml".into(), model_description::<M>().into_bytes()),
-    ];
+    let mut entries: Vec<(String, Vec<u8>)> =
+        vec![("modelDescription.xml".into(), model_description::<M>().into_bytes())];
     entries.extend(binaries);
     entries.push(("documentation/index.html".into(), documentation::<M>(&presets, &folders).into_bytes()));
     for p in &presets {
@@ -165,8 +189,12 @@ fn presets_html(presets: &[ShippedPreset]) -> String {
          <table><tr><th>file</th><th>name</th><th>description</th><th>parameters</th></tr>\n",
     );
     for p in presets {
-        let params: Vec<String> =
-            p.set.parameters.iter().map(|x| format!("<code>{}</code>&nbsp;=&nbsp;{}", escape(&x.name), x.value)).collect();
+        let params: Vec<String> = p
+            .set
+            .parameters
+            .iter()
+            .map(|x| format!("<code>{}</code>&nbsp;=&nbsp;{}", escape(&x.name), x.value))
+            .collect();
         html.push_str(&format!(
             "<tr><td><code>resources/presets/{}</code></td><td><code>{}</code></td><td>{}</td><td>{}</td></tr>\n",
             escape(&p.file),
@@ -305,12 +333,17 @@ mod tests {
         std::fs::write(&lib, b"\0GLIBC_2.2.5\0GLIBC_2.33\0").unwrap();
         let presets = Path::new(crate::ssp::DEFAULT_PRESET_DIR).join("oftc_controller/presets");
         for platform in PLATFORMS.iter().filter(|p| p.glibc) {
-            let refused = write_fmu::<OftcController>(&[(platform, lib.clone())], &presets, &dir, Some(MAX_GLIBC)).unwrap_err();
+            let refused =
+                write_fmu::<OftcController>(&[(platform, lib.clone())], &presets, &dir, Some(MAX_GLIBC))
+                    .unwrap_err();
             assert!(refused.to_string().contains("needs glibc 2.33"), "{refused}");
             assert!(refused.to_string().contains(platform.rust_target), "{refused}");
         }
         // a DLL does not link glibc: the strings mean nothing there
-        assert!(write_fmu::<OftcController>(&[(&PLATFORMS[1], lib.clone())], &presets, &dir, Some(MAX_GLIBC)).is_ok());
+        assert!(
+            write_fmu::<OftcController>(&[(&PLATFORMS[1], lib.clone())], &presets, &dir, Some(MAX_GLIBC))
+                .is_ok()
+        );
         assert!(write_fmu::<OftcController>(&[(&PLATFORMS[0], lib.clone())], &presets, &dir, None).is_ok()); // local profiling copies
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -93,7 +93,11 @@ impl Component {
             .set
             .parameters
             .iter()
-            .map(|p| StartValue { name: p.name.clone(), value: Setting::Typed(p.value), origin: origin.clone() })
+            .map(|p| StartValue {
+                name: p.name.clone(),
+                value: Setting::Typed(p.value),
+                origin: origin.clone(),
+            })
             .collect();
         for (name, text) in &self.overrides {
             let origin = format!("--set {name}={text}");
@@ -113,7 +117,11 @@ impl Component {
 pub fn expand(name: &str, value: &str) -> Vec<(String, String)> {
     let v = value.trim();
     if v.starts_with('[') && v.ends_with(']') {
-        v[1..v.len() - 1].split(',').enumerate().map(|(i, x)| (format!("{name}[{}]", i + 1), x.trim().to_string())).collect()
+        v[1..v.len() - 1]
+            .split(',')
+            .enumerate()
+            .map(|(i, x)| (format!("{name}[{}]", i + 1), x.trim().to_string()))
+            .collect()
     } else {
         vec![(name.to_string(), value.to_string())]
     }
@@ -176,8 +184,9 @@ impl Config {
     }
 
     pub fn controller_kind(&self) -> Result<ControllerKind, String> {
-        ControllerKind::of_model(self.controller.model())
-            .ok_or_else(|| format!("{} ({}) is not a controller model", self.controller.model(), self.controller.key()))
+        ControllerKind::of_model(self.controller.model()).ok_or_else(|| {
+            format!("{} ({}) is not a controller model", self.controller.model(), self.controller.key())
+        })
     }
 
     pub fn is_oftc(&self) -> bool {
@@ -211,12 +220,21 @@ pub struct Grid {
 impl Grid {
     /// Number of communication steps; Err if stop - start is not a multiple of step.
     pub fn steps(&self) -> Result<usize, String> {
-        if self.step.is_nan() || self.step <= 0.0 || self.stop.is_nan() || self.start.is_nan() || self.stop <= self.start {
+        if self.step.is_nan()
+            || self.step <= 0.0
+            || self.stop.is_nan()
+            || self.start.is_nan()
+            || self.stop <= self.start
+        {
             return Err("need step > 0 and stop > start".into());
         }
         let n = ((self.stop - self.start) / self.step).round_ties_even();
         if n < 1.0 || (self.start + n * self.step - self.stop).abs() > 1e-9 * self.stop.abs().max(1.0) {
-            return Err(format!("stop - start = {} is not a multiple of step = {}", self.stop - self.start, self.step));
+            return Err(format!(
+                "stop - start = {} is not a multiple of step = {}",
+                self.stop - self.start,
+                self.step
+            ));
         }
         Ok(n as usize)
     }
@@ -250,9 +268,20 @@ pub fn reference(t: f64) -> (f64, f64, f64) {
 pub const PLANT_OUT: [&str; 4] = ["qd[1]", "qd[2]", "q[1]", "q[2]"];
 pub const TAU: [&str; 2] = ["tau[1]", "tau[2]"];
 pub const REF_IN: [&str; 6] = ["q_ref[1]", "q_ref[2]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]"];
-pub const OFTC_IN: [&str; 8] = ["q[1]", "q[2]", "q_ref[1]", "q_ref[2]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]"];
-pub const FIDC_IN: [&str; 10] =
-    ["qd[1]", "qd[2]", "q[1]", "q[2]", "q_ref[1]", "q_ref[2]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]"];
+pub const OFTC_IN: [&str; 8] =
+    ["q[1]", "q[2]", "q_ref[1]", "q_ref[2]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]"];
+pub const FIDC_IN: [&str; 10] = [
+    "qd[1]",
+    "qd[2]",
+    "q[1]",
+    "q[2]",
+    "q_ref[1]",
+    "q_ref[2]",
+    "qd_ref[1]",
+    "qd_ref[2]",
+    "qdd_ref[1]",
+    "qdd_ref[2]",
+];
 pub const OFTC_OUT: [&str; 6] = ["tau[1]", "tau[2]", "q_hat[1]", "q_hat[2]", "qd_hat[1]", "qd_hat[2]"];
 pub const FIDC_OUT: [&str; 2] = ["tau[1]", "tau[2]"];
 
@@ -306,12 +335,14 @@ impl Acc {
             self.sum_sq[j] += xj * xj;
             let a = xj.abs();
             // np.max propagates NaN
-            self.max_abs[j] = if a.is_nan() || self.max_abs[j].is_nan() { f64::NAN } else { self.max_abs[j].max(a) };
+            self.max_abs[j] =
+                if a.is_nan() || self.max_abs[j].is_nan() { f64::NAN } else { self.max_abs[j].max(a) };
         }
         self.n += 1;
     }
     fn rms(&self) -> Option<[f64; 2]> {
-        (self.n > 0).then(|| [(self.sum_sq[0] / self.n as f64).sqrt(), (self.sum_sq[1] / self.n as f64).sqrt()])
+        (self.n > 0)
+            .then(|| [(self.sum_sq[0] / self.n as f64).sqrt(), (self.sum_sq[1] / self.n as f64).sqrt()])
     }
     fn max(&self) -> Option<[f64; 2]> {
         (self.n > 0).then_some(self.max_abs)
@@ -350,15 +381,20 @@ impl Metrics {
 
     /// The metrics JSON object, with the keys of cosim.metrics() (+ loop_time_s, steps).
     pub fn json(&self, cfg: &Config, n: usize, wall_time: f64, loop_time: f64) -> String {
-        self.json_with(&Header {
-            controller: cfg.controller.key(),
-            label: cfg.controller.preset.set.label(),
-            plant: cfg.plant.key(),
-            scheme: cfg.scheme,
-            step: cfg.step,
-            is_oftc: cfg.is_oftc(),
-            master: "native (tools/host/src/bin/cosim.rs)",
-        }, n, wall_time, loop_time)
+        self.json_with(
+            &Header {
+                controller: cfg.controller.key(),
+                label: cfg.controller.preset.set.label(),
+                plant: cfg.plant.key(),
+                scheme: cfg.scheme,
+                step: cfg.step,
+                is_oftc: cfg.is_oftc(),
+                master: "native (tools/host/src/bin/cosim.rs)",
+            },
+            n,
+            wall_time,
+            loop_time,
+        )
     }
 
     /// The same for any run described by `h`.
@@ -438,28 +474,42 @@ pub fn set_start_values(inst: &mut Instance<'_>, values: &[StartValue]) -> Resul
             Setting::Typed(v) => {
                 let matches = matches!(
                     (v, var.var_type),
-                    (Value::Real(_), VarType::Real) | (Value::Integer(_), VarType::Integer) | (Value::Boolean(_), VarType::Boolean)
+                    (Value::Real(_), VarType::Real)
+                        | (Value::Integer(_), VarType::Integer)
+                        | (Value::Boolean(_), VarType::Boolean)
                 );
                 if !matches {
                     return Err(bad(
                         inst,
-                        format!("{origin}: {name} is {:?} in {}, the parameter set gives {} {v}", var.var_type, inst.model(), v.type_name()),
+                        format!(
+                            "{origin}: {name} is {:?} in {}, the parameter set gives {} {v}",
+                            var.var_type,
+                            inst.model(),
+                            v.type_name()
+                        ),
                     ));
                 }
                 *v
             }
             Setting::Text(text) => match var.var_type {
                 VarType::Real => {
-                    Value::Real(parse_real(text).ok_or_else(|| bad(inst, format!("{origin}: {name} is Real, not a number: {text:?}")))?)
+                    Value::Real(parse_real(text).ok_or_else(|| {
+                        bad(inst, format!("{origin}: {name} is Real, not a number: {text:?}"))
+                    })?)
                 }
                 VarType::Boolean => match text.trim().to_ascii_lowercase().as_str() {
                     "true" | "1" => Value::Boolean(true),
                     "false" | "0" => Value::Boolean(false),
-                    _ => return Err(bad(inst, format!("{origin}: {name} is Boolean, not true/false: {text:?}"))),
+                    _ => {
+                        return Err(bad(
+                            inst,
+                            format!("{origin}: {name} is Boolean, not true/false: {text:?}"),
+                        ));
+                    }
                 },
-                VarType::Integer => Value::Integer(
-                    text.trim().parse().map_err(|_| bad(inst, format!("{origin}: {name} is Integer, not an integer: {text:?}")))?,
-                ),
+                VarType::Integer => Value::Integer(text.trim().parse().map_err(|_| {
+                    bad(inst, format!("{origin}: {name} is Integer, not an integer: {text:?}"))
+                })?),
                 other => return Err(bad(inst, format!("{origin}: cannot set {other:?} variable {name:?}"))),
             },
         };
@@ -483,7 +533,13 @@ fn parse_real(s: &str) -> Option<f64> {
 }
 
 fn bad(inst: &Instance<'_>, detail: String) -> Error {
-    Error { model: inst.model().to_string(), function: "set", status: Status::Error as RawStatus, detail, messages: vec![] }
+    Error {
+        model: inst.model().to_string(),
+        function: "set",
+        status: Status::Error as RawStatus,
+        detail,
+        messages: vec![],
+    }
 }
 
 /// A JSON string literal.
@@ -512,7 +568,13 @@ pub fn fmu_path(dir: &Path, model: &str) -> PathBuf {
 /// Runs the closed loop of `cfg`, streaming every row to `sink`.
 pub fn run(cfg: &Config, sink: &mut impl Sink) -> Result<Outcome, Failure> {
     let usage = |detail: String| Failure {
-        error: Error { model: "cosim".into(), function: "load", status: Status::Error as RawStatus, detail, messages: vec![] },
+        error: Error {
+            model: "cosim".into(),
+            function: "load",
+            status: Status::Error as RawStatus,
+            detail,
+            messages: vec![],
+        },
         time: cfg.start,
         rows_done: 0,
     };
@@ -730,7 +792,9 @@ impl<W: std::io::Write> Sink for RawSink<W> {
         let nan = f64::NAN;
         let [t1, t2] = row.tau.unwrap_or([nan, nan]);
         let h = row.hat.unwrap_or([nan; 4]);
-        let values = [row.t, r[2], r[3], r[0], r[1], r[4], r[5], r[6], r[7], r[8], r[9], t1, t2, h[0], h[1], h[2], h[3]];
+        let values = [
+            row.t, r[2], r[3], r[0], r[1], r[4], r[5], r[6], r[7], r[8], r[9], t1, t2, h[0], h[1], h[2], h[3],
+        ];
         let mut bytes = [0u8; 17 * 8];
         for (chunk, x) in bytes.chunks_exact_mut(8).zip(&values[..self.cols]) {
             chunk.copy_from_slice(&x.to_le_bytes());
@@ -748,7 +812,9 @@ impl Sink for CsvSink {
         let nan = f64::NAN; // written as an empty field
         let [t1, t2] = row.tau.unwrap_or([nan, nan]);
         let h = row.hat.unwrap_or([nan; 4]);
-        self.batch.push([row.t, r[2], r[3], r[0], r[1], r[4], r[5], r[6], r[7], r[8], r[9], t1, t2, h[0], h[1], h[2], h[3]]);
+        self.batch.push([
+            row.t, r[2], r[3], r[0], r[1], r[4], r[5], r[6], r[7], r[8], r[9], t1, t2, h[0], h[1], h[2], h[3],
+        ]);
         if self.batch.len() == CSV_BATCH {
             self.send();
         }
@@ -765,7 +831,11 @@ mod tests {
         let set = ParameterSet {
             name: "x".into(),
             description: "X: test".into(),
-            parameters: vec![p("law", Value::Integer(0)), p("Kp[1]", Value::Real(100.0)), p("Kp[2]", Value::Real(100.0))],
+            parameters: vec![
+                p("law", Value::Integer(0)),
+                p("Kp[1]", Value::Real(100.0)),
+                p("Kp[2]", Value::Real(100.0)),
+            ],
         };
         let preset = Preset { model: "OftcController".into(), path: "x.ssv".into(), set };
         let mut c = Component::new(&preset);
@@ -778,19 +848,25 @@ mod tests {
         let c = component(&[("Kp", "[120, 110]"), ("epsilon", "0.02"), ("law", "1")]);
         let got: Vec<(String, Setting)> = c.start_values().into_iter().map(|s| (s.name, s.value)).collect();
         let text = |s: &str| Setting::Text(s.into());
-        assert_eq!(got, [
-            ("law".into(), text("1")),
-            ("Kp[1]".into(), text("120")),
-            ("Kp[2]".into(), text("110")),
-            ("epsilon".into(), text("0.02")),
-        ]);
+        assert_eq!(
+            got,
+            [
+                ("law".into(), text("1")),
+                ("Kp[1]".into(), text("120")),
+                ("Kp[2]".into(), text("110")),
+                ("epsilon".into(), text("0.02")),
+            ]
+        );
     }
 
     #[test]
     fn the_paper_configuration() {
         let presets = Presets::load(Path::new(crate::ssp::DEFAULT_PRESET_DIR)).unwrap();
         let cfg = Config::paper(&presets, "oftc_friction", "target/fmu").unwrap();
-        assert_eq!((cfg.controller.model(), cfg.plant.key(), cfg.is_oftc()), ("OftcController", "nominal", true));
+        assert_eq!(
+            (cfg.controller.model(), cfg.plant.key(), cfg.is_oftc()),
+            ("OftcController", "nominal", true)
+        );
         assert_eq!(cfg.controller.preset.set.label(), "OFTC + HGO + observer friction");
         assert_eq!(cfg.steps(), Ok(200_000));
         assert!(Config::paper(&presets, "nominal", "target/fmu").is_err());

@@ -82,8 +82,13 @@ fn parse_value(type_name: &str, text: &str) -> Result<Value, String> {
     let t = text.trim();
     match type_name {
         // xs:double: also INF, -INF, NaN
-        "Real" => t.parse::<f64>().map(Value::Real).map_err(|_| format!("Real value {text:?} is not a number")),
-        "Integer" => t.parse::<i32>().map(Value::Integer).map_err(|_| format!("Integer value {text:?} is not a 32-bit integer")),
+        "Real" => {
+            t.parse::<f64>().map(Value::Real).map_err(|_| format!("Real value {text:?} is not a number"))
+        }
+        "Integer" => t
+            .parse::<i32>()
+            .map(Value::Integer)
+            .map_err(|_| format!("Integer value {text:?} is not a 32-bit integer")),
         "Boolean" => match t {
             "true" | "1" => Ok(Value::Boolean(true)),
             "false" | "0" => Ok(Value::Boolean(false)),
@@ -101,7 +106,8 @@ impl ParameterSet {
         // the ssv:Parameter being read: its name and, once seen, its value
         let mut current: Option<(String, Option<Value>)> = None;
         loop {
-            let event = reader.read_event().map_err(|e| format!("at byte {}: {e}", reader.error_position()))?;
+            let event =
+                reader.read_event().map_err(|e| format!("at byte {}: {e}", reader.error_position()))?;
             let (e, empty) = match &event {
                 Event::Start(e) => (e, false),
                 Event::Empty(e) => (e, true),
@@ -110,8 +116,12 @@ impl ParameterSet {
                     let local: &str = local.as_ref();
                     if local == "Parameter" {
                         let (name, value) = current.take().ok_or("unbalanced ssv:Parameter")?;
-                        let value = value.ok_or_else(|| format!("parameter {name:?} has no value element"))?;
-                        set.as_mut().ok_or("ssv:Parameter outside ssv:ParameterSet")?.parameters.push(Parameter { name, value });
+                        let value =
+                            value.ok_or_else(|| format!("parameter {name:?} has no value element"))?;
+                        set.as_mut()
+                            .ok_or("ssv:Parameter outside ssv:ParameterSet")?
+                            .parameters
+                            .push(Parameter { name, value });
                     }
                     continue;
                 }
@@ -146,8 +156,10 @@ impl ParameterSet {
                         if value.is_some() {
                             return Err(format!("parameter {name:?} has two value elements"));
                         }
-                        let text = attribute(e, "value")?.ok_or_else(|| format!("parameter {name:?}: ssv:{local} without value"))?;
-                        *value = Some(parse_value(&local, &text).map_err(|m| format!("parameter {name:?}: {m}"))?);
+                        let text = attribute(e, "value")?
+                            .ok_or_else(|| format!("parameter {name:?}: ssv:{local} without value"))?;
+                        *value =
+                            Some(parse_value(&local, &text).map_err(|m| format!("parameter {name:?}: {m}"))?);
                     }
                 }
                 _ => {}
@@ -219,8 +231,11 @@ impl Presets {
         // absolute and without `..`, for the paths errors show
         let dir = &dir.canonicalize().map_err(|e| format!("presets folder {}: {e}", dir.display()))?;
         let io = |e: std::io::Error| format!("{}: {e}", dir.display());
-        let mut crates: Vec<PathBuf> =
-            std::fs::read_dir(dir).map_err(io)?.map(|e| e.map(|e| e.path())).collect::<Result<_, _>>().map_err(io)?;
+        let mut crates: Vec<PathBuf> = std::fs::read_dir(dir)
+            .map_err(io)?
+            .map(|e| e.map(|e| e.path()))
+            .collect::<Result<_, _>>()
+            .map_err(io)?;
         crates.sort();
         let mut presets = Presets::default();
         for c in crates {
@@ -232,7 +247,12 @@ impl Presets {
             for path in ssv_files(&folder).map_err(|e| format!("{}: {e}", folder.display()))? {
                 let set = ParameterSet::read(&path)?;
                 if let Some(other) = presets.get(&set.name) {
-                    return Err(format!("preset {:?} is defined twice: {} and {}", set.name, other.path.display(), path.display()));
+                    return Err(format!(
+                        "preset {:?} is defined twice: {} and {}",
+                        set.name,
+                        other.path.display(),
+                        path.display()
+                    ));
                 }
                 presets.presets.push(Preset { model: model.clone(), path, set });
             }
@@ -250,11 +270,18 @@ impl Presets {
     /// The preset `key` of one of `models` (`what` names the role in errors).
     pub fn find(&self, key: &str, models: &[&str], what: &str) -> Result<&Preset, String> {
         let keys = || {
-            self.presets.iter().filter(|p| models.contains(&p.model.as_str())).map(|p| format!("{:?}", p.key())).collect::<Vec<_>>().join(", ")
+            self.presets
+                .iter()
+                .filter(|p| models.contains(&p.model.as_str()))
+                .map(|p| format!("{:?}", p.key()))
+                .collect::<Vec<_>>()
+                .join(", ")
         };
         match self.get(key) {
             Some(p) if models.contains(&p.model.as_str()) => Ok(p),
-            Some(p) => Err(format!("preset {key:?} is for {}, not a {what} ({what} presets: {})", p.model, keys())),
+            Some(p) => {
+                Err(format!("preset {key:?} is for {}, not a {what} ({what} presets: {})", p.model, keys()))
+            }
             None => Err(format!("unknown {what} preset {key:?} ({what} presets: {})", keys())),
         }
     }
@@ -279,7 +306,10 @@ mod tests {
         assert_eq!(s.name, "a & b");
         assert_eq!(s.label(), "Short");
         let got: Vec<(&str, Value)> = s.parameters.iter().map(|p| (p.name.as_str(), p.value)).collect();
-        assert_eq!(got, [("law", Value::Integer(1)), ("Kp[1]", Value::Real(-2.5e-3)), ("flag", Value::Boolean(true))]);
+        assert_eq!(
+            got,
+            [("law", Value::Integer(1)), ("Kp[1]", Value::Real(-2.5e-3)), ("flag", Value::Boolean(true))]
+        );
     }
 
     #[test]
@@ -313,7 +343,9 @@ mod tests {
         ] {
             assert_eq!(p.get(key).map(|p| p.model.as_str()), Some(model), "{key}");
         }
-        assert!(p.find("nominal", &["OftcController"], "controller").unwrap_err().contains("is for TwoLinkArm"));
+        assert!(
+            p.find("nominal", &["OftcController"], "controller").unwrap_err().contains("is for TwoLinkArm")
+        );
         assert!(p.find("nope", &["TwoLinkArm"], "plant").unwrap_err().contains("\"disturbance x5\""));
     }
 }

@@ -90,14 +90,17 @@ pub fn connections_by_name(components: &[ComponentSpec]) -> Result<Vec<Connectio
     for c in components {
         for input in c.connectors.iter().filter(|k| k.kind == "input") {
             let provides = |o: &ComponentSpec, name: &str| {
-                o.connectors.iter().any(|k| k.kind == "output" && k.name == name && k.type_name == input.type_name)
+                o.connectors
+                    .iter()
+                    .any(|k| k.kind == "output" && k.name == name && k.type_name == input.type_name)
             };
             let meas = measured(&input.name);
             let others = || components.iter().filter(|o| o.name != c.name);
-            let (source_name, sources): (String, Vec<&ComponentSpec>) = match others().filter(|o| provides(o, &meas)).collect::<Vec<_>>() {
-                m if !m.is_empty() => (meas, m),
-                _ => (input.name.clone(), others().filter(|o| provides(o, &input.name)).collect()),
-            };
+            let (source_name, sources): (String, Vec<&ComponentSpec>) =
+                match others().filter(|o| provides(o, &meas)).collect::<Vec<_>>() {
+                    m if !m.is_empty() => (meas, m),
+                    _ => (input.name.clone(), others().filter(|o| provides(o, &input.name)).collect()),
+                };
             match sources.as_slice() {
                 [s] => out.push((s.name.to_string(), source_name, c.name.to_string(), input.name.clone())),
                 [] => return Err(format!("{}.{}: no output of that name to connect", c.name, input.name)),
@@ -124,23 +127,39 @@ fn end(w: &mut W, name: &str) {
 }
 
 /// The text of `SystemStructure.ssd`.
-pub fn system_structure(name: &str, description: &str, components: &[ComponentSpec], connections: &[Connection], stop: f64) -> String {
+pub fn system_structure(
+    name: &str,
+    description: &str,
+    components: &[ComponentSpec],
+    connections: &[Connection],
+    stop: f64,
+) -> String {
     let mut w = Writer::new_with_indent(Vec::new(), b' ', 2);
     w.write_event(Event::Decl(BytesDecl::new("1.0", Some("UTF-8"), None))).expect("writing to memory");
     let tool = concat!("robot_arm_host ", env!("CARGO_PKG_VERSION"));
-    start(&mut w, "ssd:SystemStructureDescription", &[
-        ("xmlns:ssc", NS_SSC),
-        ("xmlns:ssd", NS_SSD),
-        ("version", "1.0"),
-        ("name", name),
-        ("description", description),
-        ("generationTool", tool),
-    ], false);
+    start(
+        &mut w,
+        "ssd:SystemStructureDescription",
+        &[
+            ("xmlns:ssc", NS_SSC),
+            ("xmlns:ssd", NS_SSD),
+            ("version", "1.0"),
+            ("name", name),
+            ("description", description),
+            ("generationTool", tool),
+        ],
+        false,
+    );
     start(&mut w, "ssd:System", &[("name", name)], false);
     start(&mut w, "ssd:Elements", &[], false);
     for c in components {
         let source = format!("resources/{}.fmu", c.model);
-        start(&mut w, "ssd:Component", &[("name", c.name), ("type", "application/x-fmu-sharedlibrary"), ("source", &source)], false);
+        start(
+            &mut w,
+            "ssd:Component",
+            &[("name", c.name), ("type", "application/x-fmu-sharedlibrary"), ("source", &source)],
+            false,
+        );
         start(&mut w, "ssd:Connectors", &[], false);
         for k in &c.connectors {
             start(&mut w, "ssd:Connector", &[("name", &k.name), ("kind", k.kind)], false);
@@ -151,7 +170,12 @@ pub fn system_structure(name: &str, description: &str, components: &[ComponentSp
         if !c.bindings.is_empty() {
             start(&mut w, "ssd:ParameterBindings", &[], false);
             for b in &c.bindings {
-                start(&mut w, "ssd:ParameterBinding", &[("type", "application/x-ssp-parameter-set"), ("source", b)], true);
+                start(
+                    &mut w,
+                    "ssd:ParameterBinding",
+                    &[("type", "application/x-ssp-parameter-set"), ("source", b)],
+                    true,
+                );
             }
             end(&mut w, "ssd:ParameterBindings");
         }
@@ -160,7 +184,12 @@ pub fn system_structure(name: &str, description: &str, components: &[ComponentSp
     end(&mut w, "ssd:Elements");
     start(&mut w, "ssd:Connections", &[], false);
     for (se, sc, ee, ec) in connections {
-        start(&mut w, "ssd:Connection", &[("startElement", se), ("startConnector", sc), ("endElement", ee), ("endConnector", ec)], true);
+        start(
+            &mut w,
+            "ssd:Connection",
+            &[("startElement", se), ("startConnector", sc), ("endElement", ee), ("endConnector", ec)],
+            true,
+        );
     }
     end(&mut w, "ssd:Connections");
     end(&mut w, "ssd:System");
@@ -180,8 +209,18 @@ pub fn closed_loop_components<C: Model>(controller_bindings: Vec<String>) -> Vec
             connectors: connectors_of::<TrajectoryGenerator>(),
             bindings: vec![],
         },
-        ComponentSpec { name: "controller", model: C::MODEL_IDENTIFIER, connectors: connectors_of::<C>(), bindings: controller_bindings },
-        ComponentSpec { name: "arm", model: TwoLinkArm::MODEL_IDENTIFIER, connectors: connectors_of::<TwoLinkArm>(), bindings: vec![] },
+        ComponentSpec {
+            name: "controller",
+            model: C::MODEL_IDENTIFIER,
+            connectors: connectors_of::<C>(),
+            bindings: controller_bindings,
+        },
+        ComponentSpec {
+            name: "arm",
+            model: TwoLinkArm::MODEL_IDENTIFIER,
+            connectors: connectors_of::<TwoLinkArm>(),
+            bindings: vec![],
+        },
     ]
 }
 
@@ -197,10 +236,9 @@ pub fn write_closed_loop_ssp<C: Model>(
 ) -> io::Result<PathBuf> {
     let invalid = |m: String| io::Error::new(io::ErrorKind::InvalidData, m);
     let presets = read_presets(presets_dir)?;
-    let default = presets
-        .iter()
-        .find(|p| p.set.name == default_set)
-        .ok_or_else(|| invalid(format!("{}: no parameter set named {default_set:?}", presets_dir.display())))?;
+    let default = presets.iter().find(|p| p.set.name == default_set).ok_or_else(|| {
+        invalid(format!("{}: no parameter set named {default_set:?}", presets_dir.display()))
+    })?;
     let components = closed_loop_components::<C>(vec![format!("resources/{}", default.file)]);
     let connections = connections_by_name(&components).map_err(invalid)?;
     let ssd = system_structure(name, description, &components, &connections, 10.0);
@@ -215,7 +253,8 @@ pub fn write_closed_loop_ssp<C: Model>(
     let mut entries: Vec<(String, Vec<u8>)> = vec![("SystemStructure.ssd".into(), ssd.into_bytes())];
     for c in &components {
         let fmu = fmu_dir.join(format!("{}.fmu", c.model));
-        let bytes = std::fs::read(&fmu).map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", fmu.display())))?;
+        let bytes =
+            std::fs::read(&fmu).map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", fmu.display())))?;
         entries.push((format!("resources/{}.fmu", c.model), bytes));
     }
     for p in &presets {
@@ -223,7 +262,11 @@ pub fn write_closed_loop_ssp<C: Model>(
     }
     for (entry, bytes) in entries {
         // the FMUs are zips already
-        let o = if entry.ends_with(".fmu") { options.compression_method(CompressionMethod::Stored) } else { options };
+        let o = if entry.ends_with(".fmu") {
+            options.compression_method(CompressionMethod::Stored)
+        } else {
+            options
+        };
         zip.start_file(entry, o).map_err(io::Error::other)?;
         zip.write_all(&bytes)?;
     }
@@ -263,14 +306,25 @@ mod tests {
         let fidc = connections_by_name(&closed_loop_components::<FidcController>(vec![])).unwrap();
         assert_eq!(oftc.len(), 10);
         assert_eq!(fidc.len(), 12);
-        let has = |c: &[Connection], s: &str, v: &str, e: &str| c.iter().any(|(a, b, x, y)| a == s && b == v && x == e && y == v);
+        let has = |c: &[Connection], s: &str, v: &str, e: &str| {
+            c.iter().any(|(a, b, x, y)| a == s && b == v && x == e && y == v)
+        };
         let measured = |c: &[Connection], i: u32| {
-            c.iter().any(|(a, b, x, y)| a == "arm" && *b == format!("q_meas[{i}]") && x == "controller" && *y == format!("q[{i}]"))
+            c.iter().any(|(a, b, x, y)| {
+                a == "arm" && *b == format!("q_meas[{i}]") && x == "controller" && *y == format!("q[{i}]")
+            })
         };
         // the controllers read the encoder output q_meas (= q bit for bit with the arm's defaults)
-        assert!(measured(&oftc, 1) && measured(&oftc, 2) && measured(&fidc, 1) && !has(&oftc, "arm", "q[1]", "controller"));
+        assert!(
+            measured(&oftc, 1)
+                && measured(&oftc, 2)
+                && measured(&fidc, 1)
+                && !has(&oftc, "arm", "q[1]", "controller")
+        );
         assert!(has(&oftc, "controller", "tau[2]", "arm"));
-        assert!(has(&oftc, "trajectory", "qdd_ref[2]", "controller") && !has(&oftc, "arm", "qd[1]", "controller"));
+        assert!(
+            has(&oftc, "trajectory", "qdd_ref[2]", "controller") && !has(&oftc, "arm", "qd[1]", "controller")
+        );
         assert!(has(&fidc, "arm", "qd[2]", "controller"));
     }
 
@@ -280,7 +334,9 @@ mod tests {
         let conns = connections_by_name(&comps).unwrap();
         let a = system_structure("OftcArm", "d", &comps, &conns, 10.0);
         assert_eq!(a, system_structure("OftcArm", "d", &comps, &conns, 10.0));
-        assert!(a.contains(r#"<ssd:ParameterBinding type="application/x-ssp-parameter-set" source="resources/paper.ssv"/>"#));
+        assert!(a.contains(
+            r#"<ssd:ParameterBinding type="application/x-ssp-parameter-set" source="resources/paper.ssv"/>"#
+        ));
         assert!(a.contains(r#"<ssd:DefaultExperiment startTime="0.0" stopTime="10.0"/>"#));
         assert!(a.contains(r#"<ssd:Connector name="tau[1]" kind="output">"#));
     }

@@ -99,7 +99,9 @@ impl Ssd {
         let mut stack: Vec<String> = Vec::new();
         let mut seen_root = false;
         loop {
-            let event = reader.read_event().map_err(|e| format!("SystemStructure.ssd at byte {}: {e}", reader.error_position()))?;
+            let event = reader
+                .read_event()
+                .map_err(|e| format!("SystemStructure.ssd at byte {}: {e}", reader.error_position()))?;
             let (e, empty) = match &event {
                 Event::Start(e) => (e, false),
                 Event::Empty(e) => (e, true),
@@ -143,7 +145,11 @@ impl Ssd {
                 }
                 "SignalDictionaryReference" => return Err("signal dictionaries are not supported".into()),
                 "Connector" => {
-                    let c = Connector { name: need(e, "name", "Connector")?, kind: attr(e, "kind")?.unwrap_or_default(), type_name: String::new() };
+                    let c = Connector {
+                        name: need(e, "name", "Connector")?,
+                        kind: attr(e, "kind")?.unwrap_or_default(),
+                        type_name: String::new(),
+                    };
                     // connectors of the system itself (parent of Connectors is System) are ignored
                     if stack.len() >= 2 && stack[stack.len() - 2] == "Component" {
                         if let Some(comp) = ssd.components.last_mut() {
@@ -151,14 +157,20 @@ impl Ssd {
                         }
                     }
                 }
-                t @ ("Real" | "Integer" | "Boolean" | "String" | "Enumeration" | "Binary") if parent == "Connector" => {
+                t @ ("Real" | "Integer" | "Boolean" | "String" | "Enumeration" | "Binary")
+                    if parent == "Connector" =>
+                {
                     let inside_component = stack.len() >= 3 && stack[stack.len() - 3] == "Component";
-                    if let (true, Some(c)) = (inside_component, ssd.components.last_mut().and_then(|c| c.connectors.last_mut())) {
+                    if let (true, Some(c)) =
+                        (inside_component, ssd.components.last_mut().and_then(|c| c.connectors.last_mut()))
+                    {
                         c.type_name = t.to_string();
                     }
                 }
                 "ParameterBinding" => {
-                    let source = attr(e, "source")?.ok_or("ssd:ParameterBinding without source (inline ParameterValues are not supported)")?;
+                    let source = attr(e, "source")?.ok_or(
+                        "ssd:ParameterBinding without source (inline ParameterValues are not supported)",
+                    )?;
                     if attr(e, "prefix")?.is_some_and(|p| !p.is_empty()) {
                         return Err(format!("ssd:ParameterBinding {source:?}: prefix is not supported"));
                     }
@@ -174,8 +186,10 @@ impl Ssd {
                 }
                 "Connection" => {
                     let get = |k: &str| need(e, k, "Connection");
-                    let start_element = attr(e, "startElement")?.ok_or("ssd:Connection from the system's own connectors is not supported")?;
-                    let end_element = attr(e, "endElement")?.ok_or("ssd:Connection to the system's own connectors is not supported")?;
+                    let start_element = attr(e, "startElement")?
+                        .ok_or("ssd:Connection from the system's own connectors is not supported")?;
+                    let end_element = attr(e, "endElement")?
+                        .ok_or("ssd:Connection to the system's own connectors is not supported")?;
                     ssd.connections.push(Connection {
                         start_element,
                         start_connector: get("startConnector")?,
@@ -185,7 +199,13 @@ impl Ssd {
                 }
                 "DefaultExperiment" if parent == "SystemStructureDescription" => {
                     let num = |k: &str| -> Result<Option<f64>, String> {
-                        attr(e, k)?.map(|s| s.trim().parse::<f64>().map_err(|_| format!("DefaultExperiment {k}={s:?} is not a number"))).transpose()
+                        attr(e, k)?
+                            .map(|s| {
+                                s.trim()
+                                    .parse::<f64>()
+                                    .map_err(|_| format!("DefaultExperiment {k}={s:?} is not a number"))
+                            })
+                            .transpose()
                     };
                     ssd.start = num("startTime")?;
                     ssd.stop = num("stopTime")?;
@@ -254,10 +274,13 @@ impl Archive {
     pub fn open(path: &Path) -> Result<Archive, String> {
         let what = path.display();
         let file = std::fs::File::open(path).map_err(|e| format!("{what}: {e}"))?;
-        let mut zip = zip::ZipArchive::new(file).map_err(|e| format!("{what}: not a readable zip archive (truncated or corrupt?): {e}"))?;
+        let mut zip = zip::ZipArchive::new(file)
+            .map_err(|e| format!("{what}: not a readable zip archive (truncated or corrupt?): {e}"))?;
         let archive = Archive { dir: temp_dir().map_err(|e| format!("temporary folder: {e}"))? };
         for i in 0..zip.len() {
-            let mut entry = zip.by_index(i).map_err(|e| format!("{what}: entry {i}: {e} (truncated or corrupt archive?)"))?;
+            let mut entry = zip
+                .by_index(i)
+                .map_err(|e| format!("{what}: entry {i}: {e} (truncated or corrupt archive?)"))?;
             let name = entry.name().map_err(|e| format!("{what}: entry {i}: {e}"))?.into_owned();
             let rel = contained(&name).ok_or_else(|| format!("{what}: entry {name:?} would be written outside the archive's folder (zip slip); refusing it"))?;
             let target = archive.dir.join(&rel);
@@ -269,20 +292,23 @@ impl Archive {
                 std::fs::create_dir_all(parent).map_err(|e| format!("{}: {e}", parent.display()))?;
             }
             let mut out = std::fs::File::create(&target).map_err(|e| format!("{}: {e}", target.display()))?;
-            std::io::copy(&mut entry, &mut out).map_err(|e| format!("{what}: entry {name:?}: {e} (truncated or corrupt archive?)"))?;
+            std::io::copy(&mut entry, &mut out)
+                .map_err(|e| format!("{what}: entry {name:?}: {e} (truncated or corrupt archive?)"))?;
         }
         Ok(archive)
     }
 
     pub fn ssd(&self) -> Result<Ssd, String> {
         let p = self.dir.join("SystemStructure.ssd");
-        let xml = std::fs::read_to_string(&p).map_err(|e| format!("SystemStructure.ssd: {e} (not an SSP?)"))?;
+        let xml =
+            std::fs::read_to_string(&p).map_err(|e| format!("SystemStructure.ssd: {e} (not an SSP?)"))?;
         Ssd::parse(&xml)
     }
 
     /// A file named by the `.ssd` (`source` attributes), inside the archive.
     pub fn file(&self, source: &str, what: &str) -> Result<PathBuf, String> {
-        let rel = contained(source).ok_or_else(|| format!("{what}: source {source:?} is not a path inside the SSP"))?;
+        let rel = contained(source)
+            .ok_or_else(|| format!("{what}: source {source:?} is not a path inside the SSP"))?;
         let p = self.dir.join(rel);
         if !p.is_file() {
             return Err(format!("{what}: {source} is not in the SSP"));
@@ -295,8 +321,10 @@ impl Archive {
         let mut out = Vec::new();
         let mut dirs = vec![self.dir.clone()];
         while let Some(d) = dirs.pop() {
-            let mut entries: Vec<PathBuf> =
-                std::fs::read_dir(&d).map_err(|e| e.to_string())?.filter_map(|e| e.ok().map(|e| e.path())).collect();
+            let mut entries: Vec<PathBuf> = std::fs::read_dir(&d)
+                .map_err(|e| e.to_string())?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .collect();
             entries.sort();
             for p in entries {
                 if p.is_dir() {
@@ -326,7 +354,10 @@ fn topological(n: usize, edges: &[(usize, usize)], allowed: &[bool]) -> Vec<usiz
         if rest.is_empty() {
             return order;
         }
-        let ready = rest.iter().copied().find(|&i| edges.iter().all(|&(a, b)| b != i || a == i || !allowed[a] || placed[a]));
+        let ready = rest
+            .iter()
+            .copied()
+            .find(|&i| edges.iter().all(|&(a, b)| b != i || a == i || !allowed[a] || placed[a]));
         let pick = ready.unwrap_or(rest[0]);
         placed[pick] = true;
         order.push(pick);
@@ -517,7 +548,8 @@ pub fn run_ssp(path: &Path, opts: &Options, csv: Option<&mut dyn Write>) -> Resu
         let fmu = Fmu::load(&file).map_err(|e| inv(format!("{what}: {e}")))?;
         fmus.push(fmu);
     }
-    let index: HashMap<&str, usize> = ssd.components.iter().enumerate().map(|(i, c)| (c.name.as_str(), i)).collect();
+    let index: HashMap<&str, usize> =
+        ssd.components.iter().enumerate().map(|(i, c)| (c.name.as_str(), i)).collect();
 
     // connectors against the model descriptions
     for (c, fmu) in ssd.components.iter().zip(&fmus) {
@@ -526,7 +558,10 @@ pub fn run_ssp(path: &Path, opts: &Options, csv: Option<&mut dyn Write>) -> Resu
             let v = fmu.description.variable(&k.name).ok_or_else(|| {
                 inv(format!("component {:?}: connector {:?} is not a variable of {model}", c.name, k.name))
             })?;
-            if !k.kind.is_empty() && k.kind != v.causality && !(k.kind == "parameter" && v.causality == "parameter") {
+            if !k.kind.is_empty()
+                && k.kind != v.causality
+                && !(k.kind == "parameter" && v.causality == "parameter")
+            {
                 return Err(inv(format!(
                     "component {:?}: connector {:?} has kind {:?}, but {model} declares it with causality {:?}",
                     c.name, k.name, k.kind, v.causality
@@ -535,7 +570,10 @@ pub fn run_ssp(path: &Path, opts: &Options, csv: Option<&mut dyn Write>) -> Resu
             if !k.type_name.is_empty() && k.type_name != var_type_name(v.var_type) {
                 return Err(inv(format!(
                     "component {:?}: connector {:?} is ssc:{} in the .ssd, but {model} declares it {}",
-                    c.name, k.name, k.type_name, var_type_name(v.var_type)
+                    c.name,
+                    k.name,
+                    k.type_name,
+                    var_type_name(v.var_type)
                 )));
             }
         }
@@ -549,28 +587,46 @@ pub fn run_ssp(path: &Path, opts: &Options, csv: Option<&mut dyn Write>) -> Resu
             con.start_element, con.start_connector, con.end_element, con.end_connector
         );
         let end_of = |element: &str, connector: &str, kind: &str| -> Result<(usize, VarType), SysError> {
-            let &i = index.get(element).ok_or_else(|| inv(format!("{what}: no component named {element:?}")))?;
+            let &i =
+                index.get(element).ok_or_else(|| inv(format!("{what}: no component named {element:?}")))?;
             let c = &ssd.components[i];
             if !c.connectors.iter().any(|k| k.name == connector) {
-                let hint = if fmus[i].description.variable(connector).is_some() { "" } else { " (nor a variable of its FMU)" };
+                let hint = if fmus[i].description.variable(connector).is_some() {
+                    ""
+                } else {
+                    " (nor a variable of its FMU)"
+                };
                 return Err(inv(format!("{what}: {element:?} has no connector {connector:?}{hint}")));
             }
-            let v = fmus[i].description.variable(connector).ok_or_else(|| inv(format!("{what}: no variable {connector:?}")))?;
+            let v = fmus[i]
+                .description
+                .variable(connector)
+                .ok_or_else(|| inv(format!("{what}: no variable {connector:?}")))?;
             if v.causality != kind {
-                return Err(inv(format!("{what}: {element}.{connector} is an {}, not an {kind}", v.causality)));
+                return Err(inv(format!(
+                    "{what}: {element}.{connector} is an {}, not an {kind}",
+                    v.causality
+                )));
             }
             Ok((i, v.var_type))
         };
         let (a, ta) = end_of(&con.start_element, &con.start_connector, "output")?;
         let (b, tb) = end_of(&con.end_element, &con.end_connector, "input")?;
         if ta != tb {
-            return Err(inv(format!("{what}: type mismatch ({} output to {} input)", var_type_name(ta), var_type_name(tb))));
+            return Err(inv(format!(
+                "{what}: type mismatch ({} output to {} input)",
+                var_type_name(ta),
+                var_type_name(tb)
+            )));
         }
         if matches!(ta, VarType::String) {
             return Err(inv(format!("{what}: String connections are not supported")));
         }
         if links.iter().any(|(_, _, d, dp)| *d == b && *dp == con.end_connector) {
-            return Err(inv(format!("{what}: {}.{} has two incoming connections", con.end_element, con.end_connector)));
+            return Err(inv(format!(
+                "{what}: {}.{} has two incoming connections",
+                con.end_element, con.end_connector
+            )));
         }
         links.push((a, con.start_connector.clone(), b, con.end_connector.clone()));
     }
@@ -598,7 +654,12 @@ pub fn run_ssp(path: &Path, opts: &Options, csv: Option<&mut dyn Write>) -> Resu
                 let Some(o) = out.checked_sub(1).and_then(|i| vars.get(i)) else { continue };
                 let inputs: Vec<&str> = match deps {
                     None => vars.iter().filter(|v| v.causality == "input").map(|v| v.name.as_str()).collect(),
-                    Some(d) => d.iter().filter_map(|&j| j.checked_sub(1).and_then(|j| vars.get(j))).filter(|v| v.causality == "input").map(|v| v.name.as_str()).collect(),
+                    Some(d) => d
+                        .iter()
+                        .filter_map(|&j| j.checked_sub(1).and_then(|j| vars.get(j)))
+                        .filter(|v| v.causality == "input")
+                        .map(|v| v.name.as_str())
+                        .collect(),
                 };
                 for i in inputs {
                     let x = node(c, i, &mut names);
@@ -609,7 +670,10 @@ pub fn run_ssp(path: &Path, opts: &Options, csv: Option<&mut dyn Write>) -> Resu
         }
         if let Some(cycle) = find_cycle(names.len(), &edges) {
             let path: Vec<&str> = cycle.iter().chain(cycle.first()).map(|&i| names[i].as_str()).collect();
-            return Err(inv(format!("algebraic loop through outputs with direct feed-through: {}", path.join(" -> "))));
+            return Err(inv(format!(
+                "algebraic loop through outputs with direct feed-through: {}",
+                path.join(" -> ")
+            )));
         }
     }
 
@@ -635,7 +699,8 @@ pub fn run_ssp(path: &Path, opts: &Options, csv: Option<&mut dyn Write>) -> Resu
         let s = slot_of(*a, ap).expect("outputs are declared connectors");
         inputs[*b].push((Port { vr: v.value_reference, t: v.var_type }, s));
     }
-    let outputs: Vec<Vec<usize>> = (0..n_comp).map(|c| (0..slots.len()).filter(|&s| slots[s].0 == c).collect()).collect();
+    let outputs: Vec<Vec<usize>> =
+        (0..n_comp).map(|c| (0..slots.len()).filter(|&s| slots[s].0 == c).collect()).collect();
 
     // parameters: bindings, --parameter-set, --set
     let mut values: Vec<Vec<StartValue>> = vec![Vec::new(); n_comp];
@@ -645,14 +710,18 @@ pub fn run_ssp(path: &Path, opts: &Options, csv: Option<&mut dyn Write>) -> Resu
         let p = archive.file(source, what).map_err(inv)?;
         ParameterSet::read(&p).map_err(|e| inv(format!("{what}: {e}")))
     };
-    let push = |values: &mut Vec<StartValue>, name: &str, value: Setting, origin: &str| match values.iter_mut().find(|s| s.name == name) {
+    let push = |values: &mut Vec<StartValue>, name: &str, value: Setting, origin: &str| match values
+        .iter_mut()
+        .find(|s| s.name == name)
+    {
         Some(slot) => {
             slot.value = value;
             slot.origin = origin.to_string();
         }
         None => values.push(StartValue { name: name.to_string(), value, origin: origin.to_string() }),
     };
-    let all_sets = if opts.parameter_sets.is_empty() { Vec::new() } else { archive.parameter_sets().map_err(inv)? };
+    let all_sets =
+        if opts.parameter_sets.is_empty() { Vec::new() } else { archive.parameter_sets().map_err(inv)? };
     let mut replaced = vec![None::<ParameterSet>; n_comp];
     for name in &opts.parameter_sets {
         let found: Vec<&(String, ParameterSet)> = all_sets.iter().filter(|(_, s)| &s.name == name).collect();
@@ -660,12 +729,19 @@ pub fn run_ssp(path: &Path, opts: &Options, csv: Option<&mut dyn Write>) -> Resu
             [one] => *one,
             [] => {
                 let names: Vec<String> = all_sets.iter().map(|(_, s)| format!("{:?}", s.name)).collect();
-                return Err(inv(format!("--parameter-set {name:?}: no such parameter set in the SSP (it has {})", names.join(", "))));
+                return Err(inv(format!(
+                    "--parameter-set {name:?}: no such parameter set in the SSP (it has {})",
+                    names.join(", ")
+                )));
             }
             _ => return Err(inv(format!("--parameter-set {name:?}: more than one .ssv has that name"))),
         };
         let fits: Vec<usize> = (0..n_comp)
-            .filter(|&i| set.parameters.iter().all(|p| fmus[i].description.variable(&p.name).is_some_and(|v| v.causality == "parameter")))
+            .filter(|&i| {
+                set.parameters.iter().all(|p| {
+                    fmus[i].description.variable(&p.name).is_some_and(|v| v.causality == "parameter")
+                })
+            })
             .collect();
         let &[c] = fits.as_slice() else {
             return Err(inv(format!(
@@ -678,14 +754,21 @@ pub fn run_ssp(path: &Path, opts: &Options, csv: Option<&mut dyn Write>) -> Resu
     for source in &ssd.system_bindings {
         let set = read_set(source, "system parameter binding")?;
         for p in &set.parameters {
-            let (comp, var) = p.name.split_once('.').ok_or_else(|| inv(format!("{source}: parameter {:?} is not COMPONENT.NAME", p.name)))?;
-            let &i = index.get(comp).ok_or_else(|| inv(format!("{source}: no component {comp:?} for {:?}", p.name)))?;
+            let (comp, var) = p
+                .name
+                .split_once('.')
+                .ok_or_else(|| inv(format!("{source}: parameter {:?} is not COMPONENT.NAME", p.name)))?;
+            let &i = index
+                .get(comp)
+                .ok_or_else(|| inv(format!("{source}: no component {comp:?} for {:?}", p.name)))?;
             if replaced[i].is_none() {
                 push(&mut values[i], var, Setting::Typed(p.value), source);
             }
         }
         for &i in index.values() {
-            if replaced[i].is_none() && set.parameters.iter().any(|p| p.name.starts_with(&format!("{}.", ssd.components[i].name))) {
+            if replaced[i].is_none()
+                && set.parameters.iter().any(|p| p.name.starts_with(&format!("{}.", ssd.components[i].name)))
+            {
                 applied[i].push(set.name.clone());
                 labels[i].push(set.label().to_string());
             }
@@ -694,7 +777,12 @@ pub fn run_ssp(path: &Path, opts: &Options, csv: Option<&mut dyn Write>) -> Resu
     for (i, c) in ssd.components.iter().enumerate() {
         if let Some(set) = &replaced[i] {
             for p in &set.parameters {
-                push(&mut values[i], &p.name, Setting::Typed(p.value), &format!("--parameter-set {}", set.name));
+                push(
+                    &mut values[i],
+                    &p.name,
+                    Setting::Typed(p.value),
+                    &format!("--parameter-set {}", set.name),
+                );
             }
             applied[i].push(set.name.clone());
             labels[i].push(set.label().to_string());
@@ -712,11 +800,17 @@ pub fn run_ssp(path: &Path, opts: &Options, csv: Option<&mut dyn Write>) -> Resu
     for (comp, var, text) in &opts.sets {
         let &i = index.get(comp.as_str()).ok_or_else(|| {
             let names: Vec<&str> = ssd.components.iter().map(|c| c.name.as_str()).collect();
-            inv(format!("--set {comp}.{var}={text}: no component {comp:?} (components: {})", names.join(", ")))
+            inv(format!(
+                "--set {comp}.{var}={text}: no component {comp:?} (components: {})",
+                names.join(", ")
+            ))
         })?;
         for (name, t) in runner::expand(var, text) {
             if fmus[i].description.variable(&name).is_none() {
-                return Err(inv(format!("--set {comp}.{var}={text}: {} has no variable {name:?}", fmus[i].model_identifier())));
+                return Err(inv(format!(
+                    "--set {comp}.{var}={text}: {} has no variable {name:?}",
+                    fmus[i].model_identifier()
+                )));
             }
             push(&mut values[i], &name, Setting::Text(t), &format!("--set {comp}.{var}={text}"));
         }
@@ -724,14 +818,19 @@ pub fn run_ssp(path: &Path, opts: &Options, csv: Option<&mut dyn Write>) -> Resu
 
     // time grid
     let start = opts.start.or(ssd.start).unwrap_or(0.0);
-    let stop = opts.stop.or(ssd.stop).ok_or_else(|| inv("no stop time: give --stop (the SSP has no DefaultExperiment stopTime)".into()))?;
+    let stop = opts
+        .stop
+        .or(ssd.stop)
+        .ok_or_else(|| inv("no stop time: give --stop (the SSP has no DefaultExperiment stopTime)".into()))?;
     let step = match opts.step {
         Some(h) => h,
         None => fmus
             .iter()
             .filter_map(|f| f.description.default_step)
             .fold(None, |m: Option<f64>, h| Some(m.map_or(h, |m| m.min(h))))
-            .ok_or_else(|| inv("no step size: give --step (no FMU has a DefaultExperiment stepSize)".into()))?,
+            .ok_or_else(|| {
+                inv("no step size: give --step (no FMU has a DefaultExperiment stepSize)".into())
+            })?,
     };
     let grid = runner::Grid { start, stop, step };
     let n = grid.steps().map_err(inv)?;
@@ -756,7 +855,12 @@ pub fn run_ssp(path: &Path, opts: &Options, csv: Option<&mut dyn Write>) -> Resu
         };
         let model = fmus[controller].model_identifier().to_string();
         let hat = if model == "OftcController" {
-            Some([s(controller, "q_hat[1]")?, s(controller, "q_hat[2]")?, s(controller, "qd_hat[1]")?, s(controller, "qd_hat[2]")?])
+            Some([
+                s(controller, "q_hat[1]")?,
+                s(controller, "q_hat[2]")?,
+                s(controller, "qd_hat[1]")?,
+                s(controller, "qd_hat[2]")?,
+            ])
         } else {
             None
         };
@@ -926,16 +1030,22 @@ pub fn run_ssp(path: &Path, opts: &Options, csv: Option<&mut dyn Write>) -> Resu
     drop(fmus);
     let wall_time = wall0.elapsed().as_secs_f64();
     let metrics = arm_system.as_ref().map(|a| {
-        let plant = if applied[a.arm].is_empty() { "(FMU defaults)".to_string() } else { applied[a.arm].join("+") };
-        metrics.json_with(&runner::Header {
-            controller: &a.controller_key,
-            label: &a.label,
-            plant: &plant,
-            scheme,
-            step,
-            is_oftc: a.controller_model == "OftcController",
-            master: "native SSP runner (tools/host/src/system.rs)",
-        }, n, wall_time, loop_time)
+        let plant =
+            if applied[a.arm].is_empty() { "(FMU defaults)".to_string() } else { applied[a.arm].join("+") };
+        metrics.json_with(
+            &runner::Header {
+                controller: &a.controller_key,
+                label: &a.label,
+                plant: &plant,
+                scheme,
+                step,
+                is_oftc: a.controller_model == "OftcController",
+                master: "native SSP runner (tools/host/src/system.rs)",
+            },
+            n,
+            wall_time,
+            loop_time,
+        )
     });
     Ok(SysOutcome {
         steps: n,
@@ -1007,10 +1117,17 @@ mod tests {
         let s = Ssd::parse(SSD).unwrap();
         assert_eq!(s.components.len(), 2);
         assert_eq!(s.components[0].bindings, ["resources/p.ssv"]);
-        assert_eq!(s.components[1].connectors[0], Connector { name: "u".into(), kind: "input".into(), type_name: "Integer".into() });
+        assert_eq!(
+            s.components[1].connectors[0],
+            Connector { name: "u".into(), kind: "input".into(), type_name: "Integer".into() }
+        );
         assert_eq!(s.connections[0].end_connector, "u");
         assert_eq!((s.start, s.stop), (Some(0.0), Some(2.5)));
-        assert!(Ssd::parse(&SSD.replace(r#"version="1.0" name="S""#, r#"version="2.0" name="S""#)).unwrap_err().contains("SSP 1.0"));
+        assert!(
+            Ssd::parse(&SSD.replace(r#"version="1.0" name="S""#, r#"version="2.0" name="S""#))
+                .unwrap_err()
+                .contains("SSP 1.0")
+        );
         assert!(Ssd::parse(&SSD[..SSD.len() / 2]).is_err() || Ssd::parse(&SSD[..SSD.len() / 2]).is_ok());
     }
 }

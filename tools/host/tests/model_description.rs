@@ -9,8 +9,8 @@ use quick_xml::Reader;
 use quick_xml::escape::unescape;
 use quick_xml::events::Event;
 use robot_arm_fmu::fmi::model::{Access, Causality, Model, Start, value_reference, with_start_values};
-use robot_arm_host::model_description::model_description;
 use robot_arm_fmu::models::{FidcController, OftcController, TrajectoryGenerator, TwoLinkArm};
+use robot_arm_host::model_description::model_description;
 
 type Attributes = BTreeMap<String, String>;
 
@@ -45,7 +45,9 @@ fn check_declaration<M: Model>() {
     for (i, v) in vars.iter().enumerate() {
         assert!(!v.description.is_empty(), "{} has no description", v.name);
         match v.causality {
-            Causality::Output | Causality::Local => assert!(v.start.is_none(), "output {} must be calculated", v.name),
+            Causality::Output | Causality::Local => {
+                assert!(v.start.is_none(), "output {} must be calculated", v.name)
+            }
             _ => assert!(v.start.is_some(), "{} needs a start value", v.name),
         }
         if let Some(Start::Real(x)) = v.start {
@@ -54,14 +56,21 @@ fn check_declaration<M: Model>() {
         // The accessors read back what the start value put there.
         match (&v.access, v.start) {
             (Access::Real { get, .. }, Some(Start::Real(x))) => assert_eq!(get(&model), x, "{}", v.name),
-            (Access::Integer { get, .. }, Some(Start::Integer(x))) => assert_eq!(get(&model), x, "{}", v.name),
-            (Access::Boolean { get, .. }, Some(Start::Boolean(b))) => assert_eq!(get(&model), b, "{}", v.name),
+            (Access::Integer { get, .. }, Some(Start::Integer(x))) => {
+                assert_eq!(get(&model), x, "{}", v.name)
+            }
+            (Access::Boolean { get, .. }, Some(Start::Boolean(b))) => {
+                assert_eq!(get(&model), b, "{}", v.name)
+            }
             _ => {}
         }
         let unique: HashSet<&&str> = v.initial_dependencies.iter().collect();
         assert_eq!(unique.len(), v.initial_dependencies.len(), "{}: a dependency is listed twice", v.name);
         for dep in v.initial_dependencies {
-            let d = vars.iter().find(|w| w.name == *dep).unwrap_or_else(|| panic!("{}: unknown dependency {dep}", v.name));
+            let d = vars
+                .iter()
+                .find(|w| w.name == *dep)
+                .unwrap_or_else(|| panic!("{}: unknown dependency {dep}", v.name));
             assert_ne!(d.causality, Causality::Output, "{} depends on output {dep}", v.name);
         }
         let vr = value_reference(vars, i);
@@ -92,7 +101,8 @@ fn check_xml<M: Model>() {
     // ScalarVariable i is declaration i, with its type element right after it.
     let scalar: Vec<usize> = (0..els.len()).filter(|&i| els[i].0 == "ScalarVariable").collect();
     assert_eq!(scalar.len(), M::VARIABLES.len());
-    let units: HashSet<&str> = els.iter().filter(|(n, _)| n == "Unit").map(|(_, a)| a["name"].as_str()).collect();
+    let units: HashSet<&str> =
+        els.iter().filter(|(n, _)| n == "Unit").map(|(_, a)| a["name"].as_str()).collect();
     for (k, (&at, v)) in scalar.iter().zip(M::VARIABLES).enumerate() {
         let (sv, (type_name, ty)) = (&els[at].1, &els[at + 1]);
         assert_eq!(sv["name"], v.name);
@@ -122,8 +132,12 @@ fn check_xml<M: Model>() {
         els[start + 1..].iter().take_while(|(n, _)| n == "Unknown").map(|(_, a)| a).collect()
     };
     let states: HashSet<&str> = M::VARIABLES.iter().filter_map(|v| v.derivative_of).collect();
-    let outputs: Vec<usize> =
-        M::VARIABLES.iter().enumerate().filter(|(_, v)| v.causality == Causality::Output).map(|(i, _)| i + 1).collect();
+    let outputs: Vec<usize> = M::VARIABLES
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.causality == Causality::Output)
+        .map(|(i, _)| i + 1)
+        .collect();
     let in_outputs = section("Outputs");
     assert_eq!(in_outputs.len(), outputs.len());
     for (u, &index) in in_outputs.iter().zip(&outputs) {
@@ -135,8 +149,12 @@ fn check_xml<M: Model>() {
             assert_eq!(u["dependencies"], "");
         }
     }
-    let derivatives: Vec<usize> =
-        M::VARIABLES.iter().enumerate().filter(|(_, v)| v.derivative_of.is_some()).map(|(i, _)| i + 1).collect();
+    let derivatives: Vec<usize> = M::VARIABLES
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.derivative_of.is_some())
+        .map(|(i, _)| i + 1)
+        .collect();
     let in_derivatives = section("Derivatives");
     assert_eq!(in_derivatives.len(), derivatives.len());
     for (u, &index) in in_derivatives.iter().zip(&derivatives) {
@@ -166,7 +184,10 @@ fn check_snapshot<M: Model>() {
         std::fs::write(&path, &generated).unwrap();
     }
     let committed = std::fs::read_to_string(&path).unwrap_or_default();
-    assert!(committed == generated, "{path} is stale: run `UPDATE_SNAPSHOTS=1 cargo test -p robot_arm_host --test model_description`");
+    assert!(
+        committed == generated,
+        "{path} is stale: run `UPDATE_SNAPSHOTS=1 cargo test -p robot_arm_host --test model_description`"
+    );
 }
 
 macro_rules! model_tests {
@@ -174,11 +195,17 @@ macro_rules! model_tests {
         mod $module {
             use super::*;
             #[test]
-            fn declaration_is_consistent() { check_declaration::<$model>() }
+            fn declaration_is_consistent() {
+                check_declaration::<$model>()
+            }
             #[test]
-            fn xml_says_what_the_declaration_says() { check_xml::<$model>() }
+            fn xml_says_what_the_declaration_says() {
+                check_xml::<$model>()
+            }
             #[test]
-            fn committed_model_description_is_current() { check_snapshot::<$model>() }
+            fn committed_model_description_is_current() {
+                check_snapshot::<$model>()
+            }
         }
     };
 }
@@ -191,6 +218,11 @@ model_tests!(trajectory_generator, TrajectoryGenerator);
 #[test]
 fn guids_differ_between_models() {
     use robot_arm_fmu::fmi::model::guid;
-    let g = [guid::<TwoLinkArm>(), guid::<OftcController>(), guid::<FidcController>(), guid::<TrajectoryGenerator>()];
+    let g = [
+        guid::<TwoLinkArm>(),
+        guid::<OftcController>(),
+        guid::<FidcController>(),
+        guid::<TrajectoryGenerator>(),
+    ];
     assert!(g.iter().collect::<HashSet<_>>().len() == g.len());
 }

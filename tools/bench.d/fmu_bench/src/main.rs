@@ -266,7 +266,12 @@ impl Sink for Recorder {
     }
 }
 
-fn record(presets: &Presets, controller: &str, fmu_dir: &std::path::Path, stop: f64) -> Result<Trajectory, String> {
+fn record(
+    presets: &Presets,
+    controller: &str,
+    fmu_dir: &std::path::Path,
+    stop: f64,
+) -> Result<Trajectory, String> {
     let mut cfg = Config::paper(presets, controller, fmu_dir)?;
     cfg.stop = stop;
     let n = cfg.steps()?;
@@ -277,7 +282,8 @@ fn record(presets: &Presets, controller: &str, fmu_dir: &std::path::Path, stop: 
         hat: Vec::with_capacity(n),
         init_out: [0.0; 6],
     });
-    runner::run(&cfg, &mut r).map_err(|f| format!("recording the {controller} loop: {} at t = {}", f.error, f.time))?;
+    runner::run(&cfg, &mut r)
+        .map_err(|f| format!("recording the {controller} loop: {} at t = {}", f.error, f.time))?;
     let mut tr = r.0;
     tr.init_out[0..2].copy_from_slice(&tr.tau[0]);
     Ok(tr)
@@ -422,7 +428,8 @@ impl<'a> Replay<'a> {
             valgrind::zero_stats();
             valgrind::toggle_collect();
         }
-        let (inputs, outputs, h, in_vr, out_vr) = (&self.inputs, &mut self.outputs, &self.h, &self.in_vr, &self.out_vr);
+        let (inputs, outputs, h, in_vr, out_vr) =
+            (&self.inputs, &mut self.outputs, &self.h, &self.in_vr, &self.out_vr);
         let start = Instant::now();
         let mut mark = start;
         let mut k = 0;
@@ -480,7 +487,11 @@ fn verify(role: Role, tr: &Trajectory, outputs: &[f64], n_out: usize, init_out: 
         let o = &outputs[k * n_out..(k + 1) * n_out];
         match role {
             Role::Plant => (0..4).all(|i| same(o[i], tr.rec[k + 1][i])),
-            Role::Oftc => same(o[0], tr.tau[k][0]) && same(o[1], tr.tau[k][1]) && (0..4).all(|i| same(o[2 + i], tr.hat[k][i])),
+            Role::Oftc => {
+                same(o[0], tr.tau[k][0])
+                    && same(o[1], tr.tau[k][1])
+                    && (0..4).all(|i| same(o[2 + i], tr.hat[k][i]))
+            }
             Role::Fidc => same(o[0], tr.tau[k][0]) && same(o[1], tr.tau[k][1]),
         }
     }) && match role {
@@ -531,7 +542,15 @@ struct Args {
 }
 
 fn parse_args() -> Result<Args, String> {
-    let mut a = Args { fmu_dir: "target/fmu".into(), presets: DEFAULT_PRESET_DIR.into(), reps: 11, stop: 10.0, json: None, callgrind: false, only: None };
+    let mut a = Args {
+        fmu_dir: "target/fmu".into(),
+        presets: DEFAULT_PRESET_DIR.into(),
+        reps: 11,
+        stop: 10.0,
+        json: None,
+        callgrind: false,
+        only: None,
+    };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
         let mut value = || it.next().ok_or_else(|| format!("{flag} needs a value"));
@@ -544,7 +563,9 @@ fn parse_args() -> Result<Args, String> {
             "--only" => a.only = Some(value()?),
             "--callgrind" => a.callgrind = true,
             "-h" | "--help" => {
-                println!("usage: fmu_bench [--fmu-dir DIR] [--presets DIR] [--reps N] [--stop T] [--json FILE] [--callgrind] [--only MODEL]");
+                println!(
+                    "usage: fmu_bench [--fmu-dir DIR] [--presets DIR] [--reps N] [--stop T] [--json FILE] [--callgrind] [--only MODEL]"
+                );
                 std::process::exit(0);
             }
             other => return Err(format!("unknown argument {other:?}")),
@@ -580,10 +601,13 @@ fn main() {
     let oftc_tr = record(&presets, "oftc", &args.fmu_dir, args.stop).unwrap_or_else(|e| die(&e));
     let fidc_tr = record(&presets, "fidc", &args.fmu_dir, args.stop).unwrap_or_else(|e| die(&e));
     let roles = [(Role::Oftc, &oftc_tr), (Role::Fidc, &fidc_tr), (Role::Plant, &oftc_tr)];
-    let roles: Vec<_> = roles.into_iter().filter(|(r, _)| args.only.as_deref().is_none_or(|o| o == r.model())).collect();
+    let roles: Vec<_> =
+        roles.into_iter().filter(|(r, _)| args.only.as_deref().is_none_or(|o| o == r.model())).collect();
     let fmus: Vec<Fmu> = roles
         .iter()
-        .map(|(role, _)| Fmu::load(runner::fmu_path(&args.fmu_dir, role.model())).unwrap_or_else(|e| die(&e.to_string())))
+        .map(|(role, _)| {
+            Fmu::load(runner::fmu_path(&args.fmu_dir, role.model())).unwrap_or_else(|e| die(&e.to_string()))
+        })
         .collect();
     let visible = fmus.iter().all(fmu_allocs_visible);
     let mut replays: Vec<Replay<'_>> = roles

@@ -36,7 +36,9 @@ use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use robot_arm_host::runner::{self, Component, Config, CsvSink, DEFAULT_PLANT, RawSink, PLANT_MODEL, Scheme, Sink};
+use robot_arm_host::runner::{
+    self, Component, Config, CsvSink, DEFAULT_PLANT, PLANT_MODEL, RawSink, Scheme, Sink,
+};
 use robot_arm_host::ssp::{DEFAULT_PRESET_DIR, Presets};
 use robot_arm_host::system;
 
@@ -72,7 +74,9 @@ fn parse_args() -> Result<Args, String> {
         let mut value = || -> Result<String, String> {
             inline.clone().or_else(|| it.next()).ok_or_else(|| format!("{flag} needs a value"))
         };
-        let real = |s: String| -> Result<f64, String> { s.trim().parse::<f64>().map_err(|_| format!("{flag}: not a number: {s:?}")) };
+        let real = |s: String| -> Result<f64, String> {
+            s.trim().parse::<f64>().map_err(|_| format!("{flag}: not a number: {s:?}"))
+        };
         match flag.as_str() {
             "--controller" => controller = value()?,
             "--plant" => plant = value()?,
@@ -90,7 +94,9 @@ fn parse_args() -> Result<Args, String> {
             }
             "--set" => {
                 let v = value()?;
-                let (target, rest) = v.split_once('.').ok_or_else(|| format!("--set {v}: use plant.NAME=VALUE or controller.NAME=VALUE"))?;
+                let (target, rest) = v
+                    .split_once('.')
+                    .ok_or_else(|| format!("--set {v}: use plant.NAME=VALUE or controller.NAME=VALUE"))?;
                 let (name, val) = rest.split_once('=').ok_or_else(|| format!("--set {v}: missing =VALUE"))?;
                 let entry = (name.to_string(), val.to_string());
                 match target {
@@ -165,8 +171,12 @@ fn run_ssp_main(argv: &[String]) -> ExitCode {
             Some((f, v)) if f.starts_with("--") && f != "--set" => (f.to_string(), Some(v.to_string())),
             _ => (a.clone(), None),
         };
-        let mut value = || -> Result<String, String> { inline.clone().or_else(|| it.next()).ok_or_else(|| format!("{flag} needs a value")) };
-        let real = |s: String| -> Result<f64, String> { s.trim().parse::<f64>().map_err(|_| format!("{flag}: not a number: {s:?}")) };
+        let mut value = || -> Result<String, String> {
+            inline.clone().or_else(|| it.next()).ok_or_else(|| format!("{flag} needs a value"))
+        };
+        let real = |s: String| -> Result<f64, String> {
+            s.trim().parse::<f64>().map_err(|_| format!("{flag}: not a number: {s:?}"))
+        };
         let r: Result<(), String> = (|| {
             match flag.as_str() {
                 "--step" => opts.step = Some(real(value()?)?),
@@ -182,8 +192,10 @@ fn run_ssp_main(argv: &[String]) -> ExitCode {
                 "--parameter-set" => opts.parameter_sets.push(value()?),
                 "--set" => {
                     let v = value()?;
-                    let (target, rest) = v.split_once('.').ok_or_else(|| format!("--set {v}: use COMPONENT.NAME=VALUE"))?;
-                    let (name, val) = rest.split_once('=').ok_or_else(|| format!("--set {v}: missing =VALUE"))?;
+                    let (target, rest) =
+                        v.split_once('.').ok_or_else(|| format!("--set {v}: use COMPONENT.NAME=VALUE"))?;
+                    let (name, val) =
+                        rest.split_once('=').ok_or_else(|| format!("--set {v}: missing =VALUE"))?;
                     opts.sets.push((target.to_string(), name.to_string(), val.to_string()));
                 }
                 "--csv" | "--raw" => {
@@ -276,7 +288,9 @@ fn main() -> ExitCode {
     let cfg = &args.cfg;
     let mut out = match (&args.csv, &args.raw) {
         (Some(p), _) | (_, Some(p)) => match std::fs::File::create(p) {
-            Ok(f) if args.csv.is_some() => Out::Csv(CsvSink::new(BufWriter::with_capacity(1 << 20, f), cfg.is_oftc())),
+            Ok(f) if args.csv.is_some() => {
+                Out::Csv(CsvSink::new(BufWriter::with_capacity(1 << 20, f), cfg.is_oftc()))
+            }
             Ok(f) => Out::Raw(RawSink::new(BufWriter::with_capacity(1 << 20, f), cfg.is_oftc())),
             Err(e) => {
                 eprintln!("cosim: {}: {e}", p.display());

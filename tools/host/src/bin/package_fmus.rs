@@ -22,13 +22,20 @@ use std::process::ExitCode;
 use robot_arm_fmu::fmi::Model;
 use robot_arm_fmu::models::{FidcController, OftcController, TrajectoryGenerator, TwoLinkArm};
 use robot_arm_host::packaging::{MAX_GLIBC, PLATFORMS, Platform, write_fmu};
-use robot_arm_host::ssp_package;
 use robot_arm_host::ssp::DEFAULT_PRESET_DIR;
+use robot_arm_host::ssp_package;
 
 type LibDirs = Vec<(&'static Platform, PathBuf)>;
 
-fn package<M: Model>(lib_dirs: &LibDirs, crate_name: &str, presets: &Path, out: &Path, max_glibc: Option<(u32, u32)>) -> std::io::Result<()> {
-    let libraries: Vec<(&Platform, PathBuf)> = lib_dirs.iter().map(|(p, dir)| (*p, dir.join(p.cargo_library(crate_name)))).collect();
+fn package<M: Model>(
+    lib_dirs: &LibDirs,
+    crate_name: &str,
+    presets: &Path,
+    out: &Path,
+    max_glibc: Option<(u32, u32)>,
+) -> std::io::Result<()> {
+    let libraries: Vec<(&Platform, PathBuf)> =
+        lib_dirs.iter().map(|(p, dir)| (*p, dir.join(p.cargo_library(crate_name)))).collect();
     let fmu = write_fmu::<M>(&libraries, &presets.join(crate_name).join("presets"), out, max_glibc)?;
     println!("wrote {}", fmu.display());
     Ok(())
@@ -38,7 +45,10 @@ fn package<M: Model>(lib_dirs: &LibDirs, crate_name: &str, presets: &Path, out: 
 fn lib_dirs(args: &[String]) -> Result<LibDirs, String> {
     let given: Vec<&String> = args.windows(2).filter(|w| w[0] == "--lib-dir").map(|w| &w[1]).collect();
     if given.is_empty() {
-        return Ok(PLATFORMS.iter().map(|p| (p, PathBuf::from(format!("target/{}/release", p.rust_target)))).collect());
+        return Ok(PLATFORMS
+            .iter()
+            .map(|p| (p, PathBuf::from(format!("target/{}/release", p.rust_target))))
+            .collect());
     }
     let mut dirs = LibDirs::new();
     for value in given {
@@ -60,7 +70,11 @@ fn lib_dirs(args: &[String]) -> Result<LibDirs, String> {
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
     let arg = |flag: &str, default: &str| -> PathBuf {
-        args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).map_or(default, |v| v.as_str()).into()
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1))
+            .map_or(default, |v| v.as_str())
+            .into()
     };
     let lib_dirs = match lib_dirs(&args) {
         Ok(dirs) => dirs,
@@ -75,7 +89,9 @@ fn main() -> ExitCode {
     let result = package::<TwoLinkArm>(&lib_dirs, "two_link_arm", &presets, &out, glibc)
         .and_then(|()| package::<OftcController>(&lib_dirs, "oftc_controller", &presets, &out, glibc))
         .and_then(|()| package::<FidcController>(&lib_dirs, "fidc_controller", &presets, &out, glibc))
-        .and_then(|()| package::<TrajectoryGenerator>(&lib_dirs, "trajectory_generator", &presets, &out, glibc));
+        .and_then(|()| {
+            package::<TrajectoryGenerator>(&lib_dirs, "trajectory_generator", &presets, &out, glibc)
+        });
     let ssp_out = args.iter().position(|a| a == "--ssp-out").and_then(|i| args.get(i + 1)).map(PathBuf::from);
     let result = result.and_then(|()| match &ssp_out {
         None => Ok(()),
