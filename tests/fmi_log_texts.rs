@@ -89,7 +89,7 @@ fn lifecycle<M: Model>(extra: impl FnOnce(&mut Instance<M>)) -> Vec<(Status, Str
     rejected!(inst.set_real(&[9999], &[0.0]));
     rejected!(inst.set_integer(&[9999], &[0]));
     rejected!(inst.set_boolean(&[9999], &[0]));
-    rejected!(inst.no_variables_of_type("fmi2SetString", "String", true, &[0]));
+    rejected!(inst.set_string(&[0]));
     extra(&mut inst);
     assert_eq!(inst.enter_initialization_mode(), Status::Ok);
     assert_eq!(inst.get_real(&all, &mut values), Status::Ok);

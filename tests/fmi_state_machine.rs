@@ -302,9 +302,7 @@ fn probes() -> Vec<Probe> {
             i.get_boolean(&[0], &mut [0])
         }),
         p("GetBoolean(empty)", "fmi2GetBoolean", GETS, Status::Ok, Same, |i, _| i.get_boolean(&[], &mut [])),
-        p("GetString(empty)", "fmi2GetString", GETS, Status::Ok, Same, |i, _| {
-            i.no_variables_of_type("fmi2GetString", "String", false, &[])
-        }),
+        p("GetString(empty)", "fmi2GetString", GETS, Status::Ok, Same, |i, _| i.get_string(&[])),
         p("SetReal(input)", "fmi2SetReal", SETS, Status::Ok, Same, |i, _| i.set_real(&[0], &[0.5])),
         p("SetReal(empty)", "fmi2SetReal", SETS, Status::Ok, Same, |i, _| i.set_real(&[], &[])),
         p("SetReal(tunable parameter)", "fmi2SetReal", SETS, Status::Ok, Same, |i, _| {
@@ -312,9 +310,7 @@ fn probes() -> Vec<Probe> {
         }),
         p("SetInteger(empty)", "fmi2SetInteger", SETS, Status::Ok, Same, |i, _| i.set_integer(&[], &[])),
         p("SetBoolean(empty)", "fmi2SetBoolean", SETS, Status::Ok, Same, |i, _| i.set_boolean(&[], &[])),
-        p("SetString(empty)", "fmi2SetString", SETS, Status::Ok, Same, |i, _| {
-            i.no_variables_of_type("fmi2SetString", "String", true, &[])
-        }),
+        p("SetString(empty)", "fmi2SetString", SETS, Status::Ok, Same, |i, _| i.set_string(&[])),
         p("GetFMUstate", "fmi2GetFMUstate", LIVE, Status::Ok, Same, |i, _| {
             let _ = i.snapshot();
             Status::Ok

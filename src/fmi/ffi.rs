@@ -1,6 +1,7 @@
 //! The C ABI of FMI 2.0 Co-Simulation (and Model Exchange): the logger callback, the FMU-state
 //! handles, and the generic bodies of the 34 functions that [`export_fmi2!`](crate::export_fmi2)
-//! exports for one model, or 44 with `export_fmi2!(Model, model_exchange)`.
+//! exports for one model, or 44 with `export_fmi2!(Model, model_exchange)`. Each function is
+//! named by its [`FmiFunction`]: the symbol, the log texts and the state checks come from it.
 //!
 //! Every body checks its pointers, runs inside `catch_unwind` (no panic crosses into C) and
 //! hands plain Rust values to [`Instance`], which decides everything else (states, values,
@@ -11,6 +12,7 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use super::fmu_state::{Snapshot, serialize};
+pub use super::function::FmiFunction;
 use super::instance::{Instance, Log};
 use super::model::{Model, ModelExchange, guid};
 use super::status::{Status, StatusKind};
@@ -109,7 +111,7 @@ fn tag<M: Model>() -> u64 {
 /// not yet freed (the FMI calling contract).
 unsafe fn with_instance<M: Model>(
     c: Component,
-    function: &str,
+    function: FmiFunction,
     body: impl FnOnce(&mut Instance<M>) -> Status,
 ) -> c_int {
     // SAFETY: passed on, same contract.
@@ -122,7 +124,7 @@ unsafe fn with_instance<M: Model>(
 /// As for [`with_instance`].
 unsafe fn with_wrapper<M: Model>(
     c: Component,
-    function: &str,
+    function: FmiFunction,
     body: impl FnOnce(&mut Wrapper<M>) -> Status,
 ) -> c_int {
     if c.is_null() {
@@ -196,41 +198,27 @@ unsafe fn string<'a>(s: *const c_char) -> Option<&'a str> {
 }
 
 pub mod entry {
-    //! Generic bodies of the exported functions; see [`crate::export_fmi2`].
+    //! Generic bodies of the exported functions; see [`crate::export_fmi2`]. Each takes the
+    //! [`FmiFunction`] it runs for, which names it in the log.
     #![allow(clippy::missing_safety_doc)] // each function's contract is the FMI 2.0 API's
 
     use super::*;
+    use FmiFunction as F;
 
-    pub fn get_types_platform() -> *const c_char {
-        c"default".as_ptr()
-    }
-
-    pub fn get_version() -> *const c_char {
-        c"2.0".as_ptr()
-    }
-
+    /// fmi2Instantiate of a Co-Simulation-only model.
     pub unsafe fn instantiate<M: Model>(
         instance_name: Fmi2String,
         fmu_type: c_int,
         fmu_guid: Fmi2String,
         resource_location: Fmi2String,
         functions: *const CallbackFunctions,
-        visible: c_int,
+        _visible: c_int,
         logging_on: c_int,
     ) -> Component {
+        let arguments =
+            InstantiateArguments { instance_name, fmu_type, fmu_guid, resource_location, functions };
         // SAFETY: passed on, same contract.
-        unsafe {
-            instantiate_with::<M>(
-                instance_name,
-                fmu_type,
-                fmu_guid,
-                resource_location,
-                functions,
-                visible,
-                logging_on,
-                None,
-            )
-        }
+        unsafe { instantiate_with::<M>(&arguments, logging_on, None) }
     }
 
     /// fmi2Instantiate of a model with both interfaces: fmuType picks the state machine.
@@ -240,89 +228,59 @@ pub mod entry {
         fmu_guid: Fmi2String,
         resource_location: Fmi2String,
         functions: *const CallbackFunctions,
-        visible: c_int,
+        _visible: c_int,
         logging_on: c_int,
     ) -> Component {
+        let arguments =
+            InstantiateArguments { instance_name, fmu_type, fmu_guid, resource_location, functions };
         // SAFETY: passed on, same contract.
-        unsafe {
-            instantiate_with::<M>(
-                instance_name,
-                fmu_type,
-                fmu_guid,
-                resource_location,
-                functions,
-                visible,
-                logging_on,
-                Some(Instance::<M>::new_model_exchange),
-            )
-        }
+        unsafe { instantiate_with::<M>(&arguments, logging_on, Some(Instance::<M>::new_model_exchange)) }
     }
 
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn instantiate_with<M: Model>(
+    /// The pointers of fmi2Instantiate that are checked before an instance exists.
+    struct InstantiateArguments {
         instance_name: Fmi2String,
         fmu_type: c_int,
         fmu_guid: Fmi2String,
         resource_location: Fmi2String,
         functions: *const CallbackFunctions,
-        _visible: c_int,
+    }
+
+    /// # Safety
+    /// Every pointer of `arguments` is NULL or valid for the call (the FMI contract).
+    unsafe fn instantiate_with<M: Model>(
+        arguments: &InstantiateArguments,
         logging_on: c_int,
         model_exchange: Option<fn(Log, bool) -> Instance<M>>,
     ) -> Component {
         let made = catch_unwind(AssertUnwindSafe(|| {
             // SAFETY: NULL or the importer's callback struct, valid during this call; the
             // members are copied out by value.
-            let (callback, environment) = match unsafe { functions.as_ref() } {
-                Some(f) => (f.logger, f.component_environment),
-                None => (None, std::ptr::null_mut()),
-            };
+            let functions = unsafe { arguments.functions.as_ref() }?;
+            // The standard requires a logger; without one we cannot explain a refusal.
+            functions.logger?;
             // SAFETY: NULL or a NUL-terminated string valid during this call (copied).
-            let name = unsafe { string(instance_name) }.unwrap_or("");
-            let logger =
-                CLogger { callback, environment, instance_name: CString::new(name).unwrap_or_default() };
+            let name = unsafe { string(arguments.instance_name) }.unwrap_or("");
+            let logger = CLogger {
+                callback: functions.logger,
+                environment: functions.component_environment,
+                instance_name: CString::new(name).unwrap_or_default(),
+            };
             let fail = |reason: String| {
-                logger.log(Status::Error, "logStatusError", &format!("fmi2Instantiate: {reason}"));
+                let text = format!("{}: {reason}", F::Instantiate.name());
+                logger.log(Status::Error, "logStatusError", &text);
                 None
             };
-            if functions.is_null() {
-                return None; // nobody to tell
-            }
-            if callback.is_none() {
-                return None; // the standard requires a logger; without one we cannot explain
-            }
-            if name.trim().is_empty() {
-                return fail("instanceName is NULL or empty".into());
-            }
-            let me = fmu_type == Fmi2Type::ModelExchange as c_int && model_exchange.is_some();
-            if fmu_type != Fmi2Type::CoSimulation as c_int && !me {
-                let kind = if fmu_type == Fmi2Type::ModelExchange as c_int {
-                    Fmi2Type::ModelExchange.name()
-                } else {
-                    "an unknown fmuType"
-                };
-                return fail(format!(
-                    "{kind} ({fmu_type}) requested, but this FMU supports only fmi2CoSimulation"
-                ));
-            }
-            let expected = guid::<M>();
-            // SAFETY: NULL or a NUL-terminated string valid during this call.
-            match unsafe { string(fmu_guid) } {
-                Some(g) if g == expected => {}
-                Some(g) => {
-                    return fail(format!(
-                        "wrong GUID \"{g}\", expected \"{expected}\" (modelDescription.xml and binary do not match)"
-                    ));
-                }
-                None => return fail("fmuGUID is NULL".into()),
-            }
+            // SAFETY: passed on, same contract.
+            let me = match unsafe { check_instantiation::<M>(arguments, name, model_exchange.is_some()) } {
+                Ok(me) => me,
+                Err(reason) => return fail(reason),
+            };
             // Our models need no resources; a location we cannot read is only worth a note.
             // SAFETY: NULL or a NUL-terminated string valid during this call.
-            if let Some(Err(why)) = unsafe { string(resource_location) }.map(resource_path) {
-                logger.log(
-                    Status::Warning,
-                    "logStatusWarning",
-                    &format!("fmi2Instantiate: fmuResourceLocation ignored: {why}"),
-                );
+            if let Some(Err(why)) = unsafe { string(arguments.resource_location) }.map(resource_path) {
+                let text = format!("{}: fmuResourceLocation ignored: {why}", F::Instantiate.name());
+                logger.log(Status::Warning, "logStatusWarning", &text);
             }
             let instance = match model_exchange {
                 Some(new) if me => new(logger.into_log(), logging_on != 0),
@@ -333,6 +291,42 @@ pub mod entry {
         match made {
             Ok(Some(wrapper)) => Box::into_raw(wrapper).cast(),
             _ => std::ptr::null_mut(),
+        }
+    }
+
+    /// The instance name, the fmuType and the GUID: `Ok(true)` for a Model Exchange instance,
+    /// `Ok(false)` for Co-Simulation, or why not.
+    ///
+    /// # Safety
+    /// As for [`instantiate_with`].
+    unsafe fn check_instantiation<M: Model>(
+        arguments: &InstantiateArguments,
+        name: &str,
+        has_model_exchange: bool,
+    ) -> Result<bool, String> {
+        if name.trim().is_empty() {
+            return Err("instanceName is NULL or empty".into());
+        }
+        let fmu_type = arguments.fmu_type;
+        let me = fmu_type == Fmi2Type::ModelExchange as c_int && has_model_exchange;
+        if fmu_type != Fmi2Type::CoSimulation as c_int && !me {
+            let kind = if fmu_type == Fmi2Type::ModelExchange as c_int {
+                Fmi2Type::ModelExchange.name()
+            } else {
+                "an unknown fmuType"
+            };
+            return Err(format!(
+                "{kind} ({fmu_type}) requested, but this FMU supports only fmi2CoSimulation"
+            ));
+        }
+        let expected = guid::<M>();
+        // SAFETY: NULL or a NUL-terminated string valid during this call.
+        match unsafe { string(arguments.fmu_guid) } {
+            Some(g) if g == expected => Ok(me),
+            Some(g) => Err(format!(
+                "wrong GUID \"{g}\", expected \"{expected}\" (modelDescription.xml and binary do not match)"
+            )),
+            None => Err("fmuGUID is NULL".into()),
         }
     }
 
@@ -361,23 +355,97 @@ pub mod entry {
         }
     }
 
+    /// A function of the component alone (the other C arguments, if any, are unused).
+    pub unsafe fn call<M: Model>(c: Component, f: F, body: fn(&mut Instance<M>) -> Status) -> c_int {
+        // SAFETY: `c` per the FMI contract.
+        unsafe { with_instance::<M>(c, f, body) }
+    }
+
+    /// fmi2Get{Real,Integer,Boolean,String}: `n` value references in, `n` values out.
+    pub unsafe fn get_values<M: Model, T>(
+        c: Component,
+        f: F,
+        vr: *const ValueReference,
+        n: usize,
+        value: *mut T,
+        body: fn(&mut Instance<M>, &[u32], &mut [T]) -> Status,
+    ) -> c_int {
+        // SAFETY: `c` per the FMI contract; `vr` and `value` hold `n` elements if non-NULL.
+        unsafe {
+            with_instance::<M>(c, f, |inst| match (slice(vr, n), slice_mut(value, n)) {
+                (Some(vrs), Some(values)) => body(inst, vrs, values),
+                _ => inst.reject(f, "vr or value is NULL"),
+            })
+        }
+    }
+
+    /// fmi2Set{Real,Integer,Boolean,String}: `n` value references and `n` values in.
+    pub unsafe fn set_values<M: Model, T>(
+        c: Component,
+        f: F,
+        vr: *const ValueReference,
+        n: usize,
+        value: *const T,
+        body: fn(&mut Instance<M>, &[u32], &[T]) -> Status,
+    ) -> c_int {
+        // SAFETY: `c` per the FMI contract; `vr` and `value` hold `n` elements if non-NULL.
+        unsafe {
+            with_instance::<M>(c, f, |inst| match (slice(vr, n), slice(value, n)) {
+                (Some(vrs), Some(values)) => body(inst, vrs, values),
+                _ => inst.reject(f, "vr or value is NULL"),
+            })
+        }
+    }
+
+    /// fmi2Get*Status: one value out for a status kind.
+    pub unsafe fn get_status<M: Model, T>(
+        c: Component,
+        f: F,
+        kind: c_int,
+        value: *mut T,
+        body: fn(&mut Instance<M>, Option<StatusKind>, &mut T) -> Status,
+    ) -> c_int {
+        // SAFETY: `c` per the FMI contract; `value` is NULL or one writable `T`.
+        unsafe {
+            with_instance::<M>(c, f, |inst| match value.as_mut() {
+                Some(value) => body(inst, StatusKind::from_c(kind), value),
+                None => inst.reject(f, "value is NULL"),
+            })
+        }
+    }
+
+    /// fmi2GetBooleanStatus through a C int: written only on fmi2OK.
+    pub fn boolean_status<M: Model>(
+        inst: &mut Instance<M>,
+        kind: Option<StatusKind>,
+        value: &mut c_int,
+    ) -> Status {
+        let mut b = *value != 0;
+        let status = inst.boolean_status(kind, &mut b);
+        if status == Status::Ok {
+            *value = b as c_int;
+        }
+        status
+    }
+
     pub unsafe fn set_debug_logging<M: Model>(
         c: Component,
+        f: F,
         on: c_int,
         n: usize,
         categories: *const Fmi2String,
     ) -> c_int {
         // SAFETY: `c` per the FMI contract; `categories` holds `n` C strings if non-NULL.
         unsafe {
-            with_instance::<M>(c, "fmi2SetDebugLogging", |inst| {
+            with_instance::<M>(c, f, |inst| {
                 let Some(list) = slice(categories, n) else {
-                    return inst.reject("fmi2SetDebugLogging", "categories is NULL");
+                    return inst.reject(f, "categories is NULL");
                 };
                 let mut names = Vec::with_capacity(n);
                 for &p in list {
                     match string(p) {
                         Some(s) => names.push(s),
-                        None => return inst.reject("fmi2SetDebugLogging", "a category name is NULL"),
+                        None => return inst.reject(f, "a category name is NULL"),
                     }
                 }
                 inst.set_debug_logging(on != 0, &names)
@@ -387,6 +455,7 @@ pub mod entry {
 
     pub unsafe fn setup_experiment<M: Model>(
         c: Component,
+        f: F,
         _tol_defined: c_int,
         _tol: f64,
         start: f64,
@@ -395,203 +464,13 @@ pub mod entry {
     ) -> c_int {
         // SAFETY: `c` per the FMI contract.
         unsafe {
-            with_instance::<M>(c, "fmi2SetupExperiment", |i| {
-                i.setup_experiment(start, (stop_defined != 0).then_some(stop))
-            })
+            with_instance::<M>(c, f, |i| i.setup_experiment(start, (stop_defined != 0).then_some(stop)))
         }
     }
 
-    pub unsafe fn enter_initialization_mode<M: Model>(c: Component) -> c_int {
+    pub unsafe fn do_step<M: Model>(c: Component, f: F, t: f64, h: f64, _no_set_prior: c_int) -> c_int {
         // SAFETY: `c` per the FMI contract.
-        unsafe { with_instance::<M>(c, "fmi2EnterInitializationMode", |i| i.enter_initialization_mode()) }
-    }
-
-    pub unsafe fn exit_initialization_mode<M: Model>(c: Component) -> c_int {
-        // SAFETY: `c` per the FMI contract.
-        unsafe { with_instance::<M>(c, "fmi2ExitInitializationMode", |i| i.exit_initialization_mode()) }
-    }
-
-    pub unsafe fn terminate<M: Model>(c: Component) -> c_int {
-        // SAFETY: `c` per the FMI contract.
-        unsafe { with_instance::<M>(c, "fmi2Terminate", |i| i.terminate()) }
-    }
-
-    pub unsafe fn reset<M: Model>(c: Component) -> c_int {
-        // SAFETY: `c` per the FMI contract.
-        unsafe { with_instance::<M>(c, "fmi2Reset", |i| i.reset()) }
-    }
-
-    pub unsafe fn get_real<M: Model>(
-        c: Component,
-        vr: *const ValueReference,
-        n: usize,
-        value: *mut f64,
-    ) -> c_int {
-        // SAFETY: `c` per the FMI contract; `vr` and `value` hold `n` elements if non-NULL.
-        unsafe {
-            with_instance::<M>(c, "fmi2GetReal", |inst| match (slice(vr, n), slice_mut(value, n)) {
-                (Some(vrs), Some(values)) => inst.get_real(vrs, values),
-                _ => inst.reject("fmi2GetReal", "vr or value is NULL"),
-            })
-        }
-    }
-
-    pub unsafe fn get_boolean<M: Model>(
-        c: Component,
-        vr: *const ValueReference,
-        n: usize,
-        value: *mut c_int,
-    ) -> c_int {
-        // SAFETY: as for `get_real`.
-        unsafe {
-            with_instance::<M>(c, "fmi2GetBoolean", |inst| match (slice(vr, n), slice_mut(value, n)) {
-                (Some(vrs), Some(values)) => inst.get_boolean(vrs, values),
-                _ => inst.reject("fmi2GetBoolean", "vr or value is NULL"),
-            })
-        }
-    }
-
-    pub unsafe fn set_real<M: Model>(
-        c: Component,
-        vr: *const ValueReference,
-        n: usize,
-        value: *const f64,
-    ) -> c_int {
-        // SAFETY: as for `get_real`.
-        unsafe {
-            with_instance::<M>(c, "fmi2SetReal", |inst| match (slice(vr, n), slice(value, n)) {
-                (Some(vrs), Some(values)) => inst.set_real(vrs, values),
-                _ => inst.reject("fmi2SetReal", "vr or value is NULL"),
-            })
-        }
-    }
-
-    pub unsafe fn set_boolean<M: Model>(
-        c: Component,
-        vr: *const ValueReference,
-        n: usize,
-        value: *const c_int,
-    ) -> c_int {
-        // SAFETY: as for `get_real`.
-        unsafe {
-            with_instance::<M>(c, "fmi2SetBoolean", |inst| match (slice(vr, n), slice(value, n)) {
-                (Some(vrs), Some(values)) => inst.set_boolean(vrs, values),
-                _ => inst.reject("fmi2SetBoolean", "vr or value is NULL"),
-            })
-        }
-    }
-
-    pub unsafe fn get_integer<M: Model>(
-        c: Component,
-        vr: *const ValueReference,
-        n: usize,
-        value: *mut c_int,
-    ) -> c_int {
-        // SAFETY: as for `get_real`.
-        unsafe {
-            with_instance::<M>(c, "fmi2GetInteger", |inst| match (slice(vr, n), slice_mut(value, n)) {
-                (Some(vrs), Some(values)) => inst.get_integer(vrs, values),
-                _ => inst.reject("fmi2GetInteger", "vr or value is NULL"),
-            })
-        }
-    }
-
-    pub unsafe fn set_integer<M: Model>(
-        c: Component,
-        vr: *const ValueReference,
-        n: usize,
-        value: *const c_int,
-    ) -> c_int {
-        // SAFETY: as for `get_real`.
-        unsafe {
-            with_instance::<M>(c, "fmi2SetInteger", |inst| match (slice(vr, n), slice(value, n)) {
-                (Some(vrs), Some(values)) => inst.set_integer(vrs, values),
-                _ => inst.reject("fmi2SetInteger", "vr or value is NULL"),
-            })
-        }
-    }
-
-    /// Get/Set String: no such variables, so only empty calls succeed.
-    pub unsafe fn no_variables<M: Model>(
-        c: Component,
-        function: &'static str,
-        type_name: &'static str,
-        vr: *const ValueReference,
-        n: usize,
-        value: *const c_void,
-    ) -> c_int {
-        let setting = function.starts_with("fmi2Set");
-        // SAFETY: `c` per the FMI contract; `vr` holds `n` elements if non-NULL.
-        unsafe {
-            with_instance::<M>(c, function, |inst| match slice(vr, n) {
-                Some(vrs) if n == 0 || !value.is_null() => {
-                    inst.no_variables_of_type(function, type_name, setting, vrs)
-                }
-                _ => inst.reject(function, "vr or value is NULL"),
-            })
-        }
-    }
-
-    pub unsafe fn do_step<M: Model>(c: Component, t: f64, h: f64, _no_set_prior: c_int) -> c_int {
-        // SAFETY: `c` per the FMI contract.
-        unsafe { with_instance::<M>(c, "fmi2DoStep", |i| i.do_step(t, h)) }
-    }
-
-    /// Runs a body that needs no pointer: the functions of capabilities declared false.
-    pub unsafe fn no_arguments<M: Model>(
-        c: Component,
-        function: &'static str,
-        body: fn(&mut Instance<M>) -> Status,
-    ) -> c_int {
-        // SAFETY: `c` per the FMI contract.
-        unsafe { with_instance::<M>(c, function, body) }
-    }
-
-    /// fmi2GetStatus, fmi2GetIntegerStatus, fmi2GetStringStatus: `value` is only checked, as
-    /// these report nothing (fmi2Discard where the table allows them).
-    pub unsafe fn get_other_status<M: Model>(
-        c: Component,
-        function: &'static str,
-        kind: c_int,
-        value: *mut c_void,
-        body: fn(&mut Instance<M>, Option<StatusKind>) -> Status,
-    ) -> c_int {
-        // SAFETY: `c` per the FMI contract; `value` is not dereferenced.
-        unsafe {
-            with_instance::<M>(c, function, |inst| {
-                if value.is_null() {
-                    return inst.reject(function, "value is NULL");
-                }
-                body(inst, StatusKind::from_c(kind))
-            })
-        }
-    }
-
-    pub unsafe fn get_real_status<M: Model>(c: Component, kind: c_int, value: *mut f64) -> c_int {
-        // SAFETY: `c` per the FMI contract; `value` is NULL or one writable double.
-        unsafe {
-            with_instance::<M>(c, "fmi2GetRealStatus", |inst| match value.as_mut() {
-                Some(value) => inst.real_status(StatusKind::from_c(kind), value),
-                None => inst.reject("fmi2GetRealStatus", "value is NULL"),
-            })
-        }
-    }
-
-    pub unsafe fn get_boolean_status<M: Model>(c: Component, kind: c_int, value: *mut c_int) -> c_int {
-        // SAFETY: `c` per the FMI contract; `value` is NULL or one writable int.
-        unsafe {
-            with_instance::<M>(c, "fmi2GetBooleanStatus", |inst| match value.as_mut() {
-                Some(value) => {
-                    let mut b = *value != 0;
-                    let status = inst.boolean_status(StatusKind::from_c(kind), &mut b);
-                    if status == Status::Ok {
-                        *value = b as c_int;
-                    }
-                    status
-                }
-                None => inst.reject("fmi2GetBooleanStatus", "value is NULL"),
-            })
-        }
+        unsafe { with_instance::<M>(c, f, |i| i.do_step(t, h)) }
     }
 
     /// What an `fmi2FMUstate` points to.
@@ -624,7 +503,7 @@ pub mod entry {
     /// `out` must be non-NULL and `*out` NULL or a live handle of this FMU.
     unsafe fn store<M: Model>(
         w: &mut Wrapper<M>,
-        function: &str,
+        function: F,
         out: *mut FmuState,
         snapshot: Snapshot<M>,
     ) -> Status {
@@ -647,33 +526,33 @@ pub mod entry {
         }
     }
 
-    pub unsafe fn get_fmu_state<M: Model>(c: Component, out: *mut FmuState) -> c_int {
+    pub unsafe fn get_fmu_state<M: Model>(c: Component, f: F, out: *mut FmuState) -> c_int {
         // SAFETY: `c` per the FMI contract; `out` is NULL or a writable handle slot.
         unsafe {
-            with_wrapper::<M>(c, "fmi2GetFMUstate", |w| {
+            with_wrapper::<M>(c, f, |w| {
                 if out.is_null() {
-                    return w.instance.reject("fmi2GetFMUstate", "FMUstate is NULL");
+                    return w.instance.reject(f, "FMUstate is NULL");
                 }
                 let snapshot = w.instance.snapshot();
-                store(w, "fmi2GetFMUstate", out, snapshot)
+                store(w, f, out, snapshot)
             })
         }
     }
 
-    pub unsafe fn set_fmu_state<M: Model>(c: Component, s: FmuState) -> c_int {
+    pub unsafe fn set_fmu_state<M: Model>(c: Component, f: F, s: FmuState) -> c_int {
         // SAFETY: `c` per the FMI contract; `s` a handle of this FMU or invalid (tag check).
         unsafe {
-            with_instance::<M>(c, "fmi2SetFMUstate", |inst| match state_box::<M>(s) {
+            with_instance::<M>(c, f, |inst| match state_box::<M>(s) {
                 Some(b) => inst.restore(&b.snapshot),
-                None => inst.reject("fmi2SetFMUstate", "FMUstate is NULL or not an FMU state of this FMU"),
+                None => inst.reject(f, "FMUstate is NULL or not an FMU state of this FMU"),
             })
         }
     }
 
-    pub unsafe fn free_fmu_state<M: Model>(c: Component, s: *mut FmuState) -> c_int {
+    pub unsafe fn free_fmu_state<M: Model>(c: Component, f: F, s: *mut FmuState) -> c_int {
         // SAFETY: `c` per the FMI contract; `s` NULL or a slot holding NULL or a live handle.
         unsafe {
-            with_instance::<M>(c, "fmi2FreeFMUstate", |inst| {
+            with_instance::<M>(c, f, |inst| {
                 if s.is_null() || (*s).is_null() {
                     return Status::Ok; // freeing nothing is a no-op
                 }
@@ -686,58 +565,59 @@ pub mod entry {
                         *s = std::ptr::null_mut();
                         Status::Ok
                     }
-                    None => inst.reject("fmi2FreeFMUstate", "not an FMU state of this FMU"),
+                    None => inst.reject(f, "not an FMU state of this FMU"),
                 }
             })
         }
     }
 
-    pub unsafe fn serialized_fmu_state_size<M: Model>(c: Component, s: FmuState, size: *mut usize) -> c_int {
+    pub unsafe fn serialized_fmu_state_size<M: Model>(
+        c: Component,
+        f: F,
+        s: FmuState,
+        size: *mut usize,
+    ) -> c_int {
         // SAFETY: `c` per the FMI contract; `size` NULL or writable.
         unsafe {
-            with_instance::<M>(c, "fmi2SerializedFMUstateSize", |inst| {
-                match (state_box::<M>(s), size.is_null()) {
-                    (Some(b), false) => {
-                        *size = serialize(&b.snapshot).len();
-                        Status::Ok
-                    }
-                    (None, _) => inst.reject(
-                        "fmi2SerializedFMUstateSize",
-                        "FMUstate is NULL or not an FMU state of this FMU",
-                    ),
-                    (_, true) => inst.reject("fmi2SerializedFMUstateSize", "size is NULL"),
+            with_instance::<M>(c, f, |inst| match (state_box::<M>(s), size.is_null()) {
+                (Some(b), false) => {
+                    *size = serialize(&b.snapshot).len();
+                    Status::Ok
                 }
+                (None, _) => inst.reject(f, "FMUstate is NULL or not an FMU state of this FMU"),
+                (_, true) => inst.reject(f, "size is NULL"),
             })
         }
     }
 
     pub unsafe fn serialize_fmu_state<M: Model>(
         c: Component,
+        f: F,
         s: FmuState,
         bytes: *mut c_char,
         size: usize,
     ) -> c_int {
         // SAFETY: `c` per the FMI contract; `bytes` NULL or `size` writable bytes.
         unsafe {
-            with_instance::<M>(c, "fmi2SerializeFMUstate", |inst| {
+            with_instance::<M>(c, f, |inst| {
                 let Some(b) = state_box::<M>(s) else {
-                    return inst
-                        .reject("fmi2SerializeFMUstate", "FMUstate is NULL or not an FMU state of this FMU");
+                    return inst.reject(f, "FMUstate is NULL or not an FMU state of this FMU");
                 };
                 let encoded = serialize(&b.snapshot);
                 if encoded.len() != size {
                     let reason = format!(
-                        "buffer of {size} bytes given, the state needs {} (fmi2SerializedFMUstateSize)",
-                        encoded.len()
+                        "buffer of {size} bytes given, the state needs {} ({})",
+                        encoded.len(),
+                        F::SerializedFMUstateSize.name()
                     );
-                    return inst.reject("fmi2SerializeFMUstate", &reason);
+                    return inst.reject(f, &reason);
                 }
                 match slice_mut(bytes.cast::<u8>(), size) {
                     Some(out) => {
                         out.copy_from_slice(&encoded);
                         Status::Ok
                     }
-                    None => inst.reject("fmi2SerializeFMUstate", "serializedState is NULL"),
+                    None => inst.reject(f, "serializedState is NULL"),
                 }
             })
         }
@@ -745,6 +625,7 @@ pub mod entry {
 
     pub unsafe fn deserialize_fmu_state<M: Model>(
         c: Component,
+        f: F,
         bytes: *const c_char,
         size: usize,
         out: *mut FmuState,
@@ -752,15 +633,15 @@ pub mod entry {
         // SAFETY: `c` per the FMI contract; `bytes` NULL or `size` readable bytes; `out`
         // NULL or a slot holding NULL or a live handle.
         unsafe {
-            with_wrapper::<M>(c, "fmi2DeSerializeFMUstate", |w| {
+            with_wrapper::<M>(c, f, |w| {
                 let Some(input) = slice(bytes.cast::<u8>(), size) else {
-                    return w.instance.reject("fmi2DeSerializeFMUstate", "serializedState is NULL");
+                    return w.instance.reject(f, "serializedState is NULL");
                 };
                 if out.is_null() {
-                    return w.instance.reject("fmi2DeSerializeFMUstate", "FMUstate is NULL");
+                    return w.instance.reject(f, "FMUstate is NULL");
                 }
                 match w.instance.deserialize(input) {
-                    Ok(snapshot) => store(w, "fmi2DeSerializeFMUstate", out, snapshot),
+                    Ok(snapshot) => store(w, f, out, snapshot),
                     Err(status) => status,
                 }
             })
@@ -776,18 +657,24 @@ pub mod entry_me {
     use super::*;
     use crate::fmi::abi::EventInfo as CEventInfo;
     use crate::fmi::instance::model_exchange::EventInfo;
+    use FmiFunction as F;
 
-    pub unsafe fn set_time<M: ModelExchange>(c: Component, t: f64) -> c_int {
+    pub unsafe fn set_time<M: ModelExchange>(c: Component, f: F, t: f64) -> c_int {
         // SAFETY: `c` per the FMI contract.
-        unsafe { with_instance::<M>(c, "fmi2SetTime", |i| i.set_time(t)) }
+        unsafe { with_instance::<M>(c, f, |i| i.set_time(t)) }
     }
 
-    pub unsafe fn set_continuous_states<M: ModelExchange>(c: Component, x: *const f64, n: usize) -> c_int {
+    pub unsafe fn set_continuous_states<M: ModelExchange>(
+        c: Component,
+        f: F,
+        x: *const f64,
+        n: usize,
+    ) -> c_int {
         // SAFETY: `c` per the FMI contract; `x` holds `n` values if non-NULL.
         unsafe {
-            with_instance::<M>(c, "fmi2SetContinuousStates", |inst| match slice(x, n) {
+            with_instance::<M>(c, f, |inst| match slice(x, n) {
                 Some(x) => inst.set_continuous_states(x),
-                None => inst.reject("fmi2SetContinuousStates", "x is NULL"),
+                None => inst.reject(f, "x is NULL"),
             })
         }
     }
@@ -796,34 +683,24 @@ pub mod entry_me {
     /// fmi2GetNominalsOfContinuousStates: fill an array of `n` values.
     pub unsafe fn get_array<M: ModelExchange>(
         c: Component,
-        function: &'static str,
+        f: F,
         out: *mut f64,
         n: usize,
         body: fn(&mut Instance<M>, &mut [f64]) -> Status,
     ) -> c_int {
         // SAFETY: `c` per the FMI contract; `out` holds `n` writable values if non-NULL.
         unsafe {
-            with_instance::<M>(c, function, |inst| match slice_mut(out, n) {
+            with_instance::<M>(c, f, |inst| match slice_mut(out, n) {
                 Some(values) => body(inst, values),
-                None => inst.reject(function, "the array is NULL"),
+                None => inst.reject(f, "the array is NULL"),
             })
         }
     }
 
-    pub unsafe fn enter_event_mode<M: ModelExchange>(c: Component) -> c_int {
-        // SAFETY: `c` per the FMI contract.
-        unsafe { with_instance::<M>(c, "fmi2EnterEventMode", |i| i.enter_event_mode()) }
-    }
-
-    pub unsafe fn enter_continuous_time_mode<M: ModelExchange>(c: Component) -> c_int {
-        // SAFETY: `c` per the FMI contract.
-        unsafe { with_instance::<M>(c, "fmi2EnterContinuousTimeMode", |i| i.enter_continuous_time_mode()) }
-    }
-
-    pub unsafe fn new_discrete_states<M: ModelExchange>(c: Component, info: *mut CEventInfo) -> c_int {
+    pub unsafe fn new_discrete_states<M: ModelExchange>(c: Component, f: F, info: *mut CEventInfo) -> c_int {
         // SAFETY: `c` per the FMI contract; `info` NULL or one writable fmi2EventInfo.
         unsafe {
-            with_instance::<M>(c, "fmi2NewDiscreteStates", |inst| match info.as_mut() {
+            with_instance::<M>(c, f, |inst| match info.as_mut() {
                 Some(out) => {
                     let mut e = EventInfo::default();
                     let status = inst.new_discrete_states(&mut e);
@@ -841,35 +718,31 @@ pub mod entry_me {
                     }
                     status
                 }
-                None => inst.reject("fmi2NewDiscreteStates", "fmi2EventInfo is NULL"),
+                None => inst.reject(f, "fmi2EventInfo is NULL"),
             })
         }
     }
 
     pub unsafe fn completed_integrator_step<M: ModelExchange>(
         c: Component,
+        f: F,
         _no_set_prior: c_int,
         enter: *mut c_int,
         terminate: *mut c_int,
     ) -> c_int {
         // SAFETY: `c` per the FMI contract; `enter`, `terminate` NULL or one writable int each.
         unsafe {
-            with_instance::<M>(c, "fmi2CompletedIntegratorStep", |inst| {
-                match (enter.as_mut(), terminate.as_mut()) {
-                    (Some(enter), Some(terminate)) => {
-                        let (mut e, mut t) = (false, false);
-                        let status = inst.completed_integrator_step(&mut e, &mut t);
-                        if status == Status::Ok {
-                            *enter = e as c_int;
-                            *terminate = t as c_int;
-                        }
-                        status
+            with_instance::<M>(c, f, |inst| match (enter.as_mut(), terminate.as_mut()) {
+                (Some(enter), Some(terminate)) => {
+                    let (mut e, mut t) = (false, false);
+                    let status = inst.completed_integrator_step(&mut e, &mut t);
+                    if status == Status::Ok {
+                        *enter = e as c_int;
+                        *terminate = t as c_int;
                     }
-                    _ => inst.reject(
-                        "fmi2CompletedIntegratorStep",
-                        "enterEventMode or terminateSimulation is NULL",
-                    ),
+                    status
                 }
+                _ => inst.reject(f, "enterEventMode or terminateSimulation is NULL"),
             })
         }
     }
@@ -877,6 +750,7 @@ pub mod entry_me {
     #[allow(clippy::too_many_arguments)]
     pub unsafe fn get_directional_derivative<M: ModelExchange>(
         c: Component,
+        f: F,
         unknowns: *const ValueReference,
         n_unknown: usize,
         knowns: *const ValueReference,
@@ -886,7 +760,7 @@ pub mod entry_me {
     ) -> c_int {
         // SAFETY: `c` per the FMI contract; the arrays hold n_unknown / n_known elements if non-NULL.
         unsafe {
-            with_instance::<M>(c, "fmi2GetDirectionalDerivative", |inst| {
+            with_instance::<M>(c, f, |inst| {
                 match (
                     slice(unknowns, n_unknown),
                     slice(knowns, n_known),
@@ -896,10 +770,7 @@ pub mod entry_me {
                     (Some(u), Some(k), Some(dv), Some(out)) => {
                         inst.get_directional_derivative_me(u, k, dv, out)
                     }
-                    _ => inst.reject(
-                        "fmi2GetDirectionalDerivative",
-                        "vUnknown_ref, vKnown_ref, dvKnown or dvUnknown is NULL",
-                    ),
+                    _ => inst.reject(f, "vUnknown_ref, vKnown_ref, dvKnown or dvUnknown is NULL"),
                 }
             })
         }
@@ -913,393 +784,241 @@ pub mod entry_me {
 #[macro_export]
 macro_rules! export_fmi2 {
     ($model:ty) => {
-        $crate::__export_fmi2_common!($model);
+        $crate::__export_fmi2_common!($model, instantiate);
         const _: () = {
             use std::ffi::c_int;
-            use $crate::fmi::ffi::{CallbackFunctions, Component, Fmi2String, ValueReference, entry};
-            type M = $model;
-
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2Instantiate(
-                name: Fmi2String,
-                kind: c_int,
-                guid: Fmi2String,
-                res: Fmi2String,
-                functions: *const CallbackFunctions,
-                visible: c_int,
-                logging_on: c_int,
-            ) -> Component {
-                unsafe { entry::instantiate::<M>(name, kind, guid, res, functions, visible, logging_on) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
-                c: Component,
-                _u: *const ValueReference,
-                _nu: usize,
-                _k: *const ValueReference,
-                _nk: usize,
-                _dk: *const f64,
-                _du: *mut f64,
-            ) -> c_int {
-                unsafe {
-                    entry::no_arguments::<M>(c, "fmi2GetDirectionalDerivative", |i| {
-                        i.get_directional_derivative()
-                    })
-                }
+            use $crate::fmi::ffi::ValueReference;
+            use $crate::fmi::instance::Instance;
+            $crate::__fmi2_method! { $model;
+                GetDirectionalDerivative(
+                    _u: *const ValueReference,
+                    _nu: usize,
+                    _k: *const ValueReference,
+                    _nk: usize,
+                    _dk: *const f64,
+                    _du: *mut f64
+                ) => Instance::get_directional_derivative;
             }
         };
     };
     ($model:ty, model_exchange) => {
-        $crate::__export_fmi2_common!($model);
+        $crate::__export_fmi2_common!($model, instantiate_model_exchange);
         const _: () = {
             use std::ffi::c_int;
             use $crate::fmi::abi::EventInfo;
-            use $crate::fmi::ffi::{CallbackFunctions, Component, Fmi2String, ValueReference, entry_me};
+            use $crate::fmi::ffi::{ValueReference, entry_me};
             use $crate::fmi::instance::Instance;
-            type M = $model;
-
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2Instantiate(
-                name: Fmi2String,
-                kind: c_int,
-                guid: Fmi2String,
-                res: Fmi2String,
-                functions: *const CallbackFunctions,
-                visible: c_int,
-                logging_on: c_int,
-            ) -> Component {
-                unsafe {
-                    $crate::fmi::ffi::entry::instantiate_model_exchange::<M>(
-                        name, kind, guid, res, functions, visible, logging_on,
-                    )
-                }
+            $crate::__fmi2_method! { $model;
+                EnterEventMode() => Instance::enter_event_mode;
+                EnterContinuousTimeMode() => Instance::enter_continuous_time_mode;
             }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
-                c: Component,
-                u: *const ValueReference,
-                nu: usize,
-                k: *const ValueReference,
-                nk: usize,
-                dk: *const f64,
-                du: *mut f64,
-            ) -> c_int {
-                unsafe { entry_me::get_directional_derivative::<M>(c, u, nu, k, nk, dk, du) }
+            $crate::__fmi2_arrays! { $model;
+                GetContinuousStates => Instance::get_continuous_states;
+                GetDerivatives => Instance::get_derivatives;
+                GetEventIndicators => Instance::get_event_indicators;
+                GetNominalsOfContinuousStates => Instance::get_nominals;
             }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetTime(c: Component, t: f64) -> c_int {
-                unsafe { entry_me::set_time::<M>(c, t) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetContinuousStates(c: Component, x: *const f64, n: usize) -> c_int {
-                unsafe { entry_me::set_continuous_states::<M>(c, x, n) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetContinuousStates(c: Component, x: *mut f64, n: usize) -> c_int {
-                unsafe {
-                    entry_me::get_array::<M>(
-                        c,
-                        "fmi2GetContinuousStates",
-                        x,
-                        n,
-                        Instance::get_continuous_states,
-                    )
-                }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetDerivatives(c: Component, dx: *mut f64, n: usize) -> c_int {
-                unsafe { entry_me::get_array::<M>(c, "fmi2GetDerivatives", dx, n, Instance::get_derivatives) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetEventIndicators(c: Component, z: *mut f64, n: usize) -> c_int {
-                unsafe {
-                    entry_me::get_array::<M>(
-                        c,
-                        "fmi2GetEventIndicators",
-                        z,
-                        n,
-                        Instance::get_event_indicators,
-                    )
-                }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetNominalsOfContinuousStates(
-                c: Component,
-                x: *mut f64,
-                n: usize,
-            ) -> c_int {
-                unsafe {
-                    entry_me::get_array::<M>(
-                        c,
-                        "fmi2GetNominalsOfContinuousStates",
-                        x,
-                        n,
-                        Instance::get_nominals,
-                    )
-                }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2EnterEventMode(c: Component) -> c_int {
-                unsafe { entry_me::enter_event_mode::<M>(c) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2NewDiscreteStates(c: Component, info: *mut EventInfo) -> c_int {
-                unsafe { entry_me::new_discrete_states::<M>(c, info) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2EnterContinuousTimeMode(c: Component) -> c_int {
-                unsafe { entry_me::enter_continuous_time_mode::<M>(c) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2CompletedIntegratorStep(
-                c: Component,
-                no_set_prior: c_int,
-                enter: *mut c_int,
-                terminate: *mut c_int,
-            ) -> c_int {
-                unsafe { entry_me::completed_integrator_step::<M>(c, no_set_prior, enter, terminate) }
+            $crate::__fmi2_forward! { $model;
+                GetDirectionalDerivative(
+                    u: *const ValueReference,
+                    nu: usize,
+                    k: *const ValueReference,
+                    nk: usize,
+                    dk: *const f64,
+                    du: *mut f64
+                ) => entry_me::get_directional_derivative;
+                SetTime(t: f64) => entry_me::set_time;
+                SetContinuousStates(x: *const f64, n: usize) => entry_me::set_continuous_states;
+                NewDiscreteStates(info: *mut EventInfo) => entry_me::new_discrete_states;
+                CompletedIntegratorStep(no_set_prior: c_int, enter: *mut c_int, terminate: *mut c_int)
+                    => entry_me::completed_integrator_step;
             }
         };
     };
 }
 
+/// The functions common to both forms of [`export_fmi2!`](crate::export_fmi2); `$instantiate`
+/// is the body of fmi2Instantiate in [`entry`].
 #[macro_export]
 #[doc(hidden)]
 macro_rules! __export_fmi2_common {
-    ($model:ty) => {
+    ($model:ty, $instantiate:ident) => {
         const _: () = {
             use std::ffi::{c_char, c_int};
-            use $crate::fmi::ffi::{Component, Fmi2String, FmuState, ValueReference, entry};
-            type M = $model;
+            use $crate::fmi::ffi::{CallbackFunctions, Component, Fmi2String, FmuState, ValueReference, entry};
+            use $crate::fmi::instance::Instance;
 
-            #[unsafe(no_mangle)]
-            pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char {
-                entry::get_types_platform()
+            #[unsafe(export_name = "fmi2GetTypesPlatform")]
+            pub extern "C" fn get_types_platform() -> *const c_char {
+                c"default".as_ptr()
             }
-            #[unsafe(no_mangle)]
-            pub extern "C" fn fmi2GetVersion() -> *const c_char {
-                entry::get_version()
+            #[unsafe(export_name = "fmi2GetVersion")]
+            pub extern "C" fn get_version() -> *const c_char {
+                c"2.0".as_ptr()
             }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetDebugLogging(
-                c: Component,
-                on: c_int,
-                n: usize,
-                cats: *const Fmi2String,
-            ) -> c_int {
-                unsafe { entry::set_debug_logging::<M>(c, on, n, cats) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2FreeInstance(c: Component) {
-                unsafe { entry::free_instance::<M>(c) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetupExperiment(
-                c: Component,
-                tol_defined: c_int,
-                tol: f64,
-                start: f64,
-                stop_defined: c_int,
-                stop: f64,
-            ) -> c_int {
-                unsafe { entry::setup_experiment::<M>(c, tol_defined, tol, start, stop_defined, stop) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2EnterInitializationMode(c: Component) -> c_int {
-                unsafe { entry::enter_initialization_mode::<M>(c) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2ExitInitializationMode(c: Component) -> c_int {
-                unsafe { entry::exit_initialization_mode::<M>(c) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2Terminate(c: Component) -> c_int {
-                unsafe { entry::terminate::<M>(c) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2Reset(c: Component) -> c_int {
-                unsafe { entry::reset::<M>(c) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetReal(
-                c: Component,
-                vr: *const ValueReference,
-                n: usize,
-                v: *mut f64,
-            ) -> c_int {
-                unsafe { entry::get_real::<M>(c, vr, n, v) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetInteger(
-                c: Component,
-                vr: *const ValueReference,
-                n: usize,
-                v: *mut c_int,
-            ) -> c_int {
-                unsafe { entry::get_integer::<M>(c, vr, n, v) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetBoolean(
-                c: Component,
-                vr: *const ValueReference,
-                n: usize,
-                v: *mut c_int,
-            ) -> c_int {
-                unsafe { entry::get_boolean::<M>(c, vr, n, v) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetString(
-                c: Component,
-                vr: *const ValueReference,
-                n: usize,
-                v: *mut Fmi2String,
-            ) -> c_int {
-                unsafe { entry::no_variables::<M>(c, "fmi2GetString", "String", vr, n, v.cast()) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetReal(
-                c: Component,
-                vr: *const ValueReference,
-                n: usize,
-                v: *const f64,
-            ) -> c_int {
-                unsafe { entry::set_real::<M>(c, vr, n, v) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetInteger(
-                c: Component,
-                vr: *const ValueReference,
-                n: usize,
-                v: *const c_int,
-            ) -> c_int {
-                unsafe { entry::set_integer::<M>(c, vr, n, v) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetBoolean(
-                c: Component,
-                vr: *const ValueReference,
-                n: usize,
-                v: *const c_int,
-            ) -> c_int {
-                unsafe { entry::set_boolean::<M>(c, vr, n, v) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetString(
-                c: Component,
-                vr: *const ValueReference,
-                n: usize,
-                v: *const Fmi2String,
-            ) -> c_int {
-                unsafe { entry::no_variables::<M>(c, "fmi2SetString", "String", vr, n, v.cast()) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetFMUstate(c: Component, s: *mut FmuState) -> c_int {
-                unsafe { entry::get_fmu_state::<M>(c, s) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetFMUstate(c: Component, s: FmuState) -> c_int {
-                unsafe { entry::set_fmu_state::<M>(c, s) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2FreeFMUstate(c: Component, s: *mut FmuState) -> c_int {
-                unsafe { entry::free_fmu_state::<M>(c, s) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
-                c: Component,
-                s: FmuState,
-                size: *mut usize,
-            ) -> c_int {
-                unsafe { entry::serialized_fmu_state_size::<M>(c, s, size) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SerializeFMUstate(
-                c: Component,
-                s: FmuState,
-                bytes: *mut c_char,
-                size: usize,
-            ) -> c_int {
-                unsafe { entry::serialize_fmu_state::<M>(c, s, bytes, size) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
-                c: Component,
-                bytes: *const c_char,
-                size: usize,
-                s: *mut FmuState,
-            ) -> c_int {
-                unsafe { entry::deserialize_fmu_state::<M>(c, bytes, size, s) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
-                c: Component,
-                _vr: *const ValueReference,
-                _n: usize,
-                _order: *const c_int,
-                _v: *const f64,
-            ) -> c_int {
-                unsafe {
-                    entry::no_arguments::<M>(c, "fmi2SetRealInputDerivatives", |i| {
-                        i.set_real_input_derivatives()
-                    })
-                }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
-                c: Component,
-                _vr: *const ValueReference,
-                _n: usize,
-                _order: *const c_int,
-                _v: *mut f64,
-            ) -> c_int {
-                unsafe {
-                    entry::no_arguments::<M>(c, "fmi2GetRealOutputDerivatives", |i| {
-                        i.get_real_output_derivatives()
-                    })
-                }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2DoStep(c: Component, t: f64, h: f64, no_set_prior: c_int) -> c_int {
-                unsafe { entry::do_step::<M>(c, t, h, no_set_prior) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2CancelStep(c: Component) -> c_int {
-                unsafe { entry::no_arguments::<M>(c, "fmi2CancelStep", |i| i.cancel_step()) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetStatus(c: Component, kind: c_int, v: *mut c_int) -> c_int {
-                unsafe {
-                    entry::get_other_status::<M>(c, "fmi2GetStatus", kind, v.cast(), |i, k| i.status(k))
-                }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetRealStatus(c: Component, kind: c_int, v: *mut f64) -> c_int {
-                unsafe { entry::get_real_status::<M>(c, kind, v) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetIntegerStatus(c: Component, kind: c_int, v: *mut c_int) -> c_int {
-                unsafe {
-                    entry::get_other_status::<M>(c, "fmi2GetIntegerStatus", kind, v.cast(), |i, k| {
-                        i.integer_status(k)
-                    })
-                }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetBooleanStatus(c: Component, kind: c_int, v: *mut c_int) -> c_int {
-                unsafe { entry::get_boolean_status::<M>(c, kind, v) }
-            }
-            #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2GetStringStatus(
-                c: Component,
+            #[unsafe(export_name = "fmi2Instantiate")]
+            pub unsafe extern "C" fn instantiate(
+                name: Fmi2String,
                 kind: c_int,
-                v: *mut Fmi2String,
-            ) -> c_int {
-                unsafe {
-                    entry::get_other_status::<M>(c, "fmi2GetStringStatus", kind, v.cast(), |i, k| {
-                        i.string_status(k)
-                    })
-                }
+                guid: Fmi2String,
+                res: Fmi2String,
+                functions: *const CallbackFunctions,
+                visible: c_int,
+                logging_on: c_int,
+            ) -> Component {
+                // SAFETY: the importer's arguments, passed on under the same contract.
+                unsafe { entry::$instantiate::<$model>(name, kind, guid, res, functions, visible, logging_on) }
+            }
+            #[unsafe(export_name = "fmi2FreeInstance")]
+            pub unsafe extern "C" fn free_instance(c: Component) {
+                // SAFETY: as above.
+                unsafe { entry::free_instance::<$model>(c) }
+            }
+            $crate::__fmi2_method! { $model;
+                EnterInitializationMode() => Instance::enter_initialization_mode;
+                ExitInitializationMode() => Instance::exit_initialization_mode;
+                Terminate() => Instance::terminate;
+                Reset() => Instance::reset;
+                CancelStep() => Instance::cancel_step;
+                SetRealInputDerivatives(_vr: *const ValueReference, _n: usize, _order: *const c_int, _v: *const f64)
+                    => Instance::set_real_input_derivatives;
+                GetRealOutputDerivatives(_vr: *const ValueReference, _n: usize, _order: *const c_int, _v: *mut f64)
+                    => Instance::get_real_output_derivatives;
+            }
+            $crate::__fmi2_values! { $model; get_values, mut;
+                GetReal: f64 => Instance::get_real;
+                GetInteger: c_int => Instance::get_integer;
+                GetBoolean: c_int => Instance::get_boolean;
+                GetString: Fmi2String => |i, vrs, _| i.get_string(vrs);
+            }
+            $crate::__fmi2_values! { $model; set_values, const;
+                SetReal: f64 => Instance::set_real;
+                SetInteger: c_int => Instance::set_integer;
+                SetBoolean: c_int => Instance::set_boolean;
+                SetString: Fmi2String => |i, vrs, _| i.set_string(vrs);
+            }
+            $crate::__fmi2_status! { $model;
+                GetStatus: c_int => |i, kind, _| i.status(kind);
+                GetRealStatus: f64 => Instance::real_status;
+                GetIntegerStatus: c_int => |i, kind, _| i.integer_status(kind);
+                GetBooleanStatus: c_int => entry::boolean_status;
+                GetStringStatus: Fmi2String => |i, kind, _| i.string_status(kind);
+            }
+            $crate::__fmi2_forward! { $model;
+                SetDebugLogging(on: c_int, n: usize, categories: *const Fmi2String) => entry::set_debug_logging;
+                SetupExperiment(tol_defined: c_int, tol: f64, start: f64, stop_defined: c_int, stop: f64)
+                    => entry::setup_experiment;
+                DoStep(t: f64, h: f64, no_set_prior: c_int) => entry::do_step;
+                GetFMUstate(s: *mut FmuState) => entry::get_fmu_state;
+                SetFMUstate(s: FmuState) => entry::set_fmu_state;
+                FreeFMUstate(s: *mut FmuState) => entry::free_fmu_state;
+                SerializedFMUstateSize(s: FmuState, size: *mut usize) => entry::serialized_fmu_state_size;
+                SerializeFMUstate(s: FmuState, bytes: *mut c_char, size: usize) => entry::serialize_fmu_state;
+                DeSerializeFMUstate(bytes: *const c_char, size: usize, s: *mut FmuState)
+                    => entry::deserialize_fmu_state;
             }
         };
+    };
+}
+
+/// Entry points that run one method of the instance: `Function(ignored C arguments) => method;`.
+#[macro_export]
+#[doc(hidden)]
+macro_rules! __fmi2_method {
+    ($model:ty; $($function:ident($($arg:ident: $type:ty),*) => $method:expr;)*) => {
+        $(
+            #[allow(non_snake_case)]
+            #[unsafe(export_name = concat!("fmi2", stringify!($function)))]
+            pub unsafe extern "C" fn $function(
+                c: $crate::fmi::ffi::Component
+                $(, $arg: $type)*
+            ) -> std::ffi::c_int {
+                // SAFETY: `c` per the FMI contract; the other arguments are not read.
+                unsafe {
+                    $crate::fmi::ffi::entry::call::<$model>(c, $crate::fmi::ffi::FmiFunction::$function, $method)
+                }
+            }
+        )*
+    };
+}
+
+/// fmi2Get/fmi2Set of value arrays: `entry body, mut|const; Function: C element type => method;`.
+#[macro_export]
+#[doc(hidden)]
+macro_rules! __fmi2_values {
+    ($model:ty; $entry:ident, $pointer:tt; $($function:ident: $type:ty => $method:expr;)*) => {
+        $(
+            #[allow(non_snake_case)]
+            #[unsafe(export_name = concat!("fmi2", stringify!($function)))]
+            pub unsafe extern "C" fn $function(
+                c: $crate::fmi::ffi::Component,
+                vr: *const $crate::fmi::ffi::ValueReference,
+                n: usize,
+                value: *$pointer $type,
+            ) -> std::ffi::c_int {
+                let f = $crate::fmi::ffi::FmiFunction::$function;
+                // SAFETY: the importer's arguments, passed on under the same contract.
+                unsafe { $crate::fmi::ffi::entry::$entry::<$model, $type>(c, f, vr, n, value, $method) }
+            }
+        )*
+    };
+}
+
+/// fmi2Get*Status: `Function: C value type => body;`.
+#[macro_export]
+#[doc(hidden)]
+macro_rules! __fmi2_status {
+    ($model:ty; $($function:ident: $type:ty => $body:expr;)*) => {
+        $(
+            #[allow(non_snake_case)]
+            #[unsafe(export_name = concat!("fmi2", stringify!($function)))]
+            pub unsafe extern "C" fn $function(
+                c: $crate::fmi::ffi::Component,
+                kind: std::ffi::c_int,
+                value: *mut $type,
+            ) -> std::ffi::c_int {
+                let f = $crate::fmi::ffi::FmiFunction::$function;
+                // SAFETY: the importer's arguments, passed on under the same contract.
+                unsafe { $crate::fmi::ffi::entry::get_status::<$model, $type>(c, f, kind, value, $body) }
+            }
+        )*
+    };
+}
+
+/// Model Exchange functions that fill an array of `n` doubles: `Function => method;`.
+#[macro_export]
+#[doc(hidden)]
+macro_rules! __fmi2_arrays {
+    ($model:ty; $($function:ident => $method:expr;)*) => {
+        $(
+            #[allow(non_snake_case)]
+            #[unsafe(export_name = concat!("fmi2", stringify!($function)))]
+            pub unsafe extern "C" fn $function(c: $crate::fmi::ffi::Component, x: *mut f64, n: usize) -> std::ffi::c_int {
+                let f = $crate::fmi::ffi::FmiFunction::$function;
+                // SAFETY: the importer's arguments, passed on under the same contract.
+                unsafe { $crate::fmi::ffi::entry_me::get_array::<$model>(c, f, x, n, $method) }
+            }
+        )*
+    };
+}
+
+/// Entry points with a body of their own in [`entry`] or [`entry_me`]:
+/// `Function(C arguments after the component) => body;`.
+#[macro_export]
+#[doc(hidden)]
+macro_rules! __fmi2_forward {
+    ($model:ty; $($function:ident($($arg:ident: $type:ty),*) => $($body:ident)::+;)*) => {
+        $(
+            #[allow(non_snake_case)]
+            #[unsafe(export_name = concat!("fmi2", stringify!($function)))]
+            pub unsafe extern "C" fn $function(
+                c: $crate::fmi::ffi::Component
+                $(, $arg: $type)*
+            ) -> std::ffi::c_int {
+                let f = $crate::fmi::ffi::FmiFunction::$function;
+                // SAFETY: the importer's arguments, passed on under the same contract.
+                unsafe { $($body)::+::<$model>(c, f $(, $arg)*) }
+            }
+        )*
     };
 }

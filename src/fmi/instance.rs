@@ -10,10 +10,12 @@
 use std::fmt;
 
 use super::fmu_state::{Snapshot, deserialize};
+use super::function::FmiFunction as F;
 use super::model::{Access, Causality, Model, Variability, Variable, with_start_values};
 use super::status::{Status, StatusKind};
 
 pub use super::fmu_state::Experiment;
+pub use super::function::{FmiFunction, Interface};
 pub use super::status::State;
 
 /// Where log messages go: `(status, category, message)`. The message is complete and in FMI
@@ -33,42 +35,11 @@ const LOG_ERROR: u8 = 1 << 2;
 const LOG_ALL: u8 = LOG_EVENTS | LOG_WARNING | LOG_ERROR;
 
 use State::{
-    ContinuousTimeMode as CT, Error as ERR, EventMode as EV, InitializationMode as INIT,
-    Instantiated as INST, StepComplete as SC, Terminated as TERM,
+    ContinuousTimeMode as CT, EventMode as EV, InitializationMode as INIT, Instantiated as INST,
+    StepComplete as SC, Terminated as TERM,
 };
 
 pub mod model_exchange;
-
-/// Every state an instance can be in. The sets below are the rows of both tables (CS and ME);
-/// a Co-Simulation instance is never in Event or Continuous-Time Mode, a Model Exchange one
-/// never in Step Complete, and the messages name only the states of the instance's interface.
-const LIVE: [State; 7] = [INST, INIT, SC, EV, CT, TERM, ERR];
-/// fmi2GetXXX (Error "for debugging"), fmi2GetDirectionalDerivative.
-const READABLE: [State; 6] = [INIT, SC, EV, CT, TERM, ERR];
-/// fmi2SetXXX, fmi2SetRealInputDerivatives (which variables: [`Instance::check_settable`]).
-const SETTABLE: [State; 5] = [INST, INIT, SC, EV, CT];
-/// fmi2GetRealOutputDerivatives.
-const OUTPUT_DERIVATIVES: [State; 3] = [SC, TERM, ERR];
-/// fmi2Get*Status (and stepInProgress, stepFailed, which never occur here).
-const STATUS_READABLE: [State; 2] = [SC, TERM];
-/// fmi2CancelStep: only in stepInProgress, which a synchronous FMU never enters.
-const NOWHERE: [State; 0] = [];
-
-/// Which interface fmi2Instantiate asked for.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Interface {
-    CoSimulation,
-    ModelExchange,
-}
-
-impl Interface {
-    fn states(self) -> &'static [State] {
-        match self {
-            Interface::CoSimulation => &State::ALL,
-            Interface::ModelExchange => &State::MODEL_EXCHANGE,
-        }
-    }
-}
 
 pub struct Instance<M: Model> {
     log: Log,
@@ -138,16 +109,6 @@ impl<M: Model> Instance<M> {
         self.interface
     }
 
-    /// Ok for a Co-Simulation instance; a Model Exchange one refuses the CS functions.
-    fn require_co_simulation(&self, function: &str) -> Outcome {
-        match self.interface {
-            Interface::CoSimulation => Ok(()),
-            Interface::ModelExchange => Err(format!(
-                "{function} is a Co-Simulation function; this instance was instantiated as fmi2ModelExchange"
-            )),
-        }
-    }
-
     /// The FMI state now.
     pub fn state(&self) -> State {
         self.state
@@ -160,32 +121,32 @@ impl<M: Model> Instance<M> {
 
     // ---- logging -------------------------------------------------------------------------
 
-    fn log_error(&self, function: &str, reason: &str) {
+    fn log_error(&self, function: F, reason: &str) {
         if self.log_mask & LOG_ERROR != 0 {
-            (self.log)(Status::Error, "logStatusError", &format!("{function}: {reason}"));
+            (self.log)(Status::Error, "logStatusError", &format!("{}: {reason}", function.name()));
         }
     }
 
-    fn log_event(&self, message: &str) {
+    fn log_event(&self, function: F, message: &str) {
         if self.log_mask & LOG_EVENTS != 0 {
-            (self.log)(Status::Ok, "logEvents", message);
+            (self.log)(Status::Ok, "logEvents", &format!("{}: {message}", function.name()));
         }
     }
 
-    fn log_warning(&self, function: &str, message: &str) {
+    fn log_warning(&self, function: F, message: &str) {
         if self.log_mask & LOG_WARNING != 0 {
-            (self.log)(Status::Warning, "logStatusWarning", &format!("{function}: {message}"));
+            (self.log)(Status::Warning, "logStatusWarning", &format!("{}: {message}", function.name()));
         }
     }
 
     /// Rejects a call: logs the reason, enters the Error state, returns `fmi2Error`.
-    pub fn reject(&mut self, function: &str, reason: &str) -> Status {
+    pub fn reject(&mut self, function: F, reason: &str) -> Status {
         self.finish(function, Err(reason.to_string()))
     }
 
     /// Turns an outcome into a status: an error is logged and puts the instance into the
     /// Error state; the model data stay as they were before the call.
-    fn finish(&mut self, function: &str, outcome: Outcome) -> Status {
+    fn finish(&mut self, function: F, outcome: Outcome) -> Status {
         match outcome {
             Ok(()) => Status::Ok,
             Err(reason) => {
@@ -203,7 +164,23 @@ impl<M: Model> Instance<M> {
         self.state = State::Error;
     }
 
-    /// Ok if the state now is one of `allowed` (the function's row of the spec's table).
+    /// Ok if the function belongs to the instance's interface and the state now is one of
+    /// those the function is allowed in.
+    fn check(&self, function: F) -> Outcome {
+        match (function.interface(), self.interface) {
+            (Some(Interface::CoSimulation), Interface::ModelExchange) => Err(format!(
+                "{} is a Co-Simulation function; this instance was instantiated as fmi2ModelExchange",
+                function.name()
+            )),
+            (Some(Interface::ModelExchange), Interface::CoSimulation) => Err(format!(
+                "{} is a Model Exchange function; this instance was instantiated as fmi2CoSimulation",
+                function.name()
+            )),
+            _ => self.require(function.allowed_states()),
+        }
+    }
+
+    /// Ok if the state now is one of `allowed` (a row of the spec's table).
     fn require(&self, allowed: &[State]) -> Outcome {
         if allowed.contains(&self.state) {
             Ok(())
@@ -218,7 +195,7 @@ impl<M: Model> Instance<M> {
 
     /// fmi2SetDebugLogging: every state.
     pub fn set_debug_logging(&mut self, on: bool, categories: &[&str]) -> Status {
-        let outcome = self.require(&LIVE).and_then(|()| {
+        let outcome = self.check(F::SetDebugLogging).and_then(|()| {
             let mut mask = 0u8;
             for &name in categories {
                 mask |= match name {
@@ -239,12 +216,12 @@ impl<M: Model> Instance<M> {
             }
             Ok(())
         });
-        self.finish("fmi2SetDebugLogging", outcome)
+        self.finish(F::SetDebugLogging, outcome)
     }
 
     /// fmi2SetupExperiment: Instantiated.
     pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> Status {
-        let outcome = self.require(&[INST]).and_then(|()| {
+        let outcome = self.check(F::SetupExperiment).and_then(|()| {
             if !start.is_finite() {
                 return Err(format!("startTime {} is not finite", Num(start)));
             }
@@ -265,9 +242,9 @@ impl<M: Model> Instance<M> {
                 Some(stop) => format!("stopTime {}", Num(stop)),
                 None => "no stop time".to_string(),
             };
-            self.log_event(&format!("fmi2SetupExperiment: startTime {}, {stop}", Num(start)));
+            self.log_event(F::SetupExperiment, &format!("startTime {}, {stop}", Num(start)));
         }
-        self.finish("fmi2SetupExperiment", outcome)
+        self.finish(F::SetupExperiment, outcome)
     }
 
     /// fmi2EnterInitializationMode: Instantiated.
@@ -277,7 +254,7 @@ impl<M: Model> Instance<M> {
     /// checks it. Until it is consistent, no outputs are computed from it.
     pub fn enter_initialization_mode(&mut self) -> Status {
         let mut not_yet = None;
-        let outcome = self.require(&[INST]).and_then(|()| {
+        let outcome = self.check(F::EnterInitializationMode).and_then(|()| {
             if self.experiment.is_none() {
                 return Err("fmi2SetupExperiment must be called before fmi2EnterInitializationMode".into());
             }
@@ -291,12 +268,15 @@ impl<M: Model> Instance<M> {
             Ok(())
         });
         if let Some(why) = not_yet {
-            self.log_event(&format!(
-                "fmi2EnterInitializationMode: the parameters are not consistent yet ({why}); \
+            self.log_event(
+                F::EnterInitializationMode,
+                &format!(
+                    "the parameters are not consistent yet ({why}); \
                  outputs are computed once they are, fmi2ExitInitializationMode requires it"
-            ));
+                ),
+            );
         }
-        self.finish("fmi2EnterInitializationMode", outcome)
+        self.finish(F::EnterInitializationMode, outcome)
     }
 
     /// fmi2ExitInitializationMode: Initialization Mode.
@@ -306,7 +286,7 @@ impl<M: Model> Instance<M> {
     /// call in any order, so only now is the set complete. A refused set leaves the instance
     /// as it was (a snapshot resumes in Initialization Mode, where the set can be mended).
     pub fn exit_initialization_mode(&mut self) -> Status {
-        let outcome = self.require(&[INIT]).and_then(|()| {
+        let outcome = self.check(F::ExitInitializationMode).and_then(|()| {
             self.model.validate_parameters()?;
             self.refresh_initial_outputs()?;
             self.time = self.start_time();
@@ -317,15 +297,15 @@ impl<M: Model> Instance<M> {
             Ok(())
         });
         if outcome.is_ok() {
-            self.log_event(&format!("fmi2ExitInitializationMode: {} at t = {}", self.state, Num(self.time)));
+            self.log_event(F::ExitInitializationMode, &format!("{} at t = {}", self.state, Num(self.time)));
         }
-        self.finish("fmi2ExitInitializationMode", outcome)
+        self.finish(F::ExitInitializationMode, outcome)
     }
 
     /// fmi2Terminate: Step Complete.
     pub fn terminate(&mut self) -> Status {
-        let outcome = self.require(&[SC, EV, CT]).map(|()| self.state = TERM);
-        self.finish("fmi2Terminate", outcome)
+        let outcome = self.check(F::Terminate).map(|()| self.state = TERM);
+        self.finish(F::Terminate, outcome)
     }
 
     /// fmi2Reset: every state.
@@ -335,7 +315,7 @@ impl<M: Model> Instance<M> {
         self.time = 0.0;
         self.initial_outputs_stale = true;
         self.state = INST;
-        self.log_event("fmi2Reset: back to Instantiated");
+        self.log_event(F::Reset, "back to Instantiated");
         Status::Ok
     }
 
@@ -376,7 +356,7 @@ impl<M: Model> Instance<M> {
     }
 
     fn check_readable(&mut self) -> Outcome {
-        self.require(&READABLE)?;
+        self.require(F::GetReal.allowed_states())?;
         if self.state == INIT {
             self.refresh_initial_outputs()
                 .map_err(|e| format!("the outputs of Initialization Mode cannot be computed: {e}"))?;
@@ -395,7 +375,7 @@ impl<M: Model> Instance<M> {
             }
             Ok(())
         });
-        self.finish("fmi2GetReal", outcome)
+        self.finish(F::GetReal, outcome)
     }
 
     /// fmi2GetBoolean: as [`Instance::get_real`].
@@ -409,7 +389,7 @@ impl<M: Model> Instance<M> {
             }
             Ok(())
         });
-        self.finish("fmi2GetBoolean", outcome)
+        self.finish(F::GetBoolean, outcome)
     }
 
     /// fmi2GetInteger: as [`Instance::get_real`].
@@ -423,7 +403,7 @@ impl<M: Model> Instance<M> {
             }
             Ok(())
         });
-        self.finish("fmi2GetInteger", outcome)
+        self.finish(F::GetInteger, outcome)
     }
 
     /// Takes the model with checked values applied: before initialization as it is (checks
@@ -445,7 +425,7 @@ impl<M: Model> Instance<M> {
     /// [`Instance::check_settable`]).
     pub fn set_integer(&mut self, vrs: &[u32], values: &[i32]) -> Status {
         let outcome = (|| {
-            self.require(&SETTABLE)?;
+            self.require(F::SetReal.allowed_states())?;
             for (&vr, &value) in vrs.iter().zip(values) {
                 let variable = self.integer(vr)?;
                 self.check_settable(variable)?;
@@ -468,7 +448,7 @@ impl<M: Model> Instance<M> {
             }
             self.commit(next, !vrs.is_empty())
         })();
-        self.finish("fmi2SetInteger", outcome)
+        self.finish(F::SetInteger, outcome)
     }
 
     /// Whether `variable` may be set now, by the spec's table, with the documented leniency
@@ -510,13 +490,13 @@ impl<M: Model> Instance<M> {
     /// the model unless a parameter changes in step mode.
     pub fn set_real(&mut self, vrs: &[u32], values: &[f64]) -> Status {
         let outcome = self.set_real_checked(vrs, values);
-        self.finish("fmi2SetReal", outcome)
+        self.finish(F::SetReal, outcome)
     }
 
     fn set_real_checked(&mut self, vrs: &[u32], values: &[f64]) -> Outcome {
         // Check everything first, so that a rejected call changes nothing; the state also for
         // an empty call.
-        self.require(&SETTABLE)?;
+        self.require(F::SetReal.allowed_states())?;
         let mut touches_parameter = false;
         let step_mode = self.state == SC || self.state == EV;
         for (&vr, &value) in vrs.iter().zip(values) {
@@ -549,7 +529,7 @@ impl<M: Model> Instance<M> {
         }
         if self.state == INST && !touches_parameter {
             self.log_warning(
-                "fmi2SetReal",
+                F::SetReal,
                 "inputs set in Instantiated (accepted; the spec allows it from Initialization Mode)",
             );
         }
@@ -559,7 +539,7 @@ impl<M: Model> Instance<M> {
     /// fmi2SetBoolean: as [`Instance::set_integer`].
     pub fn set_boolean(&mut self, vrs: &[u32], values: &[i32]) -> Status {
         let outcome = (|| {
-            self.require(&SETTABLE)?;
+            self.require(F::SetReal.allowed_states())?;
             for &vr in vrs {
                 self.check_settable(self.boolean(vr)?)?;
             }
@@ -573,26 +553,27 @@ impl<M: Model> Instance<M> {
             }
             self.commit(next, !vrs.is_empty())
         })();
-        self.finish("fmi2SetBoolean", outcome)
+        self.finish(F::SetBoolean, outcome)
     }
 
-    /// fmi2GetString (`setting == false`: as [`Instance::get_real`]) and fmi2SetString (as
-    /// [`Instance::set_real`]): these FMUs declare no String variables, so only empty calls
-    /// succeed.
-    pub fn no_variables_of_type(
-        &mut self,
-        function: &str,
-        type_name: &str,
-        setting: bool,
-        vrs: &[u32],
-    ) -> Status {
-        let outcome =
-            self.require(if setting { &SETTABLE } else { &READABLE }).and_then(|()| match vrs.first() {
-                None => Ok(()),
-                Some(vr) => Err(format!(
-                    "unknown {type_name} value reference {vr} (this FMU has no {type_name} variables)"
-                )),
-            });
+    /// fmi2GetString: as [`Instance::get_real`]; these FMUs declare no String variables, so
+    /// only empty calls succeed.
+    pub fn get_string(&mut self, vrs: &[u32]) -> Status {
+        self.no_strings(F::GetString, vrs)
+    }
+
+    /// fmi2SetString: as [`Instance::set_real`], and as [`Instance::get_string`] no variables.
+    pub fn set_string(&mut self, vrs: &[u32]) -> Status {
+        self.no_strings(F::SetString, vrs)
+    }
+
+    fn no_strings(&mut self, function: F, vrs: &[u32]) -> Status {
+        let outcome = self.check(function).and_then(|()| match vrs.first() {
+            None => Ok(()),
+            Some(vr) => {
+                Err(format!("unknown String value reference {vr} (this FMU has no String variables)"))
+            }
+        });
         self.finish(function, outcome)
     }
 
@@ -600,64 +581,63 @@ impl<M: Model> Instance<M> {
 
     /// fmi2DoStep: Step Complete.
     pub fn do_step(&mut self, t: f64, h: f64) -> Status {
-        let outcome =
-            self.require_co_simulation("fmi2DoStep").and_then(|()| self.require(&[SC])).and_then(|()| {
-                if !(t.is_finite() && h.is_finite()) {
-                    return Err(format!(
-                        "communication point t = {} and step h = {} must be finite",
-                        Num(t),
-                        Num(h)
-                    ));
+        let outcome = self.check(F::DoStep).and_then(|()| {
+            if !(t.is_finite() && h.is_finite()) {
+                return Err(format!(
+                    "communication point t = {} and step h = {} must be finite",
+                    Num(t),
+                    Num(h)
+                ));
+            }
+            if h <= 0.0 {
+                return Err(format!("communication step h = {h:e} must be > 0"));
+            }
+            // The master's time may differ from ours by rounding; anything more is a mistake.
+            let tolerance = 1e-6 * h + 8.0 * f64::EPSILON * t.abs().max(1.0);
+            if (t - self.time).abs() > tolerance {
+                return Err(format!(
+                    "communication point t = {t:.17e} does not match the FMU's time {:.17e}",
+                    self.time
+                ));
+            }
+            if let Some(stop) = self.experiment.and_then(|e| e.stop) {
+                if t + h > stop + tolerance {
+                    return Err(format!("step to t + h = {:.17e} goes past stopTime {stop:e}", t + h));
                 }
-                if h <= 0.0 {
-                    return Err(format!("communication step h = {h:e} must be > 0"));
-                }
-                // The master's time may differ from ours by rounding; anything more is a mistake.
-                let tolerance = 1e-6 * h + 8.0 * f64::EPSILON * t.abs().max(1.0);
-                if (t - self.time).abs() > tolerance {
-                    return Err(format!(
-                        "communication point t = {t:.17e} does not match the FMU's time {:.17e}",
-                        self.time
-                    ));
-                }
-                if let Some(stop) = self.experiment.and_then(|e| e.stop) {
-                    if t + h > stop + tolerance {
-                        return Err(format!("step to t + h = {:.17e} goes past stopTime {stop:e}", t + h));
-                    }
-                }
-                self.model.do_step(t, h).map_err(|e| format!("at t = {t:e}: {e}"))?;
-                self.time = t + h;
-                Ok(())
-            });
-        self.finish("fmi2DoStep", outcome)
+            }
+            self.model.do_step(t, h).map_err(|e| format!("at t = {t:e}: {e}"))?;
+            self.time = t + h;
+            Ok(())
+        });
+        self.finish(F::DoStep, outcome)
     }
 
     /// fmi2CancelStep: only in stepInProgress, which never occurs.
     pub fn cancel_step(&mut self) -> Status {
-        self.unsupported("fmi2CancelStep", &NOWHERE, "canRunAsynchronuously")
+        self.unsupported(F::CancelStep)
     }
 
     /// fmi2GetDirectionalDerivative: as [`Instance::get_real`], but not provided.
     pub fn get_directional_derivative(&mut self) -> Status {
-        self.unsupported("fmi2GetDirectionalDerivative", &READABLE, "providesDirectionalDerivative")
+        self.unsupported(F::GetDirectionalDerivative)
     }
 
     /// fmi2SetRealInputDerivatives: as [`Instance::set_real`], but not provided.
     pub fn set_real_input_derivatives(&mut self) -> Status {
-        self.unsupported("fmi2SetRealInputDerivatives", &SETTABLE, "canInterpolateInputs")
+        self.unsupported(F::SetRealInputDerivatives)
     }
 
     /// fmi2GetRealOutputDerivatives: Step Complete, Terminated, Error, but not provided.
     pub fn get_real_output_derivatives(&mut self) -> Status {
-        self.unsupported("fmi2GetRealOutputDerivatives", &OUTPUT_DERIVATIVES, "maxOutputDerivativeOrder > 0")
+        self.unsupported(F::GetRealOutputDerivatives)
     }
 
     /// A function for a capability this FMU declares false: fmi2Error wherever it is called,
     /// with the reason why in the states the table allows it.
-    fn unsupported(&mut self, function: &str, allowed: &[State], capability: &str) -> Status {
-        let cs_only = function != "fmi2GetDirectionalDerivative";
-        let outcome = (if cs_only { self.require_co_simulation(function) } else { Ok(()) })
-            .and_then(|()| self.require(allowed))
+    fn unsupported(&mut self, function: F) -> Status {
+        let capability = function.unsupported_capability().unwrap_or("the capability");
+        let outcome = self
+            .check(function)
             .and_then(|()| Err(format!("not supported ({capability} is false in modelDescription.xml)")));
         self.finish(function, outcome)
     }
@@ -667,21 +647,21 @@ impl<M: Model> Instance<M> {
     /// fmi2GetStatus: Step Complete, Terminated. Nothing to report for a synchronous FMU
     /// (FMI 2.0.5, 4.2.3), so fmi2Discard.
     pub fn status(&mut self, _kind: Option<StatusKind>) -> Status {
-        self.no_status("fmi2GetStatus")
+        self.no_status(F::GetStatus)
     }
 
     /// fmi2GetIntegerStatus: as [`Instance::status`].
     pub fn integer_status(&mut self, _kind: Option<StatusKind>) -> Status {
-        self.no_status("fmi2GetIntegerStatus")
+        self.no_status(F::GetIntegerStatus)
     }
 
     /// fmi2GetStringStatus: as [`Instance::status`].
     pub fn string_status(&mut self, _kind: Option<StatusKind>) -> Status {
-        self.no_status("fmi2GetStringStatus")
+        self.no_status(F::GetStringStatus)
     }
 
-    fn no_status(&mut self, function: &str) -> Status {
-        match self.require_co_simulation(function).and_then(|()| self.require(&STATUS_READABLE)) {
+    fn no_status(&mut self, function: F) -> Status {
+        match self.check(function) {
             Ok(()) => Status::Discard,
             Err(reason) => self.finish(function, Err(reason)),
         }
@@ -690,8 +670,8 @@ impl<M: Model> Instance<M> {
     /// fmi2GetRealStatus: as [`Instance::status`]; fmi2LastSuccessfulTime is the time of the
     /// last communication point, every other kind is fmi2Discard.
     pub fn real_status(&mut self, kind: Option<StatusKind>, value: &mut f64) -> Status {
-        match self.require_co_simulation("fmi2GetRealStatus").and_then(|()| self.require(&STATUS_READABLE)) {
-            Err(reason) => self.finish("fmi2GetRealStatus", Err(reason)),
+        match self.check(F::GetRealStatus) {
+            Err(reason) => self.finish(F::GetRealStatus, Err(reason)),
             Ok(()) if kind == Some(StatusKind::LastSuccessfulTime) => {
                 *value = self.time;
                 Status::Ok
@@ -703,9 +683,8 @@ impl<M: Model> Instance<M> {
     /// fmi2GetBooleanStatus: as [`Instance::status`]; fmi2Terminated is false (the FMU never
     /// ends a simulation by itself), every other kind is fmi2Discard.
     pub fn boolean_status(&mut self, kind: Option<StatusKind>, value: &mut bool) -> Status {
-        match self.require_co_simulation("fmi2GetBooleanStatus").and_then(|()| self.require(&STATUS_READABLE))
-        {
-            Err(reason) => self.finish("fmi2GetBooleanStatus", Err(reason)),
+        match self.check(F::GetBooleanStatus) {
+            Err(reason) => self.finish(F::GetBooleanStatus, Err(reason)),
             Ok(()) if kind == Some(StatusKind::Terminated) => {
                 *value = false;
                 Status::Ok
@@ -722,7 +701,7 @@ impl<M: Model> Instance<M> {
     /// fmi2GetFMUstate: the instance now; in Error, as it was before the rejected call.
     pub fn snapshot(&self) -> Snapshot<M> {
         Snapshot {
-            state: if self.state == ERR { self.good_state } else { self.state },
+            state: if self.state == State::Error { self.good_state } else { self.state },
             model: self.model.clone(),
             experiment: self.experiment,
             time: self.time,
@@ -740,7 +719,7 @@ impl<M: Model> Instance<M> {
                 ("Co-Simulation", "Model Exchange")
             };
             return self.reject(
-                "fmi2SetFMUstate",
+                F::SetFMUstate,
                 &format!("the FMU state is of a {theirs} instance, this is a {ours} instance"),
             );
         }
@@ -750,13 +729,13 @@ impl<M: Model> Instance<M> {
         self.experiment = snapshot.experiment;
         self.time = snapshot.time;
         self.initial_outputs_stale = snapshot.initial_outputs_stale;
-        self.log_event(&format!("fmi2SetFMUstate: restored, in {} at t = {}", self.state, Num(self.time)));
+        self.log_event(F::SetFMUstate, &format!("restored, in {} at t = {}", self.state, Num(self.time)));
         Status::Ok
     }
 
     /// fmi2DeSerializeFMUstate: the snapshot `bytes` encode, or fmi2Error with the reason.
     pub fn deserialize(&mut self, bytes: &[u8]) -> Result<Snapshot<M>, Status> {
-        deserialize::<M>(bytes).map_err(|reason| self.reject("fmi2DeSerializeFMUstate", &reason))
+        deserialize::<M>(bytes).map_err(|reason| self.reject(F::DeSerializeFMUstate, &reason))
     }
 }
 

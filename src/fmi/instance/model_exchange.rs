@@ -5,18 +5,9 @@
 //! fmi2GetDirectionalDerivative. Each lists its allowed states; a call outside them, or on a
 //! Co-Simulation instance, is rejected with the reason logged and puts the instance in Error.
 
-use super::{CT, ERR, EV, INIT, INST, Instance, Interface, Log, Num, Outcome, TERM};
+use super::{CT, EV, F, INIT, Instance, Interface, Log, Num, Outcome};
 use crate::fmi::model::{DiscreteUpdate, ModelExchange};
 use crate::fmi::status::Status;
-
-/// fmi2GetEventIndicators, fmi2GetContinuousStates.
-const STATES_READABLE: [super::State; 5] = [INIT, EV, CT, TERM, ERR];
-/// fmi2GetDerivatives.
-const DERIVATIVES_READABLE: [super::State; 4] = [EV, CT, TERM, ERR];
-/// fmi2GetNominalsOfContinuousStates.
-const NOMINALS_READABLE: [super::State; 5] = [INST, EV, CT, TERM, ERR];
-/// fmi2GetDirectionalDerivative (Model Exchange).
-const JACOBIAN_READABLE: [super::State; 5] = [INIT, EV, CT, TERM, ERR];
 
 /// fmi2EventInfo as Rust values.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -47,21 +38,6 @@ impl<M: ModelExchange> Instance<M> {
         M::MODEL_EXCHANGE.map_or(0, |d| d.event_indicators.len())
     }
 
-    fn require_model_exchange(&self, function: &str) -> Outcome {
-        match self.interface {
-            Interface::ModelExchange => Ok(()),
-            Interface::CoSimulation => Err(format!(
-                "{function} is a Model Exchange function; this instance was instantiated as fmi2CoSimulation"
-            )),
-        }
-    }
-
-    /// The interface, then the state.
-    fn require_me(&self, function: &str, allowed: &[super::State]) -> Outcome {
-        self.require_model_exchange(function)?;
-        self.require(allowed)
-    }
-
     fn check_length(what: &str, given: usize, expected: usize) -> Outcome {
         if given == expected {
             Ok(())
@@ -81,7 +57,7 @@ impl<M: ModelExchange> Instance<M> {
 
     /// fmi2SetTime: Event Mode, Continuous-Time Mode.
     pub fn set_time(&mut self, t: f64) -> Status {
-        let outcome = self.require_me("fmi2SetTime", &[EV, CT]).and_then(|()| {
+        let outcome = self.check(F::SetTime).and_then(|()| {
             if !t.is_finite() {
                 return Err(format!("time {} is not finite", Num(t)));
             }
@@ -89,12 +65,12 @@ impl<M: ModelExchange> Instance<M> {
             self.time = t;
             Ok(())
         });
-        self.finish("fmi2SetTime", outcome)
+        self.finish(F::SetTime, outcome)
     }
 
     /// fmi2SetContinuousStates: Continuous-Time Mode.
     pub fn set_continuous_states(&mut self, x: &[f64]) -> Status {
-        let outcome = self.require_me("fmi2SetContinuousStates", &[CT]).and_then(|()| {
+        let outcome = self.check(F::SetContinuousStates).and_then(|()| {
             Self::check_length("continuous states", x.len(), Self::number_of_states())?;
             if let Some(i) = x.iter().position(|v| !v.is_finite()) {
                 return Err(format!("continuous state x[{i}] = {} is not finite", x[i]));
@@ -105,63 +81,62 @@ impl<M: ModelExchange> Instance<M> {
             self.model = next;
             Ok(())
         });
-        self.finish("fmi2SetContinuousStates", outcome)
+        self.finish(F::SetContinuousStates, outcome)
     }
 
     /// fmi2GetContinuousStates: Initialization Mode, Event Mode, Continuous-Time Mode,
     /// Terminated, Error.
     pub fn get_continuous_states(&mut self, x: &mut [f64]) -> Status {
-        let outcome = self.require_me("fmi2GetContinuousStates", &STATES_READABLE).and_then(|()| {
+        let outcome = self.check(F::GetContinuousStates).and_then(|()| {
             Self::check_length("continuous states", x.len(), Self::number_of_states())?;
             self.refresh_if_initializing()?;
             self.model.continuous_states(x);
             Ok(())
         });
-        self.finish("fmi2GetContinuousStates", outcome)
+        self.finish(F::GetContinuousStates, outcome)
     }
 
     /// fmi2GetDerivatives: Event Mode, Continuous-Time Mode, Terminated, Error.
     pub fn get_derivatives(&mut self, dx: &mut [f64]) -> Status {
-        let outcome = self.require_me("fmi2GetDerivatives", &DERIVATIVES_READABLE).and_then(|()| {
+        let outcome = self.check(F::GetDerivatives).and_then(|()| {
             Self::check_length("derivatives", dx.len(), Self::number_of_states())?;
             self.model.derivatives(dx).map_err(|e| format!("at t = {}: {e}", Num(self.time)))
         });
-        self.finish("fmi2GetDerivatives", outcome)
+        self.finish(F::GetDerivatives, outcome)
     }
 
     /// fmi2GetEventIndicators: as [`Instance::get_continuous_states`].
     pub fn get_event_indicators(&mut self, z: &mut [f64]) -> Status {
-        let outcome = self.require_me("fmi2GetEventIndicators", &STATES_READABLE).and_then(|()| {
+        let outcome = self.check(F::GetEventIndicators).and_then(|()| {
             Self::check_length("event indicators", z.len(), Self::number_of_event_indicators())?;
             self.refresh_if_initializing()?;
             self.model.event_indicators(z);
             Ok(())
         });
-        self.finish("fmi2GetEventIndicators", outcome)
+        self.finish(F::GetEventIndicators, outcome)
     }
 
     /// fmi2GetNominalsOfContinuousStates: Instantiated, Event Mode, Continuous-Time Mode,
     /// Terminated, Error.
     pub fn get_nominals(&mut self, x: &mut [f64]) -> Status {
-        let outcome =
-            self.require_me("fmi2GetNominalsOfContinuousStates", &NOMINALS_READABLE).and_then(|()| {
-                Self::check_length("nominals", x.len(), Self::number_of_states())?;
-                self.model.nominals(x);
-                Ok(())
-            });
-        self.finish("fmi2GetNominalsOfContinuousStates", outcome)
+        let outcome = self.check(F::GetNominalsOfContinuousStates).and_then(|()| {
+            Self::check_length("nominals", x.len(), Self::number_of_states())?;
+            self.model.nominals(x);
+            Ok(())
+        });
+        self.finish(F::GetNominalsOfContinuousStates, outcome)
     }
 
     /// fmi2EnterEventMode: Event Mode, Continuous-Time Mode.
     pub fn enter_event_mode(&mut self) -> Status {
-        let outcome = self.require_me("fmi2EnterEventMode", &[EV, CT]).map(|()| self.state = EV);
-        self.finish("fmi2EnterEventMode", outcome)
+        let outcome = self.check(F::EnterEventMode).map(|()| self.state = EV);
+        self.finish(F::EnterEventMode, outcome)
     }
 
     /// fmi2NewDiscreteStates: Event Mode. One call reaches the consistent discrete state, so
     /// newDiscreteStatesNeeded is false; no time events.
     pub fn new_discrete_states(&mut self, info: &mut EventInfo) -> Status {
-        let outcome = self.require_me("fmi2NewDiscreteStates", &[EV]).and_then(|()| {
+        let outcome = self.check(F::NewDiscreteStates).and_then(|()| {
             let before = self.model.describe_discrete_state();
             let mut next = self.model.clone();
             let DiscreteUpdate { values_changed, modes_changed } =
@@ -171,20 +146,20 @@ impl<M: ModelExchange> Instance<M> {
             if modes_changed || values_changed {
                 let after = self.model.describe_discrete_state();
                 let reset = if values_changed { ", continuous states reset" } else { "" };
-                self.log_event(&format!(
-                    "fmi2NewDiscreteStates: t = {}: {before} -> {after}{reset}",
-                    Num(self.time)
-                ));
+                self.log_event(
+                    F::NewDiscreteStates,
+                    &format!("t = {}: {before} -> {after}{reset}", Num(self.time)),
+                );
             }
             Ok(())
         });
-        self.finish("fmi2NewDiscreteStates", outcome)
+        self.finish(F::NewDiscreteStates, outcome)
     }
 
     /// fmi2EnterContinuousTimeMode: Event Mode.
     pub fn enter_continuous_time_mode(&mut self) -> Status {
-        let outcome = self.require_me("fmi2EnterContinuousTimeMode", &[EV]).map(|()| self.state = CT);
-        self.finish("fmi2EnterContinuousTimeMode", outcome)
+        let outcome = self.check(F::EnterContinuousTimeMode).map(|()| self.state = CT);
+        self.finish(F::EnterContinuousTimeMode, outcome)
     }
 
     /// fmi2CompletedIntegratorStep: Continuous-Time Mode. No step events; the state must be
@@ -194,14 +169,14 @@ impl<M: ModelExchange> Instance<M> {
         enter_event_mode: &mut bool,
         terminate_simulation: &mut bool,
     ) -> Status {
-        let outcome = self.require_me("fmi2CompletedIntegratorStep", &[CT]).and_then(|()| {
+        let outcome = self.check(F::CompletedIntegratorStep).and_then(|()| {
             let mut dx = vec![0.0; Self::number_of_states()];
             self.model.derivatives(&mut dx).map_err(|e| format!("at t = {}: {e}", Num(self.time)))?;
             *enter_event_mode = false;
             *terminate_simulation = false;
             Ok(())
         });
-        self.finish("fmi2CompletedIntegratorStep", outcome)
+        self.finish(F::CompletedIntegratorStep, outcome)
     }
 
     /// fmi2GetDirectionalDerivative of a Model Exchange instance: Initialization Mode, Event
@@ -216,16 +191,16 @@ impl<M: ModelExchange> Instance<M> {
         let outcome = (|| {
             if self.interface == Interface::CoSimulation {
                 // The Co-Simulation interface declares providesDirectionalDerivative="false".
-                self.require(&super::READABLE)?;
+                self.check(F::GetDirectionalDerivative)?;
                 return Err("not supported in Co-Simulation (providesDirectionalDerivative is false in <CoSimulation>)".into());
             }
-            self.require(&JACOBIAN_READABLE)?;
+            self.check(F::GetDirectionalDerivative)?;
             if let Some(i) = dv.iter().position(|v| !v.is_finite()) {
                 return Err(format!("dvKnown[{i}] = {} is not finite", dv[i]));
             }
             self.refresh_if_initializing()?;
             self.model.directional_derivative(unknowns, knowns, dv, out)
         })();
-        self.finish("fmi2GetDirectionalDerivative", outcome)
+        self.finish(F::GetDirectionalDerivative, outcome)
     }
 }
