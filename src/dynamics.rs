@@ -953,3 +953,11 @@ pub fn acceleration_jacobian(
     }
     out
 }
+
+/// Err naming the first non-finite component of `value`.
+pub(crate) fn nonfinite(name: &str, value: &Vec2) -> Result<(), String> {
+    match value.iter().position(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(format!("{name}[{}] = {} is not finite (the closed loop diverged)", i + 1, value[i])),
+    }
+}

@@ -395,11 +395,24 @@ fn fmu_states_round_trip_with_the_modes() {
     let (mut m, _) = me();
     let cs_snap = cs().0.snapshot();
     assert_eq!(m.restore(&cs_snap), Status::Error);
-    // a corrupted mode code is refused
-    let mut model: TwoLinkArm = with_start_values();
-    assert!(model.set_discrete_state(&[0.0, 3.0, 0.0]).is_err());
-    assert!(model.set_discrete_state(&[f64::NAN, 1.0, 0.0]).is_err());
-    let _ = Vec2::zeros();
+    // a corrupted mode code or time is refused (the checksum recomputed)
+    for (slot, value) in [(1, 3.0), (2, 0.5), (0, f64::NAN)] {
+        let err = deserialize::<TwoLinkArm>(&with_discrete_slot(&bytes, slot, value)).err();
+        assert!(err.is_some(), "discrete slot {slot} = {value} accepted");
+    }
+    assert!(deserialize::<TwoLinkArm>(&with_discrete_slot(&bytes, 1, 1.0)).is_ok());
+}
+
+/// Serialized TwoLinkArm bytes with one of the three discrete-state slots (the last before the
+/// checksum) replaced and the checksum (FNV-1a) recomputed.
+fn with_discrete_slot(bytes: &[u8], slot: usize, value: f64) -> Vec<u8> {
+    let mut out = bytes[..bytes.len() - 8].to_vec();
+    let at = out.len() - 8 * (3 - slot);
+    out[at..at + 8].copy_from_slice(&value.to_le_bytes());
+    let check =
+        out.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3));
+    out.extend_from_slice(&check.to_le_bytes());
+    out
 }
 
 /// In Model Exchange the encoder output follows the continuous state: q quantized to the

@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 
 use robot_arm_fmu::fmi::fmu_state::{Snapshot, serialize};
 use robot_arm_fmu::fmi::instance::Instance;
-use robot_arm_fmu::fmi::model::{Model, Variable, value_reference};
+use robot_arm_fmu::fmi::model::{Model, StateFields, Variable, value_reference};
 use robot_arm_fmu::fmi::status::{State, Status, StatusKind};
 use robot_arm_fmu::models::TwoLinkArm;
 use robot_arm_fmu::{boolean_parameter, integer_parameter, real, real_output};
@@ -64,13 +64,8 @@ impl Model for Toy {
         self.y += h * self.gain * self.u;
         Ok(())
     }
-    const INTERNAL_STATE_LEN: usize = 1;
-    fn internal_state(&self, out: &mut [f64]) {
-        out[0] = self.y;
-    }
-    fn set_internal_state(&mut self, state: &[f64]) -> Result<(), String> {
-        self.y = state[0];
-        Ok(())
+    fn internal_state(&mut self, fields: &mut dyn StateFields) -> Result<(), String> {
+        fields.f64("y", &mut self.y)
     }
 }
 

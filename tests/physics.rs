@@ -848,7 +848,7 @@ fn observer_refuses_a_step_needing_too_many_substeps() {
 mod closed_loop {
     use robot_arm_fmu::control::Reference;
     use robot_arm_fmu::dynamics::Vec2;
-    use robot_arm_fmu::fmi::model::{Access, Causality, Model, with_start_values};
+    use robot_arm_fmu::fmi::model::{Access, Causality, Model, StateFields, with_start_values};
     use robot_arm_fmu::models::{FidcController, OftcController, TwoLinkArm};
 
     /// A parameter value, set by name through the model's declaration.
@@ -936,8 +936,7 @@ mod closed_loop {
                 }
             }
         }
-        let mut state = vec![0.0; M::INTERNAL_STATE_LEN];
-        m.internal_state(&mut state);
+        let mut state = internal_values(m);
         let (recorded_outputs, recorded_len) =
             recorded(M::MODEL_IDENTIFIER).unwrap_or((outputs, state.len()));
         assert_eq!(outputs, recorded_outputs, "{}: hashed outputs", M::MODEL_IDENTIFIER);
@@ -964,6 +963,29 @@ mod closed_loop {
     }
 
     const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+    /// The internal state as the numbers the hashes were recorded over: a bool as 0 or 1, a
+    /// u64 as its high and low 32-bit words.
+    fn internal_values<M: Model>(m: &M) -> Vec<f64> {
+        struct Values(Vec<f64>);
+        impl StateFields for Values {
+            fn f64(&mut self, _: &str, x: &mut f64) -> Result<(), String> {
+                self.0.push(*x);
+                Ok(())
+            }
+            fn u64(&mut self, _: &str, x: &mut u64) -> Result<(), String> {
+                self.0.extend([(*x >> 32) as f64, (*x & 0xffff_ffff) as f64]);
+                Ok(())
+            }
+            fn bool(&mut self, _: &str, b: &mut bool) -> Result<(), String> {
+                self.0.push(f64::from(u8::from(*b)));
+                Ok(())
+            }
+        }
+        let mut values = Values(Vec::new());
+        m.clone().internal_state(&mut values).expect("collecting refuses nothing");
+        values.0
+    }
 
     /// Controller inputs: the plant's angles (and velocities), the paper's reference at t.
     pub trait Controller: Model {

@@ -6,15 +6,17 @@
 //! All of it works on fixed-size nalgebra types and allocates nothing (only `Err` paths format
 //! a message).
 
+pub mod law;
 pub mod observer;
 pub mod oftc;
 pub mod sampled;
 
+pub use law::{Action, Law, LawInputs, LawOutputs};
 pub use observer::{
     ExtendedHighGainObserver, HeldInputs, HighGainObserver, Observer, ObserverEstimate, ObserverGains,
     observer_max_substep,
 };
-pub use oftc::{Law, NominalAt, OftcOptions, oftc_torque, scaled_inertia};
+pub use oftc::{NominalAt, OftcOptions, oftc_torque, scaled_inertia};
 
 use crate::dynamics::{ArmParameters, Vec2, sgn};
 use crate::math;

@@ -1,37 +1,8 @@
 //! The output-feedback finite-time controller OFTC, eq. (23), with its options beyond the
-//! paper (friction compensation, saturation against peaking, σ̂ cancellation), and the laws
-//! OftcController selects between.
+//! paper (friction compensation, saturation against peaking, σ̂ cancellation).
 
 use super::{FiniteTimeGains, Reference};
 use crate::dynamics::{ArmParameters, Inertia, Vec2};
-
-/// Observer and control law of OftcController, selected by its Integer parameter `law`. Each
-/// law is an [`super::Observer`] type run through the one torque [`oftc_torque`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[repr(i32)]
-pub enum Law {
-    /// The paper: high-gain observer eq. (22) and OFTC eq. (23).
-    Paper = 0,
-    /// Khalil's extended high-gain observer; the law cancels its σ̂.
-    Extended = 1,
-    /// Sampled-data law: discrete ESO for the communication step, computed torque with
-    /// online identification ([`super::sampled`]).
-    Sampled = 2,
-}
-
-impl Law {
-    /// The law of the `law` parameter's value.
-    pub fn from_parameter(law: i32) -> Result<Law, String> {
-        match law {
-            0 => Ok(Law::Paper),
-            1 => Ok(Law::Extended),
-            2 => Ok(Law::Sampled),
-            _ => {
-                Err(format!("law = {law} is not a law (0 = paper, 1 = extended observer, 2 = sampled-data)"))
-            }
-        }
-    }
-}
 
 /// The controller's nominal model at the measured angles q: M0(q) and b0(q) from one
 /// `sin_cos`, shared by the control law and the observer step.

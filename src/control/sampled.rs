@@ -50,8 +50,9 @@
 //! λ(M⁻¹ M̂) is wide (low ω_c0, ω_o0 ≫ ω_c0) while the estimator learns from the arm's motion;
 //! the first, poorly conditioned estimates never reach the torque.
 
-use super::Reference;
-use crate::dynamics::{ArmParameters, Vec2};
+use super::law::{Action, LawInputs, LawOutputs};
+use super::{ObserverEstimate, Reference};
+use crate::dynamics::{ArmParameters, Vec2, nonfinite};
 use crate::math;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
@@ -313,14 +314,6 @@ impl IdFilter {
         self.count = (self.count + 1.0).min(1e9);
         (mid[1], (now - old), (now - mid * 2.0 + old), self.tf[2])
     }
-
-    fn write(&self, put: &mut impl FnMut(f64)) {
-        for v in self.qf.iter().chain(&self.hist).chain(&self.tf).chain(&self.applied) {
-            put(v[0]);
-            put(v[1]);
-        }
-        put(self.count);
-    }
 }
 
 /// Everything law 2 carries from step to step (part of the FMU state).
@@ -334,9 +327,6 @@ pub struct SampledState {
     pub p: Cov,
     pub filter: IdFilter,
 }
-
-/// Length of [`SampledState::write`]: 6 + 8 + 36 + 21.
-pub const SAMPLED_STATE_LEN: usize = 6 + NTHETA + NTHETA * (NTHETA + 1) / 2 + 21;
 
 impl SampledState {
     pub fn new(q0: Vec2, theta0: Theta, p0: &Theta) -> Self {
@@ -352,64 +342,6 @@ impl SampledState {
 
     pub fn zeros() -> Self {
         SampledState::new(Vec2::zeros(), Theta::zeros(), &Theta::zeros())
-    }
-
-    pub fn write(&self, out: &mut [f64]) {
-        let mut k = 0;
-        let mut put = |x: f64| {
-            out[k] = x;
-            k += 1;
-        };
-        for v in [&self.q_hat, &self.v_hat, &self.sigma_hat] {
-            put(v[0]);
-            put(v[1]);
-        }
-        self.theta.iter().for_each(|&x| put(x));
-        for i in 0..NTHETA {
-            for j in i..NTHETA {
-                put(self.p[(i, j)]);
-            }
-        }
-        self.filter.write(&mut put);
-    }
-
-    pub fn read(x: &[f64]) -> Result<Self, String> {
-        if x.len() != SAMPLED_STATE_LEN || x.iter().any(|v| !v.is_finite()) {
-            return Err("law 2 state is not finite".into());
-        }
-        let mut s = SampledState::zeros();
-        let mut k = 0;
-        let mut take = || {
-            k += 1;
-            x[k - 1]
-        };
-        let mut vec = || Vec2::new(take(), take());
-        s.q_hat = vec();
-        s.v_hat = vec();
-        s.sigma_hat = vec();
-        let mut k = 6;
-        for j in 0..NTHETA {
-            s.theta[j] = x[k];
-            k += 1;
-        }
-        for i in 0..NTHETA {
-            for j in i..NTHETA {
-                s.p[(i, j)] = x[k];
-                s.p[(j, i)] = x[k];
-                k += 1;
-            }
-        }
-        let mut vec = || {
-            k += 2;
-            Vec2::new(x[k - 2], x[k - 1])
-        };
-        let f = &mut s.filter;
-        f.qf = [vec(), vec(), vec()];
-        f.hist = [vec(), vec()];
-        f.tf = [vec(), vec(), vec()];
-        f.applied = [vec(), vec()];
-        f.count = x[k];
-        Ok(s)
     }
 }
 
@@ -502,6 +434,103 @@ pub fn eso_correct(s: &SampledState, l: &Vector3<f64>, y: &Vec2) -> (Vec2, Vec2,
 pub fn eso_predict(q: &Vec2, v: &Vec2, sigma: &Vec2, u: &Vec2, h: f64) -> (Vec2, Vec2, Vec2) {
     let acc = u + sigma;
     (q + v * h + acc * (0.5 * h * h), v + acc * h, *sigma)
+}
+
+/// Law 2 at a communication point: at t_k the ESO's measurement update with q(t_k); the torque
+/// from the corrected estimate (delay_steps = 0) or from the one-step prediction and the
+/// reference at t_k+1 (delay_steps = 1); the ESO's time update with the torque applied over
+/// [t_k, t_k+1]; then the estimator. On Err nothing is changed.
+pub fn act(inputs: &LawInputs, outputs: LawOutputs, action: Action) -> Result<(), String> {
+    match action {
+        Action::Initialize => initialize(inputs, outputs),
+        Action::Step { t, h } => step(inputs, outputs, t, h),
+    }
+}
+
+/// The state at t0: the ESO at rest at q(t0), θ̂ = θ0, and τ(t0) from it.
+fn initialize(inputs: &LawInputs, outputs: LawOutputs) -> Result<(), String> {
+    let g = inputs.sampled_gains.at(0.0);
+    let bounds = ParameterBox::new(inputs.nominal, inputs.adapt.range);
+    let theta0 = start_theta(inputs, &bounds);
+    let state = SampledState::new(*inputs.q, theta0, &bounds.p0());
+    let z = Vec2::zeros();
+    let (sigma_max, tau_max) = (inputs.options.sigma_hat_max, inputs.options.tau_max);
+    let tau =
+        sampled_torque(&theta_params(&theta0), &g, inputs.q, &z, &z, sigma_max, tau_max, inputs.reference);
+    nonfinite("tau", &tau)?;
+    (*outputs.sampled, *outputs.tau, *outputs.observer) = (state, tau, ObserverEstimate::new(*inputs.q));
+    Ok(())
+}
+
+/// One step [t, t+h] of the ESO, the torque and the estimator.
+fn step(inputs: &LawInputs, outputs: LawOutputs, t: f64, h: f64) -> Result<(), String> {
+    let mut st = *outputs.sampled;
+    let elapsed = st.filter.count * h;
+    let g = inputs.sampled_gains.at(elapsed);
+    let (sigma_max, tau_max) = (inputs.options.sigma_hat_max, inputs.options.tau_max);
+    // the loop's model moves from the start model to the estimate with the gains
+    let bounds = ParameterBox::new(inputs.nominal, inputs.adapt.range);
+    let f = inputs.sampled_gains.ramp(elapsed);
+    let model = if f == 1.0 {
+        theta_params(&st.theta)
+    } else {
+        let theta0 = start_theta(inputs, &bounds);
+        theta_params(&(theta0 + (st.theta - theta0) * f))
+    };
+    let l = eso_gain(h, g.omega_obs);
+    let (qb, vb, sb) = eso_correct(&st, &l, inputs.q);
+    let (applied, tau) = if g.delay_steps == 0 {
+        let tau = sampled_torque(&model, &g, &qb, &vb, &sb, sigma_max, tau_max, inputs.reference);
+        (tau, tau)
+    } else {
+        (*outputs.tau, Vec2::zeros())
+    };
+    let u = model_acceleration(&model, &qb, &vb, &applied);
+    let (qn, vn, sn) = eso_predict(&qb, &vb, &sb, &u, h);
+    let tau = if g.delay_steps == 0 {
+        tau
+    } else {
+        let r = reference_ahead(inputs.reference, h);
+        sampled_torque(&model, &g, &qn, &vn, &sn, sigma_max, tau_max, &r)
+    };
+    (st.q_hat, st.v_hat, st.sigma_hat) = (qn, vn, sn);
+    identify(inputs, &mut st, &bounds, &applied, t, h);
+    nonfinite("tau", &tau)?;
+    nonfinite("q_hat", &qn)?;
+    nonfinite("qd_hat", &vn)?;
+    nonfinite("sigma_hat", &sn)?;
+    *outputs.observer = ObserverEstimate { q_hat: qn, qd_hat: vn, sigma_hat: sn };
+    (*outputs.sampled, *outputs.tau) = (st, tau);
+    Ok(())
+}
+
+/// The estimator's step: the identification data (q_k and the torque `applied` over
+/// [t_k−1, t_k]) through the filter, then RLS while adaptation is on and the filter warm.
+fn identify(
+    inputs: &LawInputs,
+    st: &mut SampledState,
+    bounds: &ParameterBox,
+    applied: &Vec2,
+    t: f64,
+    h: f64,
+) {
+    let adapt = inputs.adapt;
+    let beta = math::exp(-adapt.omega_f * h);
+    let (q2, dq, ddq, tau_f) = st.filter.update(inputs.q, beta);
+    st.filter.applied = [*applied, st.filter.applied[0]];
+    let warm = st.filter.count * adapt.omega_f * h >= 10.0;
+    if adapt.adapt == 1 && t < adapt.until && warm && h > 0.0 {
+        let y = regressor(q2, &(dq * (0.5 / h)), &(ddq * (1.0 / (h * h))));
+        let lambda = math::exp(-h / adapt.memory);
+        rls_update(&mut st.theta, &mut st.p, &y, &tau_f, lambda, adapt, bounds, &bounds.p0());
+    }
+}
+
+/// The start model θ0: `model_inertia_scale` × p_nom with the nominal friction, in the box.
+fn start_theta(inputs: &LawInputs, bounds: &ParameterBox) -> Theta {
+    let mut theta0 = params_theta(inputs.nominal, inputs.model_inertia_scale);
+    bounds.project(&mut theta0);
+    theta0
 }
 
 #[cfg(test)]
@@ -600,21 +629,5 @@ mod tests {
         let beta = math::exp(-w * h);
         // (z − β)³: trace 3β, det β³
         assert!((cl.trace() - 3.0 * beta).abs() < 1e-9 && (cl.determinant() - beta.powi(3)).abs() < 1e-9);
-    }
-
-    #[test]
-    fn state_round_trip_is_bitwise() {
-        let mut s = SampledState::new(
-            Vec2::new(0.1, -0.2),
-            params_theta(&ArmParameters::TRUE, 1.0),
-            &nominal_box().p0(),
-        );
-        s.p[(1, 3)] = 1.25e-7;
-        s.p[(3, 1)] = 1.25e-7;
-        s.filter.tf[2] = Vec2::new(-3.5, 1e-300);
-        s.filter.count = 17.0;
-        let mut buf = [0.0; SAMPLED_STATE_LEN];
-        s.write(&mut buf);
-        assert_eq!(SampledState::read(&buf).unwrap(), s);
     }
 }

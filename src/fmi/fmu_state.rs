@@ -10,21 +10,28 @@
 //! payload          FMI state u8, flags u8 (experiment, stop time, stale outputs, Model Exchange),
 //!                  start f64, stop f64, time f64,
 //!                  every settable variable in declaration order (Real: f64, Integer: i32, Boolean: u8),
-//!                  count u32 + internal state f64s,
-//!                  count u32 + discrete state f64s (format 2)
+//!                  count u32 + the internal state's slots,
+//!                  count u32 + the discrete state's slots
 //! check   u64      FNV-1a of everything before it
 //! ```
 //!
+//! The internal and discrete states are the typed fields a model declares once
+//! ([`Model::internal_state`], [`Model::discrete_state`] through [`StateFields`]), in 8-byte
+//! slots: an f64 as itself (finite), a bool as the integer 0 or 1, a u64 as two slots, its high
+//! and low 32-bit words. No slot of a valid state holds the bits of a NaN or an infinity, so an
+//! overwritten slot is refused whatever its type.
+//!
 //! Version 2 added the Model Exchange states (Event Mode 5, Continuous-Time Mode 6), the flag
 //! bit 3 (the instance is a Model Exchange one) and the discrete state after the internal state
-//! (TwoLinkArm: the time and the stick/slip mode of each joint; empty for the others).
-//! Version 1 states are refused.
+//! (TwoLinkArm: the time and the stick/slip mode of each joint; empty for the others). Version 3
+//! writes bools and u64s as integers (version 2 wrote them as f64s). Earlier versions are refused.
 
 use super::model::{Access, Model, guid};
 use super::status::State;
+use crate::dynamics::Vec2;
 
 const MAGIC: &[u8; 8] = b"RAFMUST\0";
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 const HEADER: usize = 8 + 4 + 8 + 4;
 
 /// The experiment of fmi2SetupExperiment.
@@ -63,6 +70,139 @@ fn state_code(s: State) -> u8 {
     }
 }
 
+/// The typed fields of a model's state beyond its variables, visited in one fixed order by
+/// [`Model::internal_state`] and [`Model::discrete_state`]: to count them, to write them (the
+/// values are read) and to read them (the values are overwritten). `Err` is a reader's
+/// refusal, passed on.
+pub trait StateFields {
+    fn f64(&mut self, name: &str, x: &mut f64) -> Result<(), String>;
+    fn u64(&mut self, name: &str, x: &mut u64) -> Result<(), String>;
+    fn bool(&mut self, name: &str, x: &mut bool) -> Result<(), String>;
+}
+
+impl dyn StateFields + '_ {
+    /// The two components of a vector.
+    pub fn vec2(&mut self, name: &str, v: &mut Vec2) -> Result<(), String> {
+        self.f64(name, &mut v[0])?;
+        self.f64(name, &mut v[1])
+    }
+
+    pub fn bools(&mut self, name: &str, values: &mut [bool]) -> Result<(), String> {
+        values.iter_mut().try_for_each(|b| self.bool(name, b))
+    }
+}
+
+/// Counts the 8-byte slots of the fields.
+#[derive(Default)]
+struct SlotCount(usize);
+
+impl StateFields for SlotCount {
+    fn f64(&mut self, _: &str, _: &mut f64) -> Result<(), String> {
+        self.0 += 1;
+        Ok(())
+    }
+    fn u64(&mut self, _: &str, _: &mut u64) -> Result<(), String> {
+        self.0 += 2;
+        Ok(())
+    }
+    fn bool(&mut self, _: &str, _: &mut bool) -> Result<(), String> {
+        self.0 += 1;
+        Ok(())
+    }
+}
+
+/// Appends the fields' slots, little-endian.
+struct SlotWriter<'a>(&'a mut Vec<u8>);
+
+impl StateFields for SlotWriter<'_> {
+    fn f64(&mut self, _: &str, x: &mut f64) -> Result<(), String> {
+        self.0.extend_from_slice(&x.to_le_bytes());
+        Ok(())
+    }
+    fn u64(&mut self, _: &str, x: &mut u64) -> Result<(), String> {
+        self.0.extend_from_slice(&(*x >> 32).to_le_bytes());
+        self.0.extend_from_slice(&(*x & 0xffff_ffff).to_le_bytes());
+        Ok(())
+    }
+    fn bool(&mut self, _: &str, b: &mut bool) -> Result<(), String> {
+        self.0.extend_from_slice(&u64::from(*b).to_le_bytes());
+        Ok(())
+    }
+}
+
+/// Reads the fields' slots, refusing a non-finite f64, a bool other than 0 or 1 and a word
+/// wider than 32 bits.
+struct SlotReader<'c, 'a>(&'c mut Cursor<'a>);
+
+impl SlotReader<'_, '_> {
+    fn word(&mut self, name: &str) -> Result<u64, String> {
+        match self.0.u64()? {
+            w if w >> 32 == 0 => Ok(w),
+            w => Err(format!("{name}: word 0x{w:016x} is not a 32-bit word")),
+        }
+    }
+}
+
+impl StateFields for SlotReader<'_, '_> {
+    fn f64(&mut self, name: &str, x: &mut f64) -> Result<(), String> {
+        match self.0.f64()? {
+            v if v.is_finite() => {
+                *x = v;
+                Ok(())
+            }
+            v => Err(format!("{name} = {v} is not finite")),
+        }
+    }
+    fn u64(&mut self, name: &str, x: &mut u64) -> Result<(), String> {
+        let high = self.word(name)?;
+        *x = high << 32 | self.word(name)?;
+        Ok(())
+    }
+    fn bool(&mut self, name: &str, b: &mut bool) -> Result<(), String> {
+        match self.0.u64()? {
+            v @ (0 | 1) => {
+                *b = v == 1;
+                Ok(())
+            }
+            v => Err(format!("{name} = {v} is not 0 or 1")),
+        }
+    }
+}
+
+/// The number of slots the fields visited by `visit` take.
+fn slot_count<M: Model>(visit: fn(&mut M, &mut dyn StateFields) -> Result<(), String>) -> usize {
+    let mut count = SlotCount::default();
+    visit(&mut M::blank(), &mut count).expect("counting refuses nothing");
+    count.0
+}
+
+/// Appends `count u32` and the slots of the fields `visit` declares.
+fn write_fields<M: Model>(
+    payload: &mut Vec<u8>,
+    model: &mut M,
+    visit: fn(&mut M, &mut dyn StateFields) -> Result<(), String>,
+) {
+    let mut slots = Vec::new();
+    visit(model, &mut SlotWriter(&mut slots)).expect("writing refuses nothing");
+    payload.extend_from_slice(&((slots.len() / 8) as u32).to_le_bytes());
+    payload.extend_from_slice(&slots);
+}
+
+/// Reads `count u32` and the slots of the fields `visit` declares into `model`.
+fn read_fields<M: Model>(
+    c: &mut Cursor,
+    model: &mut M,
+    what: &str,
+    visit: fn(&mut M, &mut dyn StateFields) -> Result<(), String>,
+) -> Result<(), String> {
+    let n = c.u32()? as usize;
+    let expected = slot_count::<M>(visit);
+    if n != expected {
+        return Err(format!("serialized FMU state has {n} {what} values, expected {expected}"));
+    }
+    visit(model, &mut SlotReader(c)).map_err(|e| format!("serialized FMU state: {e}"))
+}
+
 pub fn serialize<M: Model>(snapshot: &Snapshot<M>) -> Vec<u8> {
     let mut payload = Vec::with_capacity(256);
     let flags = snapshot.experiment.is_some() as u8
@@ -86,18 +226,10 @@ pub fn serialize<M: Model>(snapshot: &Snapshot<M>) -> Vec<u8> {
             _ => {}
         }
     }
-    let mut internal = vec![0.0; M::INTERNAL_STATE_LEN];
-    snapshot.model.internal_state(&mut internal);
-    payload.extend_from_slice(&(internal.len() as u32).to_le_bytes());
-    for x in internal {
-        payload.extend_from_slice(&x.to_le_bytes());
-    }
-    let mut discrete = vec![0.0; M::DISCRETE_STATE_LEN];
-    snapshot.model.discrete_state(&mut discrete);
-    payload.extend_from_slice(&(discrete.len() as u32).to_le_bytes());
-    for x in discrete {
-        payload.extend_from_slice(&x.to_le_bytes());
-    }
+    // the visits take the model mutably (one declaration reads and writes): a copy
+    let mut model = snapshot.model.clone();
+    write_fields(&mut payload, &mut model, M::internal_state);
+    write_fields(&mut payload, &mut model, M::discrete_state);
 
     let mut bytes = Vec::with_capacity(HEADER + payload.len() + 8);
     bytes.extend_from_slice(MAGIC);
@@ -235,30 +367,9 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
     {
         model.validate_parameters().map_err(|e| format!("serialized FMU state: {e}"))?;
     }
-    let n = c.u32()? as usize;
-    if n != M::INTERNAL_STATE_LEN {
-        return Err(format!(
-            "serialized FMU state has {n} internal values, expected {}",
-            M::INTERNAL_STATE_LEN
-        ));
-    }
-    let mut internal = vec![0.0; n];
-    for x in internal.iter_mut() {
-        *x = c.f64()?;
-    }
-    model.set_internal_state(&internal).map_err(|e| format!("serialized FMU state: {e}"))?;
-    let n = c.u32()? as usize;
-    if n != M::DISCRETE_STATE_LEN {
-        return Err(format!(
-            "serialized FMU state has {n} discrete-state values, expected {}",
-            M::DISCRETE_STATE_LEN
-        ));
-    }
-    let mut discrete = vec![0.0; n];
-    for x in discrete.iter_mut() {
-        *x = c.f64()?;
-    }
-    model.set_discrete_state(&discrete).map_err(|e| format!("serialized FMU state: {e}"))?;
+    read_fields(&mut c, &mut model, "internal", M::internal_state)?;
+    model.restored().map_err(|e| format!("serialized FMU state: {e}"))?;
+    read_fields(&mut c, &mut model, "discrete-state", M::discrete_state)?;
     if c.at != HEADER + length {
         return Err("serialized FMU state payload has trailing bytes".into());
     }

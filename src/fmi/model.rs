@@ -5,6 +5,8 @@
 //! start values (a fresh instance is [`Model::blank`] with every start value applied through
 //! the table's setters) and the modelDescription.xml. Nothing else names a variable.
 
+pub use super::fmu_state::StateFields;
+
 /// FMI 2.0 causality (only the ones our FMUs use).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Causality {
@@ -200,25 +202,21 @@ pub trait Model: Clone + Send + 'static {
     /// Advances over the communication step [t, t+h]. On `Err`, `self` must be unchanged.
     fn do_step(&mut self, t: f64, h: f64) -> Result<(), String>;
 
-    /// Length of [`Model::internal_state`].
-    const INTERNAL_STATE_LEN: usize;
+    /// The state that the declared setters cannot reach (integrator state, held outputs,
+    /// generator state): each typed field to `fields`, always in the same order. One
+    /// declaration serves the FMU state's writing and reading ([`StateFields`]); a model just
+    /// read that way is then completed by [`Model::restored`].
+    fn internal_state(&mut self, fields: &mut dyn StateFields) -> Result<(), String>;
 
-    /// The state that the declared setters cannot reach (integrator state, held outputs), as
-    /// plain numbers for serialized FMU states.
-    fn internal_state(&self, out: &mut [f64]);
-
-    /// Restores what [`Model::internal_state`] wrote; `Err` if it is not a possible state.
-    fn set_internal_state(&mut self, state: &[f64]) -> Result<(), String>;
-
-    /// Length of [`Model::discrete_state`] (serialized FMU states from format 2 on).
-    const DISCRETE_STATE_LEN: usize = 0;
+    /// After the internal state was read: `Err` if it is not a possible state (each f64 is
+    /// finite already); recomputes what derives from it.
+    fn restored(&mut self) -> Result<(), String> {
+        Ok(())
+    }
 
     /// The time and discrete state the model's equations are evaluated with (Model Exchange
-    /// modes), as plain numbers for serialized FMU states.
-    fn discrete_state(&self, _out: &mut [f64]) {}
-
-    /// Restores what [`Model::discrete_state`] wrote; `Err` if it is not a possible state.
-    fn set_discrete_state(&mut self, _state: &[f64]) -> Result<(), String> {
+    /// modes), as [`Model::internal_state`]; `Err` if a value read is not a possible state.
+    fn discrete_state(&mut self, _fields: &mut dyn StateFields) -> Result<(), String> {
         Ok(())
     }
 

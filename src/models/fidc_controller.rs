@@ -3,7 +3,7 @@
 
 use crate::control::{FiniteTimeGains, Reference, fidc_torque};
 use crate::dynamics::{ArmParameters, Vec2};
-use crate::fmi::model::{Model, Unit::*, Variable};
+use crate::fmi::model::{Model, StateFields, Unit::*, Variable};
 use crate::models::nonfinite;
 use crate::{real, real_output};
 
@@ -312,16 +312,7 @@ impl Model for FidcController {
         Ok(())
     }
 
-    const INTERNAL_STATE_LEN: usize = 2;
-
-    fn internal_state(&self, out: &mut [f64]) {
-        out.copy_from_slice(&[self.tau[0], self.tau[1]]);
-    }
-
-    fn set_internal_state(&mut self, x: &[f64]) -> Result<(), String> {
-        let tau = Vec2::new(x[0], x[1]);
-        nonfinite("tau", &tau)?;
-        self.tau = tau;
-        Ok(())
+    fn internal_state(&mut self, fields: &mut dyn StateFields) -> Result<(), String> {
+        fields.vec2("tau", &mut self.tau)
     }
 }

@@ -12,12 +12,4 @@ pub use oftc_controller::OftcController;
 pub use trajectory_generator::TrajectoryGenerator;
 pub use two_link_arm::TwoLinkArm;
 
-use crate::dynamics::Vec2;
-
-/// Err naming the first non-finite component of `value`.
-pub(crate) fn nonfinite(name: &str, value: &Vec2) -> Result<(), String> {
-    match value.iter().position(|x| !x.is_finite()) {
-        None => Ok(()),
-        Some(i) => Err(format!("{name}[{}] = {} is not finite (the closed loop diverged)", i + 1, value[i])),
-    }
-}
+pub(crate) use crate::dynamics::nonfinite;

@@ -1,18 +1,13 @@
 //! OftcController: the finite-time output-feedback controller eq. (23) with the high-gain
 //! observer eq. (22). Needs only the measured angles.
 
-use crate::control::sampled::{
-    self, AdaptOptions, ParameterBox, SAMPLED_STATE_LEN, SampledGains, SampledState, params_theta,
-    theta_params,
-};
+use crate::control::sampled::{AdaptOptions, NTHETA, SampledGains, SampledState};
 use crate::control::{
-    ExtendedHighGainObserver, FiniteTimeGains, HeldInputs, HighGainObserver, Law, NominalAt, Observer,
-    ObserverEstimate, ObserverGains, OftcOptions, Reference, oftc_torque, scaled_inertia,
+    Action, FiniteTimeGains, Law, LawInputs, LawOutputs, ObserverEstimate, ObserverGains, OftcOptions,
+    Reference,
 };
 use crate::dynamics::{ArmParameters, Vec2};
-use crate::fmi::model::{Model, Unit::*, Variable};
-use crate::math;
-use crate::models::nonfinite;
+use crate::fmi::model::{Model, StateFields, Unit::*, Variable};
 use crate::{boolean_parameter, integer_parameter, real, real_output};
 
 #[derive(Clone, Debug)]
@@ -89,141 +84,24 @@ pub const LAW_EXTENDED: i32 = Law::Extended as i32;
 /// `law` = 2: the sampled-data law (discrete ESO, computed torque, online identification).
 pub const LAW_SAMPLED: i32 = Law::Sampled as i32;
 
-/// What the controller does at a communication point.
-#[derive(Clone, Copy)]
-enum Action {
-    /// τ(t0) from the inputs (Initialization Mode).
-    Initialize,
-    /// τ(t) held over [t, t+h] and the observer across the step.
-    Step { t: f64, h: f64 },
-}
-
 impl OftcController {
-    /// The one place where `law` selects code: each law is an observer type, and everything
-    /// else (the torque, the substep rule, the RK4) is shared.
+    /// Runs the law the `law` parameter selects; the model only dispatches.
     fn act(&mut self, action: Action) -> Result<(), String> {
-        match Law::from_parameter(self.law)? {
-            Law::Paper => self.act_with::<HighGainObserver>(action),
-            Law::Extended => self.act_with::<ExtendedHighGainObserver>(action),
-            Law::Sampled => self.act_sampled(action),
-        }
-    }
-
-    /// Law 2 ([`crate::control::sampled`]): at t_k the ESO's measurement update with q(t_k);
-    /// the torque from the corrected estimate (delay_steps = 0) or from the one-step
-    /// prediction and the reference at t_k+1 (delay_steps = 1); the ESO's time update with
-    /// the torque applied over [t_k, t_k+1]; then the estimator. On Err nothing is changed.
-    fn act_sampled(&mut self, action: Action) -> Result<(), String> {
-        let elapsed = self.sampled.filter.count
-            * match action {
-                Action::Step { h, .. } => h,
-                Action::Initialize => 0.0,
-            };
-        let g = self.sampled_gains.at(elapsed);
-        let lim = (self.options.sigma_hat_max, self.options.tau_max);
-        let Action::Step { t, h } = action else {
-            let bounds = ParameterBox::new(&self.nominal, self.adapt.range);
-            let theta0 = self.start_theta(&bounds);
-            let st = SampledState::new(self.q, theta0, &bounds.p0());
-            let z = Vec2::zeros();
-            let tau = sampled::sampled_torque(
-                &theta_params(&theta0),
-                &g,
-                &self.q,
-                &z,
-                &z,
-                lim.0,
-                lim.1,
-                &self.reference,
-            );
-            nonfinite("tau", &tau)?;
-            (self.sampled, self.tau, self.observer) = (st, tau, ObserverEstimate::new(self.q));
-            return Ok(());
+        let inputs = LawInputs {
+            q: &self.q,
+            reference: &self.reference,
+            gains: &self.gains,
+            observer_gains: &self.observer_gains,
+            observer_friction: self.observer_friction,
+            nominal: &self.nominal,
+            model_inertia_scale: self.model_inertia_scale,
+            options: &self.options,
+            sampled_gains: &self.sampled_gains,
+            adapt: &self.adapt,
         };
-        let mut st = self.sampled;
-        // the loop's model moves from the start model to the estimate with the gains
-        let bounds = ParameterBox::new(&self.nominal, self.adapt.range);
-        let f = self.sampled_gains.ramp(elapsed);
-        let model = if f == 1.0 {
-            theta_params(&st.theta)
-        } else {
-            let theta0 = self.start_theta(&bounds);
-            theta_params(&(theta0 + (st.theta - theta0) * f))
-        };
-        let l = sampled::eso_gain(h, g.omega_obs);
-        let (qb, vb, sb) = sampled::eso_correct(&st, &l, &self.q);
-        let (applied, tau) = if g.delay_steps == 0 {
-            let tau = sampled::sampled_torque(&model, &g, &qb, &vb, &sb, lim.0, lim.1, &self.reference);
-            (tau, tau)
-        } else {
-            (self.tau, Vec2::zeros())
-        };
-        let u = sampled::model_acceleration(&model, &qb, &vb, &applied);
-        let (qn, vn, sn) = sampled::eso_predict(&qb, &vb, &sb, &u, h);
-        let tau = if g.delay_steps == 0 {
-            tau
-        } else {
-            let r = sampled::reference_ahead(&self.reference, h);
-            sampled::sampled_torque(&model, &g, &qn, &vn, &sn, lim.0, lim.1, &r)
-        };
-        (st.q_hat, st.v_hat, st.sigma_hat) = (qn, vn, sn);
-        // identification data: q_k and the torque applied over [t_k−1, t_k]
-        let beta = math::exp(-self.adapt.omega_f * h);
-        let (q2, dq, ddq, tau_f) = st.filter.update(&self.q, beta);
-        st.filter.applied = [applied, st.filter.applied[0]];
-        let warm = st.filter.count * self.adapt.omega_f * h >= 10.0;
-        if self.adapt.adapt == 1 && t < self.adapt.until && warm && h > 0.0 {
-            let y = sampled::regressor(q2, &(dq * (0.5 / h)), &(ddq * (1.0 / (h * h))));
-            let lambda = math::exp(-h / self.adapt.memory);
-            sampled::rls_update(
-                &mut st.theta,
-                &mut st.p,
-                &y,
-                &tau_f,
-                lambda,
-                &self.adapt,
-                &bounds,
-                &bounds.p0(),
-            );
-        }
-        nonfinite("tau", &tau)?;
-        nonfinite("q_hat", &qn)?;
-        nonfinite("qd_hat", &vn)?;
-        nonfinite("sigma_hat", &sn)?;
-        self.observer = ObserverEstimate { q_hat: qn, qd_hat: vn, sigma_hat: sn };
-        (self.sampled, self.tau) = (st, tau);
-        Ok(())
-    }
-
-    /// Law 2's start model θ0: `model_inertia_scale` × p_nom with the nominal friction, in the box.
-    fn start_theta(&self, bounds: &ParameterBox) -> sampled::Theta {
-        let mut theta0 = params_theta(&self.nominal, self.model_inertia_scale);
-        bounds.project(&mut theta0);
-        theta0
-    }
-
-    /// τ from the estimate at t by the one torque [`oftc_torque`]; then, for a step, the
-    /// observer `O` across it with q and τ held. On Err nothing is changed.
-    #[inline]
-    fn act_with<O: Observer>(&mut self, action: Action) -> Result<(), String> {
-        let model = scaled_inertia(&self.nominal, self.model_inertia_scale);
-        let at = NominalAt::new(&model, &self.q);
-        let observer = O::from_estimate(&self.observer);
-        let tau = oftc_torque(
-            &at,
-            &self.gains,
-            &self.options,
-            observer.qd_hat(),
-            observer.lumped_uncertainty(),
-            &self.reference,
-        );
-        nonfinite("tau", &tau)?;
-        if let Action::Step { h, .. } = action {
-            let held = HeldInputs::new(&at, &self.observer_gains, self.observer_friction, &tau);
-            self.observer = observer.advanced(&held, h, O::max_substep(&self.observer_gains))?.estimate();
-        }
-        self.tau = tau;
-        Ok(())
+        let outputs =
+            LawOutputs { observer: &mut self.observer, tau: &mut self.tau, sampled: &mut self.sampled };
+        Law::from_parameter(self.law)?.act(&inputs, outputs, action)
     }
 }
 
@@ -818,37 +696,46 @@ impl Model for OftcController {
         self.act(Action::Step { t, h })
     }
 
-    /// The observer estimate, τ, σ̂ (8), then law 2's state ([`SampledState::write`]).
-    const INTERNAL_STATE_LEN: usize = 8 + SAMPLED_STATE_LEN;
-
-    fn internal_state(&self, out: &mut [f64]) {
-        let (o, t) = (&self.observer, &self.tau);
-        let s = &o.sigma_hat;
-        out[..8].copy_from_slice(&[o.q_hat[0], o.q_hat[1], o.qd_hat[0], o.qd_hat[1], t[0], t[1], s[0], s[1]]);
-        self.sampled.write(&mut out[8..]);
+    /// The observer estimate, τ, σ̂, then law 2's state.
+    fn internal_state(&mut self, fields: &mut dyn StateFields) -> Result<(), String> {
+        fields.vec2("q_hat", &mut self.observer.q_hat)?;
+        fields.vec2("qd_hat", &mut self.observer.qd_hat)?;
+        fields.vec2("tau", &mut self.tau)?;
+        fields.vec2("sigma_hat", &mut self.observer.sigma_hat)?;
+        sampled_state_fields(&mut self.sampled, fields)
     }
+}
 
-    fn set_internal_state(&mut self, x: &[f64]) -> Result<(), String> {
-        let observer = ObserverEstimate {
-            q_hat: Vec2::new(x[0], x[1]),
-            qd_hat: Vec2::new(x[2], x[3]),
-            sigma_hat: Vec2::new(x[6], x[7]),
-        };
-        let tau = Vec2::new(x[4], x[5]);
-        nonfinite("q_hat", &observer.q_hat)?;
-        nonfinite("qd_hat", &observer.qd_hat)?;
-        nonfinite("tau", &tau)?;
-        nonfinite("sigma_hat", &observer.sigma_hat)?;
-        let sampled = SampledState::read(&x[8..])?;
-        (self.observer, self.tau, self.sampled) = (observer, tau, sampled);
-        Ok(())
+/// Law 2's FMU-state fields: the ESO state, θ̂, P's upper triangle (P is symmetric: the lower
+/// one mirrors it) and the identification filter.
+fn sampled_state_fields(s: &mut SampledState, fields: &mut dyn StateFields) -> Result<(), String> {
+    fields.vec2("q_hat", &mut s.q_hat)?;
+    fields.vec2("v_hat", &mut s.v_hat)?;
+    fields.vec2("sigma_hat", &mut s.sigma_hat)?;
+    for x in s.theta.iter_mut() {
+        fields.f64("theta", x)?;
     }
+    for i in 0..NTHETA {
+        for j in i..NTHETA {
+            fields.f64("P", &mut s.p[(i, j)])?;
+            s.p[(j, i)] = s.p[(i, j)];
+        }
+    }
+    let f = &mut s.filter;
+    for v in f.qf.iter_mut().chain(&mut f.hist).chain(&mut f.tf).chain(&mut f.applied) {
+        fields.vec2("filter", v)?;
+    }
+    fields.f64("filter count", &mut f.count)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::{HeldInputs, HighGainObserver, NominalAt, Observer, oftc_torque};
+    use crate::fmi::fmu_state::{Snapshot, deserialize, serialize};
     use crate::fmi::model::with_start_values;
+    use crate::fmi::status::State;
+    use crate::math;
 
     fn drive(m: &mut OftcController, steps: usize) -> Vec<[f64; 8]> {
         let h = 5e-5;
@@ -933,10 +820,15 @@ mod tests {
         let last = rows.last().unwrap();
         assert!(last[6] != 0.0 && last[7] != 0.0 && last.iter().all(|x| x.is_finite()));
         // σ̂ is part of the FMU state (get/set/serialize)
-        let mut internal = [0.0; OftcController::INTERNAL_STATE_LEN];
-        m.internal_state(&mut internal);
-        let mut n: OftcController = with_start_values();
-        n.set_internal_state(&internal).unwrap();
+        let snapshot = Snapshot {
+            state: State::StepComplete,
+            model: m.clone(),
+            experiment: None,
+            time: 0.2,
+            initial_outputs_stale: false,
+            model_exchange: false,
+        };
+        let n = deserialize::<OftcController>(&serialize(&snapshot)).expect("own bytes decode").model;
         assert_eq!(n.observer.sigma_hat, m.observer.sigma_hat);
     }
 

@@ -12,7 +12,7 @@ use crate::math;
 use std::f64::consts::PI;
 
 use crate::dynamics::Vec2;
-use crate::fmi::model::{Model, Unit::*, Variable};
+use crate::fmi::model::{Model, StateFields, Unit::*, Variable};
 use crate::models::nonfinite;
 use crate::{integer_parameter, real, real_output};
 
@@ -349,25 +349,22 @@ impl Model for TrajectoryGenerator {
         self.advance_to(t + h)
     }
 
-    const INTERNAL_STATE_LEN: usize = 1;
-
-    fn internal_state(&self, out: &mut [f64]) {
-        out[0] = self.time;
+    fn internal_state(&mut self, fields: &mut dyn StateFields) -> Result<(), String> {
+        fields.f64("time", &mut self.time)
     }
 
     /// The outputs are a function of the time and the (already restored) parameters.
-    fn set_internal_state(&mut self, x: &[f64]) -> Result<(), String> {
-        if !x[0].is_finite() {
-            return Err(format!("time {} is not finite", x[0]));
-        }
-        self.advance_to(x[0])
+    fn restored(&mut self) -> Result<(), String> {
+        self.advance_to(self.time)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fmi::fmu_state::{Snapshot, deserialize, serialize};
     use crate::fmi::model::with_start_values;
+    use crate::fmi::status::State;
 
     const W: f64 = 2.0 * PI;
 
@@ -522,6 +519,19 @@ mod tests {
         }
     }
 
+    /// The model through a serialized FMU state.
+    fn round_trip(m: &TrajectoryGenerator) -> TrajectoryGenerator {
+        let snapshot = Snapshot {
+            state: State::StepComplete,
+            model: m.clone(),
+            experiment: None,
+            time: m.time,
+            initial_outputs_stale: false,
+            model_exchange: false,
+        };
+        deserialize::<TrajectoryGenerator>(&serialize(&snapshot)).expect("own bytes decode").model
+    }
+
     #[test]
     fn internal_state_round_trips_bitwise() {
         for shape in [SHAPE_SINE, SHAPE_QUINTIC] {
@@ -531,14 +541,9 @@ mod tests {
                 m.do_step(t, 0.0731).unwrap();
                 t += 0.0731;
             }
-            let mut x = [0.0; TrajectoryGenerator::INTERNAL_STATE_LEN];
-            m.internal_state(&mut x);
-            let mut r = with_start_values::<TrajectoryGenerator>();
-            r.shape = shape;
-            r.set_internal_state(&x).unwrap();
+            let r = round_trip(&m);
             assert_eq!((bits(&m.q), bits(&m.qd), bits(&m.qdd)), (bits(&r.q), bits(&r.qd), bits(&r.qdd)));
             assert_eq!(m.time.to_bits(), r.time.to_bits());
-            assert!(r.set_internal_state(&[f64::NAN]).is_err());
         }
     }
 

@@ -1,11 +1,10 @@
 //! TwoLinkArm: the plant, eq. (24), with the disturbance torque added to the input.
 
 use crate::dynamics::{ArmParameters, ArmState, Disturbance, Vec2, integrate_arm};
-use crate::fmi::model::{MeDeclaration, Model, Unit::*, Variable};
+use crate::fmi::model::{MeDeclaration, Model, StateFields, Unit::*, Variable};
 use crate::math;
 
 pub use super::two_link_arm_me::{DER_QD_INITIAL_DEPENDENCIES, EVENT_INDICATORS, Hybrid};
-use crate::models::nonfinite;
 use crate::{integer_parameter, real, real_derivative, real_output};
 
 #[derive(Clone, Debug)]
@@ -398,65 +397,30 @@ impl Model for TwoLinkArm {
         Ok(())
     }
 
-    /// q, qd, the stick flags (6), then q_meas and the noise generator's state as two exact
-    /// 32-bit halves (4).
-    const INTERNAL_STATE_LEN: usize = 10;
-
-    fn internal_state(&self, out: &mut [f64]) {
-        let s = &self.state;
-        let (hi, lo) = ((self.encoder.rng >> 32) as f64, (self.encoder.rng & 0xFFFF_FFFF) as f64);
-        out.copy_from_slice(&[
-            s.q[0],
-            s.q[1],
-            s.qd[0],
-            s.qd[1],
-            s.stuck[0] as u8 as f64,
-            s.stuck[1] as u8 as f64,
-            self.q_meas[0],
-            self.q_meas[1],
-            hi,
-            lo,
-        ]);
+    /// q, qd, the stick flags, then q_meas and the noise generator's state.
+    fn internal_state(&mut self, fields: &mut dyn StateFields) -> Result<(), String> {
+        fields.vec2("q", &mut self.state.q)?;
+        fields.vec2("qd", &mut self.state.qd)?;
+        fields.bools("stuck", &mut self.state.stuck)?;
+        fields.vec2("q_meas", &mut self.q_meas)?;
+        fields.u64("noise generator state", &mut self.encoder.rng)
     }
 
-    fn set_internal_state(&mut self, x: &[f64]) -> Result<(), String> {
-        let flag = |v: f64| {
-            if v == 0.0 || v == 1.0 { Ok(v == 1.0) } else { Err(format!("stick flag {v} is not 0 or 1")) }
-        };
-        let stuck = [flag(x[4])?, flag(x[5])?];
-        let state = ArmState { q: Vec2::new(x[0], x[1]), qd: Vec2::new(x[2], x[3]), stuck };
-        nonfinite("q", &state.q)?;
-        nonfinite("qd", &state.qd)?;
-        if (stuck[0] && state.qd[0] != 0.0) || (stuck[1] && state.qd[1] != 0.0) {
+    fn restored(&mut self) -> Result<(), String> {
+        let ArmState { qd, stuck, .. } = &self.state;
+        if (stuck[0] && qd[0] != 0.0) || (stuck[1] && qd[1] != 0.0) {
             return Err("a stuck joint must have zero velocity".into());
         }
-        let half = |v: f64| {
-            if v >= 0.0 && v < 4294967296.0 && v.fract() == 0.0 {
-                Ok(v as u64)
-            } else {
-                Err(format!("noise generator word {v} is not a 32-bit integer"))
-            }
-        };
-        let rng = half(x[8])? << 32 | half(x[9])?;
-        let q_meas = Vec2::new(x[6], x[7]);
-        nonfinite("q_meas", &q_meas)?;
-        if rng == 0 {
+        if self.encoder.rng == 0 {
             return Err("noise generator state 0".into());
         }
-        self.state = state;
-        (self.q_meas, self.encoder.rng) = (q_meas, rng);
         Ok(())
     }
 
-    const DISCRETE_STATE_LEN: usize = 3;
-
-    fn discrete_state(&self, out: &mut [f64]) {
-        Hybrid { modes: self.modes(), stale: false, ..self.hybrid }.write(out);
-    }
-
-    fn set_discrete_state(&mut self, x: &[f64]) -> Result<(), String> {
-        self.hybrid = Hybrid::read(x)?;
-        Ok(())
+    /// The time and the stick/slip modes (decided now if a Co-Simulation step left them stale).
+    fn discrete_state(&mut self, fields: &mut dyn StateFields) -> Result<(), String> {
+        self.hybrid = Hybrid { modes: self.modes(), stale: false, ..self.hybrid };
+        self.hybrid.fields(fields)
     }
 
     const MODEL_EXCHANGE: Option<MeDeclaration> = Some(MeDeclaration {

@@ -6,7 +6,7 @@ use crate::dynamics::{
     MAX_ABS_ANGLE, MAX_ABS_VELOCITY, Mode, Vec2, acceleration_in_modes, acceleration_jacobian, decide_modes,
     holding_torques,
 };
-use crate::fmi::model::{DiscreteUpdate, Model, ModelExchange, value_reference};
+use crate::fmi::model::{DiscreteUpdate, Model, ModelExchange, StateFields, value_reference};
 
 use super::TwoLinkArm;
 
@@ -68,20 +68,16 @@ impl Default for Hybrid {
 }
 
 impl Hybrid {
-    pub(super) fn write(&self, out: &mut [f64]) {
-        out.copy_from_slice(&[self.t, self.modes[0].code(), self.modes[1].code()]);
-    }
-
-    pub(super) fn read(x: &[f64]) -> Result<Hybrid, String> {
-        if !x[0].is_finite() {
-            return Err(format!("time {} is not finite", x[0]));
+    /// The FMU-state fields: the time and each joint's mode by its code.
+    pub(super) fn fields(&mut self, fields: &mut dyn StateFields) -> Result<(), String> {
+        fields.f64("time", &mut self.t)?;
+        for (i, mode) in self.modes.iter_mut().enumerate() {
+            let mut code = mode.code();
+            fields.f64("mode", &mut code)?;
+            *mode = Mode::from_code(code)
+                .ok_or_else(|| format!("joint {} mode code {code} is not 0, ±1 or 2", i + 1))?;
         }
-        let mut modes = [Mode::Frictionless; 2];
-        for i in 0..2 {
-            modes[i] = Mode::from_code(x[1 + i])
-                .ok_or_else(|| format!("joint {} mode code {} is not 0, ±1 or 2", i + 1, x[1 + i]))?;
-        }
-        Ok(Hybrid { t: x[0], modes, stale: false })
+        Ok(())
     }
 }
 
