@@ -105,7 +105,7 @@ pub fn sgn(x: f64) -> f64 {
 
 /// Minimal inertial parameters `p` (kg·m²), viscous `fv` (N·m·s/rad) and Coulomb `fc` (N·m)
 /// friction coefficients of eq. (24).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct ArmParameters {
     pub p: [f64; 4],
     pub fv: Vec2,
@@ -243,7 +243,7 @@ impl ArmParameters {
 }
 
 /// External disturbance torque τ_d(t) = amplitude · sin(frequency · t) (N·m, rad/s).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Disturbance {
     pub amplitude: Vec2,
     pub frequency: f64,
@@ -271,7 +271,7 @@ impl Disturbance {
 /// The velocities are authoritative: the modes of joints at zero velocity are decided anew at
 /// the start of every substep, so `stuck` is an output of [`integrate_arm`] (the mode in which
 /// the step ended) and its value on input does not change the result.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct ArmState {
     pub q: Vec2,
     pub qd: Vec2,
@@ -960,4 +960,9 @@ pub(crate) fn nonfinite(name: &str, value: &Vec2) -> Result<(), String> {
         None => Ok(()),
         Some(i) => Err(format!("{name}[{}] = {} is not finite (the closed loop diverged)", i + 1, value[i])),
     }
+}
+
+/// Component `i` of a vector where a const is needed (the declarations' start values).
+pub const fn component(v: &Vec2, i: usize) -> f64 {
+    v.data.0[0][i]
 }

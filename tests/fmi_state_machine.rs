@@ -20,7 +20,7 @@ use State::{
 
 /// y integrates gain·u; the parameters must satisfy a·b > 1 and gain ≤ a·b (checks across
 /// parameters, one of them tunable).
-#[derive(Clone)]
+#[derive(Clone, Default)]
 struct Toy {
     u: f64,
     y: f64,
@@ -44,9 +44,6 @@ impl Model for Toy {
         integer_parameter!("n", Fixed, 1, [0, 3], |m| m.n, "an Integer"),
         boolean_parameter!("flag", Fixed, false, |m| m.flag, "a Boolean"),
     ];
-    fn blank() -> Self {
-        Toy { u: 0.0, y: 0.0, a: 0.0, b: 0.0, gain: 0.0, n: 0, flag: false }
-    }
     fn validate_parameters(&self) -> Result<(), String> {
         if self.a * self.b <= 1.0 {
             return Err(format!("need a b > 1 (a b = {})", self.a * self.b));

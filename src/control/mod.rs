@@ -34,7 +34,7 @@ pub fn sig_vec(x: &Vec2, alpha: f64) -> Vec2 {
 }
 
 /// Desired trajectory q_d with its first two derivatives.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Reference {
     pub q: Vec2,
     pub qd: Vec2,
@@ -51,7 +51,7 @@ impl Reference {
 }
 
 /// Diagonal gains Kp = diag(kp), Kd = diag(kd) and the exponent α1 (α2 = 2α1/(α1+1)).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct FiniteTimeGains {
     pub kp: Vec2,
     pub kd: Vec2,

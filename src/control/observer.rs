@@ -10,7 +10,7 @@ use crate::math;
 /// Observer gains and the small parameter ε: h1, h2 of eq. (22) (s² + h1 s + h2 Hurwitz) and
 /// h3 of the extended observer (s³ + h1 s² + h2 s + h3 Hurwitz: h1 h2 > h3 > 0; critically
 /// damped (s + 1)³ is h1 = h2 = 3, h3 = 1). The paper's observer does not use h3.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct ObserverGains {
     pub h1: f64,
     pub h2: f64,
@@ -84,7 +84,7 @@ impl<'a> HeldInputs<'a> {
 
 /// The estimates OftcController keeps, whatever its observer: p̂1, p̂2 and σ̂ (σ̂ stays 0 with
 /// an observer that does not estimate it).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct ObserverEstimate {
     pub q_hat: Vec2,
     pub qd_hat: Vec2,

@@ -21,7 +21,7 @@ impl<'a> NominalAt<'a> {
 
 /// Options of the output-feedback law beyond eq. (23). With [`OftcOptions::PAPER`] every one
 /// is an exact no-op.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct OftcOptions {
     /// Add the nominal friction F0(v) at the (saturated) velocity estimate v to τ.
     pub friction_compensation: bool,

@@ -68,7 +68,7 @@ pub const V_S: f64 = 0.05;
 pub const PD_MARGIN: f64 = 0.05;
 
 /// Tuning of law 2 (FMU parameters).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct SampledGains {
     /// ESO poles at e^{−ω_o h} (rad/s).
     pub omega_obs: f64,
@@ -111,7 +111,7 @@ impl SampledGains {
 }
 
 /// Tuning and safeguards of the parameter estimator.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct AdaptOptions {
     /// 0 = off, 1 = RLS.
     pub adapt: i32,
@@ -131,11 +131,12 @@ pub struct AdaptOptions {
 }
 
 impl AdaptOptions {
+    /// The FMU's start values: estimation off.
     pub const DEFAULT: Self = AdaptOptions {
         adapt: 0,
         until: 1e9,
         memory: 2.0,
-        omega_f: 50.0,
+        omega_f: 20.0,
         dead_zone: 0.0,
         excitation: 0.05,
         range: 20.0,
@@ -277,7 +278,7 @@ pub fn eso_gain(h: f64, omega_obs: f64) -> Vector3<f64> {
 /// differences at k − 1, and the torque paired with it is (τ_{k−2} + τ_{k−1})/2 (the second
 /// difference of q over [t_{k−2}, t_k] sees both held torques equally). No model, no
 /// observer in the loop: the estimate cannot bias itself.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct IdFilter {
     /// The three stages of H on q.
     pub qf: [Vec2; 3],
@@ -317,7 +318,7 @@ impl IdFilter {
 }
 
 /// Everything law 2 carries from step to step (part of the FMU state).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct SampledState {
     /// Predicted ESO state at the current communication point: q̂, v̂, σ̂ per joint.
     pub q_hat: Vec2,

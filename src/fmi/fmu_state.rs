@@ -172,7 +172,7 @@ impl StateFields for SlotReader<'_, '_> {
 /// The number of slots the fields visited by `visit` take.
 fn slot_count<M: Model>(visit: fn(&mut M, &mut dyn StateFields) -> Result<(), String>) -> usize {
     let mut count = SlotCount::default();
-    visit(&mut M::blank(), &mut count).expect("counting refuses nothing");
+    visit(&mut M::default(), &mut count).expect("counting refuses nothing");
     count.0
 }
 
@@ -334,7 +334,7 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
     }
     let experiment = (flags & 1 != 0).then_some(Experiment { start, stop: (flags & 2 != 0).then_some(stop) });
 
-    let mut model = M::blank();
+    let mut model = M::default();
     for v in M::VARIABLES {
         match v.access {
             Access::Real { set: Some(set), .. } => {

@@ -2,8 +2,8 @@
 //!
 //! A model is a plain Rust struct plus a table of [`Variable`]s. The table drives the value
 //! references (position among the variables of the same base type), get/set dispatch, the
-//! start values (a fresh instance is [`Model::blank`] with every start value applied through
-//! the table's setters) and the modelDescription.xml. Nothing else names a variable.
+//! start values (a fresh instance is the model's `Default` with every start value applied
+//! through the table's setters) and the modelDescription.xml. Nothing else names a variable.
 
 pub use super::fmu_state::StateFields;
 
@@ -179,7 +179,11 @@ impl<M> Variable<M> {
 }
 
 /// A model known to the generic FMI layer. It knows nothing about FMI states or C.
-pub trait Model: Clone + Send + 'static {
+///
+/// `Default` is the storage before the start values are applied: the declared variables get
+/// theirs from [`Model::VARIABLES`] only ([`with_start_values`]); the rest (integrator state,
+/// held outputs) starts at its default.
+pub trait Model: Clone + Default + Send + 'static {
     /// C identifier, the shared library's name and the FMU's file name.
     const MODEL_IDENTIFIER: &'static str;
     /// One-line description for the XML.
@@ -188,9 +192,6 @@ pub trait Model: Clone + Send + 'static {
     const DOCUMENTATION_HTML: &'static str;
     /// The declaration: names, causality, units, start values, accessors.
     const VARIABLES: &'static [Variable<Self>];
-
-    /// Storage before start values are applied (they are applied from [`Model::VARIABLES`]).
-    fn blank() -> Self;
 
     /// Consistency of the parameters as a whole (each value is already finite and in range).
     fn validate_parameters(&self) -> Result<(), String>;
@@ -382,9 +383,10 @@ pub fn value_reference<M>(variables: &[Variable<M>], index: usize) -> u32 {
     variables[..index].iter().filter(|v| v.base_type() == base).count() as u32
 }
 
-/// The model with every start value applied through the declaration.
+/// The model with every start value applied through the declaration: the initial and reset
+/// state of an instance.
 pub fn with_start_values<M: Model>() -> M {
-    let mut model = M::blank();
+    let mut model = M::default();
     for variable in M::VARIABLES {
         match (&variable.access, variable.start) {
             (Access::Real { set: Some(set), .. }, Some(Start::Real(x))) => set(&mut model, x),

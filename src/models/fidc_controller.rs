@@ -2,12 +2,12 @@
 //! Needs the measured velocities.
 
 use crate::control::{FiniteTimeGains, Reference, fidc_torque};
-use crate::dynamics::{ArmParameters, Vec2};
+use crate::dynamics::{ArmParameters, Vec2, component};
 use crate::fmi::model::{Model, StateFields, Unit::*, Variable};
 use crate::models::nonfinite;
 use crate::{real, real_output};
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct FidcController {
     pub q: Vec2,
     pub qd: Vec2,
@@ -160,7 +160,7 @@ impl Model for FidcController {
             Parameter,
             Tunable,
             None,
-            1000.0,
+            component(&FiniteTimeGains::FIDC_PAPER.kp, 0),
             [0.0, 1e9],
             |m| m.gains.kp[0],
             "Proportional gain of joint 1"
@@ -170,7 +170,7 @@ impl Model for FidcController {
             Parameter,
             Tunable,
             None,
-            1000.0,
+            component(&FiniteTimeGains::FIDC_PAPER.kp, 1),
             [0.0, 1e9],
             |m| m.gains.kp[1],
             "Proportional gain of joint 2"
@@ -180,7 +180,7 @@ impl Model for FidcController {
             Parameter,
             Tunable,
             None,
-            500.0,
+            component(&FiniteTimeGains::FIDC_PAPER.kd, 0),
             [0.0, 1e9],
             |m| m.gains.kd[0],
             "Derivative gain of joint 1"
@@ -190,7 +190,7 @@ impl Model for FidcController {
             Parameter,
             Tunable,
             None,
-            500.0,
+            component(&FiniteTimeGains::FIDC_PAPER.kd, 1),
             [0.0, 1e9],
             |m| m.gains.kd[1],
             "Derivative gain of joint 2"
@@ -200,7 +200,7 @@ impl Model for FidcController {
             Parameter,
             Tunable,
             None,
-            0.7,
+            FiniteTimeGains::FIDC_PAPER.alpha1,
             [0.01, 1.0],
             |m| m.gains.alpha1,
             "Finite-time exponent alpha1 in (0, 1]; alpha2 = 2 alpha1 / (alpha1 + 1)"
@@ -210,7 +210,7 @@ impl Model for FidcController {
             Parameter,
             Fixed,
             Some(KilogramMetreSquared),
-            0.0268,
+            ArmParameters::NOMINAL.p[0],
             [-10.0, 10.0],
             |m| m.nominal.p[0],
             "Nominal p1 of the controller's model M0, C0"
@@ -220,7 +220,7 @@ impl Model for FidcController {
             Parameter,
             Fixed,
             Some(KilogramMetreSquared),
-            0.01528,
+            ArmParameters::NOMINAL.p[1],
             [-10.0, 10.0],
             |m| m.nominal.p[1],
             "Nominal p2"
@@ -230,7 +230,7 @@ impl Model for FidcController {
             Parameter,
             Fixed,
             Some(KilogramMetreSquared),
-            -0.00025,
+            ArmParameters::NOMINAL.p[2],
             [-10.0, 10.0],
             |m| m.nominal.p[2],
             "Nominal p3"
@@ -240,7 +240,7 @@ impl Model for FidcController {
             Parameter,
             Fixed,
             Some(KilogramMetreSquared),
-            0.0041,
+            ArmParameters::NOMINAL.p[3],
             [-10.0, 10.0],
             |m| m.nominal.p[3],
             "Nominal p4"
@@ -250,7 +250,7 @@ impl Model for FidcController {
             Parameter,
             Fixed,
             Some(NewtonMetreSecondPerRad),
-            0.6144,
+            component(&ArmParameters::NOMINAL.fv, 0),
             [0.0, 1e3],
             |m| m.nominal.fv[0],
             "Nominal viscous friction of joint 1 (F0)"
@@ -260,7 +260,7 @@ impl Model for FidcController {
             Parameter,
             Fixed,
             Some(NewtonMetreSecondPerRad),
-            0.012,
+            component(&ArmParameters::NOMINAL.fv, 1),
             [0.0, 1e3],
             |m| m.nominal.fv[1],
             "Nominal viscous friction of joint 2 (F0)"
@@ -270,7 +270,7 @@ impl Model for FidcController {
             Parameter,
             Fixed,
             Some(NewtonMetre),
-            0.8575,
+            component(&ArmParameters::NOMINAL.fc, 0),
             [0.0, 1e3],
             |m| m.nominal.fc[0],
             "Nominal Coulomb friction of joint 1 (F0)"
@@ -280,23 +280,12 @@ impl Model for FidcController {
             Parameter,
             Fixed,
             Some(NewtonMetre),
-            0.0447,
+            component(&ArmParameters::NOMINAL.fc, 1),
             [0.0, 1e3],
             |m| m.nominal.fc[1],
             "Nominal Coulomb friction of joint 2 (F0)"
         ),
     ];
-
-    fn blank() -> Self {
-        FidcController {
-            q: Vec2::zeros(),
-            qd: Vec2::zeros(),
-            reference: Reference { q: Vec2::zeros(), qd: Vec2::zeros(), qdd: Vec2::zeros() },
-            gains: FiniteTimeGains::FIDC_PAPER,
-            nominal: ArmParameters::NOMINAL,
-            tau: Vec2::zeros(),
-        }
-    }
 
     fn validate_parameters(&self) -> Result<(), String> {
         self.nominal.validate().map_err(|e| format!("nominal model: {e}"))

@@ -6,11 +6,11 @@ use crate::control::{
     Action, FiniteTimeGains, Law, LawInputs, LawOutputs, ObserverEstimate, ObserverGains, OftcOptions,
     Reference,
 };
-use crate::dynamics::{ArmParameters, Vec2};
+use crate::dynamics::{ArmParameters, Vec2, component};
 use crate::fmi::model::{Model, StateFields, Unit::*, Variable};
 use crate::{boolean_parameter, integer_parameter, real, real_output};
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct OftcController {
     pub q: Vec2,
     pub reference: Reference,
@@ -238,7 +238,7 @@ impl Model for OftcController {
             Parameter,
             Tunable,
             None,
-            100.0,
+            component(&FiniteTimeGains::OFTC_PAPER.kp, 0),
             [0.0, 1e9],
             |m| m.gains.kp[0],
             "Proportional gain of joint 1"
@@ -248,7 +248,7 @@ impl Model for OftcController {
             Parameter,
             Tunable,
             None,
-            100.0,
+            component(&FiniteTimeGains::OFTC_PAPER.kp, 1),
             [0.0, 1e9],
             |m| m.gains.kp[1],
             "Proportional gain of joint 2"
@@ -258,7 +258,7 @@ impl Model for OftcController {
             Parameter,
             Tunable,
             None,
-            50.0,
+            component(&FiniteTimeGains::OFTC_PAPER.kd, 0),
             [0.0, 1e9],
             |m| m.gains.kd[0],
             "Derivative gain of joint 1"
@@ -268,7 +268,7 @@ impl Model for OftcController {
             Parameter,
             Tunable,
             None,
-            50.0,
+            component(&FiniteTimeGains::OFTC_PAPER.kd, 1),
             [0.0, 1e9],
             |m| m.gains.kd[1],
             "Derivative gain of joint 2"
@@ -278,7 +278,7 @@ impl Model for OftcController {
             Parameter,
             Tunable,
             None,
-            0.8,
+            FiniteTimeGains::OFTC_PAPER.alpha1,
             [0.01, 1.0],
             |m| m.gains.alpha1,
             "Finite-time exponent alpha1 in (0, 1]; alpha2 = 2 alpha1 / (alpha1 + 1)"
@@ -288,18 +288,27 @@ impl Model for OftcController {
             Parameter,
             Tunable,
             None,
-            1.0,
+            ObserverGains::PAPER.h1,
             [1e-6, 1e6],
             |m| m.observer_gains.h1,
             "Observer gain h1 (h1, h2 > 0 make s^2 + h1 s + h2 Hurwitz)"
         ),
-        real!("h2", Parameter, Tunable, None, 1.0, [1e-6, 1e6], |m| m.observer_gains.h2, "Observer gain h2"),
+        real!(
+            "h2",
+            Parameter,
+            Tunable,
+            None,
+            ObserverGains::PAPER.h2,
+            [1e-6, 1e6],
+            |m| m.observer_gains.h2,
+            "Observer gain h2"
+        ),
         real!(
             "epsilon",
             Parameter,
             Tunable,
             Some(Second),
-            0.01,
+            ObserverGains::PAPER.epsilon,
             [1e-6, 10.0],
             |m| m.observer_gains.epsilon,
             "Observer small parameter epsilon: error dynamics scale as 1/epsilon"
@@ -309,7 +318,7 @@ impl Model for OftcController {
             Parameter,
             Fixed,
             Some(KilogramMetreSquared),
-            0.0268,
+            ArmParameters::NOMINAL.p[0],
             [-10.0, 10.0],
             |m| m.nominal.p[0],
             "Nominal p1 of the controller's model M0, C0"
@@ -319,7 +328,7 @@ impl Model for OftcController {
             Parameter,
             Fixed,
             Some(KilogramMetreSquared),
-            0.01528,
+            ArmParameters::NOMINAL.p[1],
             [-10.0, 10.0],
             |m| m.nominal.p[1],
             "Nominal p2"
@@ -329,7 +338,7 @@ impl Model for OftcController {
             Parameter,
             Fixed,
             Some(KilogramMetreSquared),
-            -0.00025,
+            ArmParameters::NOMINAL.p[2],
             [-10.0, 10.0],
             |m| m.nominal.p[2],
             "Nominal p3"
@@ -339,7 +348,7 @@ impl Model for OftcController {
             Parameter,
             Fixed,
             Some(KilogramMetreSquared),
-            0.0041,
+            ArmParameters::NOMINAL.p[3],
             [-10.0, 10.0],
             |m| m.nominal.p[3],
             "Nominal p4"
@@ -349,7 +358,7 @@ impl Model for OftcController {
             Parameter,
             Fixed,
             Some(NewtonMetreSecondPerRad),
-            0.6144,
+            component(&ArmParameters::NOMINAL.fv, 0),
             [0.0, 1e3],
             |m| m.nominal.fv[0],
             "Nominal viscous friction of joint 1 (used by the observer if observer_friction)"
@@ -359,7 +368,7 @@ impl Model for OftcController {
             Parameter,
             Fixed,
             Some(NewtonMetreSecondPerRad),
-            0.012,
+            component(&ArmParameters::NOMINAL.fv, 1),
             [0.0, 1e3],
             |m| m.nominal.fv[1],
             "Nominal viscous friction of joint 2"
@@ -369,7 +378,7 @@ impl Model for OftcController {
             Parameter,
             Fixed,
             Some(NewtonMetre),
-            0.8575,
+            component(&ArmParameters::NOMINAL.fc, 0),
             [0.0, 1e3],
             |m| m.nominal.fc[0],
             "Nominal Coulomb friction of joint 1 (used by the observer if observer_friction)"
@@ -379,7 +388,7 @@ impl Model for OftcController {
             Parameter,
             Fixed,
             Some(NewtonMetre),
-            0.0447,
+            component(&ArmParameters::NOMINAL.fc, 1),
             [0.0, 1e3],
             |m| m.nominal.fc[1],
             "Nominal Coulomb friction of joint 2"
@@ -405,7 +414,7 @@ impl Model for OftcController {
             Parameter,
             Tunable,
             None,
-            1.0,
+            ObserverGains::PAPER.h3,
             [1e-6, 1e6],
             |m| m.observer_gains.h3,
             "Extended observer gain h3 (s^3 + h1 s^2 + h2 s + h3 Hurwitz: h1 h2 > h3 > 0; critically damped: h1 = h2 = 3, h3 = 1)"
@@ -413,7 +422,7 @@ impl Model for OftcController {
         boolean_parameter!(
             "friction_compensation",
             Fixed,
-            false,
+            OftcOptions::PAPER.friction_compensation,
             |m| m.options.friction_compensation,
             "If true, tau += F0(v), the nominal friction at the (saturated) velocity estimate v; false is the paper's eq. (23)"
         ),
@@ -432,7 +441,7 @@ impl Model for OftcController {
             Parameter,
             Tunable,
             Some(RadPerSecond),
-            1e6,
+            OftcOptions::PAPER.qd_hat_max,
             [1e-3, 1e12],
             |m| m.options.qd_hat_max,
             "Saturation |v_i| <= qd_hat_max of the velocity estimate used by the control law (against observer peaking); 1e6 = off"
@@ -442,7 +451,7 @@ impl Model for OftcController {
             Parameter,
             Tunable,
             Some(RadPerSecondSquared),
-            1e9,
+            OftcOptions::PAPER.sigma_hat_max,
             [1e-3, 1e12],
             |m| m.options.sigma_hat_max,
             "Saturation of sigma_hat in the control law's cancellation; 1e9 = off"
@@ -452,7 +461,7 @@ impl Model for OftcController {
             Parameter,
             Tunable,
             Some(NewtonMetre),
-            1e9,
+            OftcOptions::PAPER.tau_max,
             [1e-3, 1e12],
             |m| m.options.tau_max,
             "Saturation |tau_i| <= tau_max of the control torque; 1e9 = off"
@@ -503,7 +512,7 @@ impl Model for OftcController {
         integer_parameter!(
             "adapt",
             Fixed,
-            0,
+            AdaptOptions::DEFAULT.adapt,
             [0, 1],
             |m| m.adapt.adapt,
             "law 2: online identification of p, fv, fc (RLS with forgetting on the filtered regressor, projected): 0 = off (the model is s p_nom, fv_nom, fc_nom), 1 = on"
@@ -513,7 +522,7 @@ impl Model for OftcController {
             Parameter,
             Tunable,
             Some(Second),
-            1e9,
+            AdaptOptions::DEFAULT.until,
             [-1e12, 1e12],
             |m| m.adapt.until,
             "law 2: the estimate is frozen from this time on"
@@ -523,7 +532,7 @@ impl Model for OftcController {
             Parameter,
             Tunable,
             Some(Second),
-            2.0,
+            AdaptOptions::DEFAULT.memory,
             [1e-3, 1e9],
             |m| m.adapt.memory,
             "law 2: forgetting time constant T of the RLS (lambda = exp(-h/T))"
@@ -533,7 +542,7 @@ impl Model for OftcController {
             Parameter,
             Tunable,
             Some(RadPerSecond),
-            20.0,
+            AdaptOptions::DEFAULT.omega_f,
             [1e-3, 1e6],
             |m| m.adapt.omega_f,
             "law 2: pole of the first-order low-pass filter applied to regressor and torque"
@@ -543,7 +552,7 @@ impl Model for OftcController {
             Parameter,
             Tunable,
             Some(NewtonMetre),
-            0.0,
+            AdaptOptions::DEFAULT.dead_zone,
             [0.0, 1e6],
             |m| m.adapt.dead_zone,
             "law 2: no update while the filtered prediction error is below this on both joints"
@@ -553,7 +562,7 @@ impl Model for OftcController {
             Parameter,
             Tunable,
             Some(NewtonMetre),
-            0.05,
+            AdaptOptions::DEFAULT.excitation,
             [0.0, 1e6],
             |m| m.adapt.excitation,
             "law 2: no update (and no forgetting) while the filtered regressor could explain less torque than this over the parameter box"
@@ -563,7 +572,7 @@ impl Model for OftcController {
             Parameter,
             Fixed,
             None,
-            20.0,
+            AdaptOptions::DEFAULT.range,
             [1.0, 1e6],
             |m| m.adapt.range,
             "law 2: parameter box: p1, p2 in [p_nom/r, r p_nom], |p3|, |p4| <= r sqrt(p1_nom p2_nom), friction in [0, 4 nominal]; M_hat kept positive definite (p1 p2 >= (p3^2 + p4^2)/0.95)"
@@ -653,33 +662,6 @@ impl Model for OftcController {
         real_output!("fc_hat[1]", Some(NewtonMetre), |m| m.sampled.theta[6], [], "law 2: estimate of fc1"),
         real_output!("fc_hat[2]", Some(NewtonMetre), |m| m.sampled.theta[7], [], "law 2: estimate of fc2"),
     ];
-
-    fn blank() -> Self {
-        OftcController {
-            q: Vec2::zeros(),
-            reference: Reference { q: Vec2::zeros(), qd: Vec2::zeros(), qdd: Vec2::zeros() },
-            gains: FiniteTimeGains::OFTC_PAPER,
-            observer_gains: ObserverGains::PAPER,
-            nominal: ArmParameters::NOMINAL,
-            observer_friction: false,
-            observer: ObserverEstimate::new(Vec2::zeros()),
-            tau: Vec2::zeros(),
-            law: LAW_PAPER,
-            model_inertia_scale: 1.0,
-            options: OftcOptions::PAPER,
-            sampled_gains: SampledGains {
-                omega_obs: 300.0,
-                omega_c: 50.0,
-                delay_steps: 0,
-                omega_obs0: 100.0,
-                omega_c0: 20.0,
-                ramp_start: 0.0,
-                ramp_time: 0.0,
-            },
-            adapt: AdaptOptions::DEFAULT,
-            sampled: SampledState::zeros(),
-        }
-    }
 
     fn validate_parameters(&self) -> Result<(), String> {
         Law::from_parameter(self.law)?;

@@ -21,7 +21,7 @@ pub const SHAPE_SINE: i32 = 0;
 /// `shape` = 1: quintic move from q_start to q_goal over [t_start, t_start + duration].
 pub const SHAPE_QUINTIC: i32 = 1;
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct TrajectoryGenerator {
     pub shape: i32,
     pub amplitude: Vec2,
@@ -300,25 +300,6 @@ impl Model for TrajectoryGenerator {
             "Quintic: duration of the move (> 0)"
         ),
     ];
-
-    fn blank() -> Self {
-        let one = Vec2::new(1.0, 1.0);
-        TrajectoryGenerator {
-            shape: SHAPE_SINE,
-            amplitude: one,
-            frequency: one,
-            phase: Vec2::zeros(),
-            offset: Vec2::zeros(),
-            q_start: Vec2::zeros(),
-            q_goal: one,
-            t_start: 0.0,
-            duration: 1.0,
-            time: 0.0,
-            q: Vec2::zeros(),
-            qd: Vec2::zeros(),
-            qdd: Vec2::zeros(),
-        }
-    }
 
     fn validate_parameters(&self) -> Result<(), String> {
         if !(self.duration > 0.0) {

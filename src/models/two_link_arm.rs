@@ -1,13 +1,13 @@
 //! TwoLinkArm: the plant, eq. (24), with the disturbance torque added to the input.
 
-use crate::dynamics::{ArmParameters, ArmState, Disturbance, Vec2, integrate_arm};
+use crate::dynamics::{ArmParameters, ArmState, Disturbance, Vec2, component, integrate_arm};
 use crate::fmi::model::{MeDeclaration, Model, StateFields, Unit::*, Variable};
 use crate::math;
 
 pub use super::two_link_arm_me::{DER_QD_INITIAL_DEPENDENCIES, EVENT_INDICATORS, Hybrid};
 use crate::{integer_parameter, real, real_derivative, real_output};
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct TwoLinkArm {
     pub tau: Vec2,
     pub params: ArmParameters,
@@ -33,6 +33,14 @@ pub struct Encoder {
     pub seed: i32,
     /// Generator state (part of the FMU state).
     pub rng: u64,
+}
+
+impl Default for Encoder {
+    /// An ideal sensor; the generator state is seeded at initialization (never 0: xorshift64*
+    /// stays at 0, and a serialized state with 0 is refused).
+    fn default() -> Self {
+        Encoder { counts: 0, noise_std: Vec2::zeros(), seed: 0, rng: 1 }
+    }
 }
 
 impl Encoder {
@@ -141,7 +149,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Fixed,
             Some(KilogramMetreSquared),
-            0.0289,
+            ArmParameters::TRUE.p[0],
             [-10.0, 10.0],
             |m| m.params.p[0],
             "Minimal inertial parameter p1 (m11 = p1 + p2 + 2 p3 cos q2 - 2 p4 sin q2)"
@@ -151,7 +159,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Fixed,
             Some(KilogramMetreSquared),
-            0.0029,
+            ArmParameters::TRUE.p[1],
             [-10.0, 10.0],
             |m| m.params.p[1],
             "Minimal inertial parameter p2 (m22 = p2)"
@@ -161,7 +169,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Fixed,
             Some(KilogramMetreSquared),
-            -0.0035,
+            ArmParameters::TRUE.p[2],
             [-10.0, 10.0],
             |m| m.params.p[2],
             "Minimal inertial parameter p3 (cos q2 coupling)"
@@ -171,7 +179,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Fixed,
             Some(KilogramMetreSquared),
-            0.0079,
+            ArmParameters::TRUE.p[3],
             [-10.0, 10.0],
             |m| m.params.p[3],
             "Minimal inertial parameter p4 (sin q2 coupling)"
@@ -181,7 +189,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Fixed,
             Some(NewtonMetreSecondPerRad),
-            0.5279,
+            component(&ArmParameters::TRUE.fv, 0),
             [0.0, 1e3],
             |m| m.params.fv[0],
             "Viscous friction coefficient of joint 1"
@@ -191,7 +199,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Fixed,
             Some(NewtonMetreSecondPerRad),
-            0.001,
+            component(&ArmParameters::TRUE.fv, 1),
             [0.0, 1e3],
             |m| m.params.fv[1],
             "Viscous friction coefficient of joint 2"
@@ -201,7 +209,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Fixed,
             Some(NewtonMetre),
-            0.6996,
+            component(&ArmParameters::TRUE.fc, 0),
             [0.0, 1e3],
             |m| m.params.fc[0],
             "Coulomb friction torque of joint 1 (fc sgn(qd), with stiction at qd = 0)"
@@ -211,7 +219,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Fixed,
             Some(NewtonMetre),
-            0.002,
+            component(&ArmParameters::TRUE.fc, 1),
             [0.0, 1e3],
             |m| m.params.fc[1],
             "Coulomb friction torque of joint 2 (fc sgn(qd), with stiction at qd = 0)"
@@ -221,7 +229,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Tunable,
             Some(NewtonMetre),
-            0.2,
+            component(&Disturbance::PAPER.amplitude, 0),
             [-1e3, 1e3],
             |m| m.disturbance.amplitude[0],
             "Amplitude a1 of the disturbance a1 sin(dist_freq t) added to tau[1]"
@@ -231,7 +239,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Tunable,
             Some(NewtonMetre),
-            0.1,
+            component(&Disturbance::PAPER.amplitude, 1),
             [-1e3, 1e3],
             |m| m.disturbance.amplitude[1],
             "Amplitude a2 of the disturbance a2 sin(dist_freq t) added to tau[2]"
@@ -241,7 +249,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Tunable,
             Some(RadPerSecond),
-            10.0,
+            Disturbance::PAPER.frequency,
             [0.0, 1e5],
             |m| m.disturbance.frequency,
             "Angular frequency of the disturbance, evaluated in continuous time"
@@ -359,21 +367,6 @@ impl Model for TwoLinkArm {
             "Measured angle of joint 2 at the end of the last step (= q[2] with the defaults)"
         ),
     ];
-
-    fn blank() -> Self {
-        TwoLinkArm {
-            tau: Vec2::zeros(),
-            params: ArmParameters::TRUE,
-            disturbance: Disturbance { amplitude: Vec2::zeros(), frequency: 0.0 },
-            q0: Vec2::zeros(),
-            qd0: Vec2::zeros(),
-            internal_step: 1e-5,
-            state: ArmState::new(Vec2::zeros(), Vec2::zeros()),
-            hybrid: Hybrid::default(),
-            encoder: Encoder { counts: 0, noise_std: Vec2::zeros(), seed: 1, rng: 1 },
-            q_meas: Vec2::zeros(),
-        }
-    }
 
     fn validate_parameters(&self) -> Result<(), String> {
         self.params.validate()
