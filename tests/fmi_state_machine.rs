@@ -241,20 +241,33 @@ struct Probe {
 
 const ILLEGAL: &[&str] = &["illegal call sequence"];
 
+/// A probe whose forbidden states log "illegal call sequence".
+fn p(
+    label: &'static str,
+    function: &'static str,
+    allowed: &'static [State],
+    status: Status,
+    next: Next,
+    call: fn(&mut Instance<Toy>, &Snapshot<Toy>) -> Status,
+) -> Probe {
+    Probe { label, function, allowed, status, next, reason: ILLEGAL, call }
+}
+
+/// Every function of the table, with the state each accepted call leaves.
 fn probes() -> Vec<Probe> {
-    use Next::*;
-    let p = |label, function, allowed, status, next, call| Probe {
-        label,
-        function,
-        allowed,
-        status,
-        next,
-        reason: ILLEGAL,
-        call,
-    };
     let (u, y, a, gain) = (vr::<Toy>("u"), vr::<Toy>("y"), vr::<Toy>("a"), vr::<Toy>("gain"));
     assert_eq!((u, y, a, gain), (0, 1, 2, 4));
-    let mut ps = vec![
+    let mut ps = life_cycle_probes();
+    ps.extend(value_probes());
+    ps.extend(fmu_state_probes());
+    ps.extend(capability_and_status_probes());
+    ps.extend(fixed_parameter_probes());
+    ps
+}
+
+fn life_cycle_probes() -> Vec<Probe> {
+    use Next::*;
+    vec![
         p("SetDebugLogging(all)", "fmi2SetDebugLogging", LIVE, Status::Ok, Same, |i, _| {
             i.set_debug_logging(true, &[])
         }),
@@ -283,6 +296,12 @@ fn probes() -> Vec<Probe> {
         }),
         p("Terminate", "fmi2Terminate", &[SC], Status::Ok, To(TERM), |i, _| i.terminate()),
         p("Reset", "fmi2Reset", LIVE, Status::Ok, To(INST), |i, _| i.reset()),
+    ]
+}
+
+fn value_probes() -> Vec<Probe> {
+    use Next::*;
+    vec![
         p("GetReal(output)", "fmi2GetReal", GETS, Status::Ok, Same, |i, _| i.get_real(&[1], &mut [0.0])),
         p("GetReal(parameter)", "fmi2GetReal", GETS, Status::Ok, Same, |i, _| i.get_real(&[2], &mut [0.0])),
         p("GetReal(empty)", "fmi2GetReal", GETS, Status::Ok, Same, |i, _| i.get_real(&[], &mut [])),
@@ -303,6 +322,12 @@ fn probes() -> Vec<Probe> {
         p("SetInteger(empty)", "fmi2SetInteger", SETS, Status::Ok, Same, |i, _| i.set_integer(&[], &[])),
         p("SetBoolean(empty)", "fmi2SetBoolean", SETS, Status::Ok, Same, |i, _| i.set_boolean(&[], &[])),
         p("SetString(empty)", "fmi2SetString", SETS, Status::Ok, Same, |i, _| i.set_string(&[])),
+    ]
+}
+
+fn fmu_state_probes() -> Vec<Probe> {
+    use Next::*;
+    vec![
         p("GetFMUstate", "fmi2GetFMUstate", LIVE, Status::Ok, Same, |i, _| {
             let _ = i.snapshot();
             Status::Ok
@@ -329,6 +354,12 @@ fn probes() -> Vec<Probe> {
                 Err(status) => status,
             }
         }),
+    ]
+}
+
+fn capability_and_status_probes() -> Vec<Probe> {
+    use Next::*;
+    vec![
         p(
             "GetDirectionalDerivative",
             "fmi2GetDirectionalDerivative",
@@ -384,7 +415,10 @@ fn probes() -> Vec<Probe> {
         p("GetStringStatus", "fmi2GetStringStatus", STATUS, Status::Discard, Same, |i, _| {
             i.string_status(Some(StatusKind::PendingStatus))
         }),
-    ];
+    ]
+}
+
+fn fixed_parameter_probes() -> Vec<Probe> {
     // Variable-specific: fixed parameters only before initialization (a different reason in
     // Step Complete, where setting is allowed in general).
     let fixed = |label, function, call| Probe {
@@ -396,6 +430,7 @@ fn probes() -> Vec<Probe> {
         reason: &["illegal call sequence", "fixed parameter"],
         call,
     };
+    let mut ps = Vec::new();
     ps.push(fixed("SetReal(fixed parameter)", "fmi2SetReal", |i, _| i.set_real(&[2], &[3.0])));
     ps.push(fixed("SetInteger(fixed parameter)", "fmi2SetInteger", |i, _| i.set_integer(&[0], &[2])));
     ps.push(fixed("SetBoolean(fixed parameter)", "fmi2SetBoolean", |i, _| i.set_boolean(&[0], &[1])));

@@ -1,10 +1,12 @@
 //! The serialized FMU-state format: round trips are exact, anything else is refused.
 
+use std::f64::consts::TAU;
+
 use robot_arm_fmu::dynamics::Vec2;
 use robot_arm_fmu::fmi::fmu_state::{Experiment, Snapshot, deserialize, serialize};
 use robot_arm_fmu::fmi::model::{Model, with_start_values};
 use robot_arm_fmu::fmi::status::State;
-use robot_arm_fmu::models::{FidcController, OftcController, TwoLinkArm};
+use robot_arm_fmu::models::{FidcController, OftcController, TrajectoryGenerator, TwoLinkArm};
 
 /// A snapshot in the middle of a run, with non-default inputs and parameters.
 fn running<M: Model>(prepare: impl FnOnce(&mut M)) -> Snapshot<M> {
@@ -27,7 +29,7 @@ fn running<M: Model>(prepare: impl FnOnce(&mut M)) -> Snapshot<M> {
 fn oftc() -> Snapshot<OftcController> {
     running(|m: &mut OftcController| {
         m.q = Vec2::new(0.2, 0.2);
-        m.reference.qd = Vec2::new(6.28, 6.28);
+        m.reference.qd = Vec2::new(TAU, TAU);
         m.observer_friction = true;
     })
 }
@@ -48,11 +50,111 @@ fn round_trip_is_exact<M: Model>(snapshot: &Snapshot<M>) {
     );
 }
 
+/// Law 2 estimating: its ESO, θ̂, P and filter are all in the state.
+fn sampled() -> Snapshot<OftcController> {
+    running(|m: &mut OftcController| {
+        m.q = Vec2::new(0.2, 0.2);
+        m.reference.qd = Vec2::new(TAU, TAU);
+        m.law = 2;
+        m.adapt.adapt = 1;
+        m.adapt.omega_f = 2e4; // warm within the 100 steps: the estimator has run
+    })
+}
+
+/// The arm with a noisy encoder (the generator's u64 state moves) and joint 2 stuck.
+fn noisy_arm() -> Snapshot<TwoLinkArm> {
+    running(|m: &mut TwoLinkArm| {
+        m.tau = Vec2::new(0.1, 0.0);
+        m.encoder.noise_std = Vec2::new(1e-3, 1e-3);
+        m.disturbance.amplitude = Vec2::zeros();
+    })
+}
+
 #[test]
 fn round_trips_are_bitwise_exact() {
     round_trip_is_exact(&oftc());
+    round_trip_is_exact(&sampled());
     round_trip_is_exact(&running(|m: &mut FidcController| m.q = Vec2::new(0.2, 0.2)));
     round_trip_is_exact(&running(|m: &mut TwoLinkArm| m.tau = Vec2::new(0.1, 0.01)));
+    round_trip_is_exact(&noisy_arm());
+    round_trip_is_exact(&running(|_: &mut TrajectoryGenerator| {}));
+}
+
+#[test]
+fn the_typed_fields_are_in_the_state() {
+    let s = sampled();
+    assert_eq!(s.model.sampled.filter.count, 100.0, "law 2 did not run");
+    let arm = noisy_arm();
+    assert!(arm.model.state.stuck[1], "joint 2 is not stuck");
+    let back = deserialize::<TwoLinkArm>(&serialize(&arm)).expect("own bytes decode").model;
+    assert_eq!((back.encoder.rng, back.state.stuck), (arm.model.encoder.rng, arm.model.state.stuck));
+}
+
+/// FNV-1a, the format's checksum.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3))
+}
+
+/// `bytes` with the 8-byte slot at `at` replaced and the checksum recomputed.
+fn with_slot(bytes: &[u8], at: usize, slot: [u8; 8]) -> Vec<u8> {
+    let mut out = bytes[..bytes.len() - 8].to_vec();
+    out[at..at + 8].copy_from_slice(&slot);
+    let check = fnv1a(&out);
+    out.extend_from_slice(&check.to_le_bytes());
+    out
+}
+
+/// The internal state's slots of serialized `bytes` (`internal` slots, then `discrete` ones).
+fn internal_slots(bytes: &[u8], internal: usize, discrete: usize) -> std::ops::Range<usize> {
+    let end = bytes.len() - 8 - 8 * discrete - 4;
+    let start = end - 8 * internal;
+    assert_eq!(u32::from_le_bytes(bytes[start - 4..start].try_into().unwrap()) as usize, internal);
+    start..end
+}
+
+/// Every slot of the internal state overwritten with a NaN or an infinity is refused, whatever
+/// its type; the checksum is right each time (the slot written back unchanged is accepted).
+fn every_internal_slot_is_checked<M: Model>(snapshot: &Snapshot<M>, internal: usize, discrete: usize) {
+    let bytes = serialize(snapshot);
+    let slots = internal_slots(&bytes, internal, discrete);
+    let same: [u8; 8] = bytes[slots.start..slots.start + 8].try_into().unwrap();
+    assert!(deserialize::<M>(&with_slot(&bytes, slots.start, same)).is_ok());
+    for at in slots.step_by(8) {
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let accepted = deserialize::<M>(&with_slot(&bytes, at, bad.to_le_bytes())).is_ok();
+            assert!(!accepted, "{}: slot at {at} = {bad} accepted", M::MODEL_IDENTIFIER);
+        }
+    }
+}
+
+#[test]
+fn no_internal_slot_takes_a_nan_or_an_infinity() {
+    every_internal_slot_is_checked(&sampled(), 8 + 71, 0);
+    every_internal_slot_is_checked(&noisy_arm(), 10, 3);
+    every_internal_slot_is_checked(&running(|m: &mut FidcController| m.q = Vec2::new(0.2, 0.2)), 2, 0);
+}
+
+#[test]
+fn bools_and_words_are_integers_in_range() {
+    let arm = noisy_arm();
+    let bytes = serialize(&arm);
+    let slots = internal_slots(&bytes, 10, 3);
+    let slot = |k: usize| slots.start + 8 * k;
+    // q, qd (4), stuck (2: the integer 0 or 1), q_meas (2), the generator's high and low words (2)
+    for (k, bad) in [(4, 2u64), (5, 1 << 63), (8, 1 << 32), (9, u64::MAX)] {
+        assert!(
+            deserialize::<TwoLinkArm>(&with_slot(&bytes, slot(k), bad.to_le_bytes())).is_err(),
+            "slot {k}"
+        );
+    }
+    let (high, low) = (arm.model.encoder.rng >> 32, arm.model.encoder.rng & 0xffff_ffff);
+    assert_eq!(bytes[slot(8)..slot(8) + 8], high.to_le_bytes());
+    assert_eq!(bytes[slot(9)..slot(9) + 8], low.to_le_bytes());
+    assert_eq!(bytes[slot(5)..slot(5) + 8], 1u64.to_le_bytes(), "joint 2 stuck");
+    // the generator state 0 and a stuck joint that moves are not possible states
+    let zero = with_slot(&with_slot(&bytes, slot(8), [0; 8]), slot(9), [0; 8]);
+    assert!(deserialize::<TwoLinkArm>(&zero).is_err());
+    assert!(deserialize::<TwoLinkArm>(&with_slot(&bytes, slot(3), 0.5f64.to_le_bytes())).is_err());
 }
 
 #[test]

@@ -275,6 +275,29 @@ impl<'a> Cursor<'a> {
 
 pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
     let mut c = Cursor { bytes, at: 0 };
+    let length = read_header::<M>(&mut c)?;
+    let Head { state, flags, experiment, time } = read_head::<M>(&mut c)?;
+    let model_exchange = flags & 8 != 0;
+    let mut model = M::default();
+    read_variables(&mut c, &mut model)?;
+    // Before initialization the set may be incomplete, hence inconsistent (it is checked at
+    // fmi2ExitInitializationMode); from step mode on it was checked when it was applied.
+    if matches!(state, State::StepComplete | State::Terminated | State::EventMode | State::ContinuousTimeMode)
+    {
+        model.validate_parameters().map_err(|e| format!("serialized FMU state: {e}"))?;
+    }
+    read_fields(&mut c, &mut model, "internal", M::internal_state)?;
+    model.restored().map_err(|e| format!("serialized FMU state: {e}"))?;
+    read_fields(&mut c, &mut model, "discrete-state", M::discrete_state)?;
+    if c.at != HEADER + length {
+        return Err("serialized FMU state payload has trailing bytes".into());
+    }
+    Ok(Snapshot { state, model, experiment, time, initial_outputs_stale: flags & 4 != 0, model_exchange })
+}
+
+/// Magic, version, FMU and checksum: the payload's length if they are this FMU's.
+fn read_header<M: Model>(c: &mut Cursor) -> Result<usize, String> {
+    let bytes = c.bytes;
     if c.take(8).map_err(|_| "serialized FMU state is too short to be one".to_string())? != MAGIC {
         return Err("not a serialized FMU state of this project (bad magic)".into());
     }
@@ -302,7 +325,19 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
     if check != fnv1a(&bytes[..HEADER + length]) {
         return Err("serialized FMU state is corrupt (checksum mismatch)".into());
     }
+    Ok(length)
+}
 
+/// The payload's fixed head.
+struct Head {
+    state: State,
+    flags: u8,
+    experiment: Option<Experiment>,
+    time: f64,
+}
+
+/// The FMI state, the flags, the experiment and the time, each possible for this FMU.
+fn read_head<M: Model>(c: &mut Cursor) -> Result<Head, String> {
     let state = match c.u8()? {
         0 => State::Instantiated,
         1 => State::InitializationMode,
@@ -333,8 +368,11 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
         return Err("serialized FMU state has a non-finite time".into());
     }
     let experiment = (flags & 1 != 0).then_some(Experiment { start, stop: (flags & 2 != 0).then_some(stop) });
+    Ok(Head { state, flags, experiment, time })
+}
 
-    let mut model = M::default();
+/// Every settable variable, checked against its declaration.
+fn read_variables<M: Model>(c: &mut Cursor, model: &mut M) -> Result<(), String> {
     for v in M::VARIABLES {
         match v.access {
             Access::Real { set: Some(set), .. } => {
@@ -342,7 +380,7 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
                 if !(x.is_finite() && v.min <= x && x <= v.max) {
                     return Err(format!("serialized FMU state: \"{}\" = {x} is not a valid value", v.name));
                 }
-                set(&mut model, x);
+                set(model, x);
             }
             Access::Integer { set: Some(set), .. } => {
                 let i = c.u32()? as i32;
@@ -352,26 +390,14 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
                         v.name
                     ));
                 }
-                set(&mut model, i);
+                set(model, i);
             }
             Access::Boolean { set: Some(set), .. } => match c.u8()? {
-                b @ (0 | 1) => set(&mut model, b == 1),
+                b @ (0 | 1) => set(model, b == 1),
                 b => return Err(format!("serialized FMU state: Boolean \"{}\" = {b} is not 0 or 1", v.name)),
             },
             _ => {}
         }
     }
-    // Before initialization the set may be incomplete, hence inconsistent (it is checked at
-    // fmi2ExitInitializationMode); from step mode on it was checked when it was applied.
-    if matches!(state, State::StepComplete | State::Terminated | State::EventMode | State::ContinuousTimeMode)
-    {
-        model.validate_parameters().map_err(|e| format!("serialized FMU state: {e}"))?;
-    }
-    read_fields(&mut c, &mut model, "internal", M::internal_state)?;
-    model.restored().map_err(|e| format!("serialized FMU state: {e}"))?;
-    read_fields(&mut c, &mut model, "discrete-state", M::discrete_state)?;
-    if c.at != HEADER + length {
-        return Err("serialized FMU state payload has trailing bytes".into());
-    }
-    Ok(Snapshot { state, model, experiment, time, initial_outputs_stale: flags & 4 != 0, model_exchange })
+    Ok(())
 }
