@@ -425,8 +425,8 @@ fn model_exchange_q_meas_is_the_quantized_state() {
     let x = [0.123456, -0.654321, 1.0, -2.0];
     arm.set_continuous_states(&x).unwrap();
     let delta = 2.0 * std::f64::consts::PI / 4096.0;
-    for i in 0..2 {
-        assert_eq!(arm.q_meas[i].to_bits(), ((x[i] / delta).round() * delta).to_bits());
+    for (measured, q) in arm.q_meas.iter().zip(x) {
+        assert_eq!(measured.to_bits(), ((q / delta).round() * delta).to_bits());
     }
     arm.encoder.counts = 0;
     arm.set_continuous_states(&x).unwrap();

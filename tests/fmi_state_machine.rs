@@ -430,11 +430,11 @@ fn fixed_parameter_probes() -> Vec<Probe> {
         reason: &["illegal call sequence", "fixed parameter"],
         call,
     };
-    let mut ps = Vec::new();
-    ps.push(fixed("SetReal(fixed parameter)", "fmi2SetReal", |i, _| i.set_real(&[2], &[3.0])));
-    ps.push(fixed("SetInteger(fixed parameter)", "fmi2SetInteger", |i, _| i.set_integer(&[0], &[2])));
-    ps.push(fixed("SetBoolean(fixed parameter)", "fmi2SetBoolean", |i, _| i.set_boolean(&[0], &[1])));
-    ps
+    vec![
+        fixed("SetReal(fixed parameter)", "fmi2SetReal", |i, _| i.set_real(&[2], &[3.0])),
+        fixed("SetInteger(fixed parameter)", "fmi2SetInteger", |i, _| i.set_integer(&[0], &[2])),
+        fixed("SetBoolean(fixed parameter)", "fmi2SetBoolean", |i, _| i.set_boolean(&[0], &[1])),
+    ]
 }
 
 #[test]

@@ -51,7 +51,7 @@
 //! the first, poorly conditioned estimates never reach the torque.
 
 use super::law::{Action, LawInputs, LawOutputs};
-use super::{ObserverEstimate, Reference};
+use super::{ObserverEstimate, OftcOptions, Reference};
 use crate::dynamics::{ArmParameters, Vec2, nonfinite};
 use crate::math;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
@@ -347,7 +347,7 @@ impl SampledState {
 }
 
 /// One RLS update of θ̂ and P from the filtered pair (Y_f, τ_f) with the safeguards; returns
-/// whether it updated. `lambda` ∈ (0, 1], `p0` the cap of P's diagonal.
+/// whether it updated. `lambda` ∈ (0, 1]; the box's P0 caps P's diagonal.
 pub fn rls_update(
     theta: &mut Theta,
     p: &mut Cov,
@@ -356,8 +356,8 @@ pub fn rls_update(
     lambda: f64,
     opts: &AdaptOptions,
     bounds: &ParameterBox,
-    p0: &Theta,
 ) -> bool {
+    let p0 = &bounds.p0();
     let err = tau - y * *theta;
     if err.amax() <= opts.dead_zone {
         return false;
@@ -400,17 +400,16 @@ pub fn reference_ahead(r: &Reference, h: f64) -> Reference {
     Reference { q: r.q + r.qd * h + r.qdd * (0.5 * h * h), qd: r.qd + r.qdd * h, qdd: r.qdd }
 }
 
-/// w and τ of the law from an estimate (q̂, v̂, σ̂) and θ̂.
+/// w and τ of the law from an estimate (q̂, v̂, σ̂) and θ̂, with σ̂ and τ saturated at the
+/// options' `sigma_hat_max` and `tau_max`.
 pub fn sampled_torque(
     model: &ArmParameters,
     gains: &SampledGains,
-    q: &Vec2,
-    v: &Vec2,
-    sigma: &Vec2,
-    sigma_max: f64,
-    tau_max: f64,
+    (q, v, sigma): (&Vec2, &Vec2, &Vec2),
+    options: &OftcOptions,
     r: &Reference,
 ) -> Vec2 {
+    let (sigma_max, tau_max) = (options.sigma_hat_max, options.tau_max);
     let (kp, kd) = (gains.omega_c * gains.omega_c, 2.0 * gains.omega_c);
     let s = Vec2::new(sigma[0].clamp(-sigma_max, sigma_max), sigma[1].clamp(-sigma_max, sigma_max));
     let w = r.qdd + (r.qd - v) * kd + (r.q - q) * kp - s;
@@ -455,9 +454,8 @@ fn initialize(inputs: &LawInputs, outputs: LawOutputs) -> Result<(), String> {
     let theta0 = start_theta(inputs, &bounds);
     let state = SampledState::new(*inputs.q, theta0, &bounds.p0());
     let z = Vec2::zeros();
-    let (sigma_max, tau_max) = (inputs.options.sigma_hat_max, inputs.options.tau_max);
     let tau =
-        sampled_torque(&theta_params(&theta0), &g, inputs.q, &z, &z, sigma_max, tau_max, inputs.reference);
+        sampled_torque(&theta_params(&theta0), &g, (inputs.q, &z, &z), inputs.options, inputs.reference);
     nonfinite("tau", &tau)?;
     (*outputs.sampled, *outputs.tau, *outputs.observer) = (state, tau, ObserverEstimate::new(*inputs.q));
     Ok(())
@@ -468,7 +466,6 @@ fn step(inputs: &LawInputs, outputs: LawOutputs, t: f64, h: f64) -> Result<(), S
     let mut st = *outputs.sampled;
     let elapsed = st.filter.count * h;
     let g = inputs.sampled_gains.at(elapsed);
-    let (sigma_max, tau_max) = (inputs.options.sigma_hat_max, inputs.options.tau_max);
     // the loop's model moves from the start model to the estimate with the gains
     let bounds = ParameterBox::new(inputs.nominal, inputs.adapt.range);
     let f = inputs.sampled_gains.ramp(elapsed);
@@ -481,7 +478,7 @@ fn step(inputs: &LawInputs, outputs: LawOutputs, t: f64, h: f64) -> Result<(), S
     let l = eso_gain(h, g.omega_obs);
     let (qb, vb, sb) = eso_correct(&st, &l, inputs.q);
     let (applied, tau) = if g.delay_steps == 0 {
-        let tau = sampled_torque(&model, &g, &qb, &vb, &sb, sigma_max, tau_max, inputs.reference);
+        let tau = sampled_torque(&model, &g, (&qb, &vb, &sb), inputs.options, inputs.reference);
         (tau, tau)
     } else {
         (*outputs.tau, Vec2::zeros())
@@ -492,7 +489,7 @@ fn step(inputs: &LawInputs, outputs: LawOutputs, t: f64, h: f64) -> Result<(), S
         tau
     } else {
         let r = reference_ahead(inputs.reference, h);
-        sampled_torque(&model, &g, &qn, &vn, &sn, sigma_max, tau_max, &r)
+        sampled_torque(&model, &g, (&qn, &vn, &sn), inputs.options, &r)
     };
     (st.q_hat, st.v_hat, st.sigma_hat) = (qn, vn, sn);
     identify(inputs, &mut st, &bounds, &applied, t, h);
@@ -523,7 +520,7 @@ fn identify(
     if adapt.adapt == 1 && t < adapt.until && warm && h > 0.0 {
         let y = regressor(q2, &(dq * (0.5 / h)), &(ddq * (1.0 / (h * h))));
         let lambda = math::exp(-h / adapt.memory);
-        rls_update(&mut st.theta, &mut st.p, &y, &tau_f, lambda, adapt, bounds, &bounds.p0());
+        rls_update(&mut st.theta, &mut st.p, &y, &tau_f, lambda, adapt, bounds);
     }
 }
 
@@ -585,14 +582,14 @@ mod tests {
             let v = Vec2::new(w * math::cos(w * t), w * math::cos(1.3 * w * t));
             let a = Vec2::new(-w * w * math::sin(w * t), -1.3 * w * w * math::sin(1.3 * w * t));
             let y = regressor(q2, &v, &a);
-            rls_update(&mut th, &mut p, &y, &(y * truth), lambda, &opts, &b, &p0);
+            rls_update(&mut th, &mut p, &y, &(y * truth), lambda, &opts, &b);
         }
         assert!((th - truth).amax() < 1e-5, "{:?}", th - truth);
         // zero excitation: nothing changes, bit for bit, however long
         let (th1, p1) = (th, p);
         for _ in 0..100_000 {
             let y = regressor(0.3, &Vec2::zeros(), &Vec2::zeros());
-            assert!(!rls_update(&mut th, &mut p, &y, &Vec2::new(0.2, 0.1), lambda, &opts, &b, &p0));
+            assert!(!rls_update(&mut th, &mut p, &y, &Vec2::new(0.2, 0.1), lambda, &opts, &b));
         }
         assert_eq!((th, p), (th1, p1));
     }

@@ -86,9 +86,10 @@ impl TrajectoryGenerator {
     /// The outputs at time t; `Err` (and nothing changed) if they are not finite.
     fn evaluate(&self, t: f64) -> Result<[Vec2; 3], String> {
         let mut out = [Vec2::zeros(); 3];
+        let [q, qd, qdd] = &mut out;
         for i in 0..2 {
-            let (q, qd, qdd) = if self.shape == SHAPE_QUINTIC { self.quintic(i, t) } else { self.sine(i, t) };
-            (out[0][i], out[1][i], out[2][i]) = (q, qd, qdd);
+            (q[i], qd[i], qdd[i]) =
+                if self.shape == SHAPE_QUINTIC { self.quintic(i, t) } else { self.sine(i, t) };
         }
         for (name, value) in ["q_ref", "qd_ref", "qdd_ref"].iter().zip(&out) {
             nonfinite(name, value).map_err(|_| format!("{name} at t = {t:e} is not finite"))?;
@@ -302,10 +303,11 @@ impl Model for TrajectoryGenerator {
     ];
 
     fn validate_parameters(&self) -> Result<(), String> {
-        if !(self.duration > 0.0) {
+        // NaN is refused too
+        if self.duration.is_nan() || self.duration <= 0.0 {
             return Err(format!("duration = {} must be > 0", self.duration));
         }
-        if let Some(i) = self.frequency.iter().position(|f| !(*f >= 0.0)) {
+        if let Some(i) = self.frequency.iter().position(|f| f.is_nan() || *f < 0.0) {
             return Err(format!("frequency[{}] = {} must be >= 0", i + 1, self.frequency[i]));
         }
         // Peak |qdd| of the quintic is (10/√3) |q_goal - q_start| / duration².
@@ -377,7 +379,7 @@ mod tests {
     #[test]
     fn two_pi_times_frequency_is_pythons_two_pi() {
         assert_eq!((2.0 * PI * 1.0).to_bits(), W.to_bits());
-        assert_eq!(W.to_bits(), 6.283185307179586_f64.to_bits());
+        assert_eq!(W.to_bits(), 0x4019_21fb_5444_2d18, "Python's 2 * math.pi is 6.283185307179586");
     }
 
     #[test]

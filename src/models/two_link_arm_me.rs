@@ -212,15 +212,15 @@ impl ModelExchange for TwoLinkArm {
         let applied = self.applied();
         let lambda = holding_torques(&self.params, &self.state.q, &self.state.qd, &applied, &old);
         let mut values_changed = false;
-        for i in 0..2 {
-            let reset = match old[i] {
+        for (mode, qd) in old.iter().zip(self.state.qd.iter_mut()) {
+            let reset = match *mode {
                 // the velocity has crossed zero (or is held): exactly 0 now
-                Mode::Slipping { direction } => direction * self.state.qd[i] < 0.0,
-                Mode::Stuck => self.state.qd[i] != 0.0,
+                Mode::Slipping { direction } => direction * *qd < 0.0,
+                Mode::Stuck => *qd != 0.0,
                 Mode::Frictionless => false,
             };
             if reset {
-                self.state.qd[i] = 0.0;
+                *qd = 0.0;
                 values_changed = true;
             }
         }
