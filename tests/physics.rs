@@ -607,7 +607,7 @@ fn reference_derivatives_are_consistent() {
     }
 }
 
-/// τ(0) at q = [0.2, 0.2], q̇ (or q̇̂) = 0, Reference::paper(0): paper.md's hand values.
+/// τ(0) at q = [0.2, 0.2], q̇ (or q̇̂) = 0, Reference::paper(0): the paper's hand values.
 #[test]
 fn initial_torques_match_hand_values() {
     let q = v(0.2, 0.2);
@@ -627,7 +627,7 @@ fn initial_torques_match_hand_values() {
     {
         assert!(rel(got, want) < 1e-6, "{got} vs {want}");
     }
-    // the same numbers term by term, as written in paper.md
+    // the same numbers term by term, as written in the paper
     let w = 2.0 * PI;
     let [p1, p2, p3, p4] = ArmParameters::NOMINAL.p;
     let (s2, c2) = (0.2f64.sin(), 0.2f64.cos());
@@ -877,7 +877,7 @@ mod closed_loop {
         }
     }
 
-    /// Outputs declared after the hashes were recorded (issue 10); they are not hashed, but
+    /// Outputs declared after the hashes were recorded (the encoder, law 2); not hashed, but
     /// [`fold`] checks that the paper's configurations leave them neutral.
     const NEWER_OUTPUTS: [&str; 10] = [
         "q_meas[1]",
@@ -892,7 +892,7 @@ mod closed_loop {
         "fc_hat[2]",
     ];
     /// The Real outputs and internal-state length of each model when the hashes were recorded
-    /// (issue 10 appended law 2's state to OftcController's and the encoder's to TwoLinkArm's).
+    /// (law 2's state was appended to OftcController's since, the encoder's to TwoLinkArm's).
     fn recorded(model: &str) -> Option<(usize, usize)> {
         match model {
             "OftcController" => Some((8, 8)),
@@ -1138,7 +1138,7 @@ fn stick_slip_integration_is_bitwise_unchanged() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Issue 9: substep counts robust to round-off in h
+// Substep counts robust to round-off in h
 // ---------------------------------------------------------------------------------------------
 
 /// t_{k+1} = fl(t_k + h) from t_0 = 0, k = 0..=n: the communication points of OMSimulator,

@@ -165,7 +165,7 @@ fn not_finite(x: &[Vec2]) -> String {
     format!("observer state is not finite: {}", parts.join(", "))
 }
 
-/// High-gain observer eq. (22) as read in paper.md. q_hat = p̂1, qd_hat = p̂2.
+/// High-gain observer eq. (22) as read in the paper. q_hat = p̂1, qd_hat = p̂2.
 ///
 /// ```text
 /// dp̂1/dt = p̂2 + (h1/ε)(q − p̂1)

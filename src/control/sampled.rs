@@ -1,5 +1,5 @@
 //! `law = 2`: a sampled-data output-feedback law designed in discrete time for the
-//! communication step h (issue 10). Angles only.
+//! communication step h. Angles only.
 //!
 //! Per joint i, the arm is written as q̈ = ū + σ with ū = M̂(q)⁻¹[τ − Ĉ(q, v̂) v̂ − F̂(v̂)] (the
 //! model with the current parameter estimate θ̂) and σ the lumped rest (mismatch, disturbance).

@@ -8,7 +8,8 @@
 //! - [`instance`]: the state machine, get/set dispatch and logging of one instance, plain
 //!   Rust (its logger is a closure), so Rust tests drive it directly;
 //! - [`fmu_state`]: FMU-state snapshots and their serialized byte format;
-//! - leaves: [`model`] (what a model declares — no C, no states), [`status`] (fmi2Status,
+//! - leaves: [`function`] (the FMI functions: names, interfaces, allowed states),
+//!   [`model`] (what a model declares — no C, no states), [`status`] (fmi2Status,
 //!   fmi2StatusKind, the FMI states), [`abi`] (the C types, shared with host-side importers),
 //!   [`uri`] (the resource-location URIs importers pass).
 

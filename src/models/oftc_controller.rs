@@ -22,13 +22,13 @@ pub struct OftcController {
     /// p1_hat, p2_hat and sigma_hat (0 unless the law's observer estimates it).
     pub observer: ObserverEstimate,
     pub tau: Vec2,
-    // --- beyond the paper (issue 5); the defaults select the paper's law exactly ---------
+    // --- beyond the paper; the defaults select the paper's law exactly -------------------
     /// Which observer and law: [`LAW_PAPER`] or [`LAW_EXTENDED`] (the `law` parameter).
     pub law: i32,
     /// Scale s of the inertial parameters used by observer and control-law model terms.
     pub model_inertia_scale: f64,
     pub options: OftcOptions,
-    // --- issue 10: law = 2, sampled-data output feedback -----------------------------
+    // --- law = 2, sampled-data output feedback -------------------------------------------
     pub sampled_gains: SampledGains,
     pub adapt: AdaptOptions,
     /// ESO, parameter estimate, covariance and filters of law 2 (zeros unless law = 2).
@@ -480,7 +480,7 @@ impl Model for OftcController {
             [],
             "Extended observer estimate of the lumped uncertainty of joint 2; 0 unless law = 1"
         ),
-        // --- issue 10: law = 2, sampled-data output feedback; no effect unless law = 2 ----
+        // --- law = 2, sampled-data output feedback; no effect unless law = 2 ---------------
         real!(
             "omega_obs",
             Parameter,

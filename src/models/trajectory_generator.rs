@@ -1,7 +1,7 @@
 //! TrajectoryGenerator: the reference q_d(t) and its first two derivatives, as a source FMU.
 //!
 //! Shape 0 (sine, the default) is the paper's q_d = sin 2πt, evaluated with exactly the
-//! floating-point operations of `reference(t)` in `tools/cosim.py`; shape 1 is a quintic
+//! floating-point operations of the Python master's `reference(t)`; shape 1 is a quintic
 //! point-to-point move with zero velocity and acceleration at both ends.
 //!
 //! After `do_step(t, h)` the outputs are the values at t + h; after `initialize(t0)` at t0. A
@@ -52,7 +52,7 @@ macro_rules! dependencies {
 }
 
 impl TrajectoryGenerator {
-    /// sine: the same operations in the same order as `reference(t)` in tools/cosim.py, which
+    /// sine: the same operations in the same order as the Python master's `reference(t)`, which
     /// computes s = sin(w t), q = s, qd = w cos(w t), qdd = -(w**2) s with w = 2.0 * math.pi:
     /// with amplitude 1, frequency 1, phase 0, offset 0 every extra operation is exact.
     fn sine(&self, i: usize, t: f64) -> Sample {
@@ -363,7 +363,7 @@ mod tests {
         [v[0].to_bits(), v[1].to_bits()]
     }
 
-    /// The formulas of tools/cosim.py `reference(t)`, bit for bit.
+    /// The formulas of the Python master's `reference(t)`, bit for bit.
     fn paper(t: f64) -> [f64; 3] {
         let (s, c) = math::sin_cos(W * t);
         [s, W * c, -(W * W) * s]

@@ -18,7 +18,7 @@ pub struct TwoLinkArm {
     pub state: ArmState,
     /// Time and stick/slip modes of the state (the discrete state of Model Exchange).
     pub hybrid: Hybrid,
-    // --- issue 10: encoder model (opt-in; the defaults give q_meas = q bit for bit) -------
+    // --- the encoder model (opt-in; the defaults give q_meas = q bit for bit) ------------
     pub encoder: Encoder,
     /// The measured angles at the end of the last step.
     pub q_meas: Vec2,
@@ -315,7 +315,7 @@ impl Model for TwoLinkArm {
         real_derivative!("der(qd[2])", Some(RadPerSecondSquared), of "qd[2]", |m| m.state_derivative(3),
             ["q[2]", "qd[1]", "qd[2]", "tau[1]", "tau[2]"], DER_QD_INITIAL_DEPENDENCIES,
             "Acceleration of joint 2 from eq. (24) in the current stick/slip modes"),
-        // --- issue 10: encoder model; the defaults leave q_meas = q bit for bit ---------------
+        // --- the encoder model; the defaults leave q_meas = q bit for bit --------------------
         integer_parameter!(
             "encoder_counts",
             Fixed,
