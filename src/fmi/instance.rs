@@ -355,8 +355,8 @@ impl<M: Model> Instance<M> {
             .ok_or_else(|| unknown_reference("Integer", vr))
     }
 
-    fn check_readable(&mut self) -> Outcome {
-        self.require(F::GetReal.allowed_states())?;
+    fn check_readable(&mut self, function: F) -> Outcome {
+        self.check(function)?;
         if self.state == INIT {
             self.refresh_initial_outputs()
                 .map_err(|e| format!("the outputs of Initialization Mode cannot be computed: {e}"))?;
@@ -366,7 +366,7 @@ impl<M: Model> Instance<M> {
 
     /// fmi2GetReal: Initialization Mode, Step Complete, Terminated, Error.
     pub fn get_real(&mut self, vrs: &[u32], values: &mut [f64]) -> Status {
-        let outcome = self.check_readable().and_then(|()| {
+        let outcome = self.check_readable(F::GetReal).and_then(|()| {
             for (&vr, value) in vrs.iter().zip(values.iter_mut()) {
                 let Some(slot) = self.reals.get(vr as usize) else {
                     return Err(unknown_reference("Real", vr));
@@ -380,7 +380,7 @@ impl<M: Model> Instance<M> {
 
     /// fmi2GetBoolean: as [`Instance::get_real`].
     pub fn get_boolean(&mut self, vrs: &[u32], values: &mut [i32]) -> Status {
-        let outcome = self.check_readable().and_then(|()| {
+        let outcome = self.check_readable(F::GetBoolean).and_then(|()| {
             for (vr, value) in vrs.iter().zip(values.iter_mut()) {
                 match self.boolean(*vr)?.access {
                     Access::Boolean { get, .. } => *value = get(&self.model) as i32,
@@ -394,7 +394,7 @@ impl<M: Model> Instance<M> {
 
     /// fmi2GetInteger: as [`Instance::get_real`].
     pub fn get_integer(&mut self, vrs: &[u32], values: &mut [i32]) -> Status {
-        let outcome = self.check_readable().and_then(|()| {
+        let outcome = self.check_readable(F::GetInteger).and_then(|()| {
             for (vr, value) in vrs.iter().zip(values.iter_mut()) {
                 match self.integer(*vr)?.access {
                     Access::Integer { get, .. } => *value = get(&self.model),
@@ -425,7 +425,7 @@ impl<M: Model> Instance<M> {
     /// [`Instance::check_settable`]).
     pub fn set_integer(&mut self, vrs: &[u32], values: &[i32]) -> Status {
         let outcome = (|| {
-            self.require(F::SetReal.allowed_states())?;
+            self.check(F::SetInteger)?;
             for (&vr, &value) in vrs.iter().zip(values) {
                 let variable = self.integer(vr)?;
                 self.check_settable(variable)?;
@@ -496,7 +496,7 @@ impl<M: Model> Instance<M> {
     fn set_real_checked(&mut self, vrs: &[u32], values: &[f64]) -> Outcome {
         // Check everything first, so that a rejected call changes nothing; the state also for
         // an empty call.
-        self.require(F::SetReal.allowed_states())?;
+        self.check(F::SetReal)?;
         let mut touches_parameter = false;
         let step_mode = self.state == SC || self.state == EV;
         for (&vr, &value) in vrs.iter().zip(values) {
@@ -539,7 +539,7 @@ impl<M: Model> Instance<M> {
     /// fmi2SetBoolean: as [`Instance::set_integer`].
     pub fn set_boolean(&mut self, vrs: &[u32], values: &[i32]) -> Status {
         let outcome = (|| {
-            self.require(F::SetReal.allowed_states())?;
+            self.check(F::SetBoolean)?;
             for &vr in vrs {
                 self.check_settable(self.boolean(vr)?)?;
             }
