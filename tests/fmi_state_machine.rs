@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 
 use robot_arm_fmu::fmi::fmu_state::{Snapshot, serialize};
 use robot_arm_fmu::fmi::instance::Instance;
-use robot_arm_fmu::fmi::model::{Model, Variable, value_reference};
+use robot_arm_fmu::fmi::model::{Model, StateFields, Variable, value_reference};
 use robot_arm_fmu::fmi::status::{State, Status, StatusKind};
 use robot_arm_fmu::models::TwoLinkArm;
 use robot_arm_fmu::{boolean_parameter, integer_parameter, real, real_output};
@@ -20,7 +20,7 @@ use State::{
 
 /// y integrates gain·u; the parameters must satisfy a·b > 1 and gain ≤ a·b (checks across
 /// parameters, one of them tunable).
-#[derive(Clone)]
+#[derive(Clone, Default)]
 struct Toy {
     u: f64,
     y: f64,
@@ -44,9 +44,6 @@ impl Model for Toy {
         integer_parameter!("n", Fixed, 1, [0, 3], |m| m.n, "an Integer"),
         boolean_parameter!("flag", Fixed, false, |m| m.flag, "a Boolean"),
     ];
-    fn blank() -> Self {
-        Toy { u: 0.0, y: 0.0, a: 0.0, b: 0.0, gain: 0.0, n: 0, flag: false }
-    }
     fn validate_parameters(&self) -> Result<(), String> {
         if self.a * self.b <= 1.0 {
             return Err(format!("need a b > 1 (a b = {})", self.a * self.b));
@@ -64,13 +61,8 @@ impl Model for Toy {
         self.y += h * self.gain * self.u;
         Ok(())
     }
-    const INTERNAL_STATE_LEN: usize = 1;
-    fn internal_state(&self, out: &mut [f64]) {
-        out[0] = self.y;
-    }
-    fn set_internal_state(&mut self, state: &[f64]) -> Result<(), String> {
-        self.y = state[0];
-        Ok(())
+    fn internal_state(&mut self, fields: &mut dyn StateFields) -> Result<(), String> {
+        fields.f64("y", &mut self.y)
     }
 }
 
@@ -249,20 +241,33 @@ struct Probe {
 
 const ILLEGAL: &[&str] = &["illegal call sequence"];
 
+/// A probe whose forbidden states log "illegal call sequence".
+fn p(
+    label: &'static str,
+    function: &'static str,
+    allowed: &'static [State],
+    status: Status,
+    next: Next,
+    call: fn(&mut Instance<Toy>, &Snapshot<Toy>) -> Status,
+) -> Probe {
+    Probe { label, function, allowed, status, next, reason: ILLEGAL, call }
+}
+
+/// Every function of the table, with the state each accepted call leaves.
 fn probes() -> Vec<Probe> {
-    use Next::*;
-    let p = |label, function, allowed, status, next, call| Probe {
-        label,
-        function,
-        allowed,
-        status,
-        next,
-        reason: ILLEGAL,
-        call,
-    };
     let (u, y, a, gain) = (vr::<Toy>("u"), vr::<Toy>("y"), vr::<Toy>("a"), vr::<Toy>("gain"));
     assert_eq!((u, y, a, gain), (0, 1, 2, 4));
-    let mut ps = vec![
+    let mut ps = life_cycle_probes();
+    ps.extend(value_probes());
+    ps.extend(fmu_state_probes());
+    ps.extend(capability_and_status_probes());
+    ps.extend(fixed_parameter_probes());
+    ps
+}
+
+fn life_cycle_probes() -> Vec<Probe> {
+    use Next::*;
+    vec![
         p("SetDebugLogging(all)", "fmi2SetDebugLogging", LIVE, Status::Ok, Same, |i, _| {
             i.set_debug_logging(true, &[])
         }),
@@ -291,6 +296,12 @@ fn probes() -> Vec<Probe> {
         }),
         p("Terminate", "fmi2Terminate", &[SC], Status::Ok, To(TERM), |i, _| i.terminate()),
         p("Reset", "fmi2Reset", LIVE, Status::Ok, To(INST), |i, _| i.reset()),
+    ]
+}
+
+fn value_probes() -> Vec<Probe> {
+    use Next::*;
+    vec![
         p("GetReal(output)", "fmi2GetReal", GETS, Status::Ok, Same, |i, _| i.get_real(&[1], &mut [0.0])),
         p("GetReal(parameter)", "fmi2GetReal", GETS, Status::Ok, Same, |i, _| i.get_real(&[2], &mut [0.0])),
         p("GetReal(empty)", "fmi2GetReal", GETS, Status::Ok, Same, |i, _| i.get_real(&[], &mut [])),
@@ -302,9 +313,7 @@ fn probes() -> Vec<Probe> {
             i.get_boolean(&[0], &mut [0])
         }),
         p("GetBoolean(empty)", "fmi2GetBoolean", GETS, Status::Ok, Same, |i, _| i.get_boolean(&[], &mut [])),
-        p("GetString(empty)", "fmi2GetString", GETS, Status::Ok, Same, |i, _| {
-            i.no_variables_of_type("fmi2GetString", "String", false, &[])
-        }),
+        p("GetString(empty)", "fmi2GetString", GETS, Status::Ok, Same, |i, _| i.get_string(&[])),
         p("SetReal(input)", "fmi2SetReal", SETS, Status::Ok, Same, |i, _| i.set_real(&[0], &[0.5])),
         p("SetReal(empty)", "fmi2SetReal", SETS, Status::Ok, Same, |i, _| i.set_real(&[], &[])),
         p("SetReal(tunable parameter)", "fmi2SetReal", SETS, Status::Ok, Same, |i, _| {
@@ -312,9 +321,13 @@ fn probes() -> Vec<Probe> {
         }),
         p("SetInteger(empty)", "fmi2SetInteger", SETS, Status::Ok, Same, |i, _| i.set_integer(&[], &[])),
         p("SetBoolean(empty)", "fmi2SetBoolean", SETS, Status::Ok, Same, |i, _| i.set_boolean(&[], &[])),
-        p("SetString(empty)", "fmi2SetString", SETS, Status::Ok, Same, |i, _| {
-            i.no_variables_of_type("fmi2SetString", "String", true, &[])
-        }),
+        p("SetString(empty)", "fmi2SetString", SETS, Status::Ok, Same, |i, _| i.set_string(&[])),
+    ]
+}
+
+fn fmu_state_probes() -> Vec<Probe> {
+    use Next::*;
+    vec![
         p("GetFMUstate", "fmi2GetFMUstate", LIVE, Status::Ok, Same, |i, _| {
             let _ = i.snapshot();
             Status::Ok
@@ -341,6 +354,12 @@ fn probes() -> Vec<Probe> {
                 Err(status) => status,
             }
         }),
+    ]
+}
+
+fn capability_and_status_probes() -> Vec<Probe> {
+    use Next::*;
+    vec![
         p(
             "GetDirectionalDerivative",
             "fmi2GetDirectionalDerivative",
@@ -396,7 +415,10 @@ fn probes() -> Vec<Probe> {
         p("GetStringStatus", "fmi2GetStringStatus", STATUS, Status::Discard, Same, |i, _| {
             i.string_status(Some(StatusKind::PendingStatus))
         }),
-    ];
+    ]
+}
+
+fn fixed_parameter_probes() -> Vec<Probe> {
     // Variable-specific: fixed parameters only before initialization (a different reason in
     // Step Complete, where setting is allowed in general).
     let fixed = |label, function, call| Probe {
@@ -408,10 +430,11 @@ fn probes() -> Vec<Probe> {
         reason: &["illegal call sequence", "fixed parameter"],
         call,
     };
-    ps.push(fixed("SetReal(fixed parameter)", "fmi2SetReal", |i, _| i.set_real(&[2], &[3.0])));
-    ps.push(fixed("SetInteger(fixed parameter)", "fmi2SetInteger", |i, _| i.set_integer(&[0], &[2])));
-    ps.push(fixed("SetBoolean(fixed parameter)", "fmi2SetBoolean", |i, _| i.set_boolean(&[0], &[1])));
-    ps
+    vec![
+        fixed("SetReal(fixed parameter)", "fmi2SetReal", |i, _| i.set_real(&[2], &[3.0])),
+        fixed("SetInteger(fixed parameter)", "fmi2SetInteger", |i, _| i.set_integer(&[0], &[2])),
+        fixed("SetBoolean(fixed parameter)", "fmi2SetBoolean", |i, _| i.set_boolean(&[0], &[1])),
+    ]
 }
 
 #[test]

@@ -607,7 +607,7 @@ fn reference_derivatives_are_consistent() {
     }
 }
 
-/// τ(0) at q = [0.2, 0.2], q̇ (or q̇̂) = 0, Reference::paper(0): paper.md's hand values.
+/// τ(0) at q = [0.2, 0.2], q̇ (or q̇̂) = 0, Reference::paper(0): the paper's hand values.
 #[test]
 fn initial_torques_match_hand_values() {
     let q = v(0.2, 0.2);
@@ -627,7 +627,7 @@ fn initial_torques_match_hand_values() {
     {
         assert!(rel(got, want) < 1e-6, "{got} vs {want}");
     }
-    // the same numbers term by term, as written in paper.md
+    // the same numbers term by term, as written in the paper
     let w = 2.0 * PI;
     let [p1, p2, p3, p4] = ArmParameters::NOMINAL.p;
     let (s2, c2) = (0.2f64.sin(), 0.2f64.cos());
@@ -848,7 +848,7 @@ fn observer_refuses_a_step_needing_too_many_substeps() {
 mod closed_loop {
     use robot_arm_fmu::control::Reference;
     use robot_arm_fmu::dynamics::Vec2;
-    use robot_arm_fmu::fmi::model::{Access, Causality, Model, with_start_values};
+    use robot_arm_fmu::fmi::model::{Access, Causality, Model, StateFields, with_start_values};
     use robot_arm_fmu::models::{FidcController, OftcController, TwoLinkArm};
 
     /// A parameter value, set by name through the model's declaration.
@@ -877,7 +877,7 @@ mod closed_loop {
         }
     }
 
-    /// Outputs declared after the hashes were recorded (issue 10); they are not hashed, but
+    /// Outputs declared after the hashes were recorded (the encoder, law 2); not hashed, but
     /// [`fold`] checks that the paper's configurations leave them neutral.
     const NEWER_OUTPUTS: [&str; 10] = [
         "q_meas[1]",
@@ -892,7 +892,7 @@ mod closed_loop {
         "fc_hat[2]",
     ];
     /// The Real outputs and internal-state length of each model when the hashes were recorded
-    /// (issue 10 appended law 2's state to OftcController's and the encoder's to TwoLinkArm's).
+    /// (law 2's state was appended to OftcController's since, the encoder's to TwoLinkArm's).
     fn recorded(model: &str) -> Option<(usize, usize)> {
         match model {
             "OftcController" => Some((8, 8)),
@@ -936,8 +936,7 @@ mod closed_loop {
                 }
             }
         }
-        let mut state = vec![0.0; M::INTERNAL_STATE_LEN];
-        m.internal_state(&mut state);
+        let mut state = internal_values(m);
         let (recorded_outputs, recorded_len) =
             recorded(M::MODEL_IDENTIFIER).unwrap_or((outputs, state.len()));
         assert_eq!(outputs, recorded_outputs, "{}: hashed outputs", M::MODEL_IDENTIFIER);
@@ -964,6 +963,29 @@ mod closed_loop {
     }
 
     const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+    /// The internal state as the numbers the hashes were recorded over: a bool as 0 or 1, a
+    /// u64 as its high and low 32-bit words.
+    fn internal_values<M: Model>(m: &M) -> Vec<f64> {
+        struct Values(Vec<f64>);
+        impl StateFields for Values {
+            fn f64(&mut self, _: &str, x: &mut f64) -> Result<(), String> {
+                self.0.push(*x);
+                Ok(())
+            }
+            fn u64(&mut self, _: &str, x: &mut u64) -> Result<(), String> {
+                self.0.extend([(*x >> 32) as f64, (*x & 0xffff_ffff) as f64]);
+                Ok(())
+            }
+            fn bool(&mut self, _: &str, b: &mut bool) -> Result<(), String> {
+                self.0.push(f64::from(u8::from(*b)));
+                Ok(())
+            }
+        }
+        let mut values = Values(Vec::new());
+        m.clone().internal_state(&mut values).expect("collecting refuses nothing");
+        values.0
+    }
 
     /// Controller inputs: the plant's angles (and velocities), the paper's reference at t.
     pub trait Controller: Model {
@@ -1116,7 +1138,7 @@ fn stick_slip_integration_is_bitwise_unchanged() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Issue 9: substep counts robust to round-off in h
+// Substep counts robust to round-off in h
 // ---------------------------------------------------------------------------------------------
 
 /// t_{k+1} = fl(t_k + h) from t_0 = 0, k = 0..=n: the communication points of OMSimulator,

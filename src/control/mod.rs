@@ -6,15 +6,17 @@
 //! All of it works on fixed-size nalgebra types and allocates nothing (only `Err` paths format
 //! a message).
 
+pub mod law;
 pub mod observer;
 pub mod oftc;
 pub mod sampled;
 
+pub use law::{Action, Law, LawInputs, LawOutputs};
 pub use observer::{
     ExtendedHighGainObserver, HeldInputs, HighGainObserver, Observer, ObserverEstimate, ObserverGains,
     observer_max_substep,
 };
-pub use oftc::{Law, NominalAt, OftcOptions, oftc_torque, scaled_inertia};
+pub use oftc::{NominalAt, OftcOptions, oftc_torque, scaled_inertia};
 
 use crate::dynamics::{ArmParameters, Vec2, sgn};
 use crate::math;
@@ -32,7 +34,7 @@ pub fn sig_vec(x: &Vec2, alpha: f64) -> Vec2 {
 }
 
 /// Desired trajectory q_d with its first two derivatives.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Reference {
     pub q: Vec2,
     pub qd: Vec2,
@@ -49,7 +51,7 @@ impl Reference {
 }
 
 /// Diagonal gains Kp = diag(kp), Kd = diag(kd) and the exponent α1 (α2 = 2α1/(α1+1)).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct FiniteTimeGains {
     pub kp: Vec2,
     pub kd: Vec2,

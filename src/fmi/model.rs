@@ -2,8 +2,10 @@
 //!
 //! A model is a plain Rust struct plus a table of [`Variable`]s. The table drives the value
 //! references (position among the variables of the same base type), get/set dispatch, the
-//! start values (a fresh instance is [`Model::blank`] with every start value applied through
-//! the table's setters) and the modelDescription.xml. Nothing else names a variable.
+//! start values (a fresh instance is the model's `Default` with every start value applied
+//! through the table's setters) and the modelDescription.xml. Nothing else names a variable.
+
+pub use super::fmu_state::StateFields;
 
 /// FMI 2.0 causality (only the ones our FMUs use).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -177,7 +179,11 @@ impl<M> Variable<M> {
 }
 
 /// A model known to the generic FMI layer. It knows nothing about FMI states or C.
-pub trait Model: Clone + Send + 'static {
+///
+/// `Default` is the storage before the start values are applied: the declared variables get
+/// theirs from [`Model::VARIABLES`] only ([`with_start_values`]); the rest (integrator state,
+/// held outputs) starts at its default.
+pub trait Model: Clone + Default + Send + 'static {
     /// C identifier, the shared library's name and the FMU's file name.
     const MODEL_IDENTIFIER: &'static str;
     /// One-line description for the XML.
@@ -186,9 +192,6 @@ pub trait Model: Clone + Send + 'static {
     const DOCUMENTATION_HTML: &'static str;
     /// The declaration: names, causality, units, start values, accessors.
     const VARIABLES: &'static [Variable<Self>];
-
-    /// Storage before start values are applied (they are applied from [`Model::VARIABLES`]).
-    fn blank() -> Self;
 
     /// Consistency of the parameters as a whole (each value is already finite and in range).
     fn validate_parameters(&self) -> Result<(), String>;
@@ -200,25 +203,21 @@ pub trait Model: Clone + Send + 'static {
     /// Advances over the communication step [t, t+h]. On `Err`, `self` must be unchanged.
     fn do_step(&mut self, t: f64, h: f64) -> Result<(), String>;
 
-    /// Length of [`Model::internal_state`].
-    const INTERNAL_STATE_LEN: usize;
+    /// The state that the declared setters cannot reach (integrator state, held outputs,
+    /// generator state): each typed field to `fields`, always in the same order. One
+    /// declaration serves the FMU state's writing and reading ([`StateFields`]); a model just
+    /// read that way is then completed by [`Model::restored`].
+    fn internal_state(&mut self, fields: &mut dyn StateFields) -> Result<(), String>;
 
-    /// The state that the declared setters cannot reach (integrator state, held outputs), as
-    /// plain numbers for serialized FMU states.
-    fn internal_state(&self, out: &mut [f64]);
-
-    /// Restores what [`Model::internal_state`] wrote; `Err` if it is not a possible state.
-    fn set_internal_state(&mut self, state: &[f64]) -> Result<(), String>;
-
-    /// Length of [`Model::discrete_state`] (serialized FMU states from format 2 on).
-    const DISCRETE_STATE_LEN: usize = 0;
+    /// After the internal state was read: `Err` if it is not a possible state (each f64 is
+    /// finite already); recomputes what derives from it.
+    fn restored(&mut self) -> Result<(), String> {
+        Ok(())
+    }
 
     /// The time and discrete state the model's equations are evaluated with (Model Exchange
-    /// modes), as plain numbers for serialized FMU states.
-    fn discrete_state(&self, _out: &mut [f64]) {}
-
-    /// Restores what [`Model::discrete_state`] wrote; `Err` if it is not a possible state.
-    fn set_discrete_state(&mut self, _state: &[f64]) -> Result<(), String> {
+    /// modes), as [`Model::internal_state`]; `Err` if a value read is not a possible state.
+    fn discrete_state(&mut self, _fields: &mut dyn StateFields) -> Result<(), String> {
         Ok(())
     }
 
@@ -384,9 +383,10 @@ pub fn value_reference<M>(variables: &[Variable<M>], index: usize) -> u32 {
     variables[..index].iter().filter(|v| v.base_type() == base).count() as u32
 }
 
-/// The model with every start value applied through the declaration.
+/// The model with every start value applied through the declaration: the initial and reset
+/// state of an instance.
 pub fn with_start_values<M: Model>() -> M {
-    let mut model = M::blank();
+    let mut model = M::default();
     for variable in M::VARIABLES {
         match (&variable.access, variable.start) {
             (Access::Real { set: Some(set), .. }, Some(Start::Real(x))) => set(&mut model, x),

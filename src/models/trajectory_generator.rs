@@ -1,7 +1,7 @@
 //! TrajectoryGenerator: the reference q_d(t) and its first two derivatives, as a source FMU.
 //!
 //! Shape 0 (sine, the default) is the paper's q_d = sin 2πt, evaluated with exactly the
-//! floating-point operations of `reference(t)` in `tools/cosim.py`; shape 1 is a quintic
+//! floating-point operations of the Python master's `reference(t)`; shape 1 is a quintic
 //! point-to-point move with zero velocity and acceleration at both ends.
 //!
 //! After `do_step(t, h)` the outputs are the values at t + h; after `initialize(t0)` at t0. A
@@ -12,7 +12,7 @@ use crate::math;
 use std::f64::consts::PI;
 
 use crate::dynamics::Vec2;
-use crate::fmi::model::{Model, Unit::*, Variable};
+use crate::fmi::model::{Model, StateFields, Unit::*, Variable};
 use crate::models::nonfinite;
 use crate::{integer_parameter, real, real_output};
 
@@ -21,7 +21,7 @@ pub const SHAPE_SINE: i32 = 0;
 /// `shape` = 1: quintic move from q_start to q_goal over [t_start, t_start + duration].
 pub const SHAPE_QUINTIC: i32 = 1;
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct TrajectoryGenerator {
     pub shape: i32,
     pub amplitude: Vec2,
@@ -52,7 +52,7 @@ macro_rules! dependencies {
 }
 
 impl TrajectoryGenerator {
-    /// sine: the same operations in the same order as `reference(t)` in tools/cosim.py, which
+    /// sine: the same operations in the same order as the Python master's `reference(t)`, which
     /// computes s = sin(w t), q = s, qd = w cos(w t), qdd = -(w**2) s with w = 2.0 * math.pi:
     /// with amplitude 1, frequency 1, phase 0, offset 0 every extra operation is exact.
     fn sine(&self, i: usize, t: f64) -> Sample {
@@ -86,9 +86,10 @@ impl TrajectoryGenerator {
     /// The outputs at time t; `Err` (and nothing changed) if they are not finite.
     fn evaluate(&self, t: f64) -> Result<[Vec2; 3], String> {
         let mut out = [Vec2::zeros(); 3];
+        let [q, qd, qdd] = &mut out;
         for i in 0..2 {
-            let (q, qd, qdd) = if self.shape == SHAPE_QUINTIC { self.quintic(i, t) } else { self.sine(i, t) };
-            (out[0][i], out[1][i], out[2][i]) = (q, qd, qdd);
+            (q[i], qd[i], qdd[i]) =
+                if self.shape == SHAPE_QUINTIC { self.quintic(i, t) } else { self.sine(i, t) };
         }
         for (name, value) in ["q_ref", "qd_ref", "qdd_ref"].iter().zip(&out) {
             nonfinite(name, value).map_err(|_| format!("{name} at t = {t:e} is not finite"))?;
@@ -301,30 +302,12 @@ impl Model for TrajectoryGenerator {
         ),
     ];
 
-    fn blank() -> Self {
-        let one = Vec2::new(1.0, 1.0);
-        TrajectoryGenerator {
-            shape: SHAPE_SINE,
-            amplitude: one,
-            frequency: one,
-            phase: Vec2::zeros(),
-            offset: Vec2::zeros(),
-            q_start: Vec2::zeros(),
-            q_goal: one,
-            t_start: 0.0,
-            duration: 1.0,
-            time: 0.0,
-            q: Vec2::zeros(),
-            qd: Vec2::zeros(),
-            qdd: Vec2::zeros(),
-        }
-    }
-
     fn validate_parameters(&self) -> Result<(), String> {
-        if !(self.duration > 0.0) {
+        // NaN is refused too
+        if self.duration.is_nan() || self.duration <= 0.0 {
             return Err(format!("duration = {} must be > 0", self.duration));
         }
-        if let Some(i) = self.frequency.iter().position(|f| !(*f >= 0.0)) {
+        if let Some(i) = self.frequency.iter().position(|f| f.is_nan() || *f < 0.0) {
             return Err(format!("frequency[{}] = {} must be >= 0", i + 1, self.frequency[i]));
         }
         // Peak |qdd| of the quintic is (10/√3) |q_goal - q_start| / duration².
@@ -349,25 +332,22 @@ impl Model for TrajectoryGenerator {
         self.advance_to(t + h)
     }
 
-    const INTERNAL_STATE_LEN: usize = 1;
-
-    fn internal_state(&self, out: &mut [f64]) {
-        out[0] = self.time;
+    fn internal_state(&mut self, fields: &mut dyn StateFields) -> Result<(), String> {
+        fields.f64("time", &mut self.time)
     }
 
     /// The outputs are a function of the time and the (already restored) parameters.
-    fn set_internal_state(&mut self, x: &[f64]) -> Result<(), String> {
-        if !x[0].is_finite() {
-            return Err(format!("time {} is not finite", x[0]));
-        }
-        self.advance_to(x[0])
+    fn restored(&mut self) -> Result<(), String> {
+        self.advance_to(self.time)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fmi::fmu_state::{Snapshot, deserialize, serialize};
     use crate::fmi::model::with_start_values;
+    use crate::fmi::status::State;
 
     const W: f64 = 2.0 * PI;
 
@@ -383,7 +363,7 @@ mod tests {
         [v[0].to_bits(), v[1].to_bits()]
     }
 
-    /// The formulas of tools/cosim.py `reference(t)`, bit for bit.
+    /// The formulas of the Python master's `reference(t)`, bit for bit.
     fn paper(t: f64) -> [f64; 3] {
         let (s, c) = math::sin_cos(W * t);
         [s, W * c, -(W * W) * s]
@@ -399,7 +379,7 @@ mod tests {
     #[test]
     fn two_pi_times_frequency_is_pythons_two_pi() {
         assert_eq!((2.0 * PI * 1.0).to_bits(), W.to_bits());
-        assert_eq!(W.to_bits(), 6.283185307179586_f64.to_bits());
+        assert_eq!(W.to_bits(), 0x4019_21fb_5444_2d18, "Python's 2 * math.pi is 6.283185307179586");
     }
 
     #[test]
@@ -522,6 +502,19 @@ mod tests {
         }
     }
 
+    /// The model through a serialized FMU state.
+    fn round_trip(m: &TrajectoryGenerator) -> TrajectoryGenerator {
+        let snapshot = Snapshot {
+            state: State::StepComplete,
+            model: m.clone(),
+            experiment: None,
+            time: m.time,
+            initial_outputs_stale: false,
+            model_exchange: false,
+        };
+        deserialize::<TrajectoryGenerator>(&serialize(&snapshot)).expect("own bytes decode").model
+    }
+
     #[test]
     fn internal_state_round_trips_bitwise() {
         for shape in [SHAPE_SINE, SHAPE_QUINTIC] {
@@ -531,14 +524,9 @@ mod tests {
                 m.do_step(t, 0.0731).unwrap();
                 t += 0.0731;
             }
-            let mut x = [0.0; TrajectoryGenerator::INTERNAL_STATE_LEN];
-            m.internal_state(&mut x);
-            let mut r = with_start_values::<TrajectoryGenerator>();
-            r.shape = shape;
-            r.set_internal_state(&x).unwrap();
+            let r = round_trip(&m);
             assert_eq!((bits(&m.q), bits(&m.qd), bits(&m.qdd)), (bits(&r.q), bits(&r.qd), bits(&r.qdd)));
             assert_eq!(m.time.to_bits(), r.time.to_bits());
-            assert!(r.set_internal_state(&[f64::NAN]).is_err());
         }
     }
 

@@ -1,14 +1,13 @@
 //! TwoLinkArm: the plant, eq. (24), with the disturbance torque added to the input.
 
-use crate::dynamics::{ArmParameters, ArmState, Disturbance, Vec2, integrate_arm};
-use crate::fmi::model::{MeDeclaration, Model, Unit::*, Variable};
+use crate::dynamics::{ArmParameters, ArmState, Disturbance, Vec2, component, integrate_arm};
+use crate::fmi::model::{MeDeclaration, Model, StateFields, Unit::*, Variable};
 use crate::math;
 
 pub use super::two_link_arm_me::{DER_QD_INITIAL_DEPENDENCIES, EVENT_INDICATORS, Hybrid};
-use crate::models::nonfinite;
 use crate::{integer_parameter, real, real_derivative, real_output};
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct TwoLinkArm {
     pub tau: Vec2,
     pub params: ArmParameters,
@@ -19,7 +18,7 @@ pub struct TwoLinkArm {
     pub state: ArmState,
     /// Time and stick/slip modes of the state (the discrete state of Model Exchange).
     pub hybrid: Hybrid,
-    // --- issue 10: encoder model (opt-in; the defaults give q_meas = q bit for bit) -------
+    // --- the encoder model (opt-in; the defaults give q_meas = q bit for bit) ------------
     pub encoder: Encoder,
     /// The measured angles at the end of the last step.
     pub q_meas: Vec2,
@@ -34,6 +33,14 @@ pub struct Encoder {
     pub seed: i32,
     /// Generator state (part of the FMU state).
     pub rng: u64,
+}
+
+impl Default for Encoder {
+    /// An ideal sensor; the generator state is seeded at initialization (never 0: xorshift64*
+    /// stays at 0, and a serialized state with 0 is refused).
+    fn default() -> Self {
+        Encoder { counts: 0, noise_std: Vec2::zeros(), seed: 0, rng: 1 }
+    }
 }
 
 impl Encoder {
@@ -142,7 +149,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Fixed,
             Some(KilogramMetreSquared),
-            0.0289,
+            ArmParameters::TRUE.p[0],
             [-10.0, 10.0],
             |m| m.params.p[0],
             "Minimal inertial parameter p1 (m11 = p1 + p2 + 2 p3 cos q2 - 2 p4 sin q2)"
@@ -152,7 +159,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Fixed,
             Some(KilogramMetreSquared),
-            0.0029,
+            ArmParameters::TRUE.p[1],
             [-10.0, 10.0],
             |m| m.params.p[1],
             "Minimal inertial parameter p2 (m22 = p2)"
@@ -162,7 +169,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Fixed,
             Some(KilogramMetreSquared),
-            -0.0035,
+            ArmParameters::TRUE.p[2],
             [-10.0, 10.0],
             |m| m.params.p[2],
             "Minimal inertial parameter p3 (cos q2 coupling)"
@@ -172,7 +179,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Fixed,
             Some(KilogramMetreSquared),
-            0.0079,
+            ArmParameters::TRUE.p[3],
             [-10.0, 10.0],
             |m| m.params.p[3],
             "Minimal inertial parameter p4 (sin q2 coupling)"
@@ -182,7 +189,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Fixed,
             Some(NewtonMetreSecondPerRad),
-            0.5279,
+            component(&ArmParameters::TRUE.fv, 0),
             [0.0, 1e3],
             |m| m.params.fv[0],
             "Viscous friction coefficient of joint 1"
@@ -192,7 +199,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Fixed,
             Some(NewtonMetreSecondPerRad),
-            0.001,
+            component(&ArmParameters::TRUE.fv, 1),
             [0.0, 1e3],
             |m| m.params.fv[1],
             "Viscous friction coefficient of joint 2"
@@ -202,7 +209,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Fixed,
             Some(NewtonMetre),
-            0.6996,
+            component(&ArmParameters::TRUE.fc, 0),
             [0.0, 1e3],
             |m| m.params.fc[0],
             "Coulomb friction torque of joint 1 (fc sgn(qd), with stiction at qd = 0)"
@@ -212,7 +219,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Fixed,
             Some(NewtonMetre),
-            0.002,
+            component(&ArmParameters::TRUE.fc, 1),
             [0.0, 1e3],
             |m| m.params.fc[1],
             "Coulomb friction torque of joint 2 (fc sgn(qd), with stiction at qd = 0)"
@@ -222,7 +229,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Tunable,
             Some(NewtonMetre),
-            0.2,
+            component(&Disturbance::PAPER.amplitude, 0),
             [-1e3, 1e3],
             |m| m.disturbance.amplitude[0],
             "Amplitude a1 of the disturbance a1 sin(dist_freq t) added to tau[1]"
@@ -232,7 +239,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Tunable,
             Some(NewtonMetre),
-            0.1,
+            component(&Disturbance::PAPER.amplitude, 1),
             [-1e3, 1e3],
             |m| m.disturbance.amplitude[1],
             "Amplitude a2 of the disturbance a2 sin(dist_freq t) added to tau[2]"
@@ -242,7 +249,7 @@ impl Model for TwoLinkArm {
             Parameter,
             Tunable,
             Some(RadPerSecond),
-            10.0,
+            Disturbance::PAPER.frequency,
             [0.0, 1e5],
             |m| m.disturbance.frequency,
             "Angular frequency of the disturbance, evaluated in continuous time"
@@ -308,7 +315,7 @@ impl Model for TwoLinkArm {
         real_derivative!("der(qd[2])", Some(RadPerSecondSquared), of "qd[2]", |m| m.state_derivative(3),
             ["q[2]", "qd[1]", "qd[2]", "tau[1]", "tau[2]"], DER_QD_INITIAL_DEPENDENCIES,
             "Acceleration of joint 2 from eq. (24) in the current stick/slip modes"),
-        // --- issue 10: encoder model; the defaults leave q_meas = q bit for bit ---------------
+        // --- the encoder model; the defaults leave q_meas = q bit for bit --------------------
         integer_parameter!(
             "encoder_counts",
             Fixed,
@@ -361,21 +368,6 @@ impl Model for TwoLinkArm {
         ),
     ];
 
-    fn blank() -> Self {
-        TwoLinkArm {
-            tau: Vec2::zeros(),
-            params: ArmParameters::TRUE,
-            disturbance: Disturbance { amplitude: Vec2::zeros(), frequency: 0.0 },
-            q0: Vec2::zeros(),
-            qd0: Vec2::zeros(),
-            internal_step: 1e-5,
-            state: ArmState::new(Vec2::zeros(), Vec2::zeros()),
-            hybrid: Hybrid::default(),
-            encoder: Encoder { counts: 0, noise_std: Vec2::zeros(), seed: 1, rng: 1 },
-            q_meas: Vec2::zeros(),
-        }
-    }
-
     fn validate_parameters(&self) -> Result<(), String> {
         self.params.validate()
     }
@@ -398,65 +390,30 @@ impl Model for TwoLinkArm {
         Ok(())
     }
 
-    /// q, qd, the stick flags (6), then q_meas and the noise generator's state as two exact
-    /// 32-bit halves (4).
-    const INTERNAL_STATE_LEN: usize = 10;
-
-    fn internal_state(&self, out: &mut [f64]) {
-        let s = &self.state;
-        let (hi, lo) = ((self.encoder.rng >> 32) as f64, (self.encoder.rng & 0xFFFF_FFFF) as f64);
-        out.copy_from_slice(&[
-            s.q[0],
-            s.q[1],
-            s.qd[0],
-            s.qd[1],
-            s.stuck[0] as u8 as f64,
-            s.stuck[1] as u8 as f64,
-            self.q_meas[0],
-            self.q_meas[1],
-            hi,
-            lo,
-        ]);
+    /// q, qd, the stick flags, then q_meas and the noise generator's state.
+    fn internal_state(&mut self, fields: &mut dyn StateFields) -> Result<(), String> {
+        fields.vec2("q", &mut self.state.q)?;
+        fields.vec2("qd", &mut self.state.qd)?;
+        fields.bools("stuck", &mut self.state.stuck)?;
+        fields.vec2("q_meas", &mut self.q_meas)?;
+        fields.u64("noise generator state", &mut self.encoder.rng)
     }
 
-    fn set_internal_state(&mut self, x: &[f64]) -> Result<(), String> {
-        let flag = |v: f64| {
-            if v == 0.0 || v == 1.0 { Ok(v == 1.0) } else { Err(format!("stick flag {v} is not 0 or 1")) }
-        };
-        let stuck = [flag(x[4])?, flag(x[5])?];
-        let state = ArmState { q: Vec2::new(x[0], x[1]), qd: Vec2::new(x[2], x[3]), stuck };
-        nonfinite("q", &state.q)?;
-        nonfinite("qd", &state.qd)?;
-        if (stuck[0] && state.qd[0] != 0.0) || (stuck[1] && state.qd[1] != 0.0) {
+    fn restored(&mut self) -> Result<(), String> {
+        let ArmState { qd, stuck, .. } = &self.state;
+        if (stuck[0] && qd[0] != 0.0) || (stuck[1] && qd[1] != 0.0) {
             return Err("a stuck joint must have zero velocity".into());
         }
-        let half = |v: f64| {
-            if v >= 0.0 && v < 4294967296.0 && v.fract() == 0.0 {
-                Ok(v as u64)
-            } else {
-                Err(format!("noise generator word {v} is not a 32-bit integer"))
-            }
-        };
-        let rng = half(x[8])? << 32 | half(x[9])?;
-        let q_meas = Vec2::new(x[6], x[7]);
-        nonfinite("q_meas", &q_meas)?;
-        if rng == 0 {
+        if self.encoder.rng == 0 {
             return Err("noise generator state 0".into());
         }
-        self.state = state;
-        (self.q_meas, self.encoder.rng) = (q_meas, rng);
         Ok(())
     }
 
-    const DISCRETE_STATE_LEN: usize = 3;
-
-    fn discrete_state(&self, out: &mut [f64]) {
-        Hybrid { modes: self.modes(), stale: false, ..self.hybrid }.write(out);
-    }
-
-    fn set_discrete_state(&mut self, x: &[f64]) -> Result<(), String> {
-        self.hybrid = Hybrid::read(x)?;
-        Ok(())
+    /// The time and the stick/slip modes (decided now if a Co-Simulation step left them stale).
+    fn discrete_state(&mut self, fields: &mut dyn StateFields) -> Result<(), String> {
+        self.hybrid = Hybrid { modes: self.modes(), stale: false, ..self.hybrid };
+        self.hybrid.fields(fields)
     }
 
     const MODEL_EXCHANGE: Option<MeDeclaration> = Some(MeDeclaration {
