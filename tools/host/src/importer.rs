@@ -478,29 +478,53 @@ impl Library {
 
 // ---- the logger --------------------------------------------------------------------------
 
+/// One message an FMU logged: the order it came in (over every instance of the process),
+/// its model, status, category and text.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LogRecord {
+    pub seq: u64,
+    pub model: String,
+    pub status: RawStatus,
+    pub category: String,
+    pub text: String,
+}
+
+impl fmt::Display for LogRecord {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let cat = if self.category.is_empty() { String::new() } else { format!(" ({})", self.category) };
+        write!(f, "[{}] {}{cat}: {}", status_label(self.status), self.model, self.text)
+    }
+}
+
+/// Orders the records of all instances (they are merged by it).
+static LOG_SEQ: AtomicU64 = AtomicU64::new(0);
+
 /// Where an instance's logger puts its messages (the `componentEnvironment`).
 struct LogSink {
     model: String,
     max: usize,
-    messages: Mutex<VecDeque<String>>,
+    messages: Mutex<VecDeque<LogRecord>>,
 }
 
 impl LogSink {
+    fn new(model: &str, max: usize) -> LogSink {
+        LogSink { model: model.to_string(), max, messages: Mutex::new(VecDeque::new()) }
+    }
+
     fn push(&self, instance: *const c_char, status: c_int, category: *const c_char, text: &str) {
         let _ = instance;
-        let cat = c_str_lossy(category);
-        let line = format!(
-            "[{}] {}{}: {}",
-            status_label(status),
-            self.model,
-            if cat.is_empty() { String::new() } else { format!(" ({cat})") },
-            text
-        );
+        let record = LogRecord {
+            seq: LOG_SEQ.fetch_add(1, Ordering::Relaxed),
+            model: self.model.clone(),
+            status,
+            category: c_str_lossy(category),
+            text: text.to_string(),
+        };
         if let Ok(mut m) = self.messages.lock() {
             if m.len() == self.max {
                 m.pop_front();
             }
-            m.push_back(line);
+            m.push_back(record);
         }
     }
 }
@@ -650,8 +674,7 @@ impl Fmu {
         let c_guid = CString::new(self.description.guid.clone())
             .map_err(|_| load_error(&model, "guid contains NUL"))?;
         let c_res = CString::new(self.resource_uri()).map_err(|_| load_error(&model, "path contains NUL"))?;
-        let sink =
-            Box::new(LogSink { model: model.clone(), max: 2000, messages: Mutex::new(VecDeque::new()) });
+        let sink = Box::new(LogSink::new(&model, 2000));
         let callbacks = Box::new(CallbackFunctions {
             logger: Some(logger_callback()),
             allocate_memory: Some(libc::calloc),
@@ -757,6 +780,11 @@ impl Instance<'_> {
 
     /// The messages the FMU logged so far (oldest first; at most the last 2000).
     pub fn messages(&self) -> Vec<String> {
+        self.log().iter().map(LogRecord::to_string).collect()
+    }
+
+    /// The same as records (oldest first).
+    pub fn log(&self) -> Vec<LogRecord> {
         self.sink.messages.lock().map(|m| m.iter().cloned().collect()).unwrap_or_default()
     }
 
@@ -925,7 +953,7 @@ mod tests {
 
     #[test]
     fn logger_formats_like_printf() {
-        let sink = LogSink { model: "M".into(), max: 10, messages: Mutex::new(VecDeque::new()) };
+        let sink = LogSink::new("M", 10);
         let log = logger_callback();
         let name = c"inst";
         let cat = c"logAll";
@@ -958,21 +986,21 @@ mod tests {
                 c"end".as_ptr(),
             );
         }
-        let m: Vec<String> = sink.messages.lock().unwrap().iter().cloned().collect();
+        let m: Vec<String> = sink.messages.lock().unwrap().iter().map(LogRecord::to_string).collect();
         assert_eq!(m[0], "[OK] M (logAll): plain 100% text");
         assert_eq!(m[1], "[ERROR] M: 1 two 3.000 4 5 6 7 8 1.5 2.5 3.5 4.5 5.5 6.5 7.5 8.5 9.5 end");
     }
 
     #[test]
     fn logger_long_message() {
-        let sink = LogSink { model: "M".into(), max: 10, messages: Mutex::new(VecDeque::new()) };
+        let sink = LogSink::new("M", 10);
         let long = CString::new("x".repeat(5000)).unwrap();
         // SAFETY: "%s" with one string argument.
         unsafe {
             logger_callback()(sink_env(&sink), c"i".as_ptr(), 1, c"c".as_ptr(), c"%s".as_ptr(), long.as_ptr())
         };
         let m = sink.messages.lock().unwrap();
-        assert!(m[0].ends_with(&"x".repeat(5000)));
+        assert!(m[0].text.ends_with(&"x".repeat(5000)) && m[0].category == "c");
     }
 
     #[test]

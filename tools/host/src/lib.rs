@@ -5,16 +5,15 @@
 //!   [`robot_arm_fmu::fmi::abi`]); the only module with `unsafe` (and `src/logger.c`);
 //! - [`ssp`]: SSP 1.0 parameter sets (`.ssv`), the presets and plant scenarios committed
 //!   under `fmu/<crate>/presets/`;
-//! - [`runner`]: the native co-simulation master behind the `cosim` binary and `fmu_bench`;
 //! - [`model_description`]: modelDescription.xml written from a model's declaration;
 //! - [`packaging`]: writing the `.fmu` archives (`package-fmus`);
 //! - [`ssp_package`]: writing the SSP packages of the closed loops (`target/ssp/*.ssp`);
-//! - [`system`]: reading and running any SSP of FMI 2.0 CS FMUs (`cosim FILE.ssp`).
+//! - [`system`]: the native master: reading and running any SSP of FMI 2.0 CS FMUs (`cosim`),
+//!   recording by connector name, the arm metrics.
 
 pub mod importer;
 pub mod model_description;
 pub mod packaging;
-pub mod runner;
 pub mod ssp;
 pub mod ssp_package;
 pub mod system;

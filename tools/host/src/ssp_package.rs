@@ -1,7 +1,9 @@
 //! Writing the SSP 1.0 packages of the closed loops (`target/ssp/{OftcArm,FidcArm}.ssp`).
 //!
 //! Each package is a zip with `SystemStructure.ssd` at the root, the three FMUs as
-//! `resources/<modelIdentifier>.fmu` and the controller's presets as `resources/<file>.ssv`.
+//! `resources/<modelIdentifier>.fmu` and the presets of each component as
+//! `resources/<component>/<file>.ssv` (`controller/`, `arm/`: the plant scenarios,
+//! `trajectory/`: the references), so that the folder says which component a set is for.
 //! Everything in the `.ssd` comes from the models' declarations
 //! (`robot_arm_fmu::models::*::VARIABLES`): one `ssd:Connector` per input and output with its
 //! kind and type, and the connections by name — every input is connected to the one output
@@ -11,8 +13,8 @@
 //! paper's parameter set (`ssd:ParameterBinding` on the component, parameter names without
 //! a prefix: what libcosim applies; fmpy's `simulate_ssp` takes a set with names
 //! `controller.NAME` as an argument instead); the other sets are shipped unbound, for
-//! `cosim FILE.ssp --parameter-set NAME`. Fixed zip timestamps: the same inputs give the
-//! same bytes.
+//! `cosim FILE.ssp --parameter-set NAME` (and `cosim --controller/--plant/--trajectory`).
+//! Fixed zip timestamps: the same inputs give the same bytes.
 
 #![forbid(unsafe_code)]
 
@@ -66,7 +68,7 @@ pub struct ComponentSpec {
     pub name: &'static str,
     pub model: &'static str,
     pub connectors: Vec<DeclaredConnector>,
-    /// `resources/<file>.ssv` bound to the component, in order.
+    /// `resources/<component>/<file>.ssv` bound to the component, in order.
     pub bindings: Vec<String>,
 }
 
@@ -224,32 +226,43 @@ pub fn closed_loop_components<C: Model>(controller_bindings: Vec<String>) -> Vec
     ]
 }
 
-/// Writes `<out_dir>/<name>.ssp` for controller model `C`: the FMUs from `fmu_dir`, the
-/// presets of `presets_dir` (the set named `default_set` bound to the controller).
-pub fn write_closed_loop_ssp<C: Model>(
+/// The preset folder of each component of the closed loop, under the FMU crates' folder.
+pub fn preset_folders(controller_crate: &str) -> [(&'static str, String); 3] {
+    [
+        ("controller", format!("{controller_crate}/presets")),
+        ("arm", "two_link_arm/presets".into()),
+        ("trajectory", "trajectory_generator/presets".into()),
+    ]
+}
+
+/// The entries of `<name>.ssp` for controller model `C`: the FMUs from `fmu_dir`, the
+/// presets of `<presets_root>/<controller_crate>/presets` (the set named `default_set` bound
+/// to the controller), of the arm and of the trajectory.
+pub fn closed_loop_entries<C: Model>(
     name: &str,
     description: &str,
     fmu_dir: &Path,
-    presets_dir: &Path,
+    presets_root: &Path,
+    controller_crate: &str,
     default_set: &str,
-    out_dir: &Path,
-) -> io::Result<PathBuf> {
+) -> io::Result<Vec<(String, Vec<u8>)>> {
     let invalid = |m: String| io::Error::new(io::ErrorKind::InvalidData, m);
-    let presets = read_presets(presets_dir)?;
-    let default = presets.iter().find(|p| p.set.name == default_set).ok_or_else(|| {
-        invalid(format!("{}: no parameter set named {default_set:?}", presets_dir.display()))
-    })?;
-    let components = closed_loop_components::<C>(vec![format!("resources/{}", default.file)]);
+    let mut sets: Vec<(String, Vec<u8>)> = Vec::new();
+    let mut binding = None;
+    for (component, folder) in preset_folders(controller_crate) {
+        for p in read_presets(&presets_root.join(folder))? {
+            let entry = format!("resources/{component}/{}", p.file);
+            if component == "controller" && p.set.name == default_set {
+                binding = Some(entry.clone());
+            }
+            sets.push((entry, p.text.into_bytes()));
+        }
+    }
+    let binding = binding
+        .ok_or_else(|| invalid(format!("{controller_crate}: no parameter set named {default_set:?}")))?;
+    let components = closed_loop_components::<C>(vec![binding]);
     let connections = connections_by_name(&components).map_err(invalid)?;
     let ssd = system_structure(name, description, &components, &connections, 10.0);
-
-    std::fs::create_dir_all(out_dir)?;
-    let path = out_dir.join(format!("{name}.ssp"));
-    let mut zip = ZipWriter::new(File::create(&path)?);
-    let options = SimpleFileOptions::default()
-        .compression_method(CompressionMethod::Deflated)
-        .last_modified_time(DateTime::default())
-        .unix_permissions(0o644);
     let mut entries: Vec<(String, Vec<u8>)> = vec![("SystemStructure.ssd".into(), ssd.into_bytes())];
     for c in &components {
         let fmu = fmu_dir.join(format!("{}.fmu", c.model));
@@ -257,9 +270,19 @@ pub fn write_closed_loop_ssp<C: Model>(
             std::fs::read(&fmu).map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", fmu.display())))?;
         entries.push((format!("resources/{}.fmu", c.model), bytes));
     }
-    for p in &presets {
-        entries.push((format!("resources/{}", p.file), p.text.clone().into_bytes()));
-    }
+    entries.extend(sets);
+    Ok(entries)
+}
+
+/// Writes `entries` as `<out_dir>/<name>.ssp` (FMUs stored, the rest deflated, fixed times).
+fn write_zip(out_dir: &Path, name: &str, entries: Vec<(String, Vec<u8>)>) -> io::Result<PathBuf> {
+    std::fs::create_dir_all(out_dir)?;
+    let path = out_dir.join(format!("{name}.ssp"));
+    let mut zip = ZipWriter::new(File::create(&path)?);
+    let options = SimpleFileOptions::default()
+        .compression_method(CompressionMethod::Deflated)
+        .last_modified_time(DateTime::default())
+        .unix_permissions(0o644);
     for (entry, bytes) in entries {
         // the FMUs are zips already
         let o = if entry.ends_with(".fmu") {
@@ -276,24 +299,23 @@ pub fn write_closed_loop_ssp<C: Model>(
 
 /// Both packages: `OftcArm.ssp` (the paper's OFTC bound) and `FidcArm.ssp` (FIDC).
 pub fn write_all(fmu_dir: &Path, presets_root: &Path, out_dir: &Path) -> io::Result<Vec<PathBuf>> {
-    Ok(vec![
-        write_closed_loop_ssp::<OftcController>(
-            "OftcArm",
-            "TwoLinkArm under OftcController (output feedback + high-gain observer) tracking the TrajectoryGenerator's reference",
-            fmu_dir,
-            &presets_root.join("oftc_controller").join("presets"),
-            "oftc",
-            out_dir,
-        )?,
-        write_closed_loop_ssp::<FidcController>(
-            "FidcArm",
-            "TwoLinkArm under FidcController (state feedback) tracking the TrajectoryGenerator's reference",
-            fmu_dir,
-            &presets_root.join("fidc_controller").join("presets"),
-            "fidc",
-            out_dir,
-        )?,
-    ])
+    let oftc = closed_loop_entries::<OftcController>(
+        "OftcArm",
+        "TwoLinkArm under OftcController (output feedback + high-gain observer) tracking the TrajectoryGenerator's reference",
+        fmu_dir,
+        presets_root,
+        "oftc_controller",
+        "oftc",
+    )?;
+    let fidc = closed_loop_entries::<FidcController>(
+        "FidcArm",
+        "TwoLinkArm under FidcController (state feedback) tracking the TrajectoryGenerator's reference",
+        fmu_dir,
+        presets_root,
+        "fidc_controller",
+        "fidc",
+    )?;
+    Ok(vec![write_zip(out_dir, "OftcArm", oftc)?, write_zip(out_dir, "FidcArm", fidc)?])
 }
 
 #[cfg(test)]
@@ -330,12 +352,12 @@ mod tests {
 
     #[test]
     fn the_ssd_is_deterministic_and_lists_what_it_binds() {
-        let comps = closed_loop_components::<OftcController>(vec!["resources/paper.ssv".into()]);
+        let comps = closed_loop_components::<OftcController>(vec!["resources/controller/paper.ssv".into()]);
         let conns = connections_by_name(&comps).unwrap();
         let a = system_structure("OftcArm", "d", &comps, &conns, 10.0);
         assert_eq!(a, system_structure("OftcArm", "d", &comps, &conns, 10.0));
         assert!(a.contains(
-            r#"<ssd:ParameterBinding type="application/x-ssp-parameter-set" source="resources/paper.ssv"/>"#
+            r#"<ssd:ParameterBinding type="application/x-ssp-parameter-set" source="resources/controller/paper.ssv"/>"#
         ));
         assert!(a.contains(r#"<ssd:DefaultExperiment startTime="0.0" stopTime="10.0"/>"#));
         assert!(a.contains(r#"<ssd:Connector name="tau[1]" kind="output">"#));

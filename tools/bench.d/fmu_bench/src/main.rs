@@ -2,9 +2,9 @@
 //!
 //! The FMUs are loaded the way any importer loads them (`robot_arm_host::importer`: unzip,
 //! dlopen, the C ABI). First the paper's closed loops (OFTC + TwoLinkArm and FIDC +
-//! TwoLinkArm, Gauss–Seidel, h = 50 µs, 10 s; presets `oftc`, `fidc` and `nominal` of
-//! `fmu/*/presets/`) are run once with the native master (`robot_arm_host::runner`) and their
-//! signals recorded; then each FMU is driven alone by replaying its recorded inputs, so it
+//! TwoLinkArm with the TrajectoryGenerator, Gauss–Seidel, h = 50 µs, 10 s: the systems
+//! `target/ssp/{OftcArm,FidcArm}.ssp` as packaged) are run once with the native master
+//! (`robot_arm_host::system`) and their signals recorded by column name; then each FMU is driven alone by replaying its recorded inputs, so it
 //! walks exactly the paper's trajectory (checked bit for bit on the first repetition) while
 //! only its own `fmi2SetReal` + `fmi2DoStep` + `fmi2GetReal` are timed:
 //!
@@ -33,7 +33,7 @@
 //! Valgrind the client requests are no-ops.
 //!
 //! ```text
-//! fmu_bench [--fmu-dir target/fmu] [--presets <repo>/fmu] [--reps 11] [--stop 10] [--json FILE]
+//! fmu_bench [--fmu-dir target/fmu] [--ssp-dir target/ssp] [--reps 11] [--stop 10] [--json FILE]
 //!           [--callgrind] [--only TwoLinkArm|OftcController|FidcController]
 //! ```
 //!
@@ -46,8 +46,46 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use robot_arm_host::importer::{Error, Fmu};
-use robot_arm_host::runner::{self, Config, Row, Sink};
-use robot_arm_host::ssp::{DEFAULT_PRESET_DIR, Presets};
+use robot_arm_host::system::json::num;
+use robot_arm_host::system::record::Recorder as RowRecorder;
+use robot_arm_host::system::{self, Grid, Options};
+
+/// The variables each FMU is replayed with (inputs, outputs), as the closed loop feeds them.
+const PLANT_OUT: [&str; 4] = ["qd[1]", "qd[2]", "q[1]", "q[2]"];
+const TAU: [&str; 2] = ["tau[1]", "tau[2]"];
+const OFTC_IN: [&str; 8] =
+    ["q[1]", "q[2]", "q_ref[1]", "q_ref[2]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]"];
+const FIDC_IN: [&str; 10] = [
+    "qd[1]",
+    "qd[2]",
+    "q[1]",
+    "q[2]",
+    "q_ref[1]",
+    "q_ref[2]",
+    "qd_ref[1]",
+    "qd_ref[2]",
+    "qdd_ref[1]",
+    "qdd_ref[2]",
+];
+const OFTC_OUT: [&str; 6] = ["tau[1]", "tau[2]", "q_hat[1]", "q_hat[2]", "qd_hat[1]", "qd_hat[2]"];
+const FIDC_OUT: [&str; 2] = ["tau[1]", "tau[2]"];
+
+/// The recorded columns of a row: arm qd, q; the reference; the arm's torque input; the estimate.
+const REC: [&str; 10] = [
+    "arm.qd[1]",
+    "arm.qd[2]",
+    "arm.q[1]",
+    "arm.q[2]",
+    "trajectory.q_ref[1]",
+    "trajectory.q_ref[2]",
+    "trajectory.qd_ref[1]",
+    "trajectory.qd_ref[2]",
+    "trajectory.qdd_ref[1]",
+    "trajectory.qdd_ref[2]",
+];
+const ARM_TAU: [&str; 2] = ["arm.tau[1]", "arm.tau[2]"];
+const HAT: [&str; 4] =
+    ["controller.q_hat[1]", "controller.q_hat[2]", "controller.qd_hat[1]", "controller.qd_hat[2]"];
 
 // ---- allocation counting -----------------------------------------------------------------
 
@@ -246,45 +284,68 @@ struct Trajectory {
     init_out: [f64; 6],
 }
 
-struct Recorder(Trajectory);
+/// Collects a [`Trajectory`] from the rows by column name.
+struct Recorder {
+    tr: Trajectory,
+    rec: Vec<usize>,
+    tau: Vec<usize>,
+    hat: Option<Vec<usize>>,
+}
 
-impl Sink for Recorder {
-    fn row(&mut self, row: &Row<'_>) {
-        let tr = &mut self.0;
-        tr.t.push(row.t);
-        tr.rec.push(*row.rec);
-        if let Some(tau) = row.tau {
-            tr.tau.push(tau);
+impl RowRecorder for Recorder {
+    fn begin(&mut self, columns: &[String], _grid: &Grid) -> Result<(), String> {
+        let find = |names: &[&str]| -> Option<Vec<usize>> {
+            names.iter().map(|n| columns.iter().position(|c| c == n)).collect()
+        };
+        self.rec = find(&REC).ok_or("the system lacks the arm's or the trajectory's columns")?;
+        self.tau = find(&ARM_TAU).ok_or("the system lacks arm.tau")?;
+        self.hat = find(&HAT);
+        Ok(())
+    }
+
+    fn row(&mut self, v: &[f64]) -> std::io::Result<()> {
+        let tr = &mut self.tr;
+        let mut rec = [0.0; 10];
+        rec.iter_mut().zip(&self.rec).for_each(|(r, &i)| *r = v[i]);
+        let k = tr.t.len();
+        tr.t.push(v[0]);
+        tr.rec.push(rec);
+        if !v[self.tau[0]].is_nan() {
+            tr.tau.push([v[self.tau[0]], v[self.tau[1]]]);
         }
-        if let Some(h) = row.hat {
-            if row.k == 0 {
+        if let Some(h) = &self.hat {
+            let h = [v[h[0]], v[h[1]], v[h[2]], v[h[3]]];
+            if k == 0 {
                 tr.init_out[2..6].copy_from_slice(&h);
             } else {
                 tr.hat.push(h);
             }
         }
+        Ok(())
+    }
+
+    fn finish(&mut self) -> std::io::Result<()> {
+        Ok(())
     }
 }
 
-fn record(
-    presets: &Presets,
-    controller: &str,
-    fmu_dir: &std::path::Path,
-    stop: f64,
-) -> Result<Trajectory, String> {
-    let mut cfg = Config::paper(presets, controller, fmu_dir)?;
-    cfg.stop = stop;
-    let n = cfg.steps()?;
-    let mut r = Recorder(Trajectory {
+fn record(ssp_dir: &std::path::Path, system: &str, stop: f64) -> Result<Trajectory, String> {
+    let n = (stop / 5e-5).round() as usize;
+    let tr = Trajectory {
         t: Vec::with_capacity(n + 1),
         rec: Vec::with_capacity(n + 1),
         tau: Vec::with_capacity(n),
         hat: Vec::with_capacity(n),
         init_out: [0.0; 6],
-    });
-    runner::run(&cfg, &mut r)
-        .map_err(|f| format!("recording the {controller} loop: {} at t = {}", f.error, f.time))?;
-    let mut tr = r.0;
+    };
+    let mut r = Recorder { tr, rec: vec![], tau: vec![], hat: None };
+    let opts = Options { step: Some(5e-5), stop: Some(stop), ..Default::default() };
+    let path = ssp_dir.join(format!("{system}.ssp"));
+    let o = system::run_ssp(&path, &opts, &mut r).map_err(|e| format!("{}: {e}", path.display()))?;
+    if let Some(f) = o.failure {
+        return Err(format!("recording the {system} loop: {f}"));
+    }
+    let mut tr = r.tr;
     tr.init_out[0..2].copy_from_slice(&tr.tau[0]);
     Ok(tr)
 }
@@ -345,9 +406,9 @@ struct Replay<'a> {
 impl<'a> Replay<'a> {
     fn new(role: Role, fmu: &'a Fmu, tr: &'a Trajectory) -> Result<Replay<'a>, Error> {
         let (in_names, out_names): (&[&str], &[&str]) = match role {
-            Role::Plant => (&runner::TAU, &runner::PLANT_OUT),
-            Role::Oftc => (&runner::OFTC_IN, &runner::OFTC_OUT),
-            Role::Fidc => (&runner::FIDC_IN, &runner::FIDC_OUT),
+            Role::Plant => (&TAU, &PLANT_OUT),
+            Role::Oftc => (&OFTC_IN, &OFTC_OUT),
+            Role::Fidc => (&FIDC_IN, &FIDC_OUT),
         };
         let in_vr = fmu.vrs(in_names)?;
         let out_vr = fmu.vrs(out_names)?;
@@ -533,7 +594,7 @@ fn median(v: &[f64]) -> f64 {
 
 struct Args {
     fmu_dir: PathBuf,
-    presets: PathBuf,
+    ssp_dir: PathBuf,
     reps: usize,
     stop: f64,
     json: Option<PathBuf>,
@@ -544,7 +605,7 @@ struct Args {
 fn parse_args() -> Result<Args, String> {
     let mut a = Args {
         fmu_dir: "target/fmu".into(),
-        presets: DEFAULT_PRESET_DIR.into(),
+        ssp_dir: "target/ssp".into(),
         reps: 11,
         stop: 10.0,
         json: None,
@@ -556,7 +617,7 @@ fn parse_args() -> Result<Args, String> {
         let mut value = || it.next().ok_or_else(|| format!("{flag} needs a value"));
         match flag.as_str() {
             "--fmu-dir" => a.fmu_dir = value()?.into(),
-            "--presets" => a.presets = value()?.into(),
+            "--ssp-dir" => a.ssp_dir = value()?.into(),
             "--reps" => a.reps = value()?.parse().map_err(|_| "--reps: not a number")?,
             "--stop" => a.stop = value()?.parse().map_err(|_| "--stop: not a number")?,
             "--json" => a.json = Some(value()?.into()),
@@ -564,7 +625,7 @@ fn parse_args() -> Result<Args, String> {
             "--callgrind" => a.callgrind = true,
             "-h" | "--help" => {
                 println!(
-                    "usage: fmu_bench [--fmu-dir DIR] [--presets DIR] [--reps N] [--stop T] [--json FILE] [--callgrind] [--only MODEL]"
+                    "usage: fmu_bench [--fmu-dir DIR] [--ssp-dir DIR] [--reps N] [--stop T] [--json FILE] [--callgrind] [--only MODEL]"
                 );
                 std::process::exit(0);
             }
@@ -597,16 +658,16 @@ fn main() {
             std::process::exit(1);
         }
     };
-    let presets = Presets::load(&args.presets).unwrap_or_else(|e| die(&e));
-    let oftc_tr = record(&presets, "oftc", &args.fmu_dir, args.stop).unwrap_or_else(|e| die(&e));
-    let fidc_tr = record(&presets, "fidc", &args.fmu_dir, args.stop).unwrap_or_else(|e| die(&e));
+    let oftc_tr = record(&args.ssp_dir, "OftcArm", args.stop).unwrap_or_else(|e| die(&e));
+    let fidc_tr = record(&args.ssp_dir, "FidcArm", args.stop).unwrap_or_else(|e| die(&e));
     let roles = [(Role::Oftc, &oftc_tr), (Role::Fidc, &fidc_tr), (Role::Plant, &oftc_tr)];
     let roles: Vec<_> =
         roles.into_iter().filter(|(r, _)| args.only.as_deref().is_none_or(|o| o == r.model())).collect();
     let fmus: Vec<Fmu> = roles
         .iter()
         .map(|(role, _)| {
-            Fmu::load(runner::fmu_path(&args.fmu_dir, role.model())).unwrap_or_else(|e| die(&e.to_string()))
+            Fmu::load(args.fmu_dir.join(format!("{}.fmu", role.model())))
+                .unwrap_or_else(|e| die(&e.to_string()))
         })
         .collect();
     let visible = fmus.iter().all(fmu_allocs_visible);
@@ -656,7 +717,7 @@ fn main() {
         return;
     }
     let mut json = String::from("{\n  \"h_s\": 5e-5,\n");
-    json.push_str(&format!("  \"stop_s\": {},\n", runner::num(args.stop)));
+    json.push_str(&format!("  \"stop_s\": {},\n", num(args.stop)));
     json.push_str(&format!("  \"fmu_dir\": \"{}\",\n", args.fmu_dir.display()));
     json.push_str(&format!("  \"fmu_malloc_counting\": {visible},\n  \"fmus\": {{\n"));
     for (i, r) in results.iter().enumerate() {

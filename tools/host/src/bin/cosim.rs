@@ -1,369 +1,329 @@
-//! `cosim`: the native co-simulation runner. Loads TwoLinkArm.fmu and a controller FMU the
-//! way any importer does (unzip, dlopen or LoadLibrary, the FMI 2.0 C ABI; `robot_arm_host::importer`),
-//! configures both from the SSP parameter sets under `fmu/<crate>/presets/` (plus `--set`
-//! overrides), couples them Gauss–Seidel (controller first) exactly as `tools/cosim.py`
-//! does, and writes the recorded signals (CSV) and the metrics of `cosim.metrics()` (JSON).
+//! `cosim`: the native co-simulation runner. It runs an SSP 1.0 system of FMI 2.0
+//! Co-Simulation FMUs (`robot_arm_host::system`: the order, the initialization and the
+//! checks), loading the FMUs the way any importer does (unzip, dlopen or LoadLibrary, the
+//! FMI 2.0 C ABI; `robot_arm_host::importer`).
 //!
 //! ```text
-//! cosim FILE.ssp [--step H] [--stop T] [--start T0] [--scheme gauss-seidel|jacobi]
-//!       [--parameter-set NAME]... [--set COMPONENT.VAR=VALUE]... [--csv FILE | --raw FILE] [--metrics FILE] [--quiet]
-//! cosim [--controller PRESET] [--plant PRESET] [--step H] [--stop T] [--start T0]
-//!       [--fmu-dir DIR] [--presets DIR] [--set plant.NAME=VALUE]... [--set controller.NAME=VALUE]...
-//!       [--scheme gauss-seidel|jacobi] [--csv FILE] [--metrics FILE] [--quiet] [--list]
+//! cosim FILE.ssp [OPTIONS]
+//! cosim [--controller PRESET] [--plant PRESET] [--trajectory PRESET] [--ssp-dir DIR] [OPTIONS]
+//! cosim --list [--ssp-dir DIR]
+//! OPTIONS: [--step H] [--stop T] [--start T0] [--scheme gauss-seidel|jacobi]
+//!          [--parameter-set NAME|FILE.ssv]... [--set COMPONENT.VAR=VALUE]...
+//!          [--out DIR [--no-signals]] [--csv FILE] [--metrics] [--quiet]
 //! ```
 //!
-//! Defaults: the paper's scenario (controller `oftc`, plant `nominal`, 50 µs, 10 s,
-//! `target/fmu`, the presets of the source tree it was built from). A preset is named by its
-//! `ssv:ParameterSet/@name`; `--list` prints them all. The metrics JSON goes to stdout unless
-//! `--metrics` names a file (or `--quiet`). Exit status 0 on success, 2 if an FMI call
-//! failed or a start value could not be set (the reason and the FMUs' log on stderr; the CSV
-//! holds the rows up to the failure and the metrics file says `"status": "failed"`), 1 for
-//! usage errors (an unknown preset among them).
+//! **Presets.** `--controller PRESET` picks the system of `--ssp-dir` (default
+//! `target/ssp`; `OftcArm.ssp`, `FidcArm.ssp`) that ships a controller set of that name
+//! (`resources/controller/*.ssv`, by `ssv:ParameterSet/@name`) and applies it, then
+//! `--plant PRESET` (`resources/arm/`) and `--trajectory PRESET` (`resources/trajectory/`)
+//! if given: the same as `cosim SYSTEM.ssp --parameter-set CONTROLLER --parameter-set PLANT
+//! ...`. Without a file or `--controller`: the paper's `oftc`. Without `--plant`, the arm
+//! keeps its FMU's start values (the paper's arm, set `nominal`). `--list` prints the sets.
 //!
-//! With an `.ssp` file (any SSP 1.0 system of FMI 2.0 Co-Simulation FMUs;
-//! `robot_arm_host::system` documents the order, the initialization and the checks) the
-//! components, connections and parameter sets come from the package; the CSV has `t` and
-//! every output connector (`component.variable`) at each communication point; the metrics
-//! JSON is written when the system is a TwoLinkArm with one of our controllers. Exit 1 for
-//! a bad SSP or option (missing FMU, unknown connector, type mismatch, algebraic loop, zip
-//! slip, truncated zip), 2 when an FMI call fails. `--controller`/`--plant` keep their own
-//! two-FMU loop (reference computed by the runner); on `target/ssp/{OftcArm,FidcArm}.ssp`
-//! the SSP path gives the same numbers bit for bit (tests/python/test_ssp.py).
+//! **Parameters.** A component's bindings in the `.ssd` are replaced by the first
+//! `--parameter-set` naming its parameters; later sets and `--set` are merged in like
+//! Python's `dict.update` (order kept). A set is a name of the SSP or a `.ssv` file; its
+//! parameters are plain names (all of one component) or `COMPONENT.VARIABLE`. `--set`
+//! takes a number, true/false or `[a, b]` (for NAME[1], NAME[2]); it is for people, a
+//! program writes a `.ssv`.
+//!
+//! **Results.** `--out DIR` writes `DIR/result.json` and, unless `--no-signals`,
+//! `DIR/signals.npy`. The manifest:
+//!
+//! ```text
+//! {"format": "robot-arm-cosim-result", "version": 1, "status": "ok" | "failed",
+//!  "system", "scheme", "start", "stop", "step", "steps", "steps_done",
+//!  "order": [component names in step order],
+//!  "components": [{"name", "model", "parameter_sets": [names applied, in order]}],
+//!  "columns": ["t", "component.output"..., "component.input"...],
+//!  "data": "signals.npy" | null, "rows": N | null,
+//!  "failure": null | {"component", "model", "function", "status", "time", "detail",
+//!                     "messages": [{"model", "status", "category", "message"}...]},
+//!  "metrics": null | {...}, "log": [log records], "timing": {"wall_s", "loop_s"}}
+//! ```
+//!
+//! `signals.npy` is a numpy `.npy` (format 1.0) of little-endian f64, rows × columns: per
+//! communication point t_k, `t`, every output connector at t_k, then every connected input
+//! as held over [t_k, t_k+1] (NaN in the last row, and in a failed step's row for the
+//! inputs not set yet). A failed run keeps the rows up to and including its failing step.
+//! `status` names are those of `armfmu.fmi.status_name`. `--csv FILE` writes the same
+//! columns as text (NaN as an empty field). `--metrics` adds the arm metrics of
+//! `robot_arm_host::system::metrics` (the system must have the arm's columns); without
+//! `--out` they go to stdout.
+//!
+//! Exit status 0 on success, 2 if an FMI call failed or a start value could not be set
+//! (the reason and the FMUs' log on stderr and in the manifest), 1 for a bad SSP, option or
+//! preset (missing FMU, unknown connector, type mismatch, algebraic loop, zip slip,
+//! truncated zip, unknown parameter set) and for output errors.
 
 #![forbid(unsafe_code)]
 
-use std::io::{BufWriter, Write};
-use std::path::PathBuf;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use robot_arm_host::runner::{
-    self, Component, Config, CsvSink, DEFAULT_PLANT, PLANT_MODEL, RawSink, Scheme, Sink,
-};
-use robot_arm_host::ssp::{DEFAULT_PRESET_DIR, Presets};
-use robot_arm_host::system;
+use robot_arm_host::system::archive::parameter_sets_in;
+use robot_arm_host::system::metrics::ArmMetrics;
+use robot_arm_host::system::record::{CsvRecorder, NpyRecorder, Recorder, Recorders};
+use robot_arm_host::system::{self, Options, Outcome, Scheme, Written};
 
-const USAGE: &str = "usage: cosim FILE.ssp [--step H] [--stop T] [--start T0] [--scheme gauss-seidel|jacobi] \
-[--parameter-set NAME]... [--set COMPONENT.VAR=VALUE]... [--csv FILE | --raw FILE] [--metrics FILE] [--quiet]\n   or: cosim [--controller PRESET] [--plant PRESET] [--step H] [--stop T] [--start T0] \
-[--fmu-dir DIR] [--presets DIR] [--set plant.NAME=VALUE]... [--set controller.NAME=VALUE]... \
-[--scheme gauss-seidel|jacobi] [--csv FILE | --raw FILE] [--metrics FILE] [--quiet] [--list]\n\
-   --raw FILE: the --csv columns as little-endian f64 rows, no header (13 columns, 17 for OFTC; for an SSP: t and\n\
-   every output connector, Integer and Boolean as f64)";
+const USAGE: &str = "usage: cosim FILE.ssp [OPTIONS]
+   or: cosim [--controller PRESET] [--plant PRESET] [--trajectory PRESET] [--ssp-dir DIR] [OPTIONS]
+   or: cosim --list [--ssp-dir DIR]
+OPTIONS: [--step H] [--stop T] [--start T0] [--scheme gauss-seidel|jacobi]
+         [--parameter-set NAME|FILE.ssv]... [--set COMPONENT.VAR=VALUE]...
+         [--out DIR [--no-signals]] [--csv FILE] [--metrics] [--quiet]";
 
+/// The systems `--controller` chooses from.
+const SYSTEMS: [&str; 2] = ["OftcArm.ssp", "FidcArm.ssp"];
+const SIGNALS: &str = "signals.npy";
+
+#[derive(Default)]
 struct Args {
-    cfg: Config,
+    file: Option<PathBuf>,
+    controller: Option<String>,
+    plant: Option<String>,
+    trajectory: Option<String>,
+    ssp_dir: Option<PathBuf>,
+    opts: Options,
+    out: Option<PathBuf>,
+    no_signals: bool,
     csv: Option<PathBuf>,
-    raw: Option<PathBuf>,
-    metrics: Option<PathBuf>,
+    metrics: bool,
     quiet: bool,
+    list: bool,
 }
 
-fn parse_args() -> Result<Args, String> {
-    let (mut controller, mut plant) = ("oftc".to_string(), DEFAULT_PLANT.to_string());
-    let (mut step, mut stop, mut start) = (None, None, None);
-    let (mut fmu_dir, mut preset_dir) = (PathBuf::from("target/fmu"), PathBuf::from(DEFAULT_PRESET_DIR));
-    let (mut plant_sets, mut controller_sets) = (Vec::new(), Vec::new());
-    let mut scheme = Scheme::GaussSeidel;
-    let (mut csv, mut metrics, mut quiet, mut list) = (None, None, false, false);
-    let mut raw = None;
-    let mut it = std::env::args().skip(1);
-    while let Some(a) = it.next() {
-        let (flag, inline) = match a.split_once('=') {
+fn parse_args(argv: &[String]) -> Result<Args, String> {
+    let mut a = Args::default();
+    let mut it = argv.iter().cloned();
+    while let Some(arg) = it.next() {
+        let (flag, inline) = match arg.split_once('=') {
             Some((f, v)) if f.starts_with("--") && f != "--set" => (f.to_string(), Some(v.to_string())),
-            _ => (a.clone(), None),
+            _ => (arg.clone(), None),
         };
-        let mut value = || -> Result<String, String> {
-            inline.clone().or_else(|| it.next()).ok_or_else(|| format!("{flag} needs a value"))
-        };
-        let real = |s: String| -> Result<f64, String> {
-            s.trim().parse::<f64>().map_err(|_| format!("{flag}: not a number: {s:?}"))
-        };
+        let mut value =
+            || inline.clone().or_else(|| it.next()).ok_or_else(|| format!("{flag} needs a value"));
+        let real = |s: String| s.trim().parse::<f64>().map_err(|_| format!("{flag}: not a number: {s:?}"));
         match flag.as_str() {
-            "--controller" => controller = value()?,
-            "--plant" => plant = value()?,
-            "--step" => step = Some(real(value()?)?),
-            "--stop" => stop = Some(real(value()?)?),
-            "--start" => start = Some(real(value()?)?),
-            "--fmu-dir" => fmu_dir = PathBuf::from(value()?),
-            "--presets" => preset_dir = PathBuf::from(value()?),
-            "--scheme" => {
-                scheme = match value()?.as_str() {
-                    "gauss-seidel" => Scheme::GaussSeidel,
-                    "jacobi" => Scheme::Jacobi,
-                    v => return Err(format!("unknown scheme {v:?} (gauss-seidel, jacobi)")),
-                }
-            }
+            "--controller" => a.controller = Some(value()?),
+            "--plant" => a.plant = Some(value()?),
+            "--trajectory" => a.trajectory = Some(value()?),
+            "--ssp-dir" => a.ssp_dir = Some(value()?.into()),
+            "--step" => a.opts.step = Some(real(value()?)?),
+            "--stop" => a.opts.stop = Some(real(value()?)?),
+            "--start" => a.opts.start = Some(real(value()?)?),
+            "--scheme" => a.opts.scheme = Some(Scheme::parse(&value()?)?),
+            "--parameter-set" => a.opts.parameter_sets.push(value()?),
             "--set" => {
                 let v = value()?;
-                let (target, rest) = v
-                    .split_once('.')
-                    .ok_or_else(|| format!("--set {v}: use plant.NAME=VALUE or controller.NAME=VALUE"))?;
+                let (target, rest) =
+                    v.split_once('.').ok_or_else(|| format!("--set {v}: use COMPONENT.NAME=VALUE"))?;
                 let (name, val) = rest.split_once('=').ok_or_else(|| format!("--set {v}: missing =VALUE"))?;
-                let entry = (name.to_string(), val.to_string());
-                match target {
-                    "plant" => plant_sets.push(entry),
-                    "controller" => controller_sets.push(entry),
-                    _ => return Err(format!("--set {v}: prefix must be plant. or controller.")),
-                }
+                a.opts.sets.push((target.to_string(), name.to_string(), val.to_string()));
             }
-            "--csv" => csv = Some(PathBuf::from(value()?)),
-            "--raw" => raw = Some(PathBuf::from(value()?)),
-            "--metrics" => metrics = Some(PathBuf::from(value()?)),
-            "--quiet" => quiet = true,
-            "--list" => list = true,
+            "--out" => a.out = Some(value()?.into()),
+            "--no-signals" => a.no_signals = true,
+            "--csv" => a.csv = Some(value()?.into()),
+            "--metrics" => a.metrics = true,
+            "--quiet" => a.quiet = true,
+            "--list" => a.list = true,
             "-h" | "--help" => {
                 println!("{USAGE}");
                 std::process::exit(0);
             }
+            f if !f.starts_with("--") && a.file.is_none() => a.file = Some(PathBuf::from(f)),
             other => return Err(format!("unknown argument {other:?}")),
         }
     }
-    let presets = Presets::load(&preset_dir)?;
-    if list {
-        for p in &presets.presets {
-            let role = if p.model == PLANT_MODEL { "--plant" } else { "--controller" };
-            println!("{role} {:?}\t{}\t{}\t{}", p.key(), p.model, p.path.display(), p.set.description);
-        }
-        std::process::exit(0);
+    if a.file.is_some() && (a.controller.is_some() || a.plant.is_some() || a.trajectory.is_some()) {
+        return Err("give an .ssp file or --controller/--plant/--trajectory, not both".into());
     }
-    let mut cfg = Config::paper(&presets, &controller, fmu_dir)?;
-    cfg.plant = Component::new(presets.find(&plant, &[PLANT_MODEL], "plant")?);
-    cfg.plant.overrides = plant_sets;
-    cfg.controller.overrides = controller_sets;
-    cfg.scheme = scheme;
-    cfg.step = step.unwrap_or(cfg.step);
-    cfg.stop = stop.unwrap_or(cfg.stop);
-    cfg.start = start.unwrap_or(cfg.start);
-    cfg.steps()?;
-    if csv.is_some() && raw.is_some() {
-        return Err("--csv and --raw: give one".into());
+    if a.no_signals && a.out.is_none() {
+        return Err("--no-signals needs --out DIR".into());
     }
-    Ok(Args { cfg, csv, raw, metrics, quiet })
+    Ok(a)
 }
 
-enum Out {
-    None,
-    Csv(CsvSink),
-    Raw(RawSink<BufWriter<std::fs::File>>),
-}
-
-impl Sink for Out {
-    #[inline]
-    fn row(&mut self, row: &runner::Row<'_>) {
-        match self {
-            Out::Csv(c) => c.row(row),
-            Out::Raw(r) => r.row(row),
-            Out::None => {}
+/// The sets of each system of `dir` in `resources/<component>/`: (system file, component, set name, description).
+fn shipped_sets(dir: &Path) -> Result<Vec<(PathBuf, String, String, String)>, String> {
+    let mut out = Vec::new();
+    for name in SYSTEMS {
+        let path = dir.join(name);
+        for (entry, set) in parameter_sets_in(&path)? {
+            let component = entry.strip_prefix("resources/").and_then(|r| r.split_once('/')).map(|(c, _)| c);
+            if let Some(c) = component {
+                out.push((path.clone(), c.to_string(), set.name.clone(), set.description.clone()));
+            }
         }
     }
+    Ok(out)
 }
 
-/// `cosim FILE.ssp ...`
-fn run_ssp_main(argv: &[String]) -> ExitCode {
-    let usage = |e: String| {
-        eprintln!("cosim: {e}\n{USAGE}");
-        ExitCode::from(1)
+/// `--controller/--plant/--trajectory` → the system file and its parameter sets, first.
+fn from_presets(a: &mut Args) -> Result<PathBuf, String> {
+    let dir = a.ssp_dir.clone().unwrap_or_else(|| PathBuf::from("target/ssp"));
+    let sets = shipped_sets(&dir)?;
+    let names = |component: &str| {
+        let mut v: Vec<String> =
+            sets.iter().filter(|s| s.1 == component).map(|s| format!("{:?}", s.2)).collect();
+        v.dedup();
+        v.join(", ")
     };
-    let mut opts = system::Options::default();
-    let (mut file, mut csv, mut metrics, mut quiet) = (None, None, None, false);
-    let mut it = argv.iter().cloned();
-    while let Some(a) = it.next() {
-        let (flag, inline) = match a.split_once('=') {
-            Some((f, v)) if f.starts_with("--") && f != "--set" => (f.to_string(), Some(v.to_string())),
-            _ => (a.clone(), None),
-        };
-        let mut value = || -> Result<String, String> {
-            inline.clone().or_else(|| it.next()).ok_or_else(|| format!("{flag} needs a value"))
-        };
-        let real = |s: String| -> Result<f64, String> {
-            s.trim().parse::<f64>().map_err(|_| format!("{flag}: not a number: {s:?}"))
-        };
-        let r: Result<(), String> = (|| {
-            match flag.as_str() {
-                "--step" => opts.step = Some(real(value()?)?),
-                "--stop" => opts.stop = Some(real(value()?)?),
-                "--start" => opts.start = Some(real(value()?)?),
-                "--scheme" => {
-                    opts.scheme = Some(match value()?.as_str() {
-                        "gauss-seidel" => Scheme::GaussSeidel,
-                        "jacobi" => Scheme::Jacobi,
-                        v => return Err(format!("unknown scheme {v:?} (gauss-seidel, jacobi)")),
-                    })
-                }
-                "--parameter-set" => opts.parameter_sets.push(value()?),
-                "--set" => {
-                    let v = value()?;
-                    let (target, rest) =
-                        v.split_once('.').ok_or_else(|| format!("--set {v}: use COMPONENT.NAME=VALUE"))?;
-                    let (name, val) =
-                        rest.split_once('=').ok_or_else(|| format!("--set {v}: missing =VALUE"))?;
-                    opts.sets.push((target.to_string(), name.to_string(), val.to_string()));
-                }
-                "--csv" | "--raw" => {
-                    if csv.is_some() {
-                        return Err("--csv and --raw: give one".into());
-                    }
-                    csv = Some(PathBuf::from(value()?));
-                    opts.raw = flag == "--raw";
-                }
-                "--metrics" => metrics = Some(PathBuf::from(value()?)),
-                "--quiet" => quiet = true,
-                "-h" | "--help" => {
-                    println!("{USAGE}");
-                    std::process::exit(0);
-                }
-                f if !f.starts_with("--") && file.is_none() => file = Some(PathBuf::from(f)),
-                other => return Err(format!("unknown argument {other:?}")),
+    let controller = a.controller.clone().unwrap_or_else(|| "oftc".into());
+    let file = sets
+        .iter()
+        .find(|s| s.1 == "controller" && s.2 == controller)
+        .map(|s| s.0.clone())
+        .ok_or_else(|| {
+            format!("unknown controller preset {controller:?} (controller presets: {})", names("controller"))
+        })?;
+    let mut chosen = vec![controller];
+    for (component, preset) in [("arm", &a.plant), ("trajectory", &a.trajectory)] {
+        if let Some(p) = preset {
+            if !sets.iter().any(|s| s.0 == file && s.1 == component && &s.2 == p) {
+                return Err(format!(
+                    "unknown {component} preset {p:?} ({component} presets: {})",
+                    names(component)
+                ));
             }
-            Ok(())
-        })();
-        if let Err(e) = r {
-            return usage(e);
+            chosen.push(p.clone());
         }
     }
-    let Some(file) = file else { return usage("no .ssp file".into()) };
-    let mut out = match &csv {
-        None => None,
-        Some(p) => match std::fs::File::create(p) {
-            Ok(f) => Some(BufWriter::with_capacity(1 << 20, f)),
-            Err(e) => return usage(format!("{}: {e}", p.display())),
-        },
+    chosen.append(&mut a.opts.parameter_sets);
+    a.opts.parameter_sets = chosen;
+    Ok(file)
+}
+
+fn list(a: &Args) -> Result<(), String> {
+    let dir = a.ssp_dir.clone().unwrap_or_else(|| PathBuf::from("target/ssp"));
+    let flag = |c: &str| match c {
+        "controller" => "--controller",
+        "arm" => "--plant",
+        _ => "--trajectory",
     };
-    let result = system::run_ssp(&file, &opts, out.as_mut().map(|w| w as &mut dyn Write));
-    match result {
-        Ok(o) => {
-            let mut ok = true;
-            if let Some(json) = &o.metrics {
-                match &metrics {
-                    Some(p) => {
-                        if let Err(e) = std::fs::write(p, json) {
-                            eprintln!("cosim: {}: {e}", p.display());
-                            ok = false;
-                        }
-                    }
-                    None if !quiet => {
-                        let _ = std::io::stdout().write_all(json.as_bytes());
-                    }
-                    None => {}
-                }
-            }
-            if !quiet {
-                eprintln!(
-                    "cosim: {} ({}), order {}, step {} s, {} steps: wall {:.4} s (loop {:.4} s)",
-                    file.display(),
-                    o.scheme.name(),
-                    o.order.join(", "),
-                    o.step,
-                    o.steps,
-                    o.wall_time,
-                    o.loop_time
-                );
-                for m in &o.messages {
-                    eprintln!("  {m}");
-                }
-            }
-            if ok { ExitCode::SUCCESS } else { ExitCode::from(1) }
-        }
-        Err(e) => {
-            eprintln!("cosim: {}: {e}", file.display());
-            match e {
-                system::SysError::Invalid(_) => ExitCode::from(1),
-                system::SysError::Fmi { .. } => ExitCode::from(2),
-            }
+    let mut seen = Vec::new();
+    for (file, component, name, description) in shipped_sets(&dir)? {
+        if !seen.contains(&(component.clone(), name.clone())) {
+            println!("{} {name:?}\t{}\t{description}", flag(&component), file.display());
+            seen.push((component, name));
         }
     }
+    Ok(())
+}
+
+/// The recorders the options ask for.
+struct Outputs {
+    npy: Option<NpyRecorder>,
+    csv: Option<CsvRecorder<BufWriter<std::fs::File>>>,
+    metrics: Option<ArmMetrics>,
+}
+
+impl Outputs {
+    fn create(a: &Args) -> Result<Outputs, String> {
+        let npy = match &a.out {
+            Some(dir) if !a.no_signals => {
+                std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+                Some(NpyRecorder::create(&dir.join(SIGNALS)).map_err(|e| e.to_string())?)
+            }
+            Some(dir) => {
+                std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+                None
+            }
+            None => None,
+        };
+        let csv = match &a.csv {
+            Some(p) => {
+                let f = std::fs::File::create(p).map_err(|e| format!("{}: {e}", p.display()))?;
+                Some(CsvRecorder::new(BufWriter::with_capacity(1 << 20, f)))
+            }
+            None => None,
+        };
+        Ok(Outputs { npy, csv, metrics: a.metrics.then(ArmMetrics::default) })
+    }
+
+    fn recorders(&mut self) -> Recorders<'_> {
+        let mut all: Vec<&mut dyn Recorder> = Vec::new();
+        if let Some(r) = &mut self.npy {
+            all.push(r);
+        }
+        if let Some(r) = &mut self.csv {
+            all.push(r);
+        }
+        if let Some(r) = &mut self.metrics {
+            all.push(r);
+        }
+        Recorders(all)
+    }
+}
+
+/// The manifest, the metrics and the report on stderr; the exit status.
+fn report(a: &Args, file: &Path, o: &Outcome, outputs: &Outputs) -> ExitCode {
+    let metrics = match (&o.failure, &outputs.metrics) {
+        (None, Some(m)) => m.json(),
+        _ => None,
+    };
+    if let Some(dir) = &a.out {
+        let data = outputs.npy.as_ref().map(|n| (SIGNALS, n.rows()));
+        let text = o.manifest(&Written { data, metrics: metrics.as_deref() });
+        let path = dir.join("result.json");
+        if let Err(e) = std::fs::write(&path, text) {
+            eprintln!("cosim: {}: {e}", path.display());
+            return ExitCode::from(1);
+        }
+    } else if let (Some(m), false) = (&metrics, a.quiet) {
+        println!("{m}");
+    }
+    if let Some(f) = &o.failure {
+        eprintln!("cosim: {}: {} ({}) {f}", file.display(), f.component, f.error.model);
+        return ExitCode::from(2);
+    }
+    if !a.quiet {
+        eprintln!(
+            "cosim: {} ({}), order {}, step {} s, {} steps: wall {:.4} s (loop {:.4} s)",
+            file.display(),
+            o.scheme.name(),
+            o.order.join(", "),
+            o.grid.step,
+            o.steps,
+            o.wall_time,
+            o.loop_time
+        );
+        o.log.iter().for_each(|m| eprintln!("  {m}"));
+    }
+    ExitCode::SUCCESS
 }
 
 fn main() -> ExitCode {
     let argv: Vec<String> = std::env::args().skip(1).collect();
-    if argv.iter().any(|a| a.ends_with(".ssp") && !a.starts_with("--")) {
-        return run_ssp_main(&argv);
-    }
-    let args = match parse_args() {
+    let usage = |e: String| {
+        eprintln!("cosim: {e}\n{USAGE}");
+        ExitCode::from(1)
+    };
+    let mut a = match parse_args(&argv) {
         Ok(a) => a,
-        Err(e) => {
-            eprintln!("cosim: {e}\n{USAGE}");
-            return ExitCode::from(1);
-        }
+        Err(e) => return usage(e),
     };
-    let cfg = &args.cfg;
-    let mut out = match (&args.csv, &args.raw) {
-        (Some(p), _) | (_, Some(p)) => match std::fs::File::create(p) {
-            Ok(f) if args.csv.is_some() => {
-                Out::Csv(CsvSink::new(BufWriter::with_capacity(1 << 20, f), cfg.is_oftc()))
-            }
-            Ok(f) => Out::Raw(RawSink::new(BufWriter::with_capacity(1 << 20, f), cfg.is_oftc())),
-            Err(e) => {
-                eprintln!("cosim: {}: {e}", p.display());
-                return ExitCode::from(1);
-            }
+    if a.list {
+        return list(&a).map_or_else(usage, |()| ExitCode::SUCCESS);
+    }
+    let file = match a.file.clone() {
+        Some(f) => f,
+        None => match from_presets(&mut a) {
+            Ok(f) => f,
+            Err(e) => return usage(e),
         },
-        (None, None) => Out::None,
     };
-    let result = runner::run(cfg, &mut out);
-    let csv_ok = match out {
-        Out::Csv(c) => c.finish().map_err(|e| eprintln!("cosim: writing the CSV: {e}")).is_ok(),
-        Out::Raw(r) => r.finish().map_err(|e| eprintln!("cosim: writing the raw trajectory: {e}")).is_ok(),
-        Out::None => true,
+    let mut outputs = match Outputs::create(&a) {
+        Ok(o) => o,
+        Err(e) => return usage(e),
     };
-    let write_metrics = |text: &str| -> bool {
-        match &args.metrics {
-            Some(p) => match std::fs::write(p, text) {
-                Ok(()) => true,
-                Err(e) => {
-                    eprintln!("cosim: {}: {e}", p.display());
-                    false
-                }
-            },
-            None => {
-                if !args.quiet {
-                    let _ = std::io::stdout().write_all(text.as_bytes());
-                }
-                true
-            }
-        }
-    };
+    let result = system::run_ssp(&file, &a.opts, &mut outputs.recorders());
     match result {
-        Ok(o) => {
-            let json = o.metrics.json(cfg, o.steps, o.wall_time, o.loop_time);
-            let ok = write_metrics(&json);
-            if !args.quiet {
-                eprintln!(
-                    "cosim: {} ({}) + {} ({}), {}, step {} s, {} steps: wall {:.4} s (loop {:.4} s, {:.0} ns/step)",
-                    cfg.controller.model(),
-                    cfg.controller.key(),
-                    cfg.plant.model(),
-                    cfg.plant.key(),
-                    cfg.scheme.name(),
-                    cfg.step,
-                    o.steps,
-                    o.wall_time,
-                    o.loop_time,
-                    o.loop_time / o.steps as f64 * 1e9
-                );
-                for m in &o.messages {
-                    eprintln!("  {m}");
-                }
-            }
-            if ok && csv_ok { ExitCode::SUCCESS } else { ExitCode::from(1) }
-        }
-        Err(f) => {
-            eprintln!("cosim: {} at t = {} s", f.error, f.time);
-            let msg = f.error.to_string();
-            let json = format!(
-                "{{\n  \"controller\": {},\n  \"label\": {},\n  \"plant\": {},\n  \"scheme\": \"{}\",\n  \"step_s\": {},\n  \"stop_s\": {},\n  \
-                 \"status\": \"failed\",\n  \"function\": \"{}\",\n  \"failed_at_s\": {},\n  \"error\": {}\n}}\n",
-                runner::json_string(cfg.controller.key()),
-                runner::json_string(cfg.controller.preset.set.label()),
-                runner::json_string(cfg.plant.key()),
-                cfg.scheme.name(),
-                runner::num(cfg.step),
-                runner::num(cfg.stop),
-                f.error.function,
-                runner::num(f.time),
-                runner::json_string(&msg)
-            );
-            write_metrics(&json);
-            ExitCode::from(2)
+        Ok(o) => report(&a, &file, &o, &outputs),
+        Err(e) => {
+            eprintln!("cosim: {}: {e}", file.display());
+            ExitCode::from(1)
         }
     }
 }

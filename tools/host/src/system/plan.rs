@@ -1,0 +1,285 @@
+//! From an `.ssp` and the options to a [`Plan`]: the FMUs loaded, every connector and
+//! connection checked against the model descriptions, no algebraic loop, the step and
+//! initialization orders, the output cache and each component's inputs, the start values and
+//! the time grid. Everything that can be wrong with a system is found here, before any
+//! instance exists.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use crate::importer::{Fmu, VarType};
+
+use super::archive::Archive;
+use super::order::{find_cycle, orders};
+use super::parameters::{self, Parameters};
+use super::ssd::Ssd;
+use super::{Grid, Options, Scheme};
+
+/// A variable of an instance: value reference and type.
+#[derive(Clone, Copy, Debug)]
+pub struct Port {
+    pub vr: u32,
+    pub t: VarType,
+}
+
+/// An output connector, one entry of the output cache.
+#[derive(Clone, Debug)]
+pub struct Slot {
+    pub component: usize,
+    pub name: String,
+    pub port: Port,
+}
+
+/// A connected input: its port and the cache slot it reads.
+#[derive(Clone, Debug)]
+pub struct Input {
+    pub name: String,
+    pub port: Port,
+    pub slot: usize,
+}
+
+pub struct Plan {
+    pub ssd: Ssd,
+    pub fmus: Vec<Fmu>,
+    /// Every output connector (element order, then connector order).
+    pub slots: Vec<Slot>,
+    /// Per component: its connected inputs (connection order).
+    pub inputs: Vec<Vec<Input>>,
+    /// Per component: its slots.
+    pub outputs: Vec<Vec<usize>>,
+    pub step_order: Vec<usize>,
+    pub init_order: Vec<usize>,
+    pub parameters: Parameters,
+    pub grid: Grid,
+    pub steps: usize,
+    pub scheme: Scheme,
+    _archive: Archive,
+}
+
+/// (source component, source connector, destination component, destination connector).
+type Link = (usize, String, usize, String);
+
+fn var_type_name(t: VarType) -> &'static str {
+    match t {
+        VarType::Real => "Real",
+        VarType::Integer => "Integer",
+        VarType::Boolean => "Boolean",
+        VarType::String => "String",
+        VarType::Enumeration => "Enumeration",
+    }
+}
+
+impl Plan {
+    pub fn build(path: &Path, opts: &Options) -> Result<Plan, String> {
+        let archive = Archive::open(path)?;
+        let ssd = archive.ssd().map_err(|e| format!("{}: {e}", path.display()))?;
+        let mut fmus = Vec::with_capacity(ssd.components.len());
+        for c in &ssd.components {
+            let what = format!("component {:?}", c.name);
+            let file = archive.file(&c.source, &what)?;
+            fmus.push(Fmu::load(&file).map_err(|e| format!("{what}: {e}"))?);
+        }
+        check_connectors(&ssd, &fmus)?;
+        let links = links(&ssd, &fmus)?;
+        check_algebraic_loops(&ssd, &fmus, &links)?;
+        let comp_edges: Vec<(usize, usize)> = links.iter().map(|(a, _, b, _)| (*a, *b)).collect();
+        let (step_order, init_order) = orders(ssd.components.len(), &comp_edges);
+        let (slots, inputs, outputs) = wiring(&ssd, &fmus, &links);
+        let parameters = parameters::plan(&archive, &ssd, &fmus, &opts.parameter_sets, &opts.sets)?;
+        let grid = grid(&ssd, &fmus, opts)?;
+        let steps = grid.steps()?;
+        let scheme = opts.scheme.unwrap_or(Scheme::GaussSeidel);
+        Ok(Plan {
+            ssd,
+            fmus,
+            slots,
+            inputs,
+            outputs,
+            step_order,
+            init_order,
+            parameters,
+            grid,
+            steps,
+            scheme,
+            _archive: archive,
+        })
+    }
+
+    pub fn component_name(&self, i: usize) -> &str {
+        &self.ssd.components[i].name
+    }
+
+    /// The recorded columns: `t`, every output connector (`component.variable`, its value at
+    /// t_k), then every connected input (the value it held over [t_k, t_k+1]).
+    pub fn columns(&self) -> Vec<String> {
+        let mut out = vec!["t".to_string()];
+        out.extend(self.slots.iter().map(|s| format!("{}.{}", self.component_name(s.component), s.name)));
+        for (c, inputs) in self.inputs.iter().enumerate() {
+            out.extend(inputs.iter().map(|i| format!("{}.{}", self.component_name(c), i.name)));
+        }
+        out
+    }
+}
+
+/// Every connector is a variable of its FMU with the same kind and type.
+fn check_connectors(ssd: &Ssd, fmus: &[Fmu]) -> Result<(), String> {
+    for (c, fmu) in ssd.components.iter().zip(fmus) {
+        let model = fmu.model_identifier();
+        for k in &c.connectors {
+            let v = fmu.description.variable(&k.name).ok_or_else(|| {
+                format!("component {:?}: connector {:?} is not a variable of {model}", c.name, k.name)
+            })?;
+            if !k.kind.is_empty() && k.kind != v.causality {
+                return Err(format!(
+                    "component {:?}: connector {:?} has kind {:?}, but {model} declares it with causality {:?}",
+                    c.name, k.name, k.kind, v.causality
+                ));
+            }
+            if !k.type_name.is_empty() && k.type_name != var_type_name(v.var_type) {
+                return Err(format!(
+                    "component {:?}: connector {:?} is ssc:{} in the .ssd, but {model} declares it {}",
+                    c.name,
+                    k.name,
+                    k.type_name,
+                    var_type_name(v.var_type)
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The connections, each from an output to an input of the same type, an input fed once.
+fn links(ssd: &Ssd, fmus: &[Fmu]) -> Result<Vec<Link>, String> {
+    let index: HashMap<&str, usize> =
+        ssd.components.iter().enumerate().map(|(i, c)| (c.name.as_str(), i)).collect();
+    let mut links: Vec<Link> = Vec::new();
+    for con in &ssd.connections {
+        let what = format!(
+            "connection {}.{} -> {}.{}",
+            con.start_element, con.start_connector, con.end_element, con.end_connector
+        );
+        let end_of = |element: &str, connector: &str, kind: &str| -> Result<(usize, VarType), String> {
+            let &i = index.get(element).ok_or_else(|| format!("{what}: no component named {element:?}"))?;
+            let variable = fmus[i].description.variable(connector);
+            if !ssd.components[i].connectors.iter().any(|k| k.name == connector) {
+                let hint = if variable.is_some() { "" } else { " (nor a variable of its FMU)" };
+                return Err(format!("{what}: {element:?} has no connector {connector:?}{hint}"));
+            }
+            let v = variable.ok_or_else(|| format!("{what}: no variable {connector:?}"))?;
+            if v.causality != kind {
+                return Err(format!("{what}: {element}.{connector} is an {}, not an {kind}", v.causality));
+            }
+            Ok((i, v.var_type))
+        };
+        let (a, ta) = end_of(&con.start_element, &con.start_connector, "output")?;
+        let (b, tb) = end_of(&con.end_element, &con.end_connector, "input")?;
+        if ta != tb {
+            return Err(format!(
+                "{what}: type mismatch ({} output to {} input)",
+                var_type_name(ta),
+                var_type_name(tb)
+            ));
+        }
+        if matches!(ta, VarType::String) {
+            return Err(format!("{what}: String connections are not supported"));
+        }
+        if links.iter().any(|(_, _, d, dp)| *d == b && *dp == con.end_connector) {
+            return Err(format!(
+                "{what}: {}.{} has two incoming connections",
+                con.end_element, con.end_connector
+            ));
+        }
+        links.push((a, con.start_connector.clone(), b, con.end_connector.clone()));
+    }
+    Ok(links)
+}
+
+/// No cycle in the graph of variables through the connections and the FMUs' direct
+/// feed-through (ModelStructure/Outputs dependencies).
+fn check_algebraic_loops(ssd: &Ssd, fmus: &[Fmu], links: &[Link]) -> Result<(), String> {
+    let mut nodes: HashMap<(usize, String), usize> = HashMap::new();
+    let mut names: Vec<String> = Vec::new();
+    let mut node = |c: usize, v: &str| -> usize {
+        let len = nodes.len();
+        *nodes.entry((c, v.to_string())).or_insert_with(|| {
+            names.push(format!("{}.{v}", ssd.components[c].name));
+            len
+        })
+    };
+    let mut edges = Vec::new();
+    for (a, ap, b, bp) in links {
+        edges.push((node(*a, ap), node(*b, bp)));
+    }
+    for (c, fmu) in fmus.iter().enumerate() {
+        let vars = &fmu.description.variables;
+        for (out, deps) in &fmu.description.output_dependencies {
+            let Some(o) = out.checked_sub(1).and_then(|i| vars.get(i)) else { continue };
+            let inputs: Vec<&str> = match deps {
+                None => vars.iter().filter(|v| v.causality == "input").map(|v| v.name.as_str()).collect(),
+                Some(d) => d
+                    .iter()
+                    .filter_map(|&j| j.checked_sub(1).and_then(|j| vars.get(j)))
+                    .filter(|v| v.causality == "input")
+                    .map(|v| v.name.as_str())
+                    .collect(),
+            };
+            for i in inputs {
+                edges.push((node(c, i), node(c, &o.name)));
+            }
+        }
+    }
+    match find_cycle(names.len(), &edges) {
+        Some(cycle) => {
+            let path: Vec<&str> = cycle.iter().chain(cycle.first()).map(|&i| names[i].as_str()).collect();
+            Err(format!("algebraic loop through outputs with direct feed-through: {}", path.join(" -> ")))
+        }
+        None => Ok(()),
+    }
+}
+
+/// The output cache (every non-String output connector), each component's inputs and slots.
+fn wiring(ssd: &Ssd, fmus: &[Fmu], links: &[Link]) -> (Vec<Slot>, Vec<Vec<Input>>, Vec<Vec<usize>>) {
+    let port = |c: usize, name: &str| {
+        let v = fmus[c].description.variable(name).expect("checked by check_connectors");
+        (Port { vr: v.value_reference, t: v.var_type }, v.causality == "output")
+    };
+    let mut slots = Vec::new();
+    for (i, c) in ssd.components.iter().enumerate() {
+        for k in &c.connectors {
+            let (p, is_output) = port(i, &k.name);
+            if is_output && !matches!(p.t, VarType::String) {
+                slots.push(Slot { component: i, name: k.name.clone(), port: p });
+            }
+        }
+    }
+    let mut inputs: Vec<Vec<Input>> = vec![Vec::new(); ssd.components.len()];
+    for (a, ap, b, bp) in links {
+        let slot =
+            slots.iter().position(|s| s.component == *a && &s.name == ap).expect("outputs are connectors");
+        inputs[*b].push(Input { name: bp.clone(), port: port(*b, bp).0, slot });
+    }
+    let outputs = (0..ssd.components.len())
+        .map(|c| (0..slots.len()).filter(|&s| slots[s].component == c).collect())
+        .collect();
+    (slots, inputs, outputs)
+}
+
+/// start, stop and step: the options, else the DefaultExperiment, else the smallest
+/// DefaultExperiment stepSize of the FMUs.
+fn grid(ssd: &Ssd, fmus: &[Fmu], opts: &Options) -> Result<Grid, String> {
+    let start = opts.start.or(ssd.start).unwrap_or(0.0);
+    let stop = opts
+        .stop
+        .or(ssd.stop)
+        .ok_or("no stop time: give --stop (the SSP has no DefaultExperiment stopTime)")?;
+    let step = match opts.step {
+        Some(h) => h,
+        None => fmus
+            .iter()
+            .filter_map(|f| f.description.default_step)
+            .reduce(f64::min)
+            .ok_or("no step size: give --step (no FMU has a DefaultExperiment stepSize)")?,
+    };
+    Ok(Grid { start, stop, step })
+}
