@@ -1,4 +1,4 @@
-"""Robustness matrix of the controllers (issue 10).
+"""Robustness matrix of the controllers.
 
 preset x {Gauss-Seidel, Jacobi} x step {50 us, 0.2 ms, 1 ms, 2 ms} x plant {the six plant
 presets, encoder 2^16, encoder 2^12 + noise 1e-4 rad, point-to-point with a 3 s hold} -> RMS e
@@ -7,7 +7,8 @@ the spread of its estimates over the last 3 s (the hold: 7-10 s).
 
 Each cell runs the closed-loop SSP (``target/ssp/{OftcArm,FidcArm}.ssp``: TrajectoryGenerator,
 controller, TwoLinkArm; the controller reads the arm's encoder output ``q_meas``) through the
-native runner ``cosim FILE.ssp --raw``; ``cell(..., backend="fmpy")`` runs the same cell in
+native runner ``cosim FILE.ssp --out DIR`` (its signals read by column name, ``armfmu.results``);
+``cell(..., backend="fmpy")`` runs the same cell in
 fmpy (``armfmu.master``), which the tests use. Under Jacobi the law-2 presets get
 ``delay_steps = 1`` (the preset's own value under Gauss-Seidel).
 
@@ -22,23 +23,21 @@ columns); ``ratio_to_ideal`` (encoders) by the same preset/master/step on the id
 from __future__ import annotations
 
 import argparse
-import functools
 import json
-import subprocess
+import tempfile
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 
-from . import scenarios
+from . import results, scenarios
 from .master import SCHEMES, run_alone, run_closed_loop
-from .paths import REPO_ROOT, SHIPPED
-from .study import _fmt
+from .paths import PLANT, REPO_ROOT, SHIPPED, fmu_path
 from .sweep import hf_torque, steady
 
 STEPS = (5e-5, 2e-4, 1e-3, 2e-3)
 STOP = 10.0
-# The goal's denominators (issue 10): FIDC's RMS e 2-10 s at 50 us Gauss-Seidel with true
+# The goal's denominators: FIDC's RMS e 2-10 s at 50 us Gauss-Seidel with true
 # velocity per plant scenario; the matrix measures them again (test_robustness checks they agree).
 FIDC_50US = {
     "nominal": (2.52e-3, 7.04e-3), "disturbance x5": (3.03e-3, 7.22e-3), "friction x2": (1.68e-2, 2.01e-2),
@@ -85,28 +84,24 @@ def _ssp(preset: str) -> Path:
     return ssp_dir() / ("OftcArm.ssp" if scenarios.preset(preset).model == "OftcController" else "FidcArm.ssp")
 
 
-@functools.lru_cache(maxsize=None)
-def _columns(ssp: str, runner: str) -> tuple:
-    """The runner's column names for this SSP (its CSV header)."""
-    out = subprocess.run([runner, ssp, "--step", "1", "--stop", "1", "--csv", "/dev/stdout", "--quiet"],
-                         capture_output=True, text=True, check=True).stdout
-    return tuple(out.splitlines()[0].split(","))
+def _types(preset, fmu_dir=None) -> dict:
+    """component -> {variable: type} of the closed loop of ``preset``."""
+    models = {"arm": PLANT, "trajectory": "TrajectoryGenerator", "controller": scenarios.preset(preset).model}
+    return {c: results.variable_types(fmu_path(m, fmu_dir)) for c, m in models.items()}
 
 
 def run_native(preset, scheme, step, plant, stop=STOP):
-    """One cell through ``cosim FILE.ssp --raw`` -> (columns dict, None) or (None, reason)."""
-    ssp, runner = str(_ssp(preset)), str(cosim())
-    cols = _columns(ssp, runner)
-    cmd = [runner, ssp, "--parameter-set", preset, "--step", repr(step), "--stop", repr(stop), "--scheme", scheme,
-           "--raw", "/dev/stdout", "--quiet"]
-    for k, v in settings(preset, scheme, plant).items():
-        cmd += ["--set", f"{k}={_fmt(v)}"]
-    p = subprocess.run(cmd, capture_output=True)
-    if p.returncode != 0:
-        err = p.stderr.decode(errors="replace").strip().splitlines()
-        return None, (err[-1] if err else f"cosim exited with {p.returncode}")[:240]
-    tab = np.frombuffer(p.stdout, dtype="<f8").reshape(-1, len(cols))
-    return {c: tab[:, j] for j, c in enumerate(cols)}, None
+    """One cell through ``cosim FILE.ssp --out DIR`` -> (columns dict, None) or (None, reason):
+    the preset, then the cell's settings as one ``.ssv``."""
+    with tempfile.TemporaryDirectory(prefix="armfmu-cell-") as tmp:
+        args = [_ssp(preset), "--parameter-set", preset, "--step", repr(step), "--stop", repr(stop), "--scheme", scheme]
+        sets = settings(preset, scheme, plant)
+        if sets:
+            args += ["--parameter-set", results.write_parameter_set(Path(tmp) / "cell.ssv", "cell", sets, _types(preset))]
+        r = results.run(cosim(), args, Path(tmp) / "out")
+    if r.status == "failed":
+        return None, str(r.error()).strip().splitlines()[-1][:240]
+    return {c: r[c] for c in r.columns}, None
 
 
 def run_fmpy(preset, scheme, step, plant, stop=STOP, fmu_dir=None):

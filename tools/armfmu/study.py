@@ -7,14 +7,15 @@ in ``<out>/<name>/part-*.parquet`` can be resumed (``--resume``) without running
 twice, and a task cannot be stored twice. Tasks run on a dask.distributed cluster: a
 ``LocalCluster`` (one single-threaded worker process per core by default, ``--workers N``)
 or an existing scheduler (``--scheduler tcp://host:8786``). The FMUs, the preset files and,
-for the native backend, the ``cosim`` binary are shipped to every worker by a WorkerPlugin
+for the native backend, the ``cosim`` binary and the SSPs are shipped to every worker by a WorkerPlugin
 (no shared file system assumed); with ``--scheduler`` the armfmu package is uploaded too.
 
-Backends (``--backend``): ``native`` runs ``target/release/cosim`` (the Rust runner; its
-``--raw`` output (the trajectory as f64 rows), piped, is read in the worker and the metrics are computed from it by the
-same Python code as for fmpy: the runner's own metrics JSON has no high-frequency torque);
-``fmpy`` runs ``armfmu.master.run_closed_loop``. Both give the same bits
-(tests/python/test_study.py).
+Backends (``--backend``): ``native`` runs ``target/release/cosim`` (the Rust runner) on the
+closed-loop SSP of the preset (``target/ssp``, shipped to the workers too) with the task's
+parameters as one ``.ssv``, and takes the metrics the runner computes (``cosim --metrics``: no
+trajectory leaves the runner; ``armfmu.results`` reads its manifest); ``fmpy`` runs
+``armfmu.master.run_closed_loop`` and ``evaluate``. Both give the same bits, but for
+``hf_tau`` (numpy's moving average is a BLAS dot product): tests/python/test_study.py.
 
 A run that an FMU ends with fmi2Error is a result (status "diverged", with the FMU's reason
 and the time reached), not a lost task. Exceptions (a crashed runner, a lost worker) are
@@ -35,15 +36,11 @@ Usage: tools/study NAME|FILE.json [--n N] [--seed S] [--stop T] [--backend nativ
 from __future__ import annotations
 
 import argparse
-import atexit
 import hashlib
 import itertools
 import json
-import math
 import os
-import re
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -54,9 +51,9 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 import numpy as np  # noqa: E402
 
-from . import scenarios, sweep  # noqa: E402
-from .fmi import CosimError, status_name  # noqa: E402
-from .master import Result, reference, run_closed_loop  # noqa: E402
+from . import results, scenarios, sweep  # noqa: E402
+from .fmi import CosimError  # noqa: E402
+from .master import Result, run_closed_loop  # noqa: E402
 from .metrics import metrics  # noqa: E402
 from .paths import DEFAULT_FMU_DIR, DEFAULT_OUT, FMU_SOURCES, MODELS, PLANT, REPO_ROOT, SHIPPED, fmu_path  # noqa: E402
 
@@ -220,105 +217,50 @@ def evaluate(r: Result) -> dict:
     return m
 
 
-def _fmt(v):
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
-    if isinstance(v, int):
-        return str(v)
-    return repr(float(v))
+def ssp_dir() -> Path:
+    """The closed-loop systems (target/ssp, or the copies shipped to this worker)."""
+    return Path(SHIPPED.get("ssp_dir") or REPO_ROOT / "target" / "ssp")
 
 
-class NativeFailure(Exception):
-    def __init__(self, model, function, status, time_reached, messages, text):
-        super().__init__(text)
-        self.model, self.function, self.status, self.time, self.messages = model, function, status, time_reached, messages
+def _task_parameters(task) -> dict:
+    """The task's plant and controller parameters as ``component.variable`` values, in order."""
+    values = {f"arm.{k}": v for k, v in results.expand(task["plant_params"]).items()}
+    values.update({f"controller.{k}": v for k, v in results.expand(task["controller_params"]).items()})
+    return values
 
 
-EMPTY_PLANT = "armfmu-fmu-defaults"
-_native_presets_dirs = {}
+def _types(model, fmu_dir=None) -> dict:
+    return results.variable_types(fmu_path(model, fmu_dir))
 
 
-def native_presets(sources=None) -> Path:
-    """A presets folder for the runner: the repository's (or shipped) .ssv files plus an empty
-    plant set ``EMPTY_PLANT``. The runner merges ``--set`` into its plant preset like
-    dict.update (keys keep the preset's order); with the empty set the task's plant parameters
-    are set in the task's order from the FMU's defaults, exactly as the fmpy master sets them
-    (the order matters: the plant checks p1 p2 > p3^2 + p4^2 at every set)."""
-    sources = Path(sources or scenarios.FMU_SOURCES)
-    d = _native_presets_dirs.get(sources)
-    if d is None or not d.is_dir():
-        d = Path(tempfile.mkdtemp(prefix="armfmu-presets-"))
-        atexit.register(shutil.rmtree, d, True)
-        for ssv in sorted(sources.glob("*/presets/*.ssv")):
-            dst = d / ssv.relative_to(sources)
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(ssv, dst)
-        (d / "two_link_arm" / "presets").mkdir(parents=True, exist_ok=True)
-        (d / "two_link_arm" / "presets" / "zz_armfmu_fmu_defaults.ssv").write_text(
-            '<?xml version="1.0" encoding="UTF-8"?>\n<ssv:ParameterSet xmlns:ssv='
-            '"http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" '
-            f'name="{EMPTY_PLANT}" description="the FMU\'s start values (armfmu.study)">\n'
-            '  <ssv:Parameters>\n  </ssv:Parameters>\n</ssv:ParameterSet>\n')
-        _native_presets_dirs[sources] = d
-    return d
-
-
-def run_native(task, fmu_dir=None, cosim=None) -> Result:
-    """The task through the native runner; the trajectory piped as raw f64 rows (``cosim --raw``:
-    the exact bits, nothing formatted or parsed), read here."""
+def run_native(task, fmu_dir=None, cosim=None, signals=False) -> results.CosimResult:
+    """The task through the native runner: ``cosim --controller PRESET`` on the shipped SSP,
+    the task's parameters as one ``.ssv`` after the preset (merged as the fmpy master merges
+    them), the metrics computed by the runner; ``signals``: the trajectory too."""
     fmu_dir, cosim = _paths(fmu_dir, cosim)
-    pre = scenarios.preset(task["preset"])
     with tempfile.TemporaryDirectory(prefix="armfmu-task-") as tmp:
-        mpath = Path(tmp) / "metrics.json"
-        # the runner reads the controller preset itself from the (shipped) .ssv files, then the
-        # task's parameters in their order (see native_presets)
-        cmd = [str(cosim), "--controller", task["preset"], "--plant", EMPTY_PLANT, "--presets", str(native_presets()),
-               "--step", repr(task["step"]), "--stop", repr(task["stop"]),
-               "--scheme", task["scheme"], "--fmu-dir", str(fmu_dir), "--raw", "/dev/stdout",
-               "--metrics", str(mpath), "--quiet"]
-        for k, v in task["plant_params"].items():
-            cmd += ["--set", f"plant.{k}={_fmt(v)}"]
-        for k, v in task["controller_params"].items():
-            cmd += ["--set", f"controller.{k}={_fmt(v)}"]
-        # columns of `cosim --raw` (= its CSV): t, q, qd, q_ref, qd_ref, qdd_ref, tau [, q_hat, qd_hat];
-        # t and the reference are computed here exactly as the fmpy master computes them
-        # (test_study.py checks that the metrics are the same bits)
-        oftc = pre.model == "OftcController"
-        cols = 17 if oftc else 13
-        t0 = time.perf_counter()
-        with open(Path(tmp) / "stderr", "w+b") as errf:
-            proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=errf)
-            rc = proc.returncode
-            data = np.frombuffer(proc.stdout, dtype="<f8")
-            tab = data.reshape(-1, cols) if len(data) % cols == 0 and len(data) else None
-            errf.seek(0)
-            stderr = errf.read()
-        info = json.loads(mpath.read_text()) if mpath.is_file() else None
-    if rc == 2 and info and info.get("status") == "failed":
-        text = info["error"]
-        model = text.split(":", 1)[0]
-        st = re.search(r"returned (?:fmi2)?(\w+)", text)
-        names = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
-        status = names.index(st.group(1)) if st and st.group(1) in names else 3
-        msgs = text.split("; FMU log:\n  ", 1)[1].split("\n  ") if "; FMU log:\n  " in text else []
-        # the log lines as the fmpy layer writes them ("[Error] ..." rather than "[ERROR] ...")
-        msgs = [re.sub(r"^\[([A-Z]+)\]", lambda m: "[" + m.group(1).title() + "]", x) for x in msgs]
-        raise NativeFailure(model, info["function"], status, info["failed_at_s"], msgs, text)
-    if rc != 0 or tab is None:
-        raise RuntimeError(f"cosim exited with {rc}: {stderr.decode(errors='replace')[-2000:]}")
-    at = {"q": 1, "qd": 3, "tau": 11, "q_hat": 13, "qd_hat": 15}
-    pair = lambda name: np.ascontiguousarray(tab[:, at[name]:at[name] + 2])  # noqa: E731
-    n = tab.shape[0] - 1
-    t = 0.0 + task["step"] * np.arange(n + 1)
-    t[-1] = task["stop"]
-    q_ref, qd_ref, qdd_ref = reference(t)
-    return Result(controller=task["preset"], label=pre.label, scheme=task["scheme"], step=task["step"],
-                  stop=task["stop"], t=t, q=pair("q"), qd=pair("qd"), q_ref=q_ref, qd_ref=qd_ref,
-                  qdd_ref=qdd_ref, tau=np.ascontiguousarray(pair("tau")[:n]),
-                  q_hat=pair("q_hat") if oftc else None, qd_hat=pair("qd_hat") if oftc else None,
-                  wall_time=time.perf_counter() - t0, loop_time=info.get("loop_time_s", 0.0) if info else 0.0)
+        args = ["--controller", task["preset"], "--ssp-dir", ssp_dir(), "--step", repr(task["step"]),
+                "--stop", repr(task["stop"]), "--scheme", task["scheme"], "--metrics"]
+        values = _task_parameters(task)
+        if values:
+            types = {"arm": _types(PLANT, fmu_dir), "controller": _types(scenarios.preset(task["preset"]).model, fmu_dir)}
+            args += ["--parameter-set", results.write_parameter_set(Path(tmp) / "task.ssv", task["id"], values, types)]
+        if not signals:
+            args.append("--no-signals")
+        return results.run(cosim, args, Path(tmp) / "out")
+
+
+def native_metrics(task, r: results.CosimResult) -> dict:
+    """The runner's metrics with the keys of ``evaluate``, in its order."""
+    pre = scenarios.preset(task["preset"])
+    m = dict(r.metrics)
+    out = {"controller": task["preset"], "label": pre.label, "scheme": task["scheme"], "step_s": task["step"],
+           "stop_s": r.manifest["stop"]}
+    out.update({k: m[k] for k in ("rms_e_0_10", "rms_e_2_10", "max_abs_e_2_10", "peak_abs_tau", "rms_tau",
+                                  "rms_obs_qd_err")})
+    out["wall_time_s"] = r.wall_time
+    out.update({k: m[k] for k in ("peak_obs_qd_err_0_01", "hf_tau", "growth")})
+    return out
 
 
 def run_fmpy(task, fmu_dir=None) -> Result:
@@ -328,24 +270,34 @@ def run_fmpy(task, fmu_dir=None) -> Result:
                            plant_params=task["plant_params"] or None, scheme=task["scheme"])
 
 
+def _diverged(err: CosimError) -> dict:
+    return {"status": "diverged", "metrics": None, "model": err.model, "function": err.function,
+            "fmi_status": err.status, "failed_at_s": err.time, "error": str(err),
+            "reason": "\n".join(err.messages) or str(err), "result": None}
+
+
 def run_task(task, backend="native", keep_result=False, fmu_dir=None, cosim=None) -> dict:
     """Run one task; returns its outcome: ``{"id", "status": "ok"|"diverged", "metrics"
-    (evaluate()), "model", "function", "fmi_status", "failed_at_s", "error" (full text with the
-    FMU's log), "reason" (the FMU's log lines), "wall_time_s", "backend", "result" (if kept)}``."""
+    (evaluate()'s keys; native: computed by the runner), "model", "function", "fmi_status",
+    "failed_at_s", "error" (full text with the FMU's log), "reason" (the FMU's log lines),
+    "wall_time_s", "backend", "result" (if kept)}``."""
     t0 = time.perf_counter()
     out = {"id": task["id"], "backend": backend}
-    try:
-        r = run_native(task, fmu_dir, cosim) if backend == "native" else run_fmpy(task, fmu_dir)
-    except (CosimError, NativeFailure) as err:
-        if isinstance(err, CosimError):
-            text = str(err)
-        else:  # the same text as the fmpy master's CosimError
-            text = str(CosimError(err.model, err.function, err.status, err.time, err.messages))
-        out.update(status="diverged", metrics=None, model=err.model, function=err.function, fmi_status=err.status,
-                   failed_at_s=err.time, error=text, reason="\n".join(err.messages) or text, result=None)
+    ok = {"model": None, "function": None, "fmi_status": None, "failed_at_s": None, "error": None, "reason": None}
+    if backend == "native":
+        r = run_native(task, fmu_dir, cosim, signals=keep_result)
+        if r.status == "failed":
+            out.update(_diverged(r.error()))
+        else:
+            out.update(ok, status="ok", metrics=native_metrics(task, r),
+                       result=r.to_result(task["preset"]) if keep_result else None)
     else:
-        out.update(status="ok", metrics=evaluate(r), model=None, function=None, fmi_status=None, failed_at_s=None,
-                   error=None, reason=None, result=r if keep_result else None)
+        try:
+            res = run_fmpy(task, fmu_dir)
+        except CosimError as err:
+            out.update(_diverged(err))
+        else:
+            out.update(ok, status="ok", metrics=evaluate(res), result=res if keep_result else None)
     out["wall_time_s"] = time.perf_counter() - t0
     return out
 
@@ -375,6 +327,8 @@ def _payload(backend, fmu_dir=None, cosim=None) -> dict:
         files["fmu/" + str(ssv.relative_to(FMU_SOURCES))] = ssv.read_bytes()
     if backend == "native":
         files["bin/cosim"] = cosim.read_bytes()
+        for ssp in sorted(ssp_dir().glob("*.ssp")):
+            files[f"ssp/{ssp.name}"] = ssp.read_bytes()
     return files
 
 
@@ -412,6 +366,7 @@ class ShipFiles(WorkerPlugin):
         SHIPPED["fmu_dir"] = root / "fmus"
         if (root / "bin" / "cosim").is_file():
             SHIPPED["cosim"] = root / "bin" / "cosim"
+            SHIPPED["ssp_dir"] = root / "ssp"
         scenarios.FMU_SOURCES = root / "fmu"
         scenarios._all.cache_clear()
 
