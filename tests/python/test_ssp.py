@@ -22,7 +22,8 @@ Run from the repo root:  .venv/bin/python -m pytest tests/python/test_ssp.py -q
   equals ``run_closed_loop`` (Gauss–Seidel) bit for bit, and with ``--scheme jacobi`` the
   Jacobi loop.
 - Each controller parameter set shipped in the SSP, applied with ``--parameter-set``, gives
-  the metrics of ``cosim --controller <that preset>`` exactly.
+  the bits of ``cosim --controller <that preset>`` and of the fmpy master; the plant and
+  trajectory presets shipped beside them apply with ``--plant``/``--trajectory``.
 - Hostile packages (missing FMU, unknown connector, type mismatch, zip slip, truncated zip)
   give a clear error and exit status 1, never a crash.
 """
@@ -44,7 +45,7 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from armfmu import master, scenarios
+from armfmu import master, results, scenarios
 from conftest import REPO_ROOT
 
 SSP_DIR = REPO_ROOT / "target" / "ssp"
@@ -69,12 +70,9 @@ def runner():
 
 
 def run_cosim(runner, args, tmp_path, name="run"):
-    csv, met = tmp_path / f"{name}.csv", tmp_path / f"{name}.json"
-    proc = subprocess.run([str(runner), *map(str, args), "--csv", str(csv), "--metrics", str(met), "--quiet"],
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    data = np.genfromtxt(csv, delimiter=",", names=True, deletechars="")
-    return data, json.loads(met.read_text())
+    r = results.run(runner, [*args, "--metrics"], tmp_path / name)
+    assert r.status == "ok", r.failure
+    return r
 
 
 def bits_equal(a, b):
@@ -91,20 +89,21 @@ def test_layout_and_schema(ctl):
         fmus = {"resources/TrajectoryGenerator.fmu", f"resources/{CONTROLLER[ctl]}.fmu", "resources/TwoLinkArm.fmu"}
         assert fmus <= set(names)
         ssvs = [n for n in names if n.endswith(".ssv")]
-        assert all(n.startswith("resources/") for n in ssvs)
+        assert {n.split("/")[1] for n in ssvs} == {"controller", "arm", "trajectory"}
         assert {z.getinfo(n).date_time for n in names} == {(1980, 1, 1, 0, 0, 0)}
         ssd = etree.fromstring(z.read("SystemStructure.ssd"))
         xsd = etree.XMLSchema(file=os.path.join(SCHEMA, "SystemStructureDescription.xsd"))
         assert xsd.validate(ssd), xsd.error_log
         ssv_xsd = etree.XMLSchema(file=os.path.join(SCHEMA, "SystemStructureParameterValues.xsd"))
-        set_names = set()
+        set_names = {}
         for n in ssvs:
             doc = etree.fromstring(z.read(n))
             assert ssv_xsd.validate(doc), (n, ssv_xsd.error_log)
-            set_names.add(doc.get("name"))
-    # the controller's presets, all of them
-    expected = {k for k, p in scenarios.controllers().items() if p.model == CONTROLLER[ctl]}
-    assert set_names == expected
+            set_names.setdefault(n.split("/")[1], set()).add(doc.get("name"))
+    # the controller's presets, the plant scenarios and the references, all of them
+    assert set_names["controller"] == {k for k, p in scenarios.controllers().items() if p.model == CONTROLLER[ctl]}
+    assert set_names["arm"] == set(scenarios.plant_scenarios())
+    assert set_names["trajectory"] == set(scenarios.references())
     ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
     comps = [c.get("name") for c in ssd.findall("ssd:System/ssd:Elements/ssd:Component", ns)]
     assert comps == ["trajectory", "controller", "arm"]
@@ -118,7 +117,7 @@ def test_layout_and_schema(ctl):
                      | {("controller", v, "arm", v) for v in ("tau[1]", "tau[2]")}
                      | {("trajectory", v, "controller", v) for v in refs})
     bound = [b.get("source") for b in ssd.findall(".//ssd:Component[@name='controller']/ssd:ParameterBindings/ssd:ParameterBinding", ns)]
-    assert bound == ["resources/paper.ssv"]
+    assert bound == ["resources/controller/paper.ssv"]
     exp = ssd.find("ssd:DefaultExperiment", ns)
     assert (float(exp.get("startTime")), float(exp.get("stopTime"))) == (0.0, 10.0)
 
@@ -218,7 +217,7 @@ def test_fmpy_simulate_ssp_agrees_with_our_jacobi_loop(ctl):
 
     path = ssp(ctl)
     # fmpy ignores the .ssd's bindings and matches names as component.variable
-    pset = read_ssv(str(path), resource="resources/paper.ssv")
+    pset = read_ssv(str(path), resource="resources/controller/paper.ssv")
     for p in pset.parameters:
         p.name = "controller." + p.name
     h, n = 5e-5, STEPS
@@ -238,35 +237,49 @@ def test_fmpy_simulate_ssp_agrees_with_our_jacobi_loop(ctl):
 @pytest.mark.parametrize("ctl", SYSTEMS)
 @pytest.mark.parametrize("scheme", ["gauss-seidel", "jacobi"])
 def test_native_runner_on_the_ssp_equals_run_closed_loop_bitwise(runner, tmp_path, ctl, scheme):
-    data, met = run_cosim(runner, [ssp(ctl), "--stop", 1.0, "--scheme", scheme], tmp_path)
+    data = run_cosim(runner, [ssp(ctl), "--stop", 1.0, "--scheme", scheme], tmp_path)
     r = master.run_closed_loop(ctl, stop=1.0, scheme=scheme)
     pairs = {"arm.q[1]": r.q[:, 0], "arm.q[2]": r.q[:, 1], "arm.qd[1]": r.qd[:, 0], "arm.qd[2]": r.qd[:, 1],
              "controller.tau[1]": r.tau_out[:, 0], "controller.tau[2]": r.tau_out[:, 1],
-             "trajectory.q_ref[1]": r.q_ref[:, 0], "trajectory.qdd_ref[2]": r.qdd_ref[:, 1]}
+             "trajectory.q_ref[1]": r.q_ref[:, 0], "trajectory.qdd_ref[2]": r.qdd_ref[:, 1],
+             "arm.tau[1]": np.append(r.tau[:, 0], np.nan)}
     assert bits_equal(data["t"], r.t)
     for k, v in pairs.items():
-        assert bits_equal(data[k], v), (k, float(np.max(np.abs(data[k] - v))))
-    assert met["controller"] == ctl and met["scheme"] == scheme
+        assert bits_equal(data[k], v), (k, float(np.nanmax(np.abs(data[k] - v))))
+    comps = {c["name"]: c["parameter_sets"] for c in data.manifest["components"]}
+    assert comps["controller"] == [ctl] and data.manifest["scheme"] == scheme
 
 
-def metric_values(m):
-    return {k: v for k, v in m.items() if k.startswith(("rms_", "max_", "peak_"))}
+def metric_values(r):
+    return {k: v for k, v in r.metrics.items() if k.startswith(("rms_", "max_", "peak_"))}
 
 
 @pytest.mark.parametrize("ctl", SYSTEMS)
 def test_each_parameter_set_reproduces_its_configuration(runner, tmp_path, ctl):
+    """--parameter-set on the .ssp and cosim --controller (the same sets) against the fmpy master."""
     keys = [k for k, p in scenarios.controllers().items() if p.model == CONTROLLER[ctl]]
     for key in keys:
-        _, via_ssp = run_cosim(runner, [ssp(ctl), "--stop", 0.25, "--parameter-set", key], tmp_path, "ssp")
-        _, direct = run_cosim(runner, ["--controller", key, "--stop", 0.25], tmp_path, "direct")
-        assert via_ssp["controller"] == key
-        assert metric_values(via_ssp) == metric_values(direct), key
+        via_ssp = run_cosim(runner, [ssp(ctl), "--stop", 0.25, "--parameter-set", key], tmp_path, "ssp")
+        preset = run_cosim(runner, ["--controller", key, "--stop", 0.25], tmp_path, "preset")
+        fmpy = master.run_closed_loop(key, stop=0.25, measured=ctl == "oftc")
+        assert [c["parameter_sets"] for c in via_ssp.manifest["components"]][1] == [key]
+        assert bits_equal(via_ssp.data, preset.data), key
+        assert bits_equal(via_ssp["arm.q[1]"], fmpy.q[:, 0]) and bits_equal(via_ssp["arm.qd[2]"], fmpy.qd[:, 1]), key
 
 
-def test_set_overrides_and_unknown_parameter_set(runner, tmp_path):
-    _, a = run_cosim(runner, [ssp("oftc"), "--stop", 0.1, "--set", "controller.Kp=[120, 110]"], tmp_path, "a")
-    _, b = run_cosim(runner, ["--controller", "oftc", "--stop", 0.1, "--set", "controller.Kp=[120, 110]"], tmp_path, "b")
+def test_plant_and_trajectory_presets_and_set_overrides(runner, tmp_path):
+    a = run_cosim(runner, [ssp("oftc"), "--stop", 0.1, "--set", "controller.Kp=[120, 110]"], tmp_path, "a")
+    b = run_cosim(runner, ["--controller", "oftc", "--stop", 0.1, "--set", "controller.Kp=[120, 110]"], tmp_path, "b")
     assert metric_values(a) == metric_values(b)
+    plant = run_cosim(runner, ["--controller", "fidc", "--plant", "friction x2", "--stop", 0.2], tmp_path, "p")
+    r = master.run_closed_loop("fidc", stop=0.2, plant_params=scenarios.plant_scenario("friction x2"))
+    assert bits_equal(plant["arm.q[1]"], r.q[:, 0])
+    nominal = run_cosim(runner, ["--controller", "fidc", "--plant", "nominal", "--stop", 0.2], tmp_path, "n")
+    default = run_cosim(runner, ["--controller", "fidc", "--stop", 0.2], tmp_path, "d")
+    assert bits_equal(nominal.data, default.data)  # nominal = the FMU's start values
+    hold = run_cosim(runner, ["--controller", "fidc", "--trajectory", "point-to-point with hold", "--stop", 0.2],
+                     tmp_path, "h")
+    assert not bits_equal(hold["trajectory.q_ref[1]"], default["trajectory.q_ref[1]"])
     proc = subprocess.run([str(runner), str(ssp("oftc")), "--parameter-set", "nope"], capture_output=True, text=True)
     assert proc.returncode == 1 and "no such parameter set" in proc.stderr
 

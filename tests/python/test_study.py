@@ -1,7 +1,7 @@
 """armfmu.study: studies on a dask LocalCluster, results in Parquet parts, faults survived.
 
-One 2-worker LocalCluster (native backend: the FMUs, the presets and target/release/cosim are
-shipped to the workers by the study's WorkerPlugin) serves the module. Runs are short (1-2.5 s
+One 2-worker LocalCluster (native backend: the FMUs, the presets, the SSPs and target/release/cosim
+are shipped to the workers by the study's WorkerPlugin) serves the module. Runs are short (1-2.5 s
 of simulated time) so the module takes a few seconds.
 """
 
@@ -21,6 +21,7 @@ from armfmu import study
 from conftest import REPO_ROOT
 
 METRIC_COLS = [f"{k}_j{j}" for k in study.PAIRS for j in (1, 2)]
+HF_TAU_RTOL = 1e-12
 
 
 @pytest.fixture(scope="module")
@@ -118,8 +119,23 @@ def test_native_and_fmpy_backends_same_bits(cosim, fmu_dir):
         fa, fb = study.flat(t, a), study.flat(t, b)
         assert fa["status"] == fb["status"] and fa["reason"] == fb["reason"] and fa["error"] == fb["error"]
         for col in METRIC_COLS + ["failed_at_s"]:
-            assert bits(fa[col]) == bits(fb[col]), (t["preset"], col, fa[col], fb[col])
+            if col.startswith("hf_tau") and fb[col] is not None:
+                # the runner's moving average sums in index order, numpy's is a BLAS dot product
+                assert fa[col] == pytest.approx(fb[col], rel=HF_TAU_RTOL, abs=0), (t["preset"], col)
+            else:
+                assert bits(fa[col]) == bits(fb[col]), (t["preset"], col, fa[col], fb[col])
+        if a["status"] == "ok":
+            assert list(a["metrics"]) == list(b["metrics"])  # evaluate()'s keys, in its order
     assert fa["status"] == "diverged"
+
+
+def test_kept_native_result_is_the_fmpy_trajectory(cosim, fmu_dir):
+    t = study.make_task("oftc_friction", stop=0.5, controller_params={"Kp": [120, 110]},
+                        plant_params={"dist_amp[1]": 0.3})
+    a, b = study.run_task(t, "native", keep_result=True), study.run_task(t, "fmpy", keep_result=True, fmu_dir=fmu_dir)
+    for name in ("t", "q", "qd", "q_ref", "tau", "q_hat", "qd_hat"):
+        x, y = getattr(a["result"], name), getattr(b["result"], name)
+        assert x.shape == y.shape and (x.view(np.uint64) == y.view(np.uint64)).all(), name
 
 
 def test_killed_worker_study_completes_every_task_once(cluster, tmp_path):
