@@ -5,8 +5,9 @@ win64 under wine64, aarch64-linux under qemu-aarch64 (the `cross` fixture starts
 
 - build: tools/dist is called once per session (incremental: about 2 s when up to date), so the suite
   works from a fresh clone;
-- the paper's 10 s experiment (the SSP's DefaultExperiment, 50 us, Gauss-Seidel), `--raw` output:
-  the three platforms write byte-identical trajectories and identical metrics (wall times aside); the
+- the paper's 10 s experiment (the SSP's DefaultExperiment, 50 us, Gauss-Seidel), `--out DIR --metrics`
+  (result.json + signals.npy, read by column name with armfmu.results): the three platforms write
+  byte-identical signals and identical manifests (timings aside); the
   trajectory is complete (200001 rows, t = k h exactly, every value finite, q(0) = q0) and tracks (RMS
   and max |q - q_ref| over [2, 10] s within test_closed_loop.py's bounds, the same RMS as the metrics);
 - the binaries: cosim.exe is an x86-64 PE without link timestamp (reproducible) that imports Windows
@@ -37,6 +38,7 @@ import zipfile
 import numpy as np
 import pytest
 
+from armfmu import results
 from conftest import REPO_ROOT
 from test_closed_loop import MAX_BOUND, RMS_BOUND
 
@@ -143,96 +145,75 @@ def windows_10(cross):
 
 @pytest.fixture(scope="session")
 def runs(windows_10, dist, systems, tmp_path_factory):
-    """Every (system, platform): cosim SYSTEM.ssp --raw FILE --metrics FILE --quiet, the full 10 s.
-    Two at a time (the slow qemu runs first); returns {(ctl, platform): (raw bytes, metrics dict)}."""
+    """Every (system, platform): cosim SYSTEM.ssp --out DIR --metrics --quiet, the full 10 s.
+    Two at a time (the slow qemu runs first); returns {(ctl, platform): (signals bytes, result)}."""
     cross = windows_10
     out = tmp_path_factory.mktemp("dist-runs")
-    jobs = [(c, p) for p in ["aarch64-linux", "win64", "linux64"] for c in SYSTEMS]
 
     def one(job):
         ctl, platform = job
-        raw, met = out / f"{ctl}-{platform}.raw", out / f"{ctl}-{platform}.json"
-        args = [cross.host_path(platform, a) for a in (systems[ctl], raw, met)]
+        d = out / f"{ctl}-{platform}"
         t0 = time.perf_counter()
-        proc = cross.run(platform, dist[platform], args[0], "--raw", args[1], "--metrics", args[2], "--quiet", cwd=out)
+        proc = cross.run(platform, dist[platform], cross.host_path(platform, systems[ctl]), "--out",
+                         cross.host_path(platform, d), "--metrics", "--quiet", cwd=out)
         seconds = time.perf_counter() - t0
         assert proc.returncode == 0, f"{platform} cosim {systems[ctl].name}: exit {proc.returncode}\n{proc.stderr}"
-        assert raw.is_file() and met.is_file(), f"{platform} cosim {systems[ctl].name} wrote no output\n{proc.stderr}"
-        return job, (raw.read_bytes(), json.loads(met.read_text())), seconds
+        assert (d / "result.json").is_file(), f"{platform} cosim {systems[ctl].name} wrote no result\n{proc.stderr}"
+        return job, ((d / "signals.npy").read_bytes(), results.load(d)), seconds
 
-    results = {}
+    jobs = [(c, p) for p in ["aarch64-linux", "win64", "linux64"] for c in SYSTEMS]
+    found = {}
     with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:
         for job, result, seconds in pool.map(one, jobs):
-            results[job] = result
+            found[job] = result
             FIGURES[f"{SYSTEMS[job[0]]} {job[1]} s"] = round(seconds, 2)
-    yield results
+    yield found
     REPORT.parent.mkdir(parents=True, exist_ok=True)
     REPORT.write_text(json.dumps(FIGURES, indent=2) + "\n")
 
 
-@pytest.fixture(scope="session")
-def columns(dist, systems, tmp_path_factory):
-    """The --raw columns of each system: the header of a one-step --csv run (linux64)."""
-    out = tmp_path_factory.mktemp("dist-header")
-    names = {}
-    for ctl, ssp in systems.items():
-        csv = out / f"{ctl}.csv"
-        subprocess.run([str(dist["linux64"]), str(ssp), "--stop", str(STEP), "--csv", str(csv), "--quiet"],
-                       check=True, capture_output=True, timeout=60)
-        names[ctl] = csv.read_text().splitlines()[0].split(",")
-    return names
-
-
-def trajectory(raw: bytes, names: list[str]) -> np.ndarray:
-    width = 8 * len(names)
-    assert len(raw) % width == 0, f"{len(raw)} bytes are not rows of {len(names)} little-endian f64"
-    return np.frombuffer(raw, dtype="<f8").reshape(-1, len(names))
-
-
 # --- the runs ------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("ctl", list(SYSTEMS))
-def test_platforms_write_identical_bits(runs, ctl, columns):
-    ref, _ = runs[(ctl, "linux64")]
+def test_platforms_write_identical_bits(runs, ctl):
+    ref, a = runs[(ctl, "linux64")]
     for platform in ("win64", "aarch64-linux"):
-        raw, _ = runs[(ctl, platform)]
+        raw, b = runs[(ctl, platform)]
         if raw != ref:
-            a, b = trajectory(ref, columns[ctl]), trajectory(raw, columns[ctl])
-            assert a.shape == b.shape, f"{platform}: {b.shape} rows x columns, linux64 {a.shape}"
-            row, col = np.argwhere(a.view("<u8") != b.view("<u8"))[0]
-            pytest.fail(f"{SYSTEMS[ctl]}: {platform} differs from linux64 first at t = {a[row, 0]!r}, "
-                        f"{columns[ctl][col]}: {b[row, col]!r} vs {a[row, col]!r}", pytrace=False)
+            assert a.data.shape == b.data.shape, f"{platform}: {b.data.shape} rows x columns, linux64 {a.data.shape}"
+            row, col = np.argwhere(a.data.view("<u8") != b.data.view("<u8"))[0]
+            pytest.fail(f"{SYSTEMS[ctl]}: {platform} differs from linux64 first at t = {a.data[row, 0]!r}, "
+                        f"{a.columns[col]}: {b.data[row, col]!r} vs {a.data[row, col]!r}", pytrace=False)
 
 
 @pytest.mark.parametrize("ctl", list(SYSTEMS))
-def test_platforms_give_identical_metrics(runs, ctl):
-    def numbers(m):
-        return {k: v for k, v in m.items() if k not in ("wall_time_s", "loop_time_s")}
+def test_platforms_give_identical_manifests(runs, ctl):
+    def numbers(r):
+        return {k: v for k, v in r.manifest.items() if k != "timing"}
 
     ref = numbers(runs[(ctl, "linux64")][1])
-    assert ref["steps"] == ROWS - 1 and ref["controller"] == ctl
+    assert ref["steps_done"] == ROWS - 1 and ref["status"] == "ok"
+    assert ref["components"][1]["parameter_sets"] == [ctl]
     for platform in ("win64", "aarch64-linux"):
         assert numbers(runs[(ctl, platform)][1]) == ref, platform
 
 
 @pytest.mark.parametrize("ctl", list(SYSTEMS))
-def test_trajectory_is_complete_and_tracks(runs, ctl, columns):
-    names = columns[ctl]
-    a = trajectory(runs[(ctl, "linux64")][0], names)
+def test_trajectory_is_complete_and_tracks(runs, ctl):
+    r = runs[(ctl, "linux64")][1]
+    a = r.data
     assert a.shape[0] == ROWS, f"{a.shape[0]} rows, expected {ROWS} (t = 0 and 200000 steps)"
-    assert names[0] == "t"
-    np.testing.assert_array_equal(a[:, 0], np.arange(ROWS) * STEP)  # t = k h exactly, ends at 10.0
-    assert np.isfinite(a).all()
-    col = {n: i for i, n in enumerate(names)}
-    q = a[:, [col["arm.q[1]"], col["arm.q[2]"]]]
-    q_ref = a[:, [col["trajectory.q_ref[1]"], col["trajectory.q_ref[2]"]]]
+    assert r.columns[0] == "t"
+    np.testing.assert_array_equal(r["t"], np.arange(ROWS) * STEP)  # t = k h exactly, ends at 10.0
+    assert np.isfinite(a[:-1]).all()  # the last row's inputs are NaN: no step follows
+    q, q_ref = r.pair("arm.q"), r.pair("trajectory.q_ref")
     np.testing.assert_array_equal(q[0], Q0)
     e = q - q_ref
-    ss = a[:, 0] >= 2.0 - 1e-12
+    ss = r["t"] >= 2.0 - 1e-12
     rms = np.sqrt(np.mean(np.square(e[ss]), axis=0))
     assert np.all(rms < RMS_BOUND[ctl]), f"RMS e over [2, 10] s = {rms} rad"
     assert np.all(np.max(np.abs(e[ss]), axis=0) < MAX_BOUND[ctl])
-    assert runs[(ctl, "linux64")][1]["rms_e_2_10"] == pytest.approx(rms.tolist(), rel=1e-12)
-    assert all(math.isfinite(x) for x in runs[(ctl, "linux64")][1]["rms_tau"])
+    assert r.metrics["rms_e_2_10"] == pytest.approx(rms.tolist(), rel=1e-12)
+    assert all(math.isfinite(x) for x in r.metrics["rms_tau"])
 
 
 # --- the binaries --------------------------------------------------------------------------------------

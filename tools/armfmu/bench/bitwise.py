@@ -7,7 +7,6 @@ Usage: python -m armfmu.bench.bitwise [--stop 10] [--out FILE]
 import argparse
 import json
 import os
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -17,10 +16,12 @@ import numpy as np
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from armfmu import master  # noqa: E402
 from armfmu.fmi import CosimError  # noqa: E402,F401
-from armfmu.metrics import metrics  # noqa: E402,F401
+from armfmu import results  # noqa: E402
+from armfmu.study import evaluate  # noqa: E402
 from armfmu.paths import REPO_ROOT as ROOT  # noqa: E402
 
 FMU_DIR = Path(os.environ.get("BENCH_FMU_DIR", ROOT / "target" / "fmu"))
+SSP_DIR = Path(os.environ.get("BENCH_SSP_DIR", ROOT / "target" / "ssp"))
 
 
 def same(a, b):
@@ -29,26 +30,17 @@ def same(a, b):
 
 
 def check(controller, stop):
+    """The native runner (on the SSP) against the fmpy master: every signal and metric."""
     with tempfile.TemporaryDirectory() as tmp:
-        csv, met = Path(tmp) / "r.csv", Path(tmp) / "m.json"
-        subprocess.run([str(ROOT / "target" / "release" / "cosim"), "--controller", controller, "--stop", repr(stop),
-                        "--csv", str(csv), "--metrics", str(met), "--quiet",
-                        "--fmu-dir", str(FMU_DIR)], check=True, cwd=ROOT)
-        d = np.genfromtxt(csv, delimiter=",", names=True, deletechars="")
-        m = json.loads(met.read_text())
+        res = results.run(ROOT / "target" / "release" / "cosim",
+                          ["--controller", controller, "--stop", repr(stop), "--metrics", "--ssp-dir", SSP_DIR], tmp)
+        native = res.to_result(controller)
     r = master.run_closed_loop(controller, stop=stop, fmu_dir=FMU_DIR)
-    n = len(r.t) - 1
-    cols = [("t", r.t)]
-    for j in (1, 2):
-        cols += [(f"q[{j}]", r.q[:, j - 1]), (f"qd[{j}]", r.qd[:, j - 1]), (f"q_ref[{j}]", r.q_ref[:, j - 1]),
-                 (f"qd_ref[{j}]", r.qd_ref[:, j - 1]), (f"qdd_ref[{j}]", r.qdd_ref[:, j - 1])]
-        if r.q_hat is not None:
-            cols += [(f"q_hat[{j}]", r.q_hat[:, j - 1]), (f"qd_hat[{j}]", r.qd_hat[:, j - 1])]
-    ok = all(same(d[name], arr) for name, arr in cols)
-    ok &= all(same(d[f"tau[{j}]"][:n], r.tau[:, j - 1]) for j in (1, 2))
-    expected = metrics(r)
-    metrics_ok = all(m[k] == v for k, v in expected.items() if k != "wall_time_s")
-    return {"bitwise_equal": bool(ok), "columns": len(cols) + 2, "rows": n + 1, "metrics_equal": bool(metrics_ok)}
+    names = ["t", "q", "qd", "q_ref", "qd_ref", "qdd_ref", "tau"] + (["q_hat", "qd_hat"] if r.q_hat is not None else [])
+    ok = all(same(getattr(native, k), getattr(r, k)) for k in names)
+    expected = evaluate(r)
+    metrics_ok = all(v == expected[k] for k, v in res.metrics.items() if k != "hf_tau")
+    return {"bitwise_equal": bool(ok), "columns": len(res.columns), "rows": len(r.t), "metrics_equal": bool(metrics_ok)}
 
 
 def main():

@@ -24,6 +24,7 @@ from pathlib import Path
 from armfmu.paths import REPO_ROOT as ROOT
 RUNNER = ROOT / "target" / "release" / "cosim"
 FMU_DIR = Path(os.environ.get("BENCH_FMU_DIR", ROOT / "target" / "fmu"))
+SSP_DIR = Path(os.environ.get("BENCH_SSP_DIR", ROOT / "target" / "ssp"))
 PY = sys.executable
 
 STEPS = [1e-5, 2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3]
@@ -52,11 +53,18 @@ def child(cmd, env=None):
     return out.decode(), p.returncode, ru.ru_maxrss / 1024.0, time.perf_counter() - t0
 
 
+def timing(result_dir) -> dict:
+    """The run's status, times and steps from the runner's manifest."""
+    r = json.loads((Path(result_dir) / "result.json").read_text())
+    return {"status": r["status"], "loop_time_s": r["timing"]["loop_s"], "wall_time_s": r["timing"]["wall_s"],
+            "steps": r["steps_done"]}
+
+
 def native(ctl, h, stop):
-    with tempfile.NamedTemporaryFile(suffix=".json") as f:
+    with tempfile.TemporaryDirectory() as d:
         _, rc, rss, elapsed = child([str(RUNNER), "--controller", ctl, "--step", repr(h), "--stop", repr(stop),
-                                     "--quiet", "--metrics", f.name, "--fmu-dir", str(FMU_DIR)])
-        m = json.loads(Path(f.name).read_text())
+                                     "--quiet", "--out", d, "--no-signals", "--ssp-dir", str(SSP_DIR)])
+        m = timing(d) if rc in (0, 2) else {}
     m["rss_mib"] = rss
     m["process_s"] = elapsed
     m["status"] = m.get("status", "ok") if rc in (0, 2) else "error"
@@ -115,9 +123,10 @@ def main():
     csv_path = ROOT / "target" / "bench" / "paper_oftc.csv"
     csv_runs = []
     for _ in range(max(a.reps, 3)):
-        with tempfile.NamedTemporaryFile(suffix=".json") as f:
-            _, rc, rss, elapsed = child([str(RUNNER), "--quiet", "--csv", str(csv_path), "--metrics", f.name, "--fmu-dir", str(FMU_DIR)])
-            m = json.loads(Path(f.name).read_text())
+        with tempfile.TemporaryDirectory() as d:
+            _, rc, rss, elapsed = child([str(RUNNER), "--quiet", "--csv", str(csv_path), "--out", d, "--no-signals",
+                                         "--ssp-dir", str(SSP_DIR)])
+            m = timing(d)
         csv_runs.append({"wall_s": m["wall_time_s"], "loop_s": m["loop_time_s"], "process_s": elapsed, "rss_mib": rss})
     out["native_paper_with_csv"] = {
         k: {"median": statistics.median(r[k] for r in csv_runs), "min": min(r[k] for r in csv_runs),

@@ -37,6 +37,7 @@ from armfmu.paths import REPO_ROOT as ROOT  # noqa: E402
 BENCH = ROOT / "target" / "bench"
 RUNNER = ROOT / "target" / "release" / "cosim"
 FMU_DIR = Path(os.environ.get("BENCH_FMU_DIR", ROOT / "target" / "fmu"))
+SSP_DIR = Path(os.environ.get("BENCH_SSP_DIR", ROOT / "target" / "ssp"))
 
 
 def trivial_controller_dir():
@@ -55,13 +56,14 @@ def fmpy_run(controller, stop, fmu_dir):
 
 
 def native_run(controller, stop):
-    with tempfile.NamedTemporaryFile(suffix=".json") as f:
+    with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
         subprocess.run([str(RUNNER), "--controller", controller, "--stop", repr(stop), "--quiet",
-                        "--metrics", f.name, "--fmu-dir", str(FMU_DIR)], check=True, cwd=ROOT)
+                        "--out", d, "--no-signals", "--ssp-dir", str(SSP_DIR)], check=True, cwd=ROOT)
         process = time.perf_counter() - t0
-        m = json.loads(Path(f.name).read_text())
-    return {"loop_s": m["loop_time_s"], "wall_s": m["wall_time_s"], "process_s": process, "steps": m["steps"]}
+        m = json.loads((Path(d) / "result.json").read_text())
+    return {"loop_s": m["timing"]["loop_s"], "wall_s": m["timing"]["wall_s"], "process_s": process,
+            "steps": m["steps_done"]}
 
 
 def summary(values):

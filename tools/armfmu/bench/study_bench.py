@@ -1,9 +1,9 @@
 """Benchmark of armfmu.study (a measurement, not a test): throughput, per-task overhead, memory.
 
 1. Throughput: the same M Monte Carlo tasks (OFTC preset, drawn plants, 10 s at 50 us; native
-   backend) run (a) by the bare runner in series (``cosim --metrics``: its own time, no CSV),
-   (b) by ``run_task`` in series in this process (runner + piped CSV + metrics: the cost of
-   one task), (c) on a LocalCluster with 1 worker and (d) with 2 workers. Repeated R times;
+   backend) run (a) by the bare runner in series (``cosim`` with the task's parameters, no
+   output), (b) by ``run_task`` in series in this process (the runner computing the metrics
+   into its manifest, read back: the cost of one task), (c) on a LocalCluster with 1 worker and (d) with 2 workers. Repeated R times;
    medians. Overhead per task = wall(1 worker)/M - cost of a task in series.
 2. Memory: a 1000-task study (short tasks, 1 s, to keep the benchmark short) on 2 workers,
    streamed to Parquet; RSS of each worker process sampled every 0.5 s.
@@ -26,18 +26,21 @@ import threading
 import time
 from pathlib import Path
 
-from .. import study
+from .. import results, study
 
 
 def bare_runner(tasks):
+    """The runner alone: the same system and parameters as the task, no metrics, no output."""
     t0 = time.perf_counter()
-    pre = study.native_presets()
-    for t in tasks:
-        cmd = [str(study.NATIVE), "--controller", t["preset"], "--plant", study.EMPTY_PLANT, "--presets", str(pre),
-               "--step", repr(t["step"]), "--stop", repr(t["stop"]), "--quiet", "--metrics", os.devnull]
-        for k, v in t["plant_params"].items():
-            cmd += ["--set", f"plant.{k}={study._fmt(v)}"]
-        subprocess.run(cmd, check=False)
+    with tempfile.TemporaryDirectory() as tmp:
+        for t in tasks:
+            cmd = [str(study.NATIVE), "--controller", t["preset"], "--ssp-dir", str(study.ssp_dir()),
+                   "--step", repr(t["step"]), "--stop", repr(t["stop"]), "--quiet"]
+            values = study._task_parameters(t)
+            if values:
+                types = {"arm": study._types(study.PLANT), "controller": study._types(study.scenarios.preset(t["preset"]).model)}
+                cmd += ["--parameter-set", str(results.write_parameter_set(Path(tmp) / "t.ssv", t["id"], values, types))]
+            subprocess.run(cmd, check=False)
     return time.perf_counter() - t0
 
 
