@@ -158,6 +158,44 @@ pub struct ModelDescription {
     pub output_dependencies: Vec<(usize, Option<Vec<usize>>)>,
 }
 
+/// A ScalarVariable's attributes (its type comes with the child element).
+fn scalar_variable(attrs: &HashMap<String, String>) -> Result<ScalarVariable, String> {
+    let get = |k: &str| attrs.get(k).cloned();
+    let name = get("name").ok_or("ScalarVariable without name")?;
+    let vr = get("valueReference")
+        .ok_or_else(|| format!("{name}: no valueReference"))?
+        .trim()
+        .parse::<u32>()
+        .map_err(|e| format!("{name}: valueReference: {e}"))?;
+    Ok(ScalarVariable {
+        name,
+        value_reference: vr,
+        var_type: VarType::Real,
+        causality: get("causality").unwrap_or_else(|| "local".into()),
+        variability: get("variability").unwrap_or_else(|| "continuous".into()),
+        start: None,
+    })
+}
+
+/// ModelStructure/Outputs/Unknown: (index, dependencies; None = depends on every input).
+fn output_unknown(attrs: &HashMap<String, String>) -> Result<(usize, Option<Vec<usize>>), String> {
+    let index = attrs
+        .get("index")
+        .ok_or("ModelStructure/Outputs/Unknown without index")?
+        .trim()
+        .parse::<usize>()
+        .map_err(|e| format!("Outputs/Unknown index: {e}"))?;
+    let deps = match attrs.get("dependencies") {
+        None => None,
+        Some(d) => Some(
+            d.split_whitespace()
+                .map(|x| x.parse::<usize>().map_err(|e| format!("Outputs/Unknown dependencies: {e}")))
+                .collect::<Result<Vec<_>, _>>()?,
+        ),
+    };
+    Ok((index, deps))
+}
+
 impl ModelDescription {
     /// Parses the text of a modelDescription.xml (FMI 2.0, Co-Simulation).
     pub fn parse(xml: &str) -> Result<ModelDescription, String> {
@@ -228,45 +266,14 @@ impl ModelDescription {
                     md.default_step = num("stepSize")?;
                 }
                 "ScalarVariable" => {
-                    let name = get("name").ok_or("ScalarVariable without name")?;
-                    let vr = get("valueReference")
-                        .ok_or_else(|| format!("{name}: no valueReference"))?
-                        .trim()
-                        .parse::<u32>()
-                        .map_err(|e| format!("{name}: valueReference: {e}"))?;
-                    let v = ScalarVariable {
-                        name,
-                        value_reference: vr,
-                        var_type: VarType::Real,
-                        causality: get("causality").unwrap_or_else(|| "local".into()),
-                        variability: get("variability").unwrap_or_else(|| "continuous".into()),
-                        start: None,
-                    };
+                    let v = scalar_variable(&attrs)?;
                     if is_empty {
                         return Err(format!("{}: ScalarVariable without a type element", v.name));
                     }
                     current = Some(v);
                 }
                 "Outputs" => in_outputs = !is_empty,
-                "Unknown" if in_outputs => {
-                    let index = get("index")
-                        .ok_or("ModelStructure/Outputs/Unknown without index")?
-                        .trim()
-                        .parse::<usize>()
-                        .map_err(|e| format!("Outputs/Unknown index: {e}"))?;
-                    let deps = match get("dependencies") {
-                        None => None,
-                        Some(d) => Some(
-                            d.split_whitespace()
-                                .map(|x| {
-                                    x.parse::<usize>()
-                                        .map_err(|e| format!("Outputs/Unknown dependencies: {e}"))
-                                })
-                                .collect::<Result<Vec<_>, _>>()?,
-                        ),
-                    };
-                    md.output_dependencies.push((index, deps));
-                }
+                "Unknown" if in_outputs => md.output_dependencies.push(output_unknown(&attrs)?),
                 tag @ ("Real" | "Integer" | "Boolean" | "String" | "Enumeration") => {
                     if let Some(v) = current.as_mut() {
                         v.var_type = match tag {

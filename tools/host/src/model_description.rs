@@ -82,11 +82,24 @@ fn used_units<M: Model>() -> Vec<Unit> {
 pub fn model_description<M: Model>() -> String {
     let mut w = Writer::new_with_indent(Vec::new(), b' ', 2);
     w.write_event(Event::Decl(BytesDecl::new("1.0", Some("UTF-8"), None))).expect("writing to memory");
+    write_header::<M>(&mut w);
+    write_units::<M>(&mut w);
+    write_experiment(&mut w);
+    write_variables::<M>(&mut w);
+    write_model_structure::<M>(&mut w);
+    close(&mut w, "fmiModelDescription");
+    let mut text = String::from_utf8(w.into_inner()).expect("XML is UTF-8");
+    text.push('\n');
+    text
+}
+
+/// The root element's attributes and the capabilities (ModelExchange, CoSimulation).
+fn write_header<M: Model>(w: &mut W) {
     let guid = guid::<M>();
     // one workspace version: the host crate's is the product crate's
     let tool = concat!("robot_arm_fmu ", env!("CARGO_PKG_VERSION"));
     open(
-        &mut w,
+        w,
         "fmiModelDescription",
         &[
             ("fmiVersion", "2.0"),
@@ -104,7 +117,7 @@ pub fn model_description<M: Model>() -> String {
     );
     if M::MODEL_EXCHANGE.is_some() {
         empty(
-            &mut w,
+            w,
             "ModelExchange",
             &[
                 ("modelIdentifier", M::MODEL_IDENTIFIER),
@@ -119,7 +132,7 @@ pub fn model_description<M: Model>() -> String {
         );
     }
     empty(
-        &mut w,
+        w,
         "CoSimulation",
         &[
             ("modelIdentifier", M::MODEL_IDENTIFIER),
@@ -135,12 +148,14 @@ pub fn model_description<M: Model>() -> String {
             ("providesDirectionalDerivative", "false"),
         ],
     );
+}
 
+fn write_units<M: Model>(w: &mut W) {
     let units = used_units::<M>();
     if !units.is_empty() {
-        open(&mut w, "UnitDefinitions", &[]);
+        open(w, "UnitDefinitions", &[]);
         for unit in units {
-            open(&mut w, "Unit", &[("name", unit.name())]);
+            open(w, "Unit", &[("name", unit.name())]);
             let b = unit.base();
             let exps: Vec<(&str, String)> = [("kg", b.kg), ("m", b.m), ("s", b.s), ("rad", b.rad)]
                 .into_iter()
@@ -148,23 +163,26 @@ pub fn model_description<M: Model>() -> String {
                 .map(|(k, e)| (k, e.to_string()))
                 .collect();
             let attrs: Vec<(&str, &str)> = exps.iter().map(|(k, v)| (*k, v.as_str())).collect();
-            empty(&mut w, "BaseUnit", &attrs);
+            empty(w, "BaseUnit", &attrs);
             for (name, factor) in unit.display_units() {
-                empty(&mut w, "DisplayUnit", &[("name", name), ("factor", &real(*factor))]);
+                empty(w, "DisplayUnit", &[("name", name), ("factor", &real(*factor))]);
             }
-            close(&mut w, "Unit");
+            close(w, "Unit");
         }
-        close(&mut w, "UnitDefinitions");
+        close(w, "UnitDefinitions");
     }
+}
 
-    open(&mut w, "LogCategories", &[]);
+/// LogCategories and DefaultExperiment.
+fn write_experiment(w: &mut W) {
+    open(w, "LogCategories", &[]);
     for (name, description) in LOG_CATEGORIES {
-        empty(&mut w, "Category", &[("name", name), ("description", description)]);
+        empty(w, "Category", &[("name", name), ("description", description)]);
     }
-    close(&mut w, "LogCategories");
+    close(w, "LogCategories");
 
     empty(
-        &mut w,
+        w,
         "DefaultExperiment",
         &[
             ("startTime", &real(DEFAULT_START_TIME)),
@@ -173,12 +191,14 @@ pub fn model_description<M: Model>() -> String {
             ("stepSize", &real(DEFAULT_STEP_SIZE)),
         ],
     );
+}
 
-    open(&mut w, "ModelVariables", &[]);
+fn write_variables<M: Model>(w: &mut W) {
+    open(w, "ModelVariables", &[]);
     for (i, v) in M::VARIABLES.iter().enumerate() {
         let vr = value_reference(M::VARIABLES, i).to_string();
         open(
-            &mut w,
+            w,
             "ScalarVariable",
             &[
                 ("name", v.name),
@@ -188,37 +208,46 @@ pub fn model_description<M: Model>() -> String {
                 ("variability", variability(v.variability)),
             ],
         );
-        let mut attrs: Vec<(&str, String)> = Vec::new();
-        if let Some(unit) = v.unit {
-            attrs.push(("unit", unit.name().to_string()));
-            if let Some((display, _)) = unit.display_units().first() {
-                attrs.push(("displayUnit", display.to_string()));
-            }
-        }
-        match v.start {
-            Some(Start::Real(x)) => attrs.push(("start", real(x))),
-            Some(Start::Integer(i)) => attrs.push(("start", i.to_string())),
-            Some(Start::Boolean(b)) => attrs.push(("start", b.to_string())),
-            None => {}
-        }
-        // Integer bounds are whole numbers: written as integers.
-        let bound = |x: f64| if v.is_real() { real(x) } else { format!("{}", x as i64) };
-        if v.min.is_finite() {
-            attrs.push(("min", bound(v.min)));
-        }
-        if v.max.is_finite() {
-            attrs.push(("max", bound(v.max)));
-        }
-        if let Some(state) = v.derivative_of {
-            attrs.push(("derivative", index_of::<M>(state).to_string()));
-        }
+        let attrs = variable_attributes::<M>(v);
         let attrs: Vec<(&str, &str)> = attrs.iter().map(|(k, s)| (*k, s.as_str())).collect();
         let type_name = v.base_type().name();
-        empty(&mut w, type_name, &attrs);
-        close(&mut w, "ScalarVariable");
+        empty(w, type_name, &attrs);
+        close(w, "ScalarVariable");
     }
-    close(&mut w, "ModelVariables");
+    close(w, "ModelVariables");
+}
 
+/// The attributes of a variable's type element (unit, start, bounds, derivative).
+fn variable_attributes<M: Model>(v: &robot_arm_fmu::fmi::model::Variable<M>) -> Vec<(&'static str, String)> {
+    let mut attrs: Vec<(&str, String)> = Vec::new();
+    if let Some(unit) = v.unit {
+        attrs.push(("unit", unit.name().to_string()));
+        if let Some((display, _)) = unit.display_units().first() {
+            attrs.push(("displayUnit", display.to_string()));
+        }
+    }
+    match v.start {
+        Some(Start::Real(x)) => attrs.push(("start", real(x))),
+        Some(Start::Integer(i)) => attrs.push(("start", i.to_string())),
+        Some(Start::Boolean(b)) => attrs.push(("start", b.to_string())),
+        None => {}
+    }
+    // Integer bounds are whole numbers: written as integers.
+    let bound = |x: f64| if v.is_real() { real(x) } else { format!("{}", x as i64) };
+    if v.min.is_finite() {
+        attrs.push(("min", bound(v.min)));
+    }
+    if v.max.is_finite() {
+        attrs.push(("max", bound(v.max)));
+    }
+    if let Some(state) = v.derivative_of {
+        attrs.push(("derivative", index_of::<M>(state).to_string()));
+    }
+    attrs
+}
+
+/// ModelStructure: Outputs, Derivatives (Model Exchange) and InitialUnknowns.
+fn write_model_structure<M: Model>(w: &mut W) {
     let outputs: Vec<(usize, &'static [&'static str])> = M::VARIABLES
         .iter()
         .enumerate()
@@ -241,54 +270,56 @@ pub fn model_description<M: Model>() -> String {
         let kinds = vec!["dependent"; indices.len()].join(" ");
         (indices.iter().map(usize::to_string).collect::<Vec<_>>().join(" "), kinds)
     };
-    open(&mut w, "ModelStructure", &[]);
-    open(&mut w, "Outputs", &[]);
+    open(w, "ModelStructure", &[]);
+    open(w, "Outputs", &[]);
     for (index, _) in &outputs {
         // Outputs come from the state reached by the last step: no direct feed-through. An
         // output that is a continuous state (Model Exchange) is that state.
         if is_state(*index) {
             let i = index.to_string();
-            empty(
-                &mut w,
-                "Unknown",
-                &[("index", &i), ("dependencies", &i), ("dependenciesKind", "dependent")],
-            );
+            empty(w, "Unknown", &[("index", &i), ("dependencies", &i), ("dependenciesKind", "dependent")]);
         } else {
-            empty(&mut w, "Unknown", &[("index", &index.to_string()), ("dependencies", "")]);
+            empty(w, "Unknown", &[("index", &index.to_string()), ("dependencies", "")]);
         }
     }
-    close(&mut w, "Outputs");
+    close(w, "Outputs");
     if !derivatives.is_empty() {
-        open(&mut w, "Derivatives", &[]);
+        open(w, "Derivatives", &[]);
         for (index, deps, _) in &derivatives {
             let (deps, kinds) = list(deps);
             empty(
-                &mut w,
+                w,
                 "Unknown",
                 &[("index", &index.to_string()), ("dependencies", &deps), ("dependenciesKind", &kinds)],
             );
         }
-        close(&mut w, "Derivatives");
+        close(w, "Derivatives");
     }
-    let mut initial: Vec<(usize, &'static [&'static str])> = outputs.clone();
+    write_initial_unknowns::<M>(w, &outputs, &derivatives);
+    close(w, "ModelStructure");
+}
+
+type Deps = &'static [&'static str];
+
+fn write_initial_unknowns<M: Model>(
+    w: &mut W,
+    outputs: &[(usize, Deps)],
+    derivatives: &[(usize, Deps, Deps)],
+) {
+    let mut initial: Vec<(usize, Deps)> = outputs.to_vec();
     initial.extend(derivatives.iter().map(|(i, _, init)| (*i, *init)));
     initial.sort_by_key(|(i, _)| *i);
-    open(&mut w, "InitialUnknowns", &[]);
+    open(w, "InitialUnknowns", &[]);
     for (index, deps) in &initial {
         let mut indices: Vec<usize> = deps.iter().map(|d| index_of::<M>(d)).collect();
         indices.sort_unstable();
         let list = indices.iter().map(usize::to_string).collect::<Vec<_>>().join(" ");
         let kinds = vec!["dependent"; indices.len()].join(" ");
         empty(
-            &mut w,
+            w,
             "Unknown",
             &[("index", &index.to_string()), ("dependencies", &list), ("dependenciesKind", &kinds)],
         );
     }
-    close(&mut w, "InitialUnknowns");
-    close(&mut w, "ModelStructure");
-    close(&mut w, "fmiModelDescription");
-    let mut text = String::from_utf8(w.into_inner()).expect("XML is UTF-8");
-    text.push('\n');
-    text
+    close(w, "InitialUnknowns");
 }

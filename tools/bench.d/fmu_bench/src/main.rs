@@ -203,7 +203,7 @@ mod c_alloc {
     #[unsafe(no_mangle)]
     pub unsafe extern "C" fn posix_memalign(out: *mut *mut c_void, align: usize, size: usize) -> c_int {
         count();
-        if !align.is_power_of_two() || align % size_of::<*mut c_void>() != 0 {
+        if !align.is_power_of_two() || !align.is_multiple_of(size_of::<*mut c_void>()) {
             return libc::EINVAL;
         }
         // SAFETY: glibc's memalign with a valid alignment.

@@ -48,12 +48,11 @@ struct Acc {
 
 impl Acc {
     fn add(&mut self, x: Pair) {
-        for j in 0..2 {
-            self.sum_sq[j] += x[j] * x[j];
-            let a = x[j].abs();
+        for ((sum, max), xj) in self.sum_sq.iter_mut().zip(&mut self.max_abs).zip(x) {
+            *sum += xj * xj;
+            let a = xj.abs();
             // np.max propagates NaN
-            self.max_abs[j] =
-                if a.is_nan() || self.max_abs[j].is_nan() { f64::NAN } else { self.max_abs[j].max(a) };
+            *max = if a.is_nan() || max.is_nan() { f64::NAN } else { max.max(a) };
         }
         self.n += 1;
     }
