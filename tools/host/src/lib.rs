@@ -7,11 +7,13 @@
 //!   under `fmu/<crate>/presets/`;
 //! - [`runner`]: the native co-simulation master behind the `cosim` binary and `fmu_bench`;
 //! - [`model_description`]: modelDescription.xml written from a model's declaration;
+//! - [`interface_doc`]: docs/interface.md written from the declarations (`package-fmus --interface-doc`);
 //! - [`packaging`]: writing the `.fmu` archives (`package-fmus`);
 //! - [`ssp_package`]: writing the SSP packages of the closed loops (`target/ssp/*.ssp`);
 //! - [`system`]: reading and running any SSP of FMI 2.0 CS FMUs (`cosim FILE.ssp`).
 
 pub mod importer;
+pub mod interface_doc;
 pub mod model_description;
 pub mod packaging;
 pub mod runner;

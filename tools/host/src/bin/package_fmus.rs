@@ -4,6 +4,7 @@
 //!
 //! ```text
 //! package-fmus [--lib-dir [PLATFORM=]DIR]... [--out target/fmu] [--presets <repo>/fmu] [--ssp-out DIR] [--any-glibc]
+//!              [--interface-doc docs/interface.md]
 //! ```
 //!
 //! PLATFORM is a folder of `packaging::PLATFORMS` (`linux64`, `win64`, `aarch64-linux`); a bare DIR
@@ -12,7 +13,8 @@
 //! unless `--any-glibc` (for local profiling copies that never leave the machine).
 //!
 //! With `--ssp-out`, also the SSP packages of the closed loops, `DIR/{OftcArm,FidcArm}.ssp`
-//! (`robot_arm_host::ssp_package`), from the FMUs just written.
+//! (`robot_arm_host::ssp_package`), from the FMUs just written. With `--interface-doc FILE`, also
+//! the interface page of the four FMUs (`robot_arm_host::interface_doc`).
 
 #![forbid(unsafe_code)]
 
@@ -21,6 +23,7 @@ use std::process::ExitCode;
 
 use robot_arm_fmu::fmi::Model;
 use robot_arm_fmu::models::{FidcController, OftcController, TrajectoryGenerator, TwoLinkArm};
+use robot_arm_host::interface_doc;
 use robot_arm_host::packaging::{MAX_GLIBC, PLATFORMS, Platform, write_fmu};
 use robot_arm_host::ssp::DEFAULT_PRESET_DIR;
 use robot_arm_host::ssp_package;
@@ -83,6 +86,14 @@ fn main() -> ExitCode {
             return ExitCode::from(1);
         }
     };
+    if let Some(i) = args.iter().position(|a| a == "--interface-doc") {
+        let path = args.get(i + 1).map_or(interface_doc::INTERFACE_DOC_PATH, |p| p.as_str());
+        if let Err(e) = std::fs::write(path, interface_doc::interface_doc()) {
+            eprintln!("package-fmus: {path}: {e}");
+            return ExitCode::FAILURE;
+        }
+        println!("wrote {path}");
+    }
     let out = arg("--out", "target/fmu");
     let presets = arg("--presets", DEFAULT_PRESET_DIR);
     let glibc = (!args.iter().any(|a| a == "--any-glibc")).then_some(MAX_GLIBC);
