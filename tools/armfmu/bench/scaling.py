@@ -1,4 +1,4 @@
-"""Scaling of the co-simulation cost (issue 4, item 4).
+"""Scaling of the co-simulation cost (section 5 of tools/bench).
 
 - against the communication step h (10 us ... 1 ms), 10 s runs, both controllers;
 - against the run length (1 s ... 100 s) at h = 50 us, OFTC.

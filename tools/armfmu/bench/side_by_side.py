@@ -1,4 +1,4 @@
-"""Side-by-side timings, interleaved in one run (issue 4, item 3).
+"""Side-by-side timings, interleaved in one run (section 4 of tools/bench).
 
 (a) the fmpy co-simulation loop (armfmu.master) over our FMUs against fmpy's floor: the
     same loop and the same FMI calls on the trivial FMUs of target/bench/fmu_trivial. The two
