@@ -253,6 +253,40 @@ def test_checks_find_planted_violations(tmp_path, monkeypatch):
     assert not dangling_paths([clean]) and not issue_numbers([clean]) and not long_functions([clean])
 
 
+def test_results_page_has_one_block_per_renderer():
+    from armfmu import results_doc
+
+    text = (ROOT / "docs" / "results.md").read_text(encoding="utf-8")
+    names = [m.group("name") for m in results_doc.BLOCK.finditer(text)]
+    assert sorted(names) == sorted(results_doc.RENDERERS), names
+
+
+def test_results_blocks_are_rewritten_and_prose_kept():
+    from armfmu import results_doc
+
+    data = {"sweep": {"largest_tracking_step_s": {"fidc": 5e-5, "fidc/jacobi": 2e-5},
+                      "runs": [{"config": "fidc", "label": "FIDC"}]}}
+    page = "Prose 1.\n<!-- generated:largest-step -->\nstale\n<!-- /generated -->\nProse 2.\n"
+    new, missing = results_doc.render(page, data)
+    assert not missing
+    assert new.startswith("Prose 1.\n<!-- generated:largest-step -->\n| controller |") and new.endswith("Prose 2.\n")
+    assert "| FIDC | **50 us** | **20 us** |" in new and "stale" not in new
+    kept, missing = results_doc.render(page.replace("largest-step", "sweep"), {})
+    assert missing == ["sweep"] and "stale" in kept
+
+
+def test_results_blocks_match_the_last_main_job():
+    """The committed tables say what out/*.json says, when the main job has run here."""
+    import pytest
+    from armfmu import results_doc
+
+    out = ROOT / "out"
+    if not (out / "metrics.json").is_file():
+        pytest.skip("no out/metrics.json: tools/run-experiment has not run in this checkout")
+    stale = results_doc.update(ROOT / "docs" / "results.md", out, check=True)
+    assert not stale, f"docs/results.md differs from out/ in {stale}: run python -m armfmu.results_doc"
+
+
 def report(top=15):
     """Prints every offender of the three checks; the longest functions first."""
     files = [*source_files(), *doc_pages()]
