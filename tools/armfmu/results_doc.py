@@ -1,6 +1,7 @@
 """The generated blocks of docs/results.md, written from the main job's out/*.json.
 
-A block is ``<!-- generated:NAME -->`` ... ``<!-- /generated -->``. :func:`update` rewrites every
+A block is ``<!-- generated:NAME -->`` ... ``<!-- /generated -->``, on lines of its own (a table)
+or inside a sentence (one figure). :func:`update` rewrites every
 block from ``RENDERERS[NAME]`` and leaves the prose around the blocks alone, so the tables always
 say what the last run of the main job measured. The main job calls it after writing out/.
 
@@ -19,7 +20,7 @@ from pathlib import Path
 from .paths import DEFAULT_OUT, REPO_ROOT
 
 DEFAULT_DOC = REPO_ROOT / "docs" / "results.md"
-BLOCK = re.compile(r"(<!-- generated:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- /generated -->)", re.S)
+BLOCK = re.compile(r"(<!-- generated:(?P<name>[a-z0-9-]+) -->(?P<newline>\n?))(?P<body>.*?)(<!-- /generated -->)", re.S)
 BEYOND = ("oftc_tuned", "oftc_eso", "oftc_beyond")
 
 
@@ -127,7 +128,21 @@ def goal_table(data):
     return robustness.goal_table(data["metrics"]["robustness_matrix"]["cells"])
 
 
+def run_figure(controller, key, fmt, relative=False):
+    """An inline renderer: one run's per-joint figure (or its ratio to FIDC's RMS e)."""
+    def render(data):
+        m = data["metrics"]
+        if relative:
+            return pair(m["rms_e_2_10_relative_to_fidc"][controller], fmt)
+        return pair(next(r for r in m["runs"] if r["controller"] == controller)[key], fmt)
+    return render
+
+
 RENDERERS = {
+    "paper-oftc-rms": run_figure("oftc", "rms_e_2_10", "{:.3g}"),
+    "paper-oftc-vs-fidc": run_figure("oftc", None, "{:.0f}×", relative=True),
+    "fidc-rms": run_figure("fidc", "rms_e_2_10", "{:.2g}"),
+    "beyond-vs-fidc": run_figure("oftc_beyond", None, "{:.2f}×", relative=True),
     "metrics": metrics_table,
     "relative-to-fidc": relative_to_fidc,
     "verification": verification_table,
@@ -148,11 +163,11 @@ def render(text: str, data: dict) -> tuple[str, list[str]]:
         if name not in RENDERERS:
             raise KeyError(f"no renderer for the generated block {name!r} (known: {', '.join(RENDERERS)})")
         try:
-            body = RENDERERS[name](data).rstrip("\n") + "\n"
+            body = RENDERERS[name](data).rstrip("\n") + m.group("newline")
         except (TypeError, KeyError):  # that part of the main job did not run: keep the block as it is
             missing.append(name)
             return m.group(0)
-        return m.group(1) + body + m.group(4)
+        return m.group(1) + body + m.group(5)
 
     return BLOCK.sub(block, text), missing
 
