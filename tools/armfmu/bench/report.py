@@ -174,7 +174,9 @@ def section_profile(prof):
         p = prof[model]
         parts = ", ".join(f"{label(f)} {f['ir_per_step']:.0f} ({100 * f['share']:.0f} %)"
                           for f in p["top"][:7] if f["ir_per_step"] >= 1)
-        libm = sum(f["ir_per_step"] for f in p["top"] if f["object"].startswith("libm"))
+        # the maths: a system libm object, or the libm crate linked into the FMU
+        libm = sum(f["ir_per_step"] for f in p["top"]
+                   if f["object"].startswith("libm") or f["function"].startswith("libm::"))
         fmi = sum(f["ir_per_step"] for f in p["top"] if f["function"] in ("fmi2SetReal", "fmi2GetReal"))
         parts += (f". libm (pow, sin, cos) {libm:.0f} = {100 * libm / p['ir_per_step']:.0f} %, "
                   f"the set/get calls {fmi:.0f} = {100 * fmi / p['ir_per_step']:.0f} %")
@@ -186,7 +188,7 @@ def section_profile(prof):
 def section_native(sbs, sc, bw, targets):
     """The native runner's wall time, with and without CSV, and its bitwise agreement with fmpy."""
     if not sbs:
-        return []
+        return section_bitwise(bw, targets)
     n, nf = sbs["wall_s"]["native_oftc"], sbs["wall_s"]["native_fidc"]
     loop = sbs["ns_per_step_loop"]
     lines = ["### The native runner (`cosim`), the paper's 10 s run at 50 µs", "",
@@ -201,13 +203,19 @@ def section_native(sbs, sc, bw, targets):
         c = sc["native_paper_with_csv"]
         lines.append(f"- With the whole trajectory written as CSV (`--csv`, {c['csv_bytes'] / 1e6:.0f} MB, 200,001 rows, "
                      f"formatted on a writer thread): wall {fmt_stats(c['wall_s'], ' s', 3)}.")
-    if bw:
-        ok = all(v["bitwise_equal"] and v["metrics_equal"] for v in bw.values())
-        lines.append(f"- Results against the fmpy loop over the same FMUs, full 10 s runs: "
-                     f"{'every recorded signal and every metric bit-identical' if ok else 'DIFFERENT'} (OFTC and FIDC).")
-        targets.append({"what": "native results = fmpy results", "target": "bit-identical",
-                        "measured": "bit-identical" if ok else "different", "met": ok})
-    return lines + [""]
+    return lines + section_bitwise(bw, targets)[2:]
+
+
+def section_bitwise(bw, targets):
+    """The native master's results against the fmpy loop's, bit for bit."""
+    if not bw:
+        return []
+    ok = all(v["bitwise_equal"] and v["metrics_equal"] for v in bw.values())
+    targets.append({"what": "native results = fmpy results", "target": "bit-identical",
+                    "measured": "bit-identical" if ok else "different", "met": ok})
+    return ["### The native runner (`cosim`) against the fmpy loop", "",
+            f"- Results against the fmpy loop over the same FMUs, full 10 s runs: "
+            f"{'every recorded signal and every metric bit-identical' if ok else 'DIFFERENT'} (OFTC and FIDC).", ""]
 
 
 def ratio_cell(r, digits):
@@ -384,6 +392,10 @@ def main(argv=None):
     lines += section_side_by_side(res["side_by_side"], res["fmu_bench"], res, targets)
     lines += section_scaling(res["scaling"], res) + section_study(res["study"])
     lines += section_targets(targets, res["profile"])
+    absent = [f"`{k}.json`" for k in ("fmu_bench", "callgrind", "profile", "memcheck", "bitwise", "side_by_side",
+                                      "scaling") if res[k] is None]
+    if absent:
+        lines += [f"Not measured in this run (no {', '.join(absent)} in `{d}`): its sections are left out.", ""]
     res["targets"] = targets
     text = "\n".join(header(res["machine"], a.quick) + lines)
     Path(a.doc).write_text(text)
