@@ -6,12 +6,14 @@
 //! - [`ssp`]: SSP 1.0 parameter sets (`.ssv`), the presets and plant scenarios committed
 //!   under `fmu/<crate>/presets/`;
 //! - [`model_description`]: modelDescription.xml written from a model's declaration;
+//! - [`interface_doc`]: docs/interface.md written from the declarations (`package-fmus --interface-doc`);
 //! - [`packaging`]: writing the `.fmu` archives (`package-fmus`);
 //! - [`ssp_package`]: writing the SSP packages of the closed loops (`target/ssp/*.ssp`);
 //! - [`system`]: the native master: reading and running any SSP of FMI 2.0 CS FMUs (`cosim`),
 //!   recording by connector name, the arm metrics.
 
 pub mod importer;
+pub mod interface_doc;
 pub mod model_description;
 pub mod packaging;
 pub mod ssp;
