@@ -5,7 +5,7 @@ import re
 import subprocess
 import sys
 
-from conftest import REPO_ROOT
+from armfmu.paths import REPO_ROOT
 
 START, END = "<!-- fmpy-snippet:start -->", "<!-- fmpy-snippet:end -->"
 

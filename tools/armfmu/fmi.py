@@ -7,7 +7,8 @@ Two levels, sharing the loader, the raw function table, the logger and the statu
   34 functions are re-typed with ``void*`` pointer arguments (``PROTOTYPES``), so that a caller
   can pass NULL, garbage or exact buffers and gets the bare ``fmi2Status`` back (fmpy's wrappers
   raise, which would hide the status). ``Instance(lib, ...)`` is one raw ``fmi2Component`` with
-  its own log (``LogRecord`` list). This is what the conformance tests and ``armfmu.fuzz`` use.
+  its own log (``LogRecord`` list). This is what the conformance tests and their fuzzer use (the
+  spec's rules they check the FMUs against live with them, in tests/python/support).
 - ``Slave(path)`` is one instantiated FMU for a master: fmpy's ``FMU2Slave`` wrappers (raising
   ``FMICallException``) for the set-up calls, name-based ``set``/``get`` (Real, Integer,
   Boolean), a text log, and the raw ``fmi2SetReal``/``fmi2GetReal``/``fmi2DoStep`` pointers
@@ -52,8 +53,6 @@ from .paths import DEFAULT_FMU_DIR, MODELS, fmu_path  # noqa: F401  (re-exported
 OK, WARNING, DISCARD, ERROR, FATAL, PENDING = range(6)
 # The one spelling of fmi2Status values (fmi2OK, fmi2Warning, ... without the prefix).
 STATUS_NAMES = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
-VALID_STATUSES = {OK, WARNING, DISCARD, ERROR}
-LOG_CATEGORIES = {b"logEvents", b"logStatusWarning", b"logStatusError", b"logAll"}
 
 # fmi2StatusKind
 DO_STEP_STATUS, PENDING_STATUS, LAST_SUCCESSFUL_TIME, TERMINATED_KIND = range(4)
@@ -105,9 +104,6 @@ PROTOTYPES = {
 }
 assert len(PROTOTYPES) == 34
 
-# Functions that take no component, or whose first argument is not a component.
-CLASS_FUNCTIONS = {"fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2Instantiate"}
-
 
 def raw_functions(slave: FMU2Slave) -> dict:
     """The 34 functions of the binary fmpy loaded for ``slave``, typed by ``PROTOTYPES``."""
@@ -116,30 +112,6 @@ def raw_functions(slave: FMU2Slave) -> dict:
         address = ctypes.cast(getattr(slave.dll, name), c_void_p).value
         out[name] = CFUNCTYPE(restype, *argtypes)(address)
     return out
-
-
-# --- the FMI 2.0 state table -------------------------------------------------------------------
-INST, INIT, SC, TERM, ERR, SE = "instantiated", "initializationMode", "stepComplete", "terminated", "error", "startEnd"
-_LIVE = {INST, INIT, SC, TERM, ERR}
-# The spec's table (FMI 2.0.5, 4.2.4), restricted to the states a synchronous FMU can be in: where
-# each function that takes a component may be called. (Which variables may be set where is
-# finer: see check_settable in src/fmi/instance.rs; the documented leniency lets inputs be set
-# in Instantiated.) fmi2CancelStep is only allowed in stepInProgress, which never occurs.
-SPEC_ALLOWED = {
-    "fmi2SetDebugLogging": _LIVE, "fmi2FreeInstance": _LIVE, "fmi2Reset": _LIVE,
-    "fmi2SetupExperiment": {INST}, "fmi2EnterInitializationMode": {INST},
-    "fmi2ExitInitializationMode": {INIT}, "fmi2Terminate": {SC},
-    **{f"fmi2Get{t}": {INIT, SC, TERM, ERR} for t in ("Real", "Integer", "Boolean", "String")},
-    **{f"fmi2Set{t}": {INST, INIT, SC} for t in ("Real", "Integer", "Boolean", "String")},
-    **{f: _LIVE for f in ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate", "fmi2SerializedFMUstateSize",
-                          "fmi2SerializeFMUstate", "fmi2DeSerializeFMUstate")},
-    "fmi2GetDirectionalDerivative": {INIT, SC, TERM, ERR}, "fmi2SetRealInputDerivatives": {INST, INIT, SC},
-    "fmi2GetRealOutputDerivatives": {SC, TERM, ERR}, "fmi2DoStep": {SC}, "fmi2CancelStep": set(),
-    **{f"fmi2Get{t}Status": {SC, TERM} for t in ("", "Real", "Integer", "Boolean", "String")},
-}
-# Declared false in modelDescription.xml: fmi2Error (with a reason) wherever they are called.
-UNSUPPORTED = {"fmi2GetDirectionalDerivative", "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives",
-               "fmi2CancelStep"}
 
 
 # --- logging ---------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from fmpy import simulate_fmu
 
 from armfmu import fmi, master
 from armfmu.metrics import metrics
-from conftest import TAU0
+from support.paper import TAU0
 
 
 # Tracking bounds: RMS of e = q - q_ref over [2, 10] s per joint [rad] (measured x ~1.3-3).

@@ -5,7 +5,7 @@ import json
 import subprocess
 import sys
 
-from conftest import REPO_ROOT
+from armfmu.paths import REPO_ROOT
 
 FIGURES = ["fig2_tracking.png", "fig3_velocity_error.png", "fig4_tracking_error.png", "fig5_torque.png"]
 

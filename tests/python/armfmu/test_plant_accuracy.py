@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from armfmu import master
-from conftest import FMU_DIR
+from armfmu.paths import DEFAULT_FMU_DIR as FMU_DIR
 
 
 @pytest.mark.parametrize("controller", ["fidc", "oftc"])

@@ -1,5 +1,5 @@
 """law = 2 (sampled-data output feedback, preset sampled_1ms) at 1 ms under both masters, and
-TwoLinkArm's encoder outputs (issue 10)."""
+TwoLinkArm's encoder outputs."""
 
 import numpy as np
 import pytest

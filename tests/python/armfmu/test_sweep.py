@@ -1,4 +1,4 @@
-"""The communication-step sweep (tools/sweep.py): the classification rule and a short sweep.
+"""The communication-step sweep (armfmu.sweep): the classification rule and a short sweep.
 
 The full sweep (7 steps x 5 controllers x 10 s) is part of the main job (tools/run-experiment);
 here the rule is checked on synthetic indicators, and a 3 s sweep of the paper's two

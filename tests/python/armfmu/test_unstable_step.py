@@ -18,7 +18,7 @@ import textwrap
 
 import pytest
 
-from conftest import REPO_ROOT
+from armfmu.paths import REPO_ROOT
 
 SCRIPT = textwrap.dedent("""
     import json, sys

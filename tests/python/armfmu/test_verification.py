@@ -1,6 +1,6 @@
 """The FMU co-simulation against an independent integration of the paper's equations.
 
-tools/verify.py re-types eqs. (22)-(25) from the paper and integrates them with scipy; it
+armfmu.verify re-types eqs. (22)-(25) from the paper and integrates them with scipy; it
 shares no code with the FMUs or with armfmu.master. Two comparisons:
 
 * sampled-data loop (what a Gauss-Seidel co-simulation is: τ held over each 50 us step, the
@@ -29,7 +29,7 @@ import pytest
 from armfmu import fmi, master, scenarios
 from armfmu.metrics import metrics
 from armfmu import verify
-from conftest import PAPER_STEP
+from support.paper import PAPER_STEP
 
 H = PAPER_STEP
 SHORT = 2.0                 # s, horizon of the sampled-data comparison
@@ -103,7 +103,7 @@ def test_regularisation_does_not_change_metrics(controller):
 
 
 def test_independent_torque_at_t0_is_the_hand_computed_value():
-    from conftest import TAU0
+    from support.paper import TAU0
 
     for c, law in (("oftc", "oftc"), ("fidc", "fidc")):
         cfg = verify._cfg(c, None)

@@ -24,7 +24,8 @@ import zipfile
 
 import pytest
 
-from conftest import FMU_DIR, MODELS
+from armfmu.paths import DEFAULT_FMU_DIR as FMU_DIR
+from armfmu.paths import MODELS
 
 FMI2_CS_FUNCTIONS = {
     # 25 common functions

@@ -35,7 +35,7 @@ TG_START = 0.37
 
 # the operating points: model -> [(start time, values)]
 OPERATING_POINTS = {m: [(0.0, point)] for m, point in OPERATING_POINT.items()}
-# with measurement noise on, where noise_seed matters to q_meas (issue 10)
+# with measurement noise on, where noise_seed matters to q_meas
 OPERATING_POINTS["TwoLinkArm"] = [(0.0, OPERATING_POINT["TwoLinkArm"]),
                                   (0.0, {**OPERATING_POINT["TwoLinkArm"], "noise_std[1]": 0.01, "noise_std[2]": 0.01})]
 OPERATING_POINTS["TrajectoryGenerator"] = [(TG_START, {"shape": 0, **_TG_SINE, **_TG_QUINTIC}),

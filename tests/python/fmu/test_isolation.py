@@ -17,7 +17,7 @@ import time
 import numpy as np
 import pytest
 
-from fmi_harness import (ERR, ERROR, INIT, INST, MODELS, OK, SC, TERM, Instance, Scenario, bits, first_difference,
+from support.harness import (ERR, ERROR, INIT, INST, MODELS, OK, SC, TERM, Instance, Scenario, bits, first_difference,
                          library, reach, write_report)
 
 

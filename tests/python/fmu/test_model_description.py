@@ -3,7 +3,8 @@
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from conftest import CONTRACT, PAPER_STEP
+from support.contract import CONTRACT
+from support.paper import PAPER_STEP
 
 
 def unit_of(v):
@@ -24,7 +25,7 @@ def parse_start(v):
 
 def test_validate_fmu_reports_no_problem(fmu_file):
     # fmpy's full static validation: XSD, variable names, causality/variability/initial,
-    # units, model structure (see notes/fmi2.md §2.3)
+    # units, model structure
     assert validate_fmu(str(fmu_file)) == []
 
 

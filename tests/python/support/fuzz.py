@@ -1,8 +1,8 @@
 """Fuzzes the packaged FMUs through their C ABI: random sequences of FMI 2.0 calls with random
 arguments, on several live instances of all three FMUs at once, checked by an oracle.
 
-Usage (from anywhere; tools/fuzz-fmi sets up the venv and runs ``python -m armfmu.fuzz``; the FMUs
-are those in target/fmu, built by tools/package):
+Usage (from anywhere; tools/fuzz-fmi sets up the venv and runs ``python -m support.fuzz`` with
+tests/python on the module path; the FMUs are those in target/fmu, built by tools/package):
 
     tools/fuzz-fmi                          # 5000 calls, seed 1
     tools/fuzz-fmi --seed 7 --calls 20000
@@ -11,7 +11,7 @@ are those in target/fmu, built by tools/package):
 
 Prints a JSON summary (calls, statuses, per-function counts, violations) and exits 1 if the
 oracle found a violation; a crash shows as a signal (run it in a subprocess, as
-tests/python/test_fuzz.py does; --trace tells the last call).
+tests/python/fmu/test_fuzz.py does; --trace tells the last call).
 
 Calls go through fmpy's loaded library (armfmu.fmi, raw), mostly valid and in the
 right state, with NULLs, garbage handles, wrong states, unknown value references, non-finite,
@@ -51,8 +51,11 @@ from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_void_p, create_
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from . import fmi as fh  # noqa: E402
-from .fmi import ERR, ERROR, INIT, INST, OK, SC, SPEC_ALLOWED, TERM, UNSUPPORTED  # noqa: E402
+from armfmu import fmi as fh  # noqa: E402
+from armfmu.fmi import ERROR, OK  # noqa: E402
+from support.fmi_spec import (  # noqa: E402
+    CLASS_FUNCTIONS, ERR, INIT, INST, LOG_CATEGORIES, SC, SPEC_ALLOWED, TERM, UNSUPPORTED, VALID_STATUSES,
+)
 
 NAN, INF = math.nan, math.inf
 MAX_LIVE = 5
@@ -122,7 +125,7 @@ class Fuzzer:
             self.slowest = (dt, line)
         if fname not in ("fmi2Instantiate", "fmi2FreeInstance", "fmi2GetTypesPlatform", "fmi2GetVersion"):
             self.statuses[fh.STATUS_NAMES[status] if 0 <= status < 6 else str(status)] += 1
-            if status not in fh.VALID_STATUSES:
+            if status not in VALID_STATUSES:
                 self.violation("invalid status", function=fname, status=status)
             if status == ERROR:
                 self.errors += 1
@@ -141,7 +144,7 @@ class Fuzzer:
 
     def check_records(self, tr, records):
         for r in records:
-            if not 0 <= r.status <= 5 or r.category not in fh.LOG_CATEGORIES:
+            if not 0 <= r.status <= 5 or r.category not in LOG_CATEGORIES:
                 self.violation("malformed log record", record=str(r))
             try:
                 r.message.decode("utf-8")
@@ -235,16 +238,16 @@ class Fuzzer:
             self.violation("fmi2Instantiate returned NULL without a logged reason", name=repr(name))
         if c and fmu_type == 0:
             # a Model Exchange instance: the Co-Simulation state model below does not apply to it
-            # (tests/python/test_model_exchange.py covers it); free it at once
+            # (tests/python/fmu/test_model_exchange.py covers it); free it at once
             self.call(None, "fmi2FreeInstance", lib.fn["fmi2FreeInstance"], (c,), "ME instance", component=False)
             self.instances_made += 1
-            fh._SINKS.pop(env, None)
+            fh.drop_sink(env)
         elif c:
             inst.c = c
             self.instances_made += 1
             self.live.append(probe)
         else:
-            fh._SINKS.pop(env, None)
+            fh.drop_sink(env)
 
     def act_free(self, tr=None):
         tr = tr or self.tracked()
@@ -254,7 +257,7 @@ class Fuzzer:
             return
         self.call(tr, "fmi2FreeInstance", tr.lib.fn["fmi2FreeInstance"], (), "", component=tr.inst.c)
         tr.inst.c = None
-        fh._SINKS.pop(tr.inst.env, None)
+        fh.drop_sink(tr.inst.env)
         self.live.remove(tr)
         # its FMU states went with it (fmi2FreeInstance frees them): forget them everywhere
         freed = {h["ptr"] for h in tr.handles}
@@ -567,7 +570,7 @@ class Fuzzer:
         names = [self.pick([b"logEvents", b"logStatusWarning", b"logStatusError", b"logAll", b"nope", b"%n%s", None])
                  for _ in range(n)]
         arr = (c_char_p * max(n, 1))(*names) if self.rng.random() > 0.05 else None
-        bad = n and (arr is None or any(x is None or x not in fh.LOG_CATEGORIES for x in names))
+        bad = n and (arr is None or any(x is None or x not in LOG_CATEGORIES for x in names))
         st = self.simple(tr, "fmi2SetDebugLogging", (on, n, arr), f"on={on}, {names}",
                          illegal="a NULL or unknown category" if bad else None)
         if st == OK and (n == 0 or any(x in ERROR_BIT_CATEGORIES for x in names)):
@@ -575,7 +578,7 @@ class Fuzzer:
 
     def act_null_component(self):
         lib = self.pick(self.libs)
-        fname = self.pick([f for f in fh.PROTOTYPES if f not in fh.CLASS_FUNCTIONS and f != "fmi2FreeInstance"])
+        fname = self.pick([f for f in fh.PROTOTYPES if f not in CLASS_FUNCTIONS and f != "fmi2FreeInstance"])
         nargs = len(fh.PROTOTYPES[fname][1]) - 1
         argtypes = fh.PROTOTYPES[fname][1][1:]
         args = tuple(0.0 if t is c_double else 0 if t in (c_int, c_size_t) else None for t in argtypes)

@@ -2,9 +2,9 @@
 isolation, memory, fuzz), on top of the project's one FMI layer ``armfmu.fmi``.
 
 ``armfmu.fmi`` provides ``library(model)`` (the FMU's 34 C functions raw, through ctypes, as
-loaded by fmpy), ``Instance`` (one ``fmi2Component`` with its own log), the status names, the
-prototypes and the spec's state table; they are re-exported here so the tests import one name
-space. What only the tests need stays here:
+loaded by fmpy), ``Instance`` (one ``fmi2Component`` with its own log), the status names and the
+prototypes; ``support.fmi_spec`` the spec's rules (the state table, the valid statuses). Both are
+re-exported here so the tests import one name space. What only the tests need stays here:
 
 - ``Scenario`` is a deterministic run (parameters, inputs as functions of time, step size) whose
   outputs are compared *bitwise* (``bits()``) between runs; ``parameter_variant``;
@@ -27,23 +27,24 @@ import sys
 import threading
 from ctypes import byref, c_double
 from dataclasses import dataclass
+from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
 from armfmu.fmi import (  # noqa: E402,F401  (re-exported for the tests)
-    CLASS_FUNCTIONS, DISCARD, DO_STEP_STATUS, ERR, ERROR, FATAL, INIT, INST, LAST_SUCCESSFUL_TIME, LOG_CATEGORIES,
-    OK, PENDING, PENDING_STATUS, PROTOTYPES, SC, SE, SPEC_ALLOWED, STATUS_NAMES, TERM, TERMINATED_KIND,
-    UNSUPPORTED, VALID_STATUSES, WARNING, Instance, Library, LogRecord, Var, bits, doubles, ints, library,
+    DISCARD, DO_STEP_STATUS, ERROR, FATAL, LAST_SUCCESSFUL_TIME, OK, PENDING, PENDING_STATUS, PROTOTYPES,
+    STATUS_NAMES, TERMINATED_KIND, WARNING, Instance, Library, LogRecord, Var, bits, doubles, ints, library,
     make_callbacks, new_sink, uints,
 )
 from armfmu.paths import DEFAULT_FMU_DIR as FMU_DIR  # noqa: E402
 from armfmu.paths import MODELS, REPO_ROOT  # noqa: E402,F401
+from support.fmi_spec import (  # noqa: E402,F401  (re-exported for the tests)
+    CLASS_FUNCTIONS, ERR, INIT, INST, LOG_CATEGORIES, SC, SE, SPEC_ALLOWED, TERM, UNSUPPORTED, VALID_STATUSES,
+)
 
-from pathlib import Path  # noqa: E402
-
-HERE = Path(__file__).resolve().parent
+TESTS_DIR = Path(__file__).resolve().parents[1]  # tests/python: where ``support`` is imported from
 REPORT_DIR = REPO_ROOT / "target" / "fmi-conformance"
 
 
@@ -73,11 +74,17 @@ def input_values(lib: Library, t: float, variant: int = 0):
 PROBES = [(1e-3, 200), (0.1, 150)]
 
 
+class Refused(AssertionError):
+    """The FMU returned fmi2Error and logged why: parameters it finds inconsistent at
+    fmi2ExitInitializationMode, or a diverging open-loop run at fmi2DoStep."""
+
+
 def _runs(lib: Library, params: dict, variant: int, h: float, steps: int) -> bool:
+    """Whether the run completes; only the FMU's refusal says no (any other failure propagates)."""
     try:
         Scenario(lib, h=h, steps=steps, variant=variant, params=params).reference()
         return True
-    except AssertionError:  # the FMU refused (e.g. a diverging open-loop run): fmi2Error
+    except Refused:
         return False
 
 
@@ -94,13 +101,13 @@ def _parameter_variant(lib: Library, variant: int) -> tuple:
             status, before = scratch.get_state()
             if scratch.set_real([v.vr], [value]) == OK:
                 out.append((v.name, value))
-            else:  # inconsistent with the others (e.g. inertia matrix): keep the default
+            else:  # refused on its own: keep the default
                 assert scratch.set_state(before) == OK
             scratch.free_state(before)
         assert scratch.enter() == OK, scratch.log[-3:]
-    # Keep only changes under which the probe runs still succeed (open-loop controllers can
-    # diverge with some parameter combinations -- correctly reported by the FMU, but useless
-    # as a deterministic trajectory).
+    # Keep only changes under which the probe runs still succeed: the FMU checks a set as a whole
+    # at fmi2ExitInitializationMode (e.g. the inertia matrix), and open-loop controllers can
+    # diverge with some combinations -- both correctly refused, but useless as a trajectory.
     probes = [(h, n) for h, n in PROBES if _runs(lib, {}, variant, h, n)]
     if all(_runs(lib, dict(out), variant, h, n) for h, n in probes):
         return tuple(out)
@@ -152,7 +159,11 @@ class Scenario:
             assert inst.set_real([self.lib.vr(n) for n in reals], [self.params[n] for n in reals]) == OK
         assert inst.enter() == OK, inst.log[-3:]
         self.set_inputs(inst, self.start)
-        assert inst.exit() == OK, inst.log[-3:]
+        mark = inst.mark()
+        status = inst.exit()
+        if status == ERROR and inst.errors_since(mark):
+            raise Refused(f"{self.lib.model}: ExitInitializationMode -> Error: {inst.log[-3:]}")
+        assert status == OK, inst.log[-3:]
         inst.time = self.start
         return inst.outputs()
 
@@ -160,8 +171,12 @@ class Scenario:
         """Step k: inputs at t_k, DoStep(t_k, h), outputs at t_k+1."""
         t = self.t(k)
         self.set_inputs(inst, t)
+        mark = inst.mark()
         st = inst.do_step(t, self.h)
-        assert st == OK, f"{self.lib.model}: DoStep({t}, {self.h}) -> {STATUS_NAMES[st]}: {inst.log[-3:]}"
+        what = f"{self.lib.model}: DoStep({t}, {self.h}) -> {STATUS_NAMES[st]}: {inst.log[-3:]}"
+        if st == ERROR and inst.errors_since(mark):
+            raise Refused(what)
+        assert st == OK, what
         inst.time = t + self.h
         return inst.outputs()
 
@@ -246,15 +261,17 @@ def classify(inst: Instance) -> tuple[str, str]:
 
 # --- subprocesses ----------------------------------------------------------------------------
 def python_env() -> dict:
+    """The environment of a child interpreter: the same FMUs, and ``support`` importable."""
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     env["FMU_DIR"] = str(FMU_DIR)
+    env["PYTHONPATH"] = os.pathsep.join([str(TESTS_DIR)] + [p for p in [os.environ.get("PYTHONPATH")] if p])
     return env
 
 
-def run_python(code: str, *args, timeout=120, cwd=HERE) -> subprocess.CompletedProcess:
-    """Runs `code` in a fresh interpreter (this venv; armfmu is installed in it). ``python -c``
-    puts its working directory first on the module path, so with the default cwd (this
-    folder) the code can import fmi_harness and the test modules."""
+def run_python(code: str, *args, timeout=120, cwd=TESTS_DIR) -> subprocess.CompletedProcess:
+    """Runs `code` in a fresh interpreter (this venv; armfmu is installed in it, ``support`` is
+    on its path). ``python -c`` puts its working directory first on the module path: with
+    ``cwd`` a test's folder the code can import that test module."""
     return subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True,
                           text=True, timeout=timeout, cwd=cwd, env=python_env())
 
@@ -290,6 +307,13 @@ class Counter:
                 self.rejected += 1
             else:
                 self.failures.append(what)
+
+    def merge(self, other: "Counter"):
+        """Adds another tally's cases to this one."""
+        with self.lock:
+            self.tried += other.tried
+            self.rejected += other.rejected
+            self.failures += other.failures
 
 
 def fnv1a64(data: bytes) -> int:
