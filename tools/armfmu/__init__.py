@@ -4,5 +4,5 @@ Modules: ``paths`` (repository, FMU folder), ``fmi`` (the one ctypes/fmpy FMI 2.
 ``scenarios`` (presets and plant scenarios from the SSP parameter sets in fmu/*/presets),
 ``master`` (``run_closed_loop``: Gauss-Seidel or Jacobi), ``metrics``, ``sweep``
 (communication-step sweep), ``verify`` (independent scipy integration), ``plots``,
-``experiment`` (the main job), ``fuzz`` (C-ABI fuzzer), ``bench`` (benchmark scripts).
+``experiment`` (the main job), ``bench`` (benchmark scripts).
 """
