@@ -12,23 +12,24 @@ The byte layout used for the targeted corruptions is the one documented in src/f
 
 from __future__ import annotations
 
+import functools
 import random
 import struct
 import textwrap
 from ctypes import byref, c_void_p, create_string_buffer
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from fmi_harness import (ERR, ERROR, INIT, INST, MODELS, OK, SC, TERM, Counter, Instance, Scenario, bits,
-                         classify, describe_exit, first_difference, library, rechecksum, reach, run_python,
-                         write_report)
+from support.harness import (ERR, ERROR, INIT, INST, MODELS, OK, SC, TERM, Counter, Instance, Scenario, bits,
+                            classify, describe_exit, first_difference, library, rechecksum, reach, run_python,
+                            write_report)
 
 K = 40  # steps before the snapshot
 M = 60  # steps after it
 HEADER = 8 + 4 + 8 + 4
-COUNT = Counter()
-PER_MODEL: dict = {}  # model -> corrupt deserializations tried
+HERE = Path(__file__).resolve().parent  # the child interpreter imports this module from here
 
 
 def scenario(lib):
@@ -110,7 +111,7 @@ def test_restore_in_a_fresh_instance(model):
 CHILD = textwrap.dedent("""
     import json, sys
     import numpy as np
-    from fmi_harness import *
+    from support.harness import *
     from test_fmu_state import scenario, K, M
     model, mode, path = sys.argv[1], sys.argv[2], sys.argv[3]
     lib = library(model)
@@ -135,13 +136,13 @@ def test_restore_in_another_process(model, tmp_path):
     try:
         path = tmp_path / "state.bin"
         path.write_bytes(inst.snapshot_bytes())
-        p = run_python(CHILD, model, "continue", path, timeout=120)
+        p = run_python(CHILD, model, "continue", path, timeout=120, cwd=HERE)
         assert p.returncode == 0, describe_exit(p)
         child_rows = np.load(str(path) + ".npy")
         assert first_difference(child_rows, rest) is None, first_difference(child_rows, rest)
         # and the other way round: bytes made in the child, continued here
         path2 = tmp_path / "from-child.bin"
-        p = run_python(CHILD, model, "make", path2, timeout=120)
+        p = run_python(CHILD, model, "make", path2, timeout=120, cwd=HERE)
         assert p.returncode == 0, describe_exit(p)
         assert path2.read_bytes() == inst.snapshot_bytes(), "another process serialized the same state differently"
         with Instance(lib, "parent") as other:
@@ -234,7 +235,8 @@ def patched(data, offset, fmt, value):
     return rechecksum(bytes(b))
 
 
-def expect_rejected(inst, data, what, reason=None):
+def expect_rejected(inst, data, what, tally: Counter, reason=None):
+    """Deserializes `data`, which must be refused with a logged reason; None if it was, else the problem."""
     mark = inst.mark()
     slot = c_void_p(None)
     buf = create_string_buffer(data, len(data)) if data else create_string_buffer(1)
@@ -243,102 +245,117 @@ def expect_rejected(inst, data, what, reason=None):
     ok = status == ERROR and bool(logged) and slot.value is None
     if reason is not None:
         ok = ok and any(reason in r.text for r in logged)
-    COUNT.add(ok, f"{inst.lib.model}: {what}")
-    PER_MODEL[inst.lib.model] = PER_MODEL.get(inst.lib.model, 0) + 1
+    tally.add(ok, f"{inst.lib.model}: {what}")
     if slot.value:
         inst.free_state(slot.value)
     return None if ok else f"{what}: status {status}, slot {slot.value}, log {[str(r) for r in logged]}"
 
 
-@pytest.mark.parametrize("model", MODELS)
-def test_corrupt_bytes_are_refused(model):
+def byte_corruptions(data: bytes, rng: random.Random):
+    """(bytes, what, reason) for bytes broken as bytes: truncated, extended, random, bit-flipped."""
+    for n in range(len(data)):
+        yield data[:n], f"truncated to {n} bytes", None
+    yield data + b"\0", "one byte appended", None
+    # random bytes: of every plausible length, and of exactly the right length
+    for n in list(range(1, 64)) + [len(data)] * 100 + [rng.randrange(1, 4096) for _ in range(50)]:
+        yield bytes(rng.getrandbits(8) for _ in range(n)), f"{n} random bytes", None
+    # random bytes behind a valid header, right length
+    for _ in range(50):
+        yield data[:HEADER] + bytes(rng.getrandbits(8) for _ in range(len(data) - HEADER)), "random payload", None
+    for i in range(len(data) * 8):
+        b = bytearray(data)
+        b[i // 8] ^= 1 << (i % 8)
+        yield bytes(b), f"bit {i} flipped", None
+
+
+def foreign_bytes(model):
+    """(bytes, what, reason) for the states of the other FMUs."""
+    for other_model in MODELS:
+        if other_model == model:
+            continue
+        other = library(other_model)
+        with Instance(other, "other") as o:
+            Scenario(other, steps=3).full(o)
+            yield o.snapshot_bytes(), f"{other_model}'s bytes", "another FMU"
+
+
+def content_corruptions(lib, data: bytes):
+    """(bytes, what, reason) for a valid checksum over impossible content (see rechecksum)."""
+    lay = layout(lib, data)
+    for code in (4, 5, 255):
+        yield patched(data, lay["state"], "<B", code), f"FMI state {code}", None
+    # 0x08 marks a Model Exchange instance's state: refused by a Co-Simulation instance too
+    for flag in (0x08, 0x10):
+        yield patched(data, lay["flags"], "<B", flag), f"flag {flag:#04x}", None
+    for field in ("start", "stop", "time"):
+        for x in (float("nan"), float("inf")):
+            yield patched(data, lay[field], "<d", x), f"{field} = {x}", None
+    for v, at in lay["vars"]:
+        if v.type == "Boolean":
+            yield patched(data, at, "<B", 2), f"{v.name} = 2", None
+        elif v.type == "Integer":  # i32, outside [min, max] (none for a full-range i32, e.g. noise_seed)
+            for x in (x for x in (int(v.max) + 1, int(v.min) - 1) if -2**31 <= x < 2**31):
+                yield patched(data, at, "<i", x), f"{v.name} = {x}", None
+        else:
+            for x in (float("nan"), float("inf"), -float("inf"), 1e300, v.max + abs(v.max) + 1, v.min - abs(v.min) - 1):
+                yield patched(data, at, "<d", x), f"{v.name} = {x}", None
+    for n in (0, len(lay["internal"]) + 1, 2**32 - 1):
+        yield patched(data, lay["count"], "<I", n), f"internal count {n}", None
+    for k, at in enumerate(lay["internal"]):
+        for x in (float("nan"), float("inf")):
+            yield patched(data, at, "<d", x), f"internal[{k}] = {x}", None
+    for n in (len(lay["discrete"]) + 1, 2**32 - 1):
+        yield patched(data, lay["discrete_count"], "<I", n), f"discrete count {n}", None
+    for k, at in enumerate(lay["discrete"]):
+        # TwoLinkArm: [0] is the Model Exchange time (any finite time), [1], [2] mode codes
+        for x in (float("nan"), float("inf")) + ((1e300, 0.5) if k > 0 else ()):
+            yield patched(data, at, "<d", x), f"discrete[{k}] = {x}", None
+
+
+def assert_valid_edits_accepted(inst, lib, data: bytes):
+    """Positive controls: the recomputed checksum is right, and a valid edit is accepted."""
+    status, s = inst.deserialize(rechecksum(data))
+    assert status == OK, "rechecksum() of valid bytes was refused: the corruptions prove nothing"
+    inst.free_state(s)
+    # (an input; a model without inputs, TrajectoryGenerator: its first Real parameter that
+    # admits the value)
+    lay = layout(lib, data)
+    v, at = next((v, at) for v, at in lay["vars"] if v.causality == "input") if lib.inputs else \
+        next((v, at) for v, at in lay["vars"] if v.type == "Real" and v.min <= 0.125 <= v.max)
+    status, s = inst.deserialize(patched(data, at, "<d", 0.125))
+    assert status == OK
+    assert inst.set_state(s) == OK and inst.get_real([v.vr])[1] == [0.125]
+    inst.free_state(s)
+
+
+@functools.lru_cache(maxsize=None)
+def corrupt_deserializations(model) -> tuple[Counter, list[str]]:
+    """Every corruption of a state of `model` deserialized (and NULL with 0 bytes): the tally and
+    the corruptions that were accepted. The instance then continues as if nothing had happened."""
     lib = library(model)
     sc, inst, rest = prefix_and_rest(lib)
-    problems = []
+    tally, problems = Counter(), []
     try:
         data = inst.snapshot_bytes()
-        before = data
-        rng = random.Random(20240601)
-        # truncated, every length; zero length with a buffer and with NULL; one byte too many
-        for n in range(len(data)):
-            problems.append(expect_rejected(inst, data[:n], f"truncated to {n} bytes"))
+        cases = [byte_corruptions(data, random.Random(20240601)), foreign_bytes(model), content_corruptions(lib, data)]
+        for bad, what, reason in (case for group in cases for case in group):
+            problems.append(expect_rejected(inst, bad, what, tally, reason))
         mark = inst.mark()
         slot = c_void_p()
         status = inst("fmi2DeSerializeFMUstate", None, 0, byref(slot))
-        COUNT.add(status == ERROR and slot.value is None and bool(inst.errors_since(mark)), "NULL, 0 bytes")
-        if status != ERROR:
-            problems.append(f"NULL, 0 bytes: {status}")
-        problems.append(expect_rejected(inst, data + b"\0", "one byte appended"))
-        # random bytes: of every plausible length, and of exactly the right length
-        for n in list(range(1, 64)) + [len(data)] * 100 + [rng.randrange(1, 4096) for _ in range(50)]:
-            problems.append(expect_rejected(inst, bytes(rng.getrandbits(8) for _ in range(n)), f"{n} random bytes"))
-        # random bytes behind a valid header, right length
-        for _ in range(50):
-            problems.append(expect_rejected(inst, data[:HEADER] + bytes(rng.getrandbits(8) for _ in range(len(data) - HEADER)),
-                                            "random payload"))
-        # every single bit flipped
-        for i in range(len(data) * 8):
-            b = bytearray(data)
-            b[i // 8] ^= 1 << (i % 8)
-            problems.append(expect_rejected(inst, bytes(b), f"bit {i} flipped"))
-        # another FMU's bytes
-        for other_model in MODELS:
-            if other_model == model:
-                continue
-            other = library(other_model)
-            with Instance(other, "other") as o:
-                Scenario(other, steps=3).full(o)
-                problems.append(expect_rejected(inst, o.snapshot_bytes(), f"{other_model}'s bytes", "another FMU"))
-        # valid checksum, impossible content (the checksum is recomputed, see rechecksum)
-        lay = layout(lib, data)
-        for code in (4, 5, 255):
-            problems.append(expect_rejected(inst, patched(data, lay["state"], "<B", code), f"FMI state {code}"))
-        # 0x08 marks a Model Exchange instance's state: refused by a Co-Simulation instance too
-        for flag in (0x08, 0x10):
-            problems.append(expect_rejected(inst, patched(data, lay["flags"], "<B", flag), f"flag {flag:#04x}"))
-        for field in ("start", "stop", "time"):
-            for x in (float("nan"), float("inf")):
-                problems.append(expect_rejected(inst, patched(data, lay[field], "<d", x), f"{field} = {x}"))
-        for v, at in lay["vars"]:
-            if v.type == "Boolean":
-                problems.append(expect_rejected(inst, patched(data, at, "<B", 2), f"{v.name} = 2"))
-                continue
-            if v.type == "Integer":  # i32, outside [min, max] (none for a full-range i32, e.g. noise_seed)
-                for x in (x for x in (int(v.max) + 1, int(v.min) - 1) if -2**31 <= x < 2**31):
-                    problems.append(expect_rejected(inst, patched(data, at, "<i", x), f"{v.name} = {x}"))
-                continue
-            for x in (float("nan"), float("inf"), -float("inf"), 1e300, v.max + abs(v.max) + 1, v.min - abs(v.min) - 1):
-                problems.append(expect_rejected(inst, patched(data, at, "<d", x), f"{v.name} = {x}"))
-        for n in (0, len(lay["internal"]) + 1, 2**32 - 1):
-            problems.append(expect_rejected(inst, patched(data, lay["count"], "<I", n), f"internal count {n}"))
-        for k, at in enumerate(lay["internal"]):
-            for x in (float("nan"), float("inf")):
-                problems.append(expect_rejected(inst, patched(data, at, "<d", x), f"internal[{k}] = {x}"))
-        for n in (len(lay["discrete"]) + 1, 2**32 - 1):
-            problems.append(expect_rejected(inst, patched(data, lay["discrete_count"], "<I", n), f"discrete count {n}"))
-        for k, at in enumerate(lay["discrete"]):
-            # TwoLinkArm: [0] is the Model Exchange time (any finite time), [1], [2] mode codes
-            for x in (float("nan"), float("inf")) + ((1e300, 0.5) if k > 0 else ()):
-                problems.append(expect_rejected(inst, patched(data, at, "<d", x), f"discrete[{k}] = {x}"))
-        # positive controls: the recomputed checksum is right, and a valid edit is accepted
-        status, s = inst.deserialize(rechecksum(data))
-        assert status == OK, "rechecksum() of valid bytes was refused: the corruptions above prove nothing"
-        inst.free_state(s)
-        # (an input; a model without inputs, TrajectoryGenerator: its first Real parameter that
-        # admits the value)
-        v, at = next((v, at) for v, at in lay["vars"] if v.causality == "input") if lib.inputs else \
-            next((v, at) for v, at in lay["vars"] if v.type == "Real" and v.min <= 0.125 <= v.max)
-        status, s = inst.deserialize(patched(data, at, "<d", 0.125))
-        assert status == OK
-        assert inst.set_state(s) == OK and inst.get_real([v.vr])[1] == [0.125]
-        inst.free_state(s)
-        # the instance continues from the original bytes as if nothing had happened
-        inst.restore_bytes(before)
+        tally.add(status == ERROR and slot.value is None and bool(inst.errors_since(mark)), "NULL, 0 bytes")
+        assert_valid_edits_accepted(inst, lib, data)
+        inst.restore_bytes(data)
         assert bits(sc.run(inst, K, K + M)) == bits(rest)
     finally:
         inst.free()
-    problems = [p for p in problems if p]
-    assert not problems, f"{len(problems)} accepted:\n" + "\n".join(problems[:40])
+    return tally, [p for p in problems if p]
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_corrupt_bytes_are_refused(model):
+    tally, accepted = corrupt_deserializations(model)
+    assert not accepted and not tally.failures, f"{len(accepted)} accepted:\n" + "\n".join((accepted + tally.failures)[:40])
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -348,7 +365,7 @@ def test_rejected_deserialization_keeps_the_instance(model):
     sc, inst, rest = prefix_and_rest(lib)
     try:
         before = inst.snapshot_bytes()
-        assert expect_rejected(inst, before[:-1], "truncated by one") is None
+        assert expect_rejected(inst, before[:-1], "truncated by one", Counter()) is None
         assert inst.snapshot_bytes() == before, "a refused deserialization changed the instance's state"
         status, s = inst.get_state()  # taken in Error
         assert inst.set_state(s) == OK
@@ -358,7 +375,14 @@ def test_rejected_deserialization_keeps_the_instance(model):
         inst.free()
 
 
-def test_zz_counts():
-    write_report("fmu_state", {"corrupt_deserializations": {"tried": COUNT.tried, "rejected": COUNT.rejected,
-                                                            "failures": COUNT.failures[:20], "per_model": PER_MODEL}})
-    assert COUNT.tried > 0 and not COUNT.failures
+def test_report_counts_every_corruption():
+    """target/fmi-conformance/fmu_state.json: the corrupt deserializations tried, per model."""
+    tallies = {model: corrupt_deserializations(model)[0] for model in MODELS}
+    total = Counter()
+    for tally in tallies.values():
+        total.merge(tally)
+    write_report("fmu_state", {"corrupt_deserializations": {
+        "tried": total.tried, "rejected": total.rejected, "failures": total.failures[:20],
+        "per_model": {model: tally.tried for model, tally in tallies.items()}}})
+    assert all(tally.tried > 8 * HEADER for tally in tallies.values()), {m: t.tried for m, t in tallies.items()}
+    assert total.rejected == total.tried, total.failures[:20]

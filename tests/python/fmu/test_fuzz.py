@@ -5,7 +5,7 @@ Properties (checked by the fuzzer's oracle, see armfmu.fuzz): no crash; every st
 Warning, Discard or Error; every Error has a logged message; no non-finite output with OK; calls
 the spec's table forbids, and arguments invalid on their face, return Error.
 
-A long run: `tools/fuzz-fmi --seconds 300 --seed 42` (figures in the report of issue 3).
+A long run: `tools/fuzz-fmi --seconds 300 --seed 42`. Figures: target/fmi-conformance/fuzz.json.
 """
 
 from __future__ import annotations
@@ -16,32 +16,49 @@ import textwrap
 
 import pytest
 
-from fmi_harness import FMU_DIR, PROTOTYPES, REPO_ROOT, describe_exit, python_env, write_report
+from support.harness import FMU_DIR, PROTOTYPES, REPO_ROOT, describe_exit, python_env, write_report
 
 SEEDS = [1, 2, 3]
 CALLS = 3000
-RESULTS: dict = {}
+FIGURES = ("calls", "seconds", "instances", "statuses", "calls_by_state", "errors", "errors_with_a_logged_message",
+           "violation_count", "slowest_call_s")
 
 
 def run_fuzzer(*args, timeout=300, trace=None):
     import subprocess
 
-    cmd = [sys.executable, "-m", "armfmu.fuzz", "--fmu-dir", str(FMU_DIR), *map(str, args)]
+    cmd = [sys.executable, "-m", "support.fuzz", "--fmu-dir", str(FMU_DIR), *map(str, args)]
     if trace is not None:
         cmd += ["--trace", str(trace)]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=REPO_ROOT, env=python_env())
 
 
-@pytest.mark.parametrize("seed", SEEDS)
-def test_random_call_sequences(seed, tmp_path):
-    trace = tmp_path / "trace.txt"
-    p = run_fuzzer("--seed", seed, "--calls", CALLS, trace=trace)
+@pytest.fixture(scope="module")
+def fuzz_run(tmp_path_factory):
+    """``fuzz_run(seed)``: the fuzzer's (process, trace file) for that seed, run once per module."""
+    runs = {}
+
+    def run(seed):
+        if seed not in runs:
+            trace = tmp_path_factory.mktemp(f"fuzz-{seed}") / "trace.txt"
+            runs[seed] = run_fuzzer("--seed", seed, "--calls", CALLS, trace=trace), trace
+        return runs[seed]
+
+    return run
+
+
+def summary_of(p, trace) -> dict:
+    """The fuzzer's JSON summary; fails with the last calls of the trace if it crashed."""
     if p.returncode < 0 or not p.stdout.strip().startswith("{"):
         tail = trace.read_text().splitlines()[-30:] if trace.exists() else []
         pytest.fail(f"the fuzzer crashed or failed: {describe_exit(p)}\nlast calls:\n" + "\n".join(tail))
-    s = json.loads(p.stdout)
-    RESULTS[seed] = {k: s[k] for k in ("calls", "seconds", "instances", "statuses", "calls_by_state", "errors",
-                                       "errors_with_a_logged_message", "violation_count", "slowest_call_s")}
+    return json.loads(p.stdout)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_random_call_sequences(seed, fuzz_run):
+    p, trace = fuzz_run(seed)
+    s = summary_of(p, trace)
     assert s["violation_count"] == 0, json.dumps(s["violations"][:5], indent=1)
     assert p.returncode == 0, describe_exit(p)
     assert s["calls"] >= CALLS
@@ -54,7 +71,7 @@ def test_random_call_sequences(seed, tmp_path):
 
 BROKEN = textwrap.dedent("""
     import ctypes, json, sys
-    from armfmu import fuzz as mod
+    from support import fuzz as mod
     how = sys.argv[1]
     f = mod.Fuzzer(5, mod.fh.DEFAULT_FMU_DIR, mod.fh.MODELS)
     for lib in f.libs:
@@ -94,6 +111,9 @@ def test_the_oracle_catches_a_broken_fmu(how, expected):
     assert any(expected in w for w in found), f"{how}: the oracle reported {found}"
 
 
-def test_zz_figures():
-    write_report("fuzz", RESULTS)
-    assert RESULTS
+def test_report_has_every_seed(fuzz_run):
+    """target/fmi-conformance/fuzz.json: the figures of each seed's run, written as read back."""
+    figures = {seed: {k: summary_of(*fuzz_run(seed))[k] for k in FIGURES} for seed in SEEDS}
+    path = write_report("fuzz", figures)
+    assert json.loads(path.read_text()) == {str(seed): f for seed, f in figures.items()}
+    assert all(f["calls"] >= CALLS for f in figures.values()), figures

@@ -16,18 +16,19 @@ the format-string cases run in a subprocess so that a crash is reported, not suf
 from __future__ import annotations
 
 import ctypes
+import functools
 import json
 import math
 import re
 import textwrap
-from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_void_p, create_string_buffer
+from ctypes import byref, c_char_p, c_double, c_size_t, c_void_p, create_string_buffer
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
-from fmi_harness import (DISCARD, ERROR, INIT, INST, MODELS, OK, SC, STATUS_NAMES, Counter, Instance,
-                         LAST_SUCCESSFUL_TIME, Scenario, WARNING, bits, describe_exit, doubles,
+from support.harness import (ERROR, INIT, INST, MODELS, OK, SC, STATUS_NAMES, Counter, Instance,
+                            Scenario, bits, describe_exit, doubles,
                          first_difference, ints, library, make_callbacks, new_sink, run_python, uints,
                          write_report)
 
@@ -37,18 +38,14 @@ INJECT_AT = 12  # after this many steps (stepComplete cases)
 NAN, INF = math.nan, math.inf
 BAD_NUMBERS = [("NaN", NAN), ("+Inf", INF), ("-Inf", -INF), ("1e300", 1e300), ("-1e300", -1e300)]
 
-COUNT = Counter()
 # Cases that need a valid settable Real (an input; for a model without inputs a parameter
 # settable in the phase); skipped where there is none (TrajectoryGenerator in stepComplete:
 # no inputs, no tunable parameters). Reported per model in hostile_input.json.
 NEEDS_SETTABLE = ["SetReal(value=NULL)", "SetReal([input, unknown])", "SetReal([input, output])",
                   "SetReal([input = 0.123, input = NaN])"]
-SKIPPED: dict = {}
-# Cases per model (test_hostile_calls_are_rejected_and_lose_nothing); issue 10 added the encoder
-# variables (TwoLinkArm) and law 2's (OftcController).
+# Cases per model (test_hostile_calls_are_rejected_and_lose_nothing), with the encoder variables
+# (TwoLinkArm) and law 2's (OftcController).
 CASE_COUNTS = {"TwoLinkArm": 508, "OftcController": 1011, "FidcController": 601, "TrajectoryGenerator": 384}
-PER_MODEL: dict = {}
-INSTANTIATE_COUNT = Counter()
 
 
 @dataclass
@@ -73,14 +70,13 @@ class Ctx:
         self.foreign = None  # an FMU state of another FMU
 
 
-def cases_for(lib) -> list[Case]:
+def cases_for(lib) -> tuple[list[Case], list[str]]:
+    """Every hostile case for `lib`, and the labels skipped for want of a settable Real."""
     cs: list[Case] = []
-    add = lambda label, phase, action, reason: cs.append(Case(label, phase, action, reason))  # noqa: E731
-    out = lib.outputs[0]
-    unknown = lib.unknown_vr("Real")
-    unknown_b = lib.unknown_vr("Boolean")
-    buf = lambda: (c_double * 4)()  # noqa: E731
-    NULLP = r"NULL"
+    skipped: list[str] = []
+
+    def add(label, phase, action, reason):
+        cs.append(Case(label, phase, action, reason))
 
     for phase in (INST, INIT, SC):
         # The Real the "valid variable + one bad thing" cases set: an input, or for a model
@@ -88,106 +84,139 @@ def cases_for(lib) -> list[Case]:
         # one in stepComplete); none -> those cases are skipped for this phase (reported).
         settable = lib.inputs + (lib.parameters if phase != SC else lib.tunable)
         inp = settable[0] if settable else None
-        last = (lib.inputs or settable or [None])[-1]
         if inp is None:
-            SKIPPED.setdefault(lib.model, []).extend(f"{label} in {phase}" for label in NEEDS_SETTABLE)
-        # --- NULL arrays and pointers --------------------------------------------------------
-        add("GetReal(vr=NULL)", phase, lambda i, x: i("fmi2GetReal", None, 1, buf()), NULLP if phase != INST else r".")
-        add("GetReal(value=NULL)", phase, lambda i, x: i("fmi2GetReal", uints([out.vr]), 1, None), NULLP if phase != INST else r".")
-        add("SetReal(vr=NULL)", phase, lambda i, x: i("fmi2SetReal", None, 1, doubles([0.0])), NULLP)
-        if inp is not None:
-            add("SetReal(value=NULL)", phase, lambda i, x, inp=inp: i("fmi2SetReal", uints([inp.vr]), 1, None), NULLP)
-        add("SetReal(both NULL, n=2**40)", phase, lambda i, x: i("fmi2SetReal", None, 1 << 40, None), NULLP)
-        add("GetBoolean(vr=NULL)", phase, lambda i, x: i("fmi2GetBoolean", None, 1, ints([0])), NULLP if phase != INST else r".")
-        add("SetBoolean(value=NULL)", phase, lambda i, x: i("fmi2SetBoolean", uints([0]), 1, None), NULLP)
-        add("GetInteger(vr=NULL)", phase, lambda i, x: i("fmi2GetInteger", None, 1, ints([0])), r".")
-        add("SetInteger(value=NULL)", phase, lambda i, x: i("fmi2SetInteger", uints([0]), 1, None), NULLP)
-        add("GetString(value=NULL)", phase, lambda i, x: i("fmi2GetString", uints([0]), 1, None), r".")
-        add("SetString(vr=NULL)", phase, lambda i, x: i("fmi2SetString", None, 1, (c_char_p * 1)(b"x")), NULLP)
-        add("SetDebugLogging(categories=NULL, n=1)", phase, lambda i, x: i("fmi2SetDebugLogging", 1, 1, None), NULLP)
-        add("SetDebugLogging(category NULL)", phase,
-            lambda i, x: i("fmi2SetDebugLogging", 1, 2, (c_char_p * 2)(b"logEvents", None)), NULLP)
-        add("GetFMUstate(NULL)", phase, lambda i, x: i("fmi2GetFMUstate", None), NULLP)
-        add("SetFMUstate(NULL)", phase, lambda i, x: i("fmi2SetFMUstate", None), NULLP)
-        add("SerializedFMUstateSize(size=NULL)", phase,
-            lambda i, x: i("fmi2SerializedFMUstateSize", x.state, None), NULLP)
-        add("SerializedFMUstateSize(state=NULL)", phase,
-            lambda i, x: i("fmi2SerializedFMUstateSize", None, byref(c_size_t())), NULLP)
-        add("SerializeFMUstate(bytes=NULL)", phase,
-            lambda i, x: i("fmi2SerializeFMUstate", x.state, None, x.size), NULLP)
-        add("SerializeFMUstate(state=NULL)", phase,
-            lambda i, x: i("fmi2SerializeFMUstate", None, create_string_buffer(x.size), x.size), NULLP)
-        add("SerializeFMUstate(size-1)", phase,
-            lambda i, x: i("fmi2SerializeFMUstate", x.state, create_string_buffer(x.size), x.size - 1), r"bytes")
-        add("SerializeFMUstate(size+1)", phase,
-            lambda i, x: i("fmi2SerializeFMUstate", x.state, create_string_buffer(x.size + 1), x.size + 1), r"bytes")
-        add("DeSerializeFMUstate(bytes=NULL)", phase,
-            lambda i, x: i("fmi2DeSerializeFMUstate", None, x.size, byref(c_void_p())), NULLP)
-        add("DeSerializeFMUstate(state=NULL)", phase,
-            lambda i, x: i("fmi2DeSerializeFMUstate", create_string_buffer(x.bytes, x.size), x.size, None), NULLP)
-        add("SetFMUstate(garbage pointer)", phase, lambda i, x: i("fmi2SetFMUstate", x.garbage), r"not an FMU state")
-        add("FreeFMUstate(garbage pointer)", phase,
-            lambda i, x: i("fmi2FreeFMUstate", byref(c_void_p(ctypes.addressof(x.garbage)))), r"not an FMU state")
-        add("GetFMUstate(*slot = garbage)", phase,
-            lambda i, x: i("fmi2GetFMUstate", byref(c_void_p(ctypes.addressof(x.garbage)))), r"neither NULL nor")
-        add("SerializedFMUstateSize(garbage pointer)", phase,
-            lambda i, x: i("fmi2SerializedFMUstateSize", x.garbage, byref(c_size_t())), r"not an FMU state")
-        add("SetFMUstate(another FMU's state)", phase, lambda i, x: i("fmi2SetFMUstate", x.foreign), r"not an FMU state")
-        add("FreeFMUstate(another FMU's state)", phase,
-            lambda i, x: i("fmi2FreeFMUstate", byref(c_void_p(x.foreign))), r"not an FMU state")
-        # --- unknown value references --------------------------------------------------------
-        get_reason = r"unknown Real value reference" if phase != INST else r"illegal call sequence"
-        add("GetReal(unknown vr)", phase, lambda i, x: i("fmi2GetReal", uints([unknown]), 1, buf()), get_reason)
-        add("GetReal(vr 0xffffffff)", phase, lambda i, x: i("fmi2GetReal", uints([0xFFFFFFFF]), 1, buf()), get_reason)
-        add("GetReal([valid, unknown])", phase,
-            lambda i, x: i("fmi2GetReal", uints([out.vr, unknown]), 2, buf()), get_reason)
-        add("SetReal(unknown vr)", phase, lambda i, x: i("fmi2SetReal", uints([unknown]), 1, doubles([0.0])),
-            r"unknown Real value reference")
-        if inp is not None:
-            add("SetReal([input, unknown])", phase,
-                lambda i, x, inp=inp: i("fmi2SetReal", uints([inp.vr, unknown]), 2, doubles([0.123, 0.0])),
-                r"unknown Real value reference")
-        add("GetBoolean(unknown vr)", phase, lambda i, x: i("fmi2GetBoolean", uints([unknown_b]), 1, ints([0])),
-            r"unknown Boolean value reference" if phase != INST else r"illegal call sequence")
-        add("SetBoolean(unknown vr)", phase, lambda i, x: i("fmi2SetBoolean", uints([unknown_b]), 1, ints([1])),
-            r"unknown Boolean value reference")
-        # an Integer value reference the model does not have (vr 0 unless it has Integers, e.g. law)
-        unknown_i = lib.unknown_vr("Integer")
-        add("GetInteger(vr 0)", phase, lambda i, x: i("fmi2GetInteger", uints([unknown_i]), 1, ints([0])),
-            r"Integer|illegal call sequence")
-        add("SetInteger(vr 0)", phase, lambda i, x: i("fmi2SetInteger", uints([unknown_i]), 1, ints([0])), r"Integer")
-        add("GetString(vr 0)", phase, lambda i, x: i("fmi2GetString", uints([0]), 1, (c_char_p * 1)()),
-            r"String|illegal call sequence")
-        add("SetString(vr 0)", phase, lambda i, x: i("fmi2SetString", uints([0]), 1, (c_char_p * 1)(b"x")), r"String")
-        # --- values on outputs ---------------------------------------------------------------
-        for v in lib.outputs:
-            add(f"SetReal(output {v.name})", phase, lambda i, x, v=v: i("fmi2SetReal", uints([v.vr]), 1, doubles([0.5])),
-                r"output")
-        if inp is not None:
-            add("SetReal([input, output])", phase,
-                lambda i, x, inp=inp: i("fmi2SetReal", uints([inp.vr, out.vr]), 2, doubles([0.123, 0.5])), r"output")
-        # --- non-finite, absurd and out-of-range values --------------------------------------
-        for v in settable:
-            for label, value in BAD_NUMBERS:
-                add(f"SetReal({v.name} = {label})", phase,
-                    lambda i, x, v=v, value=value: i("fmi2SetReal", uints([v.vr]), 1, doubles([value])),
-                    r"not finite" if not math.isfinite(value) else r"outside its range")
-            above = v.max + max(abs(v.max) * 1e-9, 1e-300)
-            below = v.min - max(abs(v.min) * 1e-9, 1e-300)
-            add(f"SetReal({v.name} just above max)", phase,
-                lambda i, x, v=v, a=above: i("fmi2SetReal", uints([v.vr]), 1, doubles([a])), r"outside its range")
-            add(f"SetReal({v.name} just below min)", phase,
-                lambda i, x, v=v, b=below: i("fmi2SetReal", uints([v.vr]), 1, doubles([b])), r"outside its range")
-        # a good value and a bad one in one call: the good one must not be applied either
-        if inp is not None:
-            add("SetReal([input = 0.123, input = NaN])", phase,
-                lambda i, x, a=inp, b=last: i("fmi2SetReal", uints([a.vr, b.vr]), 2, doubles([0.123, NAN])),
-                r"not finite")
-        # --- logging -------------------------------------------------------------------------
-        for cat in (b"noSuchCategory", b"logevents", b"", b"%s%n%d"):
-            add(f"SetDebugLogging({cat!r})", phase, lambda i, x, cat=cat: i("fmi2SetDebugLogging", 1, 1, (c_char_p * 1)(cat)),
-                r"unknown log category")
+            skipped += [f"{label} in {phase}" for label in NEEDS_SETTABLE]
+        null_pointer_cases(lib, phase, inp, add)
+        unknown_reference_cases(lib, phase, inp, add)
+        value_cases(lib, phase, settable, add)
+    sequence_cases(lib, add)
+    return cs, skipped
 
+
+def _buf():
+    return (c_double * 4)()
+
+
+NULLP = r"NULL"
+
+
+def null_pointer_cases(lib, phase, inp, add):
+    """NULL arrays and pointers, garbage and foreign FMU states."""
+    out = lib.outputs[0]
+    buf = _buf
+    add("GetReal(vr=NULL)", phase, lambda i, x: i("fmi2GetReal", None, 1, buf()), NULLP if phase != INST else r".")
+    add("GetReal(value=NULL)", phase, lambda i, x: i("fmi2GetReal", uints([out.vr]), 1, None), NULLP if phase != INST else r".")
+    add("SetReal(vr=NULL)", phase, lambda i, x: i("fmi2SetReal", None, 1, doubles([0.0])), NULLP)
+    if inp is not None:
+        add("SetReal(value=NULL)", phase, lambda i, x, inp=inp: i("fmi2SetReal", uints([inp.vr]), 1, None), NULLP)
+    add("SetReal(both NULL, n=2**40)", phase, lambda i, x: i("fmi2SetReal", None, 1 << 40, None), NULLP)
+    add("GetBoolean(vr=NULL)", phase, lambda i, x: i("fmi2GetBoolean", None, 1, ints([0])), NULLP if phase != INST else r".")
+    add("SetBoolean(value=NULL)", phase, lambda i, x: i("fmi2SetBoolean", uints([0]), 1, None), NULLP)
+    add("GetInteger(vr=NULL)", phase, lambda i, x: i("fmi2GetInteger", None, 1, ints([0])), r".")
+    add("SetInteger(value=NULL)", phase, lambda i, x: i("fmi2SetInteger", uints([0]), 1, None), NULLP)
+    add("GetString(value=NULL)", phase, lambda i, x: i("fmi2GetString", uints([0]), 1, None), r".")
+    add("SetString(vr=NULL)", phase, lambda i, x: i("fmi2SetString", None, 1, (c_char_p * 1)(b"x")), NULLP)
+    add("SetDebugLogging(categories=NULL, n=1)", phase, lambda i, x: i("fmi2SetDebugLogging", 1, 1, None), NULLP)
+    add("SetDebugLogging(category NULL)", phase,
+        lambda i, x: i("fmi2SetDebugLogging", 1, 2, (c_char_p * 2)(b"logEvents", None)), NULLP)
+    add("GetFMUstate(NULL)", phase, lambda i, x: i("fmi2GetFMUstate", None), NULLP)
+    add("SetFMUstate(NULL)", phase, lambda i, x: i("fmi2SetFMUstate", None), NULLP)
+    add("SerializedFMUstateSize(size=NULL)", phase,
+        lambda i, x: i("fmi2SerializedFMUstateSize", x.state, None), NULLP)
+    add("SerializedFMUstateSize(state=NULL)", phase,
+        lambda i, x: i("fmi2SerializedFMUstateSize", None, byref(c_size_t())), NULLP)
+    add("SerializeFMUstate(bytes=NULL)", phase,
+        lambda i, x: i("fmi2SerializeFMUstate", x.state, None, x.size), NULLP)
+    add("SerializeFMUstate(state=NULL)", phase,
+        lambda i, x: i("fmi2SerializeFMUstate", None, create_string_buffer(x.size), x.size), NULLP)
+    add("SerializeFMUstate(size-1)", phase,
+        lambda i, x: i("fmi2SerializeFMUstate", x.state, create_string_buffer(x.size), x.size - 1), r"bytes")
+    add("SerializeFMUstate(size+1)", phase,
+        lambda i, x: i("fmi2SerializeFMUstate", x.state, create_string_buffer(x.size + 1), x.size + 1), r"bytes")
+    add("DeSerializeFMUstate(bytes=NULL)", phase,
+        lambda i, x: i("fmi2DeSerializeFMUstate", None, x.size, byref(c_void_p())), NULLP)
+    add("DeSerializeFMUstate(state=NULL)", phase,
+        lambda i, x: i("fmi2DeSerializeFMUstate", create_string_buffer(x.bytes, x.size), x.size, None), NULLP)
+    add("SetFMUstate(garbage pointer)", phase, lambda i, x: i("fmi2SetFMUstate", x.garbage), r"not an FMU state")
+    add("FreeFMUstate(garbage pointer)", phase,
+        lambda i, x: i("fmi2FreeFMUstate", byref(c_void_p(ctypes.addressof(x.garbage)))), r"not an FMU state")
+    add("GetFMUstate(*slot = garbage)", phase,
+        lambda i, x: i("fmi2GetFMUstate", byref(c_void_p(ctypes.addressof(x.garbage)))), r"neither NULL nor")
+    add("SerializedFMUstateSize(garbage pointer)", phase,
+        lambda i, x: i("fmi2SerializedFMUstateSize", x.garbage, byref(c_size_t())), r"not an FMU state")
+    add("SetFMUstate(another FMU's state)", phase, lambda i, x: i("fmi2SetFMUstate", x.foreign), r"not an FMU state")
+    add("FreeFMUstate(another FMU's state)", phase,
+        lambda i, x: i("fmi2FreeFMUstate", byref(c_void_p(x.foreign))), r"not an FMU state")
+
+
+def unknown_reference_cases(lib, phase, inp, add):
+    """Value references the model does not have, of every type."""
+    out = lib.outputs[0]
+    unknown = lib.unknown_vr("Real")
+    unknown_b = lib.unknown_vr("Boolean")
+    buf = _buf
+    get_reason = r"unknown Real value reference" if phase != INST else r"illegal call sequence"
+    add("GetReal(unknown vr)", phase, lambda i, x: i("fmi2GetReal", uints([unknown]), 1, buf()), get_reason)
+    add("GetReal(vr 0xffffffff)", phase, lambda i, x: i("fmi2GetReal", uints([0xFFFFFFFF]), 1, buf()), get_reason)
+    add("GetReal([valid, unknown])", phase,
+        lambda i, x: i("fmi2GetReal", uints([out.vr, unknown]), 2, buf()), get_reason)
+    add("SetReal(unknown vr)", phase, lambda i, x: i("fmi2SetReal", uints([unknown]), 1, doubles([0.0])),
+        r"unknown Real value reference")
+    if inp is not None:
+        add("SetReal([input, unknown])", phase,
+            lambda i, x, inp=inp: i("fmi2SetReal", uints([inp.vr, unknown]), 2, doubles([0.123, 0.0])),
+            r"unknown Real value reference")
+    add("GetBoolean(unknown vr)", phase, lambda i, x: i("fmi2GetBoolean", uints([unknown_b]), 1, ints([0])),
+        r"unknown Boolean value reference" if phase != INST else r"illegal call sequence")
+    add("SetBoolean(unknown vr)", phase, lambda i, x: i("fmi2SetBoolean", uints([unknown_b]), 1, ints([1])),
+        r"unknown Boolean value reference")
+    # an Integer value reference the model does not have (vr 0 unless it has Integers, e.g. law)
+    unknown_i = lib.unknown_vr("Integer")
+    add("GetInteger(vr 0)", phase, lambda i, x: i("fmi2GetInteger", uints([unknown_i]), 1, ints([0])),
+        r"Integer|illegal call sequence")
+    add("SetInteger(vr 0)", phase, lambda i, x: i("fmi2SetInteger", uints([unknown_i]), 1, ints([0])), r"Integer")
+    add("GetString(vr 0)", phase, lambda i, x: i("fmi2GetString", uints([0]), 1, (c_char_p * 1)()),
+        r"String|illegal call sequence")
+    add("SetString(vr 0)", phase, lambda i, x: i("fmi2SetString", uints([0]), 1, (c_char_p * 1)(b"x")), r"String")
+
+
+def value_cases(lib, phase, settable, add):
+    """Values set on outputs; non-finite, absurd and out-of-range values; unknown log categories."""
+    out = lib.outputs[0]
+    inp = settable[0] if settable else None
+    last = (lib.inputs or settable or [None])[-1]
+    for v in lib.outputs:
+        add(f"SetReal(output {v.name})", phase, lambda i, x, v=v: i("fmi2SetReal", uints([v.vr]), 1, doubles([0.5])),
+            r"output")
+    if inp is not None:
+        add("SetReal([input, output])", phase,
+            lambda i, x, inp=inp: i("fmi2SetReal", uints([inp.vr, out.vr]), 2, doubles([0.123, 0.5])), r"output")
+    # --- non-finite, absurd and out-of-range values --------------------------------------
+    for v in settable:
+        for label, value in BAD_NUMBERS:
+            add(f"SetReal({v.name} = {label})", phase,
+                lambda i, x, v=v, value=value: i("fmi2SetReal", uints([v.vr]), 1, doubles([value])),
+                r"not finite" if not math.isfinite(value) else r"outside its range")
+        above = v.max + max(abs(v.max) * 1e-9, 1e-300)
+        below = v.min - max(abs(v.min) * 1e-9, 1e-300)
+        add(f"SetReal({v.name} just above max)", phase,
+            lambda i, x, v=v, a=above: i("fmi2SetReal", uints([v.vr]), 1, doubles([a])), r"outside its range")
+        add(f"SetReal({v.name} just below min)", phase,
+            lambda i, x, v=v, b=below: i("fmi2SetReal", uints([v.vr]), 1, doubles([b])), r"outside its range")
+    # a good value and a bad one in one call: the good one must not be applied either
+    if inp is not None:
+        add("SetReal([input = 0.123, input = NaN])", phase,
+            lambda i, x, a=inp, b=last: i("fmi2SetReal", uints([a.vr, b.vr]), 2, doubles([0.123, NAN])),
+            r"not finite")
+    # logging
+    for cat in (b"noSuchCategory", b"logevents", b"", b"%s%n%d"):
+        add(f"SetDebugLogging({cat!r})", phase, lambda i, x, cat=cat: i("fmi2SetDebugLogging", 1, 1, (c_char_p * 1)(cat)),
+            r"unknown log category")
+
+
+
+def sequence_cases(lib, add):
+    """Fixed parameters after initialization, bad step sizes and times, bad experiment setups."""
     # --- fixed parameters after initialization ----------------------------------------------
     for v in lib.fixed:
         add(f"SetReal(fixed {v.name}) after initialization", SC,
@@ -210,7 +239,6 @@ def cases_for(lib) -> list[Case]:
     for label, start, stop in [("start NaN", NAN, None), ("start +Inf", INF, None), ("start -Inf", -INF, None),
                                ("stop NaN", 0.0, NAN), ("stop +Inf", 0.0, INF), ("stop < start", 1.0, 0.5)]:
         add(f"SetupExperiment({label})", INST, lambda i, x, a=start, b=stop: i.setup(a, b), r"not finite|not a finite")
-    return cs
 
 
 def fresh_state(inst, ctx):
@@ -227,7 +255,7 @@ def debug_reads(inst, lib):
     return status, status_b, bits(reals), tuple(booleans)
 
 
-def run_case(lib, sc, reference, case, foreign_state, restore_from):
+def run_case(lib, sc, reference, case, foreign_state, restore_from, tally: Counter):
     """Runs the scenario, injects `case`, restores (`error`: state taken in Error; `before`:
     state taken just before the call), finishes; returns a list of problems."""
     problems = []
@@ -246,7 +274,7 @@ def run_case(lib, sc, reference, case, foreign_state, restore_from):
         logged = inst.errors_since(mark)
         good = [r for r in logged if r.status == ERROR and r.category == b"logStatusError" and re.search(case.reason, r.text)]
         ok = status == ERROR and bool(good)
-        COUNT.add(ok, f"{lib.model}: {case.label} in {case.phase}")
+        tally.add(ok, f"{lib.model}: {case.label} in {case.phase}")
         if not ok:
             problems.append(f"{case.label} in {case.phase}: returned {STATUS_NAMES[status] if 0 <= status < 6 else status}, "
                             f"log {[str(r) for r in logged]} (wanted /{case.reason}/)")
@@ -310,19 +338,35 @@ def foreign_states():
         inst.free()
 
 
+@pytest.fixture(scope="module")
+def hostile_run(foreign_states):
+    """``hostile_run(model)``: every case of cases_for run and restored, once per module:
+    {"cases", "skipped", "problems", "tally"}."""
+    runs = {}
+
+    def run(model):
+        if model not in runs:
+            lib = library(model)
+            sc = scenario(lib)
+            reference = sc.reference()
+            assert bits(reference) == bits(sc.reference()), "the scenario itself is not deterministic"
+            cases, skipped = cases_for(lib)
+            tally, problems = Counter(), []
+            for n, case in enumerate(cases):
+                restore_from = "error" if n % 2 == 0 else "before"
+                problems += run_case(lib, sc, reference, case, foreign_states[model], restore_from, tally)
+            runs[model] = {"cases": len(cases), "skipped": sorted(set(skipped)), "problems": problems, "tally": tally}
+        return runs[model]
+
+    return run
+
+
 @pytest.mark.parametrize("model", MODELS)
-def test_hostile_calls_are_rejected_and_lose_nothing(model, foreign_states):
-    lib = library(model)
-    sc = scenario(lib)
-    reference = sc.reference()
-    assert bits(reference) == bits(sc.reference()), "the scenario itself is not deterministic"
-    problems = []
-    cases = cases_for(lib)
-    PER_MODEL[model] = {"cases": len(cases), "skipped": sorted(set(SKIPPED.get(model, [])))}
-    print(f"\n{model}: {len(cases)} hostile cases; skipped: {PER_MODEL[model]['skipped']}")
-    assert len(cases) == CASE_COUNTS[model], f"{model}: {len(cases)} cases, expected {CASE_COUNTS[model]}"
-    for n, case in enumerate(cases):
-        problems += run_case(lib, sc, reference, case, foreign_states[model], "error" if n % 2 == 0 else "before")
+def test_hostile_calls_are_rejected_and_lose_nothing(model, hostile_run):
+    run = hostile_run(model)
+    print(f"\n{model}: {run['cases']} hostile cases; skipped: {run['skipped']}")
+    assert run["cases"] == CASE_COUNTS[model], f"{model}: {run['cases']} cases, expected {CASE_COUNTS[model]}"
+    problems = run["problems"]
     assert not problems, f"{len(problems)} problems:\n" + "\n".join(problems[:60])
 
 
@@ -338,13 +382,14 @@ def test_a_step_within_the_tolerance_is_accepted(model):
         assert not inst.errors_since(0)
 
 
-@pytest.mark.parametrize("model", MODELS)
-def test_foreign_and_garbage_components(model):
-    """A component of another FMU, or a pointer to non-FMU memory: fmi2Error, no crash, and the
-    real owner of the component is unaffected."""
+@functools.lru_cache(maxsize=None)
+def foreign_and_garbage_calls(model) -> Counter:
+    """Calls on a component of another FMU and on non-FMU memory (as expected = fmi2Error),
+    checking that the real owner of the component is unaffected."""
     lib = library(model)
     other = library(MODELS[(MODELS.index(model) + 1) % len(MODELS)])
     sc = Scenario(other, h=H, steps=5)
+    tally = Counter()
     with Instance(other, "owner") as owner:
         sc.initialize(owner)
         before = owner.snapshot_bytes()
@@ -355,17 +400,26 @@ def test_foreign_and_garbage_components(model):
                                 ("fmi2Terminate", ()), ("fmi2GetFMUstate", (byref(c_void_p()),)),
                                 ("fmi2SetDebugLogging", (1, 0, None)), ("fmi2GetRealStatus", (2, byref(c_double())))]:
                 status = lib.fn[fname](component, *args)
-                COUNT.add(status == ERROR, f"{model}: {fname} with {what}")
-                assert status == ERROR, f"{fname}({what}) -> {status}"
+                tally.add(status == ERROR, f"{model}: {fname}({what}) -> {status}")
             lib.fn["fmi2FreeInstance"](component)  # refused silently: not ours
         assert owner.snapshot_bytes() == before
         assert not owner.errors_since(0)
         assert owner.step(H) == OK
+    return tally
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_foreign_and_garbage_components(model):
+    """A component of another FMU, or a pointer to non-FMU memory: fmi2Error, no crash, and the
+    real owner of the component is unaffected."""
+    tally = foreign_and_garbage_calls(model)
+    assert tally.tried == 16 and not tally.failures, tally.failures
 
 
 # --- instantiation ---------------------------------------------------------------------------
-@pytest.mark.parametrize("model", MODELS)
-def test_instantiate_rejects_with_a_logged_reason(model):
+@functools.lru_cache(maxsize=None)
+def instantiation_rejections(model) -> Counter:
+    """fmi2Instantiate with each bad argument: a tally (as expected = NULL and a logged reason)."""
     lib = library(model)
     other_guid = library(MODELS[(MODELS.index(model) + 1) % len(MODELS)]).guid
     cases = [
@@ -385,7 +439,7 @@ def test_instantiate_rejects_with_a_logged_reason(model):
         ("empty instance name", dict(name=""), r"instanceName is NULL or empty"),
         ("blank instance name", dict(name=" \t "), r"instanceName is NULL or empty"),
     ]
-    problems = []
+    tally = Counter()
     for label, kw, reason in cases:
         if kw.get("guid") is False:
             kw = dict(kw, guid=None)
@@ -395,11 +449,15 @@ def test_instantiate_rejects_with_a_logged_reason(model):
             inst = Instance(lib, name, must_succeed=False, **kw)
         logged = [r for r in inst.log if r.status == ERROR and re.search(reason, r.text)]
         ok = not inst.c and bool(logged)
-        INSTANTIATE_COUNT.add(ok, f"{model}: {label}")
-        if not ok:
-            problems.append(f"{label}: component {inst.c}, log {[str(r) for r in inst.log]}")
+        tally.add(ok, f"{model}: {label}: component {inst.c}, log {[str(r) for r in inst.log]}")
         inst.free()
-    assert not problems, problems
+    return tally
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_instantiate_rejects_with_a_logged_reason(model):
+    tally = instantiation_rejections(model)
+    assert tally.tried >= 12 and not tally.failures, tally.failures
 
 
 def _instantiate_raw(lib, guid):
@@ -420,11 +478,9 @@ def test_instantiate_without_callbacks_or_logger_returns_null(model):
     lib = library(model)
     guid, uri = lib.guid.encode(), lib.resource_uri.encode()
     assert not lib.fn["fmi2Instantiate"](b"x", 1, guid, uri, None, 0, 0)
-    INSTANTIATE_COUNT.add(True, f"{model}: NULL callbacks")
     env, sink = new_sink()
     no_logger = make_callbacks(env, logger=False)
     assert not lib.fn["fmi2Instantiate"](b"x", 1, guid, uri, byref(no_logger), 0, 0)
-    INSTANTIATE_COUNT.add(True, f"{model}: NULL logger")
     with Instance(lib, "no-memory-callbacks", memory=False) as inst:
         assert inst.c and Scenario(lib, steps=3).full(inst).shape[0] == 4
     with Instance(lib, "no-resources", resource=None) as inst:  # NULL resource location
@@ -432,7 +488,7 @@ def test_instantiate_without_callbacks_or_logger_returns_null(model):
 
 
 def test_resource_uri_forms_are_all_accepted(tmp_path):
-    """Every fmuResourceLocation form of notes/fmi2.md: instantiated, nothing logged."""
+    """Every spelling of a file URI an importer may pass as fmuResourceLocation: instantiated, nothing logged."""
     problems = []
     for model in MODELS:
         lib = library(model)
@@ -471,7 +527,7 @@ def test_the_callbacks_struct_is_copied(model):
     code = textwrap.dedent("""
         import ctypes, sys
         from ctypes import byref, c_char_p, create_string_buffer
-        from fmi_harness import *
+        from support.harness import *
         lib = library(sys.argv[1])
         env, sink = new_sink()
         cb = make_callbacks(env)
@@ -496,7 +552,7 @@ def test_the_callbacks_struct_is_copied(model):
 FORMAT_CODE = textwrap.dedent("""
     import json, sys
     from ctypes import c_char_p
-    from fmi_harness import *
+    from support.harness import *
     lib = library(sys.argv[1])
     name = "arm %s %n %d %x %p %% %1$s %*d %999999999s"
     out = {}
@@ -529,14 +585,22 @@ def test_format_sequences_are_logged_literally(model):
     assert any('unknown log category "cat %s%n%d%n%n"' in text for *_, text in out["log"]), out["log"]
     assert not out["guid_component"]
     assert any('wrong GUID "{%s%n%n%n%s}"' in t for t in out["guid_log"]), out["guid_log"]
-    for ok, what in [(True, "name"), (True, "category"), (True, "GUID")]:
-        INSTANTIATE_COUNT.add(ok, f"{model}: printf sequences in the {what}")
 
 
-def test_zz_counts():
-    data = {"hostile_calls": {"tried": COUNT.tried, "rejected": COUNT.rejected, "failures": COUNT.failures[:20]},
-            "instantiation": {"tried": INSTANTIATE_COUNT.tried, "rejected": INSTANTIATE_COUNT.rejected,
-                              "failures": INSTANTIATE_COUNT.failures[:20]},
-            "per_model": PER_MODEL}
+def test_report_counts_every_case(hostile_run):
+    """target/fmi-conformance/hostile_input.json: the hostile calls (the cases, and the foreign and
+    garbage components) and the rejected instantiations, per model and in total."""
+    calls, instantiation, per_model = Counter(), Counter(), {}
+    for model in MODELS:
+        run = hostile_run(model)
+        calls.merge(run["tally"])
+        calls.merge(foreign_and_garbage_calls(model))
+        instantiation.merge(instantiation_rejections(model))
+        per_model[model] = {"cases": run["cases"], "skipped": run["skipped"]}
+    data = {"hostile_calls": {"tried": calls.tried, "rejected": calls.rejected, "failures": calls.failures[:20]},
+            "instantiation": {"tried": instantiation.tried, "rejected": instantiation.rejected,
+                              "failures": instantiation.failures[:20]},
+            "per_model": per_model}
     write_report("hostile_input", data)
-    assert COUNT.tried > 0 and not COUNT.failures and not INSTANTIATE_COUNT.failures
+    assert calls.tried == sum(CASE_COUNTS.values()) + 16 * len(MODELS), data
+    assert not calls.failures and not instantiation.failures, data

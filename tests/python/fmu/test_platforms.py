@@ -41,7 +41,7 @@ import zipfile
 
 import pytest
 
-from fmi_harness import ERR, ERROR, INIT, INST, MODELS, REPO_ROOT, SC, TERM, library, write_report
+from support.harness import ERR, ERROR, INIT, INST, MODELS, REPO_ROOT, SC, TERM, library, write_report
 
 HARNESS_SRC = REPO_ROOT / "tests" / "harness" / "lifecycle.c"
 BUILD_DIR = REPO_ROOT / "target" / "harness"
@@ -57,7 +57,7 @@ H = 1e-3
 LIFECYCLE_STEPS = 200
 SAVE_STEPS, CONTINUE_STEPS = 100, 200
 STATE_NAMES = {"instantiated": INST, "initializationMode": INIT, "stepComplete": SC, "terminated": TERM}
-FIGURES: dict = {"seconds": {}}
+SECONDS: dict = {}  # what the harness runs took, by mode and platform (for the report)
 
 
 def timed(key: str):
@@ -66,7 +66,7 @@ def timed(key: str):
             self.t0 = time.perf_counter()
 
         def __exit__(self, *exc):
-            FIGURES["seconds"][key] = round(FIGURES["seconds"].get(key, 0.0) + time.perf_counter() - self.t0, 3)
+            SECONDS[key] = round(SECONDS.get(key, 0.0) + time.perf_counter() - self.t0, 3)
 
     return T()
 
@@ -190,11 +190,10 @@ def expected_cell(probe, state: str) -> tuple[int, bool]:
     return ERROR, True
 
 
-@pytest.mark.parametrize("model", MODELS)
-def test_cells_follow_the_spec_table_on_linux64(cells, model):
+def compare_cells(result: dict, model) -> tuple[dict, list[str]]:
+    """The harness's cells against the spec's table: (allowed/refused counts, problems)."""
     from test_state_machine import probes  # the probes and their allowed states (SPEC_ALLOWED)
 
-    result = cells(model, "linux64")
     python_probes = {p.label: p for p in probes(library(model))}
     assert result["probes"] == {label: p.function for label, p in python_probes.items()}, (
         "the harness's probes differ from test_state_machine.probes")
@@ -210,7 +209,12 @@ def test_cells_follow_the_spec_table_on_linux64(cells, model):
             if status != want_status or bool(errors_logged) != want_logged:
                 problems.append(f"{label} in {state_key}: status {status}, {errors_logged} errors logged; "
                                 f"expected status {want_status}, {'an' if want_logged else 'no'} error logged")
-    FIGURES.setdefault("cells", {})[model] = counts
+    return counts, problems
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_cells_follow_the_spec_table_on_linux64(cells, model):
+    counts, problems = compare_cells(cells(model, "linux64"), model)
     assert counts["allowed"] and counts["refused"]
     assert not problems, "\n".join(problems)
 
@@ -312,7 +316,6 @@ def test_state_saved_on_linux64_continues_bitwise(cross, harness, binaries, save
     assert s["reserialized_identical"] is True, "the restored state serializes to other bytes"
     rows = out.read_text().splitlines()
     assert rows == reference, f"{case} restored on {platform}: {first_row_difference(rows, reference)}"
-    FIGURES.setdefault("transfer", {})[f"{case}/{platform}"] = {"state_bytes": len(state_bytes), "rows": len(rows)}
 
 
 @pytest.mark.parametrize("platform", CROSS)
@@ -327,6 +330,16 @@ def test_state_saved_elsewhere_is_linux64s(saved, case, platform):
     assert got_bytes == ref_bytes, f"{case}: state bytes saved on {platform} differ from linux64's at offset {offset}"
 
 
-def test_zz_figures():
-    write_report("platforms", FIGURES)
-    assert FIGURES["seconds"]
+def test_report_has_every_model_and_platform(cells, saved):
+    """target/fmi-conformance/platforms.json: the cells per model, the saved states per platform, and
+    what the harness runs took."""
+    figures = {"cells": {model: compare_cells(cells(model, "linux64"), model)[0] for model in MODELS},
+               "saved_states": {f"{case}/{platform}": {"state_bytes": len(saved(case, platform)[0]),
+                                                        "rows": len(saved(case, platform)[1])}
+                                for case, _, _ in TRANSFERS for platform in PLATFORM_NAMES}}
+    figures["seconds"] = dict(SECONDS)
+    write_report("platforms", figures)
+    sizes = {case: {figures["saved_states"][f"{case}/{p}"]["state_bytes"] for p in PLATFORM_NAMES}
+             for case, _, _ in TRANSFERS}
+    assert all(len(s) == 1 for s in sizes.values()), f"state sizes differ between platforms: {sizes}"
+    assert {"cells linux64", "save-state win64", "save-state aarch64-linux"} <= set(SECONDS), SECONDS

@@ -1,7 +1,7 @@
 """The FMI 2.0 Co-Simulation state machine, complete: every function in every state.
 
 The table is the spec's (FMI 2.0.5, section 4.2.4, "allowed function calls"; the same masks as
-modelica/Reference-FMUs src/fmi2Functions.c), restricted to the states a synchronous FMU can be
+the Reference FMUs' fmi2Functions.c, github.com/modelica/Reference-FMUs), restricted to the states a synchronous FMU can be
 in: start/end (before fmi2Instantiate: no component), instantiated, initializationMode,
 stepComplete, terminated and error (stepInProgress/stepFailed/stepCanceled never occur, and no
 call returns fmi2Fatal). Error is entered from each of the four others (by a rejected call).
@@ -12,7 +12,7 @@ For each (function, state), on a fresh instance brought into that state:
   state afterwards is the one the spec's transition gives;
 - not allowed -> fmi2Error, a logged reason naming the function, and the instance in Error
   ("illegal calls": counted, target/fmi-conformance/state_machine.json).
-The resulting state is determined black-box (fmi_harness.classify).
+The resulting state is determined black-box (support.harness.classify).
 
 Documented leniencies (README "FMI behaviour"): inputs may be set in Instantiated;
 fmi2GetReal right after fmi2SetReal (no fmi2DoStep between) returns the current values.
@@ -20,12 +20,13 @@ fmi2GetReal right after fmi2SetReal (no fmi2DoStep between) returns the current 
 
 from __future__ import annotations
 
+import functools
 import re
 from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_void_p, create_string_buffer
 
 import pytest
 
-from fmi_harness import (DISCARD, ERR, ERROR, INIT, INST, MODELS, OK, SC, SE, SPEC_ALLOWED, STATUS_NAMES, TERM,
+from support.harness import (DISCARD, ERR, ERROR, INIT, INST, MODELS, OK, SC, SE, SPEC_ALLOWED, STATUS_NAMES, TERM,
                          UNSUPPORTED, Counter, Instance, LAST_SUCCESSFUL_TIME, TERMINATED_KIND, bits, classify,
                          doubles, ints, library, reach, uints, write_report)
 
@@ -56,6 +57,55 @@ class Probe:
         return self.label
 
 
+# FMU-state calls of the probes: `prepare_*` leaves a state (and its bytes) on the instance.
+def slot_of(inst):
+    return inst.scratch_state
+
+
+def prepare_state(inst):
+    status, inst.scratch_state = inst.get_state()
+    assert status == OK
+
+
+def prepare_bytes(inst):
+    prepare_state(inst)
+    status, inst.scratch_bytes = inst.serialize(inst.scratch_state)
+    assert status == OK
+
+
+def set_state_call(inst):
+    return inst.set_state(inst.scratch_state)
+
+
+def free_state_call(inst):
+    slot = c_void_p(inst.scratch_state)
+    status = inst("fmi2FreeFMUstate", byref(slot))
+    assert status != OK or slot.value is None, "FreeFMUstate left the handle in place"
+    return status
+
+
+def size_call(inst):
+    size = c_size_t()
+    return inst("fmi2SerializedFMUstateSize", slot_of(inst), byref(size))
+
+
+def serialize_call(inst):
+    size = len(inst.scratch_bytes)
+    b = create_string_buffer(size)
+    return inst("fmi2SerializeFMUstate", slot_of(inst), b, size)
+
+
+def deserialize_call(inst):
+    slot = c_void_p()
+    data = inst.scratch_bytes
+    return inst("fmi2DeSerializeFMUstate", create_string_buffer(data, len(data)), len(data), byref(slot))
+
+
+def get_state_call(inst):
+    slot = c_void_p()
+    return inst("fmi2GetFMUstate", byref(slot))
+
+
 def probes(lib):
     """All probes for one FMU (variants where the allowed states depend on the variable)."""
     out_vr = lib.outputs[0].vr
@@ -68,45 +118,6 @@ def probes(lib):
     boolean = lib.booleans[0] if lib.booleans else None
     buf = lambda n=4: (c_double * n)()  # noqa: E731
     ibuf = lambda n=4: (c_int * n)()  # noqa: E731
-
-    def slot_of(inst):
-        return inst.scratch_state
-
-    def prepare_state(inst):
-        status, inst.scratch_state = inst.get_state()
-        assert status == OK
-
-    def prepare_bytes(inst):
-        prepare_state(inst)
-        status, inst.scratch_bytes = inst.serialize(inst.scratch_state)
-        assert status == OK
-
-    def set_state_call(inst):
-        return inst.set_state(inst.scratch_state)
-
-    def free_state_call(inst):
-        slot = c_void_p(inst.scratch_state)
-        status = inst("fmi2FreeFMUstate", byref(slot))
-        assert status != OK or slot.value is None, "FreeFMUstate left the handle in place"
-        return status
-
-    def size_call(inst):
-        size = c_size_t()
-        return inst("fmi2SerializedFMUstateSize", slot_of(inst), byref(size))
-
-    def serialize_call(inst):
-        size = len(inst.scratch_bytes)
-        b = create_string_buffer(size)
-        return inst("fmi2SerializeFMUstate", slot_of(inst), b, size)
-
-    def deserialize_call(inst):
-        slot = c_void_p()
-        data = inst.scratch_bytes
-        return inst("fmi2DeSerializeFMUstate", create_string_buffer(data, len(data)), len(data), byref(slot))
-
-    def get_state_call(inst):
-        slot = c_void_p()
-        return inst("fmi2GetFMUstate", byref(slot))
 
     P = Probe
     ps = [
@@ -200,14 +211,13 @@ def test_probe_count_per_model(model):
     assert len(labels) == len(set(labels)), labels
     skipped = skipped_probes(lib)
     assert not set(skipped) & set(labels)
-    PER_MODEL[model] = {"probes": len(labels), "cells": len(labels) * len(STATE_CASES), "skipped": skipped}
     print(f"\n{model}: {len(labels)} probes x {len(STATE_CASES)} states; skipped (no such variable): {skipped}")
     assert len(labels) == PROBE_COUNTS[model], labels
 
 
 # Every function of the 34 has a probe, or is covered by a dedicated test below.
 def test_every_function_is_probed():
-    from fmi_harness import PROTOTYPES
+    from support.harness import PROTOTYPES
 
     probed = {p.function for p in probes(library(MODELS[0]))}
     dedicated = {"fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2Instantiate", "fmi2FreeInstance"}
@@ -231,9 +241,6 @@ TO_ERROR = {INST: lambda i: i.do_step(0.0, 1e-3), INIT: lambda i: i.do_step(0.0,
             SC: lambda i: i.enter(), TERM: lambda i: i.do_step(i.time, 1e-3)}
 
 STATE_CASES = [(s, None) for s in INSTANCE_STATES] + [(ERR, s) for s in INSTANCE_STATES]
-COUNTS = {"illegal": Counter(), "legal": Counter(), "null_component": Counter()}
-PER_MODEL: dict = {}
-CELLS: dict = {}  # model -> {"legal": n, "illegal": n} (probe, state) cells
 
 
 def enter_state(lib, state, origin):
@@ -249,58 +256,102 @@ def enter_state(lib, state, origin):
     return inst
 
 
-@pytest.mark.parametrize("model", MODELS)
-@pytest.mark.parametrize("state,origin", STATE_CASES, ids=[s if o is None else f"error-from-{o}" for s, o in STATE_CASES])
-def test_every_function_in_state(model, state, origin):
-    lib = library(model)
+def check_probe(inst, probe, state, origin, counts) -> list[str]:
+    """Calls `probe` on `inst` (in `state`): the problems found, the cell tallied in `counts`."""
     problems = []
+    if probe.prepare is not None:
+        assert probe.prepare(inst) is not False, f"{probe}: preparation failed"
+    mark = inst.mark()
+    status = probe.call_fn(inst)
+    logged = inst.errors_since(mark)
+    where = f"{probe} in {state}" + (f" (from {origin})" if origin else "")
+    if state in probe.allowed:
+        expected = probe.status
+        ok = status == expected
+        if expected != ERROR and logged:
+            ok = False
+            problems.append(f"{where}: accepted but logged errors: {[str(r) for r in logged]}")
+        if expected == ERROR and not any(re.search(probe.reason, r.text) for r in logged):
+            ok = False
+            problems.append(f"{where}: unsupported function logged no reason: {[str(r) for r in logged]}")
+        if status != expected:
+            problems.append(f"{where}: returned {STATUS_NAMES[status]}, expected {STATUS_NAMES[expected]}: "
+                            f"{[str(r) for r in logged]}")
+        counts["legal"].add(ok, where)
+        want = probe.next or state
+        if want == "good":
+            want = inst.good
+        if status == ERROR:
+            want = ERR
+    else:
+        reasons = [r for r in logged if r.status == ERROR and r.category == b"logStatusError"
+                   and probe.function in r.text and re.search(probe.reason, r.text)]
+        ok = status == ERROR and bool(reasons)
+        if not ok:
+            problems.append(f"{where}: not allowed by the spec, returned {STATUS_NAMES[status]}, "
+                            f"log {[str(r) for r in logged]}")
+        counts["illegal"].add(ok, where)
+        want = ERR
+    got, good = classify(inst)
+    if got != want:
+        problems.append(f"{where}: state afterwards is {got}, expected {want}")
+    if got == ERR and good != inst.good:
+        problems.append(f"{where}: Error now resumes in {good}, expected {inst.good} (last good state lost)")
+    return problems
+
+
+@functools.lru_cache(maxsize=None)
+def cells_in_state(model, state, origin) -> tuple[list[str], dict]:
+    """Every probe of `model` on a fresh instance in `state` (entered from `origin` for Error):
+    (problems, {"legal": Counter, "illegal": Counter}). Once per session: the report reuses it."""
+    lib = library(model)
+    problems, counts = [], {"legal": Counter(), "illegal": Counter()}
     for probe in probes(lib):
         inst = enter_state(lib, state, origin)
         try:
-            if probe.prepare is not None:
-                assert probe.prepare(inst) is not False, f"{probe}: preparation failed"
-            mark = inst.mark()
-            status = probe.call_fn(inst)
-            logged = inst.errors_since(mark)
-            allowed = state in probe.allowed
-            where = f"{probe} in {state}" + (f" (from {origin})" if origin else "")
-            if allowed:
-                expected = probe.status
-                ok = status == expected
-                if expected != ERROR and logged:
-                    ok = False
-                    problems.append(f"{where}: accepted but logged errors: {[str(r) for r in logged]}")
-                if expected == ERROR and not any(re.search(probe.reason, r.text) for r in logged):
-                    ok = False
-                    problems.append(f"{where}: unsupported function logged no reason: {[str(r) for r in logged]}")
-                if status != expected:
-                    problems.append(f"{where}: returned {STATUS_NAMES[status]}, expected {STATUS_NAMES[expected]}: "
-                                    f"{[str(r) for r in logged]}")
-                COUNTS["legal"].add(ok, where)
-                CELLS.setdefault(model, {"legal": 0, "illegal": 0})["legal"] += 1
-                want = probe.next or state
-                if want == "good":
-                    want = inst.good
-                if status == ERROR:
-                    want = ERR
-            else:
-                reasons = [r for r in logged if r.status == ERROR and r.category == b"logStatusError"
-                           and probe.function in r.text and re.search(probe.reason, r.text)]
-                ok = status == ERROR and bool(reasons)
-                if not ok:
-                    problems.append(f"{where}: not allowed by the spec, returned {STATUS_NAMES[status]}, "
-                                    f"log {[str(r) for r in logged]}")
-                COUNTS["illegal"].add(ok, where)
-                CELLS.setdefault(model, {"legal": 0, "illegal": 0})["illegal"] += 1
-                want = ERR
-            got, good = classify(inst)
-            if got != want:
-                problems.append(f"{where}: state afterwards is {got}, expected {want}")
-            if got == ERR and good != inst.good:
-                problems.append(f"{where}: Error now resumes in {good}, expected {inst.good} (last good state lost)")
+            problems += check_probe(inst, probe, state, origin, counts)
         finally:
             inst.free()
+    return problems, counts
+
+
+@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("state,origin", STATE_CASES, ids=[s if o is None else f"error-from-{o}" for s, o in STATE_CASES])
+def test_every_function_in_state(model, state, origin):
+    problems, _ = cells_in_state(model, state, origin)
     assert not problems, "\n".join(problems)
+
+
+# Arguments for each function called with a NULL component: otherwise plausible ones.
+NULL_ARGS = {
+    "fmi2SetDebugLogging": (1, 0, None),
+    "fmi2SetupExperiment": (0, 0.0, 0.0, 1, 1.0),
+    "fmi2GetReal": (uints([0]), 1, doubles([0])), "fmi2SetReal": (uints([0]), 1, doubles([0])),
+    "fmi2GetInteger": (uints([0]), 1, ints([0])), "fmi2SetInteger": (uints([0]), 1, ints([0])),
+    "fmi2GetBoolean": (uints([0]), 1, ints([0])), "fmi2SetBoolean": (uints([0]), 1, ints([0])),
+    "fmi2GetString": (uints([0]), 1, (c_char_p * 1)()), "fmi2SetString": (uints([0]), 1, (c_char_p * 1)(b"x")),
+    "fmi2DoStep": (0.0, 1e-3, 1), "fmi2GetStatus": (0, byref(c_int())),
+    "fmi2GetRealStatus": (2, byref(c_double())), "fmi2GetIntegerStatus": (0, byref(c_int())),
+    "fmi2GetBooleanStatus": (3, byref(c_int())), "fmi2GetStringStatus": (0, byref(c_char_p())),
+    "fmi2GetFMUstate": (byref(c_void_p()),), "fmi2SetFMUstate": (None,),
+    "fmi2FreeFMUstate": (byref(c_void_p()),), "fmi2SerializedFMUstateSize": (None, byref(c_size_t())),
+    "fmi2SerializeFMUstate": (None, None, 0), "fmi2DeSerializeFMUstate": (None, 0, byref(c_void_p())),
+    "fmi2GetDirectionalDerivative": (None, 0, None, 0, None, None),
+    "fmi2SetRealInputDerivatives": (None, 0, None, None), "fmi2GetRealOutputDerivatives": (None, 0, None, None),
+}
+
+
+@functools.lru_cache(maxsize=None)
+def null_component_calls(model) -> Counter:
+    """Every function that takes a component, called with NULL: a tally (as expected = fmi2Error)."""
+    fn = library(model).fn
+    counter = Counter()
+    for name in fn:
+        if name in ("fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2Instantiate", "fmi2FreeInstance"):
+            continue
+        status = fn[name](None, *NULL_ARGS.get(name, ()))
+        counter.add(status == ERROR, f"{name}(NULL, ...) returned {status}")
+    return counter
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -312,39 +363,12 @@ def test_start_end_state(model):
     assert fn["fmi2GetTypesPlatform"]() == b"default"
     assert fn["fmi2GetVersion"]() == b"2.0"
     fn["fmi2FreeInstance"](None)  # must be a no-op
-    null_args = {  # NULL component, otherwise plausible arguments
-        "fmi2SetDebugLogging": (1, 0, None),
-        "fmi2SetupExperiment": (0, 0.0, 0.0, 1, 1.0),
-        "fmi2GetReal": (uints([0]), 1, doubles([0])), "fmi2SetReal": (uints([0]), 1, doubles([0])),
-        "fmi2DoStep": (0.0, 1e-3, 1), "fmi2GetStatus": (0, byref(c_int())),
-        "fmi2GetRealStatus": (2, byref(c_double())), "fmi2GetIntegerStatus": (0, byref(c_int())),
-        "fmi2GetBooleanStatus": (3, byref(c_int())), "fmi2GetStringStatus": (0, byref(c_char_p())),
-        "fmi2GetFMUstate": (byref(c_void_p()),), "fmi2SetFMUstate": (None,),
-        "fmi2FreeFMUstate": (byref(c_void_p()),), "fmi2SerializedFMUstateSize": (None, byref(c_size_t())),
-        "fmi2SerializeFMUstate": (None, None, 0), "fmi2DeSerializeFMUstate": (None, 0, byref(c_void_p())),
-        "fmi2GetDirectionalDerivative": (None, 0, None, 0, None, None),
-        "fmi2SetRealInputDerivatives": (None, 0, None, None), "fmi2GetRealOutputDerivatives": (None, 0, None, None),
-    }
-    problems = []
-    for name in fn:
-        if name in ("fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2Instantiate", "fmi2FreeInstance"):
-            continue
-        args = null_args.get(name)
-        if args is None:
-            args = {"fmi2GetInteger": (uints([0]), 1, ints([0])), "fmi2SetInteger": (uints([0]), 1, ints([0])),
-                    "fmi2GetBoolean": (uints([0]), 1, ints([0])), "fmi2SetBoolean": (uints([0]), 1, ints([0])),
-                    "fmi2GetString": (uints([0]), 1, (c_char_p * 1)()),
-                    "fmi2SetString": (uints([0]), 1, (c_char_p * 1)(b"x"))}.get(name, ())
-        status = fn[name](None, *args)
-        ok = status == ERROR
-        COUNTS["null_component"].add(ok, f"{name}(NULL)")
-        if not ok:
-            problems.append(f"{name}(NULL, ...) returned {status}")
+    calls = null_component_calls(model)
+    assert calls.tried == len(fn) - 4 and not calls.failures, calls.failures
     # and Instantiate is what leaves start/end
     inst = Instance(lib, "start-end")
     assert inst.c
     inst.free()
-    assert not problems, problems
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -413,10 +437,24 @@ def test_leniency_inputs_in_instantiated_are_used(model):
         b.free()
 
 
-def test_zz_counts():
-    """Writes the tallies (runs last in this module)."""
-    data = {k: {"tried": c.tried, "as_expected": c.rejected, "failures": c.failures[:20]} for k, c in COUNTS.items()}
-    data["per_model"] = {m: dict(PER_MODEL.get(m, {}), cells_run=CELLS.get(m)) for m in MODELS}
+def test_report_counts_every_cell():
+    """target/fmi-conformance/state_machine.json: the tallies of every (probe, state) cell and of
+    the NULL-component calls, per model; every cell of the table was run and behaved."""
+    totals = {"legal": Counter(), "illegal": Counter(), "null_component": Counter()}
+    per_model = {}
+    for model in MODELS:
+        labels = [p.label for p in probes(library(model))]
+        run = {"legal": 0, "illegal": 0}
+        for state, origin in STATE_CASES:
+            for kind, counter in cells_in_state(model, state, origin)[1].items():
+                totals[kind].merge(counter)
+                run[kind] += counter.tried
+        totals["null_component"].merge(null_component_calls(model))
+        per_model[model] = {"probes": len(labels), "cells": len(labels) * len(STATE_CASES),
+                            "skipped": skipped_probes(library(model)), "cells_run": run}
+    data = {k: {"tried": c.tried, "as_expected": c.rejected, "failures": c.failures[:20]} for k, c in totals.items()}
+    data["per_model"] = per_model
     write_report("state_machine", data)
-    assert COUNTS["illegal"].tried > 0
-    assert not COUNTS["illegal"].failures and not COUNTS["legal"].failures and not COUNTS["null_component"].failures
+    assert all(m["cells_run"]["legal"] + m["cells_run"]["illegal"] == m["cells"] for m in per_model.values()), per_model
+    assert all(m["cells_run"]["legal"] and m["cells_run"]["illegal"] for m in per_model.values()), per_model
+    assert not any(c.failures for c in totals.values()), {k: c.failures[:5] for k, c in totals.items()}
