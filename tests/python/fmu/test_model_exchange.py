@@ -7,7 +7,7 @@ import pytest
 from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 
-from conftest import FMU_DIR
+from armfmu.paths import DEFAULT_FMU_DIR as FMU_DIR
 
 FMU = str(FMU_DIR / "TwoLinkArm.fmu")
 STOP = 10.0
@@ -27,10 +27,29 @@ def me_run(start, solver, **kw):
     return r, events
 
 
+# The Co-Simulation reference's communication step. fmpy's Co-Simulation driver steps at the output
+# interval (its step_size is for Model Exchange's fixed-step solvers only); inside each 10 ms step
+# the arm integrates at its own internal_step, so this run and one stepped at the paper's 50 us
+# differ by rounding only (test_co_simulation_reference_does_not_depend_on_its_step).
+CS_STEP = 1e-2
+
+
 @pytest.fixture(scope="module")
 def cs_runs():
-    return {name: simulate_fmu(FMU, fmi_type="CoSimulation", start_values=s, stop_time=STOP, step_size=5e-5,
-                               output_interval=1e-2, output=OUT) for name, s in CASES.items()}
+    return {name: simulate_fmu(FMU, fmi_type="CoSimulation", start_values=s, stop_time=STOP,
+                               output_interval=CS_STEP, output=OUT) for name, s in CASES.items()}
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_co_simulation_reference_does_not_depend_on_its_step(cs_runs, name):
+    """The first second stepped at 50 us lands on the 10 ms reference's points to rounding."""
+    fine = simulate_fmu(FMU, fmi_type="CoSimulation", start_values=CASES[name], stop_time=1.0,
+                        output_interval=5e-5, output=OUT)
+    coarse = cs_runs[name][cs_runs[name]["time"] <= 1.0 + 1e-9]
+    at = np.searchsorted(fine["time"], coarse["time"] - 1e-9)
+    assert np.max(np.abs(fine["time"][at] - coarse["time"])) < 1e-12
+    dq = max(np.max(np.abs(fine[k][at] - coarse[k])) for k in OUT)
+    assert dq < 1e-9, f"{name}: max |d(q, qd)| {dq:.2e} between 50 us and 10 ms communication steps"
 
 
 def test_validate_fmu_is_clean():
@@ -39,7 +58,7 @@ def test_validate_fmu_is_clean():
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_cvode_agrees_with_co_simulation(cs_runs, name):
-    me, events = me_run(CASES[name], "CVode", relative_tolerance=1e-11, output_interval=1e-2)
+    me, events = me_run(CASES[name], "CVode", relative_tolerance=1e-11, output_interval=CS_STEP)
     cs = cs_runs[name]
     dq = max(np.max(np.abs(np.interp(cs["time"], me["time"], me[k]) - cs[k])) for k in ("q[1]", "q[2]"))
     print(f"{name}: max |dq| ME(CVode) vs CS = {dq:.2e} rad, {events} events")

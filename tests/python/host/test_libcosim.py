@@ -1,6 +1,6 @@
 """The FMUs in a second, independent FMI 2.0 importer: libcosim (PyPI ``libcosimpy``).
 
-Run from the repo root:  .venv/bin/python -m pytest tests/python/test_libcosim.py -q
+Run from the repo root:  .venv/bin/python -m pytest tests/python/host/test_libcosim.py -q
 Needs ``libcosimpy`` in the venv (``.venv/bin/pip install libcosimpy==0.0.6``); without it every
 test here fails with that hint (nothing is skipped).
 
@@ -44,13 +44,11 @@ from __future__ import annotations
 import ctypes
 import importlib.metadata
 import importlib.util
-import math
 import multiprocessing
 import os
 import re
 import sys
 import tempfile
-import time
 import traceback
 from dataclasses import dataclass, field
 
@@ -60,7 +58,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from armfmu import master
-from conftest import TAU0  # noqa: E402
+from support.paper import TAU0  # noqa: E402
 
 LIBCOSIMPY_PIN = "0.0.6"
 INSTALL_HINT = (
@@ -187,7 +185,6 @@ def _libcosim_run(fmu_dir: str, system: System) -> dict:
         manipulator = CosimManipulator.create_override()
         assert ex.add_manipulator(manipulator)
 
-    t0 = time.perf_counter()
     if system.drive is None:
         assert ex.simulate_until(n * STEP_NS), f"simulate_until: {get_last_error_message()}"
     else:
@@ -197,7 +194,6 @@ def _libcosim_run(fmu_dir: str, system: System) -> dict:
             assert manipulator.slave_real_values(d_idx, d_vrs, rows[k].tolist()), \
                 f"slave_real_values at step {k}: {get_last_error_message()}"
             assert ex.step(1), f"step {k} (t = {k * STEP_NS} ns): {get_last_error_message()}"
-    loop_time = time.perf_counter() - t0
     current_time = ex.status().current_time
 
     out, steps_seen, times_seen = {}, {}, {}
@@ -219,7 +215,7 @@ def _libcosim_run(fmu_dir: str, system: System) -> dict:
     del manipulator, observer
     local_slaves.clear()
     return dict(values=out, step_numbers=steps_seen, time_points=times_seen,
-                current_time=current_time, loop_time=loop_time,
+                current_time=current_time,
                 libcosim_version=f"{v.major}.{v.minor}.{v.patch}")
 
 
@@ -240,7 +236,6 @@ def run_libcosim(fmu_dir, system: System) -> dict:
             sender.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
         sender.close()
 
-    wall0 = time.perf_counter()
     proc = ctx.Process(target=child, daemon=True)
     proc.start()
     sender.close()
@@ -267,7 +262,6 @@ def run_libcosim(fmu_dir, system: System) -> dict:
     assert not problems, "libcosim/FMU logged warnings or errors:\n" + "\n".join(problems)
     result = outcome[1]
     result["log"] = text
-    result["wall_time"] = time.perf_counter() - wall0
     n = system.steps
     for key, values in result["values"].items():
         assert values.shape == (n + 1,), f"{key}: {values.shape[0]} samples, expected {n + 1}"
@@ -343,9 +337,7 @@ def loops(fmu_dir, libcosim_available):
     for ctl in MODELS:
         system = loop_system(ctl)
         lc = run_libcosim(fmu_dir, system)
-        t0 = time.perf_counter()
-        fm = fmpy_loop(fmu_dir, ctl)
-        out[ctl] = dict(system=system, lc=lc, fmpy=fm, fmpy_time=time.perf_counter() - t0)
+        out[ctl] = dict(system=system, lc=lc, fmpy=fmpy_loop(fmu_dir, ctl))
     return out
 
 
@@ -475,12 +467,3 @@ def test_oftc_loop_agrees_with_project_master(loops, fmu_dir):
     assert np.max(np.abs(jac.q - q)) < 1e-9
     assert np.max(np.abs(jac.qd - qd)) < 1e-6
     assert np.max(np.abs(jac.tau - tau[:-1])) < 1e-6
-
-
-def test_report_timing(loops, capsys):
-    """Not a check: prints the measured agreement and runtimes (shown with -s)."""
-    with capsys.disabled():
-        for ctl, run in loops.items():
-            print(f"\n[libcosim {ctl}] libcosim loop {run['lc']['loop_time']:.2f} s "
-                  f"(child wall {run['lc']['wall_time']:.2f} s), armfmu Jacobi {run['fmpy_time']:.2f} s, "
-                  f"{LOOP_STEPS} steps")
