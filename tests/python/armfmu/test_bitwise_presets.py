@@ -1,7 +1,7 @@
 """Every controller preset, 1 s at 50 us, Gauss-Seidel and Jacobi: bit for bit the recorded runs.
 
-History: first recorded before the redesign (issue 8) and unchanged through it. Re-recorded once, for
-issue 9: the master passes h_k = t_k+1 - t_k (round-off of up to ~2e-12 relative, as OMSimulator does),
+History: first recorded before the first redesign and unchanged through it. Re-recorded once, when
+the master began to pass h_k = t_k+1 - t_k (round-off of up to ~2e-12 relative, as OMSimulator does),
 and the plant's old substep rule ceil(h/max_substep * (1 - 1e-12)) then took 2 RK4 substeps instead of
 1 on 34,608 of the 200,000 steps of a 10 s run; with the 1e-9 slack it takes 1 on every step, as with
 exact h. That moved q by at most 6.1e-12 rad (FIDC, 10 s) and nothing else changed. Re-recorded once
@@ -46,10 +46,10 @@ def run_hash(controller, scheme, fmu_dir, step=5e-5):
     return h.hexdigest()
 
 
-# Presets added after the redesign (issue 10), with no "before": recorded when they were added, at
+# Presets added after the first redesign, with no "before": recorded when they were added, at
 # the communication step they are tuned for; a later change must not move a bit of them either.
 # sampled_1ms re-recorded once, when law 2's start-up was redesigned (the estimate enters the loop
-# with the gain ramp) and the preset retuned (issue 10).
+# with the gain ramp) and the preset retuned.
 LATER = {
     "sampled_1ms/gauss-seidel": (1e-3, "7e0a73b0271234522e764ddc6e87d0a0d4708908433b052b0244a998be3587e7"),
     "sampled_1ms/jacobi": (1e-3, "360d6bda591952fb2c6b9e10e7901a4b749259cdc2c26f39df12bea19e8066a1"),
