@@ -355,7 +355,8 @@ def corrupt_deserializations(model) -> tuple[Counter, list[str]]:
 @pytest.mark.parametrize("model", MODELS)
 def test_corrupt_bytes_are_refused(model):
     tally, accepted = corrupt_deserializations(model)
-    assert not accepted and not tally.failures, f"{len(accepted)} accepted:\n" + "\n".join((accepted + tally.failures)[:40])
+    problems = accepted + tally.failures
+    assert not problems, f"{len(accepted)} accepted:\n" + "\n".join(problems[:40])
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -168,7 +168,8 @@ def test_report_has_every_run(valgrind_run, cycles_run):
     for model in MODELS:
         for mode in VALGRIND_MODES:
             run = valgrind_run(model, mode)
-            figures[f"{model}/{mode}"] = {k: run[k] for k in ("valgrind_errors", "definitely_lost_bytes", "exit", "steps")}
+            keys = ("valgrind_errors", "definitely_lost_bytes", "exit", "steps")
+            figures[f"{model}/{mode}"] = {k: run[k] for k in keys}
             if mode == "lifecycle" and run["summary"] is not None:
                 figures[f"{model}/{mode}"].update({k: run["summary"][k] for k in ("error_messages", "skipped_cases")})
         s = cycles_run(model)["summary"]

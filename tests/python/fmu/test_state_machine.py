@@ -1,10 +1,10 @@
 """The FMI 2.0 Co-Simulation state machine, complete: every function in every state.
 
-The table is the spec's (FMI 2.0.5, section 4.2.4, "allowed function calls"; the same masks as
-the Reference FMUs' fmi2Functions.c, github.com/modelica/Reference-FMUs), restricted to the states a synchronous FMU can be
-in: start/end (before fmi2Instantiate: no component), instantiated, initializationMode,
-stepComplete, terminated and error (stepInProgress/stepFailed/stepCanceled never occur, and no
-call returns fmi2Fatal). Error is entered from each of the four others (by a rejected call).
+The table is the spec's (FMI 2.0.5, section 4.2.4, "allowed function calls"; the same masks as the
+Reference FMUs' fmi2Functions.c, github.com/modelica/Reference-FMUs), restricted to the states a
+synchronous FMU can be in: start/end (before fmi2Instantiate: no component), instantiated,
+initializationMode, stepComplete, terminated and error (stepInProgress/stepFailed/stepCanceled
+never occur, and no call returns fmi2Fatal). Error is entered from each of the four others (by a rejected call).
 
 For each (function, state), on a fresh instance brought into that state:
 - allowed  -> the documented status (OK; Discard for status kinds the FMU cannot provide;
