@@ -6,7 +6,7 @@ import re
 import subprocess
 import sys
 
-from conftest import REPO_ROOT
+from armfmu.paths import REPO_ROOT
 
 PAGE = REPO_ROOT / "docs" / "coupling.md"
 START, END = "<!-- fmpy-snippet:start -->", "<!-- fmpy-snippet:end -->"
