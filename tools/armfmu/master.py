@@ -1,18 +1,23 @@
 """Co-simulation master for the robot-arm FMUs (FMI 2.0 Co-Simulation, driven through ``armfmu.fmi``).
 
-Couples one controller FMU (OftcController or FidcController, configured by a preset of
-``armfmu.scenarios``) with the plant FMU (TwoLinkArm) in a fixed-step loop. Gauss–Seidel
-(default), controller first, then plant:
+Runs the closed loop of a system package ``target/ssp/{OftcArm,FidcArm}.ssp`` (written by
+``tools/package``): its components ``trajectory`` (TrajectoryGenerator), ``controller``
+(OftcController or FidcController, configured by one of the package's parameter sets, the
+presets of ``armfmu.scenarios``) and ``arm`` (TwoLinkArm), coupled as the package's
+``SystemStructure.ssd`` connects them, in a fixed-step loop. Gauss–Seidel (default),
+controller first, then arm, then trajectory:
 
     at t_k = t0 + k*h:
-        controller inputs  <- plant outputs q(t_k) [, qd(t_k)] and the reference at t_k
+        controller inputs  <- arm outputs q(t_k) [, qd(t_k)], trajectory outputs (the reference at t_k)
         controller.doStep(t_k, h)          # samples the inputs, holds tau(t_k) over the step
-        plant.tau          <- controller.tau
-        plant.doStep(t_k, h)               # integrates [t_k, t_k+h] with tau held
-        q(t_k+1), qd(t_k+1) <- plant outputs
+        arm.tau            <- controller.tau
+        arm.doStep(t_k, h)                 # integrates [t_k, t_k+1] with tau held
+        trajectory.doStep(t_k, h)          # its outputs become the reference at t_k+1
 
-which is the exact sampled-data loop (zero-order hold, no extra delay). ``scheme="jacobi"``
-instead feeds the plant the controller output of the previous step (one step of delay), which
+which is the exact sampled-data loop (zero-order hold, no extra delay); the package connects
+the arm's encoder output q_meas to the controller, which ``measured=True`` keeps (by default
+the controller reads the true angle q: the same bits with the arm's ideal sensor). ``scheme="jacobi"``
+instead feeds the arm the controller output of the previous step (one step of delay), which
 is what libcosim's fixed-step algorithm does (tests/python/test_libcosim.py). ``times=`` runs
 on a given grid of communication points (e.g. libcosim's nanosecond-derived one).
 
@@ -31,20 +36,28 @@ Usage::
 from __future__ import annotations
 
 import ctypes
-import math
+import functools
 import sys
 import time
+import zipfile
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from fmpy.fmi1 import FMICallException
+from fmpy.ssp.ssd import read_ssd
 
-from . import libm, scenarios
+from . import scenarios
 from .fmi import WARNING, CosimError, Slave, merged_messages
-from .paths import DEFAULT_FMU_DIR, PLANT, REPO_ROOT, fmu_path  # noqa: F401  (re-exported)
+from .paths import DEFAULT_FMU_DIR, PLANT, REPO_ROOT, fmu_path, ssp_dir  # noqa: F401  (re-exported)
+from .scenarios import paper_reference as reference  # noqa: F401  (the paper's reference, for hosts)
 
-TWO_PI = 2.0 * math.pi
 SCHEMES = ("gauss-seidel", "jacobi")
+# the components of a closed-loop package, by the names tools/host/src/ssp_package.rs gives them
+CONTROLLER, ARM, TRAJECTORY = "controller", "arm", "trajectory"
+# what a Result records besides the controller's inputs: the arm's true state, the observer's estimates
+_ARM_STATE = ["q[1]", "q[2]", "qd[1]", "qd[2]"]
+_ESTIMATES = ["q_hat[1]", "q_hat[2]", "qd_hat[1]", "qd_hat[2]"]
 
 
 @dataclass
@@ -83,27 +96,133 @@ class Result:
         return self.q - self.q_ref
 
 
-def reference(t):
-    """Reference of the paper: q_d = sin(2 pi t) for both joints, and its derivatives, with the
-    bits of the TrajectoryGenerator FMU (sin and cos of the FMUs' libm, armfmu.libm)."""
-    t = np.asarray(t, dtype=float)
-    s, c = libm.sin_cos(TWO_PI * t)
-    q = np.stack([s, s], axis=-1)
-    qd = np.stack([TWO_PI * c, TWO_PI * c], axis=-1)
-    qdd = np.stack([-TWO_PI**2 * s, -TWO_PI**2 * s], axis=-1)
-    return q, qd, qdd
+# ---- the system package -------------------------------------------------------------------
 
 
-# Column layout of the per-step state/reference record (one row per t_k). The plant writes
-# [qd1, qd2, q1, q2] into columns 0..3; OFTC reads its 8 inputs [q, q_ref, qd_ref, qdd_ref]
-# from columns 2..9, FIDC its 10 inputs [qd, q, q_ref, qd_ref, qdd_ref] from columns 0..9.
-_PLANT_OUT = ["qd[1]", "qd[2]", "q[1]", "q[2]"]
-_REF_IN = ["q_ref[1]", "q_ref[2]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]"]
-_OFTC_IN = ["q[1]", "q[2]"] + _REF_IN
-_FIDC_IN = ["qd[1]", "qd[2]", "q[1]", "q[2]"] + _REF_IN
-_OFTC_OUT = ["tau[1]", "tau[2]", "q_hat[1]", "q_hat[2]", "qd_hat[1]", "qd_hat[2]"]
-_FIDC_OUT = ["tau[1]", "tau[2]"]
-_TAU = ["tau[1]", "tau[2]"]
+@dataclass(frozen=True)
+class SystemStructure:
+    """What the master takes from one ``.ssp``: component name -> model identifier, each
+    component's output connectors, the connections (start element, start connector, end
+    element, end connector) in file order, and the shipped parameter sets by name."""
+
+    path: Path
+    models: dict
+    outputs: dict
+    connections: tuple
+    parameter_sets: dict
+
+
+@functools.lru_cache(maxsize=None)
+def read_system(path: Path) -> SystemStructure:
+    """The ``SystemStructure.ssd`` of the package ``path`` and its ``resources/*.ssv`` (the
+    package ships the controller's sets, so they are read as the controller model's)."""
+    system = read_ssd(str(path)).system
+    models = {e.name: Path(e.source).stem for e in system.elements}
+    outputs = {e.name: [k.name for k in e.connectors if k.kind == "output"] for e in system.elements}
+    connections = tuple((c.startElement, c.startConnector, c.endElement, c.endConnector)
+                        for c in system.connections)
+    sets = {}
+    with zipfile.ZipFile(path) as zf:
+        for entry in zf.namelist():
+            if entry.startswith("resources/") and entry.endswith(".ssv"):
+                with zf.open(entry) as f:
+                    s = scenarios.read_ssv(Path(f"{path}!{entry}"), models[CONTROLLER], source=f)
+                sets[s.name] = s
+    return SystemStructure(Path(path), models, outputs, connections, sets)
+
+
+def find_system(model: str, folder=None) -> SystemStructure:
+    """The package in ``folder`` (default ``paths.ssp_dir()``) whose controller is ``model``."""
+    folder = ssp_dir(folder)
+    for path in sorted(folder.glob("*.ssp")):
+        system = read_system(path.resolve())
+        if system.models.get(CONTROLLER) == model:
+            return system
+    raise FileNotFoundError(f"no SSP in {folder} with a {model} as its controller (build them with tools/package)")
+
+
+# ---- the plan: where each exchanged value lives --------------------------------------------
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The value exchange of one loop as rows of two arrays (one row per communication point).
+
+    ``rec`` row: ``arm_out`` (the arm's outputs, read in one fmi2GetReal) then ``traj_out`` (the
+    trajectory's); the controller's inputs ``ctrl_in`` are the contiguous columns from
+    ``in_col`` on (arm-fed first, then trajectory-fed), so one fmi2SetReal sets them all.
+    ``crec`` row: ``ctrl_out`` (the controller's outputs): first the ones the arm's inputs
+    ``arm_in`` take, in that order, then the estimates recorded besides."""
+
+    arm_out: list
+    traj_out: list
+    ctrl_in: list
+    in_col: int
+    ctrl_out: list
+    arm_in: list
+
+    @property
+    def traj_col(self) -> int:
+        return len(self.arm_out)
+
+    @property
+    def width(self) -> int:
+        return len(self.arm_out) + len(self.traj_out)
+
+    def column(self, component: str, name: str) -> int:
+        """The ``rec`` column of an arm or trajectory output."""
+        if component == ARM:
+            return self.arm_out.index(name)
+        return self.traj_col + self.traj_out.index(name)
+
+
+def _true_angle(source: tuple) -> tuple:
+    """arm.q_meas[i] -> arm.q[i]: the connection from the arm's state instead of its encoder."""
+    element, connector = source
+    if element == ARM and connector.startswith("q_meas["):
+        return element, "q" + connector[len("q_meas"):]
+    return source
+
+
+def make_plan(system: SystemStructure, measured: bool) -> Plan:
+    """The plan of ``system``'s connections; ``measured=False`` feeds the controller the arm's
+    true angle ``q`` where the package connects its measurement ``q_meas``."""
+    into = {}
+    for se, sc, ee, ec in system.connections:
+        source = (se, sc) if measured else _true_angle((se, sc))
+        into.setdefault(ee, []).append((ec, source))
+    sources = {ARM: [], TRAJECTORY: []}
+    for ec, (se, sc) in into.get(CONTROLLER, []):
+        if se not in sources:
+            raise ValueError(f"{system.path}: {CONTROLLER}.{ec} is fed by {se}, not by {ARM} or {TRAJECTORY}")
+        sources[se].append((ec, sc))
+    arm_fed = [sc for _, sc in sources[ARM]]
+    arm_extra = [n for n in _ARM_STATE if n not in arm_fed]
+    to_arm = into.get(ARM, [])
+    if any(se != CONTROLLER for _, (se, _) in to_arm) or into.get(TRAJECTORY):
+        raise ValueError(f"{system.path}: the arm must be fed by the controller alone, the trajectory by nobody")
+    ctrl_to_arm = [sc for _, (_, sc) in to_arm]
+    estimates = [n for n in _ESTIMATES if n in system.outputs[CONTROLLER]]
+    return Plan(arm_out=arm_extra + arm_fed, traj_out=[sc for _, sc in sources[TRAJECTORY]],
+                ctrl_in=[ec for ec, _ in sources[ARM] + sources[TRAJECTORY]], in_col=len(arm_extra),
+                ctrl_out=ctrl_to_arm + estimates, arm_in=[ec for ec, _ in to_arm])
+
+
+def time_grid(step: float, stop: float, start: float, times) -> np.ndarray:
+    """The communication points: ``times`` checked, or t_k = start + k*step with stop exactly at the end."""
+    if times is not None:
+        t = np.array(times, dtype=np.float64)
+        if t.ndim != 1 or len(t) < 2 or not np.all(np.diff(t) > 0):
+            raise ValueError("times must be an increasing 1-d array of at least 2 points")
+        return t
+    if not step > 0 or not stop > start:
+        raise ValueError("need step > 0 and stop > start")
+    n = int(round((stop - start) / step))
+    if n < 1 or abs(start + n * step - stop) > 1e-9 * max(1.0, abs(stop)):
+        raise ValueError(f"stop - start = {stop - start} is not a multiple of step = {step}")
+    t = start + step * np.arange(n + 1)
+    t[-1] = stop
+    return t
 
 
 def run_closed_loop(
@@ -117,222 +236,230 @@ def run_closed_loop(
     scheme: str = "gauss-seidel",
     start: float = 0.0,
     times=None,
-    reference=None,
+    trajectory_params: dict | None = None,
     measured: bool = False,
+    ssp_dir=None,
 ) -> Result:
     """Co-simulate the controller preset ``controller`` (``scenarios.controller_names()``:
-    "oftc", "oftc_friction", "fidc", ...) with TwoLinkArm.
+    "oftc", "oftc_friction", "fidc", ...) in its closed-loop SSP (``find_system``).
 
-    ``step``: communication step h (s); ``stop``: stop time (s). The preset's parameters
-    (fmu/*/presets/<...>.ssv, Real, Integer and Boolean, in file order) are set first, then
+    ``step``: communication step h (s); ``stop``: stop time (s). The controller gets the
+    package's parameter set named ``controller`` (in place of the set the package binds, as
+    ``cosim FILE.ssp --parameter-set`` does; Real, Integer and Boolean, in file order), then
     ``controller_params``; ``plant_params`` (e.g. ``scenarios.plant_scenario("friction x2")``)
-    are set on the plant. Both by name (``{"Kp": [10, 10]}`` expands to Kp[1], Kp[2]).
-    ``scheme``: "gauss-seidel" (default, exact sampled-data loop) or "jacobi" (the plant
+    are set on the arm, ``trajectory_params`` (e.g. ``scenarios.reference("point-to-point with
+    hold")``; default: the FMU's sine) on the trajectory. All by name (``{"Kp": [10, 10]}``
+    expands to Kp[1], Kp[2]).
+    ``scheme``: "gauss-seidel" (default, exact sampled-data loop) or "jacobi" (the arm
     gets the controller output of the previous step). ``times``: optional array of the
     communication points t_0 < ... < t_n to use instead of ``start + k*step`` (``start`` and
     ``stop`` are then its ends, h_k = t_k+1 - t_k; e.g. libcosim's integer-nanosecond grid).
     ``progress``: True prints progress to stderr; a callable is called as
     ``progress(steps_done, n)`` about 100 times per run.
-    ``reference``: optional callable ``reference(t) -> (q, qd, qdd)`` (arrays of shape
-    (len(t), 2)) instead of the paper's sine (the default, bit for bit).
-    ``measured``: True feeds the controller TwoLinkArm's ``q_meas`` (encoder and noise)
-    instead of ``q``; the recorded ``q`` stays the true angle.
+    ``measured``: True feeds the controller what the package connects, the arm's ``q_meas``
+    (encoder and noise); False (default) its true angle ``q`` instead (the same bits with the
+    arm's ideal sensor, the default). The recorded ``q`` is the true angle either way.
+    ``ssp_dir``: the folder of the packages (default ``paths.ssp_dir()``); the FMUs are
+    loaded from ``fmu_dir`` (default ``paths.DEFAULT_FMU_DIR``).
     Raises ``CosimError`` (with the FMUs' log and the time reached) if an FMI call fails.
     """
     preset = scenarios.preset(controller)
     if scheme not in SCHEMES:
         raise ValueError("scheme must be 'gauss-seidel' or 'jacobi'")
-    if times is not None:
-        t = np.array(times, dtype=np.float64)
-        if t.ndim != 1 or len(t) < 2 or not np.all(np.diff(t) > 0):
-            raise ValueError("times must be an increasing 1-d array of at least 2 points")
-        start, stop = float(t[0]), float(t[-1])
-        n = len(t) - 1
-    else:
-        if not step > 0 or not stop > start:
-            raise ValueError("need step > 0 and stop > start")
-        n = int(round((stop - start) / step))
-        if n < 1 or abs(start + n * step - stop) > 1e-9 * max(1.0, abs(stop)):
-            raise ValueError(f"stop - start = {stop - start} is not a multiple of step = {step}")
-        # time grid, computed up front (t_k = start + k*h; exact stop at the end)
-        t = start + step * np.arange(n + 1)
-        t[-1] = stop
-    model = preset.model
-    label = preset.label
+    t = time_grid(step, stop, start, times)
+    system = find_system(preset.model, ssp_dir)
+    if controller not in system.parameter_sets:
+        raise ValueError(f"{system.path} has no parameter set {controller!r}")
+    params = {ARM: ({}, plant_params), CONTROLLER: (system.parameter_sets[controller].parameters, controller_params),
+              TRAJECTORY: ({}, trajectory_params)}
+    loop = _Loop(controller, scheme, step, t, make_plan(system, measured), system.models)
+    try:
+        loop.open(fmu_dir, params)
+        loop.initialize()
+        loop.run(progress)
+    except CosimError as err:
+        err.result = loop.result()  # the samples t_0..t_k are complete
+        err.messages = loop.messages()
+        loop.close()
+        raise
+    except BaseException:
+        loop.close()
+        raise
+    msgs = loop.messages()
+    loop.close()
+    return loop.result(msgs)
 
-    wall0 = time.perf_counter()
-    plant = ctrl = None
-    now = start
-    k = -1
-    q_ref, qd_ref, qdd_ref = (globals()["reference"] if reference is None else reference)(t)
-    is_oftc = model == "OftcController"
-    # [qd1, qd2, q1, q2, q_ref(2), qd_ref(2), qdd_ref(2)]; measured: [qd1, qd2, q1, q2, q_meas1,
-    # q_meas2, q_ref(2), ...] and OFTC reads its 8 inputs from column 4 on
-    if measured and not is_oftc:
-        raise ValueError("measured=True needs the angles-only controller (OftcController)")
-    rc = 6 if measured else 4
-    rec = np.zeros((n + 1, rc + 6))
-    rec[:, rc:rc + 2], rec[:, rc + 2:rc + 4], rec[:, rc + 4:rc + 6] = q_ref, qd_ref, qdd_ref
-    c_out_names = _OFTC_OUT if is_oftc else _FIDC_OUT
-    n_cout = len(c_out_names)
-    # crec[0] = controller outputs after initialization [tau(t0), hat(t0)];
-    # crec[k+1] = outputs after doStep(t_k): [tau(t_k) (held over the step), hat(t_k+1)]
-    crec = np.zeros((n + 1, n_cout))
 
-    def partial_result(upto):
-        """Result with the samples up to communication point index ``upto``."""
-        m = max(upto, 0)
-        return _make_result(controller, scheme, step, stop, t[: m + 1], rec[: m + 1],
-                            crec[: m + 1], is_oftc, time.perf_counter() - wall0, 0.0, [], rc)
+class _Loop:
+    """One run of a plan: the three instances and the two record arrays (``Plan``)."""
 
-    def messages():
-        return merged_messages(ctrl, plant)
+    def __init__(self, controller, scheme, step, t, plan, models):
+        self.controller, self.scheme, self.step, self.t, self.plan = controller, scheme, step, t, plan
+        self.models = models
+        self.rec = np.zeros((len(t), plan.width))
+        self.crec = np.zeros((len(t), len(plan.ctrl_out)))
+        self.slaves = {}
+        self.now, self.k = float(t[0]), -1  # time and index reached
+        self.loop_time = 0.0
+        self.wall0 = time.perf_counter()
 
-    def guarded(slave, func, *args, **kwargs):
+    def messages(self):
+        return merged_messages(*self.slaves.values())
+
+    def close(self):
+        for s in self.slaves.values():
+            s.close()
+
+    def guarded(self, slave, func, *args, **kwargs):
         """Call an fmpy wrapper; turn its FMICallException into a CosimError."""
         try:
             return func(*args, **kwargs)
         except FMICallException as exc:
             slave.status = exc.status
-            raise CosimError(slave.model, exc.function, exc.status, now, messages()) from exc
+            raise CosimError(slave.model, exc.function, exc.status, self.now, self.messages()) from exc
 
-    try:
-        plant = Slave(fmu_path(PLANT, fmu_dir))
-        ctrl = Slave(fmu_path(model, fmu_dir))
-        for s in (plant, ctrl):
-            guarded(s, s.fmu.setupExperiment, startTime=start, stopTime=stop)
-        guarded(plant, plant.set, plant_params or {})
-        params = dict(preset.parameters)
-        params.update(ctrl.expand(controller_params or {}))
-        guarded(ctrl, ctrl.set, params)
-        for s in (plant, ctrl):
-            guarded(s, s.fmu.enterInitializationMode)
+    def check(self, slave, fname, status):
+        """A raw call's status: above fmi2Warning it is a CosimError at the time reached."""
+        if status > WARNING:
+            slave.status = status
+            raise CosimError(slave.model, fname, status, self.now, self.messages(), None)
 
-        # initial plant outputs -> controller inputs (+ reference at t0); tau(t0) -> plant
-        rec_base = rec.ctypes.data
-        crec_base = crec.ctypes.data
-        row_bytes, crow_bytes = rec.strides[0], crec.strides[0]
-        p_out_vr = plant.vr_array(_PLANT_OUT + (["q_meas[1]", "q_meas[2]"] if measured else []))
-        n_pout = len(p_out_vr)
-        p_tau_vr = plant.vr_array(_TAU)
-        c_in_names = _OFTC_IN if is_oftc else _FIDC_IN
-        c_in_vr = ctrl.vr_array(c_in_names)
+    def open(self, fmu_dir, params):
+        """Instantiate the arm, the controller and the trajectory; set up and parameterize them."""
+        for name in (ARM, CONTROLLER, TRAJECTORY):
+            self.slaves[name] = Slave(fmu_path(self.models[name], fmu_dir))
+        start, stop = float(self.t[0]), float(self.t[-1])
+        for s in self.slaves.values():
+            self.guarded(s, s.fmu.setupExperiment, startTime=start, stopTime=stop)
+        for name, (base, overrides) in params.items():
+            s = self.slaves[name]
+            values = dict(base)
+            values.update(s.expand(overrides or {}))
+            self.guarded(s, s.set, values)
+        for s in self.slaves.values():
+            self.guarded(s, s.fmu.enterInitializationMode)
 
-        c_out_vr = ctrl.vr_array(c_out_names)
-        n_cin = len(c_in_names)
-        in_off = (4 if measured else 2 if is_oftc else 0) * rec.strides[1]
+    def _vrs(self):
+        """The value-reference arrays of the five exchanges, by (component, direction)."""
+        p, s = self.plan, self.slaves
+        return {(ARM, "out"): s[ARM].vr_array(p.arm_out), (TRAJECTORY, "out"): s[TRAJECTORY].vr_array(p.traj_out),
+                (CONTROLLER, "in"): s[CONTROLLER].vr_array(p.ctrl_in),
+                (CONTROLLER, "out"): s[CONTROLLER].vr_array(p.ctrl_out), (ARM, "in"): s[ARM].vr_array(p.arm_in)}
 
-        def check(slave, fname, status, t_now):
-            if status > WARNING:
-                slave.status = status
-                raise CosimError(slave.model, fname, status, t_now, messages(), None)
+    def initialize(self):
+        """Initialization Mode: the arm's and trajectory's outputs at t_0 -> controller inputs;
+        the controller's outputs at t_0 -> the arm; then exit."""
+        p, (arm, ctrl, traj) = self.plan, (self.slaves[n] for n in (ARM, CONTROLLER, TRAJECTORY))
+        self.vr = self._vrs()
+        addr = lambda key: ctypes.addressof(self.vr[key])  # noqa: E731
+        rec0, crec0 = self.rec.ctypes.data, self.crec.ctypes.data
+        col = self.rec.strides[1]
+        self.check(traj, "fmi2GetReal", traj.get_real_raw(traj.component, addr((TRAJECTORY, "out")),
+                                                          len(p.traj_out), rec0 + p.traj_col * col))
+        self.check(arm, "fmi2GetReal", arm.get_real_raw(arm.component, addr((ARM, "out")), len(p.arm_out), rec0))
+        self.check(ctrl, "fmi2SetReal", ctrl.set_real_raw(ctrl.component, addr((CONTROLLER, "in")),
+                                                          len(p.ctrl_in), rec0 + p.in_col * col))
+        self.check(ctrl, "fmi2GetReal", ctrl.get_real_raw(ctrl.component, addr((CONTROLLER, "out")),
+                                                          len(p.ctrl_out), crec0))
+        self.check(arm, "fmi2SetReal", arm.set_real_raw(arm.component, addr((ARM, "in")), len(p.arm_in), crec0))
+        for s in (ctrl, arm, traj):
+            self.guarded(s, s.fmu.exitInitializationMode)
+        self.k = 0
 
-        check(plant, "fmi2GetReal", plant.get_real_raw(plant.component, ctypes.addressof(p_out_vr), n_pout, rec_base), start)
-        check(ctrl, "fmi2SetReal", ctrl.set_real_raw(ctrl.component, ctypes.addressof(c_in_vr), n_cin, rec_base + in_off), start)
-        check(ctrl, "fmi2GetReal", ctrl.get_real_raw(ctrl.component, ctypes.addressof(c_out_vr), n_cout, crec_base), start)
-        check(plant, "fmi2SetReal", plant.set_real_raw(plant.component, ctypes.addressof(p_tau_vr), 2, crec_base), start)
-        for s in (ctrl, plant):
-            guarded(s, s.fmu.exitInitializationMode)
+    def _addresses(self):
+        """Per step k, the addresses the raw calls read or write: the controller's inputs (rec
+        row k), its outputs (crec row k+1), the torque the arm takes, the arm's and the
+        trajectory's outputs (rec row k+1)."""
+        n, rec, crec, p = len(self.t) - 1, self.rec, self.crec, self.plan
 
-        # ---- the stepping loop ---------------------------------------------------------
-        c_comp, p_comp = ctrl.component, plant.component
+        def rows(array, first, column=0):
+            address, stride = array.ctypes.data + column * array.strides[1], array.strides[0]
+            return range(address + first * stride, address + (first + n) * stride, stride)
+
+        # Gauss-Seidel: the arm takes tau(t_k) just computed (crec[k+1]); Jacobi: the
+        # controller's previous output (crec[k])
+        tau_row = 1 if self.scheme == "gauss-seidel" else 0
+        return rows(rec, 0, p.in_col), rows(crec, 1), rows(crec, tau_row), rows(rec, 1), rows(rec, 1, p.traj_col)
+
+    def run(self, progress):
+        """The stepping loop over t_0..t_n-1 on the raw function pointers."""
+        n, p = len(self.t) - 1, self.plan
+        arm, ctrl, traj = (self.slaves[x] for x in (ARM, CONTROLLER, TRAJECTORY))
+        c_comp, a_comp, t_comp = ctrl.component, arm.component, traj.component
         c_set, c_get, c_step = ctrl.set_real_raw, ctrl.get_real_raw, ctrl.do_step_raw
-        p_set, p_get, p_step = plant.set_real_raw, plant.get_real_raw, plant.do_step_raw
-        c_in_p, c_out_p = ctypes.addressof(c_in_vr), ctypes.addressof(c_out_vr)
-        p_tau_p, p_out_p = ctypes.addressof(p_tau_vr), ctypes.addressof(p_out_vr)
-        times = t.tolist()
-        steps = np.diff(t).tolist()
-        in_addrs = range(rec_base + in_off, rec_base + in_off + n * row_bytes, row_bytes)
-        out_addrs = range(rec_base + row_bytes, rec_base + (n + 1) * row_bytes, row_bytes)
-        cout_addrs = range(crec_base + crow_bytes, crec_base + (n + 1) * crow_bytes, crow_bytes)
-        # Gauss-Seidel: the plant takes tau(t_k) just computed (crec[k+1]);
-        # Jacobi: the plant takes the controller's previous output (crec[k]).
-        shift = 0 if scheme == "gauss-seidel" else crow_bytes
-        tau_addrs = range(crec_base + crow_bytes - shift, crec_base + (n + 1) * crow_bytes - shift, crow_bytes)
-        # progress: False (silent), True (a line to stderr every 10 %), or a callable
-        # progress(steps_done, n) called about 100 times (not part of the FMI call sequence)
-        progress_cb = progress if callable(progress) else None
-        if progress_cb is not None:
-            report_every = max(n // 100, 1)
-        else:
-            report_every = max(n // 10, 1) if progress else n + 1
+        a_set, a_get, a_step = arm.set_real_raw, arm.get_real_raw, arm.do_step_raw
+        t_get, t_step = traj.get_real_raw, traj.do_step_raw
+        c_in, c_out = ctypes.addressof(self.vr[CONTROLLER, "in"]), ctypes.addressof(self.vr[CONTROLLER, "out"])
+        a_in, a_out = ctypes.addressof(self.vr[ARM, "in"]), ctypes.addressof(self.vr[ARM, "out"])
+        t_out = ctypes.addressof(self.vr[TRAJECTORY, "out"])
+        n_cin, n_cout, n_ain, n_aout, n_tout = (len(x) for x in (p.ctrl_in, p.ctrl_out, p.arm_in, p.arm_out, p.traj_out))
+        report_every, report = _reporter(progress, n, scenarios.label(self.controller))
         loop0 = time.perf_counter()
-        for k, now, h, ia, oa, ca, ta in zip(range(n), times, steps, in_addrs, out_addrs, cout_addrs, tau_addrs):
-            st = c_set(c_comp, c_in_p, n_cin, ia)
+        for k, now, h, ia, ca, ta, oa, ra in zip(range(n), self.t.tolist(), np.diff(self.t).tolist(),
+                                                  *self._addresses()):
+            self.now = now
+            st = c_set(c_comp, c_in, n_cin, ia)
             if st > 1:
-                check(ctrl, "fmi2SetReal", st, now)
+                self.check(ctrl, "fmi2SetReal", st)
             st = c_step(c_comp, now, h, 1)
             if st > 1:
-                check(ctrl, "fmi2DoStep", st, now)
-            st = c_get(c_comp, c_out_p, n_cout, ca)
+                self.check(ctrl, "fmi2DoStep", st)
+            st = c_get(c_comp, c_out, n_cout, ca)
             if st > 1:
-                check(ctrl, "fmi2GetReal", st, now)
-            st = p_set(p_comp, p_tau_p, 2, ta)
+                self.check(ctrl, "fmi2GetReal", st)
+            st = a_set(a_comp, a_in, n_ain, ta)
             if st > 1:
-                check(plant, "fmi2SetReal", st, now)
-            st = p_step(p_comp, now, h, 1)
+                self.check(arm, "fmi2SetReal", st)
+            st = a_step(a_comp, now, h, 1)
             if st > 1:
-                check(plant, "fmi2DoStep", st, now)
-            st = p_get(p_comp, p_out_p, n_pout, oa)
+                self.check(arm, "fmi2DoStep", st)
+            st = a_get(a_comp, a_out, n_aout, oa)
             if st > 1:
-                check(plant, "fmi2GetReal", st, now)
+                self.check(arm, "fmi2GetReal", st)
+            st = t_step(t_comp, now, h, 1)
+            if st > 1:
+                self.check(traj, "fmi2DoStep", st)
+            st = t_get(t_comp, t_out, n_tout, ra)
+            if st > 1:
+                self.check(traj, "fmi2GetReal", st)
+            self.k = k + 1
             if k % report_every == report_every - 1:
-                if progress_cb is not None:
-                    progress_cb(k + 1, n)
-                    continue
-                print(f"  {label}: t = {now + h:6.3f} s ({100 * (k + 1) / n:3.0f} %)",
-                      file=sys.stderr, flush=True)
-        loop_time = time.perf_counter() - loop0
-        k = n
-        now = stop
-    except CosimError as err:
-        err.result = partial_result(k)  # samples t_0..t_k are complete
-        err.messages = messages()
-        for s in (ctrl, plant):
-            if s is not None:
-                s.close()
-        raise
-    except BaseException:
-        for s in (ctrl, plant):
-            if s is not None:
-                s.close()
-        raise
+                report(k + 1, n, now + h)
+        self.loop_time = time.perf_counter() - loop0
+        self.now = float(self.t[-1])
 
-    msgs = messages()
-    for s in (ctrl, plant):
-        s.close()
-    res = _make_result(controller, scheme, step, stop, t, rec, crec, is_oftc,
-                       time.perf_counter() - wall0, loop_time, msgs, rc)
-    if scheme == "jacobi":
-        # the torque applied over [t_k, t_k+1] was the controller's previous output
-        res.tau = crec[:n, 0:2].copy()
-    return res
+    def result(self, messages=()) -> Result:
+        """The Result of the samples t_0..t_k reached (all of them after a complete run)."""
+        m, p, rec, crec = max(self.k, 0), self.plan, self.rec, self.crec
+        pair = lambda component, name: rec[: m + 1, [p.column(component, f"{name}[{i}]") for i in (1, 2)]]  # noqa: E731
+        cpair = lambda name: crec[: m + 1, [p.ctrl_out.index(f"{name}[{i}]") for i in (1, 2)]]  # noqa: E731
+        estimated = all(x in p.ctrl_out for x in _ESTIMATES)
+        tau_out = cpair("tau")
+        # the torque applied over [t_k, t_k+1]: tau(t_k) (Gauss-Seidel) or the output before it (Jacobi)
+        tau = tau_out[1:] if self.scheme == "gauss-seidel" else tau_out[:-1]
+        complete = m == len(self.t) - 1
+        return Result(
+            controller=self.controller, label=scenarios.label(self.controller), scheme=self.scheme,
+            step=self.step, stop=float(self.t[-1]), t=self.t[: m + 1].copy(),
+            q=pair(ARM, "q"), qd=pair(ARM, "qd"), q_ref=pair(TRAJECTORY, "q_ref"),
+            qd_ref=pair(TRAJECTORY, "qd_ref"), qdd_ref=pair(TRAJECTORY, "qdd_ref"), tau=tau,
+            q_hat=cpair("q_hat") if estimated else None, qd_hat=cpair("qd_hat") if estimated else None,
+            wall_time=time.perf_counter() - self.wall0, loop_time=self.loop_time if complete else 0.0,
+            messages=list(messages), tau_out=tau_out)
 
 
-def _make_result(controller, scheme, step, stop, t, rec, crec, is_oftc, wall, loop, msgs, rc=4):
-    m = len(t) - 1
-    return Result(
-        controller=controller,
-        label=scenarios.label(controller),
-        scheme=scheme,
-        step=step,
-        stop=stop,
-        t=t.copy(),
-        q=rec[:, 2:4].copy(),
-        qd=rec[:, 0:2].copy(),
-        q_ref=rec[:, rc:rc + 2].copy(),
-        qd_ref=rec[:, rc + 2:rc + 4].copy(),
-        qdd_ref=rec[:, rc + 4:rc + 6].copy(),
-        tau=crec[1 : m + 1, 0:2].copy(),
-        q_hat=crec[:, 2:4].copy() if is_oftc else None,
-        qd_hat=crec[:, 4:6].copy() if is_oftc else None,
-        wall_time=wall,
-        loop_time=loop,
-        messages=list(msgs),
-        tau_out=crec[:, 0:2].copy(),
-    )
+def _reporter(progress, n, label):
+    """(every how many steps, the call): False is silent, True a line to stderr every 10 %, a
+    callable gets ``progress(steps_done, n)`` about 100 times (not part of the FMI call sequence)."""
+    if callable(progress):
+        return max(n // 100, 1), lambda k, n, now: progress(k, n)
+    if not progress:
+        return n + 1, None
 
+    def line(k, n, now):
+        print(f"  {label}: t = {now:6.3f} s ({100 * k / n:3.0f} %)", file=sys.stderr, flush=True)
 
+    return max(n // 10, 1), line
 
 
 def run_alone(model: str, times, fmu_dir=None, params: dict | None = None, inputs: dict | None = None,

@@ -2,7 +2,8 @@
 
 The package is installed editable (``tools/python-env`` runs ``pip install -e tools``), so the
 repository root is two levels above this file. ``FMU_DIR`` in the environment overrides the
-default FMU folder (``<repo>/target/fmu``, written by ``tools/package``).
+default FMU folder (``<repo>/target/fmu``, written by ``tools/package``), ``SSP_DIR`` the SSP folder
+(``<repo>/target/ssp``).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 TOOLS = REPO_ROOT / "tools"
 FMU_SOURCES = REPO_ROOT / "fmu"  # fmu/<crate>/presets/*.ssv
 DEFAULT_FMU_DIR = Path(os.environ.get("FMU_DIR", REPO_ROOT / "target" / "fmu")).resolve()
+DEFAULT_SSP_DIR = Path(os.environ.get("SSP_DIR", REPO_ROOT / "target" / "ssp")).resolve()
 DEFAULT_OUT = REPO_ROOT / "out"
 
 PLANT = "TwoLinkArm"
@@ -25,6 +27,11 @@ def fmu_path(model: str, fmu_dir=None) -> Path:
     return Path(fmu_dir if fmu_dir is not None else DEFAULT_FMU_DIR) / f"{model}.fmu"
 
 
-# On a dask worker of a study (armfmu.study.ShipFiles): where the shipped FMUs ("fmu_dir") and the
-# native runner ("cosim") were written; empty elsewhere.
+# On a dask worker of a study (armfmu.study.ShipFiles): where the shipped FMUs ("fmu_dir"), SSPs
+# ("ssp_dir") and the native runner ("cosim") were written; empty elsewhere.
 SHIPPED: dict = {}
+
+
+def ssp_dir(folder=None) -> Path:
+    """The folder of the closed-loop SSPs: ``folder``, else the shipped one, else ``DEFAULT_SSP_DIR``."""
+    return Path(folder if folder is not None else SHIPPED.get("ssp_dir", DEFAULT_SSP_DIR))

@@ -31,7 +31,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from . import scenarios
-from .master import SCHEMES, run_alone, run_closed_loop
+from .master import SCHEMES, run_closed_loop
 from .paths import REPO_ROOT, SHIPPED
 from .study import _fmt
 from .sweep import hf_torque, steady
@@ -113,32 +113,15 @@ def run_fmpy(preset, scheme, step, plant, stop=STOP, fmu_dir=None):
     """The same cell in fmpy (``armfmu.master.run_closed_loop``, controller on ``q_meas``)."""
     sets = settings(preset, scheme, plant)
     pick = lambda prefix: {k.split(".", 1)[1]: v for k, v in sets.items() if k.startswith(prefix)}  # noqa: E731
-    reference = point_to_point(step, stop, fmu_dir) if plant == HOLD else None
     try:
         r = run_closed_loop(preset, step=step, stop=stop, controller_params=pick("controller.") or None,
-                            plant_params=pick("arm.") or None, scheme=scheme, fmu_dir=fmu_dir, reference=reference,
-                            measured=scenarios.preset(preset).model == "OftcController")
+                            plant_params=pick("arm.") or None, trajectory_params=pick("trajectory.") or None,
+                            scheme=scheme, fmu_dir=fmu_dir, measured=scenarios.preset(preset).model == "OftcController")
     except Exception as exc:  # a diverged co-simulation is a result of the matrix
         return None, str(exc).strip().splitlines()[-1][:240]
     tau = np.vstack([r.tau, r.tau[-1:]])
     return {"t": r.t, "arm.q[1]": r.q[:, 0], "arm.q[2]": r.q[:, 1], "trajectory.q_ref[1]": r.q_ref[:, 0],
             "trajectory.q_ref[2]": r.q_ref[:, 1], "controller.tau[1]": tau[:, 0], "controller.tau[2]": tau[:, 1]}, None
-
-
-def point_to_point(step, stop=STOP, fmu_dir=None):
-    """The TrajectoryGenerator's point-to-point reference on the grid of ``step``, as a callable
-    for ``run_closed_loop(reference=...)``."""
-    n = int(round(stop / step))
-    grid = step * np.arange(n + 1)
-    names = ["q_ref[1]", "q_ref[2]", "qd_ref[1]", "qd_ref[2]", "qdd_ref[1]", "qdd_ref[2]"]
-    rec = run_alone("TrajectoryGenerator", grid, fmu_dir=fmu_dir, params=scenarios.reference(HOLD), observe=names)
-    table = [np.stack([rec[names[2 * i]], rec[names[2 * i + 1]]], axis=1) for i in range(3)]
-
-    def ref(t):
-        k = np.rint(np.asarray(t) / step).astype(int)
-        return table[0][k], table[1][k], table[2][k]
-
-    return ref
 
 
 def indicators(data, step):

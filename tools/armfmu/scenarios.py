@@ -8,16 +8,24 @@ model is given by the folder (``fmu/oftc_controller`` -> ``OftcController``). Pa
 the order of the file (the plant checks p1 p2 > p3^2 + p4^2 at every set, so the inertia
 scenarios set p3, p4 first). The same files are read by the native runner
 (``target/release/cosim``).
+
+Also here: the paper's reference itself (``sine_reference``, ``paper_reference``), for the places
+where Python needs it without the TrajectoryGenerator FMU, and the start values the FMUs declare
+(``declared_start_values``, from the generated ``modelDescription/<model>.xml``).
 """
 
 from __future__ import annotations
 
 import functools
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .paths import FMU_SOURCES, PLANT
+import numpy as np
+
+from . import libm
+from .paths import FMU_SOURCES, PLANT, REPO_ROOT
 
 NS = {"ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
 # folder under fmu/ -> model identifier
@@ -45,8 +53,9 @@ class ParameterSet:
         return self.description.split(":", 1)[0].strip()
 
 
-def read_ssv(path: Path, model: str) -> ParameterSet:
-    root = ET.parse(path).getroot()
+def read_ssv(path: Path, model: str, source=None) -> ParameterSet:
+    """The set in the file ``path`` (or in the open file ``source``, named ``path`` in messages)."""
+    root = ET.parse(path if source is None else source).getroot()
     if root.tag != f"{{{NS['ssv']}}}ParameterSet":
         raise ValueError(f"{path}: not an ssv:ParameterSet")
     params, types = {}, {}
@@ -129,3 +138,41 @@ def reference(name: str) -> dict:
     if name not in refs:
         raise ValueError(f"reference must be one of {sorted(refs)}, not {name!r}")
     return dict(refs[name].parameters)
+
+
+TWO_PI = 2.0 * math.pi
+
+
+def sine_reference(t, sin_cos=libm.sin_cos):
+    """The TrajectoryGenerator's default reference (set ``sine``: the paper's q_d = sin 2 pi t, the
+    same for both joints) at the times ``t``: (q_d, qd_d, qdd_d) of one joint, with the FMU's
+    operations in the FMU's order. ``sin_cos`` is libm's by default (the FMU's bits, elementwise on
+    arrays); a scalar pair such as math's suits an ODE right-hand side that needs speed, not bits."""
+    s, c = sin_cos(TWO_PI * t)
+    return s, TWO_PI * c, -TWO_PI**2 * s
+
+
+def paper_reference(t):
+    """``sine_reference`` for both joints on the times ``t``: (q_ref, qd_ref, qdd_ref), arrays of
+    shape (len(t), 2) with the bits of the TrajectoryGenerator's outputs."""
+    return tuple(np.stack([x, x], axis=-1) for x in sine_reference(np.asarray(t, dtype=float)))
+
+
+_START_TYPES = {"Real": float, "Integer": int, "Boolean": lambda s: s == "true"}
+
+
+@functools.lru_cache(maxsize=None)
+def _declared(model: str) -> tuple:
+    root = ET.parse(REPO_ROOT / "modelDescription" / f"{model}.xml").getroot()
+    out = []
+    for v in root.iter("ScalarVariable"):
+        (kind,) = [c for c in v if c.tag in _START_TYPES]
+        if kind.get("start") is not None:
+            out.append((v.get("name"), _START_TYPES[kind.tag](kind.get("start"))))
+    return tuple(out)
+
+
+def declared_start_values(model: str) -> dict:
+    """name -> start value of every variable ``model`` declares with one (its modelDescription.xml,
+    generated from the model's declaration and committed under modelDescription/)."""
+    return dict(_declared(model))
