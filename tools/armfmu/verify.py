@@ -2,9 +2,12 @@
 
 Shares no code with the FMUs (nor with armfmu.master): the arm eq. (24), the high-gain
 observer eq. (22), OFTC eq. (23) and FIDC eq. (25) of the paper ("Trajectory Tracking Control
-of Robot Based On High-Gain Observer"; the equations and parameters as used here are listed in
+of Robot Based On High-Gain Observer"; the equations as used here are listed in
 src/models/*.html, shipped as each FMU's documentation/index.html, and docs/results.md) are
-re-typed here and integrated with scipy, in two forms:
+re-typed here and integrated with scipy. Only the numbers come from where the FMUs get theirs
+(armfmu.scenarios): the arm's true parameters and initial state are TwoLinkArm's declared start
+values, each controller's gains and nominal model its preset over its model's start values, and
+the reference is ``scenarios.sine_reference``. Two forms:
 
 * ``continuous(...)``: the continuous-time loop (controller and observer evaluated at every
   instant), one ``scipy.integrate.solve_ivp`` (LSODA) call over the whole horizon.
@@ -31,24 +34,43 @@ import time
 import numpy as np
 from scipy.integrate import odeint, solve_ivp
 
-# --- the paper's numbers (its section 4; README "Interface") -------------------------------------------
-P_TRUE = (0.0289, 0.0029, -0.0035, 0.0079)
-FV_TRUE = (0.5279, 0.001)
-FC_TRUE = (0.6996, 0.002)
-P_NOM = (0.0268, 0.01528, -0.00025, 0.0041)
-FV_NOM = (0.6144, 0.0120)
-FC_NOM = (0.8575, 0.0447)
-DIST_AMP = (0.2, 0.1)
-DIST_FREQ = 10.0
-Q0 = (0.2, 0.2)
-W = 2.0 * math.pi
+from . import scenarios
+from .paths import PLANT
 
-CONFIGS = {
-    # name: (law, gains Kp, Kd, alpha1, observer (h1, h2, eps), observer_friction)
-    "oftc": dict(law="oftc", kp=100.0, kd=50.0, alpha1=0.8, h1=1.0, h2=1.0, eps=0.01, obs_friction=False),
-    "oftc_friction": dict(law="oftc", kp=100.0, kd=50.0, alpha1=0.8, h1=1.0, h2=1.0, eps=0.01, obs_friction=True),
-    "fidc": dict(law="fidc", kp=1000.0, kd=500.0, alpha1=0.7),
-}
+
+def _vector(values: dict, name: str, n: int) -> tuple:
+    """(values["name[1]"], ..., values["name[n]"])."""
+    return tuple(values[f"{name}[{i}]"] for i in range(1, n + 1))
+
+
+# --- the arm: TwoLinkArm's declared start values (the paper's section 4) --------------------------
+_ARM = scenarios.declared_start_values(PLANT)
+P_TRUE, FV_TRUE, FC_TRUE = _vector(_ARM, "p", 4), _vector(_ARM, "fv", 2), _vector(_ARM, "fc", 2)
+DIST_AMP, DIST_FREQ = _vector(_ARM, "dist_amp", 2), _ARM["dist_freq"]
+Q0, QD0 = _vector(_ARM, "q0", 2), _vector(_ARM, "qd0", 2)
+
+
+def _config(preset: str) -> dict:
+    """What the re-typed law needs of a controller preset: the law, per-joint gains Kp, Kd, alpha1,
+    the nominal model (p_nom, fv_nom, fc_nom), and for OFTC the observer (h1, h2, eps, observer_friction)."""
+    pre = scenarios.preset(preset)
+    v = dict(scenarios.declared_start_values(pre.model), **pre.parameters)
+    cfg = dict(law="oftc" if pre.model == "OftcController" else "fidc", kp=_vector(v, "Kp", 2),
+               kd=_vector(v, "Kd", 2), alpha1=v["alpha1"], p_nom=_vector(v, "p_nom", 4),
+               fv_nom=_vector(v, "fv_nom", 2), fc_nom=_vector(v, "fc_nom", 2))
+    if cfg["law"] == "oftc":
+        if v["law"] != 0 or v["friction_compensation"]:
+            raise ValueError(f"{preset}: not the paper's law (law 0, no friction compensation)")
+        cfg.update(h1=v["h1"], h2=v["h2"], eps=v["epsilon"], obs_friction=v["observer_friction"])
+    return cfg
+
+
+# the paper's three controllers, by preset name
+CONFIGS = {name: _config(name) for name in ("oftc", "oftc_friction", "fidc")}
+
+
+def _math_sin_cos(x):
+    return math.sin(x), math.cos(x)
 
 
 def _sig(x, a):
@@ -79,8 +101,8 @@ def _solve(m11, m12, m22, r1, r2):
 
 
 def _ref(t):
-    s, c = math.sin(W * t), math.cos(W * t)
-    return s, W * c, -W * W * s
+    """The reference at a scalar t (math's sin and cos: the right-hand side needs speed, not bits)."""
+    return scenarios.sine_reference(t, sin_cos=_math_sin_cos)
 
 
 def torque(cfg, t, q1, q2, v1, v2):
@@ -88,22 +110,24 @@ def torque(cfg, t, q1, q2, v1, v2):
     r, rd, rdd = _ref(t)
     a1 = cfg["alpha1"]
     a2 = 2.0 * a1 / (a1 + 1.0)
-    m11, m12, m22, b = _inertia(P_NOM, q2)
+    kp, kd = cfg["kp"], cfg["kd"]
+    m11, m12, m22, b = _inertia(cfg["p_nom"], q2)
     e1, e2 = q1 - r, q2 - r
     ed1, ed2 = v1 - rd, v2 - rd
     if cfg["law"] == "oftc":
         # -Kp sig(e) - Kd sig(ê2) + M0 q̈d + C0(q, q̇d) q̇d
         c1, c2 = -b * rd * (2.0 * rd + rd), b * rd * rd
-        t1 = -cfg["kp"] * _sig(e1, a1) - cfg["kd"] * _sig(ed1, a2) + m11 * rdd + m12 * rdd + c1
-        t2 = -cfg["kp"] * _sig(e2, a1) - cfg["kd"] * _sig(ed2, a2) + m12 * rdd + m22 * rdd + c2
+        t1 = -kp[0] * _sig(e1, a1) - kd[0] * _sig(ed1, a2) + m11 * rdd + m12 * rdd + c1
+        t2 = -kp[1] * _sig(e2, a1) - kd[1] * _sig(ed2, a2) + m12 * rdd + m22 * rdd + c2
         return t1, t2
     # FIDC: M0 [q̈d - Kp sig(e) - Kd sig(ė)] + C0(q, q̇) q̇ + F0(q̇)  (F0 with the exact sgn:
     # evaluated at sample instants only in the sampled loop)
-    u1 = rdd - cfg["kp"] * _sig(e1, a1) - cfg["kd"] * _sig(ed1, a2)
-    u2 = rdd - cfg["kp"] * _sig(e2, a1) - cfg["kd"] * _sig(ed2, a2)
+    u1 = rdd - kp[0] * _sig(e1, a1) - kd[0] * _sig(ed1, a2)
+    u2 = rdd - kp[1] * _sig(e2, a1) - kd[1] * _sig(ed2, a2)
     c1, c2 = -b * v2 * (2.0 * v1 + v2), b * v1 * v1
-    f1 = FV_NOM[0] * v1 + FC_NOM[0] * cfg["_sgn_ctl"](v1)
-    f2 = FV_NOM[1] * v2 + FC_NOM[1] * cfg["_sgn_ctl"](v2)
+    fv, fc = cfg["fv_nom"], cfg["fc_nom"]
+    f1 = fv[0] * v1 + fc[0] * cfg["_sgn_ctl"](v1)
+    f2 = fv[1] * v2 + fc[1] * cfg["_sgn_ctl"](v2)
     return m11 * u1 + m12 * u2 + c1 + f1, m12 * u1 + m22 * u2 + c2 + f2
 
 
@@ -119,15 +143,21 @@ def plant_acc(t, q2, v1, v2, tau1, tau2, sgn):
 def observer_rhs(cfg, qm1, qm2, tau1, tau2, h1v, h2v, hd1, hd2, sgn):
     """eq. (22) with measured q = qm, estimates p̂1 = h, p̂2 = hd."""
     k1, k2 = cfg["h1"] / cfg["eps"], cfg["h2"] / cfg["eps"] ** 2
-    m11, m12, m22, b = _inertia(P_NOM, qm2)
+    m11, m12, m22, b = _inertia(cfg["p_nom"], qm2)
     r1 = tau1 + b * hd2 * (2.0 * hd1 + hd2)
     r2 = tau2 - b * hd1 * hd1
     if cfg["obs_friction"]:
-        r1 -= FV_NOM[0] * hd1 + FC_NOM[0] * sgn(hd1)
-        r2 -= FV_NOM[1] * hd2 + FC_NOM[1] * sgn(hd2)
+        fv, fc = cfg["fv_nom"], cfg["fc_nom"]
+        r1 -= fv[0] * hd1 + fc[0] * sgn(hd1)
+        r2 -= fv[1] * hd2 + fc[1] * sgn(hd2)
     a1, a2 = _solve(m11, m12, m22, r1, r2)
     e1, e2 = qm1 - h1v, qm2 - h2v
     return hd1 + k1 * e1, hd2 + k1 * e2, a1 + k2 * e1, a2 + k2 * e2
+
+
+def _initial_state():
+    """[q, qd, q_hat, qd_hat] at t = 0: the arm's declared initial state, the observer at (q0, 0)."""
+    return [Q0[0], Q0[1], QD0[0], QD0[1], Q0[0], Q0[1], 0.0, 0.0]
 
 
 def _cfg(controller, delta):
@@ -145,8 +175,7 @@ class Run:
         self.t, self.q, self.qd, self.tau = t, q, qd, tau
         self.q_hat, self.qd_hat = q_hat, qd_hat
         self.wall_time = wall
-        s = np.sin(W * t)
-        self.q_ref = np.stack([s, s], axis=1)
+        self.q_ref = scenarios.paper_reference(t)[0]
 
     @property
     def e(self):
@@ -174,7 +203,7 @@ def continuous(controller, stop=2.0, step=5e-5, delta=1e-4, rtol=1e-9, atol=1e-1
     n = int(round(stop / step))
     t = step * np.arange(n + 1)
     t[-1] = stop
-    y0 = [Q0[0], Q0[1], 0.0, 0.0, Q0[0], Q0[1], 0.0, 0.0]
+    y0 = _initial_state()
     w0 = time.perf_counter()
     sol = solve_ivp(f, (0.0, stop), y0, method=method, t_eval=t, rtol=rtol, atol=atol)
     if not sol.success:
@@ -205,7 +234,7 @@ def sampled(controller, stop=2.0, step=5e-5, delta=1e-4, rtol=1e-9, atol=1e-11):
     t[-1] = stop
     y = np.empty((n + 1, 8))
     tau = np.empty((n, 2))
-    y[0] = [Q0[0], Q0[1], 0.0, 0.0, Q0[0], Q0[1], 0.0, 0.0]
+    y[0] = _initial_state()
     w0 = time.perf_counter()
     yk = y[0].tolist()
     for k in range(n):
