@@ -286,7 +286,8 @@ def ratios(rows, ref="fidc"):
     return {k: [a / b for a, b in zip(r["rms_e_2_10"], base)] for k, r in by.items()}
 
 
-def main(argv=None):
+def parse_args(argv=None):
+    """The job's options; without the native runner the cluster runs fall back to fmpy."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(DEFAULT_OUT), help="output directory (default: <repo>/out)")
     ap.add_argument("--step", type=float, default=5e-5, help="communication step [s] (default 5e-5)")
@@ -309,105 +310,117 @@ def main(argv=None):
     if args.workers > 0 and args.backend == "native" and not study.NATIVE.is_file():
         print(f"{study.NATIVE} not built (cargo build --release -p robot_arm_host --bin cosim): fmpy backend", file=sys.stderr)
         args.backend = "fmpy"
+    args.sweep = not (args.no_sweep or args.paper_only)
+    args.verify = not (args.no_verify or args.paper_only) and args.step == 5e-5
+    args.matrix = not (args.no_matrix or args.paper_only)
+    return args
 
-    wall0 = time.perf_counter()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    for model in MODELS:
-        if not fmu_path(model, args.fmu_dir).is_file():
-            sys.exit(f"missing {fmu_path(model, args.fmu_dir)}: build the FMUs with tools/package")
 
-    n = int(round(args.stop / args.step))
-    print(f"Closed loop, Gauss-Seidel (controller first), step {args.step * 1e6:g} us, "
-          f"{args.stop:g} s ({n} steps per run)", file=sys.stderr)
-    results = {}
+def job_configs(args):
+    """The runs of the job: the main table's, the ablation's and the robustness table's (per scenario)."""
     runs = PAPER_RUNS if args.paper_only else RUNS
-    main_cfg = [(c, scenarios.label(c), c, None) for c in runs]
-    ablation_cfg = [(k, lab, c, p) for k, (lab, c, p, _) in ABLATION.items()]
-    robust_cfg = {scen: [(c, scenarios.label(c), c, None, scenarios.plant_scenario(scen)) for c in ROBUSTNESS_RUNS]
-                  for scen in ROBUSTNESS_SCENARIOS}
-    do_sweep = not (args.no_sweep or args.paper_only)
-    do_verify = not (args.no_verify or args.paper_only) and args.step == 5e-5
-    cluster = outcomes = vfutures = mfutures = None
-    if args.workers > 0:
-        # every run of the job at once on a dask LocalCluster (armfmu.study); rows and tables
-        # are assembled below in the order of the serial job
-        configs = main_cfg + ([] if args.paper_only else ablation_cfg + [c for v in robust_cfg.values() for c in v])
-        tasks = [_task(c, args, p, *pl) for _, _, c, p, *pl in configs]
-        if do_sweep:
-            tasks += [_task(c, args, step=h, scheme=sch) for c in SWEEP_RUNS for h in sweep.STEPS
-                      for sch in SCHEMES]
-        keep = [_task(c, args)["id"] for c in FIGURE_RUNS if c in runs]
-        t0 = time.perf_counter()
-        cluster = study.Cluster(args.workers, args.scheduler, args.backend, args.fmu_dir)
-        if do_verify:
-            from . import verify
+    return SimpleNamespace(
+        runs=runs,
+        main=[(c, scenarios.label(c), c, None) for c in runs],
+        ablation=[(k, lab, c, p) for k, (lab, c, p, _) in ABLATION.items()],
+        robust={scen: [(c, scenarios.label(c), c, None, scenarios.plant_scenario(scen)) for c in ROBUSTNESS_RUNS]
+                for scen in ROBUSTNESS_SCENARIOS})
 
-            # the independent integrations are the longest tasks: submitted first, high priority
-            vfutures = [cluster.client.submit(verify.verify_one, c, kind, stop, step=args.step, pure=False,
-                                              priority=10**6, retries=2)
-                        for c, kind, stop in verify.units(min(2.0, args.stop), args.stop)]
-        do_matrix = not (args.no_matrix or args.paper_only)
-        # the robustness matrix fills the workers' idle time (after the runs, beside the integrations)
-        mfutures = robustness_matrix.submit(cluster.client, stop=args.stop, priority=-1) if do_matrix else None
-        tasks = study.unique(tasks)
-        print(f"{len(tasks)} runs{' + 6 verification integrations' if vfutures else ''} on "
-              f"{args.workers} dask workers ({args.backend} backend)", file=sys.stderr, flush=True)
-        bar = study.Bar(len(tasks), desc="runs")
-        try:
-            outcomes = study.execute(cluster.client, tasks, args.backend, keep=keep, bar=bar)
-        finally:
-            bar.close()
-        print(f"runs done in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
-        rows = rows_from_outcomes(main_cfg, args, results, outcomes, "run")
-    else:
-        rows = run_rows(main_cfg, args, results, "run")
+
+def start_cluster(args, cfg):
+    """Every run of the job at once on a dask cluster (armfmu.study), with the verification's
+    integrations first and the robustness matrix in the workers' idle time. Returns the job
+    state: the cluster, the runs' outcomes by task id, the futures of the other two."""
+    configs = cfg.main + ([] if args.paper_only else cfg.ablation + [c for v in cfg.robust.values() for c in v])
+    tasks = [_task(c, args, p, *pl) for _, _, c, p, *pl in configs]
+    if args.sweep:
+        tasks += [_task(c, args, step=h, scheme=sch) for c in SWEEP_RUNS for h in sweep.STEPS for sch in SCHEMES]
+    keep = [_task(c, args)["id"] for c in FIGURE_RUNS if c in cfg.runs]
+    t0 = time.perf_counter()
+    cluster = study.Cluster(args.workers, args.scheduler, args.backend, args.fmu_dir)
+    vfutures = mfutures = None
+    if args.verify:
+        from . import verify
+
+        # the independent integrations are the longest tasks: submitted first, high priority
+        vfutures = [cluster.client.submit(verify.verify_one, c, kind, stop, step=args.step, pure=False,
+                                          priority=10**6, retries=2)
+                    for c, kind, stop in verify.units(min(2.0, args.stop), args.stop)]
+    if args.matrix:
+        mfutures = robustness_matrix.submit(cluster.client, stop=args.stop, priority=-1)
+    tasks = study.unique(tasks)
+    print(f"{len(tasks)} runs{' + 6 verification integrations' if vfutures else ''} on "
+          f"{args.workers} dask workers ({args.backend} backend)", file=sys.stderr, flush=True)
+    bar = study.Bar(len(tasks), desc="runs")
+    try:
+        outcomes = study.execute(cluster.client, tasks, args.backend, keep=keep, bar=bar)
+    finally:
+        bar.close()
+    print(f"runs done in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+    return SimpleNamespace(cluster=cluster, outcomes=outcomes, vfutures=vfutures, mfutures=mfutures)
+
+
+def table_rows(configs, args, results, job, tag):
+    """The rows of ``configs``: from the cluster's outcomes, or run here one after the other."""
+    if job.outcomes is not None:
+        return rows_from_outcomes(configs, args, results, job.outcomes, tag)
+    return run_rows(configs, args, results, tag)
+
+
+def main_table(args, cfg, job, results):
+    """The paper's (and beyond-paper) runs: prints their table and the ratios to FIDC."""
+    rows = table_rows(cfg.main, args, results, job, "run")
     print(table(rows, args.stop))
     rat = ratios(rows)
     if rat:
         print("RMS e 2-%g s relative to FIDC (joint 1 / joint 2): " % args.stop
               + ", ".join(f"{scenarios.label(k)} {v[0]:.2f}/{v[1]:.2f}" for k, v in rat.items() if k != "fidc"))
+    return rows, rat
 
-    ablation_rows, robustness = [], {}
-    if not args.paper_only:
-        if outcomes is not None:
-            ablation_rows = rows_from_outcomes(ablation_cfg, args, {}, outcomes, "ablation")
-        else:
-            ablation_rows = run_rows(ablation_cfg, args, {}, "ablation")
-        for r in ablation_rows:
-            r["why"] = ABLATION[r["controller"]][3]
-        print()
-        print("Ablation and sensitivity of the beyond-paper configuration (what did not work):")
-        print(table(ablation_rows, args.stop))
-        for i, scen in enumerate(ROBUSTNESS_SCENARIOS, start=1):
-            tag = f"robustness {i}/{len(ROBUSTNESS_SCENARIOS)}"
-            if outcomes is not None:
-                robustness[scen] = rows_from_outcomes(robust_cfg[scen], args, {}, outcomes, tag)
-            else:
-                robustness[scen] = run_rows(robust_cfg[scen], args, {}, tag)
-        print()
-        print("Robustness: the same controllers (same parameters) on a changed plant")
-        print(robustness_table([r for r in rows if r["controller"] in ROBUSTNESS_RUNS], robustness))
 
+def ablation_and_robustness(args, cfg, job, rows):
+    """The ablation table and the robustness table (the same controllers on changed plants)."""
+    ablation_rows = table_rows(cfg.ablation, args, {}, job, "ablation")
+    for r in ablation_rows:
+        r["why"] = ABLATION[r["controller"]][3]
+    print()
+    print("Ablation and sensitivity of the beyond-paper configuration (what did not work):")
+    print(table(ablation_rows, args.stop))
+    robustness = {}
+    for i, scen in enumerate(ROBUSTNESS_SCENARIOS, start=1):
+        robustness[scen] = table_rows(cfg.robust[scen], args, {}, job, f"robustness {i}/{len(ROBUSTNESS_SCENARIOS)}")
+    print()
+    print("Robustness: the same controllers (same parameters) on a changed plant")
+    print(robustness_table([r for r in rows if r["controller"] in ROBUSTNESS_RUNS], robustness))
+    return ablation_rows, robustness
+
+
+def scenario_description(args):
+    """metrics.json's "scenario": what every run of the tables is."""
+    return {
+        "master": "Gauss-Seidel, controller first, zero-order hold (exact sampled-data loop)",
+        "step_s": args.step, "stop_s": args.stop, "steps": int(round(args.stop / args.step)),
+        "reference": "q_d = sin(2 pi t) for both joints",
+        "windows": {"rms_e_0_10": [0, args.stop], "rms_e_2_10": [2, args.stop],
+                    "max_abs_e_2_10": [2, args.stop], "rms_obs_qd_err": [0.5, args.stop],
+                    "peak_obs_qd_err_0_01": [0, 0.1], "hf_tau": [2, args.stop]},
+        "units": {"rms_e_0_10": "rad", "rms_e_2_10": "rad", "max_abs_e_2_10": "rad",
+                  "peak_abs_tau": "N.m", "rms_tau": "N.m", "rms_obs_qd_err": "rad/s",
+                  "peak_obs_qd_err_0_01": "rad/s", "hf_tau": "N.m", "wall_time_s": "s"},
+        "hf_tau": "RMS of tau minus its 10 ms moving average (torque chatter / limit cycle)",
+        "per_joint": "lists are [joint 1, joint 2]",
+    }
+
+
+def write_metrics(out, args, rows, rat, ablation_rows, robustness):
+    """<out>/metrics.json and <out>/metrics.csv (one flat row per run of every table)."""
+    public = lambda rr: [{k: v for k, v in r.items() if k != "error_short"} for r in rr]  # noqa: E731
     (out / "metrics.json").write_text(json.dumps({
-        "scenario": {
-            "master": "Gauss-Seidel, controller first, zero-order hold (exact sampled-data loop)",
-            "step_s": args.step, "stop_s": args.stop, "steps": n,
-            "reference": "q_d = sin(2 pi t) for both joints",
-            "windows": {"rms_e_0_10": [0, args.stop], "rms_e_2_10": [2, args.stop],
-                        "max_abs_e_2_10": [2, args.stop], "rms_obs_qd_err": [0.5, args.stop],
-                        "peak_obs_qd_err_0_01": [0, 0.1], "hf_tau": [2, args.stop]},
-            "units": {"rms_e_0_10": "rad", "rms_e_2_10": "rad", "max_abs_e_2_10": "rad",
-                      "peak_abs_tau": "N.m", "rms_tau": "N.m", "rms_obs_qd_err": "rad/s",
-                      "peak_obs_qd_err_0_01": "rad/s", "hf_tau": "N.m", "wall_time_s": "s"},
-            "hf_tau": "RMS of tau minus its 10 ms moving average (torque chatter / limit cycle)",
-            "per_joint": "lists are [joint 1, joint 2]",
-        },
-        "runs": [{k: v for k, v in r.items() if k != "error_short"} for r in rows],
+        "scenario": scenario_description(args),
+        "runs": public(rows),
         "rms_e_2_10_relative_to_fidc": rat,
-        "ablation": [{k: v for k, v in r.items() if k != "error_short"} for r in ablation_rows],
-        "robustness": {scen: [{k: v for k, v in r.items() if k != "error_short"} for r in rr]
-                       for scen, rr in robustness.items()},
+        "ablation": public(ablation_rows),
+        "robustness": {scen: public(rr) for scen, rr in robustness.items()},
     }, indent=2) + "\n")
     flat = [dict(flat_row(r), table="main") for r in rows] + [dict(flat_row(r), table="ablation") for r in ablation_rows]
     flat += [dict(flat_row(r), table=f"robustness: {scen}") for scen, rr in robustness.items() for r in rr]
@@ -415,81 +428,112 @@ def main(argv=None):
         w = csv.DictWriter(f, fieldnames=list(flat[0]))
         w.writeheader()
         w.writerows(flat)
-    written = [out / "metrics.json", out / "metrics.csv"]
+    return [out / "metrics.json", out / "metrics.csv"]
+
+
+def sweep_part(args, job, out):
+    """The communication-step sweep: its table, and sweep.{json,csv,png}."""
+    sweep_rows, sweep_configs = sweep.with_jacobi(SWEEP_RUNS), sweep.jacobi_configs(SWEEP_RUNS)
+    print(f"Communication-step sweep: {len(SWEEP_RUNS)} controllers x {len(sweep.STEPS)} steps x 2 master schemes, "
+          f"{args.stop:g} s each", file=sys.stderr, flush=True)
+    if job.outcomes is not None:
+        def looked_up(c, key, params, label, h):
+            o = job.outcomes[_task(key, args, params, step=h, scheme=sweep.scheme_of(c))["id"]]
+            if o["status"] == "ok":
+                return _sweep_indicators(o["metrics"]), None, o["wall_time_s"]
+            err = SimpleNamespace(model=o["model"], function=o["function"], status=o["fmi_status"],
+                                  time=o["failed_at_s"])
+            return None, err, o["wall_time_s"]
+
+        srows = sweep.assemble(sweep_rows, looked_up, stop=args.stop, configs=sweep_configs)
+    else:
+        srows = sweep.run_sweep(sweep_rows, stop=args.stop, fmu_dir=args.fmu_dir, configs=sweep_configs,
+                                progress=lambda lab: Progress("  sweep: " + lab))
+    print()
+    print("Communication-step sweep (class; RMS e 2-%g s joint 1/2). Rule: %s" % (
+        args.stop, " ".join(sweep.classify.__doc__.split())))
+    print(sweep.table(srows))
+    largest = ((c, sweep.largest_ok_step(srows, c), sweep.largest_ok_step(srows, c + sweep.JACOBI)) for c in SWEEP_RUNS)
+    print("largest step at which the controller (and every smaller step) tracks, Gauss-Seidel / Jacobi: "
+          + ", ".join(f"{scenarios.label(c)} {sweep.fmt_step(g) if g else 'none'} / {sweep.fmt_step(j) if j else 'none'}"
+                      for c, g, j in largest))
+    return sweep.write(srows, out, with_figure=not args.no_figures)
+
+
+def verification_part(args, job, out):
+    """The comparison with the independent scipy integration: its table and verification.json."""
+    from . import verify
+
+    print("Verification against the independent scipy integration (armfmu.verify) ...", file=sys.stderr, flush=True)
+    if job.vfutures is not None:
+        vrows = job.cluster.client.gather(job.vfutures)
+        for row in vrows:
+            print(f"  {row['controller']} {row['loop']}: max rel. metric diff {row['max_rel_metric_diff']:.1e}",
+                  file=sys.stderr, flush=True)
+    else:
+        vrows = verify.verification(args.fmu_dir, step=args.step, sampled_stop=min(2.0, args.stop),
+                                    continuous_stop=args.stop,
+                                    log=lambda m: print("  " + m, file=sys.stderr, flush=True))
+    print()
+    print("Verification: FMU co-simulation vs. independent integration (sampled-data loop over "
+          f"{min(2.0, args.stop):g} s, continuous loop over {args.stop:g} s; regularised Coulomb sgn, delta 1e-4 rad/s)")
+    print(verify.verification_table(vrows))
+    (out / "verification.json").write_text(json.dumps(vrows, indent=2) + "\n")
+    return [out / "verification.json"]
+
+
+def matrix_part(args, job, out):
+    """The robustness matrix: its goal table, metrics.json's "robustness_matrix", its figure."""
+    print(f"Robustness matrix (armfmu.robustness): {len(robustness_matrix.PRESETS)} presets x 2 masters x "
+          f"{len(robustness_matrix.STEPS)} steps x {len(robustness_matrix.PLANTS)} plants, native SSP runner ...",
+          file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
+    if job.mfutures is not None:
+        mrows = robustness_matrix.gather_rows(job.cluster.client, job.mfutures)
+    else:
+        mrows = robustness_matrix.matrix(stop=args.stop)
+    print(f"  {len(mrows)} cells in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+    print()
+    print(f"Robustness matrix at {robustness_matrix.GOAL_STEP * 1e3:g} ms: {robustness_matrix.GOAL_PRESET} (angles only) "
+          "beside FIDC at 50 us Gauss-Seidel with true velocity; RMS e 2-%g s joint 1/2, ratio to FIDC, "
+          "peak |tau| after 0.1 s / HF tau, margin of the goal (> 1 met; what binds)" % args.stop)
+    print(robustness_matrix.goal_table(mrows))
+    written = json.loads((out / "metrics.json").read_text())
+    written["robustness_matrix"] = {
+        "cells": mrows,
+        "goal": [dict(zip(("scheme", "plant", "met", "margin", "binds"), g)) for g in robustness_matrix.goal(mrows)],
+    }
+    (out / "metrics.json").write_text(json.dumps(written, indent=2) + "\n")
+    return [] if args.no_figures else [robustness_matrix.figure(mrows, out / "robustness_matrix.png")]
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    wall0 = time.perf_counter()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for model in MODELS:
+        if not fmu_path(model, args.fmu_dir).is_file():
+            sys.exit(f"missing {fmu_path(model, args.fmu_dir)}: build the FMUs with tools/package")
+    print(f"Closed loop, Gauss-Seidel (controller first), step {args.step * 1e6:g} us, "
+          f"{args.stop:g} s ({int(round(args.stop / args.step))} steps per run)", file=sys.stderr)
+    cfg = job_configs(args)
+    job = start_cluster(args, cfg) if args.workers > 0 else SimpleNamespace(
+        cluster=None, outcomes=None, vfutures=None, mfutures=None)
+    results = {}
+    rows, rat = main_table(args, cfg, job, results)
+    ablation_rows, robustness = ablation_and_robustness(args, cfg, job, rows) if not args.paper_only else ([], {})
+    written = write_metrics(out, args, rows, rat, ablation_rows, robustness)
     if not args.no_figures:
         written += plots.figures(results, out, FIGURE_RUNS)
-
-    if not (args.no_sweep or args.paper_only):
-        sweep_rows, sweep_configs = sweep.with_jacobi(SWEEP_RUNS), sweep.jacobi_configs(SWEEP_RUNS)
-        print(f"Communication-step sweep: {len(SWEEP_RUNS)} controllers x {len(sweep.STEPS)} steps x 2 master schemes, "
-              f"{args.stop:g} s each", file=sys.stderr, flush=True)
-        if outcomes is not None:
-            def looked_up(c, key, params, label, h):
-                o = outcomes[_task(key, args, params, step=h, scheme=sweep.scheme_of(c))["id"]]
-                if o["status"] == "ok":
-                    return _sweep_indicators(o["metrics"]), None, o["wall_time_s"]
-                err = SimpleNamespace(model=o["model"], function=o["function"], status=o["fmi_status"],
-                                      time=o["failed_at_s"])
-                return None, err, o["wall_time_s"]
-
-            srows = sweep.assemble(sweep_rows, looked_up, stop=args.stop, configs=sweep_configs)
-        else:
-            srows = sweep.run_sweep(sweep_rows, stop=args.stop, fmu_dir=args.fmu_dir, configs=sweep_configs,
-                                    progress=lambda lab: Progress("  sweep: " + lab))
-        print()
-        print("Communication-step sweep (class; RMS e 2-%g s joint 1/2). Rule: %s" % (
-            args.stop, " ".join(sweep.classify.__doc__.split())))
-        print(sweep.table(srows))
-        print("largest step at which the controller (and every smaller step) tracks, Gauss-Seidel / Jacobi: "
-              + ", ".join(f"{scenarios.label(c)} {sweep.fmt_step(g) if g else 'none'} / {sweep.fmt_step(j) if j else 'none'}"
-                          for c, g, j in ((c, sweep.largest_ok_step(srows, c), sweep.largest_ok_step(srows, c + sweep.JACOBI))
-                                          for c in SWEEP_RUNS)))
-        written += sweep.write(srows, out, with_figure=not args.no_figures)
-
-    if not (args.no_verify or args.paper_only) and args.step == 5e-5:
-        from . import verify
-
-        print("Verification against the independent scipy integration (armfmu.verify) ...", file=sys.stderr, flush=True)
-        if vfutures is not None:
-            vrows = cluster.client.gather(vfutures)
-            for row in vrows:
-                print(f"  {row['controller']} {row['loop']}: max rel. metric diff {row['max_rel_metric_diff']:.1e}",
-                      file=sys.stderr, flush=True)
-        else:
-            vrows = verify.verification(args.fmu_dir, step=args.step, sampled_stop=min(2.0, args.stop),
-                                        continuous_stop=args.stop,
-                                        log=lambda m: print("  " + m, file=sys.stderr, flush=True))
-        print()
-        print("Verification: FMU co-simulation vs. independent integration (sampled-data loop over "
-              f"{min(2.0, args.stop):g} s, continuous loop over {args.stop:g} s; regularised Coulomb sgn, delta 1e-4 rad/s)")
-        print(verify.verification_table(vrows))
-        (out / "verification.json").write_text(json.dumps(vrows, indent=2) + "\n")
-        written.append(out / "verification.json")
-
-    if not (args.no_matrix or args.paper_only):
-        print(f"Robustness matrix (armfmu.robustness): {len(robustness_matrix.PRESETS)} presets x 2 masters x "
-              f"{len(robustness_matrix.STEPS)} steps x {len(robustness_matrix.PLANTS)} plants, native SSP runner ...",
-              file=sys.stderr, flush=True)
-        t0 = time.perf_counter()
-        mrows = robustness_matrix.gather_rows(cluster.client, mfutures) if mfutures is not None else \
-            robustness_matrix.matrix(stop=args.stop)
-        print(f"  {len(mrows)} cells in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
-        print()
-        print(f"Robustness matrix at {robustness_matrix.GOAL_STEP * 1e3:g} ms: {robustness_matrix.GOAL_PRESET} (angles only) "
-              "beside FIDC at 50 us Gauss-Seidel with true velocity; RMS e 2-%g s joint 1/2, ratio to FIDC, "
-              "peak |tau| after 0.1 s / HF tau, margin of the goal (> 1 met; what binds)" % args.stop)
-        print(robustness_matrix.goal_table(mrows))
-        metrics = json.loads((out / "metrics.json").read_text())
-        metrics["robustness_matrix"] = {
-            "cells": mrows,
-            "goal": [dict(zip(("scheme", "plant", "met", "margin", "binds"), g)) for g in robustness_matrix.goal(mrows)],
-        }
-        (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-        if not args.no_figures:
-            written.append(robustness_matrix.figure(mrows, out / "robustness_matrix.png"))
-
-    if cluster is not None:
-        cluster.close()
+    if args.sweep:
+        written += sweep_part(args, job, out)
+    if args.verify:
+        written += verification_part(args, job, out)
+    if args.matrix:
+        written += matrix_part(args, job, out)
+    if job.cluster is not None:
+        job.cluster.close()
     print(f"wrote {', '.join(str(p) for p in written)} ({time.perf_counter() - wall0:.0f} s)", file=sys.stderr)
     return 0 if all(r["status"] == "ok" for r in rows) else 2
 
