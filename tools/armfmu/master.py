@@ -112,10 +112,16 @@ class SystemStructure:
     parameter_sets: dict
 
 
-@functools.lru_cache(maxsize=None)
-def read_system(path: Path) -> SystemStructure:
+def read_system(path) -> SystemStructure:
     """The ``SystemStructure.ssd`` of the package ``path`` and its ``resources/*.ssv`` (the
-    package ships the controller's sets, so they are read as the controller model's)."""
+    package ships the controller's sets, so they are read as the controller model's); read
+    once per version of the file."""
+    path = Path(path).resolve()
+    return _read_system(path, path.stat().st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=None)
+def _read_system(path: Path, mtime_ns: int) -> SystemStructure:
     system = read_ssd(str(path)).system
     models = {e.name: Path(e.source).stem for e in system.elements}
     outputs = {e.name: [k.name for k in e.connectors if k.kind == "output"] for e in system.elements}
@@ -135,7 +141,7 @@ def find_system(model: str, folder=None) -> SystemStructure:
     """The package in ``folder`` (default ``paths.ssp_dir()``) whose controller is ``model``."""
     folder = ssp_dir(folder)
     for path in sorted(folder.glob("*.ssp")):
-        system = read_system(path.resolve())
+        system = read_system(path)
         if system.models.get(CONTROLLER) == model:
             return system
     raise FileNotFoundError(f"no SSP in {folder} with a {model} as its controller (build them with tools/package)")
@@ -342,6 +348,11 @@ class _Loop:
     def _vrs(self):
         """The value-reference arrays of the five exchanges, by (component, direction)."""
         p, s = self.plan, self.slaves
+        exchanged = {ARM: p.arm_out + p.arm_in, TRAJECTORY: p.traj_out, CONTROLLER: p.ctrl_in + p.ctrl_out}
+        for name, names in exchanged.items():
+            other = [n for n in names if s[name].variables[n].type != "Real"]
+            if other:
+                raise TypeError(f"{s[name].model}: {other} are not Real (the loop exchanges Reals only)")
         return {(ARM, "out"): s[ARM].vr_array(p.arm_out), (TRAJECTORY, "out"): s[TRAJECTORY].vr_array(p.traj_out),
                 (CONTROLLER, "in"): s[CONTROLLER].vr_array(p.ctrl_in),
                 (CONTROLLER, "out"): s[CONTROLLER].vr_array(p.ctrl_out), (ARM, "in"): s[ARM].vr_array(p.arm_in)}
@@ -392,7 +403,8 @@ class _Loop:
         c_in, c_out = ctypes.addressof(self.vr[CONTROLLER, "in"]), ctypes.addressof(self.vr[CONTROLLER, "out"])
         a_in, a_out = ctypes.addressof(self.vr[ARM, "in"]), ctypes.addressof(self.vr[ARM, "out"])
         t_out = ctypes.addressof(self.vr[TRAJECTORY, "out"])
-        n_cin, n_cout, n_ain, n_aout, n_tout = (len(x) for x in (p.ctrl_in, p.ctrl_out, p.arm_in, p.arm_out, p.traj_out))
+        n_cin, n_cout = len(p.ctrl_in), len(p.ctrl_out)
+        n_ain, n_aout, n_tout = len(p.arm_in), len(p.arm_out), len(p.traj_out)
         report_every, report = _reporter(progress, n, scenarios.label(self.controller))
         loop0 = time.perf_counter()
         for k, now, h, ia, ca, ta, oa, ra in zip(range(n), self.t.tolist(), np.diff(self.t).tolist(),
