@@ -16,14 +16,7 @@ from fmpy import simulate_fmu
 
 from armfmu import fmi, master
 from armfmu.metrics import metrics
-from support.paper import TAU0
-
-
-# Tracking bounds: RMS of e = q - q_ref over [2, 10] s per joint [rad] (measured x ~1.3-3).
-# For scale: a controller that outputs zero torque leaves q near 0.2 rad, so RMS e is about
-# sqrt(1/2 + 0.2^2) = 0.73 rad (checked below); these bounds are far below that.
-RMS_BOUND = {"oftc": 0.20, "fidc": 0.02}
-MAX_BOUND = {"oftc": 0.35, "fidc": 0.03}  # max |e| over [2, 10] s [rad] (measured 0.26, 0.010)
+from support.paper import MAX_BOUND, RMS_BOUND, TAU0
 
 
 def window(r, a, b=None):

@@ -38,7 +38,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO_ROOT
-from test_closed_loop import MAX_BOUND, RMS_BOUND
+from support.paper import MAX_BOUND, RMS_BOUND
 
 DIST = REPO_ROOT / "target" / "dist"
 SSP_DIR = REPO_ROOT / "target" / "ssp"
