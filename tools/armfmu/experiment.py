@@ -39,7 +39,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 import numpy as np  # noqa: E402
 
-from . import plots, scenarios, study, sweep  # noqa: E402
+from . import plots, results_doc, scenarios, study, sweep  # noqa: E402
 from . import robustness as robustness_matrix  # noqa: E402
 from .fmi import CosimError, status_name  # noqa: E402
 from .master import SCHEMES, run_closed_loop  # noqa: E402
@@ -294,6 +294,8 @@ def parse_args(argv=None):
     ap.add_argument("--stop", type=float, default=10.0, help="stop time [s] (default 10)")
     ap.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="folder with the .fmu files")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    ap.add_argument("--results-doc", default=None,
+                    help="rewrite the generated blocks of this page from the outputs (tools/run-experiment: docs/results.md)")
     ap.add_argument("--no-sweep", action="store_true", help="skip the communication-step sweep")
     ap.add_argument("--no-verify", action="store_true", help="skip the comparison with the independent integration")
     ap.add_argument("--no-matrix", action="store_true", help="skip the robustness matrix (armfmu.robustness)")
@@ -534,6 +536,10 @@ def main(argv=None):
         written += matrix_part(args, job, out)
     if job.cluster is not None:
         job.cluster.close()
+    if args.results_doc:
+        changed = results_doc.update(Path(args.results_doc), out)
+        print(f"{args.results_doc}: " + (f"rewrote {', '.join(changed)}" if changed else "generated blocks current"),
+              file=sys.stderr)
     print(f"wrote {', '.join(str(p) for p in written)} ({time.perf_counter() - wall0:.0f} s)", file=sys.stderr)
     return 0 if all(r["status"] == "ok" for r in rows) else 2
 
