@@ -443,12 +443,14 @@ class _Loop:
     def result(self, messages=()) -> Result:
         """The Result of the samples t_0..t_k reached (all of them after a complete run)."""
         m, p, rec, crec = max(self.k, 0), self.plan, self.rec, self.crec
-        pair = lambda component, name: rec[: m + 1, [p.column(component, f"{name}[{i}]") for i in (1, 2)]]  # noqa: E731
-        cpair = lambda name: crec[: m + 1, [p.ctrl_out.index(f"{name}[{i}]") for i in (1, 2)]]  # noqa: E731
+        # C-contiguous copies: numpy's reductions (the metrics) sum in an order that depends on the layout
+        pair = lambda component, name: np.ascontiguousarray(  # noqa: E731
+            rec[: m + 1, [p.column(component, f"{name}[{i}]") for i in (1, 2)]])
+        cpair = lambda name: np.ascontiguousarray(crec[: m + 1, [p.ctrl_out.index(f"{name}[{i}]") for i in (1, 2)]])  # noqa: E731
         estimated = all(x in p.ctrl_out for x in _ESTIMATES)
         tau_out = cpair("tau")
         # the torque applied over [t_k, t_k+1]: tau(t_k) (Gauss-Seidel) or the output before it (Jacobi)
-        tau = tau_out[1:] if self.scheme == "gauss-seidel" else tau_out[:-1]
+        tau = np.ascontiguousarray(tau_out[1:] if self.scheme == "gauss-seidel" else tau_out[:-1])
         complete = m == len(self.t) - 1
         return Result(
             controller=self.controller, label=scenarios.label(self.controller), scheme=self.scheme,
