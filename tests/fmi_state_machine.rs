@@ -1,6 +1,6 @@
 //! The FMI 2.0 Co-Simulation state machine of [`Instance`], driven directly from Rust: every
 //! cell of the spec's table (FMI 2.0.5, 4.2.4; the table `SPEC_ALLOWED` of
-//! tests/python/fmi_harness.py), the rule that a rejected call changes nothing, and the rule
+//! tests/python/support/fmi_spec.py), the rule that a rejected call changes nothing, and the rule
 //! that checks across parameters run once the set is complete.
 
 use std::sync::{Arc, Mutex};
@@ -176,7 +176,7 @@ const GETS: &[State] = &[INIT, SC, TERM, ERR];
 const SETS: &[State] = &[INST, INIT, SC];
 const STATUS: &[State] = &[SC, TERM];
 
-/// The spec's table as tests/python/fmi_harness.py states it (SPEC_ALLOWED).
+/// The spec's table as tests/python/support/fmi_spec.py states it (SPEC_ALLOWED).
 const SPEC_ALLOWED: &[(&str, &[State])] = &[
     ("fmi2SetDebugLogging", LIVE),
     ("fmi2FreeInstance", LIVE),

@@ -1065,7 +1065,7 @@ mod closed_loop {
 }
 
 /// Hashes of every output of 2 s of the paper's closed loops at h = 5e-5, recorded on the code
-/// before the redesign of issues 8 and 9 and re-recorded once when the maths moved to the `libm`
+/// before the first redesign and re-recorded once when the maths moved to the `libm`
 /// crate (src/math.rs): refactoring must not change a single bit.
 #[test]
 fn closed_loops_are_bitwise_unchanged() {

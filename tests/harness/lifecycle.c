@@ -2,7 +2,7 @@
  * Drives one FMI 2.0 Co-Simulation FMU binary (the <id>.so or <id>.dll extracted from the .fmu)
  * through its whole life cycle: for valgrind (memory errors, leaks), for resident-set growth, and
  * on every platform the FMU ships for (linux64 natively, win64 under wine64, aarch64-linux under
- * qemu-aarch64; tests/python/test_platforms.py). Portable C11: dlopen/dlsym/dlclose, or
+ * qemu-aarch64; tests/python/fmu/test_platforms.py). Portable C11: dlopen/dlsym/dlclose, or
  * LoadLibraryA/GetProcAddress/FreeLibrary under _WIN32. Builds with gcc, x86_64-w64-mingw32-gcc
  * (-static: the .exe imports only Windows system DLLs) and aarch64-linux-gnu-gcc, always with
  * -ffp-contract=off (gcc would otherwise fuse a*b+c into an FMA on aarch64 and change the bits).
@@ -37,7 +37,7 @@
  *                  instance can be in (instantiated, initializationMode, stepComplete,
  *                  terminated, and error entered from each of these four by a rejected call),
  *                  each probe (one call of one of the 34 functions with arguments valid where it
- *                  is allowed, the same probes as tests/python/test_state_machine.py) on a fresh
+ *                  is allowed, the same probes as tests/python/fmu/test_state_machine.py) on a fresh
  *                  instance brought to that state. Records, per cell, the status returned and
  *                  the number of messages of status >= fmi2Error logged by the call:
  *                  "cells": {"<state>": {"<probe>": [status, errors_logged], ...}, ...} and
@@ -618,7 +618,7 @@ static int p_set_tunable(Cell *x) { fmi2ValueReference v = vr(tunable_vr); retur
 static int p_get_boolean(Cell *x) { fmi2ValueReference v = vr(boolean_vr); return GetBoolean(x->c, &v, 1, ibuf); }
 static int p_set_boolean(Cell *x) { fmi2ValueReference v = vr(boolean_vr); return SetBoolean(x->c, &v, 1, &boolean_start); }
 
-/* the labels of tests/python/test_state_machine.py's probes */
+/* the labels of tests/python/fmu/test_state_machine.py's probes */
 static const Probe PROBES[] = {
     {"SetDebugLogging(all)", "fmi2SetDebugLogging", PREP_NONE, NEED_NONE, p_debug_all},
     {"SetDebugLogging(logEvents)", "fmi2SetDebugLogging", PREP_NONE, NEED_NONE, p_debug_events},

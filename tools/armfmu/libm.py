@@ -6,7 +6,7 @@ paper's reference sin(2 pi t) itself (``scenarios.sine_reference``, for armfmu.s
 same bits, or a closed loop with the reference computed here would differ in the last bit from one
 with the TrajectoryGenerator FMU. numpy's sin is the C library's, and differs from libm's in about one
 value in six. This is libm's `sin`/`cos` (k_sin, k_cos, rem_pio2 up to |x| < 2^20 pi/2) in
-elementwise IEEE operations (numpy never fuses a*b+c); tests/python/test_trajectory_generator.py
+elementwise IEEE operations (numpy never fuses a*b+c); tests/python/fmu/test_trajectory_generator.py
 checks it against the FMU over dense grids.
 """
 

@@ -18,7 +18,7 @@ which is the exact sampled-data loop (zero-order hold, no extra delay); the pack
 the arm's encoder output q_meas to the controller, which ``measured=True`` keeps (by default
 the controller reads the true angle q: the same bits with the arm's ideal sensor). ``scheme="jacobi"``
 instead feeds the arm the controller output of the previous step (one step of delay), which
-is what libcosim's fixed-step algorithm does (tests/python/test_libcosim.py). ``times=`` runs
+is what libcosim's fixed-step algorithm does (tests/python/host/test_libcosim.py). ``times=`` runs
 on a given grid of communication points (e.g. libcosim's nanosecond-derived one).
 
 Value references are resolved by name from each FMU's modelDescription.xml. The inner loop

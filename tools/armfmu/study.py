@@ -15,7 +15,7 @@ closed-loop SSP of the preset (``target/ssp``, shipped to the workers too) with 
 parameters as one ``.ssv``, and takes the metrics the runner computes (``cosim --metrics``: no
 trajectory leaves the runner; ``armfmu.results`` reads its manifest); ``fmpy`` runs
 ``armfmu.master.run_closed_loop`` and ``evaluate``. Both give the same bits, but for
-``hf_tau`` (numpy's moving average is a BLAS dot product): tests/python/test_study.py.
+``hf_tau`` (numpy's moving average is a BLAS dot product): tests/python/host/test_study.py.
 
 A run that an FMU ends with fmi2Error is a result (status "diverged", with the FMU's reason
 and the time reached), not a lost task. Exceptions (a crashed runner, a lost worker) are

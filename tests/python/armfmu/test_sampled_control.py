@@ -36,7 +36,7 @@ def test_native_ssp_cell_equals_the_fmpy_loop(fmu_dir, scheme, plant):
     assert a["rms_e_2_10"] == b["rms_e_2_10"], (a, b)
 
 
-def test_goal_of_issue_10_at_1ms_both_masters():
+def test_sampled_1ms_goal_at_1ms_both_masters():
     """sampled_1ms at 1 ms: every plant scenario, the 2^16 encoder and the hold under both
     masters, against FIDC's own cells at 50 us (the matrix measures them again)."""
     rows = robustness.matrix(presets=["sampled_1ms"], steps=[1e-3])

@@ -20,7 +20,7 @@ For such a wine the session's prefix gets a stand-in built here: ProcessPrng ove
 RtlGenRandom (what real Windows provides; it only seeds hash tables, no output depends on it).
 
 A missing tool, binary, SSP or platform binary inside an SSP fails, never skips.
-Run: .venv/bin/python -m pytest tests/python/test_dist_runner.py -q
+Run: .venv/bin/python -m pytest tests/python/host/test_dist_runner.py -q
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The SSP packages target/ssp/{OftcArm,FidcArm}.ssp (tools/package) in three importers.
 
-Run from the repo root:  .venv/bin/python -m pytest tests/python/test_ssp.py -q
+Run from the repo root:  .venv/bin/python -m pytest tests/python/host/test_ssp.py -q
 
 - Layout and schema: SystemStructure.ssd and every .ssv validate against the SSP 1.0 XSDs
   that fmpy ships (lxml); fixed zip timestamps.

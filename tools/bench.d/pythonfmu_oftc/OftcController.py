@@ -1,11 +1,11 @@
 """OFTC + high-gain observer as a PythonFMU (pure Python): the benchmark twin of our
-OftcController.fmu, with the same variable names, so that tools/cosim.py drives it with
-exactly the same FMI calls. Same equations as src/control.rs (eqs. 22, 23 of the paper),
+OftcController.fmu, with the same variable names, so that the fmpy master (armfmu.master)
+drives it with exactly the same FMI calls. Same equations as src/control/ (eqs. 22, 23 of the paper),
 same sampling semantics (tau computed from the inputs at t and held over [t, t+h]; the
 observer integrated across the step with classic RK4 substeps of 0.05 eps / max(h1, sqrt h2, 1)).
 
 Build: pythonfmu build -f tools/bench.d/pythonfmu_oftc/OftcController.py -d <out dir>
-(tools/bench.d/make_fmus.py does it). Benchmark use only: no input validation.
+(tools/bench does it). Benchmark use only: no input validation.
 """
 
 import math

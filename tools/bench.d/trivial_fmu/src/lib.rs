@@ -1,8 +1,8 @@
 //! The floor of an FMI master's loop: an FMI 2.0 Co-Simulation binary whose functions do the
 //! least an FMU can do. `fmi2SetReal`/`fmi2GetReal` copy values to/from an array indexed by
 //! value reference, `fmi2DoStep` returns fmi2OK, every other function returns fmi2OK. Packaged
-//! by tools/bench.d/make_fmus.py with the modelDescription.xml of each real FMU, so that a
-//! master (tools/cosim.py) makes exactly the same calls with the same value references.
+//! by tools/bench with the modelDescription.xml of each real FMU, so that a
+//! master (armfmu.master) makes exactly the same calls with the same value references.
 //! No checks at all: benchmark use only.
 #![allow(clippy::missing_safety_doc)]
 

@@ -12,7 +12,7 @@
 //!
 //! Per joint, as pairs. Sums run in row order, as numpy reduces an (m, 2) array over axis 0,
 //! so every metric has numpy's bits except `hf_tau`: numpy's moving average is a BLAS dot
-//! product whose summation order is not numpy's to fix (tests/python/test_study.py states
+//! product whose summation order is not numpy's to fix (tests/python/host/test_study.py states
 //! the tolerance).
 
 use std::io;
