@@ -31,7 +31,7 @@ CITABLE_TOPS = ("src", "fmu", "tools", "tests", "docs", "modelDescription")
 PATH_TOKEN = re.compile(r"(?<![\w/.:~-])((?:%s)/[\w./+-]*[\w/])" % "|".join(CITABLE_TOPS))
 # Placeholders and patterns, not citations: fmu/<crate>/, tools/armfmu/bench/*.py, fmu/{a,b}.
 NOT_A_PATH = re.compile(r"[<>*{}$]")
-ISSUE_WORD = re.compile(r"(?<![a-z])issues?[\s_]+#?\d+", re.IGNORECASE)  # also in identifiers: test_issue_10
+ISSUE_WORD = re.compile(r"(?<![a-z])issues?[\s_]+#?\d+", re.IGNORECASE)  # also inside identifiers (test_goal_of_issue_N)
 ISSUE_HASH = re.compile(r"(?<![\w&#/])#\d{1,4}\b")
 
 
