@@ -47,6 +47,8 @@ pub struct Plan {
     pub inputs: Vec<Vec<Input>>,
     /// Per component: its slots.
     pub outputs: Vec<Vec<usize>>,
+    /// Per component: its inputs and outputs batched for the stepping loop.
+    pub exchanges: Vec<Exchange>,
     pub step_order: Vec<usize>,
     pub init_order: Vec<usize>,
     pub parameters: Parameters,
@@ -85,6 +87,7 @@ impl Plan {
         let comp_edges: Vec<(usize, usize)> = links.iter().map(|(a, _, b, _)| (*a, *b)).collect();
         let (step_order, init_order) = orders(ssd.components.len(), &comp_edges);
         let (slots, inputs, outputs) = wiring(&ssd, &fmus, &links);
+        let exchanges = exchanges(&slots, &inputs, &outputs);
         let parameters = parameters::plan(&archive, &ssd, &fmus, &opts.parameter_sets, &opts.sets)?;
         let grid = grid(&ssd, &fmus, opts)?;
         let steps = grid.steps()?;
@@ -95,6 +98,7 @@ impl Plan {
             slots,
             inputs,
             outputs,
+            exchanges,
             step_order,
             init_order,
             parameters,
@@ -236,6 +240,82 @@ fn check_algebraic_loops(ssd: &Ssd, fmus: &[Fmu], links: &[Link]) -> Result<(), 
         }
         None => Ok(()),
     }
+}
+
+/// The FMI call family of a connected variable (String is never connected).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Family {
+    Real,
+    /// Integer and Enumeration.
+    Integer,
+    Boolean,
+}
+
+impl Family {
+    const ALL: [Family; 3] = [Family::Real, Family::Integer, Family::Boolean];
+
+    fn of(t: VarType) -> Option<Family> {
+        match t {
+            VarType::Real => Some(Family::Real),
+            VarType::Integer | VarType::Enumeration => Some(Family::Integer),
+            VarType::Boolean => Some(Family::Boolean),
+            VarType::String => None,
+        }
+    }
+}
+
+/// The variables of one component that one `fmi2Set*`/`fmi2Get*` call moves per step: their
+/// value references and, for each, its output cache slot (the slot an input reads or an
+/// output fills) and its column in the recorded row (inputs only; empty for outputs).
+#[derive(Clone, Debug)]
+pub struct Batch {
+    pub family: Family,
+    pub vrs: Vec<u32>,
+    pub slots: Vec<usize>,
+    pub columns: Vec<usize>,
+}
+
+/// A component's per-step traffic: its connected inputs and its outputs, one batch per
+/// family that has any (Real, Integer, Boolean): one FMI call per family and step instead of
+/// one per variable, the same values (a call on several value references is the calls on each).
+#[derive(Clone, Debug, Default)]
+pub struct Exchange {
+    pub inputs: Vec<Batch>,
+    pub outputs: Vec<Batch>,
+}
+
+/// Each component's [`Exchange`], inputs in connection order and outputs in slot order
+/// within a family; input columns as [`Plan::columns`] numbers them.
+fn exchanges(slots: &[Slot], inputs: &[Vec<Input>], outputs: &[Vec<usize>]) -> Vec<Exchange> {
+    let mut column = 1 + slots.len();
+    let mut all = Vec::with_capacity(inputs.len());
+    for (ins, outs) in inputs.iter().zip(outputs) {
+        let mut ex = Exchange::default();
+        for family in Family::ALL {
+            let mut b = Batch { family, vrs: Vec::new(), slots: Vec::new(), columns: Vec::new() };
+            for (j, i) in ins.iter().enumerate() {
+                if Family::of(i.port.t) == Some(family) {
+                    b.vrs.push(i.port.vr);
+                    b.slots.push(i.slot);
+                    b.columns.push(column + j);
+                }
+            }
+            if !b.vrs.is_empty() {
+                ex.inputs.push(b);
+            }
+            let mut b = Batch { family, vrs: Vec::new(), slots: Vec::new(), columns: Vec::new() };
+            for &s in outs.iter().filter(|&&s| Family::of(slots[s].port.t) == Some(family)) {
+                b.vrs.push(slots[s].port.vr);
+                b.slots.push(s);
+            }
+            if !b.vrs.is_empty() {
+                ex.outputs.push(b);
+            }
+        }
+        column += ins.len();
+        all.push(ex);
+    }
+    all
 }
 
 /// The output cache (every non-String output connector), each component's inputs and slots.
