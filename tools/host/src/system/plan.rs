@@ -363,3 +363,66 @@ fn grid(ssd: &Ssd, fmus: &[Fmu], opts: &Options) -> Result<Grid, String> {
     };
     Ok(Grid { start, stop, step })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A batch as (family, value references, slots, columns).
+    type Shape = (Family, Vec<u32>, Vec<usize>, Vec<usize>);
+
+    fn slot(component: usize, vr: u32, t: VarType) -> Slot {
+        Slot { component, name: format!("y{vr}"), port: Port { vr, t } }
+    }
+
+    fn input(vr: u32, t: VarType, slot: usize) -> Input {
+        Input { name: format!("u{vr}"), port: Port { vr, t }, slot }
+    }
+
+    #[test]
+    fn exchanges_batch_by_family_in_order_with_the_row_columns() {
+        // Component 0: outputs Real 10, Integer 11, Real 12, Boolean 13; no inputs.
+        // Component 1: inputs from them, mixed types, plus an Enumeration; one Real output.
+        let slots = vec![
+            slot(0, 10, VarType::Real),
+            slot(0, 11, VarType::Integer),
+            slot(0, 12, VarType::Real),
+            slot(0, 13, VarType::Boolean),
+            slot(1, 20, VarType::Real),
+        ];
+        let inputs = vec![
+            vec![],
+            vec![
+                input(5, VarType::Boolean, 3),
+                input(6, VarType::Real, 2),
+                input(7, VarType::Integer, 1),
+                input(8, VarType::Real, 0),
+                input(9, VarType::Enumeration, 1),
+            ],
+        ];
+        let outputs = vec![vec![0, 1, 2, 3], vec![4]];
+        let ex = exchanges(&slots, &inputs, &outputs);
+        let shape = |bs: &[Batch]| -> Vec<Shape> {
+            bs.iter().map(|b| (b.family, b.vrs.clone(), b.slots.clone(), b.columns.clone())).collect()
+        };
+        assert!(ex[0].inputs.is_empty());
+        assert_eq!(
+            shape(&ex[0].outputs),
+            vec![
+                (Family::Real, vec![10, 12], vec![0, 2], vec![]),
+                (Family::Integer, vec![11], vec![1], vec![]),
+                (Family::Boolean, vec![13], vec![3], vec![]),
+            ]
+        );
+        // Row: t, 5 slots, then component 1's inputs at columns 6..=10 in connection order.
+        assert_eq!(
+            shape(&ex[1].inputs),
+            vec![
+                (Family::Real, vec![6, 8], vec![2, 0], vec![7, 9]),
+                (Family::Integer, vec![7, 9], vec![1, 1], vec![8, 10]),
+                (Family::Boolean, vec![5], vec![3], vec![6]),
+            ]
+        );
+        assert_eq!(shape(&ex[1].outputs), vec![(Family::Real, vec![20], vec![4], vec![])]);
+    }
+}
