@@ -47,6 +47,8 @@ pub struct Plan {
     pub inputs: Vec<Vec<Input>>,
     /// Per component: its slots.
     pub outputs: Vec<Vec<usize>>,
+    /// Per component: its inputs and outputs batched for the stepping loop.
+    pub exchanges: Vec<Exchange>,
     pub step_order: Vec<usize>,
     pub init_order: Vec<usize>,
     pub parameters: Parameters,
@@ -85,6 +87,7 @@ impl Plan {
         let comp_edges: Vec<(usize, usize)> = links.iter().map(|(a, _, b, _)| (*a, *b)).collect();
         let (step_order, init_order) = orders(ssd.components.len(), &comp_edges);
         let (slots, inputs, outputs) = wiring(&ssd, &fmus, &links);
+        let exchanges = exchanges(&slots, &inputs, &outputs);
         let parameters = parameters::plan(&archive, &ssd, &fmus, &opts.parameter_sets, &opts.sets)?;
         let grid = grid(&ssd, &fmus, opts)?;
         let steps = grid.steps()?;
@@ -95,6 +98,7 @@ impl Plan {
             slots,
             inputs,
             outputs,
+            exchanges,
             step_order,
             init_order,
             parameters,
@@ -238,6 +242,82 @@ fn check_algebraic_loops(ssd: &Ssd, fmus: &[Fmu], links: &[Link]) -> Result<(), 
     }
 }
 
+/// The FMI call family of a connected variable (String is never connected).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Family {
+    Real,
+    /// Integer and Enumeration.
+    Integer,
+    Boolean,
+}
+
+impl Family {
+    const ALL: [Family; 3] = [Family::Real, Family::Integer, Family::Boolean];
+
+    fn of(t: VarType) -> Option<Family> {
+        match t {
+            VarType::Real => Some(Family::Real),
+            VarType::Integer | VarType::Enumeration => Some(Family::Integer),
+            VarType::Boolean => Some(Family::Boolean),
+            VarType::String => None,
+        }
+    }
+}
+
+/// The variables of one component that one `fmi2Set*`/`fmi2Get*` call moves per step: their
+/// value references and, for each, its output cache slot (the slot an input reads or an
+/// output fills) and its column in the recorded row (inputs only; empty for outputs).
+#[derive(Clone, Debug)]
+pub struct Batch {
+    pub family: Family,
+    pub vrs: Vec<u32>,
+    pub slots: Vec<usize>,
+    pub columns: Vec<usize>,
+}
+
+/// A component's per-step traffic: its connected inputs and its outputs, one batch per
+/// family that has any (Real, Integer, Boolean): one FMI call per family and step instead of
+/// one per variable, the same values (a call on several value references is the calls on each).
+#[derive(Clone, Debug, Default)]
+pub struct Exchange {
+    pub inputs: Vec<Batch>,
+    pub outputs: Vec<Batch>,
+}
+
+/// Each component's [`Exchange`], inputs in connection order and outputs in slot order
+/// within a family; input columns as [`Plan::columns`] numbers them.
+fn exchanges(slots: &[Slot], inputs: &[Vec<Input>], outputs: &[Vec<usize>]) -> Vec<Exchange> {
+    let mut column = 1 + slots.len();
+    let mut all = Vec::with_capacity(inputs.len());
+    for (ins, outs) in inputs.iter().zip(outputs) {
+        let mut ex = Exchange::default();
+        for family in Family::ALL {
+            let mut b = Batch { family, vrs: Vec::new(), slots: Vec::new(), columns: Vec::new() };
+            for (j, i) in ins.iter().enumerate() {
+                if Family::of(i.port.t) == Some(family) {
+                    b.vrs.push(i.port.vr);
+                    b.slots.push(i.slot);
+                    b.columns.push(column + j);
+                }
+            }
+            if !b.vrs.is_empty() {
+                ex.inputs.push(b);
+            }
+            let mut b = Batch { family, vrs: Vec::new(), slots: Vec::new(), columns: Vec::new() };
+            for &s in outs.iter().filter(|&&s| Family::of(slots[s].port.t) == Some(family)) {
+                b.vrs.push(slots[s].port.vr);
+                b.slots.push(s);
+            }
+            if !b.vrs.is_empty() {
+                ex.outputs.push(b);
+            }
+        }
+        column += ins.len();
+        all.push(ex);
+    }
+    all
+}
+
 /// The output cache (every non-String output connector), each component's inputs and slots.
 fn wiring(ssd: &Ssd, fmus: &[Fmu], links: &[Link]) -> (Vec<Slot>, Vec<Vec<Input>>, Vec<Vec<usize>>) {
     let port = |c: usize, name: &str| {
@@ -282,4 +362,67 @@ fn grid(ssd: &Ssd, fmus: &[Fmu], opts: &Options) -> Result<Grid, String> {
             .ok_or("no step size: give --step (no FMU has a DefaultExperiment stepSize)")?,
     };
     Ok(Grid { start, stop, step })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A batch as (family, value references, slots, columns).
+    type Shape = (Family, Vec<u32>, Vec<usize>, Vec<usize>);
+
+    fn slot(component: usize, vr: u32, t: VarType) -> Slot {
+        Slot { component, name: format!("y{vr}"), port: Port { vr, t } }
+    }
+
+    fn input(vr: u32, t: VarType, slot: usize) -> Input {
+        Input { name: format!("u{vr}"), port: Port { vr, t }, slot }
+    }
+
+    #[test]
+    fn exchanges_batch_by_family_in_order_with_the_row_columns() {
+        // Component 0: outputs Real 10, Integer 11, Real 12, Boolean 13; no inputs.
+        // Component 1: inputs from them, mixed types, plus an Enumeration; one Real output.
+        let slots = vec![
+            slot(0, 10, VarType::Real),
+            slot(0, 11, VarType::Integer),
+            slot(0, 12, VarType::Real),
+            slot(0, 13, VarType::Boolean),
+            slot(1, 20, VarType::Real),
+        ];
+        let inputs = vec![
+            vec![],
+            vec![
+                input(5, VarType::Boolean, 3),
+                input(6, VarType::Real, 2),
+                input(7, VarType::Integer, 1),
+                input(8, VarType::Real, 0),
+                input(9, VarType::Enumeration, 1),
+            ],
+        ];
+        let outputs = vec![vec![0, 1, 2, 3], vec![4]];
+        let ex = exchanges(&slots, &inputs, &outputs);
+        let shape = |bs: &[Batch]| -> Vec<Shape> {
+            bs.iter().map(|b| (b.family, b.vrs.clone(), b.slots.clone(), b.columns.clone())).collect()
+        };
+        assert!(ex[0].inputs.is_empty());
+        assert_eq!(
+            shape(&ex[0].outputs),
+            vec![
+                (Family::Real, vec![10, 12], vec![0, 2], vec![]),
+                (Family::Integer, vec![11], vec![1], vec![]),
+                (Family::Boolean, vec![13], vec![3], vec![]),
+            ]
+        );
+        // Row: t, 5 slots, then component 1's inputs at columns 6..=10 in connection order.
+        assert_eq!(
+            shape(&ex[1].inputs),
+            vec![
+                (Family::Real, vec![6, 8], vec![2, 0], vec![7, 9]),
+                (Family::Integer, vec![7, 9], vec![1, 1], vec![8, 10]),
+                (Family::Boolean, vec![5], vec![3], vec![6]),
+            ]
+        );
+        assert_eq!(shape(&ex[1].outputs), vec![(Family::Real, vec![20], vec![4], vec![])]);
+    }
 }
