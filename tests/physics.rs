@@ -6,6 +6,7 @@
 use nalgebra::{Matrix3, Vector3};
 use robot_arm_fmu::control::*;
 use robot_arm_fmu::dynamics::*;
+use robot_arm_fmu::models::trajectory_generator::paper_reference;
 use std::f64::consts::PI;
 
 fn v(a: f64, b: f64) -> Vec2 {
@@ -488,7 +489,7 @@ fn fidc_closed_loop(max_substep: f64, t_end: f64) -> Vec<Vec2> {
             &FiniteTimeGains::FIDC_PAPER,
             &s.q,
             &s.qd,
-            &Reference::paper(t),
+            &paper_reference(t),
         );
         s = integrate_arm(&ArmParameters::TRUE, &Disturbance::PAPER, &s, &tau, t, t_comm, max_substep)
             .unwrap();
@@ -519,7 +520,7 @@ fn fidc_closed_loop_step_halving() {
         est.push(max);
     }
     let finest = runs.last().unwrap();
-    let e_end = (finest.last().unwrap() - Reference::paper(2.0).q).amax();
+    let e_end = (finest.last().unwrap() - paper_reference(2.0).q).amax();
     eprintln!("  tracking error at 2 s: {e_end:.2e} rad");
     assert!(e_end < 0.05, "the FIDC loop should track at T = 50 µs");
     // the default substep is far inside the 1e-6 rad budget ...
@@ -598,20 +599,20 @@ fn sig_properties() {
 fn reference_derivatives_are_consistent() {
     let d = 1e-5;
     for &t in &[0.0, 0.13, 0.25, 1.7] {
-        let r = Reference::paper(t);
+        let r = paper_reference(t);
         let s = robot_arm_fmu::math::sin(2.0 * PI * t);
         assert_eq!(r.q, v(s, s));
-        let qd_fd = (Reference::paper(t + d).q - Reference::paper(t - d).q) / (2.0 * d);
-        let qdd_fd = (Reference::paper(t + d).qd - Reference::paper(t - d).qd) / (2.0 * d);
+        let qd_fd = (paper_reference(t + d).q - paper_reference(t - d).q) / (2.0 * d);
+        let qdd_fd = (paper_reference(t + d).qd - paper_reference(t - d).qd) / (2.0 * d);
         assert!((r.qd - qd_fd).amax() < 1e-7 && (r.qdd - qdd_fd).amax() < 1e-6);
     }
 }
 
-/// τ(0) at q = [0.2, 0.2], q̇ (or q̇̂) = 0, Reference::paper(0): the paper's hand values.
+/// τ(0) at q = [0.2, 0.2], q̇ (or q̇̂) = 0, paper_reference(0): the paper's hand values.
 #[test]
 fn initial_torques_match_hand_values() {
     let q = v(0.2, 0.2);
-    let r = Reference::paper(0.0);
+    let r = paper_reference(0.0);
     let oftc = oftc_torque(
         &NominalAt::new(&ArmParameters::NOMINAL, &q),
         &FiniteTimeGains::OFTC_PAPER,
@@ -646,7 +647,7 @@ fn controllers_match_their_equations() {
     let p0 = ArmParameters::NOMINAL;
     let q = v(-0.4, 1.1);
     let qd = v(0.8, -2.3);
-    let r = Reference::paper(0.37);
+    let r = paper_reference(0.37);
     let g = FiniteTimeGains::OFTC_PAPER;
     let m0 = p0.mass_matrix(&q);
     let sigv = |x: Vec2, a: f64| x.map(|e| e.signum() * e.abs().powf(a));
@@ -846,9 +847,9 @@ fn observer_refuses_a_step_needing_too_many_substeps() {
 // ---------------------------------------------------------------------------------------------
 
 mod closed_loop {
-    use robot_arm_fmu::control::Reference;
     use robot_arm_fmu::dynamics::Vec2;
     use robot_arm_fmu::fmi::model::{Access, Causality, Model, StateFields, with_start_values};
+    use robot_arm_fmu::models::trajectory_generator::paper_reference;
     use robot_arm_fmu::models::{FidcController, OftcController, TwoLinkArm};
 
     /// A parameter value, set by name through the model's declaration.
@@ -994,7 +995,7 @@ mod closed_loop {
     }
 
     fn sample_common<M: Model>(c: &mut M, plant: &TwoLinkArm, t: f64) {
-        let r = Reference::paper(t);
+        let r = paper_reference(t);
         for (name, x) in [
             ("q[1]", plant.state.q[0]),
             ("q[2]", plant.state.q[1]),
@@ -1225,12 +1226,12 @@ fn models_take_the_exact_h_substep_count_under_round_off() {
         }
         let q_at = |t: f64| v(0.2 + 0.8 * (6.0 * t).sin(), 0.2 + 0.9 * (6.5 * t).sin());
         m.q = q_at(0.0);
-        m.reference = Reference::paper(0.0);
+        m.reference = paper_reference(0.0);
         m.initialize(0.0).unwrap();
         let model = scaled_inertia(&m.nominal, m.model_inertia_scale);
         let mut obs = O::from_estimate(&ObserverEstimate::new(q_at(0.0)));
         for (t, hk) in steps_of(&accumulated_times(h, (2.0 / h).round() as usize)) {
-            let (q, r) = (q_at(t), Reference::paper(t));
+            let (q, r) = (q_at(t), paper_reference(t));
             m.q = q;
             m.reference = r;
             m.do_step(t, hk).unwrap();

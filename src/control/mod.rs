@@ -41,15 +41,6 @@ pub struct Reference {
     pub qdd: Vec2,
 }
 
-impl Reference {
-    /// The paper's reference q_d1 = q_d2 = sin(2πt).
-    pub fn paper(t: f64) -> Self {
-        const W: f64 = 2.0 * std::f64::consts::PI;
-        let (s, c) = math::sin_cos(W * t);
-        Reference { q: Vec2::new(s, s), qd: Vec2::new(W * c, W * c), qdd: Vec2::new(-W * W * s, -W * W * s) }
-    }
-}
-
 /// Diagonal gains Kp = diag(kp), Kd = diag(kd) and the exponent α1 (α2 = 2α1/(α1+1)).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct FiniteTimeGains {

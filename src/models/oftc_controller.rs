@@ -718,17 +718,18 @@ mod tests {
     use crate::fmi::model::with_start_values;
     use crate::fmi::status::State;
     use crate::math;
+    use crate::models::trajectory_generator::paper_reference;
 
     fn drive(m: &mut OftcController, steps: usize) -> Vec<[f64; 8]> {
         let h = 5e-5;
         m.q = Vec2::new(0.2, 0.2);
-        m.reference = Reference::paper(0.0);
+        m.reference = paper_reference(0.0);
         m.initialize(0.0).unwrap();
         let mut out = Vec::new();
         for k in 0..steps {
             let t = k as f64 * h;
             m.q = Vec2::new(0.2 + 0.8 * math::sin(6.0 * t), 0.2 + 0.9 * math::sin(6.5 * t));
-            m.reference = Reference::paper(t);
+            m.reference = paper_reference(t);
             m.do_step(t, h).unwrap();
             let o = &m.observer;
             out.push([
@@ -762,7 +763,7 @@ mod tests {
                 let q = Vec2::new(0.2 + 0.8 * math::sin(6.0 * t), 0.2 + 0.9 * math::sin(6.5 * t));
                 let at = NominalAt::new(&nominal, &q);
                 let tau =
-                    oftc_torque(&at, &gains, &OftcOptions::PAPER, &obs.qd_hat, None, &Reference::paper(t));
+                    oftc_torque(&at, &gains, &OftcOptions::PAPER, &obs.qd_hat, None, &paper_reference(t));
                 obs = obs.advanced(&HeldInputs::new(&at, &og, friction, &tau), h, 0.05 * og.epsilon).unwrap();
                 let want =
                     [tau[0], tau[1], obs.q_hat[0], obs.q_hat[1], obs.qd_hat[0], obs.qd_hat[1], 0.0, 0.0];
@@ -819,7 +820,7 @@ mod tests {
         let mut m: OftcController = with_start_values();
         m.options.tau_max = 50.0;
         m.q = Vec2::new(0.2, 0.2);
-        m.reference = Reference::paper(0.0);
+        m.reference = paper_reference(0.0);
         m.initialize(0.0).unwrap();
         assert_eq!(m.tau, Vec2::new(50.0, 50.0)); // unsaturated: 228 N.m
         m.do_step(0.0, 5e-5).unwrap();

@@ -11,6 +11,7 @@
 use crate::math;
 use std::f64::consts::PI;
 
+use crate::control::Reference;
 use crate::dynamics::Vec2;
 use crate::fmi::model::{Model, StateFields, Unit::*, Variable};
 use crate::models::nonfinite;
@@ -49,6 +50,14 @@ macro_rules! dependencies {
         ["shape", concat!("amplitude[", $i, "]"), concat!("frequency[", $i, "]"), concat!("phase[", $i, "]"),
          $($offset,)? concat!("q_start[", $i, "]"), concat!("q_goal[", $i, "]"), "t_start", "duration"]
     };
+}
+
+/// The paper's reference q_d = sin 2πt for both joints, and its derivatives: the generator with its
+/// declared start values (the one Rust home of the reference, for the tests and benchmarks).
+pub fn paper_reference(t: f64) -> Reference {
+    let g: TrajectoryGenerator = crate::fmi::model::with_start_values();
+    let (q, qd, qdd) = g.sine(0, t);
+    Reference { q: Vec2::new(q, q), qd: Vec2::new(qd, qd), qdd: Vec2::new(qdd, qdd) }
 }
 
 impl TrajectoryGenerator {
