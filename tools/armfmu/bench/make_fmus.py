@@ -1,12 +1,12 @@
 """Builds the comparison FMUs of the benchmark (run by tools/bench, from the repo root).
 
-- target/bench/fmu_trivial/{TwoLinkArm,OftcController,FidcController}.fmu: fmpy's floor.
+- target/bench/fmu_trivial/{TwoLinkArm,OftcController,FidcController,TrajectoryGenerator}.fmu: fmpy's floor.
   Each holds the modelDescription.xml of our real FMU (same names, value references, GUID)
   and, as binaries/linux64/<id>.so, the trivial library of tools/bench.d/trivial_fmu (its
   calls only copy values), so the fmpy master makes exactly the same calls as with ours.
 - target/bench/fmu_pythonfmu/OftcController.fmu: the OFTC + observer of
   tools/bench.d/pythonfmu_oftc/OftcController.py built with `pythonfmu build` (offline),
-  next to a copy of our TwoLinkArm.fmu, so armfmu.master runs PythonFMU-OFTC + our plant.
+  next to copies of our TwoLinkArm.fmu and TrajectoryGenerator.fmu, so armfmu.master runs PythonFMU-OFTC + our plant.
 
 Usage: python -m armfmu.bench.make_fmus [--fmu-dir target/fmu] [--trivial-lib PATH]
 """
@@ -21,7 +21,7 @@ import zipfile
 from pathlib import Path
 
 from armfmu.paths import REPO_ROOT as ROOT
-MODELS = ["TwoLinkArm", "OftcController", "FidcController"]
+MODELS = ["TwoLinkArm", "OftcController", "FidcController", "TrajectoryGenerator"]
 
 
 def trivial(fmu_dir: Path, lib: Path, out: Path):
@@ -43,8 +43,9 @@ def pythonfmu(fmu_dir: Path, out: Path):
         subprocess.run([str(exe), "build", "-f", str(src), "-d", tmp], check=True,
                        stdout=subprocess.DEVNULL, cwd=tmp)
         shutil.copy(Path(tmp) / "OftcController.fmu", out / "OftcController.fmu")
-    shutil.copy(fmu_dir / "TwoLinkArm.fmu", out / "TwoLinkArm.fmu")
-    return [out / "OftcController.fmu", out / "TwoLinkArm.fmu"]
+    for model in ("TwoLinkArm", "TrajectoryGenerator"):  # the rest of the closed-loop system: ours
+        shutil.copy(fmu_dir / f"{model}.fmu", out / f"{model}.fmu")
+    return [out / "OftcController.fmu", out / "TwoLinkArm.fmu", out / "TrajectoryGenerator.fmu"]
 
 
 def main():

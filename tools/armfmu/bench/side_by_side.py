@@ -41,10 +41,11 @@ SSP_DIR = Path(os.environ.get("BENCH_SSP_DIR", ROOT / "target" / "ssp"))
 
 
 def trivial_controller_dir():
-    """Our TwoLinkArm + the trivial OftcController/FidcController."""
+    """Our TwoLinkArm and TrajectoryGenerator + the trivial OftcController/FidcController."""
     d = BENCH / "fmu_trivialctrl"
     d.mkdir(parents=True, exist_ok=True)
-    shutil.copy(FMU_DIR / "TwoLinkArm.fmu", d / "TwoLinkArm.fmu")
+    for m in ("TwoLinkArm", "TrajectoryGenerator"):
+        shutil.copy(FMU_DIR / f"{m}.fmu", d / f"{m}.fmu")
     for m in ("OftcController", "FidcController"):
         shutil.copy(BENCH / "fmu_trivial" / f"{m}.fmu", d / f"{m}.fmu")
     return d

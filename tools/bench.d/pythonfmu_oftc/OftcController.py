@@ -10,7 +10,7 @@ Build: pythonfmu build -f tools/bench.d/pythonfmu_oftc/OftcController.py -d <out
 
 import math
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 
 
 def _sig(x, a):
@@ -27,6 +27,7 @@ class OftcController(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        self.law = 0  # the paper's law only (the presets set it)
         self.q = [0.0, 0.0]
         self.q_ref = [0.0, 0.0]
         self.qd_ref = [0.0, 0.0]
@@ -81,6 +82,7 @@ class OftcController(Fmi2Slave):
         vec("fc_nom", "fc_nom", Fmi2Causality.parameter, Fmi2Variability.fixed)
         self.register_variable(Boolean("observer_friction", causality=Fmi2Causality.parameter,
                                        variability=Fmi2Variability.fixed))
+        self.register_variable(Integer("law", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed))
 
     # -- model -----------------------------------------------------------------------------
     def _inertia(self, q2):
@@ -161,6 +163,8 @@ class OftcController(Fmi2Slave):
         self._init_mode = False
 
     def do_step(self, current_time, step_size):
+        if self.law != 0:  # the twin has the paper's law only: refuse rather than compute another
+            return False
         tau = self._torque()
         self._observer(tau, step_size)
         self.tau = tau
