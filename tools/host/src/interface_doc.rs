@@ -8,10 +8,10 @@ use quick_xml::Reader;
 use quick_xml::escape::unescape;
 use quick_xml::events::Event;
 
-use robot_arm_fmu::fmi::model::{Causality, Model, Start, Variability, Variable, value_reference};
+use robot_arm_fmu::fmi::model::{Model, Start, Variable, value_reference};
 use robot_arm_fmu::models::{FidcController, OftcController, TrajectoryGenerator, TwoLinkArm};
 
-use crate::model_description::model_description;
+use crate::model_description::{causality, model_description, variability};
 
 /// Where the committed page lives, relative to the repository root.
 pub const INTERFACE_DOC_PATH: &str = "docs/interface.md";
@@ -95,23 +95,6 @@ fn number(x: f64) -> String {
     let plain = format!("{x:?}");
     let exponent = format!("{x:e}");
     if plain.len() > 6 && exponent.len() < plain.len() { exponent } else { plain }
-}
-
-fn causality(c: Causality) -> &'static str {
-    match c {
-        Causality::Parameter => "parameter",
-        Causality::Input => "input",
-        Causality::Output => "output",
-        Causality::Local => "local",
-    }
-}
-
-fn variability(v: Variability) -> &'static str {
-    match v {
-        Variability::Fixed => "fixed",
-        Variability::Tunable => "tunable",
-        Variability::Continuous => "continuous",
-    }
 }
 
 /// Text safe inside a Markdown table cell.
