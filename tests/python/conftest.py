@@ -9,6 +9,7 @@ tools/package; when they are missing every test that needs them fails (no silent
 from __future__ import annotations
 
 import os
+import subprocess
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -33,6 +34,17 @@ def fmu_dir() -> Path:
     if missing:
         pytest.fail(missing_fmus_message(missing), pytrace=False)
     return FMU_DIR
+
+
+@pytest.fixture(scope="session")
+def cosim() -> Path:
+    """The release native master, built (or found up to date) once per session: every test that
+    runs it asks for this fixture, so it passes alone and in any order."""
+    subprocess.run(["cargo", "build", "--release", "--quiet", "-p", "robot_arm_host", "--bin", "cosim"],
+                   cwd=REPO_ROOT, check=True)
+    path = REPO_ROOT / "target" / "release" / "cosim"
+    assert path.is_file(), path
+    return path
 
 
 @pytest.fixture(scope="session", params=MODELS)

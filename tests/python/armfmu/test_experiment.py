@@ -10,7 +10,7 @@ from armfmu.paths import REPO_ROOT
 FIGURES = ["fig2_tracking.png", "fig3_velocity_error.png", "fig4_tracking_error.png", "fig5_torque.png"]
 
 
-def test_experiment_writes_table_metrics_and_figures(fmu_dir, tmp_path):
+def test_experiment_writes_table_metrics_and_figures(fmu_dir, cosim, tmp_path):
     # the sweep has its own test (test_sweep.py)
     p = subprocess.run([sys.executable, "-m", "armfmu.experiment", "--stop", "2.5", "--no-sweep", "--no-verify",
                         "--out", str(tmp_path), "--fmu-dir", str(fmu_dir)],

@@ -28,7 +28,7 @@ def test_inertia_half_jacobi_tracks_in_fmpy(fmu_dir):
 
 @pytest.mark.parametrize("scheme,plant", [("jacobi", "nominal"), ("gauss-seidel", "encoder 2^12 + noise 1e-4"),
                                           ("jacobi", "point-to-point with hold")])
-def test_native_ssp_cell_equals_the_fmpy_loop(fmu_dir, scheme, plant):
+def test_native_ssp_cell_equals_the_fmpy_loop(fmu_dir, cosim, scheme, plant):
     """The matrix runs the SSP in the native runner; the same cell in fmpy gives the same angles."""
     a = robustness.cell("sampled_1ms", scheme, 1e-3, plant)
     b = robustness.cell("sampled_1ms", scheme, 1e-3, plant, backend="fmpy", fmu_dir=fmu_dir)
@@ -36,7 +36,7 @@ def test_native_ssp_cell_equals_the_fmpy_loop(fmu_dir, scheme, plant):
     assert a["rms_e_2_10"] == b["rms_e_2_10"], (a, b)
 
 
-def test_sampled_1ms_goal_at_1ms_both_masters():
+def test_sampled_1ms_goal_at_1ms_both_masters(cosim):
     """sampled_1ms at 1 ms: every plant scenario, the 2^16 encoder and the hold under both
     masters, against FIDC's own cells at 50 us (the matrix measures them again)."""
     rows = robustness.matrix(presets=["sampled_1ms"], steps=[1e-3])

@@ -19,17 +19,13 @@ from armfmu import fmi, master, results, study
 from armfmu import metrics as armfmu_metrics
 from conftest import PAPER_STEP, REPO_ROOT
 
-RUNNER = REPO_ROOT / "target" / "release" / "cosim"
 STOP = 1.0
 HF_TAU_RTOL = 1e-12
 
 
 @pytest.fixture(scope="session")
-def runner():
-    """Builds (or confirms up to date) the release `cosim` binary."""
-    subprocess.run(["cargo", "build", "--release", "--quiet", "--bin", "cosim"], cwd=REPO_ROOT, check=True)
-    assert RUNNER.is_file()
-    return RUNNER
+def runner(cosim):
+    return cosim
 
 
 def run_native(runner, tmp_path, controller, step=PAPER_STEP, stop=STOP, sets=(), scheme=None, extra=()):

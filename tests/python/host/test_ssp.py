@@ -49,7 +49,6 @@ from armfmu import master, results, scenarios
 from conftest import REPO_ROOT
 
 SSP_DIR = REPO_ROOT / "target" / "ssp"
-RUNNER = REPO_ROOT / "target" / "release" / "cosim"
 SYSTEMS = {"oftc": "OftcArm", "fidc": "FidcArm"}
 CONTROLLER = {"oftc": "OftcController", "fidc": "FidcController"}
 STEP_NS = 50_000
@@ -64,9 +63,8 @@ def ssp(ctl):
 
 
 @pytest.fixture(scope="session")
-def runner():
-    subprocess.run(["cargo", "build", "--release", "--quiet", "--bin", "cosim"], cwd=REPO_ROOT, check=True)
-    return RUNNER
+def runner(cosim):
+    return cosim
 
 
 def run_cosim(runner, args, tmp_path, name="run"):

@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
 import threading
 import time
 
@@ -24,11 +23,6 @@ METRIC_COLS = [f"{k}_j{j}" for k in study.PAIRS for j in (1, 2)]
 HF_TAU_RTOL = 1e-12
 
 
-@pytest.fixture(scope="module")
-def cosim():
-    subprocess.run(["cargo", "build", "--release", "--quiet", "-p", "robot_arm_host", "--bin", "cosim"], cwd=REPO_ROOT, check=True)
-    assert study.NATIVE.is_file()
-    return study.NATIVE
 
 
 @pytest.fixture(scope="module")
