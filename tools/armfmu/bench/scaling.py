@@ -56,8 +56,12 @@ def child(cmd, env=None):
 def timing(result_dir) -> dict:
     """The run's status, times and steps from the runner's manifest."""
     r = json.loads((Path(result_dir) / "result.json").read_text())
-    return {"status": r["status"], "loop_time_s": r["timing"]["loop_s"], "wall_time_s": r["timing"]["wall_s"],
-            "steps": r["steps_done"]}
+    m = {"status": r["status"], "loop_time_s": r["timing"]["loop_s"], "wall_time_s": r["timing"]["wall_s"],
+         "steps": r["steps_done"]}
+    if r["failure"]:  # a diverged run: where and why, as the fmpy child reports it
+        f = r["failure"]
+        m.update(failed_at_s=f["time"], error=f"{f['model']}: {f['function']}: {f.get('detail', '')}")
+    return m
 
 
 def native(ctl, h, stop):
