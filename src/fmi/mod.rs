@@ -16,6 +16,7 @@
 pub mod abi;
 #[allow(unsafe_code)]
 pub mod ffi;
+pub mod fmi3;
 pub mod fmu_state;
 pub mod function;
 pub mod instance;

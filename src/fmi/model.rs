@@ -223,6 +223,18 @@ pub trait Model: Clone + Default + Send + 'static {
 
     /// `Some` if the model also implements [`ModelExchange`] (what the XML declares of it).
     const MODEL_EXCHANGE: Option<MeDeclaration> = None;
+
+    /// `Some` for a sampled-data model also offered as FMI 3.0 Scheduled Execution.
+    const SCHEDULED_EXECUTION: Option<SeDeclaration> = None;
+}
+
+/// What a sampled-data model declares for FMI 3.0 Scheduled Execution: one model partition,
+/// activated by a periodic input clock, that is exactly one communication step of
+/// [`Model::do_step`] over `[t, t + interval]`.
+#[derive(Clone, Copy, Debug)]
+pub struct SeDeclaration {
+    /// The clock's constant interval, s (the sampling period the law is designed for).
+    pub interval: f64,
 }
 
 /// What a Model Exchange model declares beyond its variables.

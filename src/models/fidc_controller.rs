@@ -3,7 +3,7 @@
 
 use crate::control::{FiniteTimeGains, Reference, fidc_torque};
 use crate::dynamics::{ArmParameters, Vec2, component};
-use crate::fmi::model::{Model, StateFields, Unit::*, Variable};
+use crate::fmi::model::{Model, SeDeclaration, StateFields, Unit::*, Variable};
 use crate::models::nonfinite;
 use crate::{real, real_output};
 
@@ -40,6 +40,8 @@ impl Model for FidcController {
         "Finite-time state-feedback tracking controller (FIDC, the paper's baseline) for a 2-joint arm";
     const DOCUMENTATION_HTML: &'static str = include_str!("fidc_controller.html");
 
+    /// Scheduled Execution at the 1 ms the sampled law is designed for (FMI 3.0).
+    const SCHEDULED_EXECUTION: Option<SeDeclaration> = Some(SeDeclaration { interval: 1e-3 });
     const VARIABLES: &'static [Variable<Self>] = &[
         real!(
             "q[1]",

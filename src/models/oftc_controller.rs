@@ -7,7 +7,7 @@ use crate::control::{
     Reference,
 };
 use crate::dynamics::{ArmParameters, Vec2, component};
-use crate::fmi::model::{Model, StateFields, Unit::*, Variable};
+use crate::fmi::model::{Model, SeDeclaration, StateFields, Unit::*, Variable};
 use crate::{boolean_parameter, integer_parameter, real, real_output};
 
 #[derive(Clone, Debug, Default)]
@@ -110,6 +110,8 @@ impl Model for OftcController {
     const DESCRIPTION: &'static str = "Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm";
     const DOCUMENTATION_HTML: &'static str = include_str!("oftc_controller.html");
 
+    /// Scheduled Execution at the 1 ms the sampled law is designed for (FMI 3.0).
+    const SCHEDULED_EXECUTION: Option<SeDeclaration> = Some(SeDeclaration { interval: 1e-3 });
     const VARIABLES: &'static [Variable<Self>] = &[
         real!(
             "q[1]",
