@@ -11,6 +11,7 @@ use std::ffi::{CStr, CString, c_char, c_int, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::{Arc, Mutex, MutexGuard};
 
+use super::fmi3::function::Call;
 use super::fmu_state::{Snapshot, serialize};
 pub use super::function::FmiFunction;
 use super::instance::{Instance, Log};
@@ -91,14 +92,14 @@ impl FmuStates {
 /// What an `fmi2Component` points to. The tag catches a component of another FMU (or one
 /// already freed, as long as the memory was not reused).
 #[repr(C)]
-struct Wrapper<M: Model> {
-    tag: u64,
-    instance: Instance<M>,
+pub(crate) struct Wrapper<M: Model> {
+    pub(crate) tag: u64,
+    pub(crate) instance: Instance<M>,
     /// FMU states handed out and not yet freed (freed with the instance).
-    fmu_states: FmuStates,
+    pub(crate) fmu_states: FmuStates,
 }
 
-fn tag<M: Model>() -> u64 {
+pub(crate) fn tag<M: Model>() -> u64 {
     M::MODEL_IDENTIFIER
         .bytes()
         .fold(0x9e37_79b9_7f4a_7c15, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
@@ -109,9 +110,9 @@ fn tag<M: Model>() -> u64 {
 /// # Safety
 /// `c` must be NULL or a pointer returned by [`entry::instantiate`] for the same model and
 /// not yet freed (the FMI calling contract).
-unsafe fn with_instance<M: Model>(
+pub(crate) unsafe fn with_instance<M: Model>(
     c: Component,
-    function: FmiFunction,
+    function: impl Into<Call>,
     body: impl FnOnce(&mut Instance<M>) -> Status,
 ) -> c_int {
     // SAFETY: passed on, same contract.
@@ -122,9 +123,9 @@ unsafe fn with_instance<M: Model>(
 ///
 /// # Safety
 /// As for [`with_instance`].
-unsafe fn with_wrapper<M: Model>(
+pub(crate) unsafe fn with_wrapper<M: Model>(
     c: Component,
-    function: FmiFunction,
+    function: impl Into<Call>,
     body: impl FnOnce(&mut Wrapper<M>) -> Status,
 ) -> c_int {
     if c.is_null() {
@@ -159,7 +160,7 @@ unsafe fn with_wrapper<M: Model>(
 ///
 /// # Safety
 /// If non-NULL, `ptr` must point to `n` initialised elements valid for the call.
-unsafe fn slice<'a, T>(ptr: *const T, n: usize) -> Option<&'a [T]> {
+pub(crate) unsafe fn slice<'a, T>(ptr: *const T, n: usize) -> Option<&'a [T]> {
     if n == 0 {
         Some(&[])
     } else if ptr.is_null() {
@@ -174,7 +175,7 @@ unsafe fn slice<'a, T>(ptr: *const T, n: usize) -> Option<&'a [T]> {
 ///
 /// # Safety
 /// If non-NULL, `ptr` must point to `n` writable elements valid for the call.
-unsafe fn slice_mut<'a, T>(ptr: *mut T, n: usize) -> Option<&'a mut [T]> {
+pub(crate) unsafe fn slice_mut<'a, T>(ptr: *mut T, n: usize) -> Option<&'a mut [T]> {
     if n == 0 {
         Some(&mut [])
     } else if ptr.is_null() {
@@ -189,7 +190,7 @@ unsafe fn slice_mut<'a, T>(ptr: *mut T, n: usize) -> Option<&'a mut [T]> {
 ///
 /// # Safety
 /// If non-NULL, `s` must be a NUL-terminated string valid for the call.
-unsafe fn string<'a>(s: *const c_char) -> Option<&'a str> {
+pub(crate) unsafe fn string<'a>(s: *const c_char) -> Option<&'a str> {
     if s.is_null() {
         return None;
     }

@@ -25,6 +25,8 @@
 //! bit 3 (the instance is a Model Exchange one) and the discrete state after the internal state
 //! (TwoLinkArm: the time and the stick/slip mode of each joint; empty for the others). Version 3
 //! writes bools and u64s as integers (version 2 wrote them as f64s). Earlier versions are refused.
+//! FMI 3.0 instances write the same bytes; Scheduled Execution's Clock Activation Mode is
+//! state 7 (a state no FMI 2.0 instance writes, so version 3 still reads every FMI 2.0 state).
 
 use super::model::{Access, Model, guid};
 use super::status::State;
@@ -67,6 +69,7 @@ fn state_code(s: State) -> u8 {
         State::Error => 4,
         State::EventMode => 5,
         State::ContinuousTimeMode => 6,
+        State::ClockActivationMode => 7,
     }
 }
 
@@ -282,8 +285,14 @@ pub fn deserialize<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, String> {
     read_variables(&mut c, &mut model)?;
     // Before initialization the set may be incomplete, hence inconsistent (it is checked at
     // fmi2ExitInitializationMode); from step mode on it was checked when it was applied.
-    if matches!(state, State::StepComplete | State::Terminated | State::EventMode | State::ContinuousTimeMode)
-    {
+    if matches!(
+        state,
+        State::StepComplete
+            | State::Terminated
+            | State::EventMode
+            | State::ContinuousTimeMode
+            | State::ClockActivationMode
+    ) {
         model.validate_parameters().map_err(|e| format!("serialized FMU state: {e}"))?;
     }
     read_fields(&mut c, &mut model, "internal", M::internal_state)?;
@@ -345,6 +354,7 @@ fn read_head<M: Model>(c: &mut Cursor) -> Result<Head, String> {
         3 => State::Terminated,
         5 => State::EventMode,
         6 => State::ContinuousTimeMode,
+        7 => State::ClockActivationMode,
         other => return Err(format!("serialized FMU state has an invalid FMI state {other}")),
     };
     let flags = c.u8()?;
@@ -355,6 +365,12 @@ fn read_head<M: Model>(c: &mut Cursor) -> Result<Head, String> {
     if model_exchange && M::MODEL_EXCHANGE.is_none() {
         return Err(format!(
             "serialized FMU state is a Model Exchange state, but {} has no Model Exchange interface",
+            M::MODEL_IDENTIFIER
+        ));
+    }
+    if state == State::ClockActivationMode && (model_exchange || M::SCHEDULED_EXECUTION.is_none()) {
+        return Err(format!(
+            "serialized FMU state: state {state} occurs only in a Scheduled Execution instance of {}",
             M::MODEL_IDENTIFIER
         ));
     }

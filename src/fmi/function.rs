@@ -14,6 +14,8 @@ use super::status::State::{
 pub enum Interface {
     CoSimulation,
     ModelExchange,
+    /// FMI 3.0 only.
+    ScheduledExecution,
 }
 
 impl Interface {
@@ -22,6 +24,16 @@ impl Interface {
         match self {
             Interface::CoSimulation => &State::ALL,
             Interface::ModelExchange => &State::MODEL_EXCHANGE,
+            Interface::ScheduledExecution => &State::SCHEDULED_EXECUTION,
+        }
+    }
+
+    /// The interface's name as the standard writes it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Interface::CoSimulation => "Co-Simulation",
+            Interface::ModelExchange => "Model Exchange",
+            Interface::ScheduledExecution => "Scheduled Execution",
         }
     }
 }

@@ -9,6 +9,7 @@
 
 use std::fmt;
 
+use super::fmi3::function::{Call, Fmi3Function};
 use super::fmu_state::{Snapshot, deserialize};
 use super::function::FmiFunction as F;
 use super::model::{Access, Causality, Model, Variability, Variable, with_start_values};
@@ -16,7 +17,7 @@ use super::status::{Status, StatusKind};
 
 pub use super::fmu_state::Experiment;
 pub use super::function::{FmiFunction, Interface};
-pub use super::status::State;
+pub use super::status::{Api, State};
 
 /// Where log messages go: `(status, category, message)`. The message is complete and in FMI
 /// terms; which categories are on is decided here.
@@ -35,14 +36,18 @@ const LOG_ERROR: u8 = 1 << 2;
 const LOG_ALL: u8 = LOG_EVENTS | LOG_WARNING | LOG_ERROR;
 
 use State::{
-    ContinuousTimeMode as CT, EventMode as EV, InitializationMode as INIT, Instantiated as INST,
-    StepComplete as SC, Terminated as TERM,
+    ClockActivationMode as CA, ContinuousTimeMode as CT, EventMode as EV, InitializationMode as INIT,
+    Instantiated as INST, StepComplete as SC, Terminated as TERM,
 };
 
+pub mod fmi3;
+pub mod fmi3_model_exchange;
 pub mod model_exchange;
 
 pub struct Instance<M: Model> {
     log: Log,
+    /// The C API the instance was created through: names in the log, allowed states.
+    api: Api,
     interface: Interface,
     state: State,
     /// The last state before an error: a rejected call changed nothing, so a snapshot taken
@@ -54,6 +59,8 @@ pub struct Instance<M: Model> {
     integer_vars: Vec<usize>,
     boolean_vars: Vec<usize>,
     log_mask: u8,
+    /// FMI 3.0 value references to the declared variables (empty for FMI 2.0).
+    fmi3: fmi3::Fmi3Table,
     experiment: Option<Experiment>,
     /// Time of the next communication point (after initialization).
     time: f64,
@@ -90,6 +97,7 @@ impl<M: Model> Instance<M> {
         }
         Instance {
             log,
+            api: Api::Fmi2,
             interface: Interface::CoSimulation,
             state: State::Instantiated,
             good_state: State::Instantiated,
@@ -98,6 +106,7 @@ impl<M: Model> Instance<M> {
             integer_vars,
             boolean_vars,
             log_mask: if logging_on { LOG_ALL } else { LOG_ERROR },
+            fmi3: fmi3::Fmi3Table::default(),
             experiment: None,
             time: 0.0,
             initial_outputs_stale: true,
@@ -107,6 +116,11 @@ impl<M: Model> Instance<M> {
     /// The interface this instance was instantiated for.
     pub fn interface(&self) -> Interface {
         self.interface
+    }
+
+    /// The C API this instance was created through.
+    pub fn api(&self) -> Api {
+        self.api
     }
 
     /// The FMI state now.
@@ -121,32 +135,46 @@ impl<M: Model> Instance<M> {
 
     // ---- logging -------------------------------------------------------------------------
 
-    fn log_error(&self, function: F, reason: &str) {
+    /// The C name of `function` as this instance runs it (FMI 2.0 or 3.0).
+    fn name_of(&self, function: impl Into<Call>) -> &'static str {
+        function.into().in_api(self.api).name()
+    }
+
+    fn log_error(&self, function: impl Into<Call>, reason: &str) {
         if self.log_mask & LOG_ERROR != 0 {
-            (self.log)(Status::Error, "logStatusError", &format!("{}: {reason}", function.name()));
+            (self.log)(Status::Error, "logStatusError", &format!("{}: {reason}", self.name_of(function)));
         }
     }
 
-    fn log_event(&self, function: F, message: &str) {
+    fn log_event(&self, function: impl Into<Call>, message: &str) {
         if self.log_mask & LOG_EVENTS != 0 {
-            (self.log)(Status::Ok, "logEvents", &format!("{}: {message}", function.name()));
+            (self.log)(Status::Ok, "logEvents", &format!("{}: {message}", self.name_of(function)));
         }
     }
 
-    fn log_warning(&self, function: F, message: &str) {
+    /// A state's name in this instance's API.
+    fn state_name(&self, state: State) -> &'static str {
+        state.name_in(self.api)
+    }
+
+    fn log_warning(&self, function: impl Into<Call>, message: &str) {
         if self.log_mask & LOG_WARNING != 0 {
-            (self.log)(Status::Warning, "logStatusWarning", &format!("{}: {message}", function.name()));
+            (self.log)(
+                Status::Warning,
+                "logStatusWarning",
+                &format!("{}: {message}", self.name_of(function)),
+            );
         }
     }
 
     /// Rejects a call: logs the reason, enters the Error state, returns `fmi2Error`.
-    pub fn reject(&mut self, function: F, reason: &str) -> Status {
+    pub fn reject(&mut self, function: impl Into<Call>, reason: &str) -> Status {
         self.finish(function, Err(reason.to_string()))
     }
 
     /// Turns an outcome into a status: an error is logged and puts the instance into the
     /// Error state; the model data stay as they were before the call.
-    fn finish(&mut self, function: F, outcome: Outcome) -> Status {
+    fn finish(&mut self, function: impl Into<Call>, outcome: Outcome) -> Status {
         match outcome {
             Ok(()) => Status::Ok,
             Err(reason) => {
@@ -166,18 +194,31 @@ impl<M: Model> Instance<M> {
 
     /// Ok if the function belongs to the instance's interface and the state now is one of
     /// those the function is allowed in.
-    fn check(&self, function: F) -> Outcome {
-        match (function.interface(), self.interface) {
-            (Some(Interface::CoSimulation), Interface::ModelExchange) => Err(format!(
-                "{} is a Co-Simulation function; this instance was instantiated as fmi2ModelExchange",
-                function.name()
-            )),
-            (Some(Interface::ModelExchange), Interface::CoSimulation) => Err(format!(
-                "{} is a Model Exchange function; this instance was instantiated as fmi2CoSimulation",
-                function.name()
-            )),
-            _ => self.require(function.allowed_states()),
+    fn check(&self, function: impl Into<Call>) -> Outcome {
+        let call = function.into().in_api(self.api);
+        if call.belongs_to(self.interface) {
+            return self.require(call.allowed_states());
         }
+        let (theirs, ours) = match self.interface {
+            Interface::CoSimulation => ("Model Exchange", Interface::CoSimulation),
+            _ => ("Co-Simulation", self.interface),
+        };
+        Err(match (call, self.api) {
+            (Call::Fmi2(_), _) => format!(
+                "{} is a {theirs} function; this instance was instantiated as {}",
+                call.name(),
+                if ours == Interface::CoSimulation { "fmi2CoSimulation" } else { "fmi2ModelExchange" }
+            ),
+            (Call::Fmi3(f), _) => {
+                let interfaces: Vec<&str> = f.interfaces().iter().map(|i| i.name()).collect();
+                format!(
+                    "{} is a {} function; this instance was instantiated with {}",
+                    call.name(),
+                    interfaces.join(" and "),
+                    Fmi3Function::instantiate(ours).name()
+                )
+            }
+        })
     }
 
     /// Ok if the state now is one of `allowed` (a row of the spec's table).
@@ -187,7 +228,7 @@ impl<M: Model> Instance<M> {
         } else {
             let mine: Vec<State> =
                 allowed.iter().copied().filter(|s| self.interface.states().contains(s)).collect();
-            Err(illegal_call_sequence(self.state, &mine))
+            Err(illegal_call_sequence(self.api, self.state, &mine, allowed))
         }
     }
 
@@ -222,27 +263,11 @@ impl<M: Model> Instance<M> {
     /// fmi2SetupExperiment: Instantiated.
     pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> Status {
         let outcome = self.check(F::SetupExperiment).and_then(|()| {
-            if !start.is_finite() {
-                return Err(format!("startTime {} is not finite", Num(start)));
-            }
-            if let Some(stop) = stop {
-                if !(stop.is_finite() && stop >= start) {
-                    return Err(format!(
-                        "stopTime {} is not a finite time >= startTime {}",
-                        Num(stop),
-                        Num(start)
-                    ));
-                }
-            }
-            self.experiment = Some(Experiment { start, stop });
+            self.experiment = Some(checked_experiment(start, stop)?);
             Ok(())
         });
         if outcome.is_ok() {
-            let stop = match stop {
-                Some(stop) => format!("stopTime {}", Num(stop)),
-                None => "no stop time".to_string(),
-            };
-            self.log_event(F::SetupExperiment, &format!("startTime {}, {stop}", Num(start)));
+            self.log_event(F::SetupExperiment, &describe_experiment(start, stop));
         }
         self.finish(F::SetupExperiment, outcome)
     }
@@ -293,11 +318,13 @@ impl<M: Model> Instance<M> {
             self.state = match self.interface {
                 Interface::CoSimulation => SC,
                 Interface::ModelExchange => EV,
+                Interface::ScheduledExecution => CA,
             };
             Ok(())
         });
         if outcome.is_ok() {
-            self.log_event(F::ExitInitializationMode, &format!("{} at t = {}", self.state, Num(self.time)));
+            let message = format!("{} at t = {}", self.state_name(self.state), Num(self.time));
+            self.log_event(F::ExitInitializationMode, &message);
         }
         self.finish(F::ExitInitializationMode, outcome)
     }
@@ -411,7 +438,7 @@ impl<M: Model> Instance<M> {
     /// mode, where only inputs and tunable parameters can be set, if the parameters stay
     /// consistent.
     fn commit(&mut self, next: M, touches_parameter: bool) -> Outcome {
-        if matches!(self.state, SC | EV | CT) && touches_parameter {
+        if matches!(self.state, SC | EV | CT | CA) && touches_parameter {
             next.validate_parameters()?;
         }
         self.model = next;
@@ -424,9 +451,15 @@ impl<M: Model> Instance<M> {
     /// fmi2SetInteger: Instantiated, Initialization Mode, Step Complete (which variables:
     /// [`Instance::check_settable`]).
     pub fn set_integer(&mut self, vrs: &[u32], values: &[i32]) -> Status {
-        let outcome = (|| {
+        let outcome = self.set_integers_checked(vrs.iter().copied().zip(values.iter().copied()));
+        self.finish(F::SetInteger, outcome)
+    }
+
+    /// fmi2SetInteger's checks and update, over (Integer value reference, value) pairs.
+    fn set_integers_checked(&mut self, pairs: impl Iterator<Item = (u32, i32)> + Clone) -> Outcome {
+        {
             self.check(F::SetInteger)?;
-            for (&vr, &value) in vrs.iter().zip(values) {
+            for (vr, value) in pairs.clone() {
                 let variable = self.integer(vr)?;
                 self.check_settable(variable)?;
                 if !(f64::from(value) >= variable.min && f64::from(value) <= variable.max) {
@@ -439,16 +472,17 @@ impl<M: Model> Instance<M> {
                 }
             }
             let mut next = self.model.clone();
-            for (&vr, &value) in vrs.iter().zip(values) {
+            let mut any = false;
+            for (vr, value) in pairs {
+                any = true;
                 if let Access::Integer { set: Some(set), .. } =
                     M::VARIABLES[self.integer_vars[vr as usize]].access
                 {
                     set(&mut next, value);
                 }
             }
-            self.commit(next, !vrs.is_empty())
-        })();
-        self.finish(F::SetInteger, outcome)
+            self.commit(next, any)
+        }
     }
 
     /// Whether `variable` may be set now, by the spec's table, with the documented leniency
@@ -462,8 +496,8 @@ impl<M: Model> Instance<M> {
             (_, Causality::Local, _) => {
                 return Err(format!("\"{}\" is a local variable and cannot be set", variable.name));
             }
-            (SC | EV, Causality::Input, _) => true,
-            (SC | EV, Causality::Parameter, Variability::Tunable) => true,
+            (SC | EV | CA, Causality::Input, _) => true,
+            (SC | EV | CA, Causality::Parameter, Variability::Tunable) => true,
             (CT, Causality::Input, Variability::Continuous) => true,
             (CT, Causality::Parameter, Variability::Tunable) => {
                 return Err(format!(
@@ -471,7 +505,7 @@ impl<M: Model> Instance<M> {
                     variable.name
                 ));
             }
-            (SC | EV | CT, Causality::Parameter, _) => {
+            (SC | EV | CT | CA, Causality::Parameter, _) => {
                 return Err(format!(
                     "\"{}\" is a fixed parameter and cannot be changed after initialization",
                     variable.name
@@ -482,24 +516,28 @@ impl<M: Model> Instance<M> {
         if ok {
             Ok(())
         } else {
-            Err(format!("illegal call sequence: cannot set \"{}\" in state {}", variable.name, self.state))
+            let state = self.state_name(self.state);
+            Err(format!("illegal call sequence: cannot set \"{}\" in state {state}", variable.name))
         }
     }
 
     /// fmi2SetReal: as [`Instance::set_integer`]. The hot path: no allocation, and no copy of
     /// the model unless a parameter changes in step mode.
     pub fn set_real(&mut self, vrs: &[u32], values: &[f64]) -> Status {
-        let outcome = self.set_real_checked(vrs, values);
+        let outcome = self.set_reals_checked(vrs.iter().copied().zip(values.iter().copied()));
         self.finish(F::SetReal, outcome)
     }
 
-    fn set_real_checked(&mut self, vrs: &[u32], values: &[f64]) -> Outcome {
+    /// fmi2SetReal's checks and update, over (Real value reference, value) pairs.
+    fn set_reals_checked(&mut self, pairs: impl Iterator<Item = (u32, f64)> + Clone) -> Outcome {
         // Check everything first, so that a rejected call changes nothing; the state also for
         // an empty call.
         self.check(F::SetReal)?;
         let mut touches_parameter = false;
-        let step_mode = self.state == SC || self.state == EV;
-        for (&vr, &value) in vrs.iter().zip(values) {
+        let mut any = false;
+        let step_mode = matches!(self.state, SC | EV | CA);
+        for (vr, value) in pairs.clone() {
+            any = true;
             let Some(slot) = self.reals.get(vr as usize) else {
                 return Err(unknown_reference("Real", vr));
             };
@@ -511,23 +549,24 @@ impl<M: Model> Instance<M> {
             }
             touches_parameter |= slot.parameter;
         }
-        if vrs.is_empty() {
+        if !any {
             return Ok(());
         }
         let reals = &self.reals;
         if (step_mode || self.state == CT) && touches_parameter {
             // Tunable parameters may be inconsistent with the others: try them on a copy.
             let mut next = self.model.clone();
-            apply_reals(&mut next, reals, vrs, values);
+            apply_reals(&mut next, reals, pairs);
             next.validate_parameters()?;
             self.model = next;
         } else {
-            apply_reals(&mut self.model, reals, vrs, values);
+            apply_reals(&mut self.model, reals, pairs);
         }
         if self.state == INIT {
             self.initial_outputs_stale = true;
         }
-        if self.state == INST && !touches_parameter {
+        // FMI 3.0 allows inputs (initial="exact") in Instantiated.
+        if self.state == INST && !touches_parameter && self.api == Api::Fmi2 {
             self.log_warning(
                 F::SetReal,
                 "inputs set in Instantiated (accepted; the spec allows it from Initialization Mode)",
@@ -538,22 +577,27 @@ impl<M: Model> Instance<M> {
 
     /// fmi2SetBoolean: as [`Instance::set_integer`].
     pub fn set_boolean(&mut self, vrs: &[u32], values: &[i32]) -> Status {
-        let outcome = (|| {
-            self.check(F::SetBoolean)?;
-            for &vr in vrs {
-                self.check_settable(self.boolean(vr)?)?;
-            }
-            let mut next = self.model.clone();
-            for (&vr, &value) in vrs.iter().zip(values) {
-                if let Access::Boolean { set: Some(set), .. } =
-                    M::VARIABLES[self.boolean_vars[vr as usize]].access
-                {
-                    set(&mut next, value != 0);
-                }
-            }
-            self.commit(next, !vrs.is_empty())
-        })();
+        let outcome = self.set_booleans_checked(vrs.iter().copied().zip(values.iter().map(|&v| v != 0)));
         self.finish(F::SetBoolean, outcome)
+    }
+
+    /// fmi2SetBoolean's checks and update, over (Boolean value reference, value) pairs.
+    fn set_booleans_checked(&mut self, pairs: impl Iterator<Item = (u32, bool)> + Clone) -> Outcome {
+        self.check(F::SetBoolean)?;
+        for (vr, _) in pairs.clone() {
+            self.check_settable(self.boolean(vr)?)?;
+        }
+        let mut next = self.model.clone();
+        let mut any = false;
+        for (vr, value) in pairs {
+            any = true;
+            if let Access::Boolean { set: Some(set), .. } =
+                M::VARIABLES[self.boolean_vars[vr as usize]].access
+            {
+                set(&mut next, value);
+            }
+        }
+        self.commit(next, any)
     }
 
     /// fmi2GetString: as [`Instance::get_real`]; these FMUs declare no String variables, so
@@ -635,6 +679,7 @@ impl<M: Model> Instance<M> {
     /// A function for a capability this FMU declares false: fmi2Error wherever it is called,
     /// with the reason why in the states the table allows it.
     fn unsupported(&mut self, function: F) -> Status {
+        debug_assert_eq!(self.api, Api::Fmi2, "FMI 3.0 refuses capabilities in instance::fmi3");
         let capability = function.unsupported_capability().unwrap_or("the capability");
         let outcome = self
             .check(function)
@@ -712,6 +757,19 @@ impl<M: Model> Instance<M> {
 
     /// fmi2SetFMUstate: fmi2Error if the snapshot is of the other interface.
     pub fn restore(&mut self, snapshot: &Snapshot<M>) -> Status {
+        // Step Mode occurs in Co-Simulation only, Clock Activation Mode in Scheduled Execution.
+        let se = self.interface == Interface::ScheduledExecution;
+        if (snapshot.state == SC && se) || (snapshot.state == CA && !se) {
+            let (theirs, ours) = if se {
+                ("Co-Simulation", "Scheduled Execution")
+            } else {
+                ("Scheduled Execution", self.interface.name())
+            };
+            return self.reject(
+                F::SetFMUstate,
+                &format!("the FMU state is of a {theirs} instance, this is a {ours} instance"),
+            );
+        }
         if snapshot.model_exchange != (self.interface == Interface::ModelExchange) {
             let (theirs, ours) = if snapshot.model_exchange {
                 ("Model Exchange", "Co-Simulation")
@@ -729,7 +787,8 @@ impl<M: Model> Instance<M> {
         self.experiment = snapshot.experiment;
         self.time = snapshot.time;
         self.initial_outputs_stale = snapshot.initial_outputs_stale;
-        self.log_event(F::SetFMUstate, &format!("restored, in {} at t = {}", self.state, Num(self.time)));
+        let message = format!("restored, in {} at t = {}", self.state_name(self.state), Num(self.time));
+        self.log_event(F::SetFMUstate, &message);
         Status::Ok
     }
 
@@ -766,17 +825,49 @@ impl fmt::Display for Num {
     }
 }
 
+/// `allowed`: the states of the instance's interface the function is allowed in; `spec`: all
+/// those of the spec's table (FMI 3.0 names them when the instance never enters any).
 #[cold]
-fn illegal_call_sequence(state: State, allowed: &[State]) -> String {
-    let allowed = match allowed {
-        [] => "only in Step In Progress, which this FMU never enters".to_string(),
-        [only] => format!("only in {only}"),
-        [first @ .., last] => {
-            let first: Vec<&str> = first.iter().map(|s| s.name()).collect();
-            format!("only in {} or {last}", first.join(", "))
+fn illegal_call_sequence(api: Api, state: State, allowed: &[State], spec: &[State]) -> String {
+    let names = |states: &[State]| -> String {
+        match states {
+            [only] => only.name_in(api).to_string(),
+            [first @ .., last] => {
+                let first: Vec<&str> = first.iter().map(|s| s.name_in(api)).collect();
+                format!("{} or {}", first.join(", "), last.name_in(api))
+            }
+            [] => String::new(),
         }
     };
-    format!("illegal call sequence: not allowed in state {state} ({allowed})")
+    let allowed = match (allowed, api) {
+        ([], Api::Fmi2) => "only in Step In Progress, which this FMU never enters".to_string(),
+        ([], Api::Fmi3) if spec.is_empty() => "in no state this FMU enters".to_string(),
+        ([], Api::Fmi3) => format!("only in {}, which this instance never enters", names(spec)),
+        (states, _) => format!("only in {}", names(states)),
+    };
+    format!("illegal call sequence: not allowed in state {} ({allowed})", state.name_in(api))
+}
+
+/// The experiment of fmi2SetupExperiment / fmi3EnterInitializationMode, or why not.
+fn checked_experiment(start: f64, stop: Option<f64>) -> Result<Experiment, String> {
+    if !start.is_finite() {
+        return Err(format!("startTime {} is not finite", Num(start)));
+    }
+    if let Some(stop) = stop {
+        if !(stop.is_finite() && stop >= start) {
+            return Err(format!("stopTime {} is not a finite time >= startTime {}", Num(stop), Num(start)));
+        }
+    }
+    Ok(Experiment { start, stop })
+}
+
+/// "startTime 0, stopTime 10" for the log.
+fn describe_experiment(start: f64, stop: Option<f64>) -> String {
+    let stop = match stop {
+        Some(stop) => format!("stopTime {}", Num(stop)),
+        None => "no stop time".to_string(),
+    };
+    format!("startTime {}, {stop}", Num(start))
 }
 
 #[cold]
@@ -799,9 +890,9 @@ fn out_of_range<M>(variable: &Variable<M>, value: f64) -> String {
     }
 }
 
-/// Applies values already checked against `reals`.
-fn apply_reals<M: Model>(model: &mut M, reals: &[RealSlot<M>], vrs: &[u32], values: &[f64]) {
-    for (&vr, &value) in vrs.iter().zip(values) {
+/// Applies (Real value reference, value) pairs already checked against `reals`.
+fn apply_reals<M: Model>(model: &mut M, reals: &[RealSlot<M>], pairs: impl Iterator<Item = (u32, f64)>) {
+    for (vr, value) in pairs {
         if let Some(set) = reals[vr as usize].set {
             set(model, value);
         }

@@ -50,6 +50,8 @@ pub enum State {
     /// After any `fmi2Error`: only Reset, FreeInstance, the FMU-state functions and debug
     /// reads are accepted.
     Error,
+    /// FMI 3.0 Scheduled Execution: the importer activates model partitions.
+    ClockActivationMode,
 }
 
 impl State {
@@ -72,7 +74,16 @@ impl State {
         State::Error,
     ];
 
-    /// The state's name as the standard writes it.
+    /// The states of an FMI 3.0 Scheduled Execution instance.
+    pub const SCHEDULED_EXECUTION: [State; 5] = [
+        State::Instantiated,
+        State::InitializationMode,
+        State::ClockActivationMode,
+        State::Terminated,
+        State::Error,
+    ];
+
+    /// The state's name as the FMI 2.0 standard writes it.
     pub const fn name(self) -> &'static str {
         match self {
             State::Instantiated => "Instantiated",
@@ -82,8 +93,25 @@ impl State {
             State::EventMode => "Event Mode",
             State::ContinuousTimeMode => "Continuous-Time Mode",
             State::Error => "Error",
+            State::ClockActivationMode => "Clock Activation Mode",
         }
     }
+
+    /// The state's name in the standard of `api`: FMI 3.0 calls Step Complete "Step Mode".
+    pub const fn name_in(self, api: Api) -> &'static str {
+        match (self, api) {
+            (State::StepComplete, Api::Fmi3) => "Step Mode",
+            _ => self.name(),
+        }
+    }
+}
+
+/// The version of the C API an instance was created through: it names the functions and
+/// states in the log, and FMI 3.0 has its own table of allowed states.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Api {
+    Fmi2,
+    Fmi3,
 }
 
 /// The FMI name (`Step Complete`), for log messages.

@@ -47,7 +47,7 @@ impl<M: ModelExchange> Instance<M> {
     }
 
     /// Reading in Initialization Mode computes the initial values first (as fmi2GetReal).
-    fn refresh_if_initializing(&mut self) -> Outcome {
+    pub(super) fn refresh_if_initializing(&mut self) -> Outcome {
         if self.state == INIT {
             self.refresh_initial_outputs()
                 .map_err(|e| format!("the values of Initialization Mode cannot be computed: {e}"))?;
@@ -100,6 +100,8 @@ impl<M: ModelExchange> Instance<M> {
     pub fn get_derivatives(&mut self, dx: &mut [f64]) -> Status {
         let outcome = self.check(F::GetDerivatives).and_then(|()| {
             Self::check_length("derivatives", dx.len(), Self::number_of_states())?;
+            // FMI 3.0 allows it in Initialization Mode too (FMI 2.0's check refuses it there).
+            self.refresh_if_initializing()?;
             self.model.derivatives(dx).map_err(|e| format!("at t = {}: {e}", Num(self.time)))
         });
         self.finish(F::GetDerivatives, outcome)
