@@ -307,7 +307,7 @@ fn fmu_states_round_trip_bitwise_and_refuse_the_other_interface() {
     };
     let bytes = serialize(&arm.snapshot());
     let first = run(&mut arm);
-    let restored = arm.deserialize(&bytes).ok().expect("own bytes");
+    let Ok(restored) = arm.deserialize(&bytes) else { panic!("its own bytes are refused") };
     assert_eq!(arm.restore(&restored), Status::Ok);
     assert_eq!(run(&mut arm), first);
     let (mut se, messages) = fmi3::<OftcController>(Interface::ScheduledExecution);
