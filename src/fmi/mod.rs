@@ -1,4 +1,5 @@
-//! The one generic FMI 2.0 Co-Simulation layer shared by all FMUs.
+//! The one generic FMI layer shared by all FMUs: FMI 2.0, and FMI 3.0 ([`fmi3`]) on the same
+//! plain-Rust instance and state machine.
 //!
 //! Imports run one way, from the C ABI down to the leaves:
 //!
@@ -8,6 +9,8 @@
 //! - [`instance`]: the state machine, get/set dispatch and logging of one instance, plain
 //!   Rust (its logger is a closure), so Rust tests drive it directly;
 //! - [`fmu_state`]: FMU-state snapshots and their serialized byte format;
+//! - [`fmi3`]: FMI 3.0's C ABI ([`export_fmi3!`](crate::export_fmi3)), its function table and
+//!   its view of the declaration (arrays, value references);
 //! - leaves: [`function`] (the FMI functions: names, interfaces, allowed states),
 //!   [`model`] (what a model declares — no C, no states), [`status`] (fmi2Status,
 //!   fmi2StatusKind, the FMI states), [`abi`] (the C types, shared with host-side importers),
