@@ -5,10 +5,10 @@ win64 under wine64, aarch64-linux under qemu-aarch64 (the `cross` fixture starts
 
 - build: tools/dist is called once per session (incremental: about 2 s when up to date), so the suite
   works from a fresh clone;
-- the paper's 10 s experiment (the SSP's DefaultExperiment, 50 us, Gauss-Seidel), `--out DIR --metrics`
-  (result.json + signals.npy, read by column name with armfmu.results): the three platforms write
-  byte-identical signals and identical manifests (timings aside); the
-  trajectory is complete (200001 rows, t = k h exactly, every value finite, q(0) = q0) and tracks (RMS
+- the paper's experiment (the SSP's DefaultExperiment, 50 us, Gauss-Seidel), `--out DIR --metrics`
+  (result.json + signals.npy, read by column name with armfmu.results): over its first 2 s (40000 steps;
+  emulated aarch64 runs the full 10 s in about 20 s) the three platforms write byte-identical signals and
+  identical manifests (timings aside); on linux64 the full 10 s trajectory is complete (200001 rows, t = k h exactly, every value finite, q(0) = q0) and tracks (RMS
   and max |q - q_ref| over [2, 10] s within test_closed_loop.py's bounds, the same RMS as the metrics);
 - the binaries: cosim.exe is an x86-64 PE without link timestamp (reproducible) that imports Windows
   system DLLs only (no mingw runtime, libgcc or winpthread DLL); the two Linux ones need at most
@@ -50,6 +50,8 @@ LIB_SUFFIX = {"linux64": ".so", "win64": ".dll", "aarch64-linux": ".so"}
 SYSTEMS = {"oftc": "OftcArm", "fidc": "FidcArm"}
 STEP, STOP = 5e-5, 10.0
 ROWS = round(STOP / STEP) + 1
+CROSS_STOP = 2.0  # the platforms are compared over the first 2 s; linux64 also runs the whole 10 s
+CROSS_ROWS = round(CROSS_STOP / STEP) + 1
 Q0 = [0.2, 0.2]
 # Windows system DLLs cosim.exe may import (case-insensitive, as Windows compares them): those of
 # the FMU DLLs (test_binary.py) and bcryptprimitives.dll (Windows 10+, ProcessPrng: Rust's std)
@@ -145,28 +147,31 @@ def windows_10(cross):
 
 @pytest.fixture(scope="session")
 def runs(windows_10, dist, systems, tmp_path_factory):
-    """Every (system, platform): cosim SYSTEM.ssp --out DIR --metrics --quiet, the full 10 s.
-    Two at a time (the slow qemu runs first); returns {(ctl, platform): (signals bytes, result)}."""
+    """Every (system, platform): cosim SYSTEM.ssp --stop 2 --out DIR --metrics --quiet, and on linux64 also
+    the full 10 s as (system, "linux64 10 s"). Two at a time (the slow qemu runs first); returns
+    {(ctl, platform): (signals bytes, result)}."""
     cross = windows_10
     out = tmp_path_factory.mktemp("dist-runs")
 
     def one(job):
-        ctl, platform = job
-        d = out / f"{ctl}-{platform}"
+        ctl, platform, stop = job
+        key = platform if stop == CROSS_STOP else f"{platform} {stop:g} s"
+        d = out / f"{ctl}-{key.replace(' ', '-')}"
         t0 = time.perf_counter()
-        proc = cross.run(platform, dist[platform], cross.host_path(platform, systems[ctl]), "--out",
-                         cross.host_path(platform, d), "--metrics", "--quiet", cwd=out)
+        proc = cross.run(platform, dist[platform], cross.host_path(platform, systems[ctl]), "--stop", str(stop),
+                         "--out", cross.host_path(platform, d), "--metrics", "--quiet", cwd=out)
         seconds = time.perf_counter() - t0
         assert proc.returncode == 0, f"{platform} cosim {systems[ctl].name}: exit {proc.returncode}\n{proc.stderr}"
         assert (d / "result.json").is_file(), f"{platform} cosim {systems[ctl].name} wrote no result\n{proc.stderr}"
-        return job, ((d / "signals.npy").read_bytes(), results.load(d)), seconds
+        return (ctl, key), ((d / "signals.npy").read_bytes(), results.load(d)), seconds
 
-    jobs = [(c, p) for p in ["aarch64-linux", "win64", "linux64"] for c in SYSTEMS]
+    jobs = [(c, p, CROSS_STOP) for p in ["aarch64-linux", "win64", "linux64"] for c in SYSTEMS]
+    jobs += [(c, "linux64", STOP) for c in SYSTEMS]
     found = {}
     with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:
-        for job, result, seconds in pool.map(one, jobs):
-            found[job] = result
-            FIGURES[f"{SYSTEMS[job[0]]} {job[1]} s"] = round(seconds, 2)
+        for key, result, seconds in pool.map(one, jobs):
+            found[key] = result
+            FIGURES[f"{SYSTEMS[key[0]]} {key[1]} s"] = round(seconds, 2)
     yield found
     REPORT.parent.mkdir(parents=True, exist_ok=True)
     REPORT.write_text(json.dumps(FIGURES, indent=2) + "\n")
@@ -176,6 +181,8 @@ def runs(windows_10, dist, systems, tmp_path_factory):
 @pytest.mark.parametrize("ctl", list(SYSTEMS))
 def test_platforms_write_identical_bits(runs, ctl):
     ref, a = runs[(ctl, "linux64")]
+    full = runs[(ctl, f"linux64 {STOP:g} s")][1].data  # the 2 s run is the start of the 10 s one
+    assert np.array_equal(full[: CROSS_ROWS - 1].view("<u8"), a.data[:-1].view("<u8"))
     for platform in ("win64", "aarch64-linux"):
         raw, b = runs[(ctl, platform)]
         if raw != ref:
@@ -191,7 +198,7 @@ def test_platforms_give_identical_manifests(runs, ctl):
         return {k: v for k, v in r.manifest.items() if k != "timing"}
 
     ref = numbers(runs[(ctl, "linux64")][1])
-    assert ref["steps_done"] == ROWS - 1 and ref["status"] == "ok"
+    assert ref["steps_done"] == CROSS_ROWS - 1 and ref["status"] == "ok"
     assert ref["components"][1]["parameter_sets"] == [ctl]
     for platform in ("win64", "aarch64-linux"):
         assert numbers(runs[(ctl, platform)][1]) == ref, platform
@@ -199,7 +206,7 @@ def test_platforms_give_identical_manifests(runs, ctl):
 
 @pytest.mark.parametrize("ctl", list(SYSTEMS))
 def test_trajectory_is_complete_and_tracks(runs, ctl):
-    r = runs[(ctl, "linux64")][1]
+    r = runs[(ctl, f"linux64 {STOP:g} s")][1]
     a = r.data
     assert a.shape[0] == ROWS, f"{a.shape[0]} rows, expected {ROWS} (t = 0 and 200000 steps)"
     assert r.columns[0] == "t"
