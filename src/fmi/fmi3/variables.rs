@@ -102,6 +102,15 @@ pub fn sample_clock_value_reference<M: Model>() -> u32 {
     fmi3_variables::<M>().len() as u32 + 1
 }
 
+/// Model Exchange's event indicators as one local Float64 array of as many elements (FMI 3.0
+/// ModelStructure lists event indicators by variable): its name and value reference, the one
+/// after the last variable. Reading it gives what fmi3GetEventIndicators gives.
+pub const EVENT_INDICATORS_NAME: &str = "z";
+
+pub fn event_indicators_value_reference<M: Model>() -> u32 {
+    fmi3_variables::<M>().len() as u32 + 1
+}
+
 /// The FMI 3.0 type name of a declared base type.
 pub const fn type_name(base: BaseType) -> &'static str {
     match base {
