@@ -6,6 +6,8 @@
 //! - [`ssp`]: SSP 1.0 parameter sets (`.ssv`), the presets and plant scenarios committed
 //!   under `fmu/<crate>/presets/`;
 //! - [`model_description`]: modelDescription.xml written from a model's declaration;
+//! - [`model_description3`]: the FMI 3.0 modelDescription.xml of the same declaration (arrays,
+//!   Model Exchange's event indicators, Scheduled Execution's clock);
 //! - [`interface_doc`]: docs/interface.md written from the declarations (`package-fmus --interface-doc`);
 //! - [`packaging`]: writing the `.fmu` archives (`package-fmus`);
 //! - [`ssp_package`]: writing the SSP packages of the closed loops (`target/ssp/*.ssp`);
@@ -15,6 +17,7 @@
 pub mod importer;
 pub mod interface_doc;
 pub mod model_description;
+pub mod model_description3;
 pub mod packaging;
 pub mod ssp;
 pub mod ssp_package;

@@ -19,7 +19,7 @@ pub const DEFAULT_STEP_SIZE: f64 = 5e-5;
 pub const DEFAULT_TOLERANCE: f64 = 1e-9;
 
 /// Shortest text that reads back as the same double.
-fn real(x: f64) -> String {
+pub(crate) fn real(x: f64) -> String {
     format!("{x:?}")
 }
 
@@ -51,9 +51,9 @@ fn index_of<M: Model>(name: &str) -> usize {
         .unwrap_or_else(|| panic!("{}: dependency on undeclared variable \"{name}\"", M::MODEL_IDENTIFIER))
 }
 
-type W = Writer<Vec<u8>>;
+pub(crate) type W = Writer<Vec<u8>>;
 
-fn empty(w: &mut W, name: &str, attributes: &[(&str, &str)]) {
+pub(crate) fn empty(w: &mut W, name: &str, attributes: &[(&str, &str)]) {
     let mut e = BytesStart::new(name);
     for (k, v) in attributes {
         e.push_attribute((*k, *v));
@@ -61,7 +61,7 @@ fn empty(w: &mut W, name: &str, attributes: &[(&str, &str)]) {
     w.write_event(Event::Empty(e)).expect("writing to memory");
 }
 
-fn open(w: &mut W, name: &str, attributes: &[(&str, &str)]) {
+pub(crate) fn open(w: &mut W, name: &str, attributes: &[(&str, &str)]) {
     let mut e = BytesStart::new(name);
     for (k, v) in attributes {
         e.push_attribute((*k, *v));
@@ -69,7 +69,7 @@ fn open(w: &mut W, name: &str, attributes: &[(&str, &str)]) {
     w.write_event(Event::Start(e)).expect("writing to memory");
 }
 
-fn close(w: &mut W, name: &str) {
+pub(crate) fn close(w: &mut W, name: &str) {
     w.write_event(Event::End(BytesEnd::new(name))).expect("writing to memory");
 }
 
@@ -152,7 +152,7 @@ fn write_header<M: Model>(w: &mut W) {
     );
 }
 
-fn write_units<M: Model>(w: &mut W) {
+pub(crate) fn write_units<M: Model>(w: &mut W) {
     let units = used_units::<M>();
     if !units.is_empty() {
         open(w, "UnitDefinitions", &[]);
