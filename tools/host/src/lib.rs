@@ -10,6 +10,7 @@
 //!   Model Exchange's event indicators, Scheduled Execution's clock);
 //! - [`interface_doc`]: docs/interface.md written from the declarations (`package-fmus --interface-doc`);
 //! - [`packaging`]: writing the `.fmu` archives (`package-fmus`);
+//! - [`packaging3`]: writing the FMI 3.0 packages from the same libraries (`package-fmus --fmu3-out`);
 //! - [`ssp_package`]: writing the SSP packages of the closed loops (`target/ssp/*.ssp`);
 //! - [`system`]: the native master: reading and running any SSP of FMI 2.0 CS FMUs (`cosim`),
 //!   recording by connector name, the arm metrics.
@@ -19,6 +20,7 @@ pub mod interface_doc;
 pub mod model_description;
 pub mod model_description3;
 pub mod packaging;
+pub mod packaging3;
 pub mod ssp;
 pub mod ssp_package;
 pub mod system;

@@ -45,6 +45,8 @@ pub struct Platform {
     /// FMI 2.0 platform folder (`aarch64-linux`: FMI 2.0 names no ARM platform; FMI 2.0.4 advises the
     /// FMI 3.0 platform tuple)
     pub folder: &'static str,
+    /// FMI 3.0 platform tuple `<arch>-<os>`, its folder under `binaries/` in an FMI 3.0 package
+    pub fmi3_folder: &'static str,
     pub rust_target: &'static str,
     /// cargo's file name of crate `name`'s cdylib is `{prefix}{name}{suffix}`
     pub prefix: &'static str,
@@ -64,6 +66,11 @@ impl Platform {
         format!("binaries/{}/{model_identifier}{}", self.folder, self.suffix)
     }
 
+    /// The library's path inside an FMI 3.0 package.
+    pub fn fmu3_entry(&self, model_identifier: &str) -> String {
+        format!("binaries/{}/{model_identifier}{}", self.fmi3_folder, self.suffix)
+    }
+
     pub fn by_folder(folder: &str) -> Option<&'static Platform> {
         PLATFORMS.iter().find(|p| p.folder == folder)
     }
@@ -73,6 +80,7 @@ impl Platform {
 pub const PLATFORMS: [Platform; 3] = [
     Platform {
         folder: "linux64",
+        fmi3_folder: "x86_64-linux",
         rust_target: "x86_64-unknown-linux-gnu",
         prefix: "lib",
         suffix: ".so",
@@ -80,6 +88,7 @@ pub const PLATFORMS: [Platform; 3] = [
     },
     Platform {
         folder: "win64",
+        fmi3_folder: "x86_64-windows",
         rust_target: "x86_64-pc-windows-gnu",
         prefix: "",
         suffix: ".dll",
@@ -87,6 +96,7 @@ pub const PLATFORMS: [Platform; 3] = [
     },
     Platform {
         folder: "aarch64-linux",
+        fmi3_folder: "aarch64-linux",
         rust_target: "aarch64-unknown-linux-gnu",
         prefix: "lib",
         suffix: ".so",
@@ -116,20 +126,13 @@ pub fn newest_glibc(library: &[u8]) -> Option<(u32, u32)> {
     newest
 }
 
-/// Writes `<out_dir>/<modelIdentifier>.fmu` with one shared library per platform (`libraries`,
-/// in archive order) and the `*.ssv` files of `presets_dir` as `resources/presets/`. Entries carry
-/// a fixed date so that the same build gives the same archive. `max_glibc`: refuse an ELF library
-/// that needs a newer glibc (a host build instead of the baseline build), `None` to accept any
-/// (local profiling).
-pub fn write_fmu<M: Model>(
+/// Each platform's library, read and held to `max_glibc` (`None`: any), as the archive entry
+/// `entry(platform)`.
+pub(crate) fn read_libraries(
     libraries: &[(&Platform, PathBuf)],
-    presets_dir: &Path,
-    out_dir: &Path,
     max_glibc: Option<(u32, u32)>,
-) -> io::Result<PathBuf> {
-    if libraries.is_empty() {
-        return Err(io::Error::other(format!("{}: no platform library given", M::MODEL_IDENTIFIER)));
-    }
+    entry: impl Fn(&Platform) -> String,
+) -> io::Result<Vec<(String, Vec<u8>)>> {
     let mut binaries = Vec::new();
     for (platform, shared_library) in libraries {
         let library = std::fs::read(shared_library)
@@ -147,16 +150,45 @@ pub fn write_fmu<M: Model>(
                 )));
             }
         }
-        binaries.push((platform.fmu_entry(M::MODEL_IDENTIFIER), library));
+        binaries.push((entry(platform), library));
     }
-    let folders: Vec<&str> = libraries.iter().map(|(p, _)| p.folder).collect();
-    std::fs::create_dir_all(out_dir)?;
-    let path = out_dir.join(format!("{}.fmu", M::MODEL_IDENTIFIER));
-    let mut zip = ZipWriter::new(File::create(&path)?);
+    Ok(binaries)
+}
+
+/// Writes the entries, in order, to the zip archive `path`. Entries carry a fixed date and
+/// mode so that the same build gives the same archive.
+pub(crate) fn write_archive(path: &Path, entries: Vec<(String, Vec<u8>)>) -> io::Result<()> {
+    let mut zip = ZipWriter::new(File::create(path)?);
     let options = SimpleFileOptions::default()
         .compression_method(CompressionMethod::Deflated)
         .last_modified_time(DateTime::default())
         .unix_permissions(0o644);
+    for (name, bytes) in entries {
+        zip.start_file(name, options).map_err(io::Error::other)?;
+        zip.write_all(&bytes)?;
+    }
+    zip.finish().map_err(io::Error::other)?;
+    Ok(())
+}
+
+/// Writes `<out_dir>/<modelIdentifier>.fmu` with one shared library per platform (`libraries`,
+/// in archive order) and the `*.ssv` files of `presets_dir` as `resources/presets/`. Entries carry
+/// a fixed date so that the same build gives the same archive. `max_glibc`: refuse an ELF library
+/// that needs a newer glibc (a host build instead of the baseline build), `None` to accept any
+/// (local profiling).
+pub fn write_fmu<M: Model>(
+    libraries: &[(&Platform, PathBuf)],
+    presets_dir: &Path,
+    out_dir: &Path,
+    max_glibc: Option<(u32, u32)>,
+) -> io::Result<PathBuf> {
+    if libraries.is_empty() {
+        return Err(io::Error::other(format!("{}: no platform library given", M::MODEL_IDENTIFIER)));
+    }
+    let binaries = read_libraries(libraries, max_glibc, |p| p.fmu_entry(M::MODEL_IDENTIFIER))?;
+    let folders: Vec<&str> = libraries.iter().map(|(p, _)| p.folder).collect();
+    std::fs::create_dir_all(out_dir)?;
+    let path = out_dir.join(format!("{}.fmu", M::MODEL_IDENTIFIER));
     let presets = read_presets(presets_dir)?;
     let mut entries: Vec<(String, Vec<u8>)> =
         vec![("modelDescription.xml".into(), model_description::<M>().into_bytes())];
@@ -165,27 +197,24 @@ pub fn write_fmu<M: Model>(
     for p in &presets {
         entries.push((format!("resources/presets/{}", p.file), p.text.clone().into_bytes()));
     }
-    for (name, bytes) in entries {
-        zip.start_file(name, options).map_err(io::Error::other)?;
-        zip.write_all(&bytes)?;
-    }
-    zip.finish().map_err(io::Error::other)?;
+    write_archive(&path, entries)?;
     Ok(path)
 }
 
-fn escape(s: &str) -> String {
+pub(crate) fn escape(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
-/// The presets section of documentation/index.html.
-fn presets_html(presets: &[ShippedPreset]) -> String {
+/// The presets section of documentation/index.html; `before` is the call the parameters are set
+/// before, `note` a sentence on how element names map (empty for FMI 2.0).
+pub(crate) fn presets_html(presets: &[ShippedPreset], before: &str, note: &str) -> String {
     if presets.is_empty() {
         return String::new();
     }
-    let mut html = String::from(
+    let mut html = format!(
         "<h2>Presets</h2>\n<p>SSP 1.0 parameter sets shipped in <code>resources/presets/</code>; an importer that \
          reads SSP (or any script) applies one by setting its parameters, in order, before \
-         <code>fmi2EnterInitializationMode</code>.</p>\n\
+         <code>{before}</code>.{note}</p>\n\
          <table><tr><th>file</th><th>name</th><th>description</th><th>parameters</th></tr>\n",
     );
     for p in presets {
@@ -280,7 +309,7 @@ and NULL arrays are rejected with <code>fmi2Error</code>; a rejected call change
         platform = platforms.iter().map(|p| format!("<code>{p}</code>")).collect::<Vec<_>>().join(", "),
         version = env!("CARGO_PKG_VERSION"),
         model = M::DOCUMENTATION_HTML,
-        presets = presets_html(presets),
+        presets = presets_html(presets, "fmi2EnterInitializationMode", ""),
     )
 }
 

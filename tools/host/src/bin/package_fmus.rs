@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! package-fmus [--lib-dir [PLATFORM=]DIR]... [--out target/fmu] [--presets <repo>/fmu] [--ssp-out DIR] [--any-glibc]
-//!              [--interface-doc docs/interface.md]
+//!              [--interface-doc docs/interface.md] [--fmu3-out target/fmu3]
 //! ```
 //!
 //! PLATFORM is a folder of `packaging::PLATFORMS` (`linux64`, `win64`, `aarch64-linux`); a bare DIR
@@ -14,34 +14,60 @@
 //!
 //! With `--ssp-out`, also the SSP packages of the closed loops, `DIR/{OftcArm,FidcArm}.ssp`
 //! (`robot_arm_host::ssp_package`), from the FMUs just written. With `--interface-doc FILE`, also
-//! the interface page of the four FMUs (`robot_arm_host::interface_doc`).
+//! the interface page of the four FMUs (`robot_arm_host::interface_doc`). With `--fmu3-out DIR`,
+//! also the FMI 3.0 packages from the same libraries (`robot_arm_host::packaging3`):
+//! `DIR/{TwoLinkArm,OftcController,FidcController,TrajectoryGenerator}.fmu` and the Scheduled
+//! Execution variants `DIR/{OftcControllerSE,FidcControllerSE}.fmu`.
 
 #![forbid(unsafe_code)]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use robot_arm_fmu::fmi::Model;
 use robot_arm_fmu::models::{FidcController, OftcController, TrajectoryGenerator, TwoLinkArm};
 use robot_arm_host::interface_doc;
+use robot_arm_host::model_description3::Fmi3Interface;
 use robot_arm_host::packaging::{MAX_GLIBC, PLATFORMS, Platform, write_fmu};
+use robot_arm_host::packaging3::write_fmu3;
 use robot_arm_host::ssp::DEFAULT_PRESET_DIR;
 use robot_arm_host::ssp_package;
 
 type LibDirs = Vec<(&'static Platform, PathBuf)>;
 
-fn package<M: Model>(
-    lib_dirs: &LibDirs,
-    crate_name: &str,
-    presets: &Path,
-    out: &Path,
+/// Where to write and how to check: the library folders, the presets root, the glibc floor, and
+/// the output folders of FMI 2.0 and (if asked) FMI 3.0.
+struct Packaging {
+    lib_dirs: LibDirs,
+    presets: PathBuf,
     max_glibc: Option<(u32, u32)>,
-) -> std::io::Result<()> {
-    let libraries: Vec<(&Platform, PathBuf)> =
-        lib_dirs.iter().map(|(p, dir)| (*p, dir.join(p.cargo_library(crate_name)))).collect();
-    let fmu = write_fmu::<M>(&libraries, &presets.join(crate_name).join("presets"), out, max_glibc)?;
-    println!("wrote {}", fmu.display());
-    Ok(())
+    out: PathBuf,
+    fmu3_out: Option<PathBuf>,
+}
+
+impl Packaging {
+    /// The FMI 2.0 `.fmu` of `M` and, with `--fmu3-out`, each of its FMI 3.0 packages.
+    fn package<M: Model>(&self, crate_name: &str) -> std::io::Result<()> {
+        let libraries: Vec<(&Platform, PathBuf)> =
+            self.lib_dirs.iter().map(|(p, dir)| (*p, dir.join(p.cargo_library(crate_name)))).collect();
+        let presets = self.presets.join(crate_name).join("presets");
+        let fmu = write_fmu::<M>(&libraries, &presets, &self.out, self.max_glibc)?;
+        println!("wrote {}", fmu.display());
+        if let Some(out3) = &self.fmu3_out {
+            for interface in Fmi3Interface::of::<M>() {
+                let fmu = write_fmu3::<M>(&libraries, &presets, out3, self.max_glibc, interface)?;
+                println!("wrote {}", fmu.display());
+            }
+        }
+        Ok(())
+    }
+
+    fn package_all(&self) -> std::io::Result<()> {
+        self.package::<TwoLinkArm>("two_link_arm")?;
+        self.package::<OftcController>("oftc_controller")?;
+        self.package::<FidcController>("fidc_controller")?;
+        self.package::<TrajectoryGenerator>("trajectory_generator")
+    }
 }
 
 /// The `--lib-dir [PLATFORM=]DIR` options, or every platform's default build folder.
@@ -94,19 +120,20 @@ fn main() -> ExitCode {
         }
         println!("wrote {path}");
     }
-    let out = arg("--out", "target/fmu");
-    let presets = arg("--presets", DEFAULT_PRESET_DIR);
-    let glibc = (!args.iter().any(|a| a == "--any-glibc")).then_some(MAX_GLIBC);
-    let result = package::<TwoLinkArm>(&lib_dirs, "two_link_arm", &presets, &out, glibc)
-        .and_then(|()| package::<OftcController>(&lib_dirs, "oftc_controller", &presets, &out, glibc))
-        .and_then(|()| package::<FidcController>(&lib_dirs, "fidc_controller", &presets, &out, glibc))
-        .and_then(|()| {
-            package::<TrajectoryGenerator>(&lib_dirs, "trajectory_generator", &presets, &out, glibc)
-        });
-    let ssp_out = args.iter().position(|a| a == "--ssp-out").and_then(|i| args.get(i + 1)).map(PathBuf::from);
+    let optional =
+        |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).map(PathBuf::from);
+    let packaging = Packaging {
+        lib_dirs,
+        presets: arg("--presets", DEFAULT_PRESET_DIR),
+        max_glibc: (!args.iter().any(|a| a == "--any-glibc")).then_some(MAX_GLIBC),
+        out: arg("--out", "target/fmu"),
+        fmu3_out: optional("--fmu3-out"),
+    };
+    let result = packaging.package_all();
+    let ssp_out = optional("--ssp-out");
     let result = result.and_then(|()| match &ssp_out {
         None => Ok(()),
-        Some(dir) => ssp_package::write_all(&out, &presets, dir).map(|paths| {
+        Some(dir) => ssp_package::write_all(&packaging.out, &packaging.presets, dir).map(|paths| {
             for p in paths {
                 println!("wrote {}", p.display());
             }
