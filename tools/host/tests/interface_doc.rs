@@ -27,3 +27,22 @@ fn every_fmu_has_a_section() {
         assert!(page.contains(&format!("\n## {id}\n")), "no section for {id}");
     }
 }
+
+#[test]
+fn every_fmi3_package_has_its_capabilities() {
+    let page = interface_doc();
+    for (stem, interface) in [
+        ("TwoLinkArm", "ModelExchange"),
+        ("TwoLinkArm", "CoSimulation"),
+        ("OftcController", "CoSimulation"),
+        ("OftcControllerSE", "ScheduledExecution"),
+        ("FidcController", "CoSimulation"),
+        ("FidcControllerSE", "ScheduledExecution"),
+        ("TrajectoryGenerator", "CoSimulation"),
+    ] {
+        assert!(
+            page.contains(&format!("- **FMI 3.0 `{stem}.fmu` {interface}**: ")),
+            "no {interface} line for {stem}"
+        );
+    }
+}
