@@ -14,6 +14,8 @@
 //! a prefix: what libcosim applies; fmpy's `simulate_ssp` takes a set with names
 //! `controller.NAME` as an argument instead); the other sets are shipped unbound, for
 //! `cosim FILE.ssp --parameter-set NAME` (and `cosim --controller/--plant/--trajectory`).
+//! The system carries OMSimulator's vendor annotation (its fixed-step master at the FMUs'
+//! default step), which OMEdit's loader needs and the other importers ignore.
 //! Fixed zip timestamps: the same inputs give the same bytes.
 
 #![forbid(unsafe_code)]
@@ -30,10 +32,16 @@ use zip::{CompressionMethod, DateTime, ZipWriter};
 use robot_arm_fmu::fmi::model::{BaseType, Causality, Model};
 use robot_arm_fmu::models::{FidcController, OftcController, TrajectoryGenerator, TwoLinkArm};
 
+use crate::model_description::DEFAULT_STEP_SIZE;
 use crate::packaging::read_presets;
 
 pub const NS_SSD: &str = "http://ssp-standard.org/SSP1/SystemStructureDescription";
 pub const NS_SSC: &str = "http://ssp-standard.org/SSP1/SystemStructureCommon";
+/// OMSimulator's annotation namespace (its `oms.xsd`): the location is the namespace name.
+pub const NS_OMS: &str = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd";
+/// The relative tolerance in OMSimulator's annotation; its fixed-step master does not use it.
+/// Numbers there are `xs:decimal` in `oms.xsd`: no exponent.
+const OMS_RELATIVE_TOLERANCE: &str = "0.0001";
 
 /// One declared connector: name, kind ("input"/"output"), type ("Real", ...).
 #[derive(Clone, Debug, PartialEq)]
@@ -128,6 +136,30 @@ fn end(w: &mut W, name: &str) {
     w.write_event(Event::End(BytesEnd::new(name))).expect("writing to memory");
 }
 
+/// OMSimulator's vendor annotation of a system: its `oms_importFile` (OMEdit's loader) takes
+/// the system type from it and refuses a system without one; other importers ignore it.
+fn oms_annotation(w: &mut W, step: f64) {
+    start(w, "ssd:Annotations", &[], false);
+    start(w, "ssc:Annotation", &[("type", "org.openmodelica")], false);
+    start(w, "oms:Annotations", &[], false);
+    start(w, "oms:SimulationInformation", &[], false);
+    start(
+        w,
+        "oms:FixedStepMaster",
+        &[
+            ("description", "oms-ma"),
+            // Display never writes an exponent: an xs:decimal that reads back as `step`
+            ("stepSize", &format!("{step}")),
+            ("relativeTolerance", OMS_RELATIVE_TOLERANCE),
+        ],
+        true,
+    );
+    end(w, "oms:SimulationInformation");
+    end(w, "oms:Annotations");
+    end(w, "ssc:Annotation");
+    end(w, "ssd:Annotations");
+}
+
 /// The text of `SystemStructure.ssd`.
 pub fn system_structure(
     name: &str,
@@ -145,6 +177,7 @@ pub fn system_structure(
         &[
             ("xmlns:ssc", NS_SSC),
             ("xmlns:ssd", NS_SSD),
+            ("xmlns:oms", NS_OMS),
             ("version", "1.0"),
             ("name", name),
             ("description", description),
@@ -194,6 +227,7 @@ pub fn system_structure(
         );
     }
     end(&mut w, "ssd:Connections");
+    oms_annotation(&mut w, DEFAULT_STEP_SIZE);
     end(&mut w, "ssd:System");
     start(&mut w, "ssd:DefaultExperiment", &[("startTime", "0.0"), ("stopTime", &format!("{stop:?}"))], true);
     end(&mut w, "ssd:SystemStructureDescription");
@@ -361,5 +395,13 @@ mod tests {
         ));
         assert!(a.contains(r#"<ssd:DefaultExperiment startTime="0.0" stopTime="10.0"/>"#));
         assert!(a.contains(r#"<ssd:Connector name="tau[1]" kind="output">"#));
+        // OMSimulator's annotation: last in the system, after the connections, at the FMUs' step
+        let annotation = a.find(r#"<ssc:Annotation type="org.openmodelica">"#).unwrap();
+        assert!(a.find("</ssd:Connections>").unwrap() < annotation);
+        assert!(annotation < a.find("</ssd:System>").unwrap());
+        assert!(a.contains(
+            r#"<oms:FixedStepMaster description="oms-ma" stepSize="0.00005" relativeTolerance="0.0001"/>"#
+        ));
+        assert!(a.contains(&format!(r#"xmlns:oms="{NS_OMS}""#)));
     }
 }
