@@ -1,9 +1,11 @@
-"""Shared fixtures of the Python tests (tests/python: fmu/ the FMUs' conformance, host/ the native
-tools and other importers, armfmu/ the Python package; support/ what only the tests need).
+"""Shared fixtures of the Python tests (tests/python: fmu/ the FMUs' conformance, fmu3/ that of the FMI 3.0
+packages, host/ the native tools and other importers, armfmu/ the Python package; support/ what only the
+tests need).
 
 Run from the repo root:  .venv/bin/python -m pytest tests/python -q
-The FMUs are taken from target/fmu (override with FMU_DIR=...). They are built by
-tools/package; when they are missing every test that needs them fails (no silent skips).
+The FMUs are taken from target/fmu (override with FMU_DIR=...), the FMI 3.0 ones from target/fmu3
+(FMU3_DIR=...). They are built by tools/package; when they are missing every test that needs them fails
+(no silent skips).
 """
 
 from __future__ import annotations
@@ -34,6 +36,17 @@ def fmu_dir() -> Path:
     if missing:
         pytest.fail(missing_fmus_message(missing), pytrace=False)
     return FMU_DIR
+
+
+@pytest.fixture(scope="session")
+def fmu3_dir() -> Path:
+    """target/fmu3 (override with FMU3_DIR=...): the FMI 3.0 packages, built by tools/package."""
+    from armfmu.fmi3 import ALL_FMUS3, DEFAULT_FMU3_DIR
+
+    missing = [DEFAULT_FMU3_DIR / f"{m}.fmu" for m in ALL_FMUS3 if not (DEFAULT_FMU3_DIR / f"{m}.fmu").is_file()]
+    if missing:
+        pytest.fail(missing_fmus_message(missing), pytrace=False)
+    return DEFAULT_FMU3_DIR
 
 
 @pytest.fixture(scope="session")

@@ -139,7 +139,9 @@ _MESSAGE_SEQ = itertools.count()
 UNROUTED: collections.deque = collections.deque(maxlen=1000)
 
 
-def _on_log(env, instance_name, status, category, message):
+def deliver_message(env, instance_name, status, category, message):
+    """Hands one logged message to the sink of instance environment ``env`` (shared with the FMI 3.0
+    layer, whose logger receives formatted messages); never raises into C."""
     try:
         sink = _SINKS.get(env or 0)
         if callable(sink):
@@ -152,7 +154,7 @@ def _on_log(env, instance_name, status, category, message):
         pass
 
 
-_LOGGER = fmi2CallbackLoggerTYPE(_on_log)
+_LOGGER = fmi2CallbackLoggerTYPE(deliver_message)
 _ALLOCATE = fmi2CallbackAllocateMemoryTYPE(calloc)
 _FREE = fmi2CallbackFreeMemoryTYPE(free)
 

@@ -328,3 +328,140 @@ def rechecksum(data: bytes) -> bytes:
     src/fmi/fmu_state.rs), so that content checks behind the checksum can be exercised."""
     body = data[:-8]
     return body + struct.pack("<Q", fnv1a64(body))
+
+
+# ==== FMI 3.0 ======================================================================================
+# The same kind of helpers over armfmu.fmi3 (``Library3``/``Instance3``): the packages of target/fmu3
+# with their interface types, deterministic runs (a step is fmi3DoStep in Co-Simulation, an activation
+# of the sample clock in Scheduled Execution), and the black-box state checks of the state table.
+from armfmu import fmi3  # noqa: E402
+from armfmu.fmi3 import (  # noqa: E402,F401  (re-exported for the tests)
+    ALL_FMUS3, CS, DEFAULT_FMU3_DIR, ME, MODELS3, PROTOTYPES3, SE, SE_MODELS3, Instance3, Library3, library3,
+    status_name,
+)
+from support.fmi_spec import (  # noqa: E402,F401  (re-exported for the tests)
+    AFTER_INIT3, CAM3, CLASS_FUNCTIONS3, CT3, EVENT3, INIT3, INST3, REACHABLE3, SPEC_ALLOWED3, STEP3, TERM3,
+    UNSUPPORTED3,
+)
+
+# Every FMI 3.0 interface of every package (the contract's files): four CS, TwoLinkArm's ME, two SE.
+FMI3_CASES = [(m, CS) for m in MODELS3] + [("TwoLinkArm", ME)] + [(m, SE) for m in SE_MODELS3]
+FMI3_IDS = [f"{m}-{i}" for m, i in FMI3_CASES]
+STEP3_H = 1e-3  # the Co-Simulation step of the FMI 3.0 runs (the SE models' interval is read from the XML)
+
+
+def input_values3(lib: Library3, t: float, variant: int = 0):
+    """The inputs of ``input_values`` for the elements of the FMI 3.0 input arrays (element k of the
+    FMI 3.0 inputs is the k-th FMI 2.0 input), so both versions see the same inputs."""
+    out = []
+    for k in range(lib.n_inputs):
+        amplitude = 0.1 * (1 + 0.25 * ((k + variant) % 4))
+        w = 3.0 + 1.7 * k + 0.9 * variant
+        out.append(amplitude * math.sin(w * t + 0.5 * k + variant))
+    return out
+
+
+def step_of(lib: Library3, interface: str) -> float:
+    return lib.interval if interface == SE else STEP3_H
+
+
+@dataclass
+class Scenario3:
+    """A deterministic FMI 3.0 run of one package on its own: inputs u(t) set before each step (CS:
+    fmi3DoStep(t_k, h); SE: fmi3ActivateModelPartition(sample, t_k) with h the clock's interval),
+    outputs recorded after initialization and after each step."""
+
+    lib: Library3
+    interface: str = CS
+    steps: int = 50
+    stop: float | None = None
+
+    @property
+    def h(self) -> float:
+        return step_of(self.lib, self.interface)
+
+    def t(self, k: int) -> float:
+        return k * self.h
+
+    def set_inputs(self, inst: Instance3, t: float):
+        if self.lib.inputs:
+            st = inst.set_inputs(input_values3(self.lib, t))
+            assert st == OK, f"fmi3SetFloat64(inputs) -> {STATUS_NAMES[st]}: {inst.log[-3:]}"
+
+    def initialize(self, inst: Instance3):
+        assert inst.enter(0.0, self.stop) == OK, inst.log[-3:]
+        self.set_inputs(inst, 0.0)
+        assert inst.exit() == OK, inst.log[-3:]
+        inst.time = 0.0
+        return inst.outputs()
+
+    def step(self, inst: Instance3, k: int):
+        t = self.t(k)
+        self.set_inputs(inst, t)
+        st = inst.activate(t) if self.interface == SE else inst.do_step(t, self.h)
+        assert st == OK, f"{self.lib.model}: step {k} at t = {t} -> {STATUS_NAMES[st]}: {inst.log[-3:]}"
+        inst.time = self.t(k + 1)
+        return inst.outputs()
+
+    def run(self, inst: Instance3, k0: int = 0, k1: int | None = None):
+        k1 = self.steps if k1 is None else k1
+        rows = [self.step(inst, k) for k in range(k0, k1)]
+        return np.array(rows, dtype=np.float64).reshape(-1, self.lib.n_outputs)
+
+    def full(self, inst: Instance3):
+        first = self.initialize(inst)
+        return np.vstack([np.array([first]), self.run(inst)])
+
+    def reference(self):
+        with Instance3(self.lib, self.interface, "reference") as inst:
+            return self.full(inst)
+
+
+def reach3(lib: Library3, interface: str, state: str, name="probe", stop=1.0, **kw) -> Instance3:
+    """A fresh instance driven into ``state`` along the happy path (CS: one step into Step Mode; SE:
+    one activation at t = 0 in Clock Activation Mode; ME: Event Mode after initialization, then
+    Continuous-Time Mode); ``inst.time`` is the time of the next step or tick."""
+    inst = Instance3(lib, interface, name, **kw)
+    if state == INST3:
+        return inst
+    assert inst.enter(0.0, stop) == OK, inst.log[-3:]
+    if state == INIT3:
+        return inst
+    assert inst.exit() == OK, inst.log[-3:]
+    if interface == CS:
+        assert inst.step(STEP3_H) == OK, inst.log[-3:]
+    elif interface == SE:
+        assert inst.activate(0.0) == OK, inst.log[-3:]
+        inst.time = lib.interval
+    elif state in (CT3, TERM3):
+        assert inst.update_discrete_states()[0] == OK and inst.enter_continuous_time_mode() == OK, inst.log[-3:]
+    if state in (STEP3, CAM3, EVENT3, CT3):
+        return inst
+    assert state == TERM3, state
+    assert inst.terminate() == OK, inst.log[-3:]
+    return inst
+
+
+def _probe_parameter(inst: Instance3):
+    p = inst.lib.parameters[0]
+    return inst.get_float64([p.vr])[0] == OK
+
+
+def in_state3(inst: Instance3, state: str) -> bool:
+    """Whether ``inst`` is in ``state``, by a call only that state accepts (destructive: it moves on)."""
+    if state == INST3:
+        return inst.enter(0.0, 1.0) == OK
+    if state == INIT3:
+        return inst.exit() == OK
+    if state == STEP3:
+        return inst.do_step(inst.time, STEP3_H) == OK
+    if state == CAM3:
+        return inst.activate(inst.time) == OK
+    if state == EVENT3:
+        return inst.enter_continuous_time_mode() == OK
+    if state == CT3:
+        return inst.completed_integrator_step()[0] == OK
+    if state == TERM3:  # reads work; nothing that leaves Terminated but fmi3Reset does
+        return (_probe_parameter(inst) and inst.terminate() == ERROR and inst.exit() == ERROR
+                and inst.enter(0.0, 1.0) == ERROR)
+    raise ValueError(state)
