@@ -238,16 +238,17 @@ def values_array(type_: str, values):
 class Instance3:
     """One fmi3Instance of ``interface`` (CS, ME or SE). ``inst(fname, *args)`` calls the raw C
     function with the instance first and returns its status; ``inst.log`` holds its LogRecords
-    (``mark()``/``since(mark)``/``errors_since(mark)`` slice it). ``token``, ``resource`` ("default":
-    the package's resources directory) and ``logger`` (False: a NULL logMessage) are passed as given."""
+    (``mark()``/``since(mark)``/``errors_since(mark)`` slice it). ``token`` ("default": the package's),
+    ``resource`` ("default": the package's resources directory; None: NULL) and ``logger`` (False: a
+    NULL logMessage) are passed as given."""
 
-    def __init__(self, lib: Library3, interface: str = CS, name: str | bytes | None = "inst", *, token=None,
-                 resource="default", visible=False, logging_on=False, logger=True, event_mode_used=False,
-                 early_return_allowed=False, must_succeed=True):
+    def __init__(self, lib: Library3, interface: str = CS, name: str | bytes | None = "inst", *,
+                 token="default", resource="default", visible=False, logging_on=False, logger=True,
+                 event_mode_used=False, early_return_allowed=False, must_succeed=True):
         self.lib, self.fn, self.interface = lib, lib.fn, interface
         self.env, self.log = new_sink()
         self.name = name.encode() if isinstance(name, str) else name
-        token = lib.token if token is None else token
+        token = lib.token if token == "default" else token
         token = token.encode() if isinstance(token, str) else token
         resource = lib.resource_path if resource == "default" else resource
         resource = resource.encode() if isinstance(resource, str) else resource

@@ -677,7 +677,15 @@ class Fuzzer:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    version = argparse.ArgumentParser(add_help=False)
+    version.add_argument("--fmi-version", choices=("2", "3"), default="2",
+                         help="2: the FMI 2.0 FMUs of target/fmu (this module); 3: the FMI 3.0 packages (support.fuzz3)")
+    known, rest = version.parse_known_args(argv)
+    if known.fmi_version == "3":
+        from support import fuzz3
+
+        return fuzz3.main(rest)
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], parents=[version])
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--calls", type=int, default=None, help="number of calls (default 5000 unless --seconds)")
     ap.add_argument("--seconds", type=float, default=None, help="run for this long instead")

@@ -368,8 +368,8 @@ def step_of(lib: Library3, interface: str) -> float:
 @dataclass
 class Scenario3:
     """A deterministic FMI 3.0 run of one package on its own: inputs u(t) set before each step (CS:
-    fmi3DoStep(t_k, h); SE: fmi3ActivateModelPartition(sample, t_k) with h the clock's interval),
-    outputs recorded after initialization and after each step."""
+    fmi3DoStep(t_k, h); SE: fmi3ActivateModelPartition(sample, t_k) with h the clock's interval; ME:
+    explicit Euler steps of h), outputs recorded after initialization and after each step."""
 
     lib: Library3
     interface: str = CS
@@ -389,19 +389,45 @@ class Scenario3:
             assert st == OK, f"fmi3SetFloat64(inputs) -> {STATUS_NAMES[st]}: {inst.log[-3:]}"
 
     def initialize(self, inst: Instance3):
+        """Instantiated -> Step Mode, Clock Activation Mode or (ME) Continuous-Time Mode at t = 0."""
         assert inst.enter(0.0, self.stop) == OK, inst.log[-3:]
         self.set_inputs(inst, 0.0)
+        return self.initialize_rest(inst)
+
+    def initialize_rest(self, inst: Instance3):
+        """From Initialization Mode (inputs set) on; returns the outputs at t = 0."""
         assert inst.exit() == OK, inst.log[-3:]
+        if self.interface == ME:
+            status, flags = inst.update_discrete_states()
+            assert status == OK and not flags[0], (status, flags, inst.log[-3:])
+            assert inst.enter_continuous_time_mode() == OK, inst.log[-3:]
         inst.time = 0.0
         return inst.outputs()
 
     def step(self, inst: Instance3, k: int):
+        """Step k from t_k: CS fmi3DoStep, SE an activation at the tick, ME one explicit Euler step of
+        the FMU's derivatives (fmi3SetTime, fmi3SetContinuousStates, fmi3CompletedIntegratorStep)."""
         t = self.t(k)
         self.set_inputs(inst, t)
-        st = inst.activate(t) if self.interface == SE else inst.do_step(t, self.h)
+        if self.interface == ME:
+            st = self._euler_step(inst, t)
+        else:
+            st = inst.activate(t) if self.interface == SE else inst.do_step(t, self.h)
         assert st == OK, f"{self.lib.model}: step {k} at t = {t} -> {STATUS_NAMES[st]}: {inst.log[-3:]}"
         inst.time = self.t(k + 1)
         return inst.outputs()
+
+    def _euler_step(self, inst: Instance3, t: float) -> int:
+        status_x, x = inst.continuous_states()
+        status_dx, dx = inst.derivatives()
+        assert status_x == OK and status_dx == OK, inst.log[-3:]
+        x_next = [xi + self.h * di for xi, di in zip(x, dx)]
+        for status in (inst.set_time(t + self.h), inst.set_continuous_states(x_next)):
+            if status != OK:
+                return status
+        status, (enter_event, terminate) = inst.completed_integrator_step()
+        assert not terminate, inst.log[-3:]
+        return status
 
     def run(self, inst: Instance3, k0: int = 0, k1: int | None = None):
         k1 = self.steps if k1 is None else k1
