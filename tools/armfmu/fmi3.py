@@ -200,7 +200,8 @@ class Library3:
         assert all(v.type in known for v in vs), f"the layer knows {known}"
         se = self.md.scheduledExecution
         self.sample_clock = self.clocks[0] if se is not None and self.clocks else None
-        self.interval = float(self.sample_clock_var().intervalDecimal) if self.sample_clock else None
+        interval = self.sample_clock_var().intervalDecimal if self.sample_clock else None
+        self.interval = float(interval) if interval is not None else None  # None: not a constant clock
         self.n_states = self.md.numberOfContinuousStates if self.md.modelExchange else 0
         self.n_event_indicators = self.md.numberOfEventIndicators if self.md.modelExchange else 0
 

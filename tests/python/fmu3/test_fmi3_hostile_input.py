@@ -17,16 +17,21 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import json
 import math
+import textwrap
 from ctypes import byref, c_bool, c_char_p, c_double, c_size_t, c_void_p, create_string_buffer
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 
 from support.harness import (
-    CS, ERROR, FMI3_CASES, FMI3_IDS, INIT3, INST3, ME, OK, SE, Counter, Instance3, Scenario3, first_difference,
-    library3, status_name, uints, write_report,
+    CS, ERROR, FMI3_CASES, FMI3_IDS, INIT3, INST3, ME, OK, SE, Counter, Instance3, Scenario3, describe_exit,
+    first_difference, library3, run_python, status_name, uints, write_report,
 )
+
+HERE = Path(__file__).resolve().parent  # the child interpreter imports this module from here
 
 STEPS, INJECT_AT = 16, 6
 RUN = "run"  # Step Mode, Clock Activation Mode or Continuous-Time Mode, after INJECT_AT steps
@@ -271,14 +276,31 @@ def run_case(lib, sc, reference, case, tally: Counter) -> list[str]:
     return problems
 
 
-@functools.lru_cache(maxsize=None)
-def hostile_run(stem, interface):
+def run_all_cases(stem, interface) -> dict:
     lib = library3(stem)
     sc = scenario(lib, interface)
     reference = sc.reference()
     tally = Counter()
     problems = [p for case in cases_for(stem, interface) for p in run_case(lib, sc, reference, case, tally)]
-    return tally, problems
+    return {"tried": tally.tried, "rejected": tally.rejected, "problems": problems}
+
+
+# In a child interpreter: a crash (a NULL pointer followed) is reported with the case list, not suffered.
+CHILD = textwrap.dedent("""
+    import json, sys
+    import test_fmi3_hostile_input as t
+    print(json.dumps(t.run_all_cases(sys.argv[1], sys.argv[2])))
+""")
+
+
+@functools.lru_cache(maxsize=None)
+def hostile_run(stem, interface):
+    p = run_python(CHILD, stem, interface, timeout=300, cwd=HERE)
+    assert p.returncode == 0 and p.stdout.strip(), f"{stem} {interface}: the cases crashed: {describe_exit(p)}"
+    result = json.loads(p.stdout.strip().splitlines()[-1])
+    tally = Counter()
+    tally.tried, tally.rejected = result["tried"], result["rejected"]
+    return tally, result["problems"]
 
 
 @pytest.mark.parametrize("stem,interface", FMI3_CASES, ids=FMI3_IDS)

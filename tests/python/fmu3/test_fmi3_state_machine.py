@@ -52,9 +52,12 @@ def _out(ctype, n=8):
 
 def _settable(lib, state):
     """Float64 value references and values that may be set in ``state``: parameters at their start
-    before initialization ends, afterwards the inputs (or tunable parameters, or none)."""
+    before initialization ends, afterwards the inputs (or tunable parameters, or none; in
+    Continuous-Time Mode only continuous inputs)."""
     if state in (INST3, INIT3):
         chosen = lib.parameters[:1]
+    elif state == CT3:
+        chosen = [v for v in lib.inputs if v.variability == "continuous"][:1]
     else:
         chosen = lib.inputs[:1] or lib.tunable[:1]
     return [v.vr for v in chosen], [x for v in chosen for x in v.start]
@@ -158,6 +161,7 @@ def _life_cycle_probes(interface):
 
 def _step_probes(lib):
     P = Probe
+    clock = lib.sample_clock.vr if lib.sample_clock else lib.parameters[0].vr  # no clock: a Float64 variable
 
     def do_step(i):
         status = i.do_step(i.time, STEP3_H)
@@ -165,11 +169,10 @@ def _step_probes(lib):
         return status
 
     def activate(i):
-        status = i.activate(i.time)
+        status = i.activate(i.time, clock_vr=clock)
         i.time += lib.interval if status == OK else 0.0
         return status
 
-    clock = lib.sample_clock.vr if lib.sample_clock else lib.parameters[0].vr
     q = (c_int * 1)()
     return [
         P("DoStep", "fmi3DoStep", do_step),
