@@ -30,6 +30,7 @@ import typing
 from ctypes import byref, c_bool, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 from dataclasses import dataclass
 from pathlib import Path
+from xml.etree import ElementTree
 
 from fmpy import extract, read_model_description
 from fmpy import fmi3 as fmpy3
@@ -200,13 +201,17 @@ class Library3:
         assert all(v.type in known for v in vs), f"the layer knows {known}"
         se = self.md.scheduledExecution
         self.sample_clock = self.clocks[0] if se is not None and self.clocks else None
-        interval = self.sample_clock_var().intervalDecimal if self.sample_clock else None
-        self.interval = float(interval) if interval is not None else None  # None: not a constant clock
+        self.interval = self._clock_interval(self.sample_clock.vr) if self.sample_clock else None
         self.n_states = self.md.numberOfContinuousStates if self.md.modelExchange else 0
         self.n_event_indicators = self.md.numberOfEventIndicators if self.md.modelExchange else 0
 
-    def sample_clock_var(self):
-        return next(v for v in self.md.modelVariables if v.valueReference == self.sample_clock.vr)
+    def _clock_interval(self, vr: int) -> float | None:
+        """A clock's intervalDecimal, read from the XML (fmpy 0.3.32 does not read it); None: not given."""
+        root = ElementTree.parse(Path(self.unzipdir, "modelDescription.xml")).getroot()
+        for clock in root.iter("Clock"):
+            if int(clock.get("valueReference")) == vr and clock.get("intervalDecimal") is not None:
+                return float(clock.get("intervalDecimal"))
+        return None
 
     def vr(self, name: str) -> int:
         return self.by_name[name].vr

@@ -7,7 +7,7 @@ and fmi3(De)SerializeFMUState.
   phase, restored into an instance that is elsewhere.
 - Deserializing truncated, extended, random, bit-flipped or another package's bytes returns fmi3Error
   with a logged reason, leaves the handle slot untouched and the instance as it was (the same serialized
-  state, and the run continues with the bits of an undisturbed one).
+  state; set again, the run continues with the bits of an undisturbed one).
 The corruptions do not depend on the byte layout. Counts: target/fmi-conformance/fmi3_fmu_state.json.
 """
 
@@ -21,7 +21,7 @@ import pytest
 
 from support.harness import (
     ERROR, FMI3_CASES, FMI3_IDS, OK, REACHABLE3, Counter, Instance3, Scenario3,
-    first_difference, in_state3, library3, reach3, write_report,
+    first_difference, in_state3, library3, reach3, restore_last_good, write_report,
 )
 
 K, M = 20, 30  # steps before the snapshot, steps after it
@@ -149,6 +149,7 @@ def corrupt_deserializations(stem, interface):
                 problems.append(problem)
         if inst.snapshot_bytes() != data:
             problems.append("the instance's state changed over the rejected deserializations")
+        restore_last_good(inst)  # out of Error: the state taken there is the one before the first refusal
         diff = first_difference(sc.run(inst, K, K + M), expected)
         if diff:
             problems.append(f"the run after the rejected deserializations differs: {diff}")

@@ -17,10 +17,12 @@ import textwrap
 
 import pytest
 
-from support.harness import CAM3, CT3, EVENT3, INIT3, INST3, REPO_ROOT, STEP3, TERM3, describe_exit, python_env, write_report
+from support.harness import (
+    CAM3, CT3, ERR3, EVENT3, INIT3, INST3, REPO_ROOT, STEP3, TERM3, describe_exit, python_env, write_report,
+)
 
 SEEDS = [1, 2]
-CALLS = 2500
+CALLS = 6000
 FIGURES = ("calls", "seconds", "instances", "statuses", "calls_by_state", "errors", "errors_with_a_logged_message",
            "rejections_checked_unchanged", "violation_count")
 # functions every run must have called (else it proves little): the life cycle of the three interface types
@@ -67,7 +69,7 @@ def test_random_fmi3_call_sequences(seed, fuzz_run):
     assert p.returncode == 0, describe_exit(p)
     assert s["calls"] >= CALLS and set(s["statuses"]) <= {"OK", "Warning", "Discard", "Error"}, s["statuses"]
     reached = {st for st, n in s["calls_by_state"].items() if n}
-    assert {INST3, INIT3, STEP3, EVENT3, CT3, CAM3, TERM3} <= reached, s["calls_by_state"]
+    assert {INST3, INIT3, STEP3, EVENT3, CT3, CAM3, TERM3, ERR3} <= reached, s["calls_by_state"]
     assert CORE <= set(s["by_function"]), CORE - set(s["by_function"])
     assert s["rejections_checked_unchanged"] > 0
 

@@ -59,8 +59,11 @@ LOG_CATEGORIES = {b"logEvents", b"logStatusWarning", b"logStatusError", b"logAll
 #   Initialization Mode, never set; the Fraction variants only with supportsFraction (ours: absent).
 # - fmi3ExitInitializationMode: to Step Mode (CS, eventModeUsed = false), Event Mode (ME), Clock
 #   Activation Mode (SE).
-# - The spec sends an instance to Terminated after fmi3Error; our FMUs keep the last good state (the
-#   project's documented rule), which leaves every call of Terminated available to the importer.
+# - After fmi3Error "the simulation must not be continued"; "it is possible to restore a previously
+#   retrieved FMU state by calling fmi3SetFMUState or to reset the instance by calling fmi3Reset"
+#   (2.2.4, fmi3Error), and later revisions name the state entered Terminated. Our FMUs enter a state
+#   Error (ERR3) whose allowed calls are Terminated's plus the FMU State Settable ones, and an FMU state
+#   taken there is the last good one (it resumes where the rejected call found the instance).
 
 CS3, ME3, SE3 = "CoSimulation", "ModelExchange", "ScheduledExecution"
 INTERFACES3 = (CS3, ME3, SE3)
@@ -68,13 +71,14 @@ INTERFACES3 = (CS3, ME3, SE3)
 START3, INST3, INIT3 = "start", "Instantiated", "InitializationMode"
 EVENT3, CT3, STEP3, CAM3 = "EventMode", "ContinuousTimeMode", "StepMode", "ClockActivationMode"
 CONFIG3, RECONFIG3, IUM3, TERM3 = "ConfigurationMode", "ReconfigurationMode", "IntermediateUpdateMode", "Terminated"
+ERR3 = "Error"  # after a call returned fmi3Error (see above)
 
 # The states of each interface type (Intermediate Update Mode: CS only, inside the intermediateUpdate
 # callback; Clock Update Mode of SE likewise exists only inside clockUpdate: neither is reachable by a call).
 STATES3 = {
-    CS3: (INST3, INIT3, EVENT3, STEP3, CONFIG3, RECONFIG3, IUM3, TERM3),
-    ME3: (INST3, INIT3, EVENT3, CT3, CONFIG3, RECONFIG3, TERM3),
-    SE3: (INST3, INIT3, CAM3, CONFIG3, RECONFIG3, TERM3),
+    CS3: (INST3, INIT3, EVENT3, STEP3, CONFIG3, RECONFIG3, IUM3, TERM3, ERR3),
+    ME3: (INST3, INIT3, EVENT3, CT3, CONFIG3, RECONFIG3, TERM3, ERR3),
+    SE3: (INST3, INIT3, CAM3, CONFIG3, RECONFIG3, TERM3, ERR3),
 }
 # The states each interface type's instance of our FMUs can be driven into by calls.
 REACHABLE3 = {CS3: (INST3, INIT3, STEP3, TERM3), ME3: (INST3, INIT3, EVENT3, CT3, TERM3),
@@ -136,7 +140,13 @@ def _allowed3(interface: str) -> dict[str, frozenset]:
     return table
 
 
-SPEC_ALLOWED3 = {interface: _allowed3(interface) for interface in INTERFACES3}
+def _with_error_state(table: dict) -> dict:
+    """ERR3 allows what Terminated allows, and the FMU State Settable calls."""
+    return {f: states | ({ERR3} if TERM3 in states or f in _SETTABLE_STATE_FNS else set())
+            for f, states in table.items()}
+
+
+SPEC_ALLOWED3 = {interface: _with_error_state(_allowed3(interface)) for interface in INTERFACES3}
 
 # Functions that take no instance.
 CLASS_FUNCTIONS3 = {"fmi3GetVersion", "fmi3InstantiateModelExchange", "fmi3InstantiateCoSimulation",

@@ -15,7 +15,8 @@ Checked after every call:
   off the tick grid, corrupt or foreign FMU-state bytes) return Error; an instantiation succeeds exactly
   when its arguments are valid;
 - a rejected call changes nothing: on a sample of the rejected calls the serialized FMU state after the
-  call equals the one before it (the instance stays in its last good state);
+  call equals the one before it; the instance is then in Error (support.fmi_spec ERR3: what Terminated
+  allows, and the FMU-state calls) until fmi3SetFMUState or fmi3Reset;
 - the log records are well formed (status, declared category, UTF-8).
 Not fuzzed: pointers to unmapped memory or arrays shorter than declared (undefined behaviour by the C
 contract); parameter values far from their start (slow steps, not wrong ones).
@@ -36,8 +37,8 @@ from pathlib import Path
 from armfmu import fmi3 as f3
 from armfmu.fmi3 import CS, ERROR, ME, OK, SE
 from support.fmi_spec import (
-    AFTER_INIT3, CAM3, CLASS_FUNCTIONS3, CT3, EVENT3, INIT3, INST3, LOG_CATEGORIES3, SPEC_ALLOWED3, STEP3, TERM3,
-    UNSUPPORTED3, VALID_STATUSES,
+    AFTER_INIT3, CAM3, CLASS_FUNCTIONS3, CT3, ERR3, EVENT3, INIT3, INST3, LOG_CATEGORIES3, SPEC_ALLOWED3, STEP3,
+    TERM3, UNSUPPORTED3, VALID_STATUSES,
 )
 
 NAN, INF = math.nan, math.inf
@@ -51,16 +52,17 @@ class Tracked:
 
     def __init__(self, lib, interface, inst):
         self.lib, self.interface, self.inst = lib, interface, inst
-        self.state = INST3
+        self.state = self.good = INST3  # good: the state before Error (an FMU state taken in Error resumes there)
         self.start, self.stop, self.ticks, self.time = 0.0, None, 0, 0.0
         self.handles: list[dict] = []  # {"ptr", "meta": what the oracle knew when it was taken}
         self.error_logging = True
 
     def meta(self):
-        return (self.state, self.start, self.stop, self.ticks, self.time)
+        return (self.good if self.state == ERR3 else self.state, self.start, self.stop, self.ticks, self.time)
 
     def restore_meta(self, meta):
         self.state, self.start, self.stop, self.ticks, self.time = meta
+        self.good = self.state
 
     def next_tick(self):
         return self.start + self.ticks * self.lib.interval
@@ -139,16 +141,22 @@ class Fuzzer3:
         rejected call leaves the state (checked on a sample) and the tracked state as they were."""
         self.in_state[tr.state] += 1
         forbidden = tr.state not in SPEC_ALLOWED3[tr.interface][fname] or fname in UNSUPPORTED3[tr.interface]
-        before = tr.inst.snapshot_bytes() if self.rng.random() < CHECK_UNCHANGED else None
+        # (a read in Initialization Mode computes the initial outputs first, also when its arguments are
+        # then refused: the one rejected call whose FMU state may differ, by that computation alone)
+        lazy = tr.state == INIT3 and fname.startswith("fmi3Get")
+        before = tr.inst.snapshot_bytes() if not lazy and self.rng.random() < CHECK_UNCHANGED else None
         status = self.raw(tr, fname, args, describe)
         if (forbidden or illegal) and status != ERROR:
             why = "a call the table forbids in " + tr.state if forbidden else illegal
             self.violation(f"{fname} accepted {why}", status=status)
-        if status == ERROR and before is not None:
-            self.unchanged_checks += 1
-            if tr.inst.snapshot_bytes() != before:
-                self.violation(f"{fname} was rejected but changed the instance", state=tr.state)
-        elif status != ERROR and next_state is not None:
+        if status == ERROR:
+            if before is not None:
+                self.unchanged_checks += 1
+                if tr.inst.snapshot_bytes() != before:
+                    self.violation(f"{fname} was rejected but changed the instance", state=tr.state)
+            if tr.state != ERR3:
+                tr.good, tr.state = tr.state, ERR3
+        elif next_state is not None:
             tr.state = next_state
         return status
 
@@ -182,8 +190,9 @@ class Fuzzer3:
             self.violation("instantiation returned NULL without a logged reason", interface=interface)
         if inst.c:
             self.instances_made += 1
+        if inst.c and interface in lib.interfaces:
             self.live.append(Tracked(lib, interface, inst))
-        else:
+        else:  # refused, or of an interface the binary serves but this package does not describe: free it
             inst.free()
 
     def act_free(self, tr=None):
@@ -410,13 +419,14 @@ class Fuzzer3:
     # -- everything else -----------------------------------------------------------------
     def act_any(self, tr):
         """Any function the table forbids in this state or that is unsupported, with plausible arguments
-        (zeros, and pointers into zeroed scratch memory): it must be refused whatever they are."""
+        (counts of one, zeros, pointers into zeroed scratch memory: value reference 0 is time, a Float64,
+        so an unused type's get or set has no valid argument): it must be refused."""
         table = SPEC_ALLOWED3[tr.interface]
         candidates = [f for f in sorted(table) if f != "fmi3FreeInstance"
                       and (tr.state not in table[f] or f in UNSUPPORTED3[tr.interface])]
         fname = self.pick(candidates)
         argtypes = f3.PROTOTYPES3[fname][1][1:]
-        args = tuple(0.0 if t is c_double else self.buffer if t in (c_void_p, c_char_p) else 0 for t in argtypes)
+        args = tuple(0.0 if t is c_double else self.buffer if t in (c_void_p, c_char_p) else 1 for t in argtypes)
         self.call(tr, fname, args, "scratch arguments")
 
     def act_debug_logging(self, tr):
@@ -442,6 +452,13 @@ class Fuzzer3:
         if status != ERROR:
             self.violation(f"{fname} accepted a NULL or garbage instance", status=status)
 
+    def act_version(self):
+        lib = self.pick(self.libs)
+        self.calls += 1
+        self.by_function["fmi3GetVersion"] += 1
+        if lib.fn["fmi3GetVersion"]() != b"3.0":
+            self.violation("fmi3GetVersion is not 3.0")
+
     def act_drive(self, tr):
         """Pushes an instance along the happy path, so that the deep states are reached often."""
         if tr.state == INST3:
@@ -458,6 +475,8 @@ class Fuzzer3:
                 self.call(tr, "fmi3SetFloat64", (f3.uints([v.vr for v in tr.lib.inputs]), len(tr.lib.inputs),
                                                  f3.doubles(values), len(values)), "inputs")
             self.act_step(tr)
+        elif tr.state == ERR3 and tr.handles and self.rng.random() < 0.6:
+            self.act_set_state(tr)
         else:
             self.act_reset(tr)
 
@@ -465,7 +484,7 @@ class Fuzzer3:
         (2, "act_instantiate"), (1, "act_free"), (3, "act_enter"), (3, "act_exit"), (2, "act_terminate"),
         (1, "act_reset"), (10, "act_step"), (3, "act_event"), (8, "act_get"), (8, "act_set"), (2, "act_int_bool"),
         (3, "act_get_state"), (3, "act_set_state"), (3, "act_serialize"), (4, "act_deserialize"), (4, "act_any"),
-        (1, "act_debug_logging"), (0.5, "act_null_instance"),
+        (1, "act_debug_logging"), (0.5, "act_null_instance"), (0.3, "act_version"),
     ]
 
     def step(self):
@@ -473,11 +492,11 @@ class Fuzzer3:
         if tr is None:
             self.act_instantiate()
             return
-        if self.rng.random() < 0.35:
+        if self.rng.random() < (0.6 if tr.state == ERR3 else 0.35):  # out of Error soon: the deep states matter
             self.act_drive(tr)
             return
         _, name = self.rng.choices(self.ACTIONS, weights=[w for w, _ in self.ACTIONS])[0]
-        if name in ("act_instantiate", "act_null_instance"):
+        if name in ("act_instantiate", "act_null_instance", "act_version"):
             getattr(self, name)()
         else:
             getattr(self, name)(tr)

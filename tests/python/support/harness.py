@@ -340,7 +340,7 @@ from armfmu.fmi3 import (  # noqa: E402,F401  (re-exported for the tests)
     status_name,
 )
 from support.fmi_spec import (  # noqa: E402,F401  (re-exported for the tests)
-    AFTER_INIT3, CAM3, CLASS_FUNCTIONS3, CT3, EVENT3, INIT3, INST3, REACHABLE3, SPEC_ALLOWED3, STEP3, TERM3,
+    AFTER_INIT3, CAM3, CLASS_FUNCTIONS3, CT3, ERR3, EVENT3, INIT3, INST3, REACHABLE3, SPEC_ALLOWED3, STEP3, TERM3,
     UNSUPPORTED3,
 )
 
@@ -491,3 +491,14 @@ def in_state3(inst: Instance3, state: str) -> bool:
         return (_probe_parameter(inst) and inst.terminate() == ERROR and inst.exit() == ERROR
                 and inst.enter(0.0, 1.0) == ERROR)
     raise ValueError(state)
+
+
+def restore_last_good(inst: Instance3):
+    """fmi3GetFMUState now (after a rejected call: the last good state) and fmi3SetFMUState of it: the
+    way out of Error the spec names, short of fmi3Reset."""
+    status, handle = inst.get_state()
+    assert status == OK, f"fmi3GetFMUState -> {STATUS_NAMES[status]}: {inst.log[-3:]}"
+    try:
+        assert inst.set_state(handle) == OK, f"fmi3SetFMUState: {inst.log[-3:]}"
+    finally:
+        inst.free_state(handle)
