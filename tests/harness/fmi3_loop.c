@@ -170,7 +170,7 @@ static void state_round_trip(Inst c) {
     expect(F.serialize(c, state, bytes, size), OK, "fmi3SerializeFMUState");
     expect(F.deserialize(c, bytes, size, &copy), OK, "fmi3DeserializeFMUState");
     expect(F.deserialize(c, bytes, size / 2, &copy), ERROR, "fmi3DeserializeFMUState (truncated)");
-    expect(F.set_state(c, copy), OK, "fmi3SetFMUState");
+    expect(F.set_state(c, copy), OK, "fmi3SetFMUState (also out of the Error the truncated bytes caused)");
     expect(F.free_state(c, &copy), OK, "fmi3FreeFMUState (copy)");
     expect(F.free_state(c, &state), OK, "fmi3FreeFMUState");
     free(bytes);
@@ -197,6 +197,16 @@ static Inst instantiate(const Run *r, const char *token) {
     return F.inst_cs("loop", token, r->resources, false, true, false, false, NULL, 0, NULL, on_log, NULL);
 }
 
+/* After fmi3Error the instance is in Error; the FMU state taken there is the last good one, and setting it
+ * is the way on that FMI 3.0 offers (besides fmi3Reset). */
+static void refused(Inst c, int status, const char *what) {
+    void *state = NULL;
+    expect(status, ERROR, what);
+    expect(F.get_state(c, &state), OK, "fmi3GetFMUState (in Error)");
+    expect(F.set_state(c, state), OK, "fmi3SetFMUState (out of Error)");
+    expect(F.free_state(c, &state), OK, "fmi3FreeFMUState");
+}
+
 /* Calls that must be refused, mid-run; each leaves the instance as it was. */
 static void rejected_calls(Inst c, const Run *r, long k) {
     double u[MAX_VALUES], y[MAX_VALUES];
@@ -206,18 +216,18 @@ static void rejected_calls(Inst c, const Run *r, long k) {
     inputs_at(k, r->in.n_values, u);
     if (r->in.n_values > 0) {
         u[0] = NAN;
-        expect(F.set(c, r->in.vr, r->in.n_vr, u, r->in.n_values), ERROR, "fmi3SetFloat64 (NaN input)");
+        refused(c, F.set(c, r->in.vr, r->in.n_vr, u, r->in.n_values), "fmi3SetFloat64 (NaN input)");
     }
-    expect(F.get(c, &unknown, 1, y, 1), ERROR, "fmi3GetFloat64 (unknown value reference)");
-    expect(F.get(c, r->out.vr, r->out.n_vr, y, r->out.n_values + 1), ERROR, "fmi3GetFloat64 (wrong nValues)");
-    expect(F.dir_der(c, r->out.vr, 1, r->out.vr, 1, u, 1, y, 1), ERROR, "fmi3GetDirectionalDerivative");
+    refused(c, F.get(c, &unknown, 1, y, 1), "fmi3GetFloat64 (unknown value reference)");
+    refused(c, F.get(c, r->out.vr, r->out.n_vr, y, r->out.n_values + 1), "fmi3GetFloat64 (wrong nValues)");
+    refused(c, F.dir_der(c, r->out.vr, 1, r->out.vr, 1, u, 1, y, 1), "fmi3GetDirectionalDerivative");
     if (r->se) {
-        expect(F.activate(c, r->clock, ((double)k + 0.5) * r->h), ERROR, "fmi3ActivateModelPartition (off tick)");
-        expect(F.activate(c, unknown, (double)k * r->h), ERROR, "fmi3ActivateModelPartition (wrong clock)");
-        expect(F.do_step(c, (double)k * r->h, r->h, true, &b, &b, &b, &last), ERROR, "fmi3DoStep (in SE)");
+        refused(c, F.activate(c, r->clock, ((double)k + 0.5) * r->h), "fmi3ActivateModelPartition (off tick)");
+        refused(c, F.activate(c, unknown, (double)k * r->h), "fmi3ActivateModelPartition (wrong clock)");
+        refused(c, F.do_step(c, (double)k * r->h, r->h, true, &b, &b, &b, &last), "fmi3DoStep (in SE)");
     } else {
-        expect(F.do_step(c, ((double)k + 0.5) * r->h, r->h, true, &b, &b, &b, &last), ERROR, "fmi3DoStep (off time)");
-        expect(F.activate(c, 0, (double)k * r->h), ERROR, "fmi3ActivateModelPartition (in CS)");
+        refused(c, F.do_step(c, ((double)k + 0.5) * r->h, r->h, true, &b, &b, &b, &last), "fmi3DoStep (off time)");
+        refused(c, F.activate(c, 0, (double)k * r->h), "fmi3ActivateModelPartition (in CS)");
     }
 }
 
