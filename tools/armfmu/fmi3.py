@@ -27,7 +27,7 @@ import os
 import shutil
 import types
 import typing
-from ctypes import byref, c_bool, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import byref, c_bool, c_char_p, c_double, c_int, c_size_t, c_void_p
 from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from support.harness import (
-    CS, OK, SE, Instance, Instance3, Scenario3, first_difference, library, library3,
+    CS3, OK, SE3, Instance, Instance3, Scenario3, first_difference, library, library3,
 )
 
 STEPS, H = 1000, 5e-5
@@ -60,7 +60,7 @@ class Block3(Block2):
 
     def __init__(self, model, fmu_dir):
         self.lib = library3(model, str(fmu_dir))
-        self.inst = Instance3(self.lib, CS, model)
+        self.inst = Instance3(self.lib, CS3, model)
 
     def get(self, name):
         status, values = self.inst.get_float64([self.lib.vr(name)])
@@ -125,11 +125,11 @@ def controller_outputs(stem, interface, law, ticks):
 def test_se_outputs_at_each_tick_are_the_cs_outputs(stem, law, fmu3_dir):
     """SE tau (and every other output) at tick k == CS after fmi3DoStep(t_k, T), with T the clock's
     interval and the same inputs."""
-    se, interval = controller_outputs(stem + "SE", SE, law, 300)
+    se, interval = controller_outputs(stem + "SE", SE3, law, 300)
     cs_lib = library3(stem)
-    sc = Scenario3(cs_lib, CS, steps=300)
+    sc = Scenario3(cs_lib, CS3, steps=300)
     assert sc.h == interval, "the CS runs of the harness step at the SE clock's interval"
-    with Instance3(cs_lib, CS, "steps") as inst:
+    with Instance3(cs_lib, CS3, "steps") as inst:
         if law is not None:
             assert inst.set("Int32", [cs_lib.vr("law")], [law]) == OK
         cs = sc.full(inst)

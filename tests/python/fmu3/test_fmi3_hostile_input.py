@@ -21,14 +21,14 @@ import functools
 import json
 import math
 import textwrap
-from ctypes import byref, c_bool, c_char_p, c_double, c_size_t, c_void_p, create_string_buffer
+from ctypes import byref, c_bool, c_char_p, c_double, c_size_t, create_string_buffer
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
 from support.harness import (
-    CS, ERROR, FMI3_CASES, FMI3_IDS, INIT3, INST3, ME, OK, SE, Counter, Instance3, Scenario3, describe_exit,
+    CS3, ERROR, FMI3_CASES, FMI3_IDS, INIT3, INST3, ME3, OK, SE3, Counter, Instance3, Scenario3, describe_exit,
     first_difference, library3, restore_last_good, run_python, status_name, uints, write_report,
 )
 
@@ -135,7 +135,8 @@ def state_and_logging_cases(lib, phase, add):
     add("GetFMUState(slot=NULL)", "fmi3GetFMUState", lambda i: i("fmi3GetFMUState", None))
     add("SerializedFMUStateSize(garbage)", "fmi3SerializedFMUStateSize",
         lambda i: i("fmi3SerializedFMUStateSize", ctypes.addressof(garbage), byref(c_size_t())))
-    add("SetDebugLogging(categories=NULL, n=1)", "fmi3SetDebugLogging", lambda i: i("fmi3SetDebugLogging", True, 1, None))
+    add("SetDebugLogging(categories=NULL, n=1)", "fmi3SetDebugLogging",
+        lambda i: i("fmi3SetDebugLogging", True, 1, None))
     add("SetDebugLogging(unknown category)", "fmi3SetDebugLogging",
         lambda i: i("fmi3SetDebugLogging", True, 1, (c_char_p * 1)(b"logNothingSuch")))
 
@@ -228,8 +229,8 @@ def cases_for(stem, interface) -> tuple:
         if phase == INST3:
             experiment_cases(add)
         elif phase == RUN:
-            {CS: do_step_cases, SE: activation_cases}.get(interface, lambda lib, sc, add: None)(lib, sc, add)
-            if interface == ME:
+            {CS3: do_step_cases, SE3: activation_cases}.get(interface, lambda lib, sc, add: None)(lib, sc, add)
+            if interface == ME3:
                 model_exchange_cases(lib, add)
     return tuple(cases)
 
@@ -382,7 +383,7 @@ def test_interfaces_a_package_does_not_declare_are_refused(stem, fmu3_dir):
     a reason (the binary knows its model; Co-Simulation every model has)."""
     lib = library3(stem)
     problems = []
-    for interface in (ME, SE):
+    for interface in (ME3, SE3):
         has = any(library3(s).token == lib.token and i == interface for s, i in FMI3_CASES)
         inst, made = instantiate(lib, interface)
         if made != has or (not made and not [r for r in inst.log if r.status == ERROR]):

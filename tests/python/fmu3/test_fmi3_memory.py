@@ -17,13 +17,13 @@ import subprocess
 
 import pytest
 
-from support.harness import CS, MODELS3, REPO_ROOT, SE, SE_MODELS3, library3, write_report
+from support.harness import CS3, MODELS3, REPO_ROOT, SE3, SE_MODELS3, library3, write_report
 
 HARNESS_SRC = REPO_ROOT / "tests" / "harness" / "fmi3_loop.c"
 BUILD_DIR = REPO_ROOT / "target" / "fmi-harness"
 VALGRIND_FLAGS = ["--tool=memcheck", "--leak-check=full", "--errors-for-leak-kinds=definite", "--error-exitcode=1"]
 STEPS = 120
-RUNS = [(m, CS) for m in MODELS3] + [(m, SE) for m in SE_MODELS3]
+RUNS = [(m, CS3) for m in MODELS3] + [(m, SE3) for m in SE_MODELS3]
 
 
 @pytest.fixture(scope="module")
@@ -52,9 +52,9 @@ def valgrind():
 def harness_args(stem, interface):
     lib = library3(stem)
     listing = lambda vs: ",".join(f"{v.vr}:{v.size}" for v in vs) or "none"  # noqa: E731
-    args = [str(lib.so_path), lib.token, "se" if interface == SE else "cs", "--inputs", listing(lib.inputs),
+    args = [str(lib.so_path), lib.token, "se" if interface == SE3 else "cs", "--inputs", listing(lib.inputs),
             "--outputs", listing(lib.outputs), "--steps", str(STEPS), "--resources", lib.resource_path]
-    if interface == SE:
+    if interface == SE3:
         args += ["--clock", str(lib.sample_clock.vr), "--interval", repr(lib.interval)]
     return args
 

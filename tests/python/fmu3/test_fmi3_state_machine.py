@@ -22,9 +22,9 @@ from ctypes import byref, c_bool, c_char_p, c_double, c_int, c_size_t, c_uint, c
 import pytest
 
 from support.harness import (
-    AFTER_INIT3, CAM3, CLASS_FUNCTIONS3, CS, CT3, ERROR, EVENT3, FMI3_CASES, FMI3_IDS, INIT3, INST3, ME, OK,
-    PROTOTYPES3, REACHABLE3, SE, SPEC_ALLOWED3, STEP3, STEP3_H, TERM3, UNSUPPORTED3, WARNING, Counter,
-    Instance3, in_state3, library3, reach3, restore_last_good, status_name, uints, write_report,
+    AFTER_INIT3, CLASS_FUNCTIONS3, CS3, CT3, ERROR, EVENT3, FMI3_CASES, FMI3_IDS, INIT3, INST3, ME3, OK,
+    PROTOTYPES3, REACHABLE3, SE3, SPEC_ALLOWED3, STEP3, STEP3_H, TERM3, UNSUPPORTED3, WARNING, Counter,
+    in_state3, library3, reach3, restore_last_good, status_name, uints, write_report,
 )
 
 UNUSED_TYPES = ("Float32", "Int8", "UInt8", "Int16", "UInt16", "UInt32", "Int64", "UInt64")
@@ -188,7 +188,8 @@ def _step_probes(lib):
           lambda i: i("fmi3GetIntervalDecimal", uints([clock]), 1, _out(c_double), q)),
         P("GetIntervalFraction", "fmi3GetIntervalFraction",
           lambda i: i("fmi3GetIntervalFraction", uints([clock]), 1, _out(ctypes.c_uint64), _out(ctypes.c_uint64), q)),
-        P("GetShiftDecimal", "fmi3GetShiftDecimal", lambda i: i("fmi3GetShiftDecimal", uints([clock]), 1, _out(c_double))),
+        P("GetShiftDecimal", "fmi3GetShiftDecimal",
+          lambda i: i("fmi3GetShiftDecimal", uints([clock]), 1, _out(c_double))),
         P("GetShiftFraction", "fmi3GetShiftFraction",
           lambda i: i("fmi3GetShiftFraction", uints([clock]), 1, _out(ctypes.c_uint64), _out(ctypes.c_uint64))),
         P("SetIntervalDecimal", "fmi3SetIntervalDecimal",
@@ -196,7 +197,8 @@ def _step_probes(lib):
         P("SetIntervalFraction", "fmi3SetIntervalFraction",
           lambda i: i("fmi3SetIntervalFraction", uints([clock]), 1, (ctypes.c_uint64 * 1)(1),
                       (ctypes.c_uint64 * 1)(1000))),
-        P("SetShiftDecimal", "fmi3SetShiftDecimal", lambda i: i("fmi3SetShiftDecimal", uints([clock]), 1, (c_double * 1)())),
+        P("SetShiftDecimal", "fmi3SetShiftDecimal",
+          lambda i: i("fmi3SetShiftDecimal", uints([clock]), 1, (c_double * 1)())),
         P("SetShiftFraction", "fmi3SetShiftFraction",
           lambda i: i("fmi3SetShiftFraction", uints([clock]), 1, (ctypes.c_uint64 * 1)(), (ctypes.c_uint64 * 1)(1))),
     ]
@@ -212,7 +214,7 @@ def _derivative_vrs(lib):
 
 def _model_exchange_probes(lib):
     P = Probe
-    nx, nz = lib.n_states, lib.n_event_indicators
+    nx = lib.n_states
     unknown, known = _derivative_vrs(lib)
     nu, nk = lib.by_vr[unknown].size, lib.by_vr[known].size
 
@@ -300,7 +302,7 @@ def cells(stem, interface):
 
 # Known deviations of the FMUs from the table, each asserted by its own strict xfail test below (so that
 # fixing one shows as an XPASS to clean up): the Fraction variants of a clock without supportsFraction.
-DEVIATIONS = {SE: ("GetIntervalFraction", "GetShiftFraction")}
+DEVIATIONS = {SE3: ("GetIntervalFraction", "GetShiftFraction")}
 
 
 def failures_of(stem, interface):
@@ -321,9 +323,9 @@ def test_every_function_in_every_state(stem, interface, fmu3_dir):
 
 @pytest.mark.xfail(strict=True, reason="the SE FMUs return fmi3OK for fmi3GetIntervalFraction and "
                                        "fmi3GetShiftFraction although the clock does not declare supportsFraction")
-@pytest.mark.parametrize("stem", [s for s, i in FMI3_CASES if i == SE])
+@pytest.mark.parametrize("stem", [s for s, i in FMI3_CASES if i == SE3])
 def test_fraction_functions_of_a_clock_without_supports_fraction_are_refused(stem, fmu3_dir):
-    _failures, known = failures_of(stem, SE)
+    _failures, known = failures_of(stem, SE3)
     assert not known, known
 
 
@@ -332,7 +334,7 @@ def test_the_package_declares_that_interface(stem, interface, fmu3_dir):
     """The interface types of each package are the contract's (so the cases above are all there are)."""
     lib = library3(stem)
     expected = [i for s, i in FMI3_CASES if s == stem]
-    assert list(lib.interfaces) == sorted(expected, key=[CS, ME, SE].index)
+    assert list(lib.interfaces) == sorted(expected, key=[CS3, ME3, SE3].index)
 
 
 @pytest.mark.parametrize("stem,interface", FMI3_CASES, ids=FMI3_IDS)

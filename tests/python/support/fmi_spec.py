@@ -155,7 +155,8 @@ CLASS_FUNCTIONS3 = {"fmi3GetVersion", "fmi3InstantiateModelExchange", "fmi3Insta
 # Of capabilities our modelDescription.xml declares false (or of things our FMUs do not have): fmi3Error
 # with a reason wherever they are called. Per interface type.
 _NO_STRUCTURAL = {"fmi3EnterConfigurationMode", "fmi3ExitConfigurationMode"}
-_NO_DEPENDENCIES = {"fmi3GetNumberOfVariableDependencies", "fmi3GetVariableDependencies"}  # providesPerElementDependencies
+# providesPerElementDependencies
+_NO_DEPENDENCIES = {"fmi3GetNumberOfVariableDependencies", "fmi3GetVariableDependencies"}
 _COMMON_UNSUPPORTED = (_NO_STRUCTURAL | _NO_DEPENDENCIES | {"fmi3EvaluateDiscreteStates"}
                        | {f"fmi3{a}{t}" for a in ("Get", "Set") for t in ("Float32", "Int8", "UInt8", "Int16", "UInt16",
                                                                          "UInt32", "Int64", "UInt64", "String",

@@ -239,7 +239,8 @@ class Fuzzer3:
         if self.rng.random() < 0.12:
             t, h = self.pick([(t + H / 2, h), (t - H, h), (NAN, h), (t, 0.0), (t, -H), (t, NAN)])
         past_stop = tr.stop is not None and math.isfinite(h) and t + h > tr.stop + 1e-6 * h
-        bad = not (math.isfinite(t) and math.isfinite(h) and h > 0 and abs(t - tr.time) <= 1e-9 * max(1, h)) or past_stop
+        on_time = math.isfinite(t) and abs(t - tr.time) <= 1e-9 * max(1, h)
+        bad = not (on_time and math.isfinite(h) and h > 0) or past_stop
         flags = [c_bool(), c_bool(), c_bool()]
         status = self.call(tr, "fmi3DoStep", (t, h, True, *map(byref, flags), byref(c_double())), f"t={t}, h={h}",
                            illegal="a bad step" if bad else None)

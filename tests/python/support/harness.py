@@ -334,18 +334,16 @@ def rechecksum(data: bytes) -> bytes:
 # The same kind of helpers over armfmu.fmi3 (``Library3``/``Instance3``): the packages of target/fmu3
 # with their interface types, deterministic runs (a step is fmi3DoStep in Co-Simulation, an activation
 # of the sample clock in Scheduled Execution), and the black-box state checks of the state table.
-from armfmu import fmi3  # noqa: E402
 from armfmu.fmi3 import (  # noqa: E402,F401  (re-exported for the tests)
-    ALL_FMUS3, CS, DEFAULT_FMU3_DIR, ME, MODELS3, PROTOTYPES3, SE, SE_MODELS3, Instance3, Library3, library3,
-    status_name,
+    ALL_FMUS3, DEFAULT_FMU3_DIR, MODELS3, PROTOTYPES3, SE_MODELS3, Instance3, Library3, library3, status_name,
 )
-from support.fmi_spec import (  # noqa: E402,F401  (re-exported for the tests)
-    AFTER_INIT3, CAM3, CLASS_FUNCTIONS3, CT3, ERR3, EVENT3, INIT3, INST3, REACHABLE3, SPEC_ALLOWED3, STEP3, TERM3,
-    UNSUPPORTED3,
+from support.fmi_spec import (  # noqa: E402,F401  (re-exported for the tests; CS3, ME3, SE3 are the interface types)
+    AFTER_INIT3, CAM3, CLASS_FUNCTIONS3, CS3, CT3, ERR3, EVENT3, INIT3, INST3, ME3, REACHABLE3, SE3, SPEC_ALLOWED3,
+    STEP3, TERM3, UNSUPPORTED3,
 )
 
 # Every FMI 3.0 interface of every package (the contract's files): four CS, TwoLinkArm's ME, two SE.
-FMI3_CASES = [(m, CS) for m in MODELS3] + [("TwoLinkArm", ME)] + [(m, SE) for m in SE_MODELS3]
+FMI3_CASES = [(m, CS3) for m in MODELS3] + [("TwoLinkArm", ME3)] + [(m, SE3) for m in SE_MODELS3]
 FMI3_IDS = [f"{m}-{i}" for m, i in FMI3_CASES]
 STEP3_H = 1e-3  # the Co-Simulation step of the FMI 3.0 runs (the SE models' interval is read from the XML)
 
@@ -362,7 +360,7 @@ def input_values3(lib: Library3, t: float, variant: int = 0):
 
 
 def step_of(lib: Library3, interface: str) -> float:
-    return lib.interval if interface == SE else STEP3_H
+    return lib.interval if interface == SE3 else STEP3_H
 
 
 @dataclass
@@ -372,7 +370,7 @@ class Scenario3:
     explicit Euler steps of h), outputs recorded after initialization and after each step."""
 
     lib: Library3
-    interface: str = CS
+    interface: str = CS3
     steps: int = 50
     stop: float | None = None
 
@@ -397,7 +395,7 @@ class Scenario3:
     def initialize_rest(self, inst: Instance3):
         """From Initialization Mode (inputs set) on; returns the outputs at t = 0."""
         assert inst.exit() == OK, inst.log[-3:]
-        if self.interface == ME:
+        if self.interface == ME3:
             status, flags = inst.update_discrete_states()
             assert status == OK and not flags[0], (status, flags, inst.log[-3:])
             assert inst.enter_continuous_time_mode() == OK, inst.log[-3:]
@@ -409,10 +407,10 @@ class Scenario3:
         the FMU's derivatives (fmi3SetTime, fmi3SetContinuousStates, fmi3CompletedIntegratorStep)."""
         t = self.t(k)
         self.set_inputs(inst, t)
-        if self.interface == ME:
+        if self.interface == ME3:
             st = self._euler_step(inst, t)
         else:
-            st = inst.activate(t) if self.interface == SE else inst.do_step(t, self.h)
+            st = inst.activate(t) if self.interface == SE3 else inst.do_step(t, self.h)
         assert st == OK, f"{self.lib.model}: step {k} at t = {t} -> {STATUS_NAMES[st]}: {inst.log[-3:]}"
         inst.time = self.t(k + 1)
         return inst.outputs()
@@ -454,9 +452,9 @@ def reach3(lib: Library3, interface: str, state: str, name="probe", stop=1.0, **
     if state == INIT3:
         return inst
     assert inst.exit() == OK, inst.log[-3:]
-    if interface == CS:
+    if interface == CS3:
         assert inst.step(STEP3_H) == OK, inst.log[-3:]
-    elif interface == SE:
+    elif interface == SE3:
         assert inst.activate(0.0) == OK, inst.log[-3:]
         inst.time = lib.interval
     elif state in (CT3, TERM3):
