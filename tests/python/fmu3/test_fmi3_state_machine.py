@@ -384,3 +384,32 @@ def test_report_counts_every_cell(fmu3_dir):
     write_report("fmi3_state_machine", data)
     for key, d in data.items():
         assert d["legal"]["tried"] + d["illegal"]["tried"] == d["probes"] * len(d["states"]), key
+
+
+def read_clock(stem):
+    """(status, interval, qualifier, status, shift) of the sample clock in Initialization Mode."""
+    lib = library3(stem)
+    inst = reach3(lib, SE3, INIT3)
+    try:
+        interval, qualifier, shift = (c_double * 1)(), (c_int * 1)(), (c_double * 1)(-1.0)
+        clock = uints([lib.sample_clock.vr])
+        st_interval = inst("fmi3GetIntervalDecimal", clock, 1, interval, qualifier)
+        st_shift = inst("fmi3GetShiftDecimal", clock, 1, shift)
+        return st_interval, interval[0], qualifier[0], st_shift, shift[0]
+    finally:
+        inst.free()
+
+
+@pytest.mark.parametrize("stem", [s for s, i in FMI3_CASES if i == SE3])
+def test_the_clock_interval_and_shift_are_the_declared_ones(stem, fmu3_dir):
+    """A constant clock's interval and shift, read in Initialization Mode, are those of the XML."""
+    st_interval, interval, _qualifier, st_shift, shift = read_clock(stem)
+    assert (st_interval, st_shift) == (OK, OK)
+    assert interval == library3(stem).interval and shift == 0.0
+
+
+@pytest.mark.xfail(strict=True, reason="the first fmi3GetIntervalDecimal returns fmi3IntervalUnchanged, which the "
+                                       "spec reserves for an interval already reported with fmi3IntervalChanged")
+@pytest.mark.parametrize("stem", [s for s, i in FMI3_CASES if i == SE3])
+def test_the_first_interval_read_is_qualified_changed(stem, fmu3_dir):
+    assert read_clock(stem)[2] == 2  # fmi3IntervalChanged
