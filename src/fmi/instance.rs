@@ -382,8 +382,11 @@ impl<M: Model> Instance<M> {
             .ok_or_else(|| unknown_reference("Integer", vr))
     }
 
-    fn check_readable(&mut self, function: F) -> Outcome {
+    /// Checks the state, then the call's arguments (`arguments`), and only then, in
+    /// Initialization Mode, computes the outputs: a refused read leaves the instance as it was.
+    fn check_readable(&mut self, function: F, arguments: impl FnOnce(&Self) -> Outcome) -> Outcome {
         self.check(function)?;
+        arguments(self)?;
         if self.state == INIT {
             self.refresh_initial_outputs()
                 .map_err(|e| format!("the outputs of Initialization Mode cannot be computed: {e}"))?;
@@ -393,21 +396,22 @@ impl<M: Model> Instance<M> {
 
     /// fmi2GetReal: Initialization Mode, Step Complete, Terminated, Error.
     pub fn get_real(&mut self, vrs: &[u32], values: &mut [f64]) -> Status {
-        let outcome = self.check_readable(F::GetReal).and_then(|()| {
+        let known = |inst: &Self| match vrs.iter().find(|&&vr| vr as usize >= inst.reals.len()) {
+            Some(&vr) => Err(unknown_reference("Real", vr)),
+            None => Ok(()),
+        };
+        let outcome = self.check_readable(F::GetReal, known).map(|()| {
             for (&vr, value) in vrs.iter().zip(values.iter_mut()) {
-                let Some(slot) = self.reals.get(vr as usize) else {
-                    return Err(unknown_reference("Real", vr));
-                };
-                *value = (slot.get)(&self.model);
+                *value = (self.reals[vr as usize].get)(&self.model);
             }
-            Ok(())
         });
         self.finish(F::GetReal, outcome)
     }
 
     /// fmi2GetBoolean: as [`Instance::get_real`].
     pub fn get_boolean(&mut self, vrs: &[u32], values: &mut [i32]) -> Status {
-        let outcome = self.check_readable(F::GetBoolean).and_then(|()| {
+        let known = |inst: &Self| vrs.iter().try_for_each(|&vr| inst.boolean(vr).map(drop));
+        let outcome = self.check_readable(F::GetBoolean, known).and_then(|()| {
             for (vr, value) in vrs.iter().zip(values.iter_mut()) {
                 match self.boolean(*vr)?.access {
                     Access::Boolean { get, .. } => *value = get(&self.model) as i32,
@@ -421,7 +425,8 @@ impl<M: Model> Instance<M> {
 
     /// fmi2GetInteger: as [`Instance::get_real`].
     pub fn get_integer(&mut self, vrs: &[u32], values: &mut [i32]) -> Status {
-        let outcome = self.check_readable(F::GetInteger).and_then(|()| {
+        let known = |inst: &Self| vrs.iter().try_for_each(|&vr| inst.integer(vr).map(drop));
+        let outcome = self.check_readable(F::GetInteger, known).and_then(|()| {
             for (vr, value) in vrs.iter().zip(values.iter_mut()) {
                 match self.integer(*vr)?.access {
                     Access::Integer { get, .. } => *value = get(&self.model),

@@ -180,8 +180,9 @@ impl<M: Model> Instance<M> {
 
     /// fmi3GetFloat64: every state but Error's writes (see [`F3::GetFloat64`]).
     pub fn get_float64(&mut self, vrs: &[u32], values: &mut [f64]) -> Status {
-        let outcome = self.check_readable(F::GetReal).and_then(|()| {
-            self.check_elements(BaseType::Real, vrs, values.len(), false)?;
+        let n_values = values.len();
+        let arguments = |inst: &Self| inst.check_elements(BaseType::Real, vrs, n_values, false);
+        let outcome = self.check_readable(F::GetReal, arguments).map(|()| {
             for (element, value) in elements(&self.fmi3, vrs).zip(values.iter_mut()) {
                 *value = match element {
                     Some(e) => (self.reals[e as usize].get)(&self.model),
@@ -195,22 +196,23 @@ impl<M: Model> Instance<M> {
 
     /// fmi3GetInt32: as [`Instance::get_float64`].
     pub fn get_int32(&mut self, vrs: &[u32], values: &mut [i32]) -> Status {
-        let outcome = self.check_readable(F::GetInteger).and_then(|()| {
-            self.check_elements(BaseType::Integer, vrs, values.len(), false)?;
+        let n_values = values.len();
+        let arguments = |inst: &Self| inst.check_elements(BaseType::Integer, vrs, n_values, false);
+        let outcome = self.check_readable(F::GetInteger, arguments).and_then(|()| {
             for (element, value) in elements(&self.fmi3, vrs).flatten().zip(values.iter_mut()) {
                 if let Access::Integer { get, .. } = self.integer(element)?.access {
                     *value = get(&self.model);
                 }
             }
-            Ok(())
         });
         self.finish(F::GetInteger, outcome)
     }
 
     /// fmi3GetBoolean: as [`Instance::get_float64`]; values as bytes 0 or 1.
     pub fn get_boolean_fmi3(&mut self, vrs: &[u32], values: &mut [u8]) -> Status {
-        let outcome = self.check_readable(F::GetBoolean).and_then(|()| {
-            self.check_elements(BaseType::Boolean, vrs, values.len(), false)?;
+        let n_values = values.len();
+        let arguments = |inst: &Self| inst.check_elements(BaseType::Boolean, vrs, n_values, false);
+        let outcome = self.check_readable(F::GetBoolean, arguments).and_then(|()| {
             for (element, value) in elements(&self.fmi3, vrs).flatten().zip(values.iter_mut()) {
                 if let Access::Boolean { get, .. } = self.boolean(element)?.access {
                     *value = u8::from(get(&self.model));

@@ -200,6 +200,10 @@ impl<M: ModelExchange> Instance<M> {
             if let Some(i) = dv.iter().position(|v| !v.is_finite()) {
                 return Err(format!("dvKnown[{i}] = {} is not finite", dv[i]));
             }
+            if self.state == INIT {
+                // The references first (no values written): a refused call computes nothing.
+                self.model.directional_derivative(unknowns, knowns, dv, &mut [])?;
+            }
             self.refresh_if_initializing()?;
             self.model.directional_derivative(unknowns, knowns, dv, out)
         })();

@@ -241,8 +241,7 @@ def run_case(lib, sc, reference, case, tally: Counter) -> list[str]:
     inst = Instance3(lib, sc.interface, f"hostile-{lib.model}")
 
     def inject():
-        if case.phase == INIT3:  # (a read in Initialization Mode computes the initial outputs: read first)
-            inst.outputs()
+        # (in Initialization Mode after the inputs are set: a refused read must not compute the outputs either)
         before = inst.snapshot_bytes()
         mark = inst.mark()
         status = case.action(inst)

@@ -141,10 +141,7 @@ class Fuzzer3:
         rejected call leaves the state (checked on a sample) and the tracked state as they were."""
         self.in_state[tr.state] += 1
         forbidden = tr.state not in SPEC_ALLOWED3[tr.interface][fname] or fname in UNSUPPORTED3[tr.interface]
-        # (a read in Initialization Mode computes the initial outputs first, also when its arguments are
-        # then refused: the one rejected call whose FMU state may differ, by that computation alone)
-        lazy = tr.state == INIT3 and fname.startswith("fmi3Get")
-        before = tr.inst.snapshot_bytes() if not lazy and self.rng.random() < CHECK_UNCHANGED else None
+        before = tr.inst.snapshot_bytes() if self.rng.random() < CHECK_UNCHANGED else None
         status = self.raw(tr, fname, args, describe)
         if (forbidden or illegal) and status != ERROR:
             why = "a call the table forbids in " + tr.state if forbidden else illegal
