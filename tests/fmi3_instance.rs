@@ -11,6 +11,7 @@ use robot_arm_fmu::fmi::fmi3::variables::{
     SAMPLE_CLOCK_NAME, TIME_VALUE_REFERENCE, fmi3_variables, sample_clock_value_reference,
 };
 use robot_arm_fmu::fmi::fmu_state::serialize;
+use robot_arm_fmu::fmi::instance::fmi3::IntervalQualifier;
 use robot_arm_fmu::fmi::instance::fmi3_model_exchange::DiscreteStatesUpdate;
 use robot_arm_fmu::fmi::instance::{Instance, Interface, Log};
 use robot_arm_fmu::fmi::model::{Model, value_reference};
@@ -270,13 +271,93 @@ fn an_activation_off_the_tick_grid_is_refused_and_changes_nothing() {
     );
     ctl.restore(&snapshot);
     assert_eq!(ctl.activate_model_partition(clock, 1e-3), Status::Ok);
-    let mut interval = [0.0];
-    assert_eq!(ctl.get_interval_decimal(&[clock], &mut interval), Status::Ok);
+    let (mut interval, mut qualifier) = ([0.0], [IntervalQualifier::Unchanged]);
+    assert_eq!(ctl.get_interval_decimal(&[clock], &mut interval, &mut qualifier), Status::Ok);
     assert_eq!(interval, [1e-3]);
     assert_eq!(ctl.do_step_fmi3(2e-3, 1e-3).0, Status::Error);
     assert!(last(&messages).contains(
         "Co-Simulation function; this instance was instantiated with fmi3InstantiateScheduledExecution"
     ));
+}
+
+#[test]
+fn the_interval_is_reported_changed_once_per_instance_and_fractions_are_refused() {
+    let (mut ctl, messages) = fmi3::<FidcController>(Interface::ScheduledExecution);
+    let clock = sample_clock_value_reference::<FidcController>();
+    let read = |ctl: &mut Instance<FidcController>| {
+        let (mut interval, mut qualifier) = ([0.0], [IntervalQualifier::Unchanged]);
+        assert_eq!(ctl.get_interval_decimal(&[clock], &mut interval, &mut qualifier), Status::Ok);
+        assert_eq!(interval, [1e-3]);
+        qualifier[0]
+    };
+    assert_eq!(ctl.enter_initialization_mode_fmi3(None, 0.0, None), Status::Ok);
+    let bytes = serialize(&ctl.snapshot());
+    assert_eq!(read(&mut ctl), IntervalQualifier::Changed);
+    assert_eq!(read(&mut ctl), IntervalQualifier::Unchanged);
+    // What the importer was told is not part of the FMU state.
+    assert_eq!(serialize(&ctl.snapshot()), bytes);
+    for function in [F3::GetIntervalFraction, F3::GetShiftFraction] {
+        assert_eq!(ctl.clock_fraction(function, &[clock]), Status::Error);
+        let expected = format!(
+            "{}: the clock \"{SAMPLE_CLOCK_NAME}\" does not support fractions (supportsFraction is false)",
+            function.name()
+        );
+        assert_eq!(last(&messages), expected);
+        assert_eq!(serialize(&ctl.snapshot()), bytes);
+        let snapshot = ctl.snapshot();
+        assert_eq!(ctl.restore(&snapshot), Status::Ok);
+    }
+    assert_eq!(ctl.exit_initialization_mode(), Status::Ok);
+    assert_eq!(read(&mut ctl), IntervalQualifier::Unchanged);
+    ctl.reset();
+    assert_eq!(ctl.enter_initialization_mode_fmi3(None, 0.0, None), Status::Ok);
+    assert_eq!(read(&mut ctl), IntervalQualifier::Changed, "fmi3Reset: reported anew");
+}
+
+#[test]
+fn a_defined_tolerance_must_be_finite_and_positive() {
+    let (mut arm, messages) = fmi3::<TwoLinkArm>(Interface::CoSimulation);
+    let bytes = serialize(&arm.snapshot());
+    for tolerance in [f64::NAN, 0.0, -1e-6, f64::INFINITY] {
+        assert_eq!(arm.enter_initialization_mode_fmi3(Some(tolerance), 0.0, None), Status::Error);
+        assert!(last(&messages).starts_with("fmi3EnterInitializationMode: tolerance"), "{}", last(&messages));
+        assert_eq!(serialize(&arm.snapshot()), bytes, "tolerance {tolerance}");
+        let snapshot = arm.snapshot();
+        assert_eq!(arm.restore(&snapshot), Status::Ok);
+        assert_eq!(arm.state(), State::Instantiated);
+    }
+    assert_eq!(arm.enter_initialization_mode_fmi3(Some(1e-6), 0.0, None), Status::Ok);
+}
+
+#[test]
+fn a_refused_read_in_initialization_mode_computes_nothing() {
+    let (mut arm, messages) = fmi3::<TwoLinkArm>(Interface::CoSimulation);
+    let ((q, n), (q0, _)) = (vr3::<TwoLinkArm>("q"), vr3::<TwoLinkArm>("q0"));
+    assert_eq!(arm.enter_initialization_mode_fmi3(None, 0.0, None), Status::Ok);
+    assert_eq!(arm.set_float64(&[q0], &[0.3, 0.1]), Status::Ok);
+    let bytes = serialize(&arm.snapshot());
+    assert_eq!(arm.get_float64(&[q], &mut vec![0.0; n - 1]), Status::Error);
+    assert!(last(&messages).starts_with("fmi3GetFloat64: nValues"), "{}", last(&messages));
+    assert_eq!(serialize(&arm.snapshot()), bytes);
+    let snapshot = arm.snapshot();
+    arm.restore(&snapshot);
+    let mut read = vec![0.0; n];
+    assert_eq!(arm.get_float64(&[q], &mut read), Status::Ok);
+    assert_eq!(read, [0.3, 0.1]);
+    assert_ne!(serialize(&arm.snapshot()), bytes, "the accepted read computed the initial outputs");
+
+    // FMI 2.0's getters check their references first too.
+    let (log, _) = logger();
+    let mut arm2 = Instance::<TwoLinkArm>::new(log, true);
+    assert_eq!(arm2.setup_experiment(0.0, None), Status::Ok);
+    assert_eq!(arm2.enter_initialization_mode(), Status::Ok);
+    assert_eq!(arm2.set_real(&[vr2::<TwoLinkArm>("q0[1]")], &[0.3]), Status::Ok);
+    let bytes = serialize(&arm2.snapshot());
+    let unknown = u32::MAX;
+    assert_eq!(arm2.get_real(&[vr2::<TwoLinkArm>("q[1]"), unknown], &mut [0.0; 2]), Status::Error);
+    assert_eq!(arm2.get_integer(&[unknown], &mut [0]), Status::Error);
+    assert_eq!(arm2.get_boolean(&[unknown], &mut [0]), Status::Error);
+    assert_eq!(serialize(&arm2.snapshot()), bytes);
 }
 
 #[test]

@@ -67,6 +67,10 @@ pub struct Instance<M: Model> {
     /// Inputs or parameters changed in Initialization Mode since the outputs were computed
     /// (or the parameters were not consistent when they would have been).
     initial_outputs_stale: bool,
+    /// Scheduled Execution: the clock's interval was reported since instantiation or
+    /// fmi3Reset. Not part of the FMU state: it records what this instance told its
+    /// importer, who still knows it after setting an earlier FMU state.
+    interval_reported: bool,
 }
 
 /// The result of an FMI call: `Err` carries the reason that is logged.
@@ -110,6 +114,7 @@ impl<M: Model> Instance<M> {
             experiment: None,
             time: 0.0,
             initial_outputs_stale: true,
+            interval_reported: false,
         }
     }
 
@@ -341,6 +346,7 @@ impl<M: Model> Instance<M> {
         self.experiment = None;
         self.time = 0.0;
         self.initial_outputs_stale = true;
+        self.interval_reported = false;
         self.state = INST;
         self.log_event(F::Reset, "back to Instantiated");
         Status::Ok

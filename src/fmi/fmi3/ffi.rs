@@ -11,12 +11,13 @@ use std::ffi::{CString, c_int};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
 use super::abi::{
-    FMI3_INTERVAL_UNCHANGED, Fmi3Instance, Fmi3InstanceEnvironment, Fmi3IntervalQualifier,
-    Fmi3LogMessageCallback, Fmi3String, Fmi3ValueReference,
+    FMI3_INTERVAL_CHANGED, FMI3_INTERVAL_UNCHANGED, Fmi3Instance, Fmi3InstanceEnvironment,
+    Fmi3IntervalQualifier, Fmi3LogMessageCallback, Fmi3String, Fmi3ValueReference,
 };
 use super::function::Fmi3Function as F3;
 use super::variables::instantiation_token;
 use crate::fmi::ffi::{FmuStates, Wrapper, slice, slice_mut, string, tag, with_instance};
+use crate::fmi::instance::fmi3::IntervalQualifier;
 use crate::fmi::instance::{Api, Instance, Interface, Log};
 use crate::fmi::model::Model;
 use crate::fmi::status::Status;
@@ -313,9 +314,15 @@ pub mod entry {
             with3::<M>(c, f, |inst| {
                 match (slice(vrs, n), slice_mut(intervals, n), slice_mut(qualifiers, n)) {
                     (Some(vrs), Some(intervals), Some(qualifiers)) => {
-                        let status = inst.get_interval_decimal(vrs, intervals);
+                        let mut reported = vec![IntervalQualifier::Unchanged; vrs.len()];
+                        let status = inst.get_interval_decimal(vrs, intervals, &mut reported);
                         if status == Status::Ok {
-                            qualifiers.fill(FMI3_INTERVAL_UNCHANGED);
+                            for (out, qualifier) in qualifiers.iter_mut().zip(reported) {
+                                *out = match qualifier {
+                                    IntervalQualifier::Unchanged => FMI3_INTERVAL_UNCHANGED,
+                                    IntervalQualifier::Changed => FMI3_INTERVAL_CHANGED,
+                                };
+                            }
                         }
                         status
                     }
@@ -325,64 +332,35 @@ pub mod entry {
         }
     }
 
-    /// fmi3GetIntervalFraction: counters, resolutions and qualifiers, written on fmi3OK.
-    pub unsafe fn get_interval_fraction<M: Model>(
+    /// fmi3GetShiftDecimal: the shifts, written on fmi3OK.
+    pub unsafe fn get_shift_decimal<M: Model>(
         c: Fmi3Instance,
         (vrs, n): (*const Fmi3ValueReference, usize),
-        (counters, resolutions): (*mut u64, *mut u64),
-        qualifiers: *mut Fmi3IntervalQualifier,
+        shifts: *mut f64,
     ) -> c_int {
-        let f = F3::GetIntervalFraction;
+        let f = F3::GetShiftDecimal;
         // SAFETY: `c` per the FMI contract; the arrays hold `n` elements if non-NULL.
         unsafe {
-            with3::<M>(c, f, |inst| {
-                match (
-                    slice(vrs, n),
-                    slice_mut(counters, n),
-                    slice_mut(resolutions, n),
-                    slice_mut(qualifiers, n),
-                ) {
-                    (Some(vrs), Some(counters), Some(resolutions), Some(qualifiers)) => {
-                        let status = inst.get_interval_fraction(vrs, counters, resolutions);
-                        if status == Status::Ok {
-                            qualifiers.fill(FMI3_INTERVAL_UNCHANGED);
-                        }
-                        status
-                    }
-                    _ => inst.reject(f, "valueReferences, counters, resolutions or qualifiers is NULL"),
-                }
+            with3::<M>(c, f, |inst| match (slice(vrs, n), slice_mut(shifts, n)) {
+                (Some(vrs), Some(shifts)) => inst.get_shift_decimal(vrs, shifts),
+                _ => inst.reject(f, "valueReferences or shifts is NULL"),
             })
         }
     }
 
-    /// fmi3GetShiftDecimal (`counters` NULL) / fmi3GetShiftFraction: the shift is 0.
-    pub unsafe fn get_shift<M: Model>(
+    /// fmi3GetIntervalFraction / fmi3GetShiftFraction: refused for the clock (no
+    /// supportsFraction), so the outputs are never written.
+    pub unsafe fn clock_fraction<M: Model>(
         c: Fmi3Instance,
         f: F3,
-        (vrs, n): (*const Fmi3ValueReference, usize),
-        shifts: *mut f64,
-        (counters, resolutions): (*mut u64, *mut u64),
+        vrs: *const Fmi3ValueReference,
+        n: usize,
     ) -> c_int {
-        // SAFETY: `c` per the FMI contract; the arrays hold `n` elements if non-NULL.
+        // SAFETY: `c` per the FMI contract; `vrs` holds `n` elements if non-NULL.
         unsafe {
-            with3::<M>(c, f, |inst| {
-                let decimal = f == F3::GetShiftDecimal;
-                let outputs = if decimal {
-                    slice_mut(shifts, n).map(|s| (Some(s), None))
-                } else {
-                    slice_mut(counters, n).zip(slice_mut(resolutions, n)).map(|pair| (None, Some(pair)))
-                };
-                match (slice(vrs, n), outputs) {
-                    (Some(vrs), Some((mut shifts, mut fraction))) => inst.get_shift(f, vrs, |i| {
-                        if let Some(shifts) = shifts.as_deref_mut() {
-                            shifts[i] = 0.0;
-                        }
-                        if let Some((counters, resolutions)) = fraction.as_mut() {
-                            (counters[i], resolutions[i]) = (0, 1);
-                        }
-                    }),
-                    _ => inst.reject(f, "valueReferences or an output array is NULL"),
-                }
+            with3::<M>(c, f, |inst| match slice(vrs, n) {
+                Some(vrs) => inst.clock_fraction(f, vrs),
+                None => inst.reject(f, "valueReferences is NULL"),
             })
         }
     }
@@ -730,12 +708,11 @@ macro_rules! __export_fmi3_common {
                 EnterConfigurationMode() => entry::call::<$model>(c, F3::EnterConfigurationMode, |i| i.refuse(F3::EnterConfigurationMode));
                 ExitConfigurationMode() => entry::call::<$model>(c, F3::ExitConfigurationMode, |i| i.refuse(F3::ExitConfigurationMode));
                 GetIntervalDecimal(v: *const Vr, n: usize, x: *mut f64, q: *mut c_int) => entry::get_interval_decimal::<$model>(c, (v, n), x, q);
-                GetIntervalFraction(v: *const Vr, n: usize, k: *mut u64, r: *mut u64, q: *mut c_int)
-                    => entry::get_interval_fraction::<$model>(c, (v, n), (k, r), q);
-                GetShiftDecimal(v: *const Vr, n: usize, x: *mut f64)
-                    => entry::get_shift::<$model>(c, F3::GetShiftDecimal, (v, n), x, (std::ptr::null_mut(), std::ptr::null_mut()));
-                GetShiftFraction(v: *const Vr, n: usize, k: *mut u64, r: *mut u64)
-                    => entry::get_shift::<$model>(c, F3::GetShiftFraction, (v, n), std::ptr::null_mut(), (k, r));
+                GetIntervalFraction(v: *const Vr, n: usize, _k: *mut u64, _r: *mut u64, _q: *mut c_int)
+                    => entry::clock_fraction::<$model>(c, F3::GetIntervalFraction, v, n);
+                GetShiftDecimal(v: *const Vr, n: usize, x: *mut f64) => entry::get_shift_decimal::<$model>(c, (v, n), x);
+                GetShiftFraction(v: *const Vr, n: usize, _k: *mut u64, _r: *mut u64)
+                    => entry::clock_fraction::<$model>(c, F3::GetShiftFraction, v, n);
                 SetIntervalDecimal(v: *const Vr, n: usize, _x: *const f64) => entry::set_clock_timing::<$model>(c, F3::SetIntervalDecimal, v, n);
                 SetIntervalFraction(v: *const Vr, n: usize, _k: *const u64, _r: *const u64) => entry::set_clock_timing::<$model>(c, F3::SetIntervalFraction, v, n);
                 SetShiftDecimal(v: *const Vr, n: usize, _x: *const f64) => entry::set_clock_timing::<$model>(c, F3::SetShiftDecimal, v, n);

@@ -63,6 +63,14 @@ fn elements<'a>(table: &'a Fmi3Table, vrs: &'a [u32]) -> impl Iterator<Item = Op
     })
 }
 
+/// What fmi3GetIntervalDecimal reports beside each interval (fmi3IntervalQualifier; these
+/// FMUs' one clock always has its interval known).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum IntervalQualifier {
+    Unchanged,
+    Changed,
+}
+
 /// The outputs of fmi3DoStep besides its status.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StepOutcome {
@@ -189,7 +197,6 @@ impl<M: Model> Instance<M> {
                     None => self.fmi3_time(),
                 };
             }
-            Ok(())
         });
         self.finish(F::GetReal, outcome)
     }
@@ -204,6 +211,7 @@ impl<M: Model> Instance<M> {
                     *value = get(&self.model);
                 }
             }
+            Ok(())
         });
         self.finish(F::GetInteger, outcome)
     }
@@ -281,9 +289,9 @@ impl<M: Model> Instance<M> {
         self.finish(function, outcome)
     }
 
-    /// fmi3EnterInitializationMode: Instantiated. fmi2SetupExperiment's checks, then
-    /// fmi2EnterInitializationMode's; the tolerance is logged, not used (no error control
-    /// inside these models).
+    /// fmi3EnterInitializationMode: Instantiated. fmi2SetupExperiment's checks and a defined
+    /// tolerance's (finite, > 0), then fmi2EnterInitializationMode's; the tolerance is
+    /// logged, not used (no error control inside these models).
     pub fn enter_initialization_mode_fmi3(
         &mut self,
         tolerance: Option<f64>,
@@ -291,7 +299,11 @@ impl<M: Model> Instance<M> {
         stop: Option<f64>,
     ) -> Status {
         let function = F3::EnterInitializationMode;
-        let experiment = match self.check(function).and_then(|()| checked_experiment(start, stop)) {
+        let checked = self.check(function).and_then(|()| {
+            checked_tolerance(tolerance)?;
+            checked_experiment(start, stop)
+        });
+        let experiment = match checked {
             Ok(experiment) => experiment,
             Err(reason) => return self.reject(function, &reason),
         };
@@ -413,28 +425,45 @@ impl<M: Model> Instance<M> {
         }
     }
 
-    /// fmi3GetIntervalDecimal: the interval of each listed clock, qualified "unchanged" (a
-    /// constant clock's interval never changes, FMI 3.0.2 table of qualifiers).
-    pub fn get_interval_decimal(&mut self, vrs: &[u32], intervals: &mut [f64]) -> Status {
-        self.for_each_clock(F3::GetIntervalDecimal, vrs, |i, interval| intervals[i] = interval)
-    }
-
-    /// fmi3GetIntervalFraction: as [`Instance::get_interval_decimal`], interval =
-    /// counter / resolution with the smallest power-of-ten resolution that makes it exact.
-    pub fn get_interval_fraction(
+    /// fmi3GetIntervalDecimal: the interval of each listed clock, qualified "changed" the
+    /// first time this instance reports it (after instantiation or fmi3Reset), "unchanged"
+    /// afterwards (a constant clock's interval never changes).
+    pub fn get_interval_decimal(
         &mut self,
         vrs: &[u32],
-        counters: &mut [u64],
-        resolutions: &mut [u64],
+        intervals: &mut [f64],
+        qualifiers: &mut [IntervalQualifier],
     ) -> Status {
-        self.for_each_clock(F3::GetIntervalFraction, vrs, |i, interval| {
-            (counters[i], resolutions[i]) = decimal_fraction(interval);
-        })
+        let qualifier =
+            if self.interval_reported { IntervalQualifier::Unchanged } else { IntervalQualifier::Changed };
+        let status = self.for_each_clock(F3::GetIntervalDecimal, vrs, |i, interval| {
+            (intervals[i], qualifiers[i]) = (interval, qualifier);
+        });
+        if status == Status::Ok && !vrs.is_empty() {
+            self.interval_reported = true;
+        }
+        status
     }
 
-    /// fmi3GetShiftDecimal / fmi3GetShiftFraction: Initialization Mode; `sample` has no shift.
-    pub fn get_shift(&mut self, function: F3, vrs: &[u32], mut shift: impl FnMut(usize)) -> Status {
-        self.for_each_clock(function, vrs, |i, _| shift(i))
+    /// fmi3GetShiftDecimal: Initialization Mode; `sample` has no shift.
+    pub fn get_shift_decimal(&mut self, vrs: &[u32], shifts: &mut [f64]) -> Status {
+        self.for_each_clock(F3::GetShiftDecimal, vrs, |i, _| shifts[i] = 0.0)
+    }
+
+    /// fmi3GetIntervalFraction / fmi3GetShiftFraction: the spec offers them only for clocks
+    /// that declare supportsFraction = true, and `sample` does not, so a call that names it
+    /// is refused (an empty call names no clock).
+    pub fn clock_fraction(&mut self, function: F3, vrs: &[u32]) -> Status {
+        let outcome = self.check(function).and_then(|()| {
+            vrs.iter().try_for_each(|&vr| self.sample_clock(vr).map(drop))?;
+            match vrs.first() {
+                Some(_) => Err(format!(
+                    "the clock \"{SAMPLE_CLOCK_NAME}\" does not support fractions (supportsFraction is false)"
+                )),
+                None => Ok(()),
+            }
+        });
+        self.finish(function, outcome)
     }
 
     /// Checks the state and that every `vrs` is the clock, then calls `each(index, interval)`.
@@ -481,28 +510,12 @@ impl<M: Model> Instance<M> {
     }
 }
 
-/// `(counter, resolution)` with `counter / resolution == x` for the smallest power of ten that
-/// makes `x · resolution` an integer (up to 1e9), else a nanosecond resolution.
-fn decimal_fraction(x: f64) -> (u64, u64) {
-    let mut resolution: u64 = 1;
-    while resolution < 1_000_000_000 {
-        let scaled = x * resolution as f64;
-        if (scaled - scaled.round()).abs() <= 1e-9 * scaled.abs().max(1.0) {
-            break;
+/// A relative tolerance, if defined, is a finite number > 0.
+fn checked_tolerance(tolerance: Option<f64>) -> Result<(), String> {
+    match tolerance {
+        Some(tol) if !(tol.is_finite() && tol > 0.0) => {
+            Err(format!("tolerance {} (toleranceDefined = true) is not a finite number > 0", Num(tol)))
         }
-        resolution *= 10;
-    }
-    ((x * resolution as f64).round() as u64, resolution)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::decimal_fraction;
-
-    #[test]
-    fn one_millisecond_is_one_thousandth() {
-        assert_eq!(decimal_fraction(1e-3), (1, 1000));
-        assert_eq!(decimal_fraction(0.25), (25, 100));
-        assert_eq!(decimal_fraction(2.0), (2, 1));
+        _ => Ok(()),
     }
 }

@@ -28,8 +28,9 @@ from pathlib import Path
 import pytest
 
 from support.harness import (
-    CS3, ERROR, FMI3_CASES, FMI3_IDS, INIT3, INST3, ME3, OK, SE3, Counter, Instance3, Scenario3, describe_exit,
-    first_difference, library3, restore_last_good, run_python, status_name, uints, write_report,
+    CAM3, CS3, CT3, ERROR, FMI3_CASES, FMI3_IDS, INIT3, INST3, ME3, OK, SE3, STEP3, WARNING, Counter, Instance3, Scenario3,
+    bits, describe_exit, first_difference, library3, reach3, restore_last_good, run_python, status_name, uints,
+    write_report,
 )
 
 HERE = Path(__file__).resolve().parent  # the child interpreter imports this module from here
@@ -356,23 +357,46 @@ def refusal_problems(lib, interface, make) -> list[str]:
         inst.free()
 
 
-@pytest.mark.xfail(strict=True, reason="the FMUs accept a resourcePath that does not exist or is a file "
-                                       "(they read no resources at run time)")
-@pytest.mark.parametrize("stem,interface", FMI3_CASES, ids=FMI3_IDS)
-def test_a_wrong_resource_path_is_refused(stem, interface, fmu3_dir, tmp_path):
-    lib = library3(stem)
-    problems = refusal_problems(lib, interface, {"resource": str(tmp_path / "nowhere") + "/"})
-    problems += refusal_problems(lib, interface, {"resource": str(lib.path)})
-    assert not problems, problems
+RUNNING3 = {CS3: STEP3, ME3: CT3, SE3: CAM3}
 
 
-@pytest.mark.xfail(strict=True, reason="fmi3EnterInitializationMode(toleranceDefined = true, tolerance = NaN) "
-                                       "returns fmi3OK")
 @pytest.mark.parametrize("stem,interface", FMI3_CASES, ids=FMI3_IDS)
-def test_a_nan_tolerance_is_refused(stem, interface, fmu3_dir):
+def test_a_resource_path_the_fmu_never_reads_is_accepted(stem, interface, fmu3_dir, tmp_path):
+    """The FMUs read no resources: a resourcePath that does not exist or is a file is accepted (as by
+    FMI 2.0) with one warning that it is ignored, no error, and the instance runs as with the package's."""
     lib = library3(stem)
-    problems = refusal_problems(lib, interface, lambda i: i.enter(0.0, None, NAN))
-    problems += refusal_problems(lib, interface, lambda i: i.enter(0.0, None, -1.0))
+    runs = {}
+    for label, resource in {"package's": "default", "missing": str(tmp_path / "nowhere") + "/",
+                            "a file": str(lib.path)}.items():
+        inst = reach3(lib, interface, RUNNING3[interface], resource=resource, logging_on=True)
+        try:
+            not_ok = [r for r in inst.log if r.status != OK]
+            expected = [] if label == "package's" else [WARNING]
+            assert [r.status for r in not_ok] == expected, f"resourcePath {label}: {[str(r) for r in not_ok]}"
+            assert all("resourcePath" in r.text and "ignored" in r.text for r in not_ok), [str(r) for r in not_ok]
+            runs[label] = bits(inst.outputs())
+        finally:
+            inst.free()
+    assert runs["missing"] == runs["a file"] == runs["package's"]
+
+
+@pytest.mark.parametrize("stem,interface", FMI3_CASES, ids=FMI3_IDS)
+def test_a_tolerance_that_is_not_a_positive_number_is_refused(stem, interface, fmu3_dir):
+    """toleranceDefined = true with a NaN, infinite, zero or negative tolerance: fmi3Error with a reason,
+    nothing changed (the FMU-state check of the hostile cases), and a valid tolerance is accepted."""
+    lib = library3(stem)
+    problems = []
+    for tolerance in (NAN, INF, 0.0, -1.0):
+        problems += refusal_problems(lib, interface, lambda i, t=tolerance: i.enter(0.0, None, t))
+        inst = Instance3(lib, interface, "tolerance")
+        before = inst.snapshot_bytes()
+        inst.enter(0.0, None, tolerance)
+        if inst.snapshot_bytes() != before:
+            problems.append(f"tolerance {tolerance}: the FMU state changed")
+        inst.free()
+    with Instance3(lib, interface, "tolerance") as inst:
+        if inst.enter(0.0, None, 1e-6) != OK:
+            problems.append(f"tolerance 1e-6 refused: {[str(r) for r in inst.log]}")
     assert not problems, problems
 
 

@@ -18,6 +18,8 @@ from __future__ import annotations
 import ctypes
 import functools
 from ctypes import byref, c_bool, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p, create_string_buffer
+from pathlib import Path
+from xml.etree import ElementTree
 
 import pytest
 
@@ -300,33 +302,36 @@ def cells(stem, interface):
     return tally
 
 
-# Known deviations of the FMUs from the table, each asserted by its own strict xfail test below (so that
-# fixing one shows as an XPASS to clean up): the Fraction variants of a clock without supportsFraction.
-DEVIATIONS = {SE3: ("GetIntervalFraction", "GetShiftFraction")}
-
-
-def failures_of(stem, interface):
-    """(cells failed outside the known deviations, cells of the known deviations that failed)."""
-    tally = cells(stem, interface)
-    failures = tally["legal"].failures + tally["illegal"].failures
-    known = [f for f in failures if any(f": {d} -> " in f for d in DEVIATIONS.get(interface, ()))]
-    return [f for f in failures if f not in known], known
-
-
 @pytest.mark.parametrize("stem,interface", FMI3_CASES, ids=FMI3_IDS)
 def test_every_function_in_every_state(stem, interface, fmu3_dir):
-    failures, _known = failures_of(stem, interface)
-    assert not failures, f"{len(failures)} cells failed:\n" + "\n".join(failures[:25])
     tally = cells(stem, interface)
+    failures = tally["legal"].failures + tally["illegal"].failures
+    assert not failures, f"{len(failures)} cells failed:\n" + "\n".join(failures[:25])
     assert tally["legal"].tried and tally["illegal"].tried
 
 
-@pytest.mark.xfail(strict=True, reason="the SE FMUs return fmi3OK for fmi3GetIntervalFraction and "
-                                       "fmi3GetShiftFraction although the clock does not declare supportsFraction")
 @pytest.mark.parametrize("stem", [s for s, i in FMI3_CASES if i == SE3])
 def test_fraction_functions_of_a_clock_without_supports_fraction_are_refused(stem, fmu3_dir):
-    _failures, known = failures_of(stem, SE3)
-    assert not known, known
+    """The clock declares no supportsFraction: fmi3GetIntervalFraction and fmi3GetShiftFraction on it are
+    fmi3Error with the reason, in Initialization Mode (where the Decimal variants are allowed) too."""
+    lib = library3(stem)
+    declared = [c.get("supportsFraction", "false") for c in
+                ElementTree.parse(Path(lib.unzipdir, "modelDescription.xml")).getroot().iter("Clock")]
+    assert declared == ["false"], declared
+    clock, u64 = uints([lib.sample_clock.vr]), ctypes.c_uint64
+    calls = {"fmi3GetIntervalFraction": lambda i: i("fmi3GetIntervalFraction", clock, 1, _out(u64), _out(u64),
+                                                    (c_int * 1)()),
+             "fmi3GetShiftFraction": lambda i: i("fmi3GetShiftFraction", clock, 1, _out(u64), _out(u64))}
+    for function, call in calls.items():
+        inst = reach3(lib, SE3, INIT3)
+        try:
+            mark = inst.mark()
+            assert call(inst) == ERROR
+            reasons = [r.text for r in inst.errors_since(mark)]
+            assert any(function in text and "does not support fractions (supportsFraction is false)" in text
+                       for text in reasons), reasons
+        finally:
+            inst.free()
 
 
 @pytest.mark.parametrize("stem,interface", FMI3_CASES, ids=FMI3_IDS)
@@ -408,8 +413,6 @@ def test_the_clock_interval_and_shift_are_the_declared_ones(stem, fmu3_dir):
     assert interval == library3(stem).interval and shift == 0.0
 
 
-@pytest.mark.xfail(strict=True, reason="the first fmi3GetIntervalDecimal returns fmi3IntervalUnchanged, which the "
-                                       "spec reserves for an interval already reported with fmi3IntervalChanged")
 @pytest.mark.parametrize("stem", [s for s, i in FMI3_CASES if i == SE3])
 def test_the_first_interval_read_is_qualified_changed(stem, fmu3_dir):
     assert read_clock(stem)[2] == 2  # fmi3IntervalChanged

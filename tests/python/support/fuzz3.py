@@ -207,9 +207,12 @@ class Fuzzer3:
         stop = self.pick([None, start + self.rng.uniform(0.05, 1.0)])
         if not valid and self.rng.random() < 0.1:
             stop = self.pick([start - 1.0 if math.isfinite(start) else 0.0, NAN])
+        tolerance = self.pick([None, 1e-6] if valid or self.rng.random() < 0.9 else [NAN, 0.0, -1e-3])
         bad = not math.isfinite(start) or (stop is not None and not (math.isfinite(stop) and stop >= start))
-        status = self.call(tr, "fmi3EnterInitializationMode", (False, 0.0, start, stop is not None, stop or 0.0),
-                           f"start={start}, stop={stop}", INIT3, "an inconsistent experiment" if bad else None)
+        bad = bad or (tolerance is not None and not (math.isfinite(tolerance) and tolerance > 0.0))
+        args = (tolerance is not None, tolerance or 0.0, start, stop is not None, stop or 0.0)
+        status = self.call(tr, "fmi3EnterInitializationMode", args, f"tolerance={tolerance}, start={start}, "
+                           f"stop={stop}", INIT3, "an inconsistent experiment" if bad else None)
         if status == OK:
             tr.start, tr.stop, tr.ticks, tr.time = start, stop, 0, start
 
