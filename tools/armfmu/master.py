@@ -1,4 +1,5 @@
-"""Co-simulation master for the robot-arm FMUs (FMI 2.0 Co-Simulation, driven through ``armfmu.fmi``).
+"""Co-simulation master for the robot-arm FMUs (FMI 2.0 Co-Simulation through ``armfmu.fmi``, or the
+FMI 3.0 Co-Simulation FMUs of ``target/fmu3`` with ``fmi_version=3``).
 
 Runs the closed loop of a system package ``target/ssp/{OftcArm,FidcArm}.ssp`` (written by
 ``tools/package``): its components ``trajectory`` (TrajectoryGenerator), ``controller``
@@ -25,6 +26,12 @@ Value references are resolved by name from each FMU's modelDescription.xml. The 
 calls the FMUs' raw ``fmi2SetReal``/``fmi2GetReal``/``fmi2DoStep`` function pointers with
 addresses into preallocated numpy arrays, so that a 200,000-step run takes a few seconds.
 
+``fmi_version=3`` runs the same loop on the FMI 3.0 FMUs (fmpy's ``FMU3Slave``, raw
+``fmi3SetFloat64``/``fmi3GetFloat64``/``fmi3DoStep``), reading the same ``.ssd``: its connector
+``x[i]`` is element i of the FMI 3.0 array ``x``, and the parameter sets' ``x[i]`` likewise. Each
+exchange must cover whole arrays in element order (the packages' connections do), so one call moves
+it; the calls come in the same order as in FMI 2.0, and the recorded arrays are the same bits.
+
 Usage::
 
     from armfmu.master import run_closed_loop
@@ -35,24 +42,33 @@ Usage::
 
 from __future__ import annotations
 
+import collections
 import ctypes
 import functools
+import os
+import shutil
 import sys
 import time
+import weakref
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
+from fmpy.fmi3 import FMU3Slave
 from fmpy.ssp.ssd import read_ssd
 
 from . import scenarios
-from .fmi import WARNING, CosimError, Slave, merged_messages
+from .fmi import OK, WARNING, CosimError, Slave, drop_sink, merged_messages, new_sink
 from .paths import DEFAULT_FMU_DIR, PLANT, REPO_ROOT, fmu_path, ssp_dir  # noqa: F401  (re-exported)
 from .scenarios import paper_reference as reference  # noqa: F401  (the paper's reference, for hosts)
 
 SCHEMES = ("gauss-seidel", "jacobi")
+FMI_VERSIONS = (2, 3)
+# the FMI 3.0 packages (target/fmu3, written by tools/package); FMU3_DIR in the environment overrides it
+DEFAULT_FMU3_DIR = Path(os.environ.get("FMU3_DIR", REPO_ROOT / "target" / "fmu3")).resolve()
 # the components of a closed-loop package, by the names tools/host/src/ssp_package.rs gives them
 CONTROLLER, ARM, TRAJECTORY = "controller", "arm", "trajectory"
 # what a Result records besides the controller's inputs: the arm's true state, the observer's estimates
@@ -245,6 +261,7 @@ def run_closed_loop(
     trajectory_params: dict | None = None,
     measured: bool = False,
     ssp_dir=None,
+    fmi_version: int = 2,
 ) -> Result:
     """Co-simulate the controller preset ``controller`` (``scenarios.controller_names()``:
     "oftc", "oftc_friction", "fidc", ...) in its closed-loop SSP (``find_system``).
@@ -267,18 +284,25 @@ def run_closed_loop(
     arm's ideal sensor, the default). The recorded ``q`` is the true angle either way.
     ``ssp_dir``: the folder of the packages (default ``paths.ssp_dir()``); the FMUs are
     loaded from ``fmu_dir`` (default ``paths.DEFAULT_FMU_DIR``).
+    ``fmi_version``: 2 (default) or 3, the FMI 3.0 Co-Simulation FMUs of the same models (default
+    ``fmu_dir``: ``DEFAULT_FMU3_DIR``), coupled as the same package says.
     Raises ``CosimError`` (with the FMUs' log and the time reached) if an FMI call fails.
     """
     preset = scenarios.preset(controller)
     if scheme not in SCHEMES:
         raise ValueError("scheme must be 'gauss-seidel' or 'jacobi'")
+    if fmi_version not in FMI_VERSIONS:
+        raise ValueError(f"fmi_version must be one of {FMI_VERSIONS}, not {fmi_version!r}")
+    if fmi_version == 3 and fmu_dir is None:
+        fmu_dir = DEFAULT_FMU3_DIR
     t = time_grid(step, stop, start, times)
     system = find_system(preset.model, ssp_dir)
     if controller not in system.parameter_sets:
         raise ValueError(f"{system.path} has no parameter set {controller!r}")
     params = {ARM: ({}, plant_params), CONTROLLER: (system.parameter_sets[controller].parameters, controller_params),
               TRAJECTORY: ({}, trajectory_params)}
-    loop = _Loop(controller, scheme, step, t, make_plan(system, measured), system.models)
+    loop_type = _Loop3 if fmi_version == 3 else _Loop
+    loop = loop_type(controller, scheme, step, t, make_plan(system, measured), system.models)
     try:
         loop.open(fmu_dir, params)
         loop.initialize()
@@ -474,6 +498,259 @@ def _reporter(progress, n, label):
         print(f"  {label}: t = {now:6.3f} s ({100 * k / n:3.0f} %)", file=sys.stderr, flush=True)
 
     return max(n // 10, 1), line
+
+
+# ---- FMI 3.0 ---------------------------------------------------------------------------------
+# the raw functions of the inner loop, typed with void* pointers (addresses into numpy arrays)
+_P = ctypes.c_void_p
+_FMI3_RAW = {
+    "fmi3SetFloat64": (ctypes.c_int, (_P, _P, ctypes.c_size_t, _P, ctypes.c_size_t)),
+    "fmi3GetFloat64": (ctypes.c_int, (_P, _P, ctypes.c_size_t, _P, ctypes.c_size_t)),
+    "fmi3DoStep": (ctypes.c_int, (_P, ctypes.c_double, ctypes.c_double, ctypes.c_bool, _P, _P, _P, _P)),
+}
+# FMI 3.0 type -> how fmpy's wrappers take a value of it
+_FMI3_SETTERS = {"Float64": ("setFloat64", float), "Int32": ("setInt32", int), "Boolean": ("setBoolean", bool)}
+
+
+def _parse_start(var) -> list:
+    """The start value of an FMI 3.0 variable as a list of its elements (arrays: space-separated)."""
+    if var.start is None:
+        raise TypeError(f"{var.name} has no start value")
+    words = var.start.split() if var.shape else [var.start]
+    if var.type == "Boolean":
+        return [w in ("true", "1") for w in words]
+    return [int(w) if var.type == "Int32" else float(w) for w in words]
+
+
+def element_map(model_description) -> dict:
+    """FMI 2.0 element name -> (FMI 3.0 variable, index): ``x[i]`` is element i-1 of array ``x``
+    (the .ssd's connectors and the presets name elements so); a scalar keeps its name, index 0."""
+    out = {}
+    for var in model_description.modelVariables:
+        if var.shape:
+            if len(var.shape) != 1:
+                raise TypeError(f"{var.name}: only 1-d arrays map onto x[i] names")
+            for i in range(var.shape[0]):
+                out[f"{var.name}[{i + 1}]"] = (var, i)
+        else:
+            out[var.name] = (var, 0)
+    return out
+
+
+def whole_arrays(elements: dict, values: dict, written=None) -> dict:
+    """Element-name ``values`` (``{"Kp[2]": 3.0, "alpha1": 0.5}``) as whole FMI 3.0 variables:
+    value reference -> (variable, every element's value), the elements not given taken from
+    ``written`` (value reference -> the values set before) or else the start values."""
+    arrays = {}
+    for name, value in values.items():
+        if name not in elements:
+            raise KeyError(f"no variable {name!r}")
+        var, index = elements[name]
+        if var.type not in _FMI3_SETTERS:
+            raise TypeError(f"cannot set {var.type} variable {name!r}")
+        vr = var.valueReference
+        if vr not in arrays:
+            arrays[vr] = (var, list((written or {}).get(vr) or _parse_start(var)))
+        arrays[vr][1][index] = _FMI3_SETTERS[var.type][1](value)
+    return arrays
+
+
+def set_by_element(fmu, elements: dict, values: dict):
+    """Set element-name ``values`` on an fmpy FMI 3.0 instance (any interface), each array whole."""
+    for vr, (var, whole) in whole_arrays(elements, values).items():
+        getattr(fmu, _FMI3_SETTERS[var.type][0])([vr], whole)
+
+
+class Fmi3Slave(Slave):
+    """One instantiated FMI 3.0 Co-Simulation FMU for the master (fmpy's ``FMU3Slave``), addressed
+    by FMI 2.0 element names; arrays are set whole (FMI 3.0 sets every element of an array), from
+    the values set before or else the start values. ``set_real_raw``/``get_real_raw``/``do_step_raw``:
+    the raw ``fmi3SetFloat64``/``fmi3GetFloat64``/``fmi3DoStep``."""
+
+    def __init__(self, path, instance_name=None, logging_on=False, max_messages=2000):
+        self.path = Path(path).resolve()
+        if not self.path.is_file():
+            raise FileNotFoundError(f"{self.path} not found (build the FMI 3.0 FMUs with tools/package)")
+        self.md = read_model_description(str(self.path))
+        if not self.md.fmiVersion.startswith("3.") or self.md.coSimulation is None:
+            raise ValueError(f"{self.path} is no FMI 3.0 Co-Simulation FMU (fmiVersion {self.md.fmiVersion})")
+        self.model = self.md.coSimulation.modelIdentifier
+        self.elements = element_map(self.md)
+        self.variables = {name: var for name, (var, _) in self.elements.items()}
+        self.vr = {name: var.valueReference for name, (var, _) in self.elements.items()}
+        self.written = {}  # value reference -> the whole array last set
+        self.messages = collections.deque(maxlen=max_messages)
+        self._seq = collections.deque(maxlen=max_messages)
+        self.status = OK
+        self.instance_name = f"{instance_name or self.model}_{next(Slave._instance_ids)}"
+        self._unzipdir = extract(str(self.path))
+        self.fmu = None
+        ref = weakref.ref(self)
+
+        def log_message(env, status, category, message):
+            slave = ref()
+            if slave is not None:
+                slave._log(status, category, message)
+
+        self.env, _ = new_sink()  # FMI 3.0 routes by the callback itself; kept for Slave.close
+        try:
+            self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=self._unzipdir, modelIdentifier=self.model,
+                                 instanceName=self.instance_name)
+            self.fmu.instantiate(loggingOn=logging_on, logMessage=log_message)
+        except BaseException:
+            self.fmu = None
+            drop_sink(self.env)
+            shutil.rmtree(self._unzipdir, ignore_errors=True)
+            raise
+        raw = {name: ctypes.CFUNCTYPE(restype, *argtypes)(ctypes.cast(getattr(self.fmu.dll, name), _P).value)
+               for name, (restype, argtypes) in _FMI3_RAW.items()}
+        self.set_real_raw, self.get_real_raw = raw["fmi3SetFloat64"], raw["fmi3GetFloat64"]
+        self.do_step_raw = raw["fmi3DoStep"]
+        self.component = self.fmu.component
+
+    def exchange(self, names) -> tuple:
+        """(value references, number of values) of elements that make whole arrays in element
+        order, for one raw get or set of all of them."""
+        vrs, k = [], 0
+        while k < len(names):
+            if names[k] not in self.elements:
+                raise KeyError(f"{self.model}: no variable {names[k]!r}")
+            var, index = self.elements[names[k]]
+            n = int(np.prod(var.shape)) if var.shape else 1
+            want = [f"{var.name}[{i + 1}]" for i in range(n)] if var.shape else [var.name]
+            if index != 0 or list(names[k:k + n]) != want:
+                raise ValueError(f"{self.model}: the exchange {names} does not cover {var.name} whole, in order")
+            vrs.append(var.valueReference)
+            k += n
+        return (ctypes.c_uint * len(vrs))(*vrs), len(names)
+
+    def set(self, values: dict):
+        """Set variables by element name (Float64, Int32 or Boolean): each touched array whole."""
+        for vr, (var, whole) in whole_arrays(self.elements, self.expand(values), self.written).items():
+            getattr(self.fmu, _FMI3_SETTERS[var.type][0])([vr], whole)
+            self.written[vr] = whole
+
+    def get(self, names):
+        """Read variables by element name; a list (float, int or bool by type)."""
+        out = []
+        for name in names:
+            var, index = self.elements[name]
+            n = int(np.prod(var.shape)) if var.shape else 1
+            if var.type not in _FMI3_SETTERS:
+                raise TypeError(f"{self.model}: cannot get {var.type} variable {name!r}")
+            values = getattr(self.fmu, "get" + var.type)([var.valueReference], nValues=n)
+            out.append(_FMI3_SETTERS[var.type][1](values[index]))
+        return out
+
+
+class _Loop3(_Loop):
+    """The loop of ``_Loop`` on FMI 3.0 instances: the same calls in the same order, each
+    exchange one ``fmi3SetFloat64``/``fmi3GetFloat64`` of whole arrays."""
+
+    def open(self, fmu_dir, params):
+        """Instantiate, parameterize and enter Initialization Mode (start and stop time given)."""
+        for name in (ARM, CONTROLLER, TRAJECTORY):
+            self.slaves[name] = Fmi3Slave(fmu_path(self.models[name], fmu_dir))
+        for name, (base, overrides) in params.items():
+            s = self.slaves[name]
+            values = dict(base)
+            values.update(s.expand(overrides or {}))
+            self.guarded(s, s.set, values)
+        start, stop = float(self.t[0]), float(self.t[-1])
+        for s in self.slaves.values():
+            self.guarded(s, s.fmu.enterInitializationMode, startTime=start, stopTime=stop)
+
+    def _vrs(self):
+        """(value references, number of values) of the five exchanges, by (component, direction)."""
+        p, s = self.plan, self.slaves
+        exchanged = {ARM: p.arm_out + p.arm_in, TRAJECTORY: p.traj_out, CONTROLLER: p.ctrl_in + p.ctrl_out}
+        for name, names in exchanged.items():
+            other = [n for n in names if s[name].variables[n].type != "Float64"]
+            if other:
+                raise TypeError(f"{s[name].model}: {other} are not Float64 (the loop exchanges Float64 only)")
+        return {(ARM, "out"): s[ARM].exchange(p.arm_out), (TRAJECTORY, "out"): s[TRAJECTORY].exchange(p.traj_out),
+                (CONTROLLER, "in"): s[CONTROLLER].exchange(p.ctrl_in),
+                (CONTROLLER, "out"): s[CONTROLLER].exchange(p.ctrl_out), (ARM, "in"): s[ARM].exchange(p.arm_in)}
+
+    def _raw(self, slave, fname, key, address):
+        """One raw get or set of the exchange ``key`` at ``address``; its status checked."""
+        vrs, n = self.vr[key]
+        call = slave.get_real_raw if fname == "fmi3GetFloat64" else slave.set_real_raw
+        self.check(slave, fname, call(slave.component, ctypes.addressof(vrs), len(vrs), address, n))
+
+    def initialize(self):
+        """As ``_Loop.initialize``: t_0's outputs to the controller, its tau to the arm; then exit."""
+        p, (arm, ctrl, traj) = self.plan, (self.slaves[n] for n in (ARM, CONTROLLER, TRAJECTORY))
+        self.vr = self._vrs()
+        rec0, crec0, col = self.rec.ctypes.data, self.crec.ctypes.data, self.rec.strides[1]
+        self._raw(traj, "fmi3GetFloat64", (TRAJECTORY, "out"), rec0 + p.traj_col * col)
+        self._raw(arm, "fmi3GetFloat64", (ARM, "out"), rec0)
+        self._raw(ctrl, "fmi3SetFloat64", (CONTROLLER, "in"), rec0 + p.in_col * col)
+        self._raw(ctrl, "fmi3GetFloat64", (CONTROLLER, "out"), crec0)
+        self._raw(arm, "fmi3SetFloat64", (ARM, "in"), crec0)
+        for s in (ctrl, arm, traj):
+            self.guarded(s, s.fmu.exitInitializationMode)
+        self.k = 0
+
+    def run(self, progress):
+        """The stepping loop over t_0..t_n-1 on the raw FMI 3.0 function pointers."""
+        n, vr = len(self.t) - 1, self.vr
+        arm, ctrl, traj = (self.slaves[x] for x in (ARM, CONTROLLER, TRAJECTORY))
+        c_comp, a_comp, t_comp = ctrl.component, arm.component, traj.component
+        c_set, c_get, c_step = ctrl.set_real_raw, ctrl.get_real_raw, ctrl.do_step_raw
+        a_set, a_get, a_step = arm.set_real_raw, arm.get_real_raw, arm.do_step_raw
+        t_get, t_step = traj.get_real_raw, traj.do_step_raw
+        (c_in, n_cin), (c_out, n_cout) = vr[CONTROLLER, "in"], vr[CONTROLLER, "out"]
+        (a_in, n_ain), (a_out, n_aout), (t_out, n_tout) = vr[ARM, "in"], vr[ARM, "out"], vr[TRAJECTORY, "out"]
+        nv_cin, nv_cout, nv_ain, nv_aout, nv_tout = (len(v) for v in (c_in, c_out, a_in, a_out, t_out))
+        c_in, c_out, a_in, a_out, t_out = (ctypes.addressof(v) for v in (c_in, c_out, a_in, a_out, t_out))
+        # fmi3DoStep's out-arguments; no event mode and no early return are requested, so only
+        # terminateSimulation can ask the master for anything
+        flags = [ctypes.c_bool() for _ in range(3)]
+        last = ctypes.c_double()
+        handling, terminate, early = (ctypes.addressof(f) for f in flags)
+        lst = ctypes.addressof(last)
+        report_every, report = _reporter(progress, n, scenarios.label(self.controller))
+        loop0 = time.perf_counter()
+        for k, now, h, ia, ca, ta, oa, ra in zip(range(n), self.t.tolist(), np.diff(self.t).tolist(),
+                                                  *self._addresses()):
+            self.now = now
+            st = c_set(c_comp, c_in, nv_cin, ia, n_cin)
+            if st > 1:
+                self.check(ctrl, "fmi3SetFloat64", st)
+            st = c_step(c_comp, now, h, True, handling, terminate, early, lst)
+            if st > 1 or flags[1].value:
+                self._step_failed(ctrl, st, flags[1].value)
+            st = c_get(c_comp, c_out, nv_cout, ca, n_cout)
+            if st > 1:
+                self.check(ctrl, "fmi3GetFloat64", st)
+            st = a_set(a_comp, a_in, nv_ain, ta, n_ain)
+            if st > 1:
+                self.check(arm, "fmi3SetFloat64", st)
+            st = a_step(a_comp, now, h, True, handling, terminate, early, lst)
+            if st > 1 or flags[1].value:
+                self._step_failed(arm, st, flags[1].value)
+            st = a_get(a_comp, a_out, nv_aout, oa, n_aout)
+            if st > 1:
+                self.check(arm, "fmi3GetFloat64", st)
+            st = t_step(t_comp, now, h, True, handling, terminate, early, lst)
+            if st > 1 or flags[1].value:
+                self._step_failed(traj, st, flags[1].value)
+            st = t_get(t_comp, t_out, nv_tout, ra, n_tout)
+            if st > 1:
+                self.check(traj, "fmi3GetFloat64", st)
+            self.k = k + 1
+            if k % report_every == report_every - 1:
+                report(k + 1, n, now + h)
+        self.loop_time = time.perf_counter() - loop0
+        self.now = float(self.t[-1])
+
+    def _step_failed(self, slave, status, terminate):
+        """fmi3DoStep above fmi3Warning, or an FMU that asked to terminate the simulation."""
+        if status > WARNING:
+            self.check(slave, "fmi3DoStep", status)
+        # status stays at most fmi3Warning, so that close() calls fmi3Terminate as the FMU asked
+        raise CosimError(slave.model, "fmi3DoStep (terminateSimulation)", status, self.now, self.messages(), None)
 
 
 def run_alone(model: str, times, fmu_dir=None, params: dict | None = None, inputs: dict | None = None,
