@@ -3,11 +3,13 @@
 the same driver) and TwoLinkArm as Model Exchange with CVode, which agrees with the Co-Simulation
 arm within 1e-6 rad.
 
-The Model Exchange scenario is the FMI 2.0 suite's (tests/python/fmu/test_model_exchange.py), 2 s
-instead of 10: the arm alone, a free swing (tau = 0, friction and disturbance on, velocity
-reversals) and a constant torque that makes joint 1 stick and break away (the events of the
-Coulomb friction). The Co-Simulation reference steps at 10 ms; inside a step the arm integrates at
-its own internal step, so the reference does not depend on the communication step to rounding.
+The Model Exchange scenarios: the FMI 2.0 suite's (tests/python/fmu/test_model_exchange.py), 2 s
+instead of 10, the arm alone in a free swing (tau = 0, friction and disturbance on, velocity
+reversals) and under a constant torque that makes joint 1 stick and break away (the events of the
+Coulomb friction), against the Co-Simulation arm stepped at 10 ms (inside a step the arm integrates
+at its own internal step, so the reference does not depend on the communication step to rounding);
+and the arm under the torque the closed loop applied (sampled_1ms, 1 ms, 0.25 s: a 1 ms staircase
+fed as fmpy's input table), against the loop's own angles.
 """
 
 import numpy as np
@@ -15,12 +17,13 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from armfmu.master import DEFAULT_FMU3_DIR, element_map, whole_arrays
+from armfmu.master import DEFAULT_FMU3_DIR, element_map, run_closed_loop, whole_arrays
 from armfmu.paths import DEFAULT_FMU_DIR, MODELS
 
 SE_VARIANTS = ["OftcControllerSE", "FidcControllerSE"]
 STOP = 2.0
 CS_STEP = 1e-2
+LOOP_STOP = 0.25  # s: fmpy handles each of the 250 torque steps as an event (about 10 ms each)
 CASES = {
     "free swing": {"q0[1]": 0.2, "qd0[1]": 3.0, "qd0[2]": -2.0},
     "stick-slip": {"tau[1]": 0.55, "dist_amp[1]": 0.3, "dist_freq": 3.0},
@@ -103,3 +106,30 @@ def test_model_exchange_cvode_agrees_with_co_simulation(case):
     assert swing > 0.1, "the arm hardly moved: the comparison would say little"
     if case == "stick-slip":
         assert 1 <= events < 200, events  # stick and break-away events, no chattering
+
+
+def staircase(t, tau):
+    """fmpy's input table of a torque held over each [t_k, t_k+1]: every inner point twice (a
+    discontinuity: the value after it from t_k on)."""
+    table = np.zeros(2 * len(tau), dtype=[("time", np.float64), ("tau", np.float64, (2,))])
+    table["time"] = np.repeat(t, 2)[1:-1]
+    table["tau"] = np.repeat(tau, 2, axis=0)
+    return table
+
+
+def test_the_arm_under_the_loops_torque_agrees_with_the_loop():
+    """Co-Simulation under fmpy reproduces the loop's angles bit for bit; Model Exchange with
+    CVode (an event at every torque step) within 1e-6 rad."""
+    loop = run_closed_loop("sampled_1ms", step=1e-3, stop=LOOP_STOP, fmi_version=3)
+    path, table = fmu3("TwoLinkArm"), staircase(loop.t, loop.tau)
+    cs = simulate_fmu(path, fmi_type="CoSimulation", stop_time=LOOP_STOP, output_interval=1e-3,
+                      input=table, output=["q"])
+    assert np.asarray(cs["q"]).tobytes() == loop.q.tobytes()
+    me = simulate_fmu(path, fmi_type="ModelExchange", solver="CVode", relative_tolerance=1e-11, stop_time=LOOP_STOP,
+                      output_interval=1e-3, input=table, output=["q"])
+    t = np.asarray(me["time"])
+    after = np.searchsorted(t, loop.t, side="right") - 1  # at a torque step, the point after it
+    assert np.array_equal(t[after], loop.t)
+    dq = np.max(np.abs(np.asarray(me["q"])[after] - loop.q))
+    print(f"closed-loop torque: max |dq| ME (CVode) vs the loop = {dq:.2e} rad over {LOOP_STOP} s")
+    assert dq < 1e-6 and np.ptp(loop.q[:, 0]) > 0.1
