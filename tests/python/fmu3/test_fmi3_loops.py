@@ -2,9 +2,10 @@
 fmpy's ``FMU3Slave``, the same .ssd and parameter sets, connector ``x[i]`` = element i of the FMI 3.0
 array ``x``) give the same bits as through the FMI 2.0 FMUs.
 
-The paper's configuration (50 us) runs 2 s here instead of 10 (40,000 steps: every part of the
-loop, the observer's peaking and the settling, has happened by then; the whole 10 s would add about
-a minute for no new code path). sampled_1ms runs its whole 10 s at 1 ms.
+The paper's configuration (50 us): Gauss-Seidel the whole 10 s against the suite's shared FMI 2.0
+runs (conftest's gs_oftc, gs_fidc); Jacobi 2 s (40,000 steps: the observer's peaking and the settling
+have happened by then; the whole 10 s would add half a minute for no new code path). sampled_1ms
+runs its whole 10 s at 1 ms under both schemes.
 """
 
 import numpy as np
@@ -13,7 +14,7 @@ import pytest
 from armfmu import fmi, scenarios
 from armfmu.master import DEFAULT_FMU3_DIR, SCHEMES, Fmi3Slave, run_closed_loop
 from armfmu.paths import MODELS
-from support.paper import PAPER_STEP
+from support.paper import PAPER_STEP, PAPER_STOP
 
 PAPER_RUN_STOP = 2.0
 SIGNALS = ("t", "q", "qd", "q_ref", "qd_ref", "qdd_ref", "tau", "tau_out", "q_hat", "qd_hat")
@@ -39,15 +40,23 @@ def assert_same_bits(r2, r3):
     assert np.all(np.isfinite(r3.q)) and np.ptp(r3.q[:, 0]) > 0.1 and np.max(np.abs(r3.tau)) > 0.1
 
 
-@pytest.mark.parametrize("scheme", SCHEMES)
 @pytest.mark.parametrize("controller", ["oftc", "fidc"])
-def test_paper_configuration_is_bitwise_the_fmi2_loop(fmu_dir, fmu3_dir, controller, scheme):
-    kw = dict(step=PAPER_STEP, stop=PAPER_RUN_STOP, scheme=scheme)
+def test_paper_configuration_gauss_seidel_10s_is_bitwise_the_fmi2_loop(request, fmu3_dir, controller):
+    r2 = request.getfixturevalue(f"gs_{controller}")  # 10 s at 50 us, FMI 2.0
+    r3 = run_closed_loop(controller, step=PAPER_STEP, stop=PAPER_STOP, fmu_dir=fmu3_dir, fmi_version=3)
+    assert len(r3.t) == round(PAPER_STOP / PAPER_STEP) + 1
+    assert_same_bits(r2, r3)
+    print(f"{controller}/gauss-seidel 10 s: loop {r2.loop_time:.2f} s (FMI 2.0), {r3.loop_time:.2f} s (FMI 3.0)")
+
+
+@pytest.mark.parametrize("controller", ["oftc", "fidc"])
+def test_paper_configuration_jacobi_is_bitwise_the_fmi2_loop(fmu_dir, fmu3_dir, controller):
+    kw = dict(step=PAPER_STEP, stop=PAPER_RUN_STOP, scheme="jacobi")
     r2 = run_closed_loop(controller, fmu_dir=fmu_dir, **kw)
     r3 = run_closed_loop(controller, fmu_dir=fmu3_dir, fmi_version=3, **kw)
     assert len(r3.t) == round(PAPER_RUN_STOP / PAPER_STEP) + 1
     assert_same_bits(r2, r3)
-    print(f"{controller}/{scheme}: loop {r2.loop_time:.2f} s (FMI 2.0), {r3.loop_time:.2f} s (FMI 3.0)")
+    print(f"{controller}/jacobi {PAPER_RUN_STOP} s: loop {r2.loop_time:.2f} s (FMI 2.0), {r3.loop_time:.2f} s (FMI 3.0)")
 
 
 @pytest.mark.parametrize("scheme", SCHEMES)
