@@ -1,8 +1,8 @@
 """ecospy (PyPI, Ecos 0.7.2) on the closed loop OFTC (preset sampled_1ms) + arm + trajectory, built as an
 Ecos simulation structure from the package's .ssd connections and parameter set, 2 s at 1 ms.
 
-Ecos cannot run the FMI 3.0 FMUs: its FMI 3.0 slave (src/fmilibcpp/fmi3/fmi3_slave.cpp in
-Ecos-platform/ecos) reads and writes one value per value reference, so every access to an array
+Ecos cannot run the FMI 3.0 FMUs: its FMI 3.0 slave (class fmi3_slave of Ecos's fmilibcpp) reads
+and writes one value per value reference, so every access to an array
 variable (q, tau, the references: all of the loop's signals) passes nValues = 1 for a 2-element
 array. Our FMUs refuse each such call with fmi3Error and a logged reason, and Ecos, which does not
 check the status, goes on with nothing exchanged. The test asserts exactly that, and runs the same
