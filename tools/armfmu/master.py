@@ -706,10 +706,8 @@ class _Loop3(_Loop):
         c_in, c_out, a_in, a_out, t_out = (ctypes.addressof(v) for v in (c_in, c_out, a_in, a_out, t_out))
         # fmi3DoStep's out-arguments; no event mode and no early return are requested, so only
         # terminateSimulation can ask the master for anything
-        flags = [ctypes.c_bool() for _ in range(3)]
-        last = ctypes.c_double()
-        handling, terminate, early = (ctypes.addressof(f) for f in flags)
-        lst = ctypes.addressof(last)
+        handling, terminated, early, last = ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double()
+        out_args = [ctypes.addressof(x) for x in (handling, terminated, early, last)]
         report_every, report = _reporter(progress, n, scenarios.label(self.controller))
         loop0 = time.perf_counter()
         for k, now, h, ia, ca, ta, oa, ra in zip(range(n), self.t.tolist(), np.diff(self.t).tolist(),
@@ -718,24 +716,24 @@ class _Loop3(_Loop):
             st = c_set(c_comp, c_in, nv_cin, ia, n_cin)
             if st > 1:
                 self.check(ctrl, "fmi3SetFloat64", st)
-            st = c_step(c_comp, now, h, True, handling, terminate, early, lst)
-            if st > 1 or flags[1].value:
-                self._step_failed(ctrl, st, flags[1].value)
+            st = c_step(c_comp, now, h, True, *out_args)
+            if st > 1 or terminated.value:
+                self._step_failed(ctrl, st)
             st = c_get(c_comp, c_out, nv_cout, ca, n_cout)
             if st > 1:
                 self.check(ctrl, "fmi3GetFloat64", st)
             st = a_set(a_comp, a_in, nv_ain, ta, n_ain)
             if st > 1:
                 self.check(arm, "fmi3SetFloat64", st)
-            st = a_step(a_comp, now, h, True, handling, terminate, early, lst)
-            if st > 1 or flags[1].value:
-                self._step_failed(arm, st, flags[1].value)
+            st = a_step(a_comp, now, h, True, *out_args)
+            if st > 1 or terminated.value:
+                self._step_failed(arm, st)
             st = a_get(a_comp, a_out, nv_aout, oa, n_aout)
             if st > 1:
                 self.check(arm, "fmi3GetFloat64", st)
-            st = t_step(t_comp, now, h, True, handling, terminate, early, lst)
-            if st > 1 or flags[1].value:
-                self._step_failed(traj, st, flags[1].value)
+            st = t_step(t_comp, now, h, True, *out_args)
+            if st > 1 or terminated.value:
+                self._step_failed(traj, st)
             st = t_get(t_comp, t_out, nv_tout, ra, n_tout)
             if st > 1:
                 self.check(traj, "fmi3GetFloat64", st)
@@ -745,7 +743,7 @@ class _Loop3(_Loop):
         self.loop_time = time.perf_counter() - loop0
         self.now = float(self.t[-1])
 
-    def _step_failed(self, slave, status, terminate):
+    def _step_failed(self, slave, status):
         """fmi3DoStep above fmi3Warning, or an FMU that asked to terminate the simulation."""
         if status > WARNING:
             self.check(slave, "fmi3DoStep", status)
