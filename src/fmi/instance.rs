@@ -61,6 +61,8 @@ pub struct Instance<M: Model> {
     log_mask: u8,
     /// FMI 3.0 value references to the declared variables (empty for FMI 2.0).
     fmi3: fmi3::Fmi3Table,
+    /// FMI 3.0: how the event-indicator array `z` is read (models with Model Exchange).
+    event_indicators: Option<fn(&M, &mut [f64])>,
     experiment: Option<Experiment>,
     /// Time of the next communication point (after initialization).
     time: f64,
@@ -111,6 +113,7 @@ impl<M: Model> Instance<M> {
             boolean_vars,
             log_mask: if logging_on { LOG_ALL } else { LOG_ERROR },
             fmi3: fmi3::Fmi3Table::default(),
+            event_indicators: None,
             experiment: None,
             time: 0.0,
             initial_outputs_stale: true,

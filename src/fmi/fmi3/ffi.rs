@@ -70,6 +70,7 @@ pub struct Instantiation {
 /// The pointers of `args` are NULL or valid for the call (the FMI 3.0 contract).
 pub unsafe fn instantiate<M: Model>(
     args: &Instantiation,
+    event_indicators: Option<fn(&M, &mut [f64])>,
     options: impl FnOnce(&Instance<M>),
 ) -> Fmi3Instance {
     let function = F3::instantiate(args.interface);
@@ -86,7 +87,11 @@ pub unsafe fn instantiate<M: Model>(
         // SAFETY: NULL or a NUL-terminated string valid during this call.
         let resources = unsafe { string(args.resource_path) }.map(str::to_owned);
         // The interface was checked above, so this succeeds.
-        let instance = Instance::<M>::new_fmi3(logger.into_log(), args.logging_on, args.interface).ok()?;
+        let mut instance =
+            Instance::<M>::new_fmi3(logger.into_log(), args.logging_on, args.interface).ok()?;
+        if let Some(read) = event_indicators {
+            instance.serve_event_indicators(read);
+        }
         // Our models need no resources; a path that is not a directory is only worth a note.
         if let Some(path) = resources.filter(|p| !std::path::Path::new(p).is_dir()) {
             instance.warn(
@@ -526,7 +531,7 @@ pub mod entry_me {
 #[macro_export]
 macro_rules! export_fmi3 {
     ($model:ty) => {
-        $crate::__export_fmi3_common!($model, false);
+        $crate::__export_fmi3_common!($model, false, None);
         const _: () = {
             use $crate::fmi::fmi3::abi::Fmi3ValueReference as Vr;
             use $crate::fmi::fmi3::ffi::entry;
@@ -554,7 +559,8 @@ macro_rules! export_fmi3 {
         };
     };
     ($model:ty, model_exchange) => {
-        $crate::__export_fmi3_common!($model, true);
+        $crate::__export_fmi3_common!($model, true,
+            Some(<$model as $crate::fmi::model::ModelExchange>::event_indicators));
         const _: () = {
             use $crate::fmi::fmi3::abi::Fmi3ValueReference as Vr;
             use $crate::fmi::fmi3::ffi::{entry, entry_me};
@@ -587,11 +593,12 @@ macro_rules! export_fmi3 {
 }
 
 /// The functions common to both forms of [`export_fmi3!`](crate::export_fmi3);
-/// `$model_exchange`: the binary has the Model Exchange functions.
+/// `$model_exchange`: the binary has the Model Exchange functions; `$event_indicators`: how the
+/// FMI 3.0 array `z` is read, for such a model.
 #[macro_export]
 #[doc(hidden)]
 macro_rules! __export_fmi3_common {
-    ($model:ty, $model_exchange:expr) => {
+    ($model:ty, $model_exchange:expr, $event_indicators:expr) => {
         const _: () = {
             use std::ffi::{c_char, c_int};
             use $crate::fmi::fmi3::abi::{
@@ -623,7 +630,7 @@ macro_rules! __export_fmi3_common {
                 let args = Instantiation { interface, available: $model_exchange, instance_name, instantiation_token,
                     resource_path, logging_on, environment, log_message };
                 // SAFETY: the importer's arguments, passed on under the same contract.
-                unsafe { instantiate::<$model>(&args, |_| ()) }
+                unsafe { instantiate::<$model>(&args, $event_indicators, |_| ()) }
             }
             #[allow(clippy::too_many_arguments)]
             #[unsafe(export_name = "fmi3InstantiateCoSimulation")]
@@ -646,7 +653,7 @@ macro_rules! __export_fmi3_common {
                     resource_path, logging_on, environment, log_message };
                 let options = |i: &Instance<$model>| i.co_simulation_options(event_mode_used, early_return_allowed, n_required);
                 // SAFETY: the importer's arguments, passed on under the same contract.
-                unsafe { instantiate::<$model>(&args, options) }
+                unsafe { instantiate::<$model>(&args, $event_indicators, options) }
             }
             #[allow(clippy::too_many_arguments)]
             #[unsafe(export_name = "fmi3InstantiateScheduledExecution")]
@@ -667,7 +674,7 @@ macro_rules! __export_fmi3_common {
                 let args = Instantiation { interface, available: true, instance_name, instantiation_token,
                     resource_path, logging_on, environment, log_message };
                 // SAFETY: the importer's arguments, passed on under the same contract.
-                unsafe { instantiate::<$model>(&args, |_| ()) }
+                unsafe { instantiate::<$model>(&args, $event_indicators, |_| ()) }
             }
             #[unsafe(export_name = "fmi3FreeInstance")]
             pub unsafe extern "C" fn free_instance(c: Fmi3Instance) {

@@ -12,7 +12,8 @@
 use super::{Api, F, Instance, Interface, Log, Num, Outcome, State, checked_experiment, describe_experiment};
 use crate::fmi::fmi3::function::Fmi3Function as F3;
 use crate::fmi::fmi3::variables::{
-    SAMPLE_CLOCK_NAME, TIME_VALUE_REFERENCE, fmi3_variables, sample_clock_value_reference, type_name,
+    EVENT_INDICATORS_NAME, SAMPLE_CLOCK_NAME, TIME_VALUE_REFERENCE, event_indicators_value_reference,
+    fmi3_variables, sample_clock_value_reference, type_name,
 };
 use crate::fmi::model::{Access, BaseType, Model, value_reference};
 use crate::fmi::status::Status;
@@ -32,6 +33,8 @@ pub struct Fmi3Table {
     slots: Vec<Option<Fmi3Slot>>,
     /// Scheduled Execution's input clock, if the model has one.
     sample_clock: Option<u32>,
+    /// Model Exchange's event indicators, the Float64 array `z`: (value reference, length).
+    event_indicators: Option<(u32, usize)>,
 }
 
 impl Fmi3Table {
@@ -43,7 +46,9 @@ impl Fmi3Table {
             slots.push(Some(Fmi3Slot { name: v.name, base, elements }));
         }
         let sample_clock = M::SCHEDULED_EXECUTION.map(|_| sample_clock_value_reference::<M>());
-        Fmi3Table { slots, sample_clock }
+        let event_indicators =
+            M::MODEL_EXCHANGE.map(|me| (event_indicators_value_reference::<M>(), me.event_indicators.len()));
+        Fmi3Table { slots, sample_clock, event_indicators }
     }
 
     fn slot(&self, vr: u32) -> Option<&Fmi3Slot> {
@@ -99,6 +104,17 @@ impl<M: Model> Instance<M> {
         Ok(inst)
     }
 
+    /// Serves the event-indicator array `z` through fmi3GetFloat64 with `read` (the model's
+    /// [`ModelExchange::event_indicators`](crate::fmi::model::ModelExchange::event_indicators)).
+    pub fn serve_event_indicators(&mut self, read: fn(&M, &mut [f64])) {
+        self.event_indicators = Some(read);
+    }
+
+    /// The value reference and length of `z`, if this instance serves it.
+    fn event_indicator_array(&self) -> Option<(u32, usize)> {
+        self.fmi3.event_indicators.filter(|_| self.event_indicators.is_some())
+    }
+
     /// Logs a warning for a function of FMI 3.0 (fmi3Instantiate*: an option not used).
     pub fn warn(&self, function: F3, message: &str) {
         self.log_warning(function, message);
@@ -145,6 +161,15 @@ impl<M: Model> Instance<M> {
                     );
                 }
                 count += 1;
+            } else if let Some((_, n)) =
+                self.event_indicator_array().filter(|&(z, _)| z == vr && base == BaseType::Real)
+            {
+                if setting {
+                    return Err(format!(
+                        "\"{EVENT_INDICATORS_NAME}\" (value reference {vr}) holds the event indicators and cannot be set"
+                    ));
+                }
+                count += n;
             } else {
                 count += self.fmi3_slot(vr, base)?.elements.len();
             }
@@ -190,15 +215,38 @@ impl<M: Model> Instance<M> {
     pub fn get_float64(&mut self, vrs: &[u32], values: &mut [f64]) -> Status {
         let n_values = values.len();
         let arguments = |inst: &Self| inst.check_elements(BaseType::Real, vrs, n_values, false);
-        let outcome = self.check_readable(F::GetReal, arguments).map(|()| {
-            for (element, value) in elements(&self.fmi3, vrs).zip(values.iter_mut()) {
-                *value = match element {
-                    Some(e) => (self.reals[e as usize].get)(&self.model),
-                    None => self.fmi3_time(),
-                };
-            }
-        });
+        let outcome =
+            self.check_readable(F::GetReal, arguments).map(|()| match self.event_indicator_array() {
+                Some((z, n)) if vrs.contains(&z) => {
+                    let mut at = 0;
+                    for &vr in vrs {
+                        if vr == z {
+                            let read = self.event_indicators.expect("served: event_indicator_array is Some");
+                            read(&self.model, &mut values[at..at + n]);
+                            at += n;
+                            continue;
+                        }
+                        for element in elements(&self.fmi3, std::slice::from_ref(&vr)) {
+                            values[at] = self.float64_element(element);
+                            at += 1;
+                        }
+                    }
+                }
+                _ => {
+                    for (element, value) in elements(&self.fmi3, vrs).zip(values.iter_mut()) {
+                        *value = self.float64_element(element);
+                    }
+                }
+            });
         self.finish(F::GetReal, outcome)
+    }
+
+    /// The value of one element of a checked fmi3GetFloat64: a declared Real, or `time`.
+    fn float64_element(&self, element: Option<u32>) -> f64 {
+        match element {
+            Some(e) => (self.reals[e as usize].get)(&self.model),
+            None => self.fmi3_time(),
+        }
     }
 
     /// fmi3GetInt32: as [`Instance::get_float64`].

@@ -1,6 +1,6 @@
-"""fmi-sim 0.7.0 (crates.io, rust-fmi's simulator) on our FMUs, installed by the fixture with
-``cargo install fmi-sim --version 0.7.0 --root target/fmi-sim`` when target/ has no copy (a build
-of minutes: it needs libclang for bindgen, tools/system-deps installs it).
+"""fmi-sim 0.7.0 (crates.io, rust-fmi's simulator) on our FMUs, where it is installed:
+``cargo install --locked fmi-sim --version 0.7.0 --root target/fmi-sim`` (about 11 min of CPU, and it
+needs libclang-dev for bindgen, so the suite does not build it; without it these tests skip saying so).
 
 fmi-sim cannot load the FMI 3.0 FMUs: its model-description reader (crate fmi-schema 0.8.0) refuses
 every attribute it does not list, and its Float64 lists no ``unit`` (nor ``quantity``,
@@ -32,8 +32,8 @@ REFUSAL = 'unknown field "unit" in element "FmiFloat64"'
 def fmi_sim():
     exe = ROOT / "bin" / "fmi-sim"
     if not exe.is_file():
-        subprocess.run(["cargo", "install", "--quiet", "--locked", "fmi-sim", "--version", VERSION,
-                        "--root", str(ROOT)], check=True, timeout=3600)
+        pytest.skip(f"skipped: fmi-sim not installed ({exe}); install it with cargo install --locked fmi-sim "
+                    f"--version {VERSION} --root target/fmi-sim (needs libclang-dev)")
     # fmi-sim 0.7.0 prints its version as an error (exit status 1)
     p = subprocess.run([str(exe), "--version"], capture_output=True, text=True)
     assert f"fmi-sim {VERSION}" in p.stdout + p.stderr, p.stdout + p.stderr
