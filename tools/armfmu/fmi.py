@@ -305,7 +305,63 @@ def bits(values) -> bytes:
 
 
 # --- one raw instance ----------------------------------------------------------------------------
-class Instance:
+class FmuStateCalls:
+    """The six FMU-state functions of an instance (callable as ``self(c_name, *args)``), for either FMI
+    version: ``STATE_FUNCTIONS`` names them (get, set, free, size, serialize, deserialize)."""
+
+    STATE_FUNCTIONS: tuple = ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate",
+                              "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate", "fmi2DeSerializeFMUstate")
+
+    def get_state(self, handle=None):
+        slot = c_void_p(handle)
+        status = self(self.STATE_FUNCTIONS[0], byref(slot))
+        return status, slot.value
+
+    def set_state(self, handle):
+        return self(self.STATE_FUNCTIONS[1], handle)
+
+    def free_state(self, handle):
+        slot = c_void_p(handle)
+        status = self(self.STATE_FUNCTIONS[2], byref(slot))
+        return status, slot.value
+
+    def serialize(self, handle):
+        size = c_size_t(0)
+        status = self(self.STATE_FUNCTIONS[3], handle, byref(size))
+        if status != OK:
+            return status, None
+        buf = ctypes.create_string_buffer(size.value)
+        status = self(self.STATE_FUNCTIONS[4], handle, buf, size.value)
+        return status, (buf.raw if status == OK else None)
+
+    def deserialize(self, data: bytes, handle=None):
+        slot = c_void_p(handle)
+        buf = ctypes.create_string_buffer(data, len(data)) if data else None
+        status = self(self.STATE_FUNCTIONS[5], buf, len(data), byref(slot))
+        return status, slot.value
+
+    def snapshot_bytes(self) -> bytes:
+        """The serialized current FMU state (its handle freed again)."""
+        status, handle = self.get_state()
+        assert status == OK, f"{self.STATE_FUNCTIONS[0]} -> {status_name(status)}: {self.log[-3:]}"
+        try:
+            status, data = self.serialize(handle)
+            assert status == OK, f"{self.STATE_FUNCTIONS[4]} -> {status_name(status)}"
+            return data
+        finally:
+            self.free_state(handle)
+
+    def restore_bytes(self, data: bytes):
+        status, handle = self.deserialize(data)
+        assert status == OK, f"{self.STATE_FUNCTIONS[5]} -> {status_name(status)}: {self.log[-3:]}"
+        try:
+            status = self.set_state(handle)
+            assert status == OK, f"{self.STATE_FUNCTIONS[1]} -> {status_name(status)}: {self.log[-3:]}"
+        finally:
+            self.free_state(handle)
+
+
+class Instance(FmuStateCalls):
     """One fmi2Component. ``inst(fname, *args)`` calls the raw C function with the component
     as first argument and returns its status; typed helpers below. ``inst.log`` holds the
     LogRecords the FMU logged for this instance; ``inst.mark()``/``inst.since(mark)`` slice it."""
@@ -424,53 +480,6 @@ class Instance:
                                  + "; ".join(map(str, self.log[-5:])))
         return values
 
-    def get_state(self, handle=None):
-        slot = c_void_p(handle)
-        status = self("fmi2GetFMUstate", byref(slot))
-        return status, slot.value
-
-    def set_state(self, handle):
-        return self("fmi2SetFMUstate", handle)
-
-    def free_state(self, handle):
-        slot = c_void_p(handle)
-        status = self("fmi2FreeFMUstate", byref(slot))
-        return status, slot.value
-
-    def serialize(self, handle):
-        size = c_size_t(0)
-        status = self("fmi2SerializedFMUstateSize", handle, byref(size))
-        if status != OK:
-            return status, None
-        buf = ctypes.create_string_buffer(size.value)
-        status = self("fmi2SerializeFMUstate", handle, buf, size.value)
-        return status, (buf.raw if status == OK else None)
-
-    def deserialize(self, data: bytes, handle=None):
-        slot = c_void_p(handle)
-        buf = ctypes.create_string_buffer(data, len(data)) if data else None
-        status = self("fmi2DeSerializeFMUstate", buf, len(data), byref(slot))
-        return status, slot.value
-
-    def snapshot_bytes(self) -> bytes:
-        """Serialized current FMU state (handle freed again)."""
-        status, handle = self.get_state()
-        assert status == OK, f"fmi2GetFMUstate -> {status}"
-        try:
-            status, data = self.serialize(handle)
-            assert status == OK, f"fmi2SerializeFMUstate -> {status}"
-            return data
-        finally:
-            self.free_state(handle)
-
-    def restore_bytes(self, data: bytes):
-        status, handle = self.deserialize(data)
-        assert status == OK, f"fmi2DeSerializeFMUstate -> {status}: {self.log[-3:]}"
-        try:
-            status = self.set_state(handle)
-            assert status == OK, f"fmi2SetFMUstate -> {status}"
-        finally:
-            self.free_state(handle)
 
 
 # --- one instance for a master -------------------------------------------------------------------

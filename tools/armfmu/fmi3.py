@@ -27,7 +27,7 @@ import os
 import shutil
 import types
 import typing
-from ctypes import byref, c_bool, c_char_p, c_double, c_int, c_size_t, c_void_p
+from ctypes import byref, c_bool, c_char_p, c_double, c_int, c_void_p
 from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree
@@ -36,8 +36,8 @@ from fmpy import extract, read_model_description
 from fmpy import fmi3 as fmpy3
 
 from .fmi import (  # noqa: F401  (re-exported: one spelling of statuses and records)
-    DISCARD, ERROR, FATAL, OK, PENDING, STATUS_NAMES, WARNING, LogRecord, bits, deliver_message, doubles, drop_sink,
-    new_sink, status_name, uints,
+    DISCARD, ERROR, FATAL, OK, PENDING, STATUS_NAMES, WARNING, FmuStateCalls, LogRecord, bits, deliver_message, doubles,
+    drop_sink, new_sink, status_name, uints,
 )
 from .paths import REPO_ROOT
 
@@ -241,12 +241,15 @@ def values_array(type_: str, values):
 
 
 # --- one raw instance ----------------------------------------------------------------------------
-class Instance3:
+class Instance3(FmuStateCalls):
     """One fmi3Instance of ``interface`` (CS, ME or SE). ``inst(fname, *args)`` calls the raw C
     function with the instance first and returns its status; ``inst.log`` holds its LogRecords
-    (``mark()``/``since(mark)``/``errors_since(mark)`` slice it). ``token`` ("default": the package's),
+    (``mark()``/``since(mark)``/``errors_since(mark)`` slice it); the FMU-state calls are FmuStateCalls'. ``token`` ("default": the package's),
     ``resource`` ("default": the package's resources directory; None: NULL) and ``logger`` (False: a
     NULL logMessage) are passed as given."""
+
+    STATE_FUNCTIONS = ("fmi3GetFMUState", "fmi3SetFMUState", "fmi3FreeFMUState", "fmi3SerializedFMUStateSize",
+                       "fmi3SerializeFMUState", "fmi3DeserializeFMUState")
 
     def __init__(self, lib: Library3, interface: str = CS, name: str | bytes | None = "inst", *,
                  token="default", resource="default", visible=False, logging_on=False, logger=True,
@@ -406,51 +409,3 @@ class Instance3:
                                  + "; ".join(map(str, self.log[-5:])))
         return values
 
-    # -- FMU state --------------------------------------------------------------------------
-    def get_state(self, handle=None):
-        slot = c_void_p(handle)
-        status = self("fmi3GetFMUState", byref(slot))
-        return status, slot.value
-
-    def set_state(self, handle):
-        return self("fmi3SetFMUState", handle)
-
-    def free_state(self, handle):
-        slot = c_void_p(handle)
-        status = self("fmi3FreeFMUState", byref(slot))
-        return status, slot.value
-
-    def serialize(self, handle):
-        size = c_size_t(0)
-        status = self("fmi3SerializedFMUStateSize", handle, byref(size))
-        if status != OK:
-            return status, None
-        buf = ctypes.create_string_buffer(size.value)
-        status = self("fmi3SerializeFMUState", handle, buf, size.value)
-        return status, (buf.raw if status == OK else None)
-
-    def deserialize(self, data: bytes, handle=None):
-        slot = c_void_p(handle)
-        buf = ctypes.create_string_buffer(data, len(data)) if data else None
-        status = self("fmi3DeserializeFMUState", buf, len(data), byref(slot))
-        return status, slot.value
-
-    def snapshot_bytes(self) -> bytes:
-        """The serialized current FMU state (its handle freed again)."""
-        status, handle = self.get_state()
-        assert status == OK, f"fmi3GetFMUState -> {status_name(status)}: {self.log[-3:]}"
-        try:
-            status, data = self.serialize(handle)
-            assert status == OK, f"fmi3SerializeFMUState -> {status_name(status)}"
-            return data
-        finally:
-            self.free_state(handle)
-
-    def restore_bytes(self, data: bytes):
-        status, handle = self.deserialize(data)
-        assert status == OK, f"fmi3DeserializeFMUState -> {status_name(status)}: {self.log[-3:]}"
-        try:
-            status = self.set_state(handle)
-            assert status == OK, f"fmi3SetFMUState -> {status_name(status)}: {self.log[-3:]}"
-        finally:
-            self.free_state(handle)
