@@ -27,7 +27,8 @@
 //!
 //! The C types are those of [`robot_arm_fmu::fmi::abi`], the one definition shared with the
 //! export layer; the statuses are [`robot_arm_fmu::fmi::Status`]. All `unsafe` of the host
-//! crate is in this module, each block with its `SAFETY:` argument.
+//! crate is in this module and [`fmi3`] (the FMI 3.0 importer, which shares the loader, the
+//! log records and [`Error`]), each block with its `SAFETY:` argument.
 
 use std::collections::{HashMap, VecDeque};
 use std::ffi::{CStr, CString, c_char, c_int, c_void};
@@ -41,6 +42,8 @@ use quick_xml::escape::unescape;
 use quick_xml::events::Event;
 use robot_arm_fmu::fmi::Status;
 use robot_arm_fmu::fmi::abi::{CallbackFunctions, Component, FMI2_CO_SIMULATION, LoggerFn, ValueReference};
+
+pub mod fmi3;
 
 /// `fmi2Status` as returned by the FMU: any int; 0..=5 are the [`Status`] values.
 pub type RawStatus = c_int;
@@ -66,7 +69,7 @@ pub struct Error {
     /// modelIdentifier (or the file, before it is known).
     pub model: String,
     /// The FMI function, or "load" for loading problems (any name not starting with
-    /// "fmi2" is a problem of the importer's caller, described by `detail`).
+    /// "fmi2" or "fmi3" is a problem of the importer's caller, described by `detail`).
     pub function: &'static str,
     /// The status it returned (`Status::Error` for loading problems).
     pub status: RawStatus,
@@ -79,7 +82,7 @@ pub struct Error {
 impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         // not an FMI call ("load", the runner's "set"): the description says it all
-        let fmi_call = self.function.starts_with("fmi2");
+        let fmi_call = self.function.starts_with("fmi2") || self.function.starts_with("fmi3");
         if !fmi_call {
             write!(f, "{}: {}", self.model, self.detail)?;
         } else {
@@ -608,17 +611,11 @@ impl Fmu {
     pub fn load(path: impl AsRef<Path>) -> Result<Fmu, Error> {
         let path = path.as_ref().to_path_buf();
         let what = path.display().to_string();
-        let file = std::fs::File::open(&path).map_err(|e| load_error(&what, format!("{what}: {e}")))?;
-        let mut archive =
-            zip::ZipArchive::new(file).map_err(|e| load_error(&what, format!("{what}: not a zip: {e}")))?;
-        let dir = new_temp_dir().map_err(|e| load_error(&what, format!("temporary folder: {e}")))?;
+        let (dir, xml) = unzip(&path)?;
         let cleanup = |e: Error| {
             let _ = std::fs::remove_dir_all(&dir);
             e
         };
-        archive.extract(&dir).map_err(|e| cleanup(load_error(&what, format!("unzip {what}: {e}"))))?;
-        let xml = std::fs::read_to_string(dir.join("modelDescription.xml"))
-            .map_err(|e| cleanup(load_error(&what, format!("modelDescription.xml: {e}"))))?;
         let description = ModelDescription::parse(&xml).map_err(|e| cleanup(load_error(&what, e)))?;
         let so = binary_path(&dir, &description.model_identifier);
         let library =
@@ -740,6 +737,67 @@ pub fn file_uri(path: &Path) -> String {
         }
     }
     uri
+}
+
+/// Unzips the `.fmu` at `path` into a new temporary folder: (the folder, its
+/// modelDescription.xml). On an error the folder is removed.
+fn unzip(path: &Path) -> Result<(PathBuf, String), Error> {
+    let what = path.display().to_string();
+    let file = std::fs::File::open(path).map_err(|e| load_error(&what, format!("{what}: {e}")))?;
+    let mut archive =
+        zip::ZipArchive::new(file).map_err(|e| load_error(&what, format!("{what}: not a zip: {e}")))?;
+    let dir = new_temp_dir().map_err(|e| load_error(&what, format!("temporary folder: {e}")))?;
+    let xml = archive.extract(&dir).map_err(|e| format!("unzip {what}: {e}")).and_then(|()| {
+        std::fs::read_to_string(dir.join("modelDescription.xml"))
+            .map_err(|e| format!("modelDescription.xml: {e}"))
+    });
+    match xml {
+        Ok(xml) => Ok((dir, xml)),
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&dir);
+            Err(load_error(&what, e))
+        }
+    }
+}
+
+/// The `fmiVersion` attribute of a modelDescription.xml's root element ("2.0", "3.0").
+pub fn fmi_version(xml: &str) -> Result<String, String> {
+    let mut reader = Reader::from_str(xml);
+    loop {
+        match reader.read_event().map_err(|e| format!("modelDescription.xml: {e}"))? {
+            Event::Start(e) | Event::Empty(e) => {
+                let name = e.name();
+                let tag: &str = name.as_ref();
+                if tag != "fmiModelDescription" {
+                    return Err("modelDescription.xml: the root is not fmiModelDescription".into());
+                }
+                let version = e
+                    .try_get_attribute("fmiVersion")
+                    .map_err(|e| format!("modelDescription.xml: {e}"))?
+                    .ok_or("fmiModelDescription has no fmiVersion")?;
+                return Ok(version.value.into_owned());
+            }
+            Event::Eof => return Err("modelDescription.xml: no fmiModelDescription".into()),
+            _ => {}
+        }
+    }
+}
+
+/// The `fmiVersion` of the `.fmu` at `path` (read from its modelDescription.xml, without
+/// unzipping the rest).
+pub fn fmi_version_of(path: &Path) -> Result<String, Error> {
+    use std::io::Read;
+    let what = path.display().to_string();
+    let file = std::fs::File::open(path).map_err(|e| load_error(&what, format!("{what}: {e}")))?;
+    let mut archive =
+        zip::ZipArchive::new(file).map_err(|e| load_error(&what, format!("{what}: not a zip: {e}")))?;
+    let mut xml = String::new();
+    archive
+        .by_name("modelDescription.xml")
+        .map_err(|e| load_error(&what, format!("{what}: modelDescription.xml: {e}")))?
+        .read_to_string(&mut xml)
+        .map_err(|e| load_error(&what, format!("{what}: modelDescription.xml: {e}")))?;
+    fmi_version(&xml).map_err(|e| load_error(&what, format!("{what}: {e}")))
 }
 
 fn new_temp_dir() -> std::io::Result<PathBuf> {

@@ -2,14 +2,15 @@
 //! crate `robot_arm_fmu` has physics, control, the models and the FMI export layer only).
 //!
 //! - [`importer`]: a small FMI 2.0 Co-Simulation importer (unzip, `libloading`, the C ABI of
-//!   [`robot_arm_fmu::fmi::abi`]); the only module with `unsafe` (and `src/logger.c`);
+//!   [`robot_arm_fmu::fmi::abi`]) and its FMI 3.0 sibling [`importer::fmi3`] (Co-Simulation
+//!   and Scheduled Execution, arrays, clocks); the only module with `unsafe` (and `src/logger.c`);
 //! - [`ssp`]: SSP 1.0 parameter sets (`.ssv`), the presets and plant scenarios committed
 //!   under `fmu/<crate>/presets/`;
 //! - [`model_description`]: modelDescription.xml written from a model's declaration;
 //! - [`interface_doc`]: docs/interface.md written from the declarations (`package-fmus --interface-doc`);
 //! - [`packaging`]: writing the `.fmu` archives (`package-fmus`);
 //! - [`ssp_package`]: writing the SSP packages of the closed loops (`target/ssp/*.ssp`);
-//! - [`system`]: the native master: reading and running any SSP of FMI 2.0 CS FMUs (`cosim`),
+//! - [`system`]: the native master: reading and running any SSP of FMI 2.0 or FMI 3.0 FMUs (`cosim`),
 //!   recording by connector name, the arm metrics.
 
 pub mod importer;
