@@ -1,7 +1,8 @@
 //! `cosim`: the native co-simulation runner. It runs an SSP 1.0 system of FMI 2.0
-//! Co-Simulation FMUs (`robot_arm_host::system`: the order, the initialization and the
-//! checks), loading the FMUs the way any importer does (unzip, dlopen or LoadLibrary, the
-//! FMI 2.0 C ABI; `robot_arm_host::importer`).
+//! Co-Simulation FMUs and FMI 3.0 Co-Simulation or Scheduled Execution FMUs
+//! (`robot_arm_host::system`: the order, the initialization and the checks), loading the
+//! FMUs the way any importer does (unzip, dlopen or LoadLibrary, the FMI 2.0 or FMI 3.0 C
+//! ABI; `robot_arm_host::importer`).
 //!
 //! ```text
 //! cosim FILE.ssp [OPTIONS]
@@ -9,8 +10,18 @@
 //! cosim --list [--ssp-dir DIR]
 //! OPTIONS: [--step H] [--stop T] [--start T0] [--scheme gauss-seidel|jacobi]
 //!          [--parameter-set NAME|FILE.ssv]... [--set COMPONENT.VAR=VALUE]...
+//!          [--fmu COMPONENT=FILE.fmu]...
 //!          [--out DIR [--no-signals]] [--csv FILE] [--metrics] [--quiet]
 //! ```
+//!
+//! **Other FMUs.** `--fmu COMPONENT=FILE.fmu` runs the component with that FMU instead of
+//! the SSP's, of either FMI version (e.g. `--fmu controller=target/fmu3/OftcController.fmu
+//! --fmu arm=target/fmu3/TwoLinkArm.fmu`); its variables must carry the component's
+//! connectors and parameters (`x[i]` is element i of an FMI 3.0 array `x`). An FMI 3.0
+//! Scheduled Execution FMU (`target/fmu3/OftcControllerSE.fmu`) runs at its clock's ticks
+//! t0 + k·T: at each such communication point its inputs are set,
+//! `fmi3ActivateModelPartition` computes its outputs, which it holds until the next tick;
+//! the step must divide T.
 //!
 //! **Presets.** `--controller PRESET` picks the system of `--ssp-dir` (default
 //! `target/ssp`; `OftcArm.ssp`, `FidcArm.ssp`) that ships a controller set of that name
@@ -34,7 +45,10 @@
 //! {"format": "robot-arm-cosim-result", "version": 1, "status": "ok" | "failed",
 //!  "system", "scheme", "start", "stop", "step", "steps", "steps_done",
 //!  "order": [component names in step order],
-//!  "components": [{"name", "model", "parameter_sets": [names applied, in order]}],
+//!  "components": [{"name", "model", "fmi_version": "2.0" | "3.0",
+//!                  "interface": "CoSimulation" | "ScheduledExecution",
+//!                  "fmu": the SSP's source or "--fmu NAME=FILE",
+//!                  "parameter_sets": [names applied, in order]}],
 //!  "columns": ["t", "component.output"..., "component.input"...],
 //!  "data": "signals.npy" | null, "rows": N | null,
 //!  "failure": null | {"component", "model", "function", "status", "time", "detail",
@@ -54,7 +68,8 @@
 //! Exit status 0 on success, 2 if an FMI call failed or a start value could not be set
 //! (the reason and the FMUs' log on stderr and in the manifest), 1 for a bad SSP, option or
 //! preset (missing FMU, unknown connector, type mismatch, algebraic loop, zip slip,
-//! truncated zip, unknown parameter set) and for output errors.
+//! truncated zip, unknown parameter set, an `--fmu` whose variables lack a connector, a
+//! step that does not divide a Scheduled Execution clock's interval) and for output errors.
 
 #![forbid(unsafe_code)]
 
@@ -72,7 +87,17 @@ const USAGE: &str = "usage: cosim FILE.ssp [OPTIONS]
    or: cosim --list [--ssp-dir DIR]
 OPTIONS: [--step H] [--stop T] [--start T0] [--scheme gauss-seidel|jacobi]
          [--parameter-set NAME|FILE.ssv]... [--set COMPONENT.VAR=VALUE]...
-         [--out DIR [--no-signals]] [--csv FILE] [--metrics] [--quiet]";
+         [--fmu COMPONENT=FILE.fmu]...
+         [--out DIR [--no-signals]] [--csv FILE] [--metrics] [--quiet]
+
+--fmu COMPONENT=FILE.fmu  run COMPONENT with FILE (FMI 2.0 or FMI 3.0) instead of the SSP's FMU;
+    its variables must carry the component's connectors (x[i] = element i of an FMI 3.0 array x),
+    e.g. --fmu controller=target/fmu3/OftcController.fmu --fmu arm=target/fmu3/TwoLinkArm.fmu.
+    An FMI 3.0 Scheduled Execution FMU (target/fmu3/OftcControllerSE.fmu) is activated at its
+    clock's ticks t0 + k*T (inputs set, fmi3ActivateModelPartition, outputs read); --step must
+    divide T. result.json names each component's fmi_version, interface and fmu.
+Exit status: 0 ok; 2 an FMI call failed or a start value could not be set; 1 a bad SSP, option,
+    preset, connector, step or output.";
 
 /// The systems `--controller` chooses from.
 const SYSTEMS: [&str; 2] = ["OftcArm.ssp", "FidcArm.ssp"];
@@ -115,6 +140,14 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
             "--start" => a.opts.start = Some(real(value()?)?),
             "--scheme" => a.opts.scheme = Some(Scheme::parse(&value()?)?),
             "--parameter-set" => a.opts.parameter_sets.push(value()?),
+            "--fmu" => {
+                let v = value()?;
+                let (component, file) = v
+                    .split_once('=')
+                    .filter(|(c, f)| !c.is_empty() && !f.is_empty())
+                    .ok_or_else(|| format!("--fmu {v}: use COMPONENT=FILE.fmu"))?;
+                a.opts.fmus.push((component.to_string(), PathBuf::from(file)));
+            }
             "--set" => {
                 let v = value()?;
                 let (target, rest) =

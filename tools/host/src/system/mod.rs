@@ -1,4 +1,5 @@
-//! The native master: running any SSP 1.0 system of FMI 2.0 Co-Simulation FMUs (`cosim`).
+//! The native master: running any SSP 1.0 system of FMI 2.0 Co-Simulation FMUs and FMI 3.0
+//! Co-Simulation or Scheduled Execution FMUs ([`unit`]; `cosim`).
 //! It is the only host code that steps FMUs; [`run_ssp`] is [`plan`] (read and check),
 //! [`initialize`] and [`step`], the rows going to a [`record::Recorder`].
 //!
@@ -31,6 +32,14 @@
 //! **Jacobi:** every component gets the outputs of the end of the previous step (one step
 //! of delay on every connection; what libcosim and fmpy's `simulate_ssp` do).
 //!
+//! **FMI 3.0** ([`unit`]): a component's FMU is FMI 3.0 when its modelDescription.xml says
+//! fmiVersion="3.0". Connector and parameter names `x[i]` are element i of its array `x`;
+//! each component still moves its inputs in one set and its outputs in one get per type and
+//! step. A Scheduled Execution FMU runs at its clock's ticks t0 + k·T, which must be
+//! communication points (the step divides T): inputs set, `fmi3ActivateModelPartition`,
+//! outputs read, where a Co-Simulation FMU takes its DoStep. `--fmu NAME=FILE`
+//! ([`Options::fmus`]) runs a component with another FMU than the SSP's.
+//!
 //! **Parameters** ([`parameters`]): the bindings, `--parameter-set`s and `--set`s, merged per
 //! component. **Initialization** ([`initialize`]): instantiate, setup, start values,
 //! Initialization Mode with the inputs propagated, exit. Time grid t_k = start + k·step
@@ -52,14 +61,16 @@ pub mod plan;
 pub mod record;
 pub mod ssd;
 pub mod step;
+pub mod unit;
 
 use std::path::Path;
 use std::time::Instant;
 
-use crate::importer::{Error, Instance, LogRecord, RawStatus};
+use crate::importer::{Error, LogRecord, RawStatus};
 
 pub use plan::Plan;
 pub use record::Recorder;
+pub use unit::{Slave, Unit};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Scheme {
@@ -130,6 +141,9 @@ pub struct Options {
     pub parameter_sets: Vec<String>,
     /// `--set COMPONENT.VAR=VALUE`: (component, variable, value).
     pub sets: Vec<(String, String, String)>,
+    /// `--fmu COMPONENT=FILE.fmu`: the FMU a component runs instead of the SSP's (any FMI
+    /// version; its variables must still carry the component's connectors).
+    pub fmus: Vec<(String, std::path::PathBuf)>,
 }
 
 /// An FMI call (or a start value) that failed.
@@ -149,11 +163,16 @@ impl std::fmt::Display for Failure {
     }
 }
 
-/// A component as it ran: its name, model and the parameter sets applied (in order).
+/// A component as it ran: its name, model, FMI version ("2.0", "3.0") and interface
+/// ("CoSimulation", "ScheduledExecution"), where its FMU came from and the parameter sets
+/// applied (in order).
 #[derive(Clone, Debug)]
 pub struct ComponentInfo {
     pub name: String,
     pub model: String,
+    pub fmi_version: String,
+    pub interface: String,
+    pub fmu: String,
     pub parameter_sets: Vec<String>,
 }
 
@@ -176,7 +195,7 @@ pub struct Outcome {
     pub loop_time: f64,
 }
 
-fn merged_log(insts: &[Instance<'_>]) -> Vec<LogRecord> {
+fn merged_log(insts: &[Slave<'_>]) -> Vec<LogRecord> {
     let mut log: Vec<LogRecord> = insts.iter().flat_map(|i| i.log()).collect();
     log.sort_by_key(|r| r.seq);
     log
@@ -190,7 +209,7 @@ pub fn run_ssp(path: &Path, opts: &Options, recorder: &mut dyn Recorder) -> Resu
     let columns = plan.columns();
     recorder.begin(&columns, &plan.grid)?;
     let start = plan.grid.start;
-    let fail = |(c, error): initialize::CallError, time: f64, insts: &[Instance<'_>]| Failure {
+    let fail = |(c, error): initialize::CallError, time: f64, insts: &[Slave<'_>]| Failure {
         component: plan.component_name(c).to_string(),
         error,
         time,
@@ -200,7 +219,7 @@ pub fn run_ssp(path: &Path, opts: &Options, recorder: &mut dyn Recorder) -> Resu
         Err(e) => (Some(fail(e, start, &[])), 0, 0.0, Vec::new()),
         Ok(mut insts) => {
             let stepped = match initialize::initialize(&plan, &mut insts) {
-                Ok(cache) => step::run(&plan, &mut insts, cache, recorder)?,
+                Ok(init) => step::run(&plan, &mut insts, init, recorder)?,
                 Err(e) => step::Stepped { steps_done: 0, failure: Some((e, start)), loop_time: 0.0 },
             };
             let failure = stepped.failure.map(|(e, t)| fail(e, t, &insts));
@@ -216,6 +235,9 @@ pub fn run_ssp(path: &Path, opts: &Options, recorder: &mut dyn Recorder) -> Resu
         .map(|i| ComponentInfo {
             name: plan.component_name(i).to_string(),
             model: plan.fmus[i].model_identifier().to_string(),
+            fmi_version: plan.fmus[i].fmi_version().to_string(),
+            interface: plan.fmus[i].interface().to_string(),
+            fmu: plan.origins[i].clone(),
             parameter_sets: plan.parameters.applied[i].clone(),
         })
         .collect();
@@ -299,9 +321,13 @@ impl Outcome {
             .iter()
             .map(|c| {
                 format!(
-                    "{{\"name\": {}, \"model\": {}, \"parameter_sets\": {}}}",
+                    "{{\"name\": {}, \"model\": {}, \"fmi_version\": {}, \"interface\": {}, \"fmu\": {}, \
+                     \"parameter_sets\": {}}}",
                     json::string(&c.name),
                     json::string(&c.model),
+                    json::string(&c.fmi_version),
+                    json::string(&c.interface),
+                    json::string(&c.fmu),
                     json::strings(&c.parameter_sets)
                 )
             })

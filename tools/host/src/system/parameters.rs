@@ -1,6 +1,7 @@
 //! Start values of the components: the `.ssd`'s parameter bindings, the `--parameter-set`s
 //! and the `--set`s, merged per component into one ordered list, then set one
-//! `fmi2SetXXX` per variable.
+//! `fmi2SetXXX` per variable (FMI 3.0: `x[i]` is element i of the array `x`, set as the
+//! whole array with that element changed, so the model sees the same sequence of values).
 //!
 //! Order per component: the system-level bindings, then the component's own bindings; the
 //! first `--parameter-set` that names parameters of a component replaces both for it, the
@@ -11,11 +12,12 @@
 
 use robot_arm_fmu::fmi::Status;
 
-use crate::importer::{Error, Fmu, Instance, RawStatus, VarType};
+use crate::importer::{Error, RawStatus, VarType};
 use crate::ssp::{ParameterSet, Value};
 
 use super::archive::Archive;
 use super::ssd::Ssd;
+use super::unit::{ArrayImages, Slave, Unit};
 
 /// A value to set: typed (from a parameter set) or text (from the command line).
 #[derive(Clone, Debug, PartialEq)]
@@ -98,7 +100,7 @@ fn targets(
     set: &ParameterSet,
     file: &str,
     ssd: &Ssd,
-    fmus: &[Fmu],
+    fmus: &[Unit],
 ) -> Result<Vec<(usize, String, Value)>, String> {
     let index = |c: &str| ssd.components.iter().position(|k| k.name == c);
     let dotted: Option<Vec<(usize, String, Value)>> = set
@@ -111,7 +113,7 @@ fn targets(
         .collect();
     if let Some(dotted) = dotted.filter(|d| !d.is_empty()) {
         for (c, v, _) in &dotted {
-            if fmus[*c].description.variable(v).is_none() {
+            if fmus[*c].variable(v).is_none() {
                 let comp = &ssd.components[*c].name;
                 return Err(format!(
                     "--parameter-set {file}: {comp} ({}) has no variable {v:?}",
@@ -125,7 +127,7 @@ fn targets(
         .filter(|&i| {
             set.parameters
                 .iter()
-                .all(|p| fmus[i].description.variable(&p.name).is_some_and(|v| v.causality == "parameter"))
+                .all(|p| fmus[i].variable(&p.name).is_some_and(|v| v.causality == "parameter"))
         })
         .collect();
     match fits.as_slice() {
@@ -139,7 +141,7 @@ fn targets(
     }
 }
 
-fn overrides(archive: &Archive, ssd: &Ssd, fmus: &[Fmu], items: &[String]) -> Result<Vec<Override>, String> {
+fn overrides(archive: &Archive, ssd: &Ssd, fmus: &[Unit], items: &[String]) -> Result<Vec<Override>, String> {
     let mut out = Vec::new();
     for item in items {
         let (file, set) = find_set(archive, item)?;
@@ -154,7 +156,7 @@ fn overrides(archive: &Archive, ssd: &Ssd, fmus: &[Fmu], items: &[String]) -> Re
 pub fn plan(
     archive: &Archive,
     ssd: &Ssd,
-    fmus: &[Fmu],
+    fmus: &[Unit],
     parameter_sets: &[String],
     sets: &[(String, String, String)],
 ) -> Result<Parameters, String> {
@@ -211,7 +213,7 @@ pub fn plan(
 fn command_line_sets(
     p: &mut Parameters,
     ssd: &Ssd,
-    fmus: &[Fmu],
+    fmus: &[Unit],
     sets: &[(String, String, String)],
 ) -> Result<(), String> {
     for (comp, var, text) in sets {
@@ -220,7 +222,7 @@ fn command_line_sets(
             format!("--set {comp}.{var}={text}: no component {comp:?} (components: {})", names.join(", "))
         })?;
         for (name, t) in expand(var, text) {
-            if fmus[i].description.variable(&name).is_none() {
+            if fmus[i].variable(&name).is_none() {
                 return Err(format!(
                     "--set {comp}.{var}={text}: {} has no variable {name:?}",
                     fmus[i].model_identifier()
@@ -232,18 +234,21 @@ fn command_line_sets(
     Ok(())
 }
 
-/// Sets each start value with the `fmi2SetXXX` of the variable's type. A typed value (from
-/// a parameter set) must have the variable's type; a text value is parsed as that type.
-pub fn set_start_values(inst: &mut Instance<'_>, values: &[StartValue]) -> Result<(), Error> {
+/// Sets each start value with the set call of the variable's type (an FMI 3.0 array
+/// element through `images`). A typed value (from a parameter set) must have the variable's
+/// type; a text value is parsed as that type.
+pub fn set_start_values(
+    inst: &mut Slave<'_>,
+    unit: &Unit,
+    images: &mut ArrayImages,
+    values: &[StartValue],
+) -> Result<(), Error> {
     for StartValue { name, value, origin } in values {
-        let var = inst
-            .fmu()
-            .description
+        let var = unit
             .variable(name)
-            .cloned()
             .ok_or_else(|| bad(inst, format!("{origin}: {} has no variable {name:?}", inst.model())))?;
         let typed = match value {
-            Setting::Typed(v) => typed_value(*v, var.var_type).map_err(|want| {
+            Setting::Typed(v) => typed_value(*v, var.t).map_err(|want| {
                 bad(
                     inst,
                     format!(
@@ -253,15 +258,10 @@ pub fn set_start_values(inst: &mut Instance<'_>, values: &[StartValue]) -> Resul
                     ),
                 )
             })?,
-            Setting::Text(text) => parse_value(text, var.var_type)
+            Setting::Text(text) => parse_value(text, var.t)
                 .map_err(|want| bad(inst, format!("{origin}: {name} is {want}: {text:?}")))?,
         };
-        let vr = [var.value_reference];
-        match typed {
-            Value::Real(x) => inst.set_real(&vr, &[x])?,
-            Value::Integer(i) => inst.set_integer(&vr, &[i])?,
-            Value::Boolean(b) => inst.set_boolean(&vr, &[b])?,
-        }
+        images.set(inst, &var, typed)?;
     }
     Ok(())
 }
@@ -302,7 +302,7 @@ fn parse_real(s: &str) -> Option<f64> {
     }
 }
 
-fn bad(inst: &Instance<'_>, detail: String) -> Error {
+fn bad(inst: &Slave<'_>, detail: String) -> Error {
     Error {
         model: inst.model().to_string(),
         function: "set",

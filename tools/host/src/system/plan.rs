@@ -5,22 +5,20 @@
 //! instance exists.
 
 use std::collections::HashMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use crate::importer::{Fmu, VarType};
+use crate::importer::VarType;
 
 use super::archive::Archive;
 use super::order::{find_cycle, orders};
 use super::parameters::{self, Parameters};
 use super::ssd::Ssd;
+use super::unit::{InputClock, Unit, Var};
 use super::{Grid, Options, Scheme};
 
-/// A variable of an instance: value reference and type.
-#[derive(Clone, Copy, Debug)]
-pub struct Port {
-    pub vr: u32,
-    pub t: VarType,
-}
+/// A variable of an instance: value reference, type and, for an element of an FMI 3.0
+/// array, its place in the array.
+pub type Port = Var;
 
 /// An output connector, one entry of the output cache.
 #[derive(Clone, Debug)]
@@ -38,9 +36,19 @@ pub struct Input {
     pub slot: usize,
 }
 
+/// When a Scheduled Execution component runs: its input clock ticks at every `every`-th
+/// communication point (t0 + k·T with T = every·step).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Schedule {
+    pub clock: InputClock,
+    pub every: usize,
+}
+
 pub struct Plan {
     pub ssd: Ssd,
-    pub fmus: Vec<Fmu>,
+    pub fmus: Vec<Unit>,
+    /// Where each component's FMU came from: its `source` in the SSP or `--fmu NAME=FILE`.
+    pub origins: Vec<String>,
     /// Every output connector (element order, then connector order).
     pub slots: Vec<Slot>,
     /// Per component: its connected inputs (connection order).
@@ -49,6 +57,8 @@ pub struct Plan {
     pub outputs: Vec<Vec<usize>>,
     /// Per component: its inputs and outputs batched for the stepping loop.
     pub exchanges: Vec<Exchange>,
+    /// Per component: its clock if it is a Scheduled Execution FMU.
+    pub schedules: Vec<Option<Schedule>>,
     pub step_order: Vec<usize>,
     pub init_order: Vec<usize>,
     pub parameters: Parameters,
@@ -61,27 +71,42 @@ pub struct Plan {
 /// (source component, source connector, destination component, destination connector).
 type Link = (usize, String, usize, String);
 
-fn var_type_name(t: VarType) -> &'static str {
-    match t {
-        VarType::Real => "Real",
-        VarType::Integer => "Integer",
-        VarType::Boolean => "Boolean",
-        VarType::String => "String",
-        VarType::Enumeration => "Enumeration",
+/// Each component's FMU: from the SSP, or the file of `--fmu NAME=FILE` (with its origin).
+fn load_units(
+    archive: &Archive,
+    ssd: &Ssd,
+    replaced: &[(String, PathBuf)],
+) -> Result<Vec<(Unit, String)>, String> {
+    for (name, file) in replaced {
+        if !ssd.components.iter().any(|c| &c.name == name) {
+            let names: Vec<&str> = ssd.components.iter().map(|c| c.name.as_str()).collect();
+            return Err(format!(
+                "--fmu {name}={}: the system has no component {name:?} (components: {})",
+                file.display(),
+                names.join(", ")
+            ));
+        }
     }
+    let mut units = Vec::with_capacity(ssd.components.len());
+    for c in &ssd.components {
+        let what = format!("component {:?}", c.name);
+        let (file, origin) = match replaced.iter().rev().find(|(n, _)| n == &c.name) {
+            Some((_, f)) => (f.clone(), format!("--fmu {}={}", c.name, f.display())),
+            None => (archive.file(&c.source, &what)?, c.source.clone()),
+        };
+        let unit = Unit::load(&file).map_err(|e| format!("{what} ({origin}): {e}"))?;
+        units.push((unit, origin));
+    }
+    Ok(units)
 }
 
 impl Plan {
     pub fn build(path: &Path, opts: &Options) -> Result<Plan, String> {
         let archive = Archive::open(path)?;
         let ssd = archive.ssd().map_err(|e| format!("{}: {e}", path.display()))?;
-        let mut fmus = Vec::with_capacity(ssd.components.len());
-        for c in &ssd.components {
-            let what = format!("component {:?}", c.name);
-            let file = archive.file(&c.source, &what)?;
-            fmus.push(Fmu::load(&file).map_err(|e| format!("{what}: {e}"))?);
-        }
-        check_connectors(&ssd, &fmus)?;
+        let (fmus, origins): (Vec<Unit>, Vec<String>) =
+            load_units(&archive, &ssd, &opts.fmus)?.into_iter().unzip();
+        check_connectors(&ssd, &fmus, &origins)?;
         let links = links(&ssd, &fmus)?;
         check_algebraic_loops(&ssd, &fmus, &links)?;
         let comp_edges: Vec<(usize, usize)> = links.iter().map(|(a, _, b, _)| (*a, *b)).collect();
@@ -91,14 +116,17 @@ impl Plan {
         let parameters = parameters::plan(&archive, &ssd, &fmus, &opts.parameter_sets, &opts.sets)?;
         let grid = grid(&ssd, &fmus, opts)?;
         let steps = grid.steps()?;
+        let schedules = schedules(&ssd, &fmus, grid.step)?;
         let scheme = opts.scheme.unwrap_or(Scheme::GaussSeidel);
         Ok(Plan {
             ssd,
             fmus,
+            origins,
             slots,
             inputs,
             outputs,
             exchanges,
+            schedules,
             step_order,
             init_order,
             parameters,
@@ -125,13 +153,43 @@ impl Plan {
     }
 }
 
-/// Every connector is a variable of its FMU with the same kind and type.
-fn check_connectors(ssd: &Ssd, fmus: &[Fmu]) -> Result<(), String> {
+/// A Scheduled Execution component's clock must tick on the communication grid: the step
+/// divides its interval.
+fn schedules(ssd: &Ssd, fmus: &[Unit], step: f64) -> Result<Vec<Option<Schedule>>, String> {
+    let mut out = Vec::with_capacity(fmus.len());
     for (c, fmu) in ssd.components.iter().zip(fmus) {
+        let Some(clock) = fmu.input_clock().map_err(|e| format!("component {:?}: {e}", c.name))? else {
+            out.push(None);
+            continue;
+        };
+        let ratio = clock.interval / step;
+        let every = ratio.round();
+        if every < 1.0 || (ratio - every).abs() > 1e-9 * ratio {
+            return Err(format!(
+                "component {:?}: the step {step} s does not divide the interval {} s of {}'s clock (Scheduled \
+                 Execution ticks at communication points only; use a step of {} s / n)",
+                c.name,
+                clock.interval,
+                fmu.model_identifier(),
+                clock.interval
+            ));
+        }
+        out.push(Some(Schedule { clock, every: every as usize }));
+    }
+    Ok(out)
+}
+
+/// Every connector is a variable of its FMU with the same kind and type.
+fn check_connectors(ssd: &Ssd, fmus: &[Unit], origins: &[String]) -> Result<(), String> {
+    for ((c, fmu), origin) in ssd.components.iter().zip(fmus).zip(origins) {
         let model = fmu.model_identifier();
+        let fmi = fmu.fmi_version();
         for k in &c.connectors {
-            let v = fmu.description.variable(&k.name).ok_or_else(|| {
-                format!("component {:?}: connector {:?} is not a variable of {model}", c.name, k.name)
+            let v = fmu.variable(&k.name).ok_or_else(|| {
+                format!(
+                    "component {:?}: connector {:?} is not a variable of {model} (FMI {fmi}, {origin})",
+                    c.name, k.name
+                )
             })?;
             if !k.kind.is_empty() && k.kind != v.causality {
                 return Err(format!(
@@ -139,13 +197,10 @@ fn check_connectors(ssd: &Ssd, fmus: &[Fmu]) -> Result<(), String> {
                     c.name, k.name, k.kind, v.causality
                 ));
             }
-            if !k.type_name.is_empty() && k.type_name != var_type_name(v.var_type) {
+            if !k.type_name.is_empty() && k.type_name != v.type_name {
                 return Err(format!(
                     "component {:?}: connector {:?} is ssc:{} in the .ssd, but {model} declares it {}",
-                    c.name,
-                    k.name,
-                    k.type_name,
-                    var_type_name(v.var_type)
+                    c.name, k.name, k.type_name, v.type_name
                 ));
             }
         }
@@ -154,7 +209,7 @@ fn check_connectors(ssd: &Ssd, fmus: &[Fmu]) -> Result<(), String> {
 }
 
 /// The connections, each from an output to an input of the same type, an input fed once.
-fn links(ssd: &Ssd, fmus: &[Fmu]) -> Result<Vec<Link>, String> {
+fn links(ssd: &Ssd, fmus: &[Unit]) -> Result<Vec<Link>, String> {
     let index: HashMap<&str, usize> =
         ssd.components.iter().enumerate().map(|(i, c)| (c.name.as_str(), i)).collect();
     let mut links: Vec<Link> = Vec::new();
@@ -163,9 +218,9 @@ fn links(ssd: &Ssd, fmus: &[Fmu]) -> Result<Vec<Link>, String> {
             "connection {}.{} -> {}.{}",
             con.start_element, con.start_connector, con.end_element, con.end_connector
         );
-        let end_of = |element: &str, connector: &str, kind: &str| -> Result<(usize, VarType), String> {
+        let end_of = |element: &str, connector: &str, kind: &str| -> Result<(usize, Var), String> {
             let &i = index.get(element).ok_or_else(|| format!("{what}: no component named {element:?}"))?;
-            let variable = fmus[i].description.variable(connector);
+            let variable = fmus[i].variable(connector);
             if !ssd.components[i].connectors.iter().any(|k| k.name == connector) {
                 let hint = if variable.is_some() { "" } else { " (nor a variable of its FMU)" };
                 return Err(format!("{what}: {element:?} has no connector {connector:?}{hint}"));
@@ -174,19 +229,15 @@ fn links(ssd: &Ssd, fmus: &[Fmu]) -> Result<Vec<Link>, String> {
             if v.causality != kind {
                 return Err(format!("{what}: {element}.{connector} is an {}, not an {kind}", v.causality));
             }
-            Ok((i, v.var_type))
+            Ok((i, v))
         };
-        let (a, ta) = end_of(&con.start_element, &con.start_connector, "output")?;
-        let (b, tb) = end_of(&con.end_element, &con.end_connector, "input")?;
-        if ta != tb {
-            return Err(format!(
-                "{what}: type mismatch ({} output to {} input)",
-                var_type_name(ta),
-                var_type_name(tb)
-            ));
+        let (a, va) = end_of(&con.start_element, &con.start_connector, "output")?;
+        let (b, vb) = end_of(&con.end_element, &con.end_connector, "input")?;
+        if va.type_name != vb.type_name {
+            return Err(format!("{what}: type mismatch ({} output to {} input)", va.type_name, vb.type_name));
         }
-        if matches!(ta, VarType::String) {
-            return Err(format!("{what}: String connections are not supported"));
+        if matches!(va.t, VarType::String) {
+            return Err(format!("{what}: {} connections are not supported", va.type_name));
         }
         if links.iter().any(|(_, _, d, dp)| *d == b && *dp == con.end_connector) {
             return Err(format!(
@@ -200,8 +251,8 @@ fn links(ssd: &Ssd, fmus: &[Fmu]) -> Result<Vec<Link>, String> {
 }
 
 /// No cycle in the graph of variables through the connections and the FMUs' direct
-/// feed-through (ModelStructure/Outputs dependencies).
-fn check_algebraic_loops(ssd: &Ssd, fmus: &[Fmu], links: &[Link]) -> Result<(), String> {
+/// feed-through (ModelStructure outputs' dependencies).
+fn check_algebraic_loops(ssd: &Ssd, fmus: &[Unit], links: &[Link]) -> Result<(), String> {
     let mut nodes: HashMap<(usize, String), usize> = HashMap::new();
     let mut names: Vec<String> = Vec::new();
     let mut node = |c: usize, v: &str| -> usize {
@@ -216,20 +267,9 @@ fn check_algebraic_loops(ssd: &Ssd, fmus: &[Fmu], links: &[Link]) -> Result<(), 
         edges.push((node(*a, ap), node(*b, bp)));
     }
     for (c, fmu) in fmus.iter().enumerate() {
-        let vars = &fmu.description.variables;
-        for (out, deps) in &fmu.description.output_dependencies {
-            let Some(o) = out.checked_sub(1).and_then(|i| vars.get(i)) else { continue };
-            let inputs: Vec<&str> = match deps {
-                None => vars.iter().filter(|v| v.causality == "input").map(|v| v.name.as_str()).collect(),
-                Some(d) => d
-                    .iter()
-                    .filter_map(|&j| j.checked_sub(1).and_then(|j| vars.get(j)))
-                    .filter(|v| v.causality == "input")
-                    .map(|v| v.name.as_str())
-                    .collect(),
-            };
+        for (output, inputs) in fmu.feedthrough() {
             for i in inputs {
-                edges.push((node(c, i), node(c, &o.name)));
+                edges.push((node(c, &i), node(c, &output)));
             }
         }
     }
@@ -264,15 +304,59 @@ impl Family {
     }
 }
 
-/// The variables of one component that one `fmi2Set*`/`fmi2Get*` call moves per step: their
-/// value references and, for each, its output cache slot (the slot an input reads or an
-/// output fills) and its column in the recorded row (inputs only; empty for outputs).
+/// The variables of one component that one `Set*`/`Get*` call moves per step: the value
+/// references of the call, where each one's values start in the call's value array
+/// (`offsets`; an FMI 3.0 array moves all its elements) and their number (`n_values`); for
+/// each connector, its output cache slot (the slot an input reads or an output fills), its
+/// place in the value array (`positions`) and its column in the recorded row (inputs only;
+/// empty for outputs). For FMI 2.0 the value array is the connectors in order.
 #[derive(Clone, Debug)]
 pub struct Batch {
     pub family: Family,
     pub vrs: Vec<u32>,
+    pub offsets: Vec<usize>,
+    pub n_values: usize,
     pub slots: Vec<usize>,
+    pub positions: Vec<usize>,
     pub columns: Vec<usize>,
+}
+
+impl Batch {
+    fn new(family: Family) -> Batch {
+        Batch {
+            family,
+            vrs: Vec::new(),
+            offsets: Vec::new(),
+            n_values: 0,
+            slots: Vec::new(),
+            positions: Vec::new(),
+            columns: Vec::new(),
+        }
+    }
+
+    /// Adds one connector: a scalar gets a value of its own, an array element the place of
+    /// its element in its array (the array added once, whole).
+    fn push(&mut self, port: &Port, slot: usize) {
+        let position = match port.element {
+            None => {
+                self.vrs.push(port.vr);
+                self.offsets.push(self.n_values);
+                self.n_values += 1;
+                self.n_values - 1
+            }
+            Some((index, len)) => match self.vrs.iter().position(|&v| v == port.vr) {
+                Some(k) => self.offsets[k] + index,
+                None => {
+                    self.vrs.push(port.vr);
+                    self.offsets.push(self.n_values);
+                    self.n_values += len;
+                    self.n_values - len + index
+                }
+            },
+        };
+        self.slots.push(slot);
+        self.positions.push(position);
+    }
 }
 
 /// A component's per-step traffic: its connected inputs and its outputs, one batch per
@@ -292,21 +376,19 @@ fn exchanges(slots: &[Slot], inputs: &[Vec<Input>], outputs: &[Vec<usize>]) -> V
     for (ins, outs) in inputs.iter().zip(outputs) {
         let mut ex = Exchange::default();
         for family in Family::ALL {
-            let mut b = Batch { family, vrs: Vec::new(), slots: Vec::new(), columns: Vec::new() };
+            let mut b = Batch::new(family);
             for (j, i) in ins.iter().enumerate() {
                 if Family::of(i.port.t) == Some(family) {
-                    b.vrs.push(i.port.vr);
-                    b.slots.push(i.slot);
+                    b.push(&i.port, i.slot);
                     b.columns.push(column + j);
                 }
             }
             if !b.vrs.is_empty() {
                 ex.inputs.push(b);
             }
-            let mut b = Batch { family, vrs: Vec::new(), slots: Vec::new(), columns: Vec::new() };
+            let mut b = Batch::new(family);
             for &s in outs.iter().filter(|&&s| Family::of(slots[s].port.t) == Some(family)) {
-                b.vrs.push(slots[s].port.vr);
-                b.slots.push(s);
+                b.push(&slots[s].port, s);
             }
             if !b.vrs.is_empty() {
                 ex.outputs.push(b);
@@ -319,10 +401,11 @@ fn exchanges(slots: &[Slot], inputs: &[Vec<Input>], outputs: &[Vec<usize>]) -> V
 }
 
 /// The output cache (every non-String output connector), each component's inputs and slots.
-fn wiring(ssd: &Ssd, fmus: &[Fmu], links: &[Link]) -> (Vec<Slot>, Vec<Vec<Input>>, Vec<Vec<usize>>) {
+fn wiring(ssd: &Ssd, fmus: &[Unit], links: &[Link]) -> (Vec<Slot>, Vec<Vec<Input>>, Vec<Vec<usize>>) {
     let port = |c: usize, name: &str| {
-        let v = fmus[c].description.variable(name).expect("checked by check_connectors");
-        (Port { vr: v.value_reference, t: v.var_type }, v.causality == "output")
+        let v = fmus[c].variable(name).expect("checked by check_connectors");
+        let is_output = v.causality == "output";
+        (v, is_output)
     };
     let mut slots = Vec::new();
     for (i, c) in ssd.components.iter().enumerate() {
@@ -347,7 +430,7 @@ fn wiring(ssd: &Ssd, fmus: &[Fmu], links: &[Link]) -> (Vec<Slot>, Vec<Vec<Input>
 
 /// start, stop and step: the options, else the DefaultExperiment, else the smallest
 /// DefaultExperiment stepSize of the FMUs.
-fn grid(ssd: &Ssd, fmus: &[Fmu], opts: &Options) -> Result<Grid, String> {
+fn grid(ssd: &Ssd, fmus: &[Unit], opts: &Options) -> Result<Grid, String> {
     let start = opts.start.or(ssd.start).unwrap_or(0.0);
     let stop = opts
         .stop
@@ -357,7 +440,7 @@ fn grid(ssd: &Ssd, fmus: &[Fmu], opts: &Options) -> Result<Grid, String> {
         Some(h) => h,
         None => fmus
             .iter()
-            .filter_map(|f| f.description.default_step)
+            .filter_map(Unit::default_step)
             .reduce(f64::min)
             .ok_or("no step size: give --step (no FMU has a DefaultExperiment stepSize)")?,
     };
@@ -371,12 +454,53 @@ mod tests {
     /// A batch as (family, value references, slots, columns).
     type Shape = (Family, Vec<u32>, Vec<usize>, Vec<usize>);
 
+    fn port(vr: u32, t: VarType, element: Option<(usize, usize)>) -> Port {
+        Port { vr, t, type_name: "", causality: String::new(), element }
+    }
+
     fn slot(component: usize, vr: u32, t: VarType) -> Slot {
-        Slot { component, name: format!("y{vr}"), port: Port { vr, t } }
+        Slot { component, name: format!("y{vr}"), port: port(vr, t, None) }
     }
 
     fn input(vr: u32, t: VarType, slot: usize) -> Input {
-        Input { name: format!("u{vr}"), port: Port { vr, t }, slot }
+        Input { name: format!("u{vr}"), port: port(vr, t, None), slot }
+    }
+
+    #[test]
+    fn fmi3_arrays_move_whole_with_each_element_in_its_place() {
+        // Inputs q[2] (vr 1, len 2) and qd[2] (vr 2), connected as qd[2], q[1], q[2], qd[1];
+        // a scalar input (vr 7) between; outputs tau[1], tau[2] (vr 3).
+        let element = |vr, i: usize, slot| Input {
+            name: format!("x{vr}[{i}]"),
+            port: port(vr, VarType::Real, Some((i - 1, 2))),
+            slot,
+        };
+        let inputs = vec![
+            vec![],
+            vec![
+                element(2, 2, 0),
+                element(1, 1, 1),
+                input(7, VarType::Real, 2),
+                element(1, 2, 3),
+                element(2, 1, 4),
+            ],
+        ];
+        let mut slots: Vec<Slot> = (0..5).map(|k| slot(0, 10 + k, VarType::Real)).collect();
+        for i in 1..=2 {
+            slots.push(Slot {
+                component: 1,
+                name: format!("tau[{i}]"),
+                port: port(3, VarType::Real, Some((i - 1, 2))),
+            });
+        }
+        let outputs = vec![vec![0, 1, 2, 3, 4], vec![5, 6]];
+        let ex = exchanges(&slots, &inputs, &outputs);
+        let b = &ex[1].inputs[0];
+        assert_eq!((b.vrs.clone(), b.offsets.clone(), b.n_values), (vec![2, 1, 7], vec![0, 2, 4], 5));
+        assert_eq!(b.positions, [1, 2, 4, 3, 0]);
+        assert_eq!(b.slots, [0, 1, 2, 3, 4]);
+        let o = &ex[1].outputs[0];
+        assert_eq!((o.vrs.clone(), o.n_values, o.positions.clone()), (vec![3], 2, vec![0, 1]));
     }
 
     #[test]
