@@ -12,55 +12,58 @@
 
 mod description;
 
-use std::ffi::{CString, c_char, c_int, c_void};
+use std::ffi::{CString, c_char, c_void};
 use std::path::{Path, PathBuf};
 
 use robot_arm_fmu::fmi::Status;
+use robot_arm_fmu::fmi::fmi3::abi::{
+    Fmi3ClockUpdateCallback, Fmi3Instance, Fmi3InstanceEnvironment, Fmi3IntermediateUpdateCallback,
+    Fmi3LockPreemptionCallback, Fmi3LogMessageCallback, Fmi3Status, Fmi3String, Fmi3UnlockPreemptionCallback,
+    Fmi3ValueReference,
+};
 
 pub use description::{Element, Interface3, ModelDescription3, OutputDependency, Type3, Variable3};
 
 use super::{Error, Library, LogRecord, LogSink, RawStatus, c_str_lossy, load_error, unzip};
 
-// ---- the C ABI (fmi3FunctionTypes.h, fmi3PlatformTypes.h) ---------------------------------
+// ---- the C ABI (the prototypes of fmi3FunctionTypes.h over the shared C types) ------------
 
-type Instance = *mut c_void;
-type LogMessageFn = unsafe extern "C" fn(*mut c_void, c_int, *const c_char, *const c_char);
-type ClockUpdateFn = unsafe extern "C" fn(*mut c_void);
-type PreemptionFn = unsafe extern "C" fn();
+type Instance = Fmi3Instance;
 type InstantiateCsFn = unsafe extern "C" fn(
-    *const c_char,
-    *const c_char,
-    *const c_char,
+    Fmi3String,
+    Fmi3String,
+    Fmi3String,
     bool,
     bool,
     bool,
     bool,
-    *const u32,
+    *const Fmi3ValueReference,
     usize,
-    *mut c_void,
-    Option<LogMessageFn>,
-    *const c_void,
+    Fmi3InstanceEnvironment,
+    Option<Fmi3LogMessageCallback>,
+    Option<Fmi3IntermediateUpdateCallback>,
 ) -> Instance;
 type InstantiateSeFn = unsafe extern "C" fn(
-    *const c_char,
-    *const c_char,
-    *const c_char,
+    Fmi3String,
+    Fmi3String,
+    Fmi3String,
     bool,
     bool,
-    *mut c_void,
-    Option<LogMessageFn>,
-    Option<ClockUpdateFn>,
-    Option<PreemptionFn>,
-    Option<PreemptionFn>,
+    Fmi3InstanceEnvironment,
+    Option<Fmi3LogMessageCallback>,
+    Option<Fmi3ClockUpdateCallback>,
+    Option<Fmi3LockPreemptionCallback>,
+    Option<Fmi3UnlockPreemptionCallback>,
 ) -> Instance;
 type FreeInstanceFn = unsafe extern "C" fn(Instance);
-type EnterInitializationModeFn = unsafe extern "C" fn(Instance, bool, f64, f64, bool, f64) -> c_int;
-type InstanceFn = unsafe extern "C" fn(Instance) -> c_int;
-type GetFn<T> = unsafe extern "C" fn(Instance, *const u32, usize, *mut T, usize) -> c_int;
-type SetFn<T> = unsafe extern "C" fn(Instance, *const u32, usize, *const T, usize) -> c_int;
+type EnterInitializationModeFn = unsafe extern "C" fn(Instance, bool, f64, f64, bool, f64) -> Fmi3Status;
+type InstanceFn = unsafe extern "C" fn(Instance) -> Fmi3Status;
+type GetFn<T> = unsafe extern "C" fn(Instance, *const Fmi3ValueReference, usize, *mut T, usize) -> Fmi3Status;
+type SetFn<T> =
+    unsafe extern "C" fn(Instance, *const Fmi3ValueReference, usize, *const T, usize) -> Fmi3Status;
 type DoStepFn =
-    unsafe extern "C" fn(Instance, f64, f64, bool, *mut bool, *mut bool, *mut bool, *mut f64) -> c_int;
-type ActivateModelPartitionFn = unsafe extern "C" fn(Instance, u32, f64) -> c_int;
+    unsafe extern "C" fn(Instance, f64, f64, bool, *mut bool, *mut bool, *mut bool, *mut f64) -> Fmi3Status;
+type ActivateModelPartitionFn = unsafe extern "C" fn(Instance, Fmi3ValueReference, f64) -> Fmi3Status;
 type VersionFn = unsafe extern "C" fn() -> *const c_char;
 
 /// Every function of `fmi3Functions.h`: an FMI 3.0 binary exports them all.
@@ -217,10 +220,10 @@ pub fn binary_path3(dir: &Path, model_identifier: &str) -> PathBuf {
 
 /// `fmi3LogMessageCallback`: the message into the instance's [`LogSink`].
 unsafe extern "C" fn log_message(
-    environment: *mut c_void,
-    status: c_int,
-    category: *const c_char,
-    message: *const c_char,
+    environment: Fmi3InstanceEnvironment,
+    status: Fmi3Status,
+    category: Fmi3String,
+    message: Fmi3String,
 ) {
     // no panic may unwind into C
     let _ = std::panic::catch_unwind(|| {
@@ -236,7 +239,7 @@ unsafe extern "C" fn log_message(
 
 /// `fmi3ClockUpdateCallback`: the SE FMUs here have input clocks only, so there is nothing
 /// to update; an FMU that calls it is told nothing by returning.
-unsafe extern "C" fn clock_update(_environment: *mut c_void) {}
+unsafe extern "C" fn clock_update(_environment: Fmi3InstanceEnvironment) {}
 
 /// `fmi3LockPreemptionCallback` / `fmi3UnlockPreemptionCallback`: this importer activates
 /// one partition at a time on one thread, so there is no preemption to lock out.
@@ -346,7 +349,7 @@ impl Fmu3 {
         let token = cstring(&self.description.instantiation_token, "instantiationToken")?;
         let resources = cstring(&self.resource_path(), "resource path")?;
         let sink = Box::new(LogSink::new(&model, 2000));
-        let env: *mut c_void = (&*sink as *const LogSink).cast_mut().cast();
+        let env: Fmi3InstanceEnvironment = (&*sink as *const LogSink).cast_mut().cast();
         let f = &self.functions;
         // SAFETY: the strings are NUL-terminated and live through the call; `env` points to
         // the sink boxed in the returned `Instance3`, which outlives the FMU instance; the
@@ -366,7 +369,7 @@ impl Fmu3 {
                     0,
                     env,
                     Some(log_message),
-                    std::ptr::null(),
+                    None,
                 ),
                 Kind::ScheduledExecution => (f.instantiate_scheduled_execution)(
                     name.as_ptr(),
