@@ -26,6 +26,13 @@
 //! so otherwise. Over-aligned allocations of the FMUs (`posix_memalign`) would not be seen;
 //! `tools/bench` therefore also counts every heap allocation with Valgrind memcheck.
 //!
+//! `--fmu3-dir DIR`: each FMU is also replayed from its FMI 3.0 package in DIR (the same
+//! binary through `fmi3SetFloat64` + `fmi3DoStep` + `fmi3GetFloat64`, arrays moved whole; the
+//! replay checked bit for bit against the same FMI 2.0 closed loop), its runs alternating with
+//! the FMI 2.0 runs; the JSON's `fmi3` object has per FMU the FMI 3.0 figures and the ratios
+//! FMI 3.0 / FMI 2.0 of the paired runs. Both versions go through the master's
+//! `robot_arm_host::system::Slave`, so the comparison is of the two C ABIs only.
+//!
 //! `--callgrind`: one repetition per FMU with Valgrind client requests around the stepping
 //! loop (`--collect-atstart=no`; toggle on/off, then `CALLGRIND_DUMP_STATS_AT(<model>)`), so
 //! that `valgrind --tool=callgrind --collect-atstart=no fmu_bench --callgrind` writes one
@@ -33,8 +40,8 @@
 //! Valgrind the client requests are no-ops.
 //!
 //! ```text
-//! fmu_bench [--fmu-dir target/fmu] [--ssp-dir target/ssp] [--reps 11] [--stop 10] [--json FILE]
-//!           [--callgrind] [--only TwoLinkArm|OftcController|FidcController]
+//! fmu_bench [--fmu-dir target/fmu] [--fmu3-dir target/fmu3] [--ssp-dir target/ssp] [--reps 11]
+//!           [--stop 10] [--json FILE] [--callgrind] [--only TwoLinkArm|OftcController|FidcController]
 //! ```
 //!
 //! It is a workspace member of its own (`tools/bench.d/fmu_bench`, no test targets) because
@@ -45,10 +52,10 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
-use robot_arm_host::importer::{Error, Fmu};
+use robot_arm_host::importer::Error;
 use robot_arm_host::system::json::num;
 use robot_arm_host::system::record::Recorder as RowRecorder;
-use robot_arm_host::system::{self, Grid, Options};
+use robot_arm_host::system::{self, Grid, Options, Unit};
 
 /// The variables each FMU is replayed with (inputs, outputs), as the closed loop feeds them.
 const PLANT_OUT: [&str; 4] = ["qd[1]", "qd[2]", "q[1]", "q[2]"];
@@ -371,6 +378,10 @@ impl Role {
 
 struct FmuResult {
     model: &'static str,
+    /// "2.0" or "3.0".
+    fmi_version: String,
+    /// The calls of one step: "set 4 variables (8 values), step, get 3 variables (6 values)".
+    calls: String,
     steps: usize,
     reps: Vec<f64>,    // ns/step of each full run
     batches: Vec<f64>, // ns/step of each 1000-step batch, all runs
@@ -382,13 +393,24 @@ struct FmuResult {
     verified: bool,
 }
 
+impl FmuResult {
+    /// The model, and "-fmi3" for its FMI 3.0 replay (the FMI 2.0 labels are the models').
+    fn label(&self) -> String {
+        if self.fmi_version.starts_with('3') {
+            format!("{}-fmi3", self.model)
+        } else {
+            self.model.to_string()
+        }
+    }
+}
+
 const BATCH: usize = 1000;
 
 /// One FMU with its replay prepared: value references, the inputs of every step laid out
 /// as the set call takes them, and room for the outputs.
 struct Replay<'a> {
     role: Role,
-    fmu: &'a Fmu,
+    fmu: &'a Unit,
     tr: &'a Trajectory,
     in_vr: Vec<u32>,
     out_vr: Vec<u32>,
@@ -404,14 +426,14 @@ struct Replay<'a> {
 }
 
 impl<'a> Replay<'a> {
-    fn new(role: Role, fmu: &'a Fmu, tr: &'a Trajectory) -> Result<Replay<'a>, Error> {
+    fn new(role: Role, fmu: &'a Unit, tr: &'a Trajectory) -> Result<Replay<'a>, String> {
         let (in_names, out_names): (&[&str], &[&str]) = match role {
             Role::Plant => (&TAU, &PLANT_OUT),
             Role::Oftc => (&OFTC_IN, &OFTC_OUT),
             Role::Fidc => (&FIDC_IN, &FIDC_OUT),
         };
-        let in_vr = fmu.vrs(in_names)?;
-        let out_vr = fmu.vrs(out_names)?;
+        let in_vr = fmu.call_value_references(in_names)?;
+        let out_vr = fmu.call_value_references(out_names)?;
         let n = tr.tau.len();
         let mut inputs: Vec<f64> = Vec::with_capacity(n * in_vr.len());
         for k in 0..n {
@@ -427,7 +449,14 @@ impl<'a> Replay<'a> {
             Role::Fidc => tr.rec[0][0..10].to_vec(),
         };
         let h: Vec<f64> = (0..n).map(|k| tr.t[k + 1] - tr.t[k]).collect();
-        let outputs = vec![0.0; n * out_vr.len()];
+        let outputs = vec![0.0; n * out_names.len()];
+        let calls = format!(
+            "set {} variables ({} values), step, get {} variables ({} values)",
+            in_vr.len(),
+            in_names.len(),
+            out_vr.len(),
+            out_names.len()
+        );
         Ok(Replay {
             role,
             fmu,
@@ -444,6 +473,8 @@ impl<'a> Replay<'a> {
             runs: 0,
             res: FmuResult {
                 model: role.model(),
+                fmi_version: fmu.fmi_version().to_string(),
+                calls,
                 steps: n,
                 reps: vec![],
                 batches: vec![],
@@ -460,12 +491,12 @@ impl<'a> Replay<'a> {
     /// One full run (instantiate, initialize, every step, terminate, free). `record`: keep
     /// its timings (false for the warm-up); `callgrind`: bracket the loop with client requests.
     fn run(&mut self, record: bool, callgrind: bool) -> Result<(), Error> {
-        let (n, n_in, n_out) = (self.res.steps, self.in_vr.len(), self.out_vr.len());
+        let (n, n_in, n_out) = (self.res.steps, self.init_in.len(), self.outputs.len() / self.res.steps);
         let tr = self.tr;
         let a_init = allocs();
-        let mut inst = self.fmu.instantiate(None, false)?;
-        inst.setup_experiment(None, tr.t[0], Some(tr.t[n]))?;
-        inst.enter_initialization_mode()?;
+        let mut inst = self.fmu.instantiate(self.role.model())?;
+        inst.setup_experiment(tr.t[0], tr.t[n])?;
+        inst.enter_initialization_mode(tr.t[0], tr.t[n])?;
         let mut init_out = [0.0f64; 6];
         match self.role {
             Role::Plant => {
@@ -498,7 +529,7 @@ impl<'a> Replay<'a> {
             let end = (k + BATCH).min(n);
             for j in k..end {
                 inst.set_real(in_vr, &inputs[j * n_in..(j + 1) * n_in])?;
-                inst.do_step(tr.t[j], h[j], true)?;
+                inst.do_step(tr.t[j], h[j])?;
                 inst.get_real(out_vr, &mut outputs[j * n_out..(j + 1) * n_out])?;
             }
             if !callgrind {
@@ -511,7 +542,7 @@ impl<'a> Replay<'a> {
         let elapsed = start.elapsed().as_secs_f64();
         if callgrind {
             valgrind::toggle_collect();
-            let name = std::ffi::CString::new(self.role.model()).unwrap();
+            let name = std::ffi::CString::new(self.res.label()).unwrap();
             valgrind::dump_stats_at(&name);
         }
         let a1 = allocs();
@@ -594,6 +625,8 @@ fn median(v: &[f64]) -> f64 {
 
 struct Args {
     fmu_dir: PathBuf,
+    /// `--fmu3-dir`: also replay the FMI 3.0 packages of the same FMUs, interleaved.
+    fmu3_dir: Option<PathBuf>,
     ssp_dir: PathBuf,
     reps: usize,
     stop: f64,
@@ -605,6 +638,7 @@ struct Args {
 fn parse_args() -> Result<Args, String> {
     let mut a = Args {
         fmu_dir: "target/fmu".into(),
+        fmu3_dir: None,
         ssp_dir: "target/ssp".into(),
         reps: 11,
         stop: 10.0,
@@ -617,6 +651,7 @@ fn parse_args() -> Result<Args, String> {
         let mut value = || it.next().ok_or_else(|| format!("{flag} needs a value"));
         match flag.as_str() {
             "--fmu-dir" => a.fmu_dir = value()?.into(),
+            "--fmu3-dir" => a.fmu3_dir = Some(value()?.into()),
             "--ssp-dir" => a.ssp_dir = value()?.into(),
             "--reps" => a.reps = value()?.parse().map_err(|_| "--reps: not a number")?,
             "--stop" => a.stop = value()?.parse().map_err(|_| "--stop: not a number")?,
@@ -625,7 +660,7 @@ fn parse_args() -> Result<Args, String> {
             "--callgrind" => a.callgrind = true,
             "-h" | "--help" => {
                 println!(
-                    "usage: fmu_bench [--fmu-dir DIR] [--ssp-dir DIR] [--reps N] [--stop T] [--json FILE] [--callgrind] [--only MODEL]"
+                    "usage: fmu_bench [--fmu-dir DIR] [--fmu3-dir DIR] [--ssp-dir DIR] [--reps N] [--stop T] [--json FILE] [--callgrind] [--only MODEL]"
                 );
                 std::process::exit(0);
             }
@@ -642,12 +677,135 @@ fn parse_args() -> Result<Args, String> {
 }
 
 /// Whether the FMU libraries' malloc calls reach this binary's counting wrappers.
-fn fmu_allocs_visible(fmu: &Fmu) -> bool {
+fn fmu_allocs_visible(fmu: &Unit) -> bool {
     let before = allocs();
-    let inst = fmu.instantiate(None, false);
+    let inst = fmu.instantiate(fmu.model_identifier());
     let after = allocs();
     drop(inst);
     after.1 - before.1 > after.0 - before.0
+}
+
+/// The FMUs to replay, each with its trajectory: per role the FMI 2.0 package, then (with
+/// `--fmu3-dir`) the FMI 3.0 one, so that the runs of one FMU alternate between them.
+fn load_fmus<'t>(args: &Args, roles: &[(Role, &'t Trajectory)]) -> Vec<(Role, &'t Trajectory, Unit)> {
+    let mut out = Vec::new();
+    for &(role, tr) in roles {
+        let dirs = std::iter::once(&args.fmu_dir).chain(&args.fmu3_dir);
+        for dir in dirs {
+            let path = dir.join(format!("{}.fmu", role.model()));
+            let unit = Unit::load(&path).unwrap_or_else(|e| die(&format!("{}: {e}", path.display())));
+            out.push((role, tr, unit));
+        }
+    }
+    out
+}
+
+/// A warm-up run each, then the runs interleaved FMU by FMU (and FMI version by version),
+/// so that a slow phase of the machine does not fall on one of them only.
+fn run_all(replays: &mut [Replay<'_>], args: &Args) {
+    let run = |r: &mut Replay<'_>, record: bool, callgrind: bool| {
+        r.run(record, callgrind).unwrap_or_else(|e: Error| die(&e.to_string()))
+    };
+    if args.callgrind {
+        replays.iter_mut().for_each(|r| run(r, false, true));
+        return;
+    }
+    replays.iter_mut().for_each(|r| run(r, false, false));
+    for _ in 0..args.reps {
+        replays.iter_mut().for_each(|r| run(r, true, false));
+    }
+}
+
+fn print_summary(results: &[FmuResult], visible: bool) {
+    for r in results {
+        eprintln!(
+            "{:<20} {:>8.1} ns/step (median of {} runs of {} steps; min {:.1}, max {:.1}); set+get alone {:.1} ns; \
+             allocations/step: host {}, process {}{}; replay {}",
+            r.label(),
+            median(&r.reps),
+            r.reps.len(),
+            r.steps,
+            r.reps.iter().cloned().fold(f64::INFINITY, f64::min),
+            r.reps.iter().cloned().fold(0.0, f64::max),
+            median(&r.setget_ns),
+            r.host_allocs_per_step,
+            r.process_allocs_per_step,
+            if visible { "" } else { " (FMU mallocs NOT visible)" },
+            if r.verified { "bit-identical to the closed loop" } else { "DIFFERS from the closed loop" }
+        );
+    }
+}
+
+fn fmu_json(r: &FmuResult) -> String {
+    format!(
+        "{{\"steps\": {}, \"calls\": \"{}\", \"ns_per_step\": {}, \"ns_per_step_batches\": {}, \"setget_ns\": {}, \
+         \"host_allocs_per_step\": {}, \"process_allocs_per_step\": {}, \"host_allocs_init\": {}, \
+         \"process_allocs_init\": {}, \"replay_bitwise\": {}}}",
+        r.steps,
+        r.calls,
+        stats_json(&r.reps),
+        stats_json(&r.batches),
+        stats_json(&r.setget_ns),
+        r.host_allocs_per_step,
+        r.process_allocs_per_step,
+        r.host_allocs_init,
+        r.process_allocs_init,
+        r.verified,
+    )
+}
+
+/// FMI 3.0 against FMI 2.0 per FMU: the FMI 3.0 replay's figures and the ratios of its
+/// runs to the FMI 2.0 runs they alternated with (repetition i with repetition i).
+fn fmi3_json(results: &[FmuResult]) -> Option<String> {
+    let pairs: Vec<(&FmuResult, &FmuResult)> = results
+        .iter()
+        .filter(|r| r.fmi_version.starts_with('3'))
+        .filter_map(|r3| {
+            results
+                .iter()
+                .find(|r2| r2.model == r3.model && !r2.fmi_version.starts_with('3'))
+                .map(|r2| (r2, r3))
+        })
+        .collect();
+    if pairs.is_empty() {
+        return None;
+    }
+    let entries: Vec<String> = pairs
+        .iter()
+        .map(|(r2, r3)| {
+            let ratios: Vec<f64> = r3.reps.iter().zip(&r2.reps).map(|(a, b)| a / b).collect();
+            let setget: Vec<f64> = r3.setget_ns.iter().zip(&r2.setget_ns).map(|(a, b)| a / b).collect();
+            format!(
+                "    \"{}\": {{\"fmi3\": {}, \"ratio_ns_per_step\": {}, \"ratio_setget\": {}}}",
+                r3.model,
+                fmu_json(r3),
+                stats_json(&ratios),
+                stats_json(&setget)
+            )
+        })
+        .collect();
+    Some(format!("  \"fmi3\": {{\n{}\n  }},\n", entries.join(",\n")))
+}
+
+fn write_json(args: &Args, results: &[FmuResult], visible: bool) {
+    let mut json = String::from("{\n  \"h_s\": 5e-5,\n");
+    json.push_str(&format!("  \"stop_s\": {},\n", num(args.stop)));
+    json.push_str(&format!("  \"fmu_dir\": \"{}\",\n", args.fmu_dir.display()));
+    if let Some(d) = &args.fmu3_dir {
+        json.push_str(&format!("  \"fmu3_dir\": \"{}\",\n", d.display()));
+    }
+    json.push_str(&fmi3_json(results).unwrap_or_default());
+    json.push_str(&format!("  \"fmu_malloc_counting\": {visible},\n  \"fmus\": {{\n"));
+    let fmi2: Vec<&FmuResult> = results.iter().filter(|r| !r.fmi_version.starts_with('3')).collect();
+    for (i, r) in fmi2.iter().enumerate() {
+        let comma = if i + 1 < fmi2.len() { "," } else { "" };
+        json.push_str(&format!("    \"{}\": {}{comma}\n", r.model, fmu_json(r)));
+    }
+    json.push_str("  }\n}\n");
+    match &args.json {
+        Some(p) => std::fs::write(p, &json).unwrap_or_else(|e| die(&format!("{}: {e}", p.display()))),
+        None => print!("{json}"),
+    }
 }
 
 fn main() {
@@ -663,86 +821,20 @@ fn main() {
     let roles = [(Role::Oftc, &oftc_tr), (Role::Fidc, &fidc_tr), (Role::Plant, &oftc_tr)];
     let roles: Vec<_> =
         roles.into_iter().filter(|(r, _)| args.only.as_deref().is_none_or(|o| o == r.model())).collect();
-    let fmus: Vec<Fmu> = roles
+    let fmus = load_fmus(&args, &roles);
+    let visible = fmus.iter().all(|(_, _, unit)| fmu_allocs_visible(unit));
+    let mut replays: Vec<Replay<'_>> = fmus
         .iter()
-        .map(|(role, _)| {
-            Fmu::load(args.fmu_dir.join(format!("{}.fmu", role.model())))
-                .unwrap_or_else(|e| die(&e.to_string()))
-        })
+        .map(|(role, tr, unit)| Replay::new(*role, unit, tr).unwrap_or_else(|e| die(&e)))
         .collect();
-    let visible = fmus.iter().all(fmu_allocs_visible);
-    let mut replays: Vec<Replay<'_>> = roles
-        .iter()
-        .zip(&fmus)
-        .map(|((role, tr), fmu)| Replay::new(*role, fmu, tr).unwrap_or_else(|e| die(&e.to_string())))
-        .collect();
-    if args.callgrind {
-        for r in &mut replays {
-            r.run(false, true).unwrap_or_else(|e| die(&e.to_string()));
-        }
-    } else {
-        // a warm-up run each, then the runs interleaved FMU by FMU, so that a slow phase of
-        // the machine does not fall on one FMU only
-        for r in &mut replays {
-            r.run(false, false).unwrap_or_else(|e| die(&e.to_string()));
-        }
-        for _ in 0..args.reps {
-            for r in &mut replays {
-                r.run(true, false).unwrap_or_else(|e| die(&e.to_string()));
-            }
-        }
-    }
+    run_all(&mut replays, &args);
     let results: Vec<FmuResult> = replays.into_iter().map(|r| r.res).collect();
-    for r in &results {
-        if !args.callgrind {
-            eprintln!(
-                "{:<15} {:>8.1} ns/step (median of {} runs of {} steps; min {:.1}, max {:.1}); set+get alone {:.1} ns; \
-                 allocations/step: host {}, process {}{}; replay {}",
-                r.model,
-                median(&r.reps),
-                r.reps.len(),
-                r.steps,
-                r.reps.iter().cloned().fold(f64::INFINITY, f64::min),
-                r.reps.iter().cloned().fold(0.0, f64::max),
-                median(&r.setget_ns),
-                r.host_allocs_per_step,
-                r.process_allocs_per_step,
-                if visible { "" } else { " (FMU mallocs NOT visible)" },
-                if r.verified { "bit-identical to the closed loop" } else { "DIFFERS from the closed loop" }
-            );
-        }
-    }
     if args.callgrind {
         eprintln!("fmu_bench: callgrind parts dumped for {} FMU(s)", results.len());
         return;
     }
-    let mut json = String::from("{\n  \"h_s\": 5e-5,\n");
-    json.push_str(&format!("  \"stop_s\": {},\n", num(args.stop)));
-    json.push_str(&format!("  \"fmu_dir\": \"{}\",\n", args.fmu_dir.display()));
-    json.push_str(&format!("  \"fmu_malloc_counting\": {visible},\n  \"fmus\": {{\n"));
-    for (i, r) in results.iter().enumerate() {
-        json.push_str(&format!(
-            "    \"{}\": {{\"steps\": {}, \"ns_per_step\": {}, \"ns_per_step_batches\": {}, \"setget_ns\": {}, \
-             \"host_allocs_per_step\": {}, \"process_allocs_per_step\": {}, \"host_allocs_init\": {}, \
-             \"process_allocs_init\": {}, \"replay_bitwise\": {}}}{}\n",
-            r.model,
-            r.steps,
-            stats_json(&r.reps),
-            stats_json(&r.batches),
-            stats_json(&r.setget_ns),
-            r.host_allocs_per_step,
-            r.process_allocs_per_step,
-            r.host_allocs_init,
-            r.process_allocs_init,
-            r.verified,
-            if i + 1 < results.len() { "," } else { "" }
-        ));
-    }
-    json.push_str("  }\n}\n");
-    match &args.json {
-        Some(p) => std::fs::write(p, &json).unwrap_or_else(|e| die(&format!("{}: {e}", p.display()))),
-        None => print!("{json}"),
-    }
+    print_summary(&results, visible);
+    write_json(&args, &results, visible);
     if results.iter().any(|r| !r.verified) {
         std::process::exit(3);
     }

@@ -178,6 +178,36 @@ impl Unit {
         }
     }
 
+    /// The value references of one get or set call that moves exactly the values of `names`
+    /// in that order: the names' own for FMI 2.0 and FMI 3.0 scalars; for FMI 3.0 arrays,
+    /// each array once, which the names must list whole and in element order.
+    pub fn call_value_references(&self, names: &[&str]) -> Result<Vec<u32>, String> {
+        let mut vrs = Vec::new();
+        let mut next = 0;
+        while next < names.len() {
+            let name = names[next];
+            let var = self
+                .variable(name)
+                .ok_or_else(|| format!("{}: no variable {name:?}", self.model_identifier()))?;
+            let (index, len) = var.element.unwrap_or((0, 1));
+            let whole = (0..len).all(|i| {
+                names
+                    .get(next + i)
+                    .and_then(|n| self.variable(n))
+                    .is_some_and(|v| v.vr == var.vr && v.element.map_or(0, |e| e.0) == i)
+            });
+            if index != 0 || !whole {
+                return Err(format!(
+                    "{}: {name:?} starts no whole array in order (FMI 3.0 moves all {len} elements)",
+                    self.model_identifier()
+                ));
+            }
+            vrs.push(var.vr);
+            next += len;
+        }
+        Ok(vrs)
+    }
+
     /// The master's image of every FMI 3.0 array the master may set, from its start values.
     pub fn array_images(&self) -> ArrayImages {
         let mut images = ArrayImages::default();
