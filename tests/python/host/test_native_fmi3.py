@@ -158,6 +158,23 @@ def test_an_fmu_without_the_components_connectors_is_refused(cosim, fmu3_dir, tm
     assert code == 1 and "use COMPONENT=FILE.fmu" in err, err
 
 
+def test_an_fmi3_failure_is_reported_with_the_fmus_log(cosim, fmu3_dir, tmp_path):
+    """The paper's OFTC loop diverges at 1 ms (test_native_runner): with FMI 3.0 components the arm's
+    fmi3DoStep fails at the same step, after the same rows, with its logged reason; exit status 2."""
+    args = [SSP_DIR / "OftcArm.ssp", "--parameter-set", "oftc", "--step", "1e-3", "--stop", "1"]
+    fmi2 = results.run(cosim, args, tmp_path / "fmi2")
+    fmi3 = results.run(cosim, [*args, *fmi3_components(fmu3_dir, "oftc")], tmp_path / "fmi3")
+    assert fmi2.status == fmi3.status == "failed"
+    f2, f3 = fmi2.failure, fmi3.failure
+    assert (f3["component"], f3["model"], f3["function"], f3["status"]) == ("arm", "TwoLinkArm", "fmi3DoStep", "Error")
+    assert f3["time"] == f2["time"] and fmi3.manifest["steps_done"] == fmi2.manifest["steps_done"]
+    assert fmi3.data.tobytes() == fmi2.data.tobytes()
+    logged = [m["message"] for m in f3["messages"] if m["model"] == "TwoLinkArm" and m["status"] == "Error"]
+    assert logged and all(m.startswith("fmi3DoStep") for m in logged), f3["messages"]
+    code, err, _ = refused(cosim, tmp_path, [*args, *fmi3_components(fmu3_dir, "oftc")])
+    assert code == 2 and "fmi3DoStep returned ERROR" in err, err
+
+
 def test_help_documents_the_fmu_option(cosim):
     text = subprocess.run([str(cosim), "--help"], capture_output=True, text=True, check=True).stdout
     assert "--fmu COMPONENT=FILE.fmu" in text and "fmi3ActivateModelPartition" in text

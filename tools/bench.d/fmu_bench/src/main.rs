@@ -450,11 +450,12 @@ impl<'a> Replay<'a> {
         };
         let h: Vec<f64> = (0..n).map(|k| tr.t[k + 1] - tr.t[k]).collect();
         let outputs = vec![0.0; n * out_names.len()];
+        let variables = |n: usize| if n == 1 { "1 variable".to_string() } else { format!("{n} variables") };
         let calls = format!(
-            "set {} variables ({} values), step, get {} variables ({} values)",
-            in_vr.len(),
+            "set {} ({} values), step, get {} ({} values)",
+            variables(in_vr.len()),
             in_names.len(),
-            out_vr.len(),
+            variables(out_vr.len()),
             out_names.len()
         );
         Ok(Replay {
