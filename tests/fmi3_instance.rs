@@ -203,8 +203,8 @@ fn an_fmi3_co_simulation_loop_gives_the_fmi2_bits() {
     assert!(fmi2 == fmi3_bits, "FMI 3.0 and FMI 2.0 loops differ");
 }
 
-/// τ after each of `ticks` activations of an SE instance (or DoSteps of a CS instance), with
-/// the same inputs before each.
+/// τ after each of `ticks` activations of an SE instance (or DoSteps of a CS instance on the
+/// grid k T, as a master steps it), with the same inputs before each.
 fn controller_tau<M: Model>(interface: Interface, ticks: usize) -> Vec<u64> {
     let (mut ctl, messages) = fmi3::<M>(interface);
     let state = if interface == Interface::ScheduledExecution {
@@ -216,20 +216,19 @@ fn controller_tau<M: Model>(interface: Interface, ticks: usize) -> Vec<u64> {
     let interval = M::SCHEDULED_EXECUTION.expect("a sampled controller").interval;
     let [(q, _), (q_ref, _), (tau, _)] = ["q", "q_ref", "tau"].map(vr3::<M>);
     let clock = sample_clock_value_reference::<M>();
-    let mut t = 0.0;
     let mut out = Vec::new();
     for k in 0..ticks {
-        let x = reference(k as f64 * interval);
+        let (t, next) = (k as f64 * interval, (k + 1) as f64 * interval);
+        let x = reference(t);
         assert_eq!(ctl.set_float64(&[q, q_ref], &[0.5 * x, 0.1, x, -x]), Status::Ok);
         let status = match interface {
             Interface::ScheduledExecution => ctl.activate_model_partition(clock, t),
-            _ => ctl.do_step_fmi3(t, interval).0,
+            _ => ctl.do_step_fmi3(t, next - t).0,
         };
         assert_eq!(status, Status::Ok, "{}", last(&messages));
         let mut tv = [0.0; 2];
         assert_eq!(ctl.get_float64(&[tau], &mut tv), Status::Ok);
         out.extend(tv.map(f64::to_bits));
-        t += interval;
     }
     out
 }

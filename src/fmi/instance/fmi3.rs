@@ -455,8 +455,13 @@ impl<M: Model> Instance<M> {
                     return Err(format!("activationTime {t:.17e} is past stopTime {stop:e}"));
                 }
             }
-            self.model.do_step(t, interval).map_err(|e| format!("at t = {t:e}: {e}"))?;
-            self.time = t + interval;
+            // The partition advances to the next tick of the grid t0 + k T, as a Co-Simulation
+            // master's step on that grid does: its length is the next tick minus t (T up to
+            // rounding), so SE and CS compute the same bits.
+            let start = self.start_time();
+            let next = start + (((t - start) / interval).round() + 1.0) * interval;
+            self.model.do_step(t, next - t).map_err(|e| format!("at t = {t:e}: {e}"))?;
+            self.time = next;
             Ok(())
         });
         self.finish(function, outcome)

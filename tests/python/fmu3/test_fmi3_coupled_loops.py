@@ -123,8 +123,8 @@ def controller_outputs(stem, interface, law, ticks):
 
 @pytest.mark.parametrize("stem,law", [("OftcController", None), ("OftcController", 2), ("FidcController", None)])
 def test_se_outputs_at_each_tick_are_the_cs_outputs(stem, law, fmu3_dir):
-    """SE tau (and every other output) at tick k == CS after fmi3DoStep(t_k, T), with T the clock's
-    interval and the same inputs."""
+    """SE tau (and every other output) at tick k == CS after fmi3DoStep(t_k, t_k+1 - t_k) on the grid
+    t_k = k T, with T the clock's interval and the same inputs."""
     se, interval = controller_outputs(stem + "SE", SE3, law, 300)
     cs_lib = library3(stem)
     sc = Scenario3(cs_lib, CS3, steps=300)

@@ -1,14 +1,15 @@
 """Scheduled Execution through fmpy's ``FMU3ScheduledExecution``, driven by this test's own tick loop:
 OftcControllerSE (preset sampled_1ms) and FidcControllerSE (its paper preset) coupled to the FMI 3.0
 Co-Simulation arm and trajectory at 1 ms ticks give, at every tick, the same tau (bitwise) as the
-Co-Simulation controller stepped at 1 ms in the same loop (``fmi3DoStep(t_k, T)`` in place of the
-activation; Gauss-Seidel: the torque computed at t_k drives the arm over [t_k, t_k+1]).
+Co-Simulation controller stepped at 1 ms in the same loop (``fmi3DoStep(t_k, h_k)`` in place of the
+activation, h_k = t_k+1 - t_k on the grid t_k = t0 + k*T, as every master steps it; Gauss-Seidel: the torque
+computed at t_k drives the arm over [t_k, t_k+1]).
 
 The tick loop, as a real-time scheduler would run it:
     at t_k = t0 + k*T:  controller inputs <- arm q(t_k), trajectory reference(t_k)
-                        fmi3ActivateModelPartition(sample, t_k)  [CS: fmi3DoStep(t_k, T)]
+                        fmi3ActivateModelPartition(sample, t_k)  [CS: fmi3DoStep(t_k, h_k)]
                         tau <- controller
-                        arm.tau <- tau; arm.doStep(t_k, T); trajectory.doStep(t_k, T)
+                        arm.tau <- tau; arm.doStep(t_k, h_k); trajectory.doStep(t_k, h_k)
 Every value reference comes from the modelDescription.xml files, every connection from the .ssd.
 """
 
@@ -74,7 +75,7 @@ class Component:
 def tick_loop(stem, preset, stop, off_grid_at=None):
     """The controller ``stem``'s tau after each tick and the arm's q, shapes (n, 2) and (n+1, 2),
     with the tick's controller call ``fmi3ActivateModelPartition(sample, t_k)`` (an SE variant) or
-    ``fmi3DoStep(t_k, T)`` (the Co-Simulation FMU; T exactly, as the partition's interval);
+    ``fmi3DoStep(t_k, h_k)`` (the Co-Simulation FMU, on the grid t_k = t0 + k*T);
     ``off_grid_at=k`` also activates the partition half a period after tick k, which must fail,
     and goes on from the FMU state taken before that call."""
     system = find_system(scenarios.preset(preset).model)
@@ -110,7 +111,7 @@ def tick_loop(stem, preset, stop, off_grid_at=None):
         if scheduled:
             ctrl.fmu.activateModelPartition(clock_vr, now)
         else:
-            ctrl.fmu.doStep(now, PERIOD)
+            ctrl.fmu.doStep(now, h)
         if k == off_grid_at:  # refused; after fmi3Error an importer restores a state it took
             state = ctrl.fmu.getFMUState()
             with pytest.raises(FMICallException):
@@ -147,14 +148,12 @@ def test_tau_at_every_tick_is_the_co_simulation_controllers(case):
     assert np.ptp(q[:, 0]) > 0.5, "the arm hardly moved"
 
 
-def test_the_tick_loop_is_the_masters_loop_to_rounding(case):
-    """The master's loop steps the controller by h_k = t_k+1 - t_k, which differs from T in the
-    last bits at some ticks: the same run to rounding, not bit for bit."""
+def test_the_tick_loop_is_the_masters_loop(case):
+    """The fmpy master's Co-Simulation loop at 1 ms steps on the same grid: the SE tick loop's arm
+    trajectory is its trajectory, bit for bit."""
     stem, preset, (tau, q, _), _ = case
     r = run_closed_loop(preset, step=PERIOD, stop=STOP, fmi_version=3)
-    dq = np.max(np.abs(r.q - q))
-    print(f"{stem}: max |dq| tick loop vs run_closed_loop {dq:.2e} rad")
-    assert dq < 1e-9
+    assert r.q.tobytes() == q.tobytes(), f"{stem}: max |dq| {np.max(np.abs(r.q - q)):.2e} rad"
 
 
 def test_an_off_grid_activation_is_an_error_with_a_reason(case):

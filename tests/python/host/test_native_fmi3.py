@@ -76,42 +76,19 @@ def test_fmi3_co_simulation_records_the_fmi2_bytes(cosim, fmu3_dir, tmp_path, co
     assert fmi3.data.tobytes() == fmi2.data.tobytes(), "signals.npy of FMI 3.0 and FMI 2.0 differ"
 
 
-def first_rounded_step(step, n):
-    """The first k whose h_k = t_k+1 - t_k (the grid numpy and the masters use) is not exactly ``step``."""
-    t = step * np.arange(n + 1)
-    return int(np.argmax(np.diff(t) != step))
-
-
-def assert_se_matches_cs(se, cs, exact_rows):
-    assert se.columns == cs.columns and se.data.shape == cs.data.shape
-    a, b = se.data[:exact_rows], cs.data[:exact_rows]
-    assert a.tobytes() == b.tobytes(), "the SE controller differs from the CS one before any rounded step"
-    finite = ~np.isnan(cs.data)
-    np.testing.assert_allclose(se.data[finite], cs.data[finite], rtol=1e-6, atol=1e-8)
-
-
 @pytest.mark.parametrize("controller,preset", [("oftc", "sampled_1ms"), ("fidc", "fidc")])
-def test_scheduled_execution_at_the_tick_is_the_co_simulation_step(cosim, fmu3_dir, tmp_path, controller, preset):
-    """SE activated at every 1 ms point with the CS arm against the CS controller at h = 1 ms: the same bytes
-    up to the first step whose h_k the grid rounds (the SE partition integrates exactly T = 1 ms, the CS
-    controller h_k), and within rounding after it."""
+def test_scheduled_execution_records_the_co_simulation_bytes(cosim, fmu3_dir, tmp_path, controller, preset):
+    """SE activated at every 1 ms point with the CS arm against the CS controller at h = 1 ms: the same
+    bytes (the partition advances to the next tick t0 + (k+1) T, as the CS controller's step h_k on the
+    master's grid does)."""
     cs = run(cosim, tmp_path, "cs", controller, preset, TICK)
     se = run(cosim, tmp_path, "se", controller, preset, TICK,
              ["--fmu", f"controller={fmu3_dir / MODEL[controller]}SE.fmu"])
     assert interfaces(se)["controller"] == ("3.0", "ScheduledExecution")
     assert interfaces(se)["arm"] == ("2.0", "CoSimulation")
-    exact = first_rounded_step(TICK, round(STOP / TICK))
-    assert exact > 2, exact
-    assert_se_matches_cs(se, cs, exact + 1)
-
-
-@pytest.mark.xfail(strict=True, reason="the SE partition integrates exactly T; the masters' CS DoStep gets "
-                                       "h_k = t_k+1 - t_k, which the grid rounds (last-bit differences)")
-def test_scheduled_execution_records_the_co_simulation_bytes(cosim, fmu3_dir, tmp_path):
-    cs = run(cosim, tmp_path, "cs", "oftc", "sampled_1ms", TICK)
-    se = run(cosim, tmp_path, "se", "oftc", "sampled_1ms", TICK,
-             ["--fmu", f"controller={fmu3_dir}/OftcControllerSE.fmu"])
+    assert se.columns == cs.columns and se.data.shape == cs.data.shape
     assert se.data.tobytes() == cs.data.tobytes()
+    assert np.ptp(cs["arm.q[1]"]) > 0.1, "the arm hardly moved"
 
 
 def test_scheduled_execution_holds_between_ticks(cosim, fmu3_dir, tmp_path):

@@ -403,14 +403,15 @@ class Scenario3:
         return inst.outputs()
 
     def step(self, inst: Instance3, k: int):
-        """Step k from t_k: CS fmi3DoStep, SE an activation at the tick, ME one explicit Euler step of
-        the FMU's derivatives (fmi3SetTime, fmi3SetContinuousStates, fmi3CompletedIntegratorStep)."""
+        """Step k from t_k: CS fmi3DoStep(t_k, t_k+1 - t_k) (the grid step a master takes), SE an
+        activation at the tick, ME one explicit Euler step of the FMU's derivatives (fmi3SetTime,
+        fmi3SetContinuousStates, fmi3CompletedIntegratorStep)."""
         t = self.t(k)
         self.set_inputs(inst, t)
         if self.interface == ME3:
             st = self._euler_step(inst, t)
         else:
-            st = inst.activate(t) if self.interface == SE3 else inst.do_step(t, self.h)
+            st = inst.activate(t) if self.interface == SE3 else inst.do_step(t, self.t(k + 1) - t)
         assert st == OK, f"{self.lib.model}: step {k} at t = {t} -> {STATUS_NAMES[st]}: {inst.log[-3:]}"
         inst.time = self.t(k + 1)
         return inst.outputs()
