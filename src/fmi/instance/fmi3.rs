@@ -215,38 +215,26 @@ impl<M: Model> Instance<M> {
     pub fn get_float64(&mut self, vrs: &[u32], values: &mut [f64]) -> Status {
         let n_values = values.len();
         let arguments = |inst: &Self| inst.check_elements(BaseType::Real, vrs, n_values, false);
-        let outcome =
-            self.check_readable(F::GetReal, arguments).map(|()| match self.event_indicator_array() {
-                Some((z, n)) if vrs.contains(&z) => {
-                    let mut at = 0;
-                    for &vr in vrs {
-                        if vr == z {
-                            let read = self.event_indicators.expect("served: event_indicator_array is Some");
-                            read(&self.model, &mut values[at..at + n]);
-                            at += n;
-                            continue;
-                        }
-                        for element in elements(&self.fmi3, std::slice::from_ref(&vr)) {
-                            values[at] = self.float64_element(element);
-                            at += 1;
-                        }
+        let outcome = self.check_readable(F::GetReal, arguments).map(|()| {
+            // One pass over the checked references: each is a declared array, `z` or `time`.
+            let mut at = 0;
+            for &vr in vrs {
+                if let Some(slot) = self.fmi3.slot(vr) {
+                    for (&e, value) in slot.elements.iter().zip(&mut values[at..]) {
+                        *value = (self.reals[e as usize].get)(&self.model);
                     }
+                    at += slot.elements.len();
+                } else if let Some((_, n)) = self.event_indicator_array().filter(|&(z, _)| z == vr) {
+                    let read = self.event_indicators.expect("served: event_indicator_array is Some");
+                    read(&self.model, &mut values[at..at + n]);
+                    at += n;
+                } else {
+                    values[at] = self.fmi3_time();
+                    at += 1;
                 }
-                _ => {
-                    for (element, value) in elements(&self.fmi3, vrs).zip(values.iter_mut()) {
-                        *value = self.float64_element(element);
-                    }
-                }
-            });
+            }
+        });
         self.finish(F::GetReal, outcome)
-    }
-
-    /// The value of one element of a checked fmi3GetFloat64: a declared Real, or `time`.
-    fn float64_element(&self, element: Option<u32>) -> f64 {
-        match element {
-            Some(e) => (self.reals[e as usize].get)(&self.model),
-            None => self.fmi3_time(),
-        }
     }
 
     /// fmi3GetInt32: as [`Instance::get_float64`].
