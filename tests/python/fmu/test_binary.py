@@ -3,8 +3,9 @@ platform folder: binaries/linux64/<id>.so (x86-64, glibc 2.17), binaries/win64/<
 (x86_64-pc-windows-gnu) and binaries/aarch64-linux/<id>.so (glibc 2.17).
 
 - every binary: built for its platform's CPU (ELF machine / PE format), and exports exactly the
-  34 FMI 2.0 Co-Simulation functions (44 with Model Exchange for TwoLinkArm), nothing else (the
-  DLL: no export without a name either);
+  34 FMI 2.0 Co-Simulation functions (44 with Model Exchange for TwoLinkArm) and the 75 FMI 3.0
+  functions (the same binary serves target/fmu3), nothing else (the DLL: no export without a name
+  either);
 - the two Linux ones: no glibc symbol version newer than the README states, and only libc, libm,
   libdl, libpthread, ld-linux (and libgcc_s on x86-64) as NEEDED libraries, so that a build
   machine upgrade cannot silently raise what users' machines need;
@@ -126,8 +127,13 @@ def exports(path, platform) -> set[str]:
 
 
 def export_problems(exported: set[str], model: str) -> list[str]:
-    expected = FMI2_CS_FUNCTIONS | (FMI2_ME_FUNCTIONS if model in DUAL_INTERFACE else set())
-    assert len(expected) == (44 if model in DUAL_INTERFACE else 34)
+    """Against the FMI 2.0 names listed here (the Model Exchange ones for the arm only) and the 75 of
+    fmi3Functions.h as fmpy declares them (every FMI 3.0 binary exports all of them)."""
+    from armfmu.fmi3 import PROTOTYPES3
+
+    fmi2 = FMI2_CS_FUNCTIONS | (FMI2_ME_FUNCTIONS if model in DUAL_INTERFACE else set())
+    assert len(fmi2) == (44 if model in DUAL_INTERFACE else 34) and len(PROTOTYPES3) == 75
+    expected = fmi2 | set(PROTOTYPES3)
     extra, missing = sorted(exported - expected), sorted(expected - exported)
     return ([f"extra exports {extra}"] if extra else []) + ([f"missing exports {missing}"] if missing else [])
 
@@ -183,7 +189,7 @@ def test_built_for_the_platforms_cpu(binary):
     assert machine(path, platform) == (PE_FORMAT if platform == "win64" else MACHINE[platform])
 
 
-def test_exports_exactly_the_fmi2_functions(binary):
+def test_exports_exactly_the_fmi2_and_fmi3_functions(binary):
     model, platform, path = binary
     problems = export_problems(exports(path, platform), model)
     assert not problems, f"{platform}/{path.name}: {problems}"

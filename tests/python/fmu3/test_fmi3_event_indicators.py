@@ -32,7 +32,7 @@ def test_z_is_what_get_event_indicators_returns(fmu3_dir):
             assert status == OK and mixed[2:6] == expected and mixed[:2] == mixed[6:] == x[:2]
         mark = inst.mark()
         assert inst.set_float64([z], [1.0] * 4) == ERROR
-        assert any("cannot be set" in r.message for r in inst.errors_since(mark))
+        assert any(b"cannot be set" in r.message for r in inst.errors_since(mark))
 
 
 def test_z_is_readable_in_co_simulation(fmu3_dir):
