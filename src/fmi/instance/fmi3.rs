@@ -56,16 +56,10 @@ impl Fmi3Table {
     }
 }
 
-/// The FMI 2.0 value reference (per base type) of each element of the checked `vrs`, in
-/// order; `None` for `time`.
-fn elements<'a>(table: &'a Fmi3Table, vrs: &'a [u32]) -> impl Iterator<Item = Option<u32>> + Clone + 'a {
-    vrs.iter().flat_map(move |&vr| {
-        let (time, slot) = match table.slot(vr) {
-            Some(slot) => (None, &slot.elements[..]),
-            None => (Some(None), &[][..]),
-        };
-        time.into_iter().chain(slot.iter().map(|&e| Some(e)))
-    })
+/// The FMI 2.0 value reference (per base type) of each element of the checked `vrs` of declared
+/// variables (setters: `time` and `z` are refused before), in order.
+fn declared_elements<'a>(table: &'a Fmi3Table, vrs: &'a [u32]) -> impl Iterator<Item = u32> + Clone + 'a {
+    vrs.iter().flat_map(move |&vr| table.slot(vr).map_or(&[][..], |slot| &slot.elements[..])).copied()
 }
 
 /// What fmi3GetIntervalDecimal reports beside each interval (fmi3IntervalQualifier; these
@@ -242,7 +236,7 @@ impl<M: Model> Instance<M> {
         let n_values = values.len();
         let arguments = |inst: &Self| inst.check_elements(BaseType::Integer, vrs, n_values, false);
         let outcome = self.check_readable(F::GetInteger, arguments).and_then(|()| {
-            for (element, value) in elements(&self.fmi3, vrs).flatten().zip(values.iter_mut()) {
+            for (element, value) in declared_elements(&self.fmi3, vrs).zip(values.iter_mut()) {
                 if let Access::Integer { get, .. } = self.integer(element)?.access {
                     *value = get(&self.model);
                 }
@@ -257,7 +251,7 @@ impl<M: Model> Instance<M> {
         let n_values = values.len();
         let arguments = |inst: &Self| inst.check_elements(BaseType::Boolean, vrs, n_values, false);
         let outcome = self.check_readable(F::GetBoolean, arguments).and_then(|()| {
-            for (element, value) in elements(&self.fmi3, vrs).flatten().zip(values.iter_mut()) {
+            for (element, value) in declared_elements(&self.fmi3, vrs).zip(values.iter_mut()) {
                 if let Access::Boolean { get, .. } = self.boolean(element)?.access {
                     *value = u8::from(get(&self.model));
                 }
@@ -274,7 +268,7 @@ impl<M: Model> Instance<M> {
             self.check_elements(BaseType::Real, vrs, values.len(), true)?;
             // The table is lent out for the update (set_reals_checked takes the instance).
             let table = std::mem::take(&mut self.fmi3);
-            let pairs = elements(&table, vrs).flatten().zip(values.iter().copied());
+            let pairs = declared_elements(&table, vrs).zip(values.iter().copied());
             let outcome = self.set_reals_checked(pairs);
             self.fmi3 = table;
             outcome
@@ -288,7 +282,7 @@ impl<M: Model> Instance<M> {
             self.check_elements(BaseType::Integer, vrs, values.len(), true)?;
             let table = std::mem::take(&mut self.fmi3);
             let outcome =
-                self.set_integers_checked(elements(&table, vrs).flatten().zip(values.iter().copied()));
+                self.set_integers_checked(declared_elements(&table, vrs).zip(values.iter().copied()));
             self.fmi3 = table;
             outcome
         });
@@ -304,7 +298,7 @@ impl<M: Model> Instance<M> {
                 return Err(format!("values[{i}] = {} is not fmi3False (0) or fmi3True (1)", values[i]));
             }
             let table = std::mem::take(&mut self.fmi3);
-            let pairs = elements(&table, vrs).flatten().zip(values.iter().map(|&b| b == 1));
+            let pairs = declared_elements(&table, vrs).zip(values.iter().map(|&b| b == 1));
             let outcome = self.set_booleans_checked(pairs);
             self.fmi3 = table;
             outcome
