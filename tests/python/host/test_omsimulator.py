@@ -31,6 +31,8 @@ import csv
 import functools
 import multiprocessing
 import os
+import importlib
+import importlib.util
 import sys
 import tempfile
 import traceback
@@ -153,11 +155,22 @@ def _read_result(result_file):
     return out
 
 
+def _load_omsimulator():
+    """OMSimulator's Python package from ../shared/tools (not installed in the venv), as the
+    module `OMSimulator`, with its `capi` (its Status) loaded too."""
+    package = OMS_DIR / "OMSimulator"
+    spec = importlib.util.spec_from_file_location("OMSimulator", package / "__init__.py",
+                                                  submodule_search_locations=[str(package)])
+    oms = importlib.util.module_from_spec(spec)
+    sys.modules["OMSimulator"] = oms
+    spec.loader.exec_module(oms)
+    importlib.import_module("OMSimulator.capi")
+    return oms
+
+
 def _child(kind, path, system, swap, send):
     try:
-        sys.path.insert(0, str(OMS_DIR))
-        import OMSimulator as oms
-        import OMSimulator.capi  # noqa: F401  (its Status)
+        oms = _load_omsimulator()
 
         with tempfile.TemporaryDirectory() as d:
             os.chdir(d)
