@@ -521,6 +521,24 @@ impl LogSink {
         LogSink { model: model.to_string(), max, messages: Mutex::new(VecDeque::new()) }
     }
 
+    /// The records so far, oldest first.
+    fn records(&self) -> Vec<LogRecord> {
+        self.messages.lock().map(|m| m.iter().cloned().collect()).unwrap_or_default()
+    }
+
+    /// `Err` with the records for a status worse than Warning (both FMI versions' numbering).
+    #[inline]
+    fn check(&self, function: &'static str, status: RawStatus) -> Result<(), Error> {
+        if status > Status::Warning as RawStatus { Err(self.failure(function, status)) } else { Ok(()) }
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn failure(&self, function: &'static str, status: RawStatus) -> Error {
+        let messages = self.records().iter().map(LogRecord::to_string).collect();
+        Error { model: self.model.clone(), function, status, detail: String::new(), messages }
+    }
+
     fn push(&self, instance: *const c_char, status: c_int, category: *const c_char, text: &str) {
         let _ = instance;
         let record = LogRecord {
@@ -850,24 +868,12 @@ impl Instance<'_> {
 
     /// The same as records (oldest first).
     pub fn log(&self) -> Vec<LogRecord> {
-        self.sink.messages.lock().map(|m| m.iter().cloned().collect()).unwrap_or_default()
-    }
-
-    #[cold]
-    #[inline(never)]
-    fn fail(&self, function: &'static str, status: RawStatus) -> Error {
-        Error {
-            model: self.model.clone(),
-            function,
-            status,
-            detail: String::new(),
-            messages: self.messages(),
-        }
+        self.sink.records()
     }
 
     #[inline]
     fn check(&self, function: &'static str, status: RawStatus) -> Result<(), Error> {
-        if status > Status::Warning as RawStatus { Err(self.fail(function, status)) } else { Ok(()) }
+        self.sink.check(function, status)
     }
 
     /// `fmi2SetupExperiment`.

@@ -391,7 +391,7 @@ impl Fmu3 {
                 Kind::CoSimulation => "fmi3InstantiateCoSimulation",
                 Kind::ScheduledExecution => "fmi3InstantiateScheduledExecution",
             };
-            let mut e = instance.fail(function, Status::Error as RawStatus);
+            let mut e = instance.sink.failure(function, Status::Error as RawStatus);
             e.detail = "returned NULL".into();
             return Err(e);
         }
@@ -446,24 +446,12 @@ impl Instance3<'_> {
     }
 
     pub fn log(&self) -> Vec<LogRecord> {
-        self.sink.messages.lock().map(|m| m.iter().cloned().collect()).unwrap_or_default()
-    }
-
-    #[cold]
-    #[inline(never)]
-    fn fail(&self, function: &'static str, status: RawStatus) -> Error {
-        Error {
-            model: self.model.clone(),
-            function,
-            status,
-            detail: String::new(),
-            messages: self.messages(),
-        }
+        self.sink.records()
     }
 
     #[inline]
     fn check(&self, function: &'static str, status: RawStatus) -> Result<(), Error> {
-        if status > Status::Warning as RawStatus { Err(self.fail(function, status)) } else { Ok(()) }
+        self.sink.check(function, status)
     }
 
     /// `fmi3EnterInitializationMode(tolerance, start, stop)`.
