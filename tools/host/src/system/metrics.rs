@@ -3,7 +3,8 @@
 //! `armfmu.study.evaluate` computes them from a trajectory:
 //!
 //! - `rms_e_0_10`, `rms_e_2_10`, `max_abs_e_2_10`: e = q − q_ref over [0, stop], [2, stop];
-//! - `peak_abs_tau`, `rms_tau`: the torque held over each step;
+//! - `peak_abs_tau`, `rms_tau`: the torque held over each step; `peak_abs_tau_after_0_1`: over
+//!   the steps from t >= 0.1 s on (past the start-up transient);
 //! - `rms_obs_qd_err` (over [0.5, stop]), `peak_obs_qd_err_0_01` (over [0, 0.1]): q̇ − q̂̇,
 //!   when the controller has an observer output, else null;
 //! - `hf_tau`: RMS over [2, stop − 0.01] of τ minus its 10 ms moving average (numpy's
@@ -33,9 +34,11 @@ impl Columns {
     pub const QD_HAT: [&'static str; 2] = ["controller.qd_hat[1]", "controller.qd_hat[2]"];
 }
 
-/// The moving-average window of `hf_tau` (s) and the steady state's start (s).
+/// The moving-average window of `hf_tau` (s), the steady state's start (s) and the end of the
+/// start-up transient that `peak_abs_tau_after_0_1` leaves out (s).
 const SMOOTH_WINDOW: f64 = 0.01;
 const STEADY: f64 = 2.0;
+const TRANSIENT: f64 = 0.1;
 
 type Pair = [f64; 2];
 
@@ -143,6 +146,7 @@ impl ArmMetrics {
         let e_all = self.acc(self.window(0.0), &self.e);
         let e_ss = self.acc(self.window(STEADY), &self.e);
         let tau = self.acc(0..n, &self.tau);
+        let tau_late = self.acc((0..n).filter(|&k| self.t[k] >= TRANSIENT - 1e-9), &self.tau);
         let (obs, peak) = match self.hat_at {
             Some(_) => {
                 let early = (0..=n).filter(|&k| self.t[k] <= 0.1 + 1e-12);
@@ -158,12 +162,14 @@ impl ArmMetrics {
         };
         Some(format!(
             "{{\"rms_e_0_10\": {}, \"rms_e_2_10\": {}, \"max_abs_e_2_10\": {}, \"peak_abs_tau\": {}, \"rms_tau\": {}, \
-             \"rms_obs_qd_err\": {obs}, \"peak_obs_qd_err_0_01\": {peak}, \"hf_tau\": {hf}, \"growth\": {growth}}}",
+             \"rms_obs_qd_err\": {obs}, \"peak_obs_qd_err_0_01\": {peak}, \"hf_tau\": {hf}, \"growth\": {growth}, \
+             \"peak_abs_tau_after_0_1\": {}}}",
             pair(e_all.rms()),
             pair(e_ss.rms()),
             pair(e_ss.max()),
             pair(tau.max()),
             pair(tau.rms()),
+            pair(tau_late.max()),
         ))
     }
 
@@ -260,14 +266,15 @@ mod tests {
             .map(|s| s.to_string())
             .collect();
         m.begin(&cols, &Grid { start: 0.0, stop: 3.0, step: 1.0 }).unwrap();
-        for (k, tau) in [(0, 1.0), (1, -3.0), (2, 2.0), (3, f64::NAN)] {
+        for (k, tau) in [(0, 5.0), (1, -3.0), (2, 2.0), (3, f64::NAN)] {
             let t = k as f64;
             m.row(&[t, t, 0.0, 0.0, 0.0, tau, 0.0, 0.0, 0.0]).unwrap();
         }
         let v: serde_like::Json = serde_like::parse(&m.json().unwrap());
         assert_eq!(v.get("rms_e_2_10"), "[2.5495097567963922, 0.0]");
         assert_eq!(v.get("max_abs_e_2_10"), "[3.0, 0.0]");
-        assert_eq!(v.get("peak_abs_tau"), "[3.0, 0.0]");
+        assert_eq!(v.get("peak_abs_tau"), "[5.0, 0.0]");
+        assert_eq!(v.get("peak_abs_tau_after_0_1"), "[3.0, 0.0]"); // rows 1 and 2 (t >= 0.1)
         assert_eq!(v.get("rms_obs_qd_err"), "null");
         assert!(
             m.begin(&cols[..3], &Grid { start: 0.0, stop: 1.0, step: 1.0 }).unwrap_err().contains("q_ref")
