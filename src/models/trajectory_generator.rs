@@ -1,8 +1,9 @@
 //! TrajectoryGenerator: the reference q_d(t) and its first two derivatives, as a source FMU.
 //!
 //! Shape 0 (sine, the default) is the paper's q_d = sin 2πt, evaluated with exactly the
-//! floating-point operations of the Python master's `reference(t)`; shape 1 is a quintic
-//! point-to-point move with zero velocity and acceleration at both ends.
+//! floating-point operations of the Python master's `reference(t)`, optionally with a second
+//! tone per joint (off at its default amplitude 0); shape 1 is a quintic point-to-point move with
+//! zero velocity and acceleration at both ends.
 //!
 //! After `do_step(t, h)` the outputs are the values at t + h; after `initialize(t0)` at t0. A
 //! master that sets the controller's inputs at t_k therefore feeds it the reference at t_k, in
@@ -17,7 +18,8 @@ use crate::fmi::model::{Model, StateFields, Unit::*, Variable};
 use crate::models::nonfinite;
 use crate::{integer_parameter, real, real_output};
 
-/// `shape` = 0: q_ref = offset + amplitude sin(2π frequency t + phase).
+/// `shape` = 0: q_ref = offset + amplitude sin(2π frequency t + phase)
+/// (+ amplitude2 sin(2π frequency2 t + phase2)).
 pub const SHAPE_SINE: i32 = 0;
 /// `shape` = 1: quintic move from q_start to q_goal over [t_start, t_start + duration].
 pub const SHAPE_QUINTIC: i32 = 1;
@@ -33,6 +35,10 @@ pub struct TrajectoryGenerator {
     pub q_goal: Vec2,
     pub t_start: f64,
     pub duration: f64,
+    /// The second tone of the sine (declared last, so the other value references stay).
+    pub amplitude2: Vec2,
+    pub frequency2: Vec2,
+    pub phase2: Vec2,
     /// The time the outputs belong to.
     pub time: f64,
     pub q: Vec2,
@@ -48,7 +54,8 @@ type Sample = (f64, f64, f64);
 macro_rules! dependencies {
     ($i:literal $(, $offset:literal)?) => {
         ["shape", concat!("amplitude[", $i, "]"), concat!("frequency[", $i, "]"), concat!("phase[", $i, "]"),
-         $($offset,)? concat!("q_start[", $i, "]"), concat!("q_goal[", $i, "]"), "t_start", "duration"]
+         $($offset,)? concat!("q_start[", $i, "]"), concat!("q_goal[", $i, "]"), "t_start", "duration",
+         concat!("amplitude2[", $i, "]"), concat!("frequency2[", $i, "]"), concat!("phase2[", $i, "]")]
     };
 }
 
@@ -63,12 +70,20 @@ pub fn paper_reference(t: f64) -> Reference {
 impl TrajectoryGenerator {
     /// sine: the same operations in the same order as the Python master's `reference(t)`, which
     /// computes s = sin(w t), q = s, qd = w cos(w t), qdd = -(w**2) s with w = 2.0 * math.pi:
-    /// with amplitude 1, frequency 1, phase 0, offset 0 every extra operation is exact.
+    /// with amplitude 1, frequency 1, phase 0, offset 0 every extra operation is exact. The second
+    /// tone is skipped at amplitude2 = 0, so a single tone keeps these bits.
     fn sine(&self, i: usize, t: f64) -> Sample {
         let (a, w) = (self.amplitude[i], 2.0 * PI * self.frequency[i]);
         let arg = w * t + self.phase[i];
         let (s, c) = math::sin_cos(arg);
-        (a * s + self.offset[i], a * w * c, -(a * w * w) * s)
+        let (q, qd, qdd) = (a * s, a * w * c, -(a * w * w) * s);
+        let a2 = self.amplitude2[i];
+        if a2 == 0.0 {
+            return (q + self.offset[i], qd, qdd);
+        }
+        let w2 = 2.0 * PI * self.frequency2[i];
+        let (s2, c2) = math::sin_cos(w2 * t + self.phase2[i]);
+        (q + a2 * s2 + self.offset[i], qd + a2 * w2 * c2, qdd - (a2 * w2 * w2) * s2)
     }
 
     /// quintic: q = q0 + (q1 - q0) p(σ), p = 10σ³ − 15σ⁴ + 6σ⁵, σ = (t − t_start)/duration;
@@ -167,7 +182,7 @@ impl Model for TrajectoryGenerator {
             SHAPE_SINE,
             [SHAPE_SINE, SHAPE_QUINTIC],
             |m| m.shape,
-            "Trajectory shape: 0 = sine, q_ref[i] = offset[i] + amplitude[i] sin(2 pi frequency[i] t + phase[i]) (the default: the paper's q_d = sin 2 pi t); 1 = quintic, q_ref[i] moves from q_start[i] to q_goal[i] over [t_start, t_start + duration] along 10 s^3 - 15 s^4 + 6 s^5, s = (t - t_start)/duration, with zero velocity and acceleration at both ends, q_start[i] before and q_goal[i] after"
+            "Trajectory shape: 0 = sine, q_ref[i] = offset[i] + amplitude[i] sin(2 pi frequency[i] t + phase[i]) + amplitude2[i] sin(2 pi frequency2[i] t + phase2[i]) (the default: the paper's q_d = sin 2 pi t, amplitude2 = 0); 1 = quintic, q_ref[i] moves from q_start[i] to q_goal[i] over [t_start, t_start + duration] along 10 s^3 - 15 s^4 + 6 s^5, s = (t - t_start)/duration, with zero velocity and acceleration at both ends, q_start[i] before and q_goal[i] after"
         ),
         real!(
             "amplitude[1]",
@@ -309,6 +324,66 @@ impl Model for TrajectoryGenerator {
             |m| m.duration,
             "Quintic: duration of the move (> 0)"
         ),
+        real!(
+            "amplitude2[1]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            0.0,
+            [-1e3, 1e3],
+            |m| m.amplitude2[0],
+            "Sine: amplitude of the second tone of joint 1 (0: one tone)"
+        ),
+        real!(
+            "amplitude2[2]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            0.0,
+            [-1e3, 1e3],
+            |m| m.amplitude2[1],
+            "Sine: amplitude of the second tone of joint 2 (0: one tone)"
+        ),
+        real!(
+            "frequency2[1]",
+            Parameter,
+            Fixed,
+            Some(Hertz),
+            1.0,
+            [0.0, 1e3],
+            |m| m.frequency2[0],
+            "Sine: frequency of the second tone of joint 1 (>= 0)"
+        ),
+        real!(
+            "frequency2[2]",
+            Parameter,
+            Fixed,
+            Some(Hertz),
+            1.0,
+            [0.0, 1e3],
+            |m| m.frequency2[1],
+            "Sine: frequency of the second tone of joint 2 (>= 0)"
+        ),
+        real!(
+            "phase2[1]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            0.0,
+            [-1e3, 1e3],
+            |m| m.phase2[0],
+            "Sine: phase of the second tone of joint 1"
+        ),
+        real!(
+            "phase2[2]",
+            Parameter,
+            Fixed,
+            Some(Rad),
+            0.0,
+            [-1e3, 1e3],
+            |m| m.phase2[1],
+            "Sine: phase of the second tone of joint 2"
+        ),
     ];
 
     fn validate_parameters(&self) -> Result<(), String> {
@@ -316,8 +391,10 @@ impl Model for TrajectoryGenerator {
         if self.duration.is_nan() || self.duration <= 0.0 {
             return Err(format!("duration = {} must be > 0", self.duration));
         }
-        if let Some(i) = self.frequency.iter().position(|f| f.is_nan() || *f < 0.0) {
-            return Err(format!("frequency[{}] = {} must be >= 0", i + 1, self.frequency[i]));
+        for (name, f) in [("frequency", &self.frequency), ("frequency2", &self.frequency2)] {
+            if let Some(i) = f.iter().position(|f| f.is_nan() || *f < 0.0) {
+                return Err(format!("{name}[{}] = {} must be >= 0", i + 1, f[i]));
+            }
         }
         // Peak |qdd| of the quintic is (10/√3) |q_goal - q_start| / duration².
         for i in 0..2 {
@@ -422,6 +499,31 @@ mod tests {
             assert_eq!(m.qd[i], a * w * math::cos(x));
             assert_eq!(m.qdd[i], -(a * w * w) * math::sin(x));
         }
+    }
+
+    #[test]
+    fn second_tone_adds_to_the_first() {
+        let mut one = with_start_values::<TrajectoryGenerator>();
+        (one.amplitude, one.frequency, one.phase, one.offset) =
+            (Vec2::new(0.6, 0.4), Vec2::new(0.7, 1.9), Vec2::new(0.3, -2.0), Vec2::new(0.1, -0.4));
+        let mut two = one.clone();
+        (two.amplitude2, two.frequency2, two.phase2) =
+            (Vec2::new(0.25, 0.1), Vec2::new(1.6, 0.55), Vec2::new(1.0, 0.0));
+        two.validate_parameters().unwrap();
+        for t in [0.0, 0.37, 2.5] {
+            one.initialize(t).unwrap();
+            two.initialize(t).unwrap();
+            for i in 0..2 {
+                let (a2, w2) = (two.amplitude2[i], 2.0 * PI * two.frequency2[i]);
+                let (s2, c2) = math::sin_cos(w2 * t + two.phase2[i]);
+                let (q1, qd1, qdd1) = (one.q[i] - one.offset[i], one.qd[i], one.qdd[i]);
+                assert!((two.q[i] - (q1 + a2 * s2 + one.offset[i])).abs() < 1e-15);
+                assert!((two.qd[i] - (qd1 + a2 * w2 * c2)).abs() < 1e-14);
+                assert!((two.qdd[i] - (qdd1 - a2 * w2 * w2 * s2)).abs() < 1e-12);
+            }
+        }
+        two.frequency2[1] = -0.5;
+        assert!(two.validate_parameters().unwrap_err().contains("frequency2[2]"));
     }
 
     fn quintic(t_start: f64, duration: f64, q_start: [f64; 2], q_goal: [f64; 2]) -> TrajectoryGenerator {
