@@ -8,12 +8,15 @@ figures fig2_tracking.png, fig3_velocity_error.png, fig4_tracking_error.png, fig
 the robustness runs (changed plant); then the communication-step sweep (armfmu.sweep:
 sweep.json, sweep.csv, sweep.png) and the comparison with the independent scipy integration
 (armfmu.verify: verification.json), and the robustness matrix of every preset over masters, steps
-and plants (armfmu.robustness: metrics.json "robustness_matrix", robustness_matrix.png).
+and plants (armfmu.robustness: metrics.json "robustness_matrix", robustness_matrix.png), and a small
+out-of-sample study of law 2 (armfmu.study ``outofsample``, ``--outofsample-draws`` draws:
+outofsample/report.md, summary.json, ecdf_ratio.png; the full study is ``tools/study outofsample``).
 Controllers are the presets of fmu/*_controller/presets, the changed plants the scenarios of
 fmu/two_link_arm/presets (armfmu.scenarios).
 
 Usage: python -m armfmu.experiment [--out DIR] [--step H] [--stop T] [--fmu-dir DIR]
                                    [--no-figures] [--no-sweep] [--no-verify] [--no-matrix] [--paper-only]
+                                   [--outofsample-draws N]
                                    [--workers N] [--scheduler ADDRESS] [--backend native|fmpy]
 Every run (and the six independent integrations of the verification) goes to a dask
 LocalCluster of ``--workers`` processes (default 2) through armfmu.study, with the native
@@ -299,6 +302,8 @@ def parse_args(argv=None):
     ap.add_argument("--no-sweep", action="store_true", help="skip the communication-step sweep")
     ap.add_argument("--no-verify", action="store_true", help="skip the comparison with the independent integration")
     ap.add_argument("--no-matrix", action="store_true", help="skip the robustness matrix (armfmu.robustness)")
+    ap.add_argument("--outofsample-draws", type=int, default=20,
+                    help="draws of the out-of-sample study of law 2 (default 20; 0: skip it)")
     ap.add_argument("--paper-only", action="store_true",
                     help="only the paper's three runs (no beyond-paper, ablation, robustness, sweep, verification)")
     ap.add_argument("--workers", type=int, default=2,
@@ -315,6 +320,7 @@ def parse_args(argv=None):
     args.sweep = not (args.no_sweep or args.paper_only)
     args.verify = not (args.no_verify or args.paper_only) and args.step == 5e-5
     args.matrix = not (args.no_matrix or args.paper_only)
+    args.outofsample = args.outofsample_draws > 0 and not args.paper_only
     return args
 
 
@@ -509,6 +515,24 @@ def matrix_part(args, job, out):
     return [] if args.no_figures else [robustness_matrix.figure(mrows, out / "robustness_matrix.png")]
 
 
+def outofsample_part(args, job, out):
+    """The out-of-sample study of law 2 on a few draws: out/outofsample/ (report.md, summary.json,
+    ecdf_ratio.png), its table printed."""
+    tasks = study.outofsample(args.outofsample_draws, stop=args.stop, fmu_dir=args.fmu_dir)
+    folder = out / "outofsample"
+    print(f"Out of sample: {args.outofsample_draws} draws x (FIDC 50 us + {study.OOS_PRESET} under 2 masters) ...",
+          file=sys.stderr, flush=True)
+    if job.cluster is not None:
+        study.run_study("outofsample", tasks, folder, args.backend, client=job.cluster.client, fresh=True,
+                        progress=False)
+    else:
+        study.run_study_here("outofsample", tasks, folder, args.backend, fmu_dir=args.fmu_dir)
+    print()
+    print(study.outofsample_report(folder, figure=not args.no_figures))
+    written = [folder / "report.md", folder / "summary.json"]
+    return written + ([] if args.no_figures else [folder / "ecdf_ratio.png"])
+
+
 def main(argv=None):
     args = parse_args(argv)
     wall0 = time.perf_counter()
@@ -534,6 +558,8 @@ def main(argv=None):
         written += verification_part(args, job, out)
     if args.matrix:
         written += matrix_part(args, job, out)
+    if args.outofsample:
+        written += outofsample_part(args, job, out)
     if job.cluster is not None:
         job.cluster.close()
     if args.results_doc:

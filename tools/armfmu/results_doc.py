@@ -29,11 +29,13 @@ def pair(values, fmt):
 
 
 def load(out: Path) -> dict:
-    """The main job's results in out/: metrics, sweep, verification (a missing file gives None)."""
+    """The main job's results in out/: metrics, sweep, verification, and the summary of the last
+    ``tools/study outofsample`` (out/study/outofsample; a missing file gives None)."""
     def read(name):
         p = Path(out) / name
         return json.loads(p.read_text()) if p.is_file() else None
-    return {"metrics": read("metrics.json"), "sweep": read("sweep.json"), "verification": read("verification.json")}
+    return {"metrics": read("metrics.json"), "sweep": read("sweep.json"), "verification": read("verification.json"),
+            "outofsample": read("study/outofsample/summary.json")}
 
 
 def metrics_table(data):
@@ -128,6 +130,12 @@ def goal_table(data):
     return robustness.goal_table(data["metrics"]["robustness_matrix"]["cells"])
 
 
+def outofsample_table(data):
+    from . import study
+
+    return study.outofsample_markdown(data["outofsample"])
+
+
 def run_figure(controller, key, fmt, relative=False):
     """An inline renderer: one run's per-joint figure (or its ratio to FIDC's RMS e)."""
     def render(data):
@@ -151,6 +159,7 @@ RENDERERS = {
     "robustness": robustness_table,
     "ablation": ablation_table,
     "goal-1ms": goal_table,
+    "outofsample": outofsample_table,
 }
 
 

@@ -9,7 +9,8 @@ the order of the file (the plant checks p1 p2 > p3^2 + p4^2 at every set, so the
 scenarios set p3, p4 first). The same files are read by the native runner
 (``target/release/cosim``).
 
-Also here: the paper's reference itself (``sine_reference``, ``paper_reference``), for the places
+Also here: the reference kinds beyond the presets (``REFERENCE_KINDS``: ``sine_parameters``,
+``quintic_parameters``), the paper's reference itself (``sine_reference``, ``paper_reference``), for the places
 where Python needs it without the TrajectoryGenerator FMU, and the start values the FMUs declare
 (``declared_start_values``, from the generated ``modelDescription/<model>.xml``).
 """
@@ -138,6 +139,34 @@ def reference(name: str) -> dict:
     if name not in refs:
         raise ValueError(f"reference must be one of {sorted(refs)}, not {name!r}")
     return dict(refs[name].parameters)
+
+
+# Reference kinds beyond the presets (the out-of-sample study draws them): TrajectoryGenerator
+# parameters of one sine per joint, two tones per joint, or the quintic move with a hold.
+REFERENCE_KINDS = ("sine", "two-tone", "quintic with hold")
+
+
+def sine_parameters(amplitude, frequency, phase, offset, second=None) -> dict:
+    """TrajectoryGenerator parameters of q_ref[i] = offset[i] + amplitude[i] sin(2 pi frequency[i] t
+    + phase[i]), per joint (pairs); ``second``: (amplitude2, frequency2, phase2), pairs, a second tone."""
+    out = {"shape": 0}
+    names = ("amplitude", "frequency", "phase", "offset")
+    values = (amplitude, frequency, phase, offset)
+    if second is not None:
+        names, values = names + ("amplitude2", "frequency2", "phase2"), values + tuple(second)
+    for name, pair in zip(names, values):
+        out.update({f"{name}[{j}]": float(pair[j - 1]) for j in (1, 2)})
+    return out
+
+
+def quintic_parameters(q_start, q_goal, t_start, duration) -> dict:
+    """TrajectoryGenerator parameters of the quintic move from q_start to q_goal (pairs) over
+    [t_start, t_start + duration], held at q_goal after."""
+    out = {"shape": 1}
+    for name, pair in (("q_start", q_start), ("q_goal", q_goal)):
+        out.update({f"{name}[{j}]": float(pair[j - 1]) for j in (1, 2)})
+    out.update({"t_start": float(t_start), "duration": float(duration)})
+    return out
 
 
 TWO_PI = 2.0 * math.pi

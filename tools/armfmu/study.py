@@ -24,12 +24,15 @@ and runs again on ``--resume``.
 
 Built-in studies: ``montecarlo`` (N draws of the plant's p, fv, fc within +-30 %, disturbance
 amplitude 0..5x, per controller preset, plus each preset on the nominal plant as reference),
-``steps`` (the communication-step sweep of the main job, both master schemes), ``gains`` (a grid
+``outofsample`` (law 2 as shipped out of sample: per draw of plant, reference, initial angles and
+step, ``sampled_1ms`` under both masters beside FIDC at 50 us Gauss-Seidel on the same draw;
+its report: the ratio's ECDF per master, the worst draws, ``--results-doc``), ``steps`` (the communication-step sweep of the main job, both master schemes), ``gains`` (a grid
 over the OFTC gains Kp, Kd and epsilon). Or a JSON file ``{"name": ..., "base": {...},
 "tasks": [{...}, ...]}`` whose tasks have the keys of ``make_task``.
 
 Usage: tools/study NAME|FILE.json [--n N] [--seed S] [--stop T] [--backend native|fmpy]
                    [--workers N] [--scheduler ADDRESS] [--out DIR] [--resume | --fresh]
+                   [--results-doc docs/results.md]
 (after a study: the per-preset table, the worst draws, ECDF plots; ``--report-only``.)
 """
 
@@ -39,6 +42,7 @@ import argparse
 import hashlib
 import itertools
 import json
+import math
 import os
 import shutil
 import sys
@@ -53,14 +57,15 @@ import numpy as np  # noqa: E402
 
 from . import results, scenarios, sweep  # noqa: E402
 from .fmi import CosimError  # noqa: E402
-from .master import Result, run_closed_loop  # noqa: E402
+from .master import SCHEMES, Result, run_closed_loop  # noqa: E402
 from .metrics import metrics  # noqa: E402
 from .paths import DEFAULT_FMU_DIR, DEFAULT_OUT, FMU_SOURCES, MODELS, PLANT, REPO_ROOT, SHIPPED, fmu_path  # noqa: E402
 
 NATIVE = REPO_ROOT / "target" / "release" / "cosim"  # cargo build --release -p robot_arm_host --bin cosim
 BACKENDS = ("native", "fmpy")
 PAIRS = ("rms_e_0_10", "rms_e_2_10", "max_abs_e_2_10", "peak_abs_tau", "rms_tau", "rms_obs_qd_err",
-         "peak_obs_qd_err_0_01", "hf_tau", "growth")
+         "peak_obs_qd_err_0_01", "hf_tau", "growth", "peak_abs_tau_after_0_1")
+TRANSIENT = 0.1  # s: peak_abs_tau_after_0_1 leaves out the start-up before it
 
 
 # ---- tasks ------------------------------------------------------------------------------------
@@ -69,18 +74,21 @@ def _canon(x) -> str:
 
 
 def make_task(preset, step=5e-5, stop=10.0, scheme="gauss-seidel", controller_params=None,
-              plant_params=None, seed=None, meta=None) -> dict:
-    """One run. ``controller_params``/``plant_params``: name -> value, set in this order after
-    the preset (``{"Kp": [10, 10]}`` expands to Kp[1], Kp[2]). ``meta``: descriptive only
-    (draw number, config name; not part of the id). The id is a hash of everything else."""
+              plant_params=None, seed=None, meta=None, trajectory_params=None) -> dict:
+    """One run. ``controller_params``/``plant_params``/``trajectory_params`` (the
+    TrajectoryGenerator's): name -> value, set in this order after the preset (``{"Kp": [10, 10]}``
+    expands to Kp[1], Kp[2]). ``meta``: descriptive only (draw number, config name; not part of the
+    id). The id is a hash of everything else (without trajectory parameters: as before they existed)."""
     scenarios.preset(preset)  # validates the name
     if scheme not in ("gauss-seidel", "jacobi"):
         raise ValueError(f"scheme {scheme!r}")
     content = {"preset": preset, "controller_params": dict(controller_params or {}),
                "plant_params": dict(plant_params or {}), "step": float(step), "stop": float(stop),
                "scheme": scheme, "seed": seed}
+    if trajectory_params:
+        content["trajectory_params"] = dict(trajectory_params)
     tid = hashlib.sha256(_canon(content).encode()).hexdigest()[:20]
-    return {"id": tid, **content, "meta": dict(meta or {})}
+    return {"id": tid, "trajectory_params": {}, **content, "meta": dict(meta or {})}
 
 
 def unique(tasks):
@@ -166,6 +174,63 @@ def gains_study(stop=10.0, step=5e-5):
                       meta={"Kp": kp, "Kd": kd, "epsilon": eps}) for kp, kd, eps in grid]
 
 
+# ---- the out-of-sample study of law 2 ----------------------------------------------------------
+OOS_PRESET, OOS_BASELINE, OOS_BASELINE_STEP = "sampled_1ms", "fidc", 5e-5
+OOS_STEPS_PER_S = (800, 1250)  # the law-2 run's step is 1/k s, k uniform: 0.8-1.25 ms
+OOS_AMPLITUDE, OOS_FREQUENCY, OOS_OFFSET = (0.3, 1.0), (0.5, 2.0), 0.5  # rad, Hz, +-rad; per joint
+OOS_SECOND_TONE = (0.2, 0.5)  # two-tone: this share of the amplitude goes to the second tone
+OOS_Q0 = 1.0  # the arm's initial angles q0[i] (and the quintic's goal) within +-1 rad
+OOS_MOVE_START, OOS_MOVE_DURATION = (0.5, 1.5), (2.0, 5.5)  # s: the hold lasts >= 3 s of 10 s
+# draw i has the kind OOS_KIND_CYCLE[i % 10]: 40 % sine, 30 % two-tone, 30 % quintic with hold
+OOS_KIND_CYCLE = ("sine",) * 4 + ("two-tone",) * 3 + ("quintic with hold",) * 3
+
+
+def outofsample_reference(kind, rng, q0) -> dict:
+    """The TrajectoryGenerator parameters of one drawn reference of ``kind`` (scenarios.REFERENCE_KINDS);
+    the quintic starts where the arm starts (q0) and holds its goal for the last 3 s or more."""
+    if kind == "quintic with hold":
+        return scenarios.quintic_parameters(q0, rng.uniform(-OOS_Q0, OOS_Q0, 2), rng.uniform(*OOS_MOVE_START),
+                                            rng.uniform(*OOS_MOVE_DURATION))
+    amplitude, frequency = rng.uniform(*OOS_AMPLITUDE, 2), rng.uniform(*OOS_FREQUENCY, 2)
+    phase, offset = rng.uniform(0.0, 2.0 * np.pi, 2), rng.uniform(-OOS_OFFSET, OOS_OFFSET, 2)
+    if kind == "sine":
+        return scenarios.sine_parameters(amplitude, frequency, phase, offset)
+    if kind != "two-tone":
+        raise ValueError(f"reference kind {kind!r} (one of {scenarios.REFERENCE_KINDS})")
+    share = rng.uniform(*OOS_SECOND_TONE, 2)
+    second = (amplitude * share, rng.uniform(*OOS_FREQUENCY, 2), rng.uniform(0.0, 2.0 * np.pi, 2))
+    return scenarios.sine_parameters(amplitude * (1.0 - share), frequency, phase, offset, second)
+
+
+def outofsample_draw(seed: int, i: int, nominal: dict, stop=10.0):
+    """Draw ``i`` (independent of N): (plant parameters: ``montecarlo_draw(seed, i)``'s plant and
+    the initial angles q0; trajectory parameters; the law-2 step: stop / n nearest to 1/k s, so
+    that the runner's grid ends at stop; meta)."""
+    plant, meta = montecarlo_draw(seed, i, nominal)
+    rng = np.random.default_rng([seed, i, 1])  # a stream of its own beside the plant's
+    q0 = rng.uniform(-OOS_Q0, OOS_Q0, 2)
+    plant.update({"q0[1]": float(q0[0]), "q0[2]": float(q0[1])})
+    kind = OOS_KIND_CYCLE[i % len(OOS_KIND_CYCLE)]
+    trajectory = outofsample_reference(kind, rng, q0)
+    per_s = int(rng.integers(OOS_STEPS_PER_S[0], OOS_STEPS_PER_S[1] + 1))
+    step = stop / max(1, round(stop * per_s))
+    return plant, trajectory, step, dict(meta, kind=kind, law_step=step)
+
+
+def outofsample(n=500, seed=1, stop=10.0, fmu_dir=None):
+    """Per draw: FIDC at 50 us Gauss-Seidel (the baseline), and law 2 as shipped at the draw's step
+    under both masters, on the same plant, reference and initial state."""
+    nominal = plant_defaults(fmu_dir)
+    tasks = []
+    for i in range(n):
+        plant, trajectory, step, meta = outofsample_draw(seed, i, nominal, stop)
+        common = {"stop": stop, "plant_params": plant, "trajectory_params": trajectory, "seed": seed}
+        tasks.append(make_task(OOS_BASELINE, OOS_BASELINE_STEP, meta=dict(meta, role="baseline"), **common))
+        for scheme in SCHEMES:
+            tasks.append(make_task(OOS_PRESET, step, scheme=scheme, meta=dict(meta, role="law 2"), **common))
+    return tasks
+
+
 def from_file(path):
     spec = json.loads(Path(path).read_text())
     base = spec.get("base", {})
@@ -175,13 +240,15 @@ def from_file(path):
 def build(name, n=1000, seed=1, stop=10.0, fmu_dir=None):
     if name == "montecarlo":
         return name, montecarlo(n, seed, stop=stop, fmu_dir=fmu_dir)
+    if name == "outofsample":
+        return name, outofsample(n, seed, stop, fmu_dir)
     if name == "steps":
         return name, steps_study(stop)
     if name == "gains":
         return name, gains_study(stop)
     if Path(name).suffix == ".json" and Path(name).is_file():
         return from_file(name)
-    raise SystemExit(f"study: unknown study {name!r} (montecarlo, steps, gains, or a .json file)")
+    raise SystemExit(f"study: unknown study {name!r} (montecarlo, outofsample, steps, gains, or a .json file)")
 
 
 # ---- one task, in a worker --------------------------------------------------------------------
@@ -214,6 +281,8 @@ def evaluate(r: Result) -> dict:
         m["growth"] = (rms(e[-k:]) / np.maximum(rms(e[:k]), 1e-12)).tolist()
     else:
         m["hf_tau"] = m["growth"] = None
+    late = sweep.steady(r.t[:-1], TRANSIENT)
+    m["peak_abs_tau_after_0_1"] = np.max(np.abs(r.tau[late]), axis=0).tolist() if late.any() else None
     return m
 
 
@@ -223,9 +292,10 @@ def ssp_dir() -> Path:
 
 
 def _task_parameters(task) -> dict:
-    """The task's plant and controller parameters as ``component.variable`` values, in order."""
+    """The task's plant, controller and trajectory parameters as ``component.variable`` values, in order."""
     values = {f"arm.{k}": v for k, v in results.expand(task["plant_params"]).items()}
     values.update({f"controller.{k}": v for k, v in results.expand(task["controller_params"]).items()})
+    values.update({f"trajectory.{k}": v for k, v in results.expand(task.get("trajectory_params", {})).items()})
     return values
 
 
@@ -243,7 +313,8 @@ def run_native(task, fmu_dir=None, cosim=None, signals=False) -> results.CosimRe
                 "--stop", repr(task["stop"]), "--scheme", task["scheme"], "--metrics"]
         values = _task_parameters(task)
         if values:
-            types = {"arm": _types(PLANT, fmu_dir), "controller": _types(scenarios.preset(task["preset"]).model, fmu_dir)}
+            types = {"arm": _types(PLANT, fmu_dir), "controller": _types(scenarios.preset(task["preset"]).model, fmu_dir),
+                     "trajectory": _types(scenarios.REFERENCE, fmu_dir)}
             args += ["--parameter-set", results.write_parameter_set(Path(tmp) / "task.ssv", task["id"], values, types)]
         if not signals:
             args.append("--no-signals")
@@ -259,7 +330,7 @@ def native_metrics(task, r: results.CosimResult) -> dict:
     out.update({k: m[k] for k in ("rms_e_0_10", "rms_e_2_10", "max_abs_e_2_10", "peak_abs_tau", "rms_tau",
                                   "rms_obs_qd_err")})
     out["wall_time_s"] = r.wall_time
-    out.update({k: m[k] for k in ("peak_obs_qd_err_0_01", "hf_tau", "growth")})
+    out.update({k: m[k] for k in ("peak_obs_qd_err_0_01", "hf_tau", "growth", "peak_abs_tau_after_0_1")})
     return out
 
 
@@ -267,7 +338,8 @@ def run_fmpy(task, fmu_dir=None) -> Result:
     fmu_dir, _ = _paths(fmu_dir)
     return run_closed_loop(task["preset"], step=task["step"], stop=task["stop"], fmu_dir=fmu_dir,
                            controller_params=task["controller_params"] or None,
-                           plant_params=task["plant_params"] or None, scheme=task["scheme"])
+                           plant_params=task["plant_params"] or None, scheme=task["scheme"],
+                           trajectory_params=task.get("trajectory_params") or None)
 
 
 def _diverged(err: CosimError) -> dict:
@@ -307,7 +379,7 @@ def flat(task, outcome, study="") -> dict:
     row = {"id": task["id"], "study": study, "preset": task["preset"], "step": task["step"], "stop": task["stop"],
            "scheme": task["scheme"], "seed": task["seed"],
            "controller_params": _canon(task["controller_params"]), "plant_params": _canon(task["plant_params"]),
-           "meta": _canon(task["meta"]), "backend": outcome["backend"], "status": outcome["status"],
+           "trajectory_params": _canon(task.get("trajectory_params", {})), "meta": _canon(task["meta"]), "backend": outcome["backend"], "status": outcome["status"],
            "failed_function": outcome["function"], "failed_at_s": outcome["failed_at_s"],
            "reason": outcome["reason"], "error": outcome["error"]}
     m = outcome["metrics"] or {}
@@ -562,7 +634,8 @@ def _schema():
 
     fields = [("id", pa.string()), ("study", pa.string()), ("preset", pa.string()), ("step", pa.float64()),
               ("stop", pa.float64()), ("scheme", pa.string()), ("seed", pa.int64()),
-              ("controller_params", pa.string()), ("plant_params", pa.string()), ("meta", pa.string()),
+              ("controller_params", pa.string()), ("plant_params", pa.string()), ("trajectory_params", pa.string()),
+              ("meta", pa.string()),
               ("backend", pa.string()), ("status", pa.string()), ("failed_function", pa.string()),
               ("failed_at_s", pa.float64()), ("reason", pa.string()), ("error", pa.string())]
     fields += [(f"{k}_j{j}", pa.float64()) for k in PAIRS for j in (1, 2)]
@@ -617,20 +690,41 @@ def run_study(name, tasks, out_dir, backend="native", workers=None, scheduler=No
     return todo, store
 
 
+def run_study_here(name, tasks, out_dir, backend="native", fmu_dir=None):
+    """``run_study`` without a cluster, one task after the other in this process (fresh)."""
+    tasks = unique(tasks)
+    out_dir = Path(out_dir)
+    shutil.rmtree(out_dir, ignore_errors=True)
+    store = Store(out_dir)
+    (out_dir / "study.json").write_text(json.dumps({"name": name, "backend": backend, "tasks": tasks}) + "\n")
+    for t in tasks:
+        store.add(flat(t, run_task(t, backend, fmu_dir=fmu_dir), name))
+    store.flush()
+    return tasks, store
+
+
 # ---- report -----------------------------------------------------------------------------------
-def classify_rows(rows):
-    """Class of each stored row (the sweep's rule, the preset's nominal-plant run as reference)."""
+def _nominal_reference(rows):
+    """row -> the same preset's run on the nominal plant at the same step and master (draw -1)."""
     ref = {}
     for r in rows:
         meta = json.loads(r["meta"])
         if meta.get("draw") == -1 and r["status"] == "ok":
             ref[(r["preset"], r["step"], r["scheme"])] = r
+    return lambda r: ref.get((r["preset"], r["step"], r["scheme"]))
+
+
+def classify_rows(rows, reference=None):
+    """Class of each stored row (the sweep's rule); ``reference``: row -> the row it is judged
+    against (default: the preset's nominal-plant run); a failed reference counts as none."""
+    reference = reference or _nominal_reference(rows)
     out = []
     for r in rows:
         ind = None
         if r["status"] == "ok" and r["hf_tau_j1"] is not None:
             ind = {k: [r[f"{k}_j1"], r[f"{k}_j2"]] for k in ("rms_e_2_10", "max_abs_e_2_10", "hf_tau", "growth")}
-        rr = ref.get((r["preset"], r["step"], r["scheme"]))
+        rr = reference(r)
+        rr = rr if rr is not None and rr["status"] == "ok" else None
         rind = None if rr is None else {k: [rr[f"{k}_j1"], rr[f"{k}_j2"]] for k in ("rms_e_2_10", "hf_tau")}
         out.append("diverged" if r["status"] != "ok" else ("n/a" if ind is None else sweep.classify(ind, rind)))
     return out
@@ -704,10 +798,198 @@ def report(directory, worst=5, figure=True):
     return text
 
 
+# ---- the out-of-sample report -----------------------------------------------------------------
+def _worse(r, key):
+    a, b = r[f"{key}_j1"], r[f"{key}_j2"]
+    return None if a is None or b is None else max(a, b)
+
+
+def outofsample_runs(rows):
+    """The law-2 rows of an out-of-sample study, each with its draw's baseline: ``ratio`` per
+    joint (law-2 RMS e 2-10 s / FIDC's on the same draw; inf if law 2 diverged, None if FIDC
+    did), ``worst`` (the worse joint's ratio), ``class`` (the sweep's rule against the baseline)."""
+    meta = [json.loads(r["meta"]) for r in rows]
+    base = {m["draw"]: r for r, m in zip(rows, meta) if m.get("role") == "baseline"}
+    classes = classify_rows(rows, reference=lambda r: base.get(json.loads(r["meta"])["draw"]))
+    out = []
+    for r, m, c in zip(rows, meta, classes):
+        if m.get("role") != "law 2":
+            continue
+        b = base.get(m["draw"])
+        if b is None or b["status"] != "ok":
+            ratio = None
+        elif r["status"] != "ok":
+            ratio = [math.inf, math.inf]
+        else:
+            ratio = [r[f"rms_e_2_10_j{j}"] / b[f"rms_e_2_10_j{j}"] for j in (1, 2)]
+        out.append(dict(r, meta=m, baseline=b, ratio=ratio, worst=None if ratio is None else max(ratio), **{"class": c}))
+    return out
+
+
+def _master_summary(runs):
+    """The figures of one master's law-2 runs (``outofsample_runs``)."""
+    rated = [r for r in runs if r["worst"] is not None]
+    worst = np.array([r["worst"] for r in rated])
+    count = lambda c: sum(r["class"] == c for r in runs)  # noqa: E731
+    peak = [_worse(r, "peak_abs_tau_after_0_1") for r in runs if r["status"] == "ok"]
+    hf = [_worse(r, "hf_tau") for r in runs if r["status"] == "ok"]
+    # a sample value (inverted CDF): a diverged run's inf stays inf, never inf - inf
+    q = lambda x: float(np.quantile(worst, x, method="inverted_cdf")) if len(worst) else None  # noqa: E731
+    by_kind = {}
+    for kind in scenarios.REFERENCE_KINDS:
+        k = [r["worst"] for r in rated if r["meta"]["kind"] == kind]
+        by_kind[kind] = {"draws": len(k), "within_1x": sum(x <= 1.0 for x in k), "max_ratio": max(k) if k else None}
+    return {"draws": len(runs), "rated": len(rated), "within_1x": int(np.sum(worst <= 1.0)),
+            "ratio_median": q(0.5), "ratio_p90": q(0.9), "ratio_p99": q(0.99), "ratio_max": q(1.0),
+            "diverged": count("diverged"), "unstable": count("unstable"), "limit_cycle": count("limit cycle"),
+            "peak_tau_after_0_1_max": max((x for x in peak if x is not None), default=None),
+            "hf_tau_max": max((x for x in hf if x is not None), default=None), "by_kind": by_kind,
+            "ecdf": sorted(float(x) for x in worst)}
+
+
+def _pairs(params, names, fmt="{:.2f}", scale=None):
+    """``name a/b`` per name of a per-joint parameter, optionally as a factor of ``scale``'s."""
+    def one(name):
+        keys = sorted(k for k in params if k.split("[")[0] == name)
+        return "/".join(fmt.format(params[k] / (scale[k] if scale else 1.0)) for k in keys)
+    return ", ".join(f"{n} {one(n)}" for n in names if any(k.split("[")[0] == n for k in params))
+
+
+def _draw_description(r, nominal):
+    """A worst draw's parameters, short: kind, step, q0, the reference (per joint a/b), the plant
+    (factors of the nominal plant's)."""
+    pp, tp, m = json.loads(r["plant_params"]), json.loads(r["trajectory_params"]), r["meta"]
+    if tp.get("shape") == 1:
+        ref = f"{_pairs(tp, ['q_goal'])} rad, move {tp['t_start']:.2f}-{tp['t_start'] + tp['duration']:.2f} s"
+    else:
+        ref = _pairs(tp, ["amplitude", "frequency", "phase", "offset", "amplitude2", "frequency2", "phase2"])
+    plant = "× nominal: " + _pairs(pp, ["p", "fv", "fc"], "{:.2f}", nominal)
+    return {"draw": m["draw"], "scheme": r["scheme"], "kind": m["kind"], "step_ms": 1e3 * r["step"],
+            "ratio": r["ratio"], "class": r["class"], "failed_at_s": r["failed_at_s"], "dist_scale": m["dist_scale"],
+            "q0": [pp["q0[1]"], pp["q0[2]"]], "reference": ref, "plant": plant}
+
+
+def _timing(directory):
+    """The last run's elapsed time (timing.json, written by ``main``), or None."""
+    path = Path(directory) / "timing.json"
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def outofsample_summary(directory, worst=5, fmu_dir=None):
+    """The study's figures per master (``_master_summary``), the worst draws, the baseline's failures."""
+    rows = load(directory).to_pylist()
+    nominal = plant_defaults(fmu_dir)
+    runs = outofsample_runs(rows)
+    meta = [json.loads(r["meta"]) for r in rows]
+    base = [r for r, m in zip(rows, meta) if m.get("role") == "baseline"]
+    summary = {"draws": len(base), "stop_s": rows[0]["stop"] if rows else None, "seed": rows[0]["seed"] if rows else None,
+               "kinds": {k: sum(m.get("kind") == k for m in meta if m.get("role") == "baseline")
+                         for k in scenarios.REFERENCE_KINDS},
+               "baseline_failed": sum(r["status"] != "ok" for r in base), "masters": {}, "worst": {},
+               "timing": _timing(directory)}
+    key = lambda r: math.inf if r["worst"] is None else -r["worst"]  # noqa: E731  (no baseline: last)
+    for scheme in SCHEMES:
+        mr = [r for r in runs if r["scheme"] == scheme]
+        summary["masters"][scheme] = _master_summary(mr)
+        summary["worst"][scheme] = [_draw_description(r, nominal) for r in sorted(mr, key=key)[:worst]]
+    return summary
+
+
+def _fmt(x, spec="{:.2f}"):
+    return "-" if x is None else ("∞" if x == math.inf else spec.format(x))
+
+
+def outofsample_table(summary) -> str:
+    """Markdown: the draws and the study's time; per master the fraction within 1x FIDC, the ratio's
+    quantiles, failures, torque maxima; per reference kind; the worst draws."""
+    kinds = ", ".join(f"{k} {v}" for k, v in summary["kinds"].items())
+    tm = summary.get("timing")
+    took = "" if not tm else f"; {tm['tasks']} runs in {tm['elapsed_s']:.0f} s on {tm['workers']} workers"
+    lines = [f"{summary['draws']} draws (references: {kinds}; the FIDC baseline failed on "
+             f"{summary['baseline_failed']}{took}).", "","| master | draws | within 1× FIDC | ratio median / p90 / p99 / max | diverged | unstable | limit cycle | "
+             "peak abs τ after 0.1 s [N·m] | HF τ max [N·m] |", "|---|---|---|---|---|---|---|---|---|"]
+    for scheme, m in summary["masters"].items():
+        frac = f"{m['within_1x']} ({100 * m['within_1x'] / max(m['rated'], 1):.1f} %)"
+        quant = " / ".join(_fmt(m[k]) for k in ("ratio_median", "ratio_p90", "ratio_p99", "ratio_max"))
+        lines.append(f"| {scheme} | {m['draws']} | {frac} | {quant} | {m['diverged']} | {m['unstable']} | "
+                     f"{m['limit_cycle']} | {_fmt(m['peak_tau_after_0_1_max'], '{:.1f}')} | "
+                     f"{_fmt(m['hf_tau_max'], '{:.3f}')} |")
+    kinds = list(summary["kinds"])
+    lines += ["", "| master | " + " | ".join(f"{k}: within 1×, max ratio" for k in kinds) + " |",
+              "|---|" + "---|" * len(kinds)]
+    for scheme, m in summary["masters"].items():
+        cells = [f"{b['within_1x']}/{b['draws']}, {_fmt(b['max_ratio'])}" for b in (m["by_kind"][k] for k in kinds)]
+        lines.append(f"| {scheme} | " + " | ".join(cells) + " |")
+    lines += ["", "Worst draws (ratio = law-2 RMS e 2–10 s / FIDC's on the same draw, joint 1 / joint 2):", "",
+              "| master | draw | kind | step [ms] | ratio | class | dist × | q0 [rad] | reference (joint 1/2) | plant |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    for scheme, ws in summary["worst"].items():
+        for w in ws:
+            ratio = "-" if w["ratio"] is None else " / ".join(_fmt(x) for x in w["ratio"])
+            lines.append(f"| {scheme} | {w['draw']} | {w['kind']} | {w['step_ms']:.3f} | {ratio} | {w['class']} | "
+                         f"{w['dist_scale']:.2f} | {w['q0'][0]:.2f}, {w['q0'][1]:.2f} | {w['reference']} | {w['plant']} |")
+    return "\n".join(lines)
+
+
+def outofsample_command(summary) -> str:
+    """The command that runs the study the summary is of."""
+    extra = "" if summary["seed"] in (None, 1) else f" --seed {summary['seed']}"
+    extra += "" if summary["stop_s"] in (None, 10.0) else f" --stop {summary['stop_s']:g}"
+    return f"tools/study outofsample --n {summary['draws']}{extra}"
+
+
+def outofsample_markdown(summary) -> str:
+    """The command, then ``outofsample_table``: report.md and the block of docs/results.md."""
+    return f"`{outofsample_command(summary)}`:\n\n" + outofsample_table(summary)
+
+
+def _ecdf_figure(summary, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for scheme, m in summary["masters"].items():
+        v = np.array(m["ecdf"])
+        v = v[np.isfinite(v)]  # a diverged run never reaches the curve
+        if len(v):
+            ax.step(v, np.arange(1, len(v) + 1) / max(m["rated"], 1), where="post", label=f"{OOS_PRESET}, {scheme}")
+    ax.axvline(1.0, color="k", lw=0.8, ls="--")
+    ax.set_xscale("log")
+    ax.set_xlabel(f"RMS e 2-{summary['stop_s']:g} s / FIDC's at 50 us Gauss-Seidel on the same draw (worse joint)")
+    ax.set_ylabel("fraction of draws")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title(f"out of sample: {summary['draws']} draws, ECDF of the ratio per master")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def outofsample_report(directory, figure=True, results_doc=None):
+    """report.md (the table of ``outofsample_table``), summary.json and ecdf_ratio.png in the
+    study's folder; with ``results_doc``, that page's ``outofsample`` block rewritten too."""
+    directory = Path(directory)
+    summary = outofsample_summary(directory)
+    text = outofsample_markdown(summary)
+    (directory / "report.md").write_text(text + "\n")
+    (directory / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    if figure:
+        _ecdf_figure(summary, directory / "ecdf_ratio.png")
+    if results_doc is not None:
+        from . import results_doc as doc
+
+        page = Path(results_doc)
+        new, _ = doc.render(page.read_text(encoding="utf-8"), {"outofsample": summary})
+        page.write_text(new, encoding="utf-8")
+    return text
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("study", nargs="?", default="montecarlo", help="montecarlo, steps, gains or FILE.json")
-    ap.add_argument("--n", type=int, default=1000, help="Monte Carlo draws per preset (default 1000)")
+    ap.add_argument("study", nargs="?", default="montecarlo", help="montecarlo, outofsample, steps, gains or FILE.json")
+    ap.add_argument("--n", type=int, default=1000, help="draws (Monte Carlo: per preset; default 1000)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--stop", type=float, default=10.0)
     ap.add_argument("--backend", choices=BACKENDS, default="native")
@@ -717,6 +999,8 @@ def main(argv=None):
     ap.add_argument("--resume", action="store_true", help="skip the tasks already stored")
     ap.add_argument("--fresh", action="store_true", help="delete stored results first")
     ap.add_argument("--report-only", action="store_true")
+    ap.add_argument("--results-doc", default=None,
+                    help="outofsample: rewrite this page's generated block of the study (docs/results.md)")
     args = ap.parse_args(argv)
     name, tasks = build(args.study, args.n, args.seed, args.stop)
     out = Path(args.out) / name
@@ -727,9 +1011,13 @@ def main(argv=None):
         except KeyboardInterrupt:
             print(f"\nstudy: interrupted; what completed is stored in {out}; continue with --resume", file=sys.stderr)
             return 130
-        print(f"study {name}: {len(tasks)} tasks, {len(todo)} run now in {time.perf_counter() - t0:.1f} s, "
+        elapsed = time.perf_counter() - t0
+        print(f"study {name}: {len(tasks)} tasks, {len(todo)} run now in {elapsed:.1f} s, "
               f"{len(store.done)} stored in {out}", file=sys.stderr)
-    print(report(out))
+        if len(todo) == len(tasks):  # the whole study in one go: its time is the study's time
+            (out / "timing.json").write_text(json.dumps({"elapsed_s": elapsed, "tasks": len(tasks),
+                                                         "workers": args.workers or os.cpu_count()}) + "\n")
+    print(outofsample_report(out, results_doc=args.results_doc) if name == "outofsample" else report(out))
     return 0
 
 

@@ -107,6 +107,7 @@ def test_native_and_fmpy_backends_same_bits(cosim, fmu_dir):
     tasks = [study.make_task("oftc", stop=2.5, plant_params=plant),  # > 2.02 s: HF torque and growth too
              study.make_task("fidc", stop=2.5, scheme="jacobi", plant_params=plant),
              study.make_task("oftc_beyond", stop=1.0, controller_params={"epsilon": 0.0025}),
+             study.make_task("sampled_1ms", step=1e-3, stop=1.0, trajectory_params=study.outofsample_draw(3, 4, nominal)[1]),
              study.make_task("oftc", step=1e-3, stop=1.0)]
     for t in tasks:
         a, b = study.run_task(t, "native", fmu_dir=fmu_dir), study.run_task(t, "fmpy", fmu_dir=fmu_dir)
@@ -205,3 +206,60 @@ def test_report_table_and_figure(cluster, tmp_path):
     assert (tmp_path / "m" / "report.md").read_text().strip() == text.strip()
     assert (tmp_path / "m" / "ecdf.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     json.loads((tmp_path / "m" / "study.json").read_text())
+
+
+def test_outofsample_draws_cover_the_stated_ranges_and_are_reproducible():
+    nominal = study.plant_defaults()
+    t10, t20 = study.outofsample(n=10, seed=5), study.outofsample(n=20, seed=5)
+    assert [t["id"] for t in t10] == [t["id"] for t in t20[:30]]  # draw i does not depend on N
+    assert len({t["id"] for t in t20}) == 60
+    kinds = [t["meta"]["kind"] for t in t10 if t["meta"]["role"] == "baseline"]
+    assert kinds == ["sine"] * 4 + ["two-tone"] * 3 + ["quintic with hold"] * 3
+    for t in t20:
+        plant, traj, step, meta = study.outofsample_draw(5, t["meta"]["draw"], nominal)
+        assert t["plant_params"] == plant and t["trajectory_params"] == traj
+        assert {k: v for k, v in plant.items() if not k.startswith("q0")} == study.montecarlo_draw(5, meta["draw"], nominal)[0]
+        assert all(abs(plant[f"q0[{j}]"]) <= 1.0 for j in (1, 2))
+        if t["preset"] == "fidc":
+            assert (t["step"], t["scheme"]) == (5e-5, "gauss-seidel")
+            continue
+        assert t["preset"] == "sampled_1ms" and t["step"] == step and 0.8e-3 <= step <= 1.25e-3
+        assert round(10.0 / step) * step == pytest.approx(10.0, abs=1e-12)  # the runner's grid ends at stop
+        j1 = {k[:-3]: v for k, v in traj.items() if k.endswith("[1]")}
+        if meta["kind"] == "quintic with hold":
+            assert traj["shape"] == 1 and j1["q_start"] == plant["q0[1]"] and abs(j1["q_goal"]) <= 1.0
+            assert 0.5 <= traj["t_start"] and traj["t_start"] + traj["duration"] <= 7.0  # a hold of >= 3 s
+            continue
+        total = j1["amplitude"] + j1.get("amplitude2", 0.0)
+        assert traj["shape"] == 0 and 0.3 <= total <= 1.0 and abs(j1["offset"]) <= 0.5 and 0.5 <= j1["frequency"] <= 2.0
+        assert ("amplitude2" in j1) == (meta["kind"] == "two-tone")
+        if "amplitude2" in j1:
+            assert 0.2 <= j1["amplitude2"] / total <= 0.5 and 0.5 <= j1["frequency2"] <= 2.0
+
+
+def test_outofsample_study_runs_and_reports(cluster, tmp_path):
+    # two draws (two-tone and quintic), 3 s: the metrics' window is [2 s, stop] as in every study
+    tasks = [t for t in study.outofsample(n=8, seed=2, stop=3.0) if t["meta"]["draw"] in (4, 7)]
+    assert len(tasks) == 6
+    study.run_study("outofsample", tasks, tmp_path / "o", client=cluster.client, progress=False)
+    text = study.outofsample_report(tmp_path / "o")
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["draws"] == 2 and summary["kinds"] == {"sine": 0, "two-tone": 1, "quintic with hold": 1}
+    rows = {(json.loads(r["meta"])["draw"], r["preset"], r["scheme"]): r for r in study.load(tmp_path / "o").to_pylist()}
+    for scheme in ("gauss-seidel", "jacobi"):
+        m = summary["masters"][scheme]
+        assert m["draws"] == 2 and m["diverged"] + m["rated"] >= 2 and len(m["ecdf"]) == m["rated"]
+        for w in summary["worst"][scheme]:
+            law, fidc = rows[(w["draw"], "sampled_1ms", scheme)], rows[(w["draw"], "fidc", "gauss-seidel")]
+            assert w["ratio"] == [law[f"rms_e_2_10_j{j}"] / fidc[f"rms_e_2_10_j{j}"] for j in (1, 2)]
+        peaks = [max(r["peak_abs_tau_after_0_1_j1"], r["peak_abs_tau_after_0_1_j2"]) for k, r in rows.items()
+                 if k[1:] == ("sampled_1ms", scheme)]
+        assert m["peak_tau_after_0_1_max"] == max(peaks)
+    assert f"| gauss-seidel | 2 | {summary['masters']['gauss-seidel']['within_1x']} (" in text
+    assert "Worst draws" in text and "quintic with hold" in text and "tools/study outofsample --n 2 --seed 2 --stop 3" in text
+    assert (tmp_path / "o" / "report.md").read_text().strip() == text.strip()
+    assert (tmp_path / "o" / "ecdf_ratio.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    from armfmu import results_doc
+
+    page, _ = results_doc.render("<!-- generated:outofsample -->\n<!-- /generated -->\n", {"outofsample": summary})
+    assert "`tools/study outofsample --n 2 --seed 2 --stop 3`" in page and "| jacobi | 2 |" in page
