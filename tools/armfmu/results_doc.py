@@ -133,7 +133,7 @@ def goal_table(data):
 def outofsample_table(data):
     from . import study
 
-    return study.outofsample_markdown(data["outofsample"])
+    return study.outofsample_markdown(data["outofsample"], timing=False)
 
 
 def run_figure(controller, key, fmt, relative=False):

@@ -864,8 +864,9 @@ def _draw_description(r, nominal):
     else:
         ref = _pairs(tp, ["amplitude", "frequency", "phase", "offset", "amplitude2", "frequency2", "phase2"])
     plant = "× nominal: " + _pairs(pp, ["p", "fv", "fc"], "{:.2f}", nominal)
+    b = r["baseline"]
     return {"draw": m["draw"], "scheme": r["scheme"], "kind": m["kind"], "step_ms": 1e3 * r["step"],
-            "ratio": r["ratio"], "class": r["class"], "failed_at_s": r["failed_at_s"], "dist_scale": m["dist_scale"],
+            "ratio": r["ratio"], "rms_e": _worse(r, "rms_e_2_10"), "rms_e_fidc": None if b is None else _worse(b, "rms_e_2_10"), "class": r["class"], "failed_at_s": r["failed_at_s"], "dist_scale": m["dist_scale"],
             "q0": [pp["q0[1]"], pp["q0[2]"]], "reference": ref, "plant": plant}
 
 
@@ -899,17 +900,18 @@ def _fmt(x, spec="{:.2f}"):
     return "-" if x is None else ("∞" if x == math.inf else spec.format(x))
 
 
-def outofsample_table(summary) -> str:
-    """Markdown: the draws and the study's time; per master the fraction within 1x FIDC, the ratio's
-    quantiles, failures, torque maxima; per reference kind; the worst draws."""
+def outofsample_table(summary, timing=True) -> str:
+    """Markdown: the draws (and, with ``timing``, the study's time); per master the fraction within
+    1x FIDC, the ratio's quantiles, failures, torque maxima; per reference kind; the worst draws."""
     kinds = ", ".join(f"{k} {v}" for k, v in summary["kinds"].items())
-    tm = summary.get("timing")
+    tm = summary.get("timing") if timing else None
     took = "" if not tm else f"; {tm['tasks']} runs in {tm['elapsed_s']:.0f} s on {tm['workers']} workers"
     lines = [f"{summary['draws']} draws (references: {kinds}; the FIDC baseline failed on "
-             f"{summary['baseline_failed']}{took}).", "","| master | draws | within 1× FIDC | ratio median / p90 / p99 / max | diverged | unstable | limit cycle | "
+             f"{summary['baseline_failed']}: those draws have no ratio{took}).", "",
+             "| master | draws | within 1× FIDC | ratio median / p90 / p99 / max | diverged | unstable | limit cycle | "
              "peak abs τ after 0.1 s [N·m] | HF τ max [N·m] |", "|---|---|---|---|---|---|---|---|---|"]
     for scheme, m in summary["masters"].items():
-        frac = f"{m['within_1x']} ({100 * m['within_1x'] / max(m['rated'], 1):.1f} %)"
+        frac = f"{m['within_1x']} of {m['rated']} ({100 * m['within_1x'] / max(m['rated'], 1):.1f} %)"
         quant = " / ".join(_fmt(m[k]) for k in ("ratio_median", "ratio_p90", "ratio_p99", "ratio_max"))
         lines.append(f"| {scheme} | {m['draws']} | {frac} | {quant} | {m['diverged']} | {m['unstable']} | "
                      f"{m['limit_cycle']} | {_fmt(m['peak_tau_after_0_1_max'], '{:.1f}')} | "
@@ -921,12 +923,13 @@ def outofsample_table(summary) -> str:
         cells = [f"{b['within_1x']}/{b['draws']}, {_fmt(b['max_ratio'])}" for b in (m["by_kind"][k] for k in kinds)]
         lines.append(f"| {scheme} | " + " | ".join(cells) + " |")
     lines += ["", "Worst draws (ratio = law-2 RMS e 2–10 s / FIDC's on the same draw, joint 1 / joint 2):", "",
-              "| master | draw | kind | step [ms] | ratio | class | dist × | q0 [rad] | reference (joint 1/2) | plant |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "| master | draw | kind | step [ms] | ratio | RMS e law 2, FIDC (worse joint) [rad] | class | dist × | q0 [rad] | "
+              "reference (joint 1/2) | plant |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for scheme, ws in summary["worst"].items():
         for w in ws:
             ratio = "-" if w["ratio"] is None else " / ".join(_fmt(x) for x in w["ratio"])
-            lines.append(f"| {scheme} | {w['draw']} | {w['kind']} | {w['step_ms']:.3f} | {ratio} | {w['class']} | "
+            rms = f"{_fmt(w['rms_e'], '{:.2e}')}, {_fmt(w['rms_e_fidc'], '{:.2e}')}"
+            lines.append(f"| {scheme} | {w['draw']} | {w['kind']} | {w['step_ms']:.3f} | {ratio} | {rms} | {w['class']} | "
                          f"{w['dist_scale']:.2f} | {w['q0'][0]:.2f}, {w['q0'][1]:.2f} | {w['reference']} | {w['plant']} |")
     return "\n".join(lines)
 
@@ -938,9 +941,10 @@ def outofsample_command(summary) -> str:
     return f"tools/study outofsample --n {summary['draws']}{extra}"
 
 
-def outofsample_markdown(summary) -> str:
-    """The command, then ``outofsample_table``: report.md and the block of docs/results.md."""
-    return f"`{outofsample_command(summary)}`:\n\n" + outofsample_table(summary)
+def outofsample_markdown(summary, timing=True) -> str:
+    """The command, then ``outofsample_table``: report.md, and without the time (it is the
+    machine's) the block of docs/results.md."""
+    return f"`{outofsample_command(summary)}`:\n\n" + outofsample_table(summary, timing)
 
 
 def _ecdf_figure(summary, path):

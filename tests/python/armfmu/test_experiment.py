@@ -13,7 +13,7 @@ FIGURES = ["fig2_tracking.png", "fig3_velocity_error.png", "fig4_tracking_error.
 def test_experiment_writes_table_metrics_and_figures(fmu_dir, cosim, tmp_path):
     # the sweep has its own test (test_sweep.py)
     p = subprocess.run([sys.executable, "-m", "armfmu.experiment", "--stop", "2.5", "--no-sweep", "--no-verify",
-                        "--out", str(tmp_path), "--fmu-dir", str(fmu_dir)],
+                        "--outofsample-draws", "2", "--out", str(tmp_path), "--fmu-dir", str(fmu_dir)],
                        capture_output=True, text=True, timeout=300, cwd=REPO_ROOT)
     assert p.returncode == 0, p.stderr
     # the first block is the main table; then the ablation and robustness tables follow
@@ -53,6 +53,10 @@ def test_experiment_writes_table_metrics_and_figures(fmu_dir, cosim, tmp_path):
     assert all("failed" in c for c in cells if c["preset"] == "oftc" and c["step"] == 1e-3)  # the paper's law at 1 ms
     assert not any("failed" in c for c in cells if c["preset"] == "sampled_1ms")
     assert (tmp_path / "robustness_matrix.png").stat().st_size > 20_000
+    # the out-of-sample study's few draws (its own test: test_study.py)
+    oos = json.loads((tmp_path / "outofsample" / "summary.json").read_text())
+    assert oos["draws"] == 2 and set(oos["masters"]) == {"gauss-seidel", "jacobi"}
+    assert "tools/study outofsample --n 2 --stop 2.5" in (tmp_path / "outofsample" / "report.md").read_text()
     for name in FIGURES:
         png = tmp_path / name
         assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -255,7 +255,8 @@ def test_outofsample_study_runs_and_reports(cluster, tmp_path):
         peaks = [max(r["peak_abs_tau_after_0_1_j1"], r["peak_abs_tau_after_0_1_j2"]) for k, r in rows.items()
                  if k[1:] == ("sampled_1ms", scheme)]
         assert m["peak_tau_after_0_1_max"] == max(peaks)
-    assert f"| gauss-seidel | 2 | {summary['masters']['gauss-seidel']['within_1x']} (" in text
+    gs = summary["masters"]["gauss-seidel"]
+    assert f"| gauss-seidel | 2 | {gs['within_1x']} of {gs['rated']} (" in text
     assert "Worst draws" in text and "quintic with hold" in text and "tools/study outofsample --n 2 --seed 2 --stop 3" in text
     assert (tmp_path / "o" / "report.md").read_text().strip() == text.strip()
     assert (tmp_path / "o" / "ecdf_ratio.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
