@@ -231,7 +231,7 @@ def rows_from_outcomes(configs, args, results, outcomes, tag):
                          "error_short": short, "failed_at_s": o["failed_at_s"], "parameters": params or {}})
             continue
         results[key] = o["result"]
-        m = {k: v for k, v in o["metrics"].items() if k != "growth"}
+        m = {k: v for k, v in o["metrics"].items() if k not in ("growth", "peak_abs_tau_after_0_1")}  # as run_rows
         rows.append(_ok_row(m, key, label, controller, params, plant_params))
     return rows
 

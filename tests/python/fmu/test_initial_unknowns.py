@@ -28,7 +28,9 @@ OPERATING_POINT = {
 # TrajectoryGenerator (no inputs): a start time inside the quintic move and away from sin's
 # zeros (at t0 = 0 the frequency would not matter), both shapes, non-default parameters.
 _TG_SINE = {"amplitude[1]": 0.7, "amplitude[2]": -1.3, "frequency[1]": 0.8, "frequency[2]": 1.7,
-            "phase[1]": 0.3, "phase[2]": -0.2, "offset[1]": 0.1, "offset[2]": -0.4}
+            "phase[1]": 0.3, "phase[2]": -0.2, "offset[1]": 0.1, "offset[2]": -0.4,
+            "amplitude2[1]": 0.25, "amplitude2[2]": -0.4, "frequency2[1]": 1.3, "frequency2[2]": 0.6,
+            "phase2[1]": 0.5, "phase2[2]": -1.1}
 _TG_QUINTIC = {"q_start[1]": 0.2, "q_start[2]": -0.3, "q_goal[1]": 1.1, "q_goal[2]": 0.6,
                "t_start": 0.1, "duration": 0.6}
 TG_START = 0.37
@@ -54,7 +56,8 @@ MUST_MATTER = {
                                  f"fv_nom[{i}]", f"fc_nom[{i}]")],
     "TrajectoryGenerator": [(f"{o}[{i}]", k) for i in (1, 2) for o in ("q_ref", "qd_ref", "qdd_ref")
                             for k in ("shape", f"amplitude[{i}]", f"frequency[{i}]", f"phase[{i}]",
-                                      f"q_start[{i}]", f"q_goal[{i}]", "t_start", "duration")]
+                                      f"q_start[{i}]", f"q_goal[{i}]", "t_start", "duration",
+                                      f"amplitude2[{i}]", f"frequency2[{i}]", f"phase2[{i}]")]
                            + [(f"q_ref[{i}]", f"offset[{i}]") for i in (1, 2)],
 }
 
@@ -67,7 +70,7 @@ MUST_NOT_MATTER = {
     "TrajectoryGenerator": [(f"{o}[{i}]", k.format(j)) for o in ("q_ref", "qd_ref", "qdd_ref") for i in (1, 2)
                             for j in (1, 2) if i != j
                             for k in ("amplitude[{}]", "frequency[{}]", "phase[{}]", "offset[{}]", "q_start[{}]",
-                                      "q_goal[{}]")]
+                                      "q_goal[{}]", "amplitude2[{}]", "frequency2[{}]", "phase2[{}]")]
                            + [(f"{o}[{i}]", f"offset[{i}]") for o in ("qd_ref", "qdd_ref") for i in (1, 2)],
 }
 
