@@ -183,6 +183,8 @@ OOS_Q0 = 1.0  # the arm's initial angles q0[i] (and the quintic's goal) within +
 OOS_MOVE_START, OOS_MOVE_DURATION = (0.5, 1.5), (2.0, 5.5)  # s: the hold lasts >= 3 s of 10 s
 # draw i has the kind OOS_KIND_CYCLE[i % 10]: 40 % sine, 30 % two-tone, 30 % quintic with hold
 OOS_KIND_CYCLE = ("sine",) * 4 + ("two-tone",) * 3 + ("quintic with hold",) * 3
+# The goal per master: this share of the draws within 1x FIDC, none diverged, torque bounds (N.m).
+OOS_GOAL = {"within_1x": 0.99, "peak_tau_after_0_1_max": 50.0, "hf_tau_max": 1.0}
 
 
 def outofsample_reference(kind, rng, q0) -> dict:
@@ -844,6 +846,8 @@ def _master_summary(runs):
             "diverged": count("diverged"), "unstable": count("unstable"), "limit_cycle": count("limit cycle"),
             "peak_tau_after_0_1_max": max((x for x in peak if x is not None), default=None),
             "hf_tau_max": max((x for x in hf if x is not None), default=None), "by_kind": by_kind,
+            "hf_tau_over_goal": sum(x is not None and x > OOS_GOAL["hf_tau_max"] for x in hf),
+            "peak_tau_over_goal": sum(x is not None and x > OOS_GOAL["peak_tau_after_0_1_max"] for x in peak),
             "ecdf": sorted(float(x) for x in worst)}
 
 
@@ -900,6 +904,19 @@ def _fmt(x, spec="{:.2f}"):
     return "-" if x is None else ("∞" if x == math.inf else spec.format(x))
 
 
+def outofsample_goal(m) -> list:
+    """The goal's criteria one master's figures (``_master_summary``) miss (empty: met)."""
+    missed = []
+    if m["within_1x"] < OOS_GOAL["within_1x"] * m["rated"] or not m["rated"]:
+        missed.append(f"within 1× on < {100 * OOS_GOAL['within_1x']:g} %")
+    if m["diverged"]:
+        missed.append("a run diverged")
+    for key, what in (("peak_tau_after_0_1_max", "peak abs τ after 0.1 s"), ("hf_tau_max", "HF τ")):
+        if m[key] is None or m[key] > OOS_GOAL[key]:
+            missed.append(f"{what} > {OOS_GOAL[key]:g} N·m")
+    return missed
+
+
 def outofsample_table(summary, timing=True) -> str:
     """Markdown: the draws (and, with ``timing``, the study's time); per master the fraction within
     1x FIDC, the ratio's quantiles, failures, torque maxima; per reference kind; the worst draws."""
@@ -909,13 +926,20 @@ def outofsample_table(summary, timing=True) -> str:
     lines = [f"{summary['draws']} draws (references: {kinds}; the FIDC baseline failed on "
              f"{summary['baseline_failed']}: those draws have no ratio{took}).", "",
              "| master | draws | within 1× FIDC | ratio median / p90 / p99 / max | diverged | unstable | limit cycle | "
-             "peak abs τ after 0.1 s [N·m] | HF τ max [N·m] |", "|---|---|---|---|---|---|---|---|---|"]
+             f"peak abs τ after 0.1 s: max [N·m], runs > {OOS_GOAL['peak_tau_after_0_1_max']:g} | "
+             f"HF τ: max [N·m], runs > {OOS_GOAL['hf_tau_max']:g} |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for scheme, m in summary["masters"].items():
         frac = f"{m['within_1x']} of {m['rated']} ({100 * m['within_1x'] / max(m['rated'], 1):.1f} %)"
         quant = " / ".join(_fmt(m[k]) for k in ("ratio_median", "ratio_p90", "ratio_p99", "ratio_max"))
         lines.append(f"| {scheme} | {m['draws']} | {frac} | {quant} | {m['diverged']} | {m['unstable']} | "
-                     f"{m['limit_cycle']} | {_fmt(m['peak_tau_after_0_1_max'], '{:.1f}')} | "
-                     f"{_fmt(m['hf_tau_max'], '{:.3f}')} |")
+                     f"{m['limit_cycle']} | {_fmt(m['peak_tau_after_0_1_max'], '{:.1f}')}, {m['peak_tau_over_goal']} | "
+                     f"{_fmt(m['hf_tau_max'], '{:.3f}')}, {m['hf_tau_over_goal']} |")
+    goal = [f"{scheme} " + ("met" if not miss else "missed (" + ", ".join(miss) + ")")
+            for scheme, miss in ((s, outofsample_goal(m)) for s, m in summary["masters"].items())]
+    lines += ["", f"Goal (≥ {100 * OOS_GOAL['within_1x']:g} % of the draws within 1× FIDC, none diverged, peak abs τ "
+              f"after 0.1 s ≤ {OOS_GOAL['peak_tau_after_0_1_max']:g} N·m, HF τ ≤ {OOS_GOAL['hf_tau_max']:g} N·m): "
+              + "; ".join(goal) + "."]
     kinds = list(summary["kinds"])
     lines += ["", "| master | " + " | ".join(f"{k}: within 1×, max ratio" for k in kinds) + " |",
               "|---|" + "---|" * len(kinds)]

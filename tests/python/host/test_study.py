@@ -257,6 +257,9 @@ def test_outofsample_study_runs_and_reports(cluster, tmp_path):
         assert m["peak_tau_after_0_1_max"] == max(peaks)
     gs = summary["masters"]["gauss-seidel"]
     assert f"| gauss-seidel | 2 | {gs['within_1x']} of {gs['rated']} (" in text
+    assert f"gauss-seidel {'met' if not study.outofsample_goal(gs) else 'missed'}" in text
+    assert study.outofsample_goal(dict(gs, within_1x=0, rated=2, diverged=1, hf_tau_max=1.5, peak_tau_after_0_1_max=9.0)) == [
+        "within 1× on < 99 %", "a run diverged", "HF τ > 1 N·m"]
     assert "Worst draws" in text and "quintic with hold" in text and "tools/study outofsample --n 2 --seed 2 --stop 3" in text
     assert (tmp_path / "o" / "report.md").read_text().strip() == text.strip()
     assert (tmp_path / "o" / "ecdf_ratio.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
