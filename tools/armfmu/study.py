@@ -26,8 +26,9 @@ Built-in studies: ``montecarlo`` (N draws of the plant's p, fv, fc within +-30 %
 amplitude 0..5x, per controller preset, plus each preset on the nominal plant as reference),
 ``outofsample`` (law 2 as shipped out of sample: per draw of plant, reference, initial angles and
 step, ``sampled_1ms`` under both masters beside FIDC at 50 us Gauss-Seidel on the same draw;
-its report: the ratio's ECDF per master, the worst draws, ``--results-doc``), ``steps`` (the communication-step sweep of the main job, both master schemes), ``gains`` (a grid
-over the OFTC gains Kp, Kd and epsilon). Or a JSON file ``{"name": ..., "base": {...},
+its report: the ratio's ECDF per master, the worst draws, ``--results-doc``), ``steps`` (the
+communication-step sweep of the main job, both master schemes), ``gains`` (a grid over the OFTC
+gains Kp, Kd and epsilon). Or a JSON file ``{"name": ..., "base": {...},
 "tasks": [{...}, ...]}`` whose tasks have the keys of ``make_task``.
 
 Usage: tools/study NAME|FILE.json [--n N] [--seed S] [--stop T] [--backend native|fmpy]
@@ -185,6 +186,7 @@ OOS_MOVE_START, OOS_MOVE_DURATION = (0.5, 1.5), (2.0, 5.5)  # s: the hold lasts 
 OOS_KIND_CYCLE = ("sine",) * 4 + ("two-tone",) * 3 + ("quintic with hold",) * 3
 # The goal per master: this share of the draws within 1x FIDC, none diverged, torque bounds (N.m).
 OOS_GOAL = {"within_1x": 0.99, "peak_tau_after_0_1_max": 50.0, "hf_tau_max": 1.0}
+OOS_DIST_BANDS = (0.0, 1.0, 2.5, 5.0)  # the report's bands of the disturbance amplitude (x nominal)
 
 
 def outofsample_reference(kind, rng, q0) -> dict:
@@ -381,7 +383,8 @@ def flat(task, outcome, study="") -> dict:
     row = {"id": task["id"], "study": study, "preset": task["preset"], "step": task["step"], "stop": task["stop"],
            "scheme": task["scheme"], "seed": task["seed"],
            "controller_params": _canon(task["controller_params"]), "plant_params": _canon(task["plant_params"]),
-           "trajectory_params": _canon(task.get("trajectory_params", {})), "meta": _canon(task["meta"]), "backend": outcome["backend"], "status": outcome["status"],
+           "trajectory_params": _canon(task.get("trajectory_params", {})), "meta": _canon(task["meta"]),
+           "backend": outcome["backend"], "status": outcome["status"],
            "failed_function": outcome["function"], "failed_at_s": outcome["failed_at_s"],
            "reason": outcome["reason"], "error": outcome["error"]}
     m = outcome["metrics"] or {}
@@ -837,11 +840,16 @@ def _master_summary(runs):
     hf = [_worse(r, "hf_tau") for r in runs if r["status"] == "ok"]
     # a sample value (inverted CDF): a diverged run's inf stays inf, never inf - inf
     q = lambda x: float(np.quantile(worst, x, method="inverted_cdf")) if len(worst) else None  # noqa: E731
-    by_kind = {}
-    for kind in scenarios.REFERENCE_KINDS:
-        k = [r["worst"] for r in rated if r["meta"]["kind"] == kind]
-        by_kind[kind] = {"draws": len(k), "within_1x": sum(x <= 1.0 for x in k), "max_ratio": max(k) if k else None}
-    return {"draws": len(runs), "rated": len(rated), "within_1x": int(np.sum(worst <= 1.0)),
+    def group(keep):
+        k = [r["worst"] for r in rated if keep(r["meta"])]
+        return {"draws": len(k), "within_1x": sum(x <= 1.0 for x in k), "max_ratio": max(k) if k else None}
+
+    by_kind = {kind: group(lambda m, kind=kind: m["kind"] == kind) for kind in scenarios.REFERENCE_KINDS}
+    last = OOS_DIST_BANDS[-1]  # the last band includes its end
+    in_band = lambda x, a, b: a <= x < b or x == b == last  # noqa: E731
+    by_dist = {f"dist {a:g}-{b:g}×": group(lambda m, a=a, b=b: in_band(m["dist_scale"], a, b))
+               for a, b in zip(OOS_DIST_BANDS, OOS_DIST_BANDS[1:])}
+    return {"by_disturbance": by_dist, "draws": len(runs), "rated": len(rated), "within_1x": int(np.sum(worst <= 1.0)),
             "ratio_median": q(0.5), "ratio_p90": q(0.9), "ratio_p99": q(0.99), "ratio_max": q(1.0),
             "diverged": count("diverged"), "unstable": count("unstable"), "limit_cycle": count("limit cycle"),
             "peak_tau_after_0_1_max": max((x for x in peak if x is not None), default=None),
@@ -870,7 +878,9 @@ def _draw_description(r, nominal):
     plant = "× nominal: " + _pairs(pp, ["p", "fv", "fc"], "{:.2f}", nominal)
     b = r["baseline"]
     return {"draw": m["draw"], "scheme": r["scheme"], "kind": m["kind"], "step_ms": 1e3 * r["step"],
-            "ratio": r["ratio"], "rms_e": _worse(r, "rms_e_2_10"), "rms_e_fidc": None if b is None else _worse(b, "rms_e_2_10"), "class": r["class"], "failed_at_s": r["failed_at_s"], "dist_scale": m["dist_scale"],
+            "ratio": r["ratio"], "rms_e": _worse(r, "rms_e_2_10"),
+            "rms_e_fidc": None if b is None else _worse(b, "rms_e_2_10"), "class": r["class"],
+            "failed_at_s": r["failed_at_s"], "dist_scale": m["dist_scale"],
             "q0": [pp["q0[1]"], pp["q0[2]"]], "reference": ref, "plant": plant}
 
 
@@ -940,15 +950,16 @@ def outofsample_table(summary, timing=True) -> str:
     lines += ["", f"Goal (≥ {100 * OOS_GOAL['within_1x']:g} % of the draws within 1× FIDC, none diverged, peak abs τ "
               f"after 0.1 s ≤ {OOS_GOAL['peak_tau_after_0_1_max']:g} N·m, HF τ ≤ {OOS_GOAL['hf_tau_max']:g} N·m): "
               + "; ".join(goal) + "."]
-    kinds = list(summary["kinds"])
-    lines += ["", "| master | " + " | ".join(f"{k}: within 1×, max ratio" for k in kinds) + " |",
-              "|---|" + "---|" * len(kinds)]
+    groups = [("by_kind", k) for k in summary["kinds"]]
+    groups += [("by_disturbance", k) for k in next(iter(summary["masters"].values()))["by_disturbance"]]
+    lines += ["", "Within 1× FIDC / draws, max ratio, per reference kind and disturbance amplitude:", "",
+              "| master | " + " | ".join(k for _, k in groups) + " |", "|---|" + "---|" * len(groups)]
     for scheme, m in summary["masters"].items():
-        cells = [f"{b['within_1x']}/{b['draws']}, {_fmt(b['max_ratio'])}" for b in (m["by_kind"][k] for k in kinds)]
+        cells = [f"{b['within_1x']}/{b['draws']}, {_fmt(b['max_ratio'])}" for b in (m[g][k] for g, k in groups)]
         lines.append(f"| {scheme} | " + " | ".join(cells) + " |")
     lines += ["", "Worst draws (ratio = law-2 RMS e 2–10 s / FIDC's on the same draw, joint 1 / joint 2):", "",
-              "| master | draw | kind | step [ms] | ratio | RMS e law 2, FIDC (worse joint) [rad] | class | dist × | q0 [rad] | "
-              "reference (joint 1/2) | plant |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| master | draw | kind | step [ms] | ratio | RMS e law 2, FIDC (worse joint) [rad] | class | dist × | "
+              "q0 [rad] | reference (joint 1/2) | plant |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for scheme, ws in summary["worst"].items():
         for w in ws:
             ratio = "-" if w["ratio"] is None else " / ".join(_fmt(x) for x in w["ratio"])

@@ -218,7 +218,8 @@ def test_outofsample_draws_cover_the_stated_ranges_and_are_reproducible():
     for t in t20:
         plant, traj, step, meta = study.outofsample_draw(5, t["meta"]["draw"], nominal)
         assert t["plant_params"] == plant and t["trajectory_params"] == traj
-        assert {k: v for k, v in plant.items() if not k.startswith("q0")} == study.montecarlo_draw(5, meta["draw"], nominal)[0]
+        mc_plant, _ = study.montecarlo_draw(5, meta["draw"], nominal)
+        assert {k: v for k, v in plant.items() if not k.startswith("q0")} == mc_plant
         assert all(abs(plant[f"q0[{j}]"]) <= 1.0 for j in (1, 2))
         if t["preset"] == "fidc":
             assert (t["step"], t["scheme"]) == (5e-5, "gauss-seidel")
@@ -258,9 +259,10 @@ def test_outofsample_study_runs_and_reports(cluster, tmp_path):
     gs = summary["masters"]["gauss-seidel"]
     assert f"| gauss-seidel | 2 | {gs['within_1x']} of {gs['rated']} (" in text
     assert f"gauss-seidel {'met' if not study.outofsample_goal(gs) else 'missed'}" in text
-    assert study.outofsample_goal(dict(gs, within_1x=0, rated=2, diverged=1, hf_tau_max=1.5, peak_tau_after_0_1_max=9.0)) == [
-        "within 1× on < 99 %", "a run diverged", "HF τ > 1 N·m"]
-    assert "Worst draws" in text and "quintic with hold" in text and "tools/study outofsample --n 2 --seed 2 --stop 3" in text
+    bad = dict(gs, within_1x=0, rated=2, diverged=1, hf_tau_max=1.5, peak_tau_after_0_1_max=9.0)
+    assert study.outofsample_goal(bad) == ["within 1× on < 99 %", "a run diverged", "HF τ > 1 N·m"]
+    assert "Worst draws" in text and "quintic with hold" in text
+    assert "tools/study outofsample --n 2 --seed 2 --stop 3" in text
     assert (tmp_path / "o" / "report.md").read_text().strip() == text.strip()
     assert (tmp_path / "o" / "ecdf_ratio.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     from armfmu import results_doc
