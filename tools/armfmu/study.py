@@ -933,8 +933,10 @@ def outofsample_table(summary, timing=True) -> str:
     kinds = ", ".join(f"{k} {v}" for k, v in summary["kinds"].items())
     tm = summary.get("timing") if timing else None
     took = "" if not tm else f"; {tm['tasks']} runs in {tm['elapsed_s']:.0f} s on {tm['workers']} workers"
-    lines = [f"{summary['draws']} draws (references: {kinds}; the FIDC baseline failed on "
-             f"{summary['baseline_failed']}: those draws have no ratio{took}).", "",
+    failed = summary["baseline_failed"]
+    base = (f"the FIDC baseline failed on {failed} draw{'s' if failed > 1 else ''} (no ratio there)" if failed
+            else "FIDC completed every draw")
+    lines = [f"{summary['draws']} draws (references: {kinds}; {base}{took}).", "",
              "| master | draws | within 1× FIDC | ratio median / p90 / p99 / max | diverged | unstable | limit cycle | "
              f"peak abs τ after 0.1 s: max [N·m], runs > {OOS_GOAL['peak_tau_after_0_1_max']:g} | "
              f"HF τ: max [N·m], runs > {OOS_GOAL['hf_tau_max']:g} |",
