@@ -2,6 +2,7 @@
 (the performance page, committed: a run of tools/bench rewrites it) and prints it.
 
 Usage: python -m armfmu.bench.report [--dir target/bench] [--doc docs/performance.md] [--quick]
+       python -m armfmu.bench.report --importers-only   # only the block importer-cost, from importers.json
 """
 
 import argparse
@@ -329,6 +330,66 @@ def section_study(st):
             f"2 workers = {s['speedup_2_vs_1']:.2f} × 1 |", ""]
 
 
+IMPORTER_BLOCK = "importer-cost"
+IMPORTER_HEADING = "### The importers, each against its floor"
+
+
+def importer_rows(legs):
+    """One table row per importer leg of importers.json."""
+    rows = []
+    for leg, r in legs.items():
+        ours, floor = r["ns_per_step"]["ours"], r["ns_per_step"]["floor"]
+        own = r["fmus_ns_per_step"]
+        # the larger of the two shares of a step: the importer's own calls (its floor) or the FMUs' work
+        part = "the importer (floor)" if floor["median"] >= own["median"] else "the FMUs' work"
+        rows.append(f"| {leg} | {r['version']} | {fmt_stats(ours, digits=0)} | {fmt_stats(floor, digits=0)} "
+                    f"| **{ratio_cell(r['ratio'], 2)}** | {fmt_stats(own, digits=0)} "
+                    f"| {floor['median'] / ours['median'] * 100:.0f} % | {part} |")
+    return rows
+
+
+def section_importers(imp):
+    """The per-step cost of the OFTC loop in each importer beside its floor (armfmu.bench.importers)."""
+    if not imp:
+        return []
+    load = ", ".join(f"{x:.1f}" for x in imp["loadavg"])
+    lines = [
+        f"<!-- generated:{IMPORTER_BLOCK} -->",
+        "Command: `tools/bench --importers` (`python -m armfmu.bench.importers`). The paper's OFTC loop as packaged "
+        f"(`target/ssp/{imp['system']}.ssp`: OftcController with its bound preset `paper.ssv`, TwoLinkArm, the sine "
+        f"reference; h = {imp['step_s'] * 1e6:g} µs), stepped {imp['scheme']}-style, {imp['stop_s']:g} s = "
+        f"{imp['steps']:,} communication steps per run, in each importer; its floor: the same importer, package and "
+        "calls with every FMU replaced by the trivial FMU (`tools/bench.d/trivial_fmu`: the real modelDescription.xml, "
+        f"calls that only copy values). {imp['reps']} repetitions, ours and the floor interleaved (alternating "
+        "order), each run in a fresh process that times the stepping alone (after initialization); ns per "
+        "communication step, median (min–max); the ratio and ours − floor (the FMUs' own work in that importer) "
+        f"formed within each repetition. Measured {imp['date']} on {imp['nproc']} cores, load average {load} at the "
+        f"end; the command took {imp['wall_s']:.0f} s.",
+        "",
+        "| importer | version | ns/step, our FMUs | ns/step, floor | ratio ours / floor | ours − floor, ns/step "
+        "| floor's share of a step | larger part |",
+        "|---|---|---|---|---|---|---|---|",
+        *importer_rows(imp["legs"]),
+    ]
+    if imp["skipped"]:
+        lines += ["", "Not run here:", ""] + [f"- {leg}: {why}" for leg, why in imp["skipped"].items()]
+    return [IMPORTER_HEADING, ""] + lines + [f"<!-- /generated:{IMPORTER_BLOCK} -->", ""]
+
+
+def write_block(page: Path, name: str, section: list):
+    """Replace the generated block ``name`` of ``page`` by the one in ``section`` (its heading, the
+    markers and what is between them), or append the whole section where the page has none."""
+    text = page.read_text()
+    start, end = f"<!-- generated:{name} -->", f"<!-- /generated:{name} -->"
+    block = "\n".join(section[section.index(start):section.index(end) + 1])
+    pattern = re.compile(re.escape(start) + ".*?" + re.escape(end), re.S)
+    if pattern.search(text):
+        text = pattern.sub(lambda _: block, text)
+    else:
+        text = text.rstrip("\n") + "\n\n" + "\n".join(section).rstrip("\n") + "\n"
+    page.write_text(text)
+
+
 def section_targets(targets, prof):
     lines = ["### Targets", "", "| target | required | measured | met |", "|---|---|---|---|"]
     lines += [f"| {t['what']} | {t['target']} | {t['measured']} | {'yes' if t['met'] else '**no**'} |" for t in targets]
@@ -380,17 +441,25 @@ def main(argv=None):
     ap.add_argument("--dir", default=str(ROOT / "target" / "bench"))
     ap.add_argument("--doc", default=str(ROOT / "docs" / "performance.md"), help="the page to write")
     ap.add_argument("--quick", action="store_true", help="the run used fewer repetitions (said on the page)")
+    ap.add_argument("--importers-only", action="store_true",
+                    help=f"only rewrite the block {IMPORTER_BLOCK} of the page from importers.json")
     a = ap.parse_args(argv)
     d = Path(a.dir)
+    if a.importers_only:
+        section = section_importers(load(d, "importers.json"))
+        assert section, f"no importers.json in {d}: run python -m armfmu.bench.importers first"
+        write_block(Path(a.doc), IMPORTER_BLOCK, section)
+        print("\n".join(section))
+        return
     res = {"machine": dict(machine(), loadavg=list(os.getloadavg()), date=time.strftime("%Y-%m-%d")),
            **{k: load(d, f"{k}.json") for k in ("fmu_bench", "callgrind", "profile", "memcheck", "bitwise",
-                                                  "side_by_side", "scaling", "maths", "study")}}
+                                                  "side_by_side", "scaling", "maths", "study", "importers")}}
     targets = []
     lines = section_per_fmu(res["fmu_bench"], res["callgrind"], res["memcheck"], targets)
     lines += section_maths(res["maths"]) + section_profile(res["profile"])
     lines += section_native(res["side_by_side"], res["scaling"], res["bitwise"], targets)
     lines += section_side_by_side(res["side_by_side"], res["fmu_bench"], res, targets)
-    lines += section_scaling(res["scaling"], res) + section_study(res["study"])
+    lines += section_scaling(res["scaling"], res) + section_importers(res["importers"]) + section_study(res["study"])
     lines += section_targets(targets, res["profile"])
     absent = [f"`{k}.json`" for k in ("fmu_bench", "callgrind", "profile", "memcheck", "bitwise", "side_by_side",
                                       "scaling") if res[k] is None]
