@@ -8,6 +8,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -32,3 +33,14 @@ def load_omsimulator():
     spec.loader.exec_module(oms)
     importlib.import_module("OMSimulator.capi")
     return oms
+
+
+def documented_version(folder: str) -> str | None:
+    """The version the shared folder's README.md table gives for the tool in ``folder`` (its library
+    reports none of its own: OMSimulator's getVersion says "unknown"), or None."""
+    try:
+        text = (SHARED_TOOLS / "README.md").read_text()
+    except OSError:
+        return None
+    row = re.search(rf"^\| `{re.escape(folder)}/[^|]*\|[^|]*\|([^|]+)\|", text, re.M)
+    return row.group(1).strip() if row else None

@@ -27,7 +27,7 @@ repetition runs every leg on ours and on the floor, the two in alternating order
 repetition to the next; the ratio ours / floor is formed within a repetition. No result is asserted
 on: the machine is noisy.
 
-Usage: python -m armfmu.bench.importers [--reps 7] [--stop 1] [--legs fmpy,libcosim,...] [--out FILE]
+Usage: python -m armfmu.bench.importers [--reps 11] [--stop 0.5] [--legs fmpy,libcosim,...] [--out FILE]
 """
 
 from __future__ import annotations
@@ -154,7 +154,8 @@ def omsimulator_leg(loop: Loop, steps: int) -> Run:
         seconds = time.perf_counter() - t0
         oms.Capi.terminate(model)
         oms.Capi.delete(model)
-    return Run(seconds, steps, f"OMSimulator {oms.Capi.getVersion()}")
+    documented = shared_tools.documented_version("omsimulator")
+    return Run(seconds, steps, f"{oms.Capi.getVersion()}" + (f", {documented}" if documented else ""))
 
 
 def container_leg(loop: Loop, steps: int) -> Run:
@@ -281,8 +282,8 @@ def measure(loops: dict, legs: list, reps: int, steps: int, progress=print) -> d
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--reps", type=int, default=7)
-    ap.add_argument("--stop", type=float, default=1.0, help="simulated seconds per run (h = 50 us)")
+    ap.add_argument("--reps", type=int, default=11)
+    ap.add_argument("--stop", type=float, default=0.5, help="simulated seconds per run (h = 50 us)")
     ap.add_argument("--legs", default=",".join(LEGS), help="comma-separated subset of " + ", ".join(LEGS))
     ap.add_argument("--ssp-dir", type=Path, default=Path(os.environ.get("BENCH_SSP_DIR", ROOT / "target" / "ssp")))
     ap.add_argument("--fmu-dir", type=Path, default=Path(os.environ.get("BENCH_FMU_DIR", ROOT / "target" / "fmu")))

@@ -348,6 +348,32 @@ def importer_rows(legs):
     return rows
 
 
+# how each importer drives the FMI calls of a step (what its floor is made of)
+IMPORTER_CALLS = {
+    "fmpy": "a Python loop, one ctypes call per FMI function",
+    "libcosim": "C++, the FMUs stepped in a thread pool, every connection transferred after the step",
+    "Ecos": "C++, one call steps all",
+    "OMSimulator": "C++ (oms-ma), one call simulates the whole run",
+    "container": "a Python loop calling the container's doStep + getReal (10 outputs); inside, its compiled "
+                 "scheduler, one thread (the toolbox's default)",
+    "cosim": "Rust, one process runs the whole loop",
+}
+
+
+def importer_reading(legs):
+    """What the table says about where a step's time goes: the importer's floor against the FMUs' work."""
+    native = legs.get("cosim")
+    lines = ["How each importer makes a step's calls: " + "; ".join(
+        f"{leg}: {IMPORTER_CALLS[leg]}" for leg in legs if leg in IMPORTER_CALLS) + "."]
+    if native:
+        own = native["fmus_ns_per_step"]
+        lines += ["", f"Ours − floor is what our FMUs' work costs in each importer; in the native master, which adds "
+                  f"least around the calls, it is {fmt_stats(own, ' ns', 0)}. The larger part column says which "
+                  "dominates a step by the medians: the importer's own per-step cost (its floor) or the FMUs' work. "
+                  "Where the min–max of a ratio spans 1, the machine's noise exceeds the FMUs' share in that importer."]
+    return lines
+
+
 def section_importers(imp):
     """The per-step cost of the OFTC loop in each importer beside its floor (armfmu.bench.importers)."""
     if not imp:
@@ -357,19 +383,21 @@ def section_importers(imp):
         f"<!-- generated:{IMPORTER_BLOCK} -->",
         "Command: `tools/bench --importers` (`python -m armfmu.bench.importers`). The paper's OFTC loop as packaged "
         f"(`target/ssp/{imp['system']}.ssp`: OftcController with its bound preset `paper.ssv`, TwoLinkArm, the sine "
-        f"reference; h = {imp['step_s'] * 1e6:g} µs), stepped {imp['scheme']}-style, {imp['stop_s']:g} s = "
+        f"reference; h = {imp['step_s'] * 1e6:g} µs), stepped {imp['scheme'].capitalize()}-style, {imp['stop_s']:g} s = "
         f"{imp['steps']:,} communication steps per run, in each importer; its floor: the same importer, package and "
         "calls with every FMU replaced by the trivial FMU (`tools/bench.d/trivial_fmu`: the real modelDescription.xml, "
         f"calls that only copy values). {imp['reps']} repetitions, ours and the floor interleaved (alternating "
         "order), each run in a fresh process that times the stepping alone (after initialization); ns per "
         "communication step, median (min–max); the ratio and ours − floor (the FMUs' own work in that importer) "
         f"formed within each repetition. Measured {imp['date']} on {imp['nproc']} cores, load average {load} at the "
-        f"end; the command took {imp['wall_s']:.0f} s.",
+        f"end; the measurement took {imp['wall_s']:.0f} s.",
         "",
         "| importer | version | ns/step, our FMUs | ns/step, floor | ratio ours / floor | ours − floor, ns/step "
         "| floor's share of a step | larger part |",
         "|---|---|---|---|---|---|---|---|",
         *importer_rows(imp["legs"]),
+        "",
+        *importer_reading(imp["legs"]),
     ]
     if imp["skipped"]:
         lines += ["", "Not run here:", ""] + [f"- {leg}: {why}" for leg, why in imp["skipped"].items()]
@@ -414,6 +442,7 @@ def header(m, quick):
         "```sh",
         "tools/bench            # --quick: fewer repetitions; --no-profile: skip the symbolized profile build",
         "tools/bench --maths    # only what the deterministic maths costs",
+        "tools/bench --importers   # only the importers against their floors (fmpy, libcosim, Ecos, OMSimulator, ...)",
         "tools/study --bench --json target/bench/study.json   # study throughput (this page shows it when present)",
         "```",
         "",
