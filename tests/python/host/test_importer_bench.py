@@ -58,6 +58,8 @@ def test_each_leg_steps_our_loop_and_its_floor(leg, loops, cosim):
         run = importers.run_leg(leg, loops[which], STEPS)
         assert run.steps == STEPS and run.seconds > 0, (which, run)
         assert run.version, (which, run)
+        # the native master is another process: wall time only
+        assert (run.cpu_ns_per_step is None) if leg == "cosim" else (run.cpu_ns_per_step > 0), (which, run)
 
 
 def test_a_failing_run_raises_with_the_childs_log(loops, tmp_path):
@@ -67,10 +69,11 @@ def test_a_failing_run_raises_with_the_childs_log(loops, tmp_path):
 
 
 def test_measure_pairs_the_runs_and_the_report_writes_one_block(loops, cosim, tmp_path):
-    legs = importers.measure(loops, ["cosim"], reps=2, steps=STEPS, progress=lambda _: None)
+    legs = importers.measure(loops, ["cosim", "Ecos"], reps=2, steps=STEPS, progress=lambda _: None)
     r = legs["cosim"]
     assert r["ns_per_step"]["ours"]["n"] == r["ns_per_step"]["floor"]["n"] == r["ratio"]["n"] == 2
-    assert r["ns_per_step"]["floor"]["median"] > 0 and r["steps"] == STEPS
+    assert r["ns_per_step"]["floor"]["median"] > 0 and r["steps"] == STEPS and r["cpu"] is None
+    assert legs["Ecos"]["cpu"]["ratio"]["n"] == 2 and legs["Ecos"]["cpu"]["ns_per_step"]["floor"]["median"] > 0
     imp = {"system": importers.SYSTEM, "step_s": importers.STEP, "scheme": "jacobi", "stop_s": STEPS * importers.STEP,
            "steps": STEPS, "reps": 2, "legs": legs, "skipped": {"OMSimulator": "skipped: tool not present"},
            "date": "today", "nproc": 2, "loadavg": [0.0, 0.0, 0.0], "wall_s": 1.0}
@@ -83,4 +86,6 @@ def test_measure_pairs_the_runs_and_the_report_writes_one_block(loops, cosim, tm
     assert text.count(f"<!-- generated:{report.IMPORTER_BLOCK} -->") == 1
     assert text.count(report.IMPORTER_HEADING) == 1
     row = next(line for line in text.splitlines() if line.startswith("| cosim |"))
-    assert r["version"] in row and "OMSimulator: skipped: tool not present" in text
+    assert r["version"] in row and "| – | – |" in row and "OMSimulator: skipped: tool not present" in text
+    ecos = next(line for line in text.splitlines() if line.startswith("| Ecos |"))
+    assert f"{legs['Ecos']['cpu']['ns_per_step']['ours']['median']:.0f} / " in ecos

@@ -27,7 +27,7 @@ repetition runs every leg on ours and on the floor, the two in alternating order
 repetition to the next; the ratio ours / floor is formed within a repetition. No result is asserted
 on: the machine is noisy.
 
-Usage: python -m armfmu.bench.importers [--reps 11] [--stop 0.5] [--legs fmpy,libcosim,...] [--out FILE]
+Usage: python -m armfmu.bench.importers [--reps 15] [--stop 0.5] [--legs fmpy,libcosim,...] [--out FILE]
 """
 
 from __future__ import annotations
@@ -73,9 +73,23 @@ class Loop:
 
 @dataclass(frozen=True)
 class Run:
-    seconds: float  # the stepping alone
+    seconds: float  # wall time of the stepping alone
     steps: int
     version: str
+    # CPU time of the stepping (every thread of the process) per step: unlike the wall time, not
+    # lengthened while other processes hold the cores; None where the run is another process (cosim)
+    cpu_ns_per_step: float | None = None
+
+
+class Stopwatch:
+    """Wall and process CPU time between ``start()`` and ``stop(steps)``."""
+
+    def start(self):
+        self.wall0, self.cpu0 = time.perf_counter(), time.process_time()
+
+    def stop(self, steps: int, version: str) -> Run:
+        wall, cpu = time.perf_counter() - self.wall0, time.process_time() - self.cpu0
+        return Run(wall, steps, version, cpu / steps * 1e9)
 
 
 def dist_version(name: str) -> str:
@@ -84,9 +98,13 @@ def dist_version(name: str) -> str:
 
 # --- the legs: each runs in a child, steps ``steps`` communication steps of ``loop`` ----------------
 def fmpy_leg(loop: Loop, steps: int) -> Run:
+    # CPU time from the master's first progress call (1 % of the steps done) to its last (all done)
+    marks = []
     r = master.run_closed_loop(PRESET, step=STEP, stop=steps * STEP, fmu_dir=loop.fmu_dir, scheme="jacobi",
-                               ssp_dir=loop.ssp.parent)
-    return Run(r.loop_time, len(r.t) - 1, f"fmpy {dist_version('fmpy')}")
+                               ssp_dir=loop.ssp.parent, progress=lambda k, n: marks.append((k, time.process_time())))
+    (k0, cpu0), (k1, cpu1) = marks[0], marks[-1]
+    return Run(r.loop_time, len(r.t) - 1, f"fmpy {dist_version('fmpy')}",
+               (cpu1 - cpu0) / (k1 - k0) * 1e9 if k1 > k0 else None)
 
 
 def libcosim_version() -> str:
@@ -112,12 +130,12 @@ def libcosim_leg(loop: Loop, steps: int) -> Run:
         ex = CosimExecution.from_ssp_file(d, STEP_NS)
         # the first step initializes the FMUs: not timed
         assert ex.step(1), f"libcosim, first step: {get_last_error_message()}"
-        t0 = time.perf_counter()
+        watch = Stopwatch()
+        watch.start()
         assert ex.simulate_until((steps + 1) * STEP_NS), f"libcosim: {get_last_error_message()}"
-        seconds = time.perf_counter() - t0
-        done = ex.status().current_time // STEP_NS - 1
+        run = watch.stop(ex.status().current_time // STEP_NS - 1, libcosim_version())
         del ex
-    return Run(seconds, done, libcosim_version())
+    return run
 
 
 def ecos_leg(loop: Loop, steps: int) -> Run:
@@ -126,11 +144,12 @@ def ecos_leg(loop: Loop, steps: int) -> Run:
     EcosLib.set_log_level("warn")
     with EcosSimulation(step_size=STEP, ssp_path=str(loop.ssp)) as sim:
         assert sim.init(), f"Ecos init: {EcosLib.get_last_error()}"
-        t0 = time.perf_counter()
+        watch = Stopwatch()
+        watch.start()
         end = sim.step(steps)
-        seconds = time.perf_counter() - t0
+        run = watch.stop(round(end / STEP), f"Ecos {EcosLib.version()} (ecospy {dist_version('ecospy')})")
         sim.terminate()
-    return Run(seconds, round(end / STEP), f"Ecos {EcosLib.version()} (ecospy {dist_version('ecospy')})")
+    return run
 
 
 def omsimulator_leg(loop: Loop, steps: int) -> Run:
@@ -149,13 +168,14 @@ def omsimulator_leg(loop: Loop, steps: int) -> Run:
         for name, *args in [("setResultFile", model, ""), ("setStopTime", model, steps * STEP),
                             ("instantiate", model), ("initialize", model)]:
             assert getattr(oms.Capi, name)(*args) == oms.capi.Status.ok, f"Capi.{name}{tuple(args)}"
-        t0 = time.perf_counter()
+        documented = shared_tools.documented_version("omsimulator")
+        watch = Stopwatch()
+        watch.start()
         assert oms.Capi.simulate(model) == oms.capi.Status.ok, "Capi.simulate"
-        seconds = time.perf_counter() - t0
+        run = watch.stop(steps, f"{oms.Capi.getVersion()}" + (f", {documented}" if documented else ""))
         oms.Capi.terminate(model)
         oms.Capi.delete(model)
-    documented = shared_tools.documented_version("omsimulator")
-    return Run(seconds, steps, f"{oms.Capi.getVersion()}" + (f", {documented}" if documented else ""))
+    return run
 
 
 def container_leg(loop: Loop, steps: int) -> Run:
@@ -173,15 +193,16 @@ def container_leg(loop: Loop, steps: int) -> Run:
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
         get_real, do_step = fmu.getReal, fmu.doStep
-        t0 = time.perf_counter()
+        watch = Stopwatch()
+        watch.start()
         for k in range(steps):
             do_step(k * STEP, STEP)
             get_real(outputs)
-        seconds = time.perf_counter() - t0
+        run = watch.stop(steps, f"fmu-manipulation-toolbox {dist_version('fmu-manipulation-toolbox')} in fmpy "
+                                f"{dist_version('fmpy')}")
         fmu.terminate()
         fmu.freeInstance()
-    return Run(seconds, steps, f"fmu-manipulation-toolbox {dist_version('fmu-manipulation-toolbox')} in fmpy "
-                               f"{dist_version('fmpy')}")
+    return run
 
 
 def cosim_leg(loop: Loop, steps: int) -> Run:
@@ -267,22 +288,28 @@ def measure(loops: dict, legs: list, reps: int, steps: int, progress=print) -> d
             for which in order:
                 runs[leg][which].append(run_leg(leg, loops[which], steps))
         progress(f"  importers: repetition {rep + 1}/{reps} done")
-    table = {}
-    for leg, r in runs.items():
-        ns = {w: [x.seconds / x.steps * 1e9 for x in r[w]] for w in ("ours", "floor")}
-        table[leg] = {
-            "version": r["ours"][0].version,
-            "steps": r["ours"][0].steps,
-            "ns_per_step": {w: summary(v) for w, v in ns.items()},
-            "ratio": summary([a / b for a, b in zip(ns["ours"], ns["floor"])]),
-            "fmus_ns_per_step": summary([a - b for a, b in zip(ns["ours"], ns["floor"])]),
-        }
-    return table
+    return {leg: leg_summary(r) for leg, r in runs.items()}
+
+
+def paired(ours: list, floor: list) -> dict:
+    """ns per step of both, and per repetition the ratio ours / floor and ours − floor."""
+    return {"ns_per_step": {"ours": summary(ours), "floor": summary(floor)},
+            "ratio": summary([a / b for a, b in zip(ours, floor)]),
+            "fmus_ns_per_step": summary([a - b for a, b in zip(ours, floor)])}
+
+
+def leg_summary(r: dict) -> dict:
+    """A leg's runs on both loops: wall-time figures, and CPU-time ones where the leg has them."""
+    wall = {w: [x.seconds / x.steps * 1e9 for x in r[w]] for w in ("ours", "floor")}
+    cpu = {w: [x.cpu_ns_per_step for x in r[w]] for w in ("ours", "floor")}
+    has_cpu = all(v is not None for w in cpu for v in cpu[w])
+    return {"version": r["ours"][0].version, "steps": r["ours"][0].steps, **paired(wall["ours"], wall["floor"]),
+            "cpu": paired(cpu["ours"], cpu["floor"]) if has_cpu else None}
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--reps", type=int, default=11)
+    ap.add_argument("--reps", type=int, default=15)
     ap.add_argument("--stop", type=float, default=0.5, help="simulated seconds per run (h = 50 us)")
     ap.add_argument("--legs", default=",".join(LEGS), help="comma-separated subset of " + ", ".join(LEGS))
     ap.add_argument("--ssp-dir", type=Path, default=Path(os.environ.get("BENCH_SSP_DIR", ROOT / "target" / "ssp")))
@@ -309,8 +336,9 @@ def main(argv=None):
     a.out.write_text(json.dumps(out, indent=1) + "\n")
     for leg, r in table.items():
         n, q = r["ns_per_step"], r["ratio"]
+        c = f"  CPU ratio {r['cpu']['ratio']['median']:.2f}" if r["cpu"] else ""
         print(f"  {leg:12s} ours {n['ours']['median']:9.0f} ns  floor {n['floor']['median']:9.0f} ns  "
-              f"ratio {q['median']:.2f} ({q['min']:.2f}-{q['max']:.2f})  {r['version']}", file=sys.stderr)
+              f"ratio {q['median']:.2f} ({q['min']:.2f}-{q['max']:.2f}){c}  {r['version']}", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -335,16 +335,19 @@ IMPORTER_HEADING = "### The importers, each against its floor"
 
 
 def importer_rows(legs):
-    """One table row per importer leg of importers.json."""
+    """One table row per importer leg of importers.json: wall-time and CPU-time figures."""
     rows = []
     for leg, r in legs.items():
-        ours, floor = r["ns_per_step"]["ours"], r["ns_per_step"]["floor"]
-        own = r["fmus_ns_per_step"]
-        # the larger of the two shares of a step: the importer's own calls (its floor) or the FMUs' work
-        part = "the importer (floor)" if floor["median"] >= own["median"] else "the FMUs' work"
-        rows.append(f"| {leg} | {r['version']} | {fmt_stats(ours, digits=0)} | {fmt_stats(floor, digits=0)} "
-                    f"| **{ratio_cell(r['ratio'], 2)}** | {fmt_stats(own, digits=0)} "
-                    f"| {floor['median'] / ours['median'] * 100:.0f} % | {part} |")
+        wall, cpu = r["ns_per_step"], r["cpu"]
+        basis = cpu or r  # the split into importer and FMUs: on CPU time where measured
+        # the floor's share of a step, from the paired ratio: above half when ours / floor < 2
+        own, share = basis["fmus_ns_per_step"], 100 / basis["ratio"]["median"]
+        part = "the importer (floor)" if share >= 50 else "the FMUs' work"
+        cpu_cells = (f"{cpu['ns_per_step']['ours']['median']:.0f} / {cpu['ns_per_step']['floor']['median']:.0f} "
+                     f"| **{ratio_cell(cpu['ratio'], 2)}**") if cpu else "– | –"
+        rows.append(f"| {leg} | {r['version']} | {wall['ours']['median']:.0f} / {wall['floor']['median']:.0f} "
+                    f"| {ratio_cell(r['ratio'], 2)} | {cpu_cells} | {fmt_stats(own, digits=0)}{'' if cpu else ' (wall)'} "
+                    f"| {part}, {share:.0f} % |")
     return rows
 
 
@@ -366,10 +369,11 @@ def importer_reading(legs):
     lines = ["How each importer makes a step's calls: " + "; ".join(
         f"{leg}: {IMPORTER_CALLS[leg]}" for leg in legs if leg in IMPORTER_CALLS) + "."]
     if native:
-        own = native["fmus_ns_per_step"]
+        own = (native["cpu"] or native)["fmus_ns_per_step"]
         lines += ["", f"Ours − floor is what our FMUs' work costs in each importer; in the native master, which adds "
                   f"least around the calls, it is {fmt_stats(own, ' ns', 0)}. The larger part column says which "
-                  "dominates a step by the medians: the importer's own per-step cost (its floor) or the FMUs' work. "
+                  "dominates a step (the median ratio; CPU time where measured): the importer's own per-step cost "
+                  "(its floor) or the FMUs' work. "
                   "Where the min–max of a ratio spans 1, the machine's noise exceeds the FMUs' share in that importer."]
     return lines
 
@@ -387,13 +391,20 @@ def section_importers(imp):
         f"{imp['steps']:,} communication steps per run, in each importer; its floor: the same importer, package and "
         "calls with every FMU replaced by the trivial FMU (`tools/bench.d/trivial_fmu`: the real modelDescription.xml, "
         f"calls that only copy values). {imp['reps']} repetitions, ours and the floor interleaved (alternating "
-        "order), each run in a fresh process that times the stepping alone (after initialization); ns per "
-        "communication step, median (min–max); the ratio and ours − floor (the FMUs' own work in that importer) "
-        f"formed within each repetition. Measured {imp['date']} on {imp['nproc']} cores, load average {load} at the "
+        "order), each run in a fresh process that times the stepping alone (after initialization), in wall time and "
+        "in the process's CPU time (all its threads; not lengthened while other processes hold the cores, so "
+        "steadier on a loaded machine; the native master runs as another process: wall time only); ns per "
+        "communication step, medians; ratios median (min–max); the ratio and ours − floor (the FMUs' own work in "
+        f"that importer) formed within each repetition. Measured {imp['date']} on {imp['nproc']} cores, load average {load} at the "
         f"end; the measurement took {imp['wall_s']:.0f} s.",
         "",
-        "| importer | version | ns/step, our FMUs | ns/step, floor | ratio ours / floor | ours − floor, ns/step "
-        "| floor's share of a step | larger part |",
+        "Some legs alone, once `tools/bench --importers` has built the trivial FMU and its venv: "
+        "`target/bench/venv/bin/python -m armfmu.bench.importers --legs libcosim,Ecos --reps 5 --stop 0.5 "
+        "--out target/bench/importers.json`, then `target/bench/venv/bin/python -m armfmu.bench.report "
+        "--importers-only` (this block).",
+        "",
+        "| importer | version | wall ns/step, ours / floor | ratio ours / floor, wall | CPU ns/step, ours / floor "
+        "| ratio ours / floor, CPU | ours − floor, ns/step (CPU) | larger part of a step (floor / ours) |",
         "|---|---|---|---|---|---|---|---|",
         *importer_rows(imp["legs"]),
         "",
