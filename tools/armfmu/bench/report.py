@@ -2,6 +2,7 @@
 (the performance page, committed: a run of tools/bench rewrites it) and prints it.
 
 Usage: python -m armfmu.bench.report [--dir target/bench] [--doc docs/performance.md] [--quick]
+       python -m armfmu.bench.report --importers-only   # only the block importer-cost, from importers.json
 """
 
 import argparse
@@ -329,6 +330,105 @@ def section_study(st):
             f"2 workers = {s['speedup_2_vs_1']:.2f} × 1 |", ""]
 
 
+IMPORTER_BLOCK = "importer-cost"
+IMPORTER_HEADING = "### The importers, each against its floor"
+
+
+def importer_rows(legs):
+    """One table row per importer leg of importers.json: wall-time and CPU-time figures."""
+    rows = []
+    for leg, r in legs.items():
+        wall, cpu = r["ns_per_step"], r["cpu"]
+        basis = cpu or r  # the split into importer and FMUs: on CPU time where measured
+        # the floor's share of a step, from the paired ratio: above half when ours / floor < 2
+        own, share = basis["fmus_ns_per_step"], 100 / basis["ratio"]["median"]
+        part = "the importer (floor)" if share >= 50 else "the FMUs' work"
+        cpu_cells = (f"{cpu['ns_per_step']['ours']['median']:.0f} / {cpu['ns_per_step']['floor']['median']:.0f} "
+                     f"| **{ratio_cell(cpu['ratio'], 2)}**") if cpu else "– | –"
+        rows.append(f"| {leg} | {r['version']} | {wall['ours']['median']:.0f} / {wall['floor']['median']:.0f} "
+                    f"| {ratio_cell(r['ratio'], 2)} | {cpu_cells} | {fmt_stats(own, digits=0)}{'' if cpu else ' (wall)'} "
+                    f"| {part}, {share:.0f} % |")
+    return rows
+
+
+# how each importer drives the FMI calls of a step (what its floor is made of)
+IMPORTER_CALLS = {
+    "fmpy": "a Python loop, one ctypes call per FMI function",
+    "libcosim": "C++, the FMUs stepped in a thread pool, every connection transferred after the step",
+    "Ecos": "C++, one call steps all",
+    "OMSimulator": "C++ (oms-ma), one call simulates the whole run",
+    "container": "a Python loop calling the container's doStep + getReal (10 outputs); inside, its compiled "
+                 "scheduler, one thread (the toolbox's default)",
+    "cosim": "Rust, one process runs the whole loop",
+}
+
+
+def importer_reading(legs):
+    """What the table says about where a step's time goes: the importer's floor against the FMUs' work."""
+    native = legs.get("cosim")
+    lines = ["How each importer makes a step's calls: " + "; ".join(
+        f"{leg}: {IMPORTER_CALLS[leg]}" for leg in legs if leg in IMPORTER_CALLS) + "."]
+    if native:
+        own = (native["cpu"] or native)["fmus_ns_per_step"]
+        lines += ["", f"Ours − floor is what our FMUs' work costs in each importer; in the native master, which adds "
+                  f"least around the calls, it is {fmt_stats(own, ' ns', 0)}. The larger part column says which "
+                  "dominates a step (the median ratio; CPU time where measured): the importer's own per-step cost "
+                  "(its floor) or the FMUs' work. "
+                  "Where the min–max of a ratio spans 1, the machine's noise exceeds the FMUs' share in that importer."]
+    return lines
+
+
+def section_importers(imp):
+    """The per-step cost of the OFTC loop in each importer beside its floor (armfmu.bench.importers)."""
+    if not imp:
+        return []
+    load = ", ".join(f"{x:.1f}" for x in imp["loadavg"])
+    lines = [
+        f"<!-- generated:{IMPORTER_BLOCK} -->",
+        "Command: `tools/bench --importers` (`python -m armfmu.bench.importers`). The paper's OFTC loop as packaged "
+        f"(`target/ssp/{imp['system']}.ssp`: OftcController with its bound preset `paper.ssv`, TwoLinkArm, the sine "
+        f"reference; h = {imp['step_s'] * 1e6:g} µs), stepped {imp['scheme'].capitalize()}-style, {imp['stop_s']:g} s = "
+        f"{imp['steps']:,} communication steps per run, in each importer; its floor: the same importer, package and "
+        "calls with every FMU replaced by the trivial FMU (`tools/bench.d/trivial_fmu`: the real modelDescription.xml, "
+        f"calls that only copy values). {imp['reps']} repetitions, ours and the floor interleaved (alternating "
+        "order), each run in a fresh process that times the stepping alone (after initialization), in wall time and "
+        "in the process's CPU time (all its threads; not lengthened while other processes hold the cores, so "
+        "steadier on a loaded machine; the native master runs as another process: wall time only); ns per "
+        "communication step, medians; ratios median (min–max); the ratio and ours − floor (the FMUs' own work in "
+        f"that importer) formed within each repetition. Measured {imp['date']} on {imp['nproc']} cores, load average {load} at the "
+        f"end; the measurement took {imp['wall_s']:.0f} s.",
+        "",
+        "Some legs alone, once `tools/bench --importers` has built the trivial FMU and its venv: "
+        "`target/bench/venv/bin/python -m armfmu.bench.importers --legs libcosim,Ecos --reps 5 --stop 0.5 "
+        "--out target/bench/importers.json`, then `target/bench/venv/bin/python -m armfmu.bench.report "
+        "--importers-only` (this block).",
+        "",
+        "| importer | version | wall ns/step, ours / floor | ratio ours / floor, wall | CPU ns/step, ours / floor "
+        "| ratio ours / floor, CPU | ours − floor, ns/step (CPU) | larger part of a step (floor / ours) |",
+        "|---|---|---|---|---|---|---|---|",
+        *importer_rows(imp["legs"]),
+        "",
+        *importer_reading(imp["legs"]),
+    ]
+    if imp["skipped"]:
+        lines += ["", "Not run here:", ""] + [f"- {leg}: {why}" for leg, why in imp["skipped"].items()]
+    return [IMPORTER_HEADING, ""] + lines + [f"<!-- /generated:{IMPORTER_BLOCK} -->", ""]
+
+
+def write_block(page: Path, name: str, section: list):
+    """Replace the generated block ``name`` of ``page`` by the one in ``section`` (its heading, the
+    markers and what is between them), or append the whole section where the page has none."""
+    text = page.read_text()
+    start, end = f"<!-- generated:{name} -->", f"<!-- /generated:{name} -->"
+    block = "\n".join(section[section.index(start):section.index(end) + 1])
+    pattern = re.compile(re.escape(start) + ".*?" + re.escape(end), re.S)
+    if pattern.search(text):
+        text = pattern.sub(lambda _: block, text)
+    else:
+        text = text.rstrip("\n") + "\n\n" + "\n".join(section).rstrip("\n") + "\n"
+    page.write_text(text)
+
+
 def section_targets(targets, prof):
     lines = ["### Targets", "", "| target | required | measured | met |", "|---|---|---|---|"]
     lines += [f"| {t['what']} | {t['target']} | {t['measured']} | {'yes' if t['met'] else '**no**'} |" for t in targets]
@@ -353,6 +453,7 @@ def header(m, quick):
         "```sh",
         "tools/bench            # --quick: fewer repetitions; --no-profile: skip the symbolized profile build",
         "tools/bench --maths    # only what the deterministic maths costs",
+        "tools/bench --importers   # only the importers against their floors (fmpy, libcosim, Ecos, OMSimulator, ...)",
         "tools/study --bench --json target/bench/study.json   # study throughput (this page shows it when present)",
         "```",
         "",
@@ -380,17 +481,25 @@ def main(argv=None):
     ap.add_argument("--dir", default=str(ROOT / "target" / "bench"))
     ap.add_argument("--doc", default=str(ROOT / "docs" / "performance.md"), help="the page to write")
     ap.add_argument("--quick", action="store_true", help="the run used fewer repetitions (said on the page)")
+    ap.add_argument("--importers-only", action="store_true",
+                    help=f"only rewrite the block {IMPORTER_BLOCK} of the page from importers.json")
     a = ap.parse_args(argv)
     d = Path(a.dir)
+    if a.importers_only:
+        section = section_importers(load(d, "importers.json"))
+        assert section, f"no importers.json in {d}: run python -m armfmu.bench.importers first"
+        write_block(Path(a.doc), IMPORTER_BLOCK, section)
+        print("\n".join(section))
+        return
     res = {"machine": dict(machine(), loadavg=list(os.getloadavg()), date=time.strftime("%Y-%m-%d")),
            **{k: load(d, f"{k}.json") for k in ("fmu_bench", "callgrind", "profile", "memcheck", "bitwise",
-                                                  "side_by_side", "scaling", "maths", "study")}}
+                                                  "side_by_side", "scaling", "maths", "study", "importers")}}
     targets = []
     lines = section_per_fmu(res["fmu_bench"], res["callgrind"], res["memcheck"], targets)
     lines += section_maths(res["maths"]) + section_profile(res["profile"])
     lines += section_native(res["side_by_side"], res["scaling"], res["bitwise"], targets)
     lines += section_side_by_side(res["side_by_side"], res["fmu_bench"], res, targets)
-    lines += section_scaling(res["scaling"], res) + section_study(res["study"])
+    lines += section_scaling(res["scaling"], res) + section_importers(res["importers"]) + section_study(res["study"])
     lines += section_targets(targets, res["profile"])
     absent = [f"`{k}.json`" for k in ("fmu_bench", "callgrind", "profile", "memcheck", "bitwise", "side_by_side",
                                       "scaling") if res[k] is None]
