@@ -12,6 +12,7 @@
 //! - [`interface_doc`]: docs/interface.md written from the declarations (`package-fmus --interface-doc`);
 //! - [`packaging`]: writing the `.fmu` archives (`package-fmus`);
 //! - [`packaging3`]: writing the FMI 3.0 packages from the same libraries (`package-fmus --fmu3-out`);
+//! - [`reference_result`]: the reference results of the cross-check and of the FMI 3.0 packages;
 //! - [`ssp_package`]: writing the SSP packages of the closed loops (`target/ssp/*.ssp`);
 //! - [`system`]: the native master: reading and running any SSP of FMI 2.0 or FMI 3.0 FMUs (`cosim`),
 //!   recording by connector name, the arm metrics.
@@ -22,6 +23,7 @@ pub mod model_description;
 pub mod model_description3;
 pub mod packaging;
 pub mod packaging3;
+pub mod reference_result;
 pub mod ssp;
 pub mod ssp_package;
 pub mod system;

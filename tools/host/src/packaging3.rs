@@ -20,11 +20,13 @@ use crate::model_description3::{Fmi3Interface, model_description3};
 use crate::packaging::{
     Platform, ShippedPreset, escape, presets_html, read_libraries, read_presets, write_archive,
 };
+use crate::reference_result::ls_ref_entries;
 
 /// Writes `<out_dir>/<stem>.fmu` for `interface` (`TwoLinkArm.fmu`, `OftcControllerSE.fmu`, …)
 /// with one library per platform (`libraries`, in archive order) under
 /// `binaries/<FMI 3.0 platform>/<modelIdentifier>`, and the `*.ssv` files of `presets_dir` as
-/// `resources/presets/`. `max_glibc` as for [`crate::packaging::write_fmu`].
+/// `resources/presets/`, and (Co-Simulation) the reference result of [`crate::reference_result`]
+/// under `extra/org.fmi-standard.fmi-ls-ref/`. `max_glibc` as for [`crate::packaging::write_fmu`].
 pub fn write_fmu3<M: Model>(
     libraries: &[(&Platform, PathBuf)],
     presets_dir: &Path,
@@ -46,6 +48,11 @@ pub fn write_fmu3<M: Model>(
     entries.push(("documentation/index.html".into(), html.into_bytes()));
     for p in &presets {
         entries.push((format!("resources/presets/{}", p.file), p.text.clone().into_bytes()));
+    }
+    // the Scheduled Execution variants have no reference: their 1 ms clock suits only a law
+    // designed for it, not the default parameters
+    if interface == Fmi3Interface::CoSimulation {
+        entries.extend(ls_ref_entries::<M>()?);
     }
     std::fs::create_dir_all(out_dir)?;
     let path = out_dir.join(format!("{stem}.fmu"));
@@ -337,6 +344,8 @@ mod tests {
                 assert!(names.contains(&entry), "{entry} missing from {names:?}");
             }
             assert!(names.contains(&"resources/presets/sampled_1ms.ssv".to_string()), "{names:?}");
+            let manifest = "extra/org.fmi-standard.fmi-ls-ref/fmi-ls-manifest.xml".to_string();
+            assert_eq!(names.contains(&manifest), interface == Fmi3Interface::CoSimulation, "{names:?}");
             assert_eq!(xml, model_description3::<OftcController>(interface));
             let clock_section = html.contains("<h2>Scheduled Execution: the clock <code>sample</code></h2>");
             assert_eq!(clock_section, interface == Fmi3Interface::ScheduledExecution);

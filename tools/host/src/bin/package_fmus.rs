@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! package-fmus [--lib-dir [PLATFORM=]DIR]... [--out target/fmu] [--presets <repo>/fmu] [--ssp-out DIR] [--any-glibc]
-//!              [--interface-doc docs/interface.md] [--fmu3-out target/fmu3]
+//!              [--interface-doc docs/interface.md] [--fmu3-out target/fmu3] [--reference-out DIR]
 //! ```
 //!
 //! PLATFORM is a folder of `packaging::PLATFORMS` (`linux64`, `win64`, `aarch64-linux`); a bare DIR
@@ -17,7 +17,9 @@
 //! the interface page of the four FMUs (`robot_arm_host::interface_doc`). With `--fmu3-out DIR`,
 //! also the FMI 3.0 packages from the same libraries (`robot_arm_host::packaging3`):
 //! `DIR/{TwoLinkArm,OftcController,FidcController,TrajectoryGenerator}.fmu` and the Scheduled
-//! Execution variants `DIR/{OftcControllerSE,FidcControllerSE}.fmu`.
+//! Execution variants `DIR/{OftcControllerSE,FidcControllerSE}.fmu`. With `--reference-out DIR`,
+//! also the cross-check files of the four FMUs (`robot_arm_host::reference_result`):
+//! `DIR/{2.0,3.0}/<modelIdentifier>/` with `_ref.csv`, `_ref.opt` and `_in.csv`.
 
 #![forbid(unsafe_code)]
 
@@ -30,6 +32,7 @@ use robot_arm_host::interface_doc;
 use robot_arm_host::model_description3::Fmi3Interface;
 use robot_arm_host::packaging::{MAX_GLIBC, PLATFORMS, Platform, write_fmu};
 use robot_arm_host::packaging3::write_fmu3;
+use robot_arm_host::reference_result::write_reference_files;
 use robot_arm_host::ssp::DEFAULT_PRESET_DIR;
 use robot_arm_host::ssp_package;
 
@@ -43,6 +46,7 @@ struct Packaging {
     max_glibc: Option<(u32, u32)>,
     out: PathBuf,
     fmu3_out: Option<PathBuf>,
+    reference_out: Option<PathBuf>,
 }
 
 impl Packaging {
@@ -57,6 +61,11 @@ impl Packaging {
             for interface in Fmi3Interface::of::<M>() {
                 let fmu = write_fmu3::<M>(&libraries, &presets, out3, self.max_glibc, interface)?;
                 println!("wrote {}", fmu.display());
+            }
+        }
+        if let Some(dir) = &self.reference_out {
+            for folder in write_reference_files::<M>(dir)? {
+                println!("wrote {}", folder.display());
             }
         }
         Ok(())
@@ -128,6 +137,7 @@ fn main() -> ExitCode {
         max_glibc: (!args.iter().any(|a| a == "--any-glibc")).then_some(MAX_GLIBC),
         out: arg("--out", "target/fmu"),
         fmu3_out: optional("--fmu3-out"),
+        reference_out: optional("--reference-out"),
     };
     let result = packaging.package_all();
     let ssp_out = optional("--ssp-out");
