@@ -3,12 +3,16 @@
 The package is installed editable (``tools/python-env`` runs ``pip install -e tools``), so the
 repository root is two levels above this file. ``FMU_DIR`` in the environment overrides the
 default FMU folder (``<repo>/target/fmu``, written by ``tools/package``), ``SSP_DIR`` the SSP folder
-(``<repo>/target/ssp``).
+(``<repo>/target/ssp``). ``SHARED_TOOLS`` names the folder of the prebuilt third-party tools
+(OMSimulator, the FMU Compliance Checker; default ``<repo>/../shared/tools``), absent in a fresh clone.
 """
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
 import os
+import sys
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -35,3 +39,23 @@ SHIPPED: dict = {}
 def ssp_dir(folder=None) -> Path:
     """The folder of the closed-loop SSPs: ``folder``, else the shipped one, else ``DEFAULT_SSP_DIR``."""
     return Path(folder if folder is not None else SHIPPED.get("ssp_dir", DEFAULT_SSP_DIR))
+
+
+# --- the prebuilt third-party tools (absent in a fresh clone: callers skip without them) ---------
+SHARED_TOOLS = Path(os.environ.get("SHARED_TOOLS", REPO_ROOT.parent / "shared" / "tools"))
+OMSIMULATOR_DIR = SHARED_TOOLS / "omsimulator"
+OMSIMULATOR_LIBRARY = OMSIMULATOR_DIR / "OMSimulator" / "libOMSimulator.so"
+FMUCHECK = SHARED_TOOLS / "fmuchecker" / "fmuCheck.linux64"
+
+
+def load_omsimulator():
+    """OMSimulator's Python package from ``OMSIMULATOR_DIR`` (not installed in the venv), as the
+    module ``OMSimulator``, with its ``capi`` (its Status) loaded too."""
+    package = OMSIMULATOR_DIR / "OMSimulator"
+    spec = importlib.util.spec_from_file_location("OMSimulator", package / "__init__.py",
+                                                  submodule_search_locations=[str(package)])
+    oms = importlib.util.module_from_spec(spec)
+    sys.modules["OMSimulator"] = oms
+    spec.loader.exec_module(oms)
+    importlib.import_module("OMSimulator.capi")
+    return oms

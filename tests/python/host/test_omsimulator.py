@@ -31,23 +31,19 @@ import csv
 import functools
 import multiprocessing
 import os
-import importlib
-import importlib.util
 import sys
 import tempfile
 import traceback
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
 from lxml import etree
 
-from armfmu import master, scenarios
+from armfmu import master, paths, scenarios
 from conftest import REPO_ROOT
 
-SHARED_TOOLS = Path(os.environ.get("SHARED_TOOLS", REPO_ROOT.parent / "shared" / "tools"))
-OMS_DIR = SHARED_TOOLS / "omsimulator"
+OMS_DIR = paths.OMSIMULATOR_DIR
 OMS_XSD = OMS_DIR / "OMSimulator" / "schema" / "oms.xsd"
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -68,7 +64,7 @@ SWAPS = {
     "fidc": ("arm", None, "resources/arm/friction_x2.ssv", "fidc", "friction x2"),
 }
 
-pytestmark = pytest.mark.skipif(not (OMS_DIR / "OMSimulator" / "libOMSimulator.so").is_file(),
+pytestmark = pytest.mark.skipif(not paths.OMSIMULATOR_LIBRARY.is_file(),
                                 reason=f"skipped: tool not present ({OMS_DIR})")
 
 
@@ -155,22 +151,9 @@ def _read_result(result_file):
     return out
 
 
-def _load_omsimulator():
-    """OMSimulator's Python package from ../shared/tools (not installed in the venv), as the
-    module `OMSimulator`, with its `capi` (its Status) loaded too."""
-    package = OMS_DIR / "OMSimulator"
-    spec = importlib.util.spec_from_file_location("OMSimulator", package / "__init__.py",
-                                                  submodule_search_locations=[str(package)])
-    oms = importlib.util.module_from_spec(spec)
-    sys.modules["OMSimulator"] = oms
-    spec.loader.exec_module(oms)
-    importlib.import_module("OMSimulator.capi")
-    return oms
-
-
 def _child(kind, path, system, swap, send):
     try:
-        oms = _load_omsimulator()
+        oms = paths.load_omsimulator()
 
         with tempfile.TemporaryDirectory() as d:
             os.chdir(d)
