@@ -20,20 +20,18 @@ from __future__ import annotations
 
 import argparse
 import functools
-import multiprocessing
 import os
 import re
 import shutil
-import sys
 import tempfile
 import tomllib
-import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from armfmu import paths
+from armfmu.child import ChildFailed, in_child
 
 TOOL = "robot_arm_fmu"
 DEFAULT_OUT = paths.REPO_ROOT / "target" / "cross-check"
@@ -470,7 +468,7 @@ def container_version() -> str:
 def omsimulator_version() -> str:
     """OMSimulator's version from its library (loaded in a child: it may end the process), or
     (a build without one says "unknown") the version the tools' README records."""
-    said = in_child(lambda: paths.load_omsimulator().Capi.getVersion(), timeout=60.0)
+    said, _ = in_child(lambda: paths.load_omsimulator().Capi.getVersion(), timeout=60.0)
     found = re.search(r"v?(\d+\.\d+\.\d+\S*)", said)
     return found.group(1) if found else recorded_version("omsimulator/OMSimulator/", r"\| (\d+\.\d+\.\d+\S*) \(")
 
@@ -519,46 +517,6 @@ IMPORTERS = {
 }
 
 
-# --- running an importer in a child process -----------------------------------------------------
-class ChildFailed(Exception):
-    """An importer run that raised, crashed or timed out; the message holds its log's tail."""
-
-
-def in_child(function, *args, timeout: float = CHILD_TIMEOUT):
-    """``function(*args)`` in a forked child with its stdout/stderr captured: native importers
-    log to the process's descriptors, and a crash in one must not end the tree's build."""
-    ctx = multiprocessing.get_context("fork")
-    receiver, sender = ctx.Pipe(duplex=False)
-    log = tempfile.TemporaryFile()
-    sys.stdout.flush()
-    sys.stderr.flush()
-
-    def child():
-        os.dup2(log.fileno(), 1)
-        os.dup2(log.fileno(), 2)
-        try:
-            sender.send(("ok", function(*args)))
-        except BaseException as exc:  # everything goes to the parent
-            sender.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
-
-    proc = ctx.Process(target=child, daemon=True)
-    proc.start()
-    sender.close()
-    outcome = receiver.recv() if receiver.poll(timeout) else None
-    proc.join(10)
-    if proc.is_alive():
-        proc.kill()
-        proc.join()
-    log.seek(0)
-    text = log.read().decode("utf-8", "replace")
-    log.close()
-    if outcome is None:
-        raise ChildFailed(f"no result (exit code {proc.exitcode}, timeout {timeout:g} s); log:\n{text[-3000:]}")
-    if outcome[0] != "ok":
-        raise ChildFailed(f"{outcome[1]}\nlog:\n{text[-3000:]}")
-    return outcome[1]
-
-
 @dataclass(frozen=True)
 class Outcome:
     importer: str
@@ -596,7 +554,7 @@ def run_case(root: Path, importer: Importer, version: str, case: Case) -> Outcom
         shutil.rmtree(folder)
     folder.mkdir(parents=True)
     try:
-        result = in_child(importer.runs, make_run(case))
+        result, _ = in_child(importer.runs, make_run(case), timeout=CHILD_TIMEOUT)
     except ChildFailed as exc:
         outcome, reason, deviation = "rejected", str(exc), None
     else:

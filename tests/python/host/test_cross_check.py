@@ -13,6 +13,7 @@ The full tree (every importer) is ``tools/cross-check``'s, not a test's: it take
 
 from __future__ import annotations
 
+import os
 import shutil
 import zipfile
 
@@ -23,6 +24,7 @@ from fmpy.util import read_csv, write_csv
 from lxml import etree
 
 from armfmu import cross_check, paths
+from armfmu.child import ChildFailed, in_child
 
 # fmpy's validator imports a scipy namespace that scipy deprecates
 pytestmark = pytest.mark.filterwarnings("ignore:Please import:DeprecationWarning")
@@ -97,3 +99,16 @@ def test_the_fmi3_packages_embed_their_reference(model):
     ns = "{http://fmi-standard.org/fmi-ls-manifest}"
     assert manifest.get(ns + "fmi-ls-name") == "org.fmi-standard.fmi-ls-ref"
     assert len(sources) == (1 if model == "TrajectoryGenerator" else 2)
+
+
+def _crash():
+    os.abort()
+
+
+def test_an_importer_that_crashes_or_raises_is_reported_not_fatal():
+    with pytest.raises(ChildFailed, match="no result"):
+        in_child(_crash, timeout=30)
+    with pytest.raises(ChildFailed, match="ZeroDivisionError"):
+        in_child(lambda: 1 / 0, timeout=30)
+    # a native library writes to the descriptor, not to Python's sys.stdout
+    assert in_child(lambda: os.write(1, b"logged\n") and 42, timeout=30) == (42, "logged\n")

@@ -44,12 +44,9 @@ from __future__ import annotations
 import ctypes
 import importlib.metadata
 import importlib.util
-import multiprocessing
 import os
 import re
 import sys
-import tempfile
-import traceback
 from dataclasses import dataclass, field
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -58,6 +55,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from armfmu import master
+from armfmu.child import ChildFailed, in_child
 from support.paper import TAU0  # noqa: E402
 
 LIBCOSIMPY_PIN = "0.0.6"
@@ -221,46 +219,13 @@ def _libcosim_run(fmu_dir: str, system: System) -> dict:
 
 def run_libcosim(fmu_dir, system: System) -> dict:
     """Run ``system`` in libcosim in a forked child; fail with the child's log on any problem."""
-    ctx = multiprocessing.get_context("fork")
-    receiver, sender = ctx.Pipe(duplex=False)
-    log = tempfile.TemporaryFile(mode="w+b")
-    sys.stdout.flush()
-    sys.stderr.flush()
-
-    def child():
-        os.dup2(log.fileno(), 1)
-        os.dup2(log.fileno(), 2)
-        try:
-            sender.send(("ok", _libcosim_run(str(fmu_dir), system)))
-        except BaseException as exc:  # report everything to the parent
-            sender.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
-        sender.close()
-
-    proc = ctx.Process(target=child, daemon=True)
-    proc.start()
-    sender.close()
-    outcome = None
+    where = f"libcosim run of {system.slaves}"
     try:
-        if receiver.poll(CHILD_TIMEOUT):
-            outcome = receiver.recv()
-    except EOFError:
-        outcome = None  # the child died without sending (e.g. std::terminate in libcosim)
-    proc.join(30)
-    if proc.is_alive():
-        proc.kill()
-        proc.join()
-    log.seek(0)
-    text = log.read().decode("utf-8", "replace")
-    log.close()
-    where = f"libcosim run of {system.slaves} (exit code {proc.exitcode})"
-    if outcome is None:
-        pytest.fail(f"{where} produced no result; its log:\n{text}", pytrace=False)
-    if outcome[0] != "ok":
-        pytest.fail(f"{where} failed: {outcome[1]}\nlibcosim log:\n{text}", pytrace=False)
-    assert proc.exitcode == 0, f"{where}: child exited abnormally; log:\n{text}"
+        result, text = in_child(_libcosim_run, str(fmu_dir), system, timeout=CHILD_TIMEOUT)
+    except ChildFailed as exc:
+        pytest.fail(f"{where} failed: {exc}", pytrace=False)
     problems = [line for line in text.splitlines() if LOG_PROBLEM.search(line)]
     assert not problems, "libcosim/FMU logged warnings or errors:\n" + "\n".join(problems)
-    result = outcome[1]
     result["log"] = text
     n = system.steps
     for key, values in result["values"].items():

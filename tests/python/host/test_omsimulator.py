@@ -29,11 +29,8 @@ from __future__ import annotations
 
 import csv
 import functools
-import multiprocessing
 import os
-import sys
 import tempfile
-import traceback
 import zipfile
 
 import numpy as np
@@ -41,6 +38,7 @@ import pytest
 from lxml import etree
 
 from armfmu import master, paths, scenarios
+from armfmu.child import in_child
 from conftest import REPO_ROOT
 
 OMS_DIR = paths.OMSIMULATOR_DIR
@@ -151,46 +149,25 @@ def _read_result(result_file):
     return out
 
 
-def _child(kind, path, system, swap, send):
-    try:
-        oms = paths.load_omsimulator()
-
-        with tempfile.TemporaryDirectory() as d:
-            os.chdir(d)
-            oms.Capi.setTempDirectory(d)
-            result_file = os.path.join(d, "result.csv")
-            if kind == "importFile":
-                _import_file_run(oms, path, result_file)
-            else:
-                _ssp_api_run(oms, path, system, swap, result_file)
-            send.send(("ok", _read_result(result_file), oms.Capi.getVersion()))
-    except BaseException as exc:
-        send.send(("error", f"{exc}\n{traceback.format_exc()}", None))
+def _run(kind, path, system, swap):
+    """One run in the child: the result and OMSimulator's version."""
+    oms = paths.load_omsimulator()
+    with tempfile.TemporaryDirectory() as d:
+        os.chdir(d)
+        oms.Capi.setTempDirectory(d)
+        result_file = os.path.join(d, "result.csv")
+        if kind == "importFile":
+            _import_file_run(oms, path, result_file)
+        else:
+            _ssp_api_run(oms, path, system, swap, result_file)
+        return _read_result(result_file), oms.Capi.getVersion()
 
 
 def run_omsimulator(kind, path, system, swap=None):
-    ctx = multiprocessing.get_context("fork")
-    recv, send = ctx.Pipe(duplex=False)
-    log = tempfile.TemporaryFile()
-    sys.stdout.flush()
-    sys.stderr.flush()
-
-    def child():
-        os.dup2(log.fileno(), 1)
-        os.dup2(log.fileno(), 2)
-        _child(kind, path, system, swap, send)
-
-    proc = ctx.Process(target=child, daemon=True)
-    proc.start()
-    send.close()
-    outcome = recv.recv() if recv.poll(CHILD_TIMEOUT) else None
-    proc.join(30)
-    log.seek(0)
-    text = log.read().decode("utf-8", "replace")
-    assert outcome is not None and outcome[0] == "ok", f"OMSimulator {kind}: {outcome}\nlog:\n{text}"
+    (result, version), text = in_child(_run, kind, path, system, swap, timeout=CHILD_TIMEOUT)
     errors = [line for line in text.splitlines() if line.lstrip().startswith(("error:", "fatal:"))]
     assert not errors, f"OMSimulator {kind} logged errors:\n{text}"
-    return outcome[1], outcome[2]
+    return result, version
 
 
 # --- against our Jacobi loop -------------------------------------------------------------------

@@ -33,12 +33,9 @@ from __future__ import annotations
 import ctypes
 import io
 import json
-import multiprocessing
 import os
 import subprocess
-import sys
 import tempfile
-import traceback
 import zipfile
 
 import numpy as np
@@ -46,6 +43,7 @@ import pytest
 from lxml import etree
 
 from armfmu import master, results, scenarios
+from armfmu.child import in_child
 from conftest import REPO_ROOT
 
 SSP_DIR = REPO_ROOT / "target" / "ssp"
@@ -121,67 +119,47 @@ def test_layout_and_schema(ctl):
 
 
 # --- libcosim ------------------------------------------------------------------------------
-def _libcosim_child(ssp_path, steps, send):
-    try:
-        from libcosimpy.CosimEnums import CosimVariableType
-        from libcosimpy.CosimExecution import CosimExecution
-        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-        from libcosimpy.CosimObserver import CosimObserver
-        from libcosimpy._internal import libcosimc
+def _libcosim_run(ssp_path, steps):
+    """The package in libcosim (in the child): the observed signals."""
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy._internal import libcosimc
 
-        log_output_level(CosimLogLevel.WARNING)
-        lib = libcosimc()
-        get_samples = lib.cosim_observer_slave_get_real_samples
-        get_samples.restype = ctypes.c_int64
-        get_samples.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_uint32, ctypes.c_int64,
-                                ctypes.c_size_t, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-        with tempfile.TemporaryDirectory() as d:
-            zipfile.ZipFile(ssp_path).extractall(d)
-            ex = CosimExecution.from_ssp_file(d, STEP_NS)
-            observed = {"arm": ["q[1]", "q[2]", "qd[1]", "qd[2]"], "controller": ["tau[1]", "tau[2]"]}
-            obs = CosimObserver.create_time_series(buffer_size=steps + 1)
-            assert ex.add_observer(obs)
-            idx, vrs = {}, {}
-            for inst, names in observed.items():
-                idx[inst] = ex.slave_index_from_instance_name(inst)
-                vrs[inst] = {v.name.decode(): v.reference for v in ex.slave_variables(idx[inst])}
-                for name in names:
-                    assert obs.start_time_series(idx[inst], vrs[inst][name], CosimVariableType.REAL)
-            assert ex.simulate_until(steps * STEP_NS)
-            out = {}
-            ptr = ctypes.cast(obs.ptr(), ctypes.c_void_p)
-            for inst, names in observed.items():
-                for name in names:
-                    v, s, t = np.zeros(steps + 1), np.zeros(steps + 1, np.int64), np.zeros(steps + 1, np.int64)
-                    got = get_samples(ptr, idx[inst], vrs[inst][name], 0, steps + 1, v.ctypes.data, s.ctypes.data, t.ctypes.data)
-                    out[f"{inst}.{name}"] = v[:got].copy()
-            del ex
-        send.send(("ok", out))
-    except BaseException as exc:
-        send.send(("error", f"{exc}\n{traceback.format_exc()}"))
+    log_output_level(CosimLogLevel.WARNING)
+    lib = libcosimc()
+    get_samples = lib.cosim_observer_slave_get_real_samples
+    get_samples.restype = ctypes.c_int64
+    get_samples.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_uint32, ctypes.c_int64,
+                            ctypes.c_size_t, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+    with tempfile.TemporaryDirectory() as d:
+        zipfile.ZipFile(ssp_path).extractall(d)
+        ex = CosimExecution.from_ssp_file(d, STEP_NS)
+        observed = {"arm": ["q[1]", "q[2]", "qd[1]", "qd[2]"], "controller": ["tau[1]", "tau[2]"]}
+        obs = CosimObserver.create_time_series(buffer_size=steps + 1)
+        assert ex.add_observer(obs)
+        idx, vrs = {}, {}
+        for inst, names in observed.items():
+            idx[inst] = ex.slave_index_from_instance_name(inst)
+            vrs[inst] = {v.name.decode(): v.reference for v in ex.slave_variables(idx[inst])}
+            for name in names:
+                assert obs.start_time_series(idx[inst], vrs[inst][name], CosimVariableType.REAL)
+        assert ex.simulate_until(steps * STEP_NS)
+        out = {}
+        ptr = ctypes.cast(obs.ptr(), ctypes.c_void_p)
+        for inst, names in observed.items():
+            for name in names:
+                v, s, t = np.zeros(steps + 1), np.zeros(steps + 1, np.int64), np.zeros(steps + 1, np.int64)
+                got = get_samples(ptr, idx[inst], vrs[inst][name], 0, steps + 1, v.ctypes.data, s.ctypes.data, t.ctypes.data)
+                out[f"{inst}.{name}"] = v[:got].copy()
+        del ex
+    return out
 
 
 def run_libcosim(ssp_path, steps):
-    ctx = multiprocessing.get_context("fork")
-    recv, send = ctx.Pipe(duplex=False)
-    log = tempfile.TemporaryFile()
-    sys.stdout.flush()
-    sys.stderr.flush()
-
-    def child():
-        os.dup2(log.fileno(), 1)
-        os.dup2(log.fileno(), 2)
-        _libcosim_child(str(ssp_path), steps, send)
-
-    proc = ctx.Process(target=child, daemon=True)
-    proc.start()
-    send.close()
-    outcome = recv.recv() if recv.poll(120) else None
-    proc.join(30)
-    log.seek(0)
-    text = log.read().decode("utf-8", "replace")
-    assert outcome is not None and outcome[0] == "ok", f"libcosim: {outcome}\nlog:\n{text}"
-    return outcome[1]
+    out, _ = in_child(_libcosim_run, str(ssp_path), steps, timeout=120)
+    return out
 
 
 def jacobi_loop(ctl, steps):
