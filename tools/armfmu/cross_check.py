@@ -103,11 +103,12 @@ def fmu_readme(case: Case, options: dict) -> str:
         f"- Experiment (`{case.model}_ref.opt`): StartTime {options['StartTime']:g} s, StopTime "
         f"{options['StopTime']:g} s, StepSize {options['StepSize']:g} s"
         + (f", RelTol {options['RelTol']:g} (the reference is the Co-Simulation result, integrated with "
-           "the FMU's own substeps)" if case.kind == "me" else "") + "; default parameters.",
-        "- " + (f"Inputs: `{case.model}_in.csv`, on the step grid (linear interpolation gives the same values); "
-                "smooth signals defined in the host crate's reference module." if inputs else "No inputs."),
+           "the FMU's own substeps)" if case.kind == "me" else "")
+        + f", files on a {options['OutputIntervalLength']:g} s grid (OutputIntervalLength); default parameters.",
+        "- " + (f"Inputs: `{case.model}_in.csv`, on that grid, interpolated linearly between its rows; smooth "
+                "signals defined in the host crate's reference module." if inputs else "No inputs."),
         f"- `{case.model}_ref.csv`: computed by the model code itself on the host, stepped as an importer "
-        "steps the FMU (inputs set at t, step over [t, t+h], outputs at t+h).",
+        "steps the FMU (inputs set at t, step over [t, t+h], outputs at t+h, kept on the grid).",
         "- Exercises: " + ("fixed-step Co-Simulation, real inputs and outputs, vectors as indexed scalars"
                            if case.fmi_version == "2.0" and case.kind == "cs" else
                            "Model Exchange with state events (the stick/slip switching of Coulomb friction)"

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import zipfile
 
 import numpy as np
@@ -65,7 +66,7 @@ def test_the_fmu_folders_hold_the_cross_check_files(tree):
                                     "ReadMe.md"] + inputs)
             reference = read_csv(folder / f"{case.model}_ref.csv")
             assert reference.dtype.names[0] == "time" and len(reference.dtype.names) <= 11
-            assert reference["time"][0] == 0.0 and reference["time"][-1] == 2.0
+            assert reference["time"][0] == 0.0 and reference["time"][-1] == 1.0
 
 
 def test_a_corrupted_result_fails(tree, tmp_path):
@@ -102,7 +103,7 @@ def test_the_fmi3_packages_embed_their_reference(model):
 
 
 def _crash():
-    os.abort()
+    os.kill(os.getpid(), signal.SIGKILL)  # as a native crash: no Python handler runs
 
 
 def test_an_importer_that_crashes_or_raises_is_reported_not_fatal():

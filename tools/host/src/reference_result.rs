@@ -29,11 +29,12 @@ pub struct Experiment {
     pub output_interval: f64,
 }
 
-/// Two periods of the paper's 1 Hz reference at the paper's step, 50 µs (the FMUs'
+/// One period of the paper's 1 Hz reference at the paper's step, 50 µs (the FMUs'
 /// DefaultExperiment step; OftcController's default observer diverges at 1 ms), the files on a
-/// 1 ms grid: 2001 rows keep each under the cross-check's 1 MB.
+/// 1 ms grid: 1001 rows keep each well under the cross-check's 1 MB, and 20,000 steps keep a run
+/// of the slowest importer here to seconds.
 pub const EXPERIMENT: Experiment =
-    Experiment { start_time: 0.0, stop_time: 2.0, step_size: 5e-5, rel_tol: 1e-6, output_interval: 1e-3 };
+    Experiment { start_time: 0.0, stop_time: 1.0, step_size: 5e-5, rel_tol: 1e-6, output_interval: 1e-3 };
 
 /// The folder of the layered standard's files inside an FMI 3.0 package.
 pub const LS_REF_FOLDER: &str = "extra/org.fmi-standard.fmi-ls-ref";
@@ -329,13 +330,13 @@ mod tests {
     fn check<M: Model>(inputs: usize) {
         let a = reference_result::<M>().unwrap();
         assert_eq!(a, reference_result::<M>().unwrap(), "{}: the same each run", M::MODEL_IDENTIFIER);
-        assert_eq!(a.outputs.time.len(), 2001);
+        assert_eq!(a.outputs.time.len(), 1001);
         assert_eq!(a.inputs.as_ref().map_or(0, |s| s.names.len()), inputs);
         assert!(a.outputs.names.len() <= MAX_REFERENCE_VARIABLES);
         for csv in [a.outputs.csv_fmi2(), a.outputs.csv_fmi3::<M>()] {
             assert!(csv.len() < 1_000_000, "{}: {} bytes", M::MODEL_IDENTIFIER, csv.len());
             assert!(csv.starts_with("\"time\",\""), "{csv:.40}");
-            assert_eq!(csv.lines().count(), 2002);
+            assert_eq!(csv.lines().count(), 1002);
         }
         if let Some(inputs) = &a.inputs {
             assert!(inputs.csv_fmi2().len() < 1_000_000);
@@ -398,7 +399,7 @@ mod tests {
         assert_eq!(generator.len(), 2, "no inputs, no _in.csv");
         assert_eq!(
             ref_opt(),
-            "StartTime, 0.0\nStopTime, 2.0\nStepSize, 5e-5\nRelTol, 1e-6\nOutputIntervalLength, 0.001\n"
+            "StartTime, 0.0\nStopTime, 1.0\nStepSize, 5e-5\nRelTol, 1e-6\nOutputIntervalLength, 0.001\n"
         );
     }
 }
