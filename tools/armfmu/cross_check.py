@@ -314,7 +314,8 @@ def run_libcosim(run: Run) -> np.ndarray:
 
 def run_ecos(run: Run) -> np.ndarray:
     """Ecos with the FMU alone: the inputs at t_0 as a parameter set applied at initialization,
-    then set before each step; the outputs read after initialization and each step."""
+    then set before each step; the outputs read after initialization and each step, at the
+    communication point k h (Ecos's own clock within 1e-6 h of it, the tolerance our FMUs allow)."""
     from ecospy import EcosSimulation, EcosSimulationStructure
 
     def read(sim):
@@ -332,8 +333,11 @@ def run_ecos(run: Run) -> np.ndarray:
                 for name, value in run.input_row(k).items():
                     sim.set_real(f"fmu::{name}", value)
                 t = sim.step()
+                # Ecos's clock adds h per step and so ends 1e-13 s short of StopTime, which fmpy's
+                # rule counts as not reaching it: the rows carry the communication point k h
+                assert abs(t - run.time(k + 1)) < 1e-6 * run.step, (t, run.time(k + 1))
                 if (k + 1) % run.per_output == 0:
-                    time.append(t)
+                    time.append(run.time(k + 1))
                     rows.append(read(sim))
             sim.terminate()
     rows = np.array(rows)
@@ -501,7 +505,9 @@ IMPORTERS = {
                          "`real_initial_value` and before each step by an override manipulator, a time-series observer"),
     "Ecos": Importer("Ecos", run_ecos, lambda c: c.fmi_version == "2.0" and c.kind == "cs", ecos_version, _always,
                      "ecospy: an `EcosSimulationStructure` of the FMU alone, the inputs at t_0 as a parameter set, "
-                     "`set_real` before each `step()`, `get_real` after"),
+                     "`set_real` before each `step()`, `get_real` after; the time column is the communication point "
+                     "k·h (Ecos's clock, t += h, is within 1e-6·h of it but ends about 1e-13 s short of StopTime, "
+                     "which fmpy's rule would count as not reaching it)"),
     "FMUChecker": Importer("FMUChecker", run_fmucheck, lambda c: c.fmi_version == "2.0", fmucheck_version,
                            lambda: paths.FMUCHECK.is_file(),
                            "`fmuCheck.linux64 -k cs|me -h StepSize (Model Exchange: StepSize/10) -s StopTime -n steps "
