@@ -1,6 +1,6 @@
 """The third-party tools prebuilt for this machine kind in ``../shared/tools`` (from the repo root;
-``SHARED_TOOLS=DIR`` names another folder): OMSimulator, not on PyPI in a usable form. A fresh
-clone has no such folder: whoever uses a tool from here asks first whether it is present.
+``SHARED_TOOLS=DIR`` names another folder): OMSimulator and the FMU Compliance Checker, not on PyPI
+in a usable form. A fresh clone has no such folder: whoever uses a tool from here asks first whether it is present.
 """
 
 from __future__ import annotations
@@ -16,10 +16,13 @@ from armfmu.paths import REPO_ROOT
 
 SHARED_TOOLS = Path(os.environ.get("SHARED_TOOLS", REPO_ROOT.parent / "shared" / "tools"))
 OMS_DIR = SHARED_TOOLS / "omsimulator"
+OMSIMULATOR_LIBRARY = OMS_DIR / "OMSimulator" / "libOMSimulator.so"
+# the FMU Compliance Checker on FMI Library 2.0.3
+FMUCHECK = SHARED_TOOLS / "fmuchecker" / "fmuCheck.linux64"
 
 
 def omsimulator_present() -> bool:
-    return (OMS_DIR / "OMSimulator" / "libOMSimulator.so").is_file()
+    return OMSIMULATOR_LIBRARY.is_file()
 
 
 def load_omsimulator():
