@@ -17,9 +17,9 @@
 //! x̂_{k+1} = A x̄_k + B ū_k                  ū_k from the torque applied over [t_k, t_k+1]
 //! ```
 //!
-//! Law (computed torque with the estimates; in Jacobi masters, `delay_steps = 1`, the torque
-//! computed at t_k is applied over [t_k+1, t_k+2]: it is computed from the one-step prediction
-//! x̂_{k+1}, itself propagated with the torque already on its way, and the reference at t_k+1):
+//! Law (computed torque with the estimates; in Jacobi masters the torque computed at t_k is
+//! applied over [t_k+1, t_k+2]: it is computed from the one-step prediction x̂_{k+1}, itself
+//! propagated with the torque already on its way, and the reference at t_k+1):
 //!
 //! ```text
 //! w = q̈_d + 2ω_c (q̇_d − v̂) + ω_c² (q_d − q̂) − sat(σ̂)
@@ -29,11 +29,22 @@
 //! The ESO always gets the torque actually applied (saturated): that is the anti-windup (σ̂
 //! is the only integrator).
 //!
-//! Estimator: τ = Y(q, q̇, q̈) θ, θ = [p1..p4, fv1, fv2, fc1, fc2], on the measured angles and
+//! Timing: two ESOs run side by side, one per hypothesis on the torque applied over
+//! [t_k, t_k+1]: the output of this step (Gauss–Seidel) or of the previous one (Jacobi). Both
+//! torques are known whichever hypothesis produced them. The law acts on the active one
+//! (Gauss–Seidel at first); with `delay_steps` = −1, [`TimingDetector`] decides during the
+//! start-up phase, from a small known probe torque, whether to switch (once) to the other.
+//! `delay_steps` 0 or 1 forces one. (The ESOs' innovations cannot tell: at start-up they are
+//! dominated by the start model's mismatch, not by the one-step shift of a smooth torque.)
+//!
+//! Estimator: τ = Y(q, q̇, q̈) θ, θ = [p1..p4, fv1, fv2, fc1, fc2, d], on the measured angles and
 //! the applied torque filtered alike by [`IdFilter`] (triple pole e^{−ω_f h}; q̇, q̈ by central
-//! differences of the filtered q); recursive least squares with forgetting
+//! differences of the filtered q). d = (a1, b1, a2, b2) models the disturbance at the declared
+//! ω_d, τ_d,i = a_i sin ω_d t + b_i cos ω_d t (the filter only rotates and scales a sinusoid, so
+//! the unfiltered columns fit the filtered disturbance); ω_d = 0 leaves it out. Recursive least
+//! squares with forgetting
 //! λ = e^{−h/T}, and the safeguards: dead zone on the prediction error, update only under
-//! excitation (Σ_j P0_jj Y_f,ij² ≥ e_min²), covariance capped at P0, projection onto a box
+//! excitation of the arm's columns (Σ_j P0_jj Y_f,ij² ≥ e_min²), covariance capped at P0, projection onto a box
 //! around p_nom and onto p1 p2 ≥ (p3² + p4²)/(1 − δ) (M̂ positive definite with margin δ);
 //! off (`adapt` = 0) or frozen after `adapt_until`.
 //!
@@ -56,8 +67,13 @@ use crate::dynamics::{ArmParameters, Vec2, nonfinite};
 use crate::math;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-/// Number of estimated parameters.
-pub const NTHETA: usize = 8;
+/// Number of estimated parameters: the arm's [`N_ARM`], then the disturbance's sine and cosine
+/// amplitudes per joint.
+pub const NTHETA: usize = 12;
+/// The arm's parameters p1..p4, fv1, fv2, fc1, fc2 (the first entries of θ).
+pub const N_ARM: usize = 8;
+/// Bound on the estimated disturbance amplitudes (N·m).
+pub const DISTURBANCE_MAX: f64 = 5.0;
 pub type Theta = SVector<f64, NTHETA>;
 pub type Cov = SMatrix<f64, NTHETA, NTHETA>;
 pub type Regressor = SMatrix<f64, 2, NTHETA>;
@@ -75,7 +91,7 @@ pub struct SampledGains {
     /// PD: Kp = ω_c², Kd = 2 ω_c (rad/s).
     pub omega_c: f64,
     /// 0: the torque computed at t_k is applied over [t_k, t_k+1] (Gauss–Seidel); 1: over
-    /// [t_k+1, t_k+2] (Jacobi).
+    /// [t_k+1, t_k+2] (Jacobi); [`DELAY_AUTO`]: detected ([`TimingDetector`]).
     pub delay_steps: i32,
     /// Start-up gains (ω_o0, ω_c0), ramped linearly to (ω_o, ω_c) over
     /// [ramp_start, ramp_start + ramp_time] after initialization (while the model is learnt).
@@ -83,9 +99,20 @@ pub struct SampledGains {
     pub omega_c0: f64,
     pub ramp_start: f64,
     pub ramp_time: f64,
+    /// Amplitude of the timing probe per joint (N·m), [`TimingDetector`].
+    pub probe: f64,
 }
 
+/// `delay_steps` value: the law detects the master's timing itself.
+pub const DELAY_AUTO: i32 = -1;
+
 impl SampledGains {
+    /// The start of the gain ramp: the timing decision is made before it (at least
+    /// [`DETECT_MIN_DEADLINE`] after initialization).
+    pub fn decision_deadline(&self) -> f64 {
+        self.ramp_start.max(DETECT_MIN_DEADLINE)
+    }
+
     /// The start-up phase's progress `elapsed` seconds after initialization: 0 before
     /// `ramp_start`, 1 from `ramp_start + ramp_time` on, linear in between.
     pub fn ramp(&self, elapsed: f64) -> f64 {
@@ -128,6 +155,8 @@ pub struct AdaptOptions {
     /// Box: p1, p2 ∈ [p_nom/ρ, ρ p_nom], |p3|, |p4| ≤ ρ max(|p3_nom|, |p4_nom|, √(p1n p2n)/ρ)…
     /// see [`ParameterBox::new`]; friction in [0, ρ_f nominal].
     pub range: f64,
+    /// ω_d of the disturbance modelled in the regressor (rad/s); 0 = not modelled.
+    pub disturbance_omega: f64,
 }
 
 impl AdaptOptions {
@@ -140,6 +169,7 @@ impl AdaptOptions {
         dead_zone: 0.0,
         excitation: 0.05,
         range: 20.0,
+        disturbance_omega: 0.0,
     };
 }
 
@@ -155,13 +185,28 @@ pub const FRICTION_RANGE: f64 = 4.0;
 
 impl ParameterBox {
     /// p1 ∈ [p1n/ρ, ρ p1n], p2 likewise; p3, p4 ∈ ±√(p1_max p2_max) (the PD projection does
-    /// the rest); fv, fc ∈ [0, 4 nominal].
-    pub fn new(nominal: &ArmParameters, range: f64) -> Self {
+    /// the rest); fv, fc ∈ [0, 4 nominal]; the disturbance amplitudes in ±[`DISTURBANCE_MAX`]
+    /// if it is modelled, else 0 (no covariance: they never move).
+    pub fn new(nominal: &ArmParameters, range: f64, disturbance: bool) -> Self {
         let p = nominal.p;
         let rho = range.max(1.0);
         let (p1hi, p2hi) = (p[0].abs() * rho, p[1].abs() * rho);
         let c = (p1hi * p2hi).sqrt();
-        let lo = Theta::from_column_slice(&[p[0].abs() / rho, p[1].abs() / rho, -c, -c, 0.0, 0.0, 0.0, 0.0]);
+        let d = if disturbance { DISTURBANCE_MAX } else { 0.0 };
+        let lo = Theta::from_column_slice(&[
+            p[0].abs() / rho,
+            p[1].abs() / rho,
+            -c,
+            -c,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            -d,
+            -d,
+            -d,
+            -d,
+        ]);
         let f = FRICTION_RANGE;
         let hi = Theta::from_column_slice(&[
             p1hi,
@@ -172,6 +217,10 @@ impl ParameterBox {
             f * nominal.fv[1],
             f * nominal.fc[0],
             f * nominal.fc[1],
+            d,
+            d,
+            d,
+            d,
         ]);
         ParameterBox { lo, hi }
     }
@@ -206,7 +255,7 @@ pub fn theta_params(theta: &Theta) -> ArmParameters {
     }
 }
 
-/// θ of arm parameters with the inertial ones multiplied by `scale`.
+/// θ of arm parameters with the inertial ones multiplied by `scale` (no disturbance).
 pub fn params_theta(p: &ArmParameters, scale: f64) -> Theta {
     Theta::from_column_slice(&[
         p.p[0] * scale,
@@ -217,6 +266,10 @@ pub fn params_theta(p: &ArmParameters, scale: f64) -> Theta {
         p.fv[1],
         p.fc[0],
         p.fc[1],
+        0.0,
+        0.0,
+        0.0,
+        0.0,
     ])
 }
 
@@ -233,8 +286,9 @@ pub fn smooth_friction(p: &ArmParameters, v: &Vec2) -> Vec2 {
 
 /// Y(q, v, a) with M(q) a + C(q, v) v + F̂(v) = Y θ (src/dynamics.rs: m11 = p1 + p2 + 2k,
 /// m12 = p2 + k, m22 = p2, k = p3 cos q2 − p4 sin q2, C v = [−b v2 (2 v1 + v2), b v1²],
-/// b = p3 sin q2 + p4 cos q2).
-pub fn regressor(q2: f64, v: &Vec2, a: &Vec2) -> Regressor {
+/// b = p3 sin q2 + p4 cos q2), and τ_d = −(a_i sin ω_d t + b_i cos ω_d t) moved to the left
+/// (`wave` = (sin ω_d t, cos ω_d t), zeros if the disturbance is not modelled).
+pub fn regressor(q2: f64, v: &Vec2, a: &Vec2, wave: (f64, f64)) -> Regressor {
     let (s, c) = math::sin_cos(q2);
     let w = v[1] * (2.0 * v[0] + v[1]);
     let v1sq = v[0] * v[0];
@@ -247,6 +301,10 @@ pub fn regressor(q2: f64, v: &Vec2, a: &Vec2) -> Regressor {
         0.0,
         smooth_sign(v[0]),
         0.0,
+        -wave.0,
+        -wave.1,
+        0.0,
+        0.0,
         0.0,
         a[0] + a[1],
         c * a[0] + s * v1sq,
@@ -255,6 +313,10 @@ pub fn regressor(q2: f64, v: &Vec2, a: &Vec2) -> Regressor {
         v[1],
         0.0,
         smooth_sign(v[1]),
+        0.0,
+        0.0,
+        -wave.0,
+        -wave.1,
     ])
 }
 
@@ -317,24 +379,138 @@ impl IdFilter {
     }
 }
 
+/// One ESO's estimate per joint: q̂, v̂, σ̂.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Eso {
+    pub q: Vec2,
+    pub v: Vec2,
+    pub sigma: Vec2,
+}
+
+impl Eso {
+    /// At rest at q0.
+    pub fn at_rest(q0: Vec2) -> Self {
+        Eso { q: q0, v: Vec2::zeros(), sigma: Vec2::zeros() }
+    }
+}
+
+/// No evidence is gathered before this time (s after initialization): the torque's jump at
+/// the start would dominate it.
+pub const DETECT_FROM: f64 = 0.02;
+/// The evidence for the other hypothesis must reach this many standard deviations…
+pub const DETECT_Z: f64 = 5.0;
+/// …and stay there this long (s).
+pub const DETECT_DWELL: f64 = 0.05;
+/// The decision window lasts at least this long (s), even without a start-up phase.
+pub const DETECT_MIN_DEADLINE: f64 = 0.5;
+
+/// Which timing the measured angle carries: hypothesis 0, the torque output at t_k is applied
+/// over [t_k, t_k+1] (Gauss–Seidel); 1, over [t_k+1, t_k+2] (Jacobi).
+///
+/// Model-free: while deciding, the law adds a known probe p_k = a (r_k − r_k−1)/2 per joint (r
+/// a deterministic ±1 sequence; differenced so that the arm's velocity does not random-walk).
+/// For any arm, ZOH torques u_j over [t_j, t_j+1] give the third difference
+/// D_k−1 = y_k − 3y_k−1 + 3y_k−2 − y_k−3 = (h²/2) M⁻¹ (u_k−1 − u_k−3) + (smooth motion), so
+/// the probe shows in D as p_k−1 − p_k−3 (hypothesis 0) or p_k−2 − p_k−4 (hypothesis 1).
+/// The matched filter w = (p_k−2 − p_k−4) − (p_k−1 − p_k−3) gives the evidence
+/// z = Σ D·w / √(Σ (D·w)²), positive for 1, negative for 0 (M⁻¹'s diagonal is positive).
+/// The law acts on hypothesis 0 first and switches once to 1 when z ≥ [`DETECT_Z`] for
+/// [`DETECT_DWELL`] before the deadline; the decision is final, the probe then stops.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct TimingDetector {
+    /// y_k−1, y_k−2, y_k−3.
+    pub y: [Vec2; 3],
+    /// The probe output at k−1 … k−4.
+    pub probe: [Vec2; 4],
+    /// r_k−1 per joint (±1).
+    pub last_bit: Vec2,
+    /// Σ D·w and Σ (D·w)².
+    pub evidence: f64,
+    pub variance: f64,
+    /// Steps in a row that z has been past the threshold.
+    pub dwell: f64,
+    /// The generator of r (xorshift64).
+    pub rng: u64,
+    /// The active hypothesis is 1 (Jacobi).
+    pub delayed: bool,
+    /// The decision is final (switched, or the deadline passed).
+    pub decided: bool,
+}
+
+/// Seed of the probe's sequence.
+const PROBE_SEED: u64 = 0x9e37_79b9_7f4a_7c15;
+
+impl TimingDetector {
+    /// The hypothesis `delay_steps` forces, or Gauss–Seidel to begin with; at rest at y0.
+    pub fn new(delay_steps: i32, y0: Vec2) -> Self {
+        TimingDetector {
+            y: [y0; 3],
+            delayed: delay_steps == 1,
+            decided: delay_steps != DELAY_AUTO,
+            rng: PROBE_SEED,
+            ..Default::default()
+        }
+    }
+
+    /// z, the evidence for hypothesis 1 in standard deviations (0 without any).
+    pub fn z(&self) -> f64 {
+        if self.variance > 0.0 { self.evidence / self.variance.sqrt() } else { 0.0 }
+    }
+
+    /// Takes y_k (`elapsed` s after initialization), adds its evidence and decides; returns
+    /// the probe to add to this step's torque (zero once decided).
+    pub fn observe(&mut self, y: &Vec2, elapsed: f64, deadline: f64, amplitude: f64, h: f64) -> Vec2 {
+        if self.decided {
+            return Vec2::zeros();
+        }
+        let [y1, y2, y3] = self.y;
+        let d = y - y1 * 3.0 + y2 * 3.0 - y3;
+        let [p1, p2, p3, p4] = self.probe;
+        let w = (p2 - p4) - (p1 - p3);
+        self.y = [*y, y1, y2];
+        if elapsed >= DETECT_FROM {
+            let dw = d.dot(&w);
+            (self.evidence, self.variance) = (self.evidence + dw, self.variance + dw * dw);
+        }
+        self.dwell = if self.z() >= DETECT_Z { self.dwell + 1.0 } else { 0.0 };
+        if self.dwell * h >= DETECT_DWELL {
+            (self.delayed, self.decided) = (true, true);
+        } else if elapsed >= deadline {
+            self.decided = true;
+        }
+        let bits = Vec2::new(self.next_bit(), self.next_bit());
+        let p = if self.decided { Vec2::zeros() } else { (bits - self.last_bit) * (0.5 * amplitude) };
+        (self.last_bit, self.probe) = (bits, [p, p1, p2, p3]);
+        p
+    }
+
+    /// ±1 from xorshift64's top bit.
+    fn next_bit(&mut self) -> f64 {
+        let mut x = self.rng;
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        self.rng = x;
+        if x >> 63 == 1 { 1.0 } else { -1.0 }
+    }
+}
+
 /// Everything law 2 carries from step to step (part of the FMU state).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct SampledState {
-    /// Predicted ESO state at the current communication point: q̂, v̂, σ̂ per joint.
-    pub q_hat: Vec2,
-    pub v_hat: Vec2,
-    pub sigma_hat: Vec2,
+    /// Each timing hypothesis's ESO, predicted to the current communication point.
+    pub eso: [Eso; 2],
+    pub timing: TimingDetector,
     pub theta: Theta,
     pub p: Cov,
     pub filter: IdFilter,
 }
 
 impl SampledState {
-    pub fn new(q0: Vec2, theta0: Theta, p0: &Theta) -> Self {
+    pub fn new(q0: Vec2, theta0: Theta, p0: &Theta, delay_steps: i32) -> Self {
         SampledState {
-            q_hat: q0,
-            v_hat: Vec2::zeros(),
-            sigma_hat: Vec2::zeros(),
+            eso: [Eso::at_rest(q0); 2],
+            timing: TimingDetector::new(delay_steps, q0),
             theta: theta0,
             p: Cov::from_diagonal(p0),
             filter: IdFilter::new(q0),
@@ -342,10 +518,14 @@ impl SampledState {
     }
 
     pub fn zeros() -> Self {
-        SampledState::new(Vec2::zeros(), Theta::zeros(), &Theta::zeros())
+        SampledState::new(Vec2::zeros(), Theta::zeros(), &Theta::zeros(), 0)
+    }
+
+    /// The active hypothesis's ESO.
+    pub fn active(&self) -> &Eso {
+        &self.eso[self.timing.delayed as usize]
     }
 }
-
 /// One RLS update of θ̂ and P from the filtered pair (Y_f, τ_f) with the safeguards; returns
 /// whether it updated. `lambda` ∈ (0, 1]; the box's P0 caps P's diagonal.
 pub fn rls_update(
@@ -362,11 +542,12 @@ pub fn rls_update(
     if err.amax() <= opts.dead_zone {
         return false;
     }
-    // excitation: the torque the regressor can explain over the parameter range
+    // excitation: the torque the arm's columns can explain over the parameter range (the
+    // disturbance's columns are always lit, and say nothing of the arm)
     let mut excitation = 0.0f64;
     for i in 0..2 {
         let mut s = 0.0;
-        for j in 0..NTHETA {
+        for j in 0..N_ARM {
             s += p0[j] * y[(i, j)] * y[(i, j)];
         }
         excitation = excitation.max(s);
@@ -424,22 +605,23 @@ pub fn model_acceleration(model: &ArmParameters, q: &Vec2, v: &Vec2, tau: &Vec2)
     m.solve(&(tau - m.coriolis(v, v) - smooth_friction(model, v)))
 }
 
-/// The ESO's measurement update x̄ = x̂ + L (y − q̂), per joint.
-pub fn eso_correct(s: &SampledState, l: &Vector3<f64>, y: &Vec2) -> (Vec2, Vec2, Vec2) {
-    let e = y - s.q_hat;
-    (s.q_hat + e * l[0], s.v_hat + e * l[1], s.sigma_hat + e * l[2])
+/// The ESO's measurement update x̄ = x̂ + L e with the innovation e = y − q̂, per joint.
+pub fn eso_correct(s: &Eso, l: &Vector3<f64>, e: &Vec2) -> Eso {
+    Eso { q: s.q + e * l[0], v: s.v + e * l[1], sigma: s.sigma + e * l[2] }
 }
 
-/// The ESO's time update x̂⁺ = A x̄ + B ū over h.
-pub fn eso_predict(q: &Vec2, v: &Vec2, sigma: &Vec2, u: &Vec2, h: f64) -> (Vec2, Vec2, Vec2) {
-    let acc = u + sigma;
-    (q + v * h + acc * (0.5 * h * h), v + acc * h, *sigma)
+/// The ESO's time update x̂⁺ = A x̄ + B ū over h, ū the model's acceleration under `tau`.
+pub fn eso_predict(model: &ArmParameters, x: &Eso, tau: &Vec2, h: f64) -> Eso {
+    let acc = model_acceleration(model, &x.q, &x.v, tau) + x.sigma;
+    Eso { q: x.q + x.v * h + acc * (0.5 * h * h), v: x.v + acc * h, sigma: x.sigma }
 }
 
-/// Law 2 at a communication point: at t_k the ESO's measurement update with q(t_k); the torque
-/// from the corrected estimate (delay_steps = 0) or from the one-step prediction and the
-/// reference at t_k+1 (delay_steps = 1); the ESO's time update with the torque applied over
-/// [t_k, t_k+1]; then the estimator. On Err nothing is changed.
+/// Law 2 at a communication point: at t_k each hypothesis's ESO takes its measurement update
+/// with q(t_k), and the timing detector q(t_k); the torque (plus the detector's probe) from the
+/// active one (its
+/// corrected estimate under Gauss–Seidel, its one-step prediction and the reference at t_k+1
+/// under Jacobi); each ESO's time update with its own hypothesis's torque over [t_k, t_k+1];
+/// then the estimator with the active one's. On Err nothing is changed.
 pub fn act(inputs: &LawInputs, outputs: LawOutputs, action: Action) -> Result<(), String> {
     match action {
         Action::Initialize => initialize(inputs, outputs),
@@ -447,12 +629,17 @@ pub fn act(inputs: &LawInputs, outputs: LawOutputs, action: Action) -> Result<()
     }
 }
 
-/// The state at t0: the ESO at rest at q(t0), θ̂ = θ0, and τ(t0) from it.
+/// The parameter box of the inputs' nominal model, range and disturbance model.
+fn parameter_box(inputs: &LawInputs) -> ParameterBox {
+    ParameterBox::new(inputs.nominal, inputs.adapt.range, inputs.adapt.disturbance_omega != 0.0)
+}
+
+/// The state at t0: both ESOs at rest at q(t0), θ̂ = θ0, and τ(t0) from it.
 fn initialize(inputs: &LawInputs, outputs: LawOutputs) -> Result<(), String> {
     let g = inputs.sampled_gains.at(0.0);
-    let bounds = ParameterBox::new(inputs.nominal, inputs.adapt.range);
+    let bounds = parameter_box(inputs);
     let theta0 = start_theta(inputs, &bounds);
-    let state = SampledState::new(*inputs.q, theta0, &bounds.p0());
+    let state = SampledState::new(*inputs.q, theta0, &bounds.p0(), g.delay_steps);
     let z = Vec2::zeros();
     let tau =
         sampled_torque(&theta_params(&theta0), &g, (inputs.q, &z, &z), inputs.options, inputs.reference);
@@ -461,13 +648,13 @@ fn initialize(inputs: &LawInputs, outputs: LawOutputs) -> Result<(), String> {
     Ok(())
 }
 
-/// One step [t, t+h] of the ESO, the torque and the estimator.
+/// One step [t, t+h] of the ESOs, the detector, the torque and the estimator.
 fn step(inputs: &LawInputs, outputs: LawOutputs, t: f64, h: f64) -> Result<(), String> {
     let mut st = *outputs.sampled;
     let elapsed = st.filter.count * h;
     let g = inputs.sampled_gains.at(elapsed);
     // the loop's model moves from the start model to the estimate with the gains
-    let bounds = ParameterBox::new(inputs.nominal, inputs.adapt.range);
+    let bounds = parameter_box(inputs);
     let f = inputs.sampled_gains.ramp(elapsed);
     let model = if f == 1.0 {
         theta_params(&st.theta)
@@ -476,28 +663,39 @@ fn step(inputs: &LawInputs, outputs: LawOutputs, t: f64, h: f64) -> Result<(), S
         theta_params(&(theta0 + (st.theta - theta0) * f))
     };
     let l = eso_gain(h, g.omega_obs);
-    let (qb, vb, sb) = eso_correct(&st, &l, inputs.q);
-    let (applied, tau) = if g.delay_steps == 0 {
-        let tau = sampled_torque(&model, &g, (&qb, &vb, &sb), inputs.options, inputs.reference);
-        (tau, tau)
-    } else {
-        (*outputs.tau, Vec2::zeros())
-    };
-    let u = model_acceleration(&model, &qb, &vb, &applied);
-    let (qn, vn, sn) = eso_predict(&qb, &vb, &sb, &u, h);
-    let tau = if g.delay_steps == 0 {
-        tau
-    } else {
+    let innovation = [inputs.q - st.eso[0].q, inputs.q - st.eso[1].q];
+    let deadline = inputs.sampled_gains.decision_deadline();
+    let probe = st.timing.observe(inputs.q, elapsed, deadline, g.probe, h);
+    let (now, delayed) =
+        (eso_correct(&st.eso[0], &l, &innovation[0]), eso_correct(&st.eso[1], &l, &innovation[1]));
+    // Jacobi: the torque already on its way is the previous output
+    let previous = *outputs.tau;
+    let delayed_next = eso_predict(&model, &delayed, &previous, h);
+    let tau = if st.timing.delayed {
         let r = reference_ahead(inputs.reference, h);
-        sampled_torque(&model, &g, (&qn, &vn, &sn), inputs.options, &r)
+        sampled_torque(
+            &model,
+            &g,
+            (&delayed_next.q, &delayed_next.v, &delayed_next.sigma),
+            inputs.options,
+            &r,
+        )
+    } else {
+        sampled_torque(&model, &g, (&now.q, &now.v, &now.sigma), inputs.options, inputs.reference)
     };
-    (st.q_hat, st.v_hat, st.sigma_hat) = (qn, vn, sn);
+    let tau_max = inputs.options.tau_max;
+    let tau = (tau + probe).map(|x| x.clamp(-tau_max, tau_max));
+    st.eso = [eso_predict(&model, &now, &tau, h), delayed_next];
+    let applied = if st.timing.delayed { previous } else { tau };
     identify(inputs, &mut st, &bounds, &applied, t, h);
+    let x = *st.active();
     nonfinite("tau", &tau)?;
-    nonfinite("q_hat", &qn)?;
-    nonfinite("qd_hat", &vn)?;
-    nonfinite("sigma_hat", &sn)?;
-    *outputs.observer = ObserverEstimate { q_hat: qn, qd_hat: vn, sigma_hat: sn };
+    for e in &st.eso {
+        nonfinite("q_hat", &e.q)?;
+        nonfinite("qd_hat", &e.v)?;
+        nonfinite("sigma_hat", &e.sigma)?;
+    }
+    *outputs.observer = ObserverEstimate { q_hat: x.q, qd_hat: x.v, sigma_hat: x.sigma };
     (*outputs.sampled, *outputs.tau) = (st, tau);
     Ok(())
 }
@@ -518,12 +716,17 @@ fn identify(
     st.filter.applied = [*applied, st.filter.applied[0]];
     let warm = st.filter.count * adapt.omega_f * h >= 10.0;
     if adapt.adapt == 1 && t < adapt.until && warm && h > 0.0 {
-        let y = regressor(q2, &(dq * (0.5 / h)), &(ddq * (1.0 / (h * h))));
+        // the filter's sample is at t_k−1
+        let wave = if adapt.disturbance_omega != 0.0 {
+            math::sin_cos(adapt.disturbance_omega * (t - h))
+        } else {
+            (0.0, 0.0)
+        };
+        let y = regressor(q2, &(dq * (0.5 / h)), &(ddq * (1.0 / (h * h))), wave);
         let lambda = math::exp(-h / adapt.memory);
         rls_update(&mut st.theta, &mut st.p, &y, &tau_f, lambda, adapt, bounds);
     }
 }
-
 /// The start model θ0: `model_inertia_scale` × p_nom with the nominal friction, in the box.
 fn start_theta(inputs: &LawInputs, bounds: &ParameterBox) -> Theta {
     let mut theta0 = params_theta(inputs.nominal, inputs.model_inertia_scale);
@@ -536,7 +739,7 @@ mod tests {
     use super::*;
 
     fn nominal_box() -> ParameterBox {
-        ParameterBox::new(&ArmParameters::NOMINAL, 20.0)
+        ParameterBox::new(&ArmParameters::NOMINAL, 20.0, false)
     }
 
     #[test]
@@ -548,7 +751,9 @@ mod tests {
             [0.02, 0.002, -0.0069, 0.0069],
             [5.0, 5.0, 5.0, 5.0],
         ] {
-            let mut th = Theta::from_column_slice(&[raw[0], raw[1], raw[2], raw[3], 0.5, 0.0, 0.7, 0.0]);
+            let mut th = Theta::from_column_slice(&[
+                raw[0], raw[1], raw[2], raw[3], 0.5, 0.0, 0.7, 0.0, 0.0, 0.0, 0.0, 0.0,
+            ]);
             b.project(&mut th);
             assert!(
                 th[0] * th[1] - th[2] * th[2] - th[3] * th[3] >= PD_MARGIN * th[0] * th[1] * (1.0 - 1e-12)
@@ -581,14 +786,14 @@ mod tests {
             let q2 = math::sin(w * t);
             let v = Vec2::new(w * math::cos(w * t), w * math::cos(1.3 * w * t));
             let a = Vec2::new(-w * w * math::sin(w * t), -1.3 * w * w * math::sin(1.3 * w * t));
-            let y = regressor(q2, &v, &a);
+            let y = regressor(q2, &v, &a, (0.0, 0.0));
             rls_update(&mut th, &mut p, &y, &(y * truth), lambda, &opts, &b);
         }
         assert!((th - truth).amax() < 1e-5, "{:?}", th - truth);
         // zero excitation: nothing changes, bit for bit, however long
         let (th1, p1) = (th, p);
         for _ in 0..100_000 {
-            let y = regressor(0.3, &Vec2::zeros(), &Vec2::zeros());
+            let y = regressor(0.3, &Vec2::zeros(), &Vec2::zeros(), (0.0, 0.0));
             assert!(!rls_update(&mut th, &mut p, &y, &Vec2::new(0.2, 0.1), lambda, &opts, &b));
         }
         assert_eq!((th, p), (th1, p1));
@@ -604,6 +809,7 @@ mod tests {
             omega_c0: 6.0,
             ramp_start: 1.0,
             ramp_time: 0.5,
+            probe: 0.0,
         };
         assert_eq!(
             [g.ramp(0.0), g.ramp(1.0), g.ramp(1.25), g.ramp(1.5), g.ramp(9.0)],

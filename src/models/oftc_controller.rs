@@ -1,7 +1,7 @@
 //! OftcController: the finite-time output-feedback controller eq. (23) with the high-gain
 //! observer eq. (22). Needs only the measured angles.
 
-use crate::control::sampled::{AdaptOptions, NTHETA, SampledGains, SampledState};
+use crate::control::sampled::{AdaptOptions, DELAY_AUTO, NTHETA, SampledGains, SampledState};
 use crate::control::{
     Action, FiniteTimeGains, Law, LawInputs, LawOutputs, ObserverEstimate, ObserverGains, OftcOptions,
     Reference,
@@ -506,10 +506,10 @@ impl Model for OftcController {
         integer_parameter!(
             "delay_steps",
             Fixed,
-            0,
-            [0, 1],
+            DELAY_AUTO,
+            [-1, 1],
             |m| m.sampled_gains.delay_steps,
-            "law 2: steps between computing and applying tau: 0 = Gauss-Seidel master; 1 = Jacobi master (the ESO uses the torque already on its way and tau is computed from the one-step prediction)"
+            "law 2: steps between computing and applying tau: -1 = detected by the law (two observers, one per hypothesis, compared by their innovations during the start-up phase; one switch at most); 0 = forced Gauss-Seidel timing; 1 = forced Jacobi timing (the observer uses the torque already on its way and tau is computed from the one-step prediction)"
         ),
         integer_parameter!(
             "adapt",
@@ -580,6 +580,16 @@ impl Model for OftcController {
             "law 2: parameter box: p1, p2 in [p_nom/r, r p_nom], |p3|, |p4| <= r sqrt(p1_nom p2_nom), friction in [0, 4 nominal]; M_hat kept positive definite (p1 p2 >= (p3^2 + p4^2)/0.95)"
         ),
         real!(
+            "adapt_disturbance_omega",
+            Parameter,
+            Fixed,
+            Some(RadPerSecond),
+            AdaptOptions::DEFAULT.disturbance_omega,
+            [0.0, 1e5],
+            |m| m.adapt.disturbance_omega,
+            "law 2: angular frequency of the sinusoidal disturbance modelled in the identification (unknown amplitude and phase per joint, two regressor columns each); 0 = not modelled"
+        ),
+        real!(
             "omega_obs0",
             Parameter,
             Tunable,
@@ -618,6 +628,16 @@ impl Model for OftcController {
             [0.0, 1e9],
             |m| m.sampled_gains.ramp_time,
             "law 2: duration of the linear ramp of gains and model"
+        ),
+        real!(
+            "timing_probe",
+            Parameter,
+            Fixed,
+            Some(NewtonMetre),
+            0.0,
+            [0.0, 1e3],
+            |m| m.sampled_gains.probe,
+            "law 2 with delay_steps = -1: amplitude per joint of the known probe torque added while the master's timing is detected (a differenced pseudo-random sequence, until the decision or the start of the gain ramp)"
         ),
         real_output!(
             "p_hat[1]",
@@ -690,12 +710,25 @@ impl Model for OftcController {
     }
 }
 
-/// Law 2's FMU-state fields: the ESO state, θ̂, P's upper triangle (P is symmetric: the lower
-/// one mirrors it) and the identification filter.
+/// Law 2's FMU-state fields: both ESOs, the timing detector, θ̂, P's upper triangle (P is
+/// symmetric: the lower one mirrors it) and the identification filter.
 fn sampled_state_fields(s: &mut SampledState, fields: &mut dyn StateFields) -> Result<(), String> {
-    fields.vec2("q_hat", &mut s.q_hat)?;
-    fields.vec2("v_hat", &mut s.v_hat)?;
-    fields.vec2("sigma_hat", &mut s.sigma_hat)?;
+    for e in s.eso.iter_mut() {
+        fields.vec2("q_hat", &mut e.q)?;
+        fields.vec2("v_hat", &mut e.v)?;
+        fields.vec2("sigma_hat", &mut e.sigma)?;
+    }
+    let d = &mut s.timing;
+    for v in d.y.iter_mut().chain(&mut d.probe) {
+        fields.vec2("timing history", v)?;
+    }
+    fields.vec2("timing bit", &mut d.last_bit)?;
+    fields.f64("timing evidence", &mut d.evidence)?;
+    fields.f64("timing variance", &mut d.variance)?;
+    fields.f64("timing dwell", &mut d.dwell)?;
+    fields.u64("timing rng", &mut d.rng)?;
+    fields.bool("timing delayed", &mut d.delayed)?;
+    fields.bool("timing decided", &mut d.decided)?;
     for x in s.theta.iter_mut() {
         fields.f64("theta", x)?;
     }

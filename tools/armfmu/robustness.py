@@ -9,8 +9,8 @@ Each cell runs the closed-loop SSP (``target/ssp/{OftcArm,FidcArm}.ssp``: Trajec
 controller, TwoLinkArm; the controller reads the arm's encoder output ``q_meas``) through the
 native runner ``cosim FILE.ssp --out DIR`` (its signals read by column name, ``armfmu.results``);
 ``cell(..., backend="fmpy")`` runs the same cell in
-fmpy (``armfmu.master``), which the tests use. Under Jacobi the law-2 presets get
-``delay_steps = 1`` (the preset's own value under Gauss-Seidel).
+fmpy (``armfmu.master``), which the tests use. Every preset runs as shipped under both masters (law 2
+detects the master's timing itself).
 
 Ratios: ``ratio_to_fidc`` divides by FIDC's own RMS e at 50 us Gauss-Seidel with true velocity in
 the same plant scenario (the matrix's own FIDC cell; the nominal one for the encoder and hold
@@ -63,9 +63,9 @@ def cosim() -> Path:
     return Path(SHIPPED.get("cosim", REPO_ROOT / "target" / "release" / "cosim"))
 
 
-def settings(preset: str, scheme: str, plant: str) -> dict:
-    """{"component.name": value} for one cell: the plant's scenario or encoder, the reference,
-    and the law-2 delay compensation under Jacobi."""
+def settings(plant: str) -> dict:
+    """{"component.name": value} for one cell: the plant's scenario or encoder, or the reference.
+    Nothing depends on the master."""
     sets = {}
     if plant in SCENARIOS:
         sets.update({f"arm.{k}": v for k, v in scenarios.plant_scenario(plant).items()})
@@ -75,8 +75,6 @@ def settings(preset: str, scheme: str, plant: str) -> dict:
         sets.update({f"trajectory.{k}": v for k, v in scenarios.reference(HOLD).items()})
     else:
         raise ValueError(f"unknown plant column {plant!r}")
-    if scenarios.preset(preset).parameters.get("law") == 2 and scheme == "jacobi":
-        sets["controller.delay_steps"] = 1
     return sets
 
 
@@ -95,7 +93,7 @@ def run_native(preset, scheme, step, plant, stop=STOP):
     the preset, then the cell's settings as one ``.ssv``."""
     with tempfile.TemporaryDirectory(prefix="armfmu-cell-") as tmp:
         args = [_ssp(preset), "--parameter-set", preset, "--step", repr(step), "--stop", repr(stop), "--scheme", scheme]
-        sets = settings(preset, scheme, plant)
+        sets = settings(plant)
         if sets:
             args += ["--parameter-set", results.write_parameter_set(Path(tmp) / "cell.ssv", "cell", sets, _types(preset))]
         r = results.run(cosim(), args, Path(tmp) / "out")
@@ -106,7 +104,7 @@ def run_native(preset, scheme, step, plant, stop=STOP):
 
 def run_fmpy(preset, scheme, step, plant, stop=STOP, fmu_dir=None):
     """The same cell in fmpy (``armfmu.master.run_closed_loop``, controller on ``q_meas``)."""
-    sets = settings(preset, scheme, plant)
+    sets = settings(plant)
     pick = lambda prefix: {k.split(".", 1)[1]: v for k, v in sets.items() if k.startswith(prefix)}  # noqa: E731
     try:
         r = run_closed_loop(preset, step=step, stop=stop, controller_params=pick("controller.") or None,
