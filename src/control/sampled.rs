@@ -101,6 +101,10 @@ pub struct SampledGains {
     pub ramp_time: f64,
     /// Amplitude of the timing probe per joint (N·m), [`TimingDetector`].
     pub probe: f64,
+    /// Under the Gauss–Seidel hypothesis the torque is computed for this fraction of a step
+    /// into the interval it is held over (the estimate predicted with the last torque, the
+    /// reference by Taylor): held over the whole interval, ½ centres it.
+    pub lead: f64,
 }
 
 /// `delay_steps` value: the law detects the master's timing itself.
@@ -671,18 +675,16 @@ fn step(inputs: &LawInputs, outputs: LawOutputs, t: f64, h: f64) -> Result<(), S
     // Jacobi: the torque already on its way is the previous output
     let previous = *outputs.tau;
     let delayed_next = eso_predict(&model, &delayed, &previous, h);
-    let tau = if st.timing.delayed {
-        let r = reference_ahead(inputs.reference, h);
-        sampled_torque(
-            &model,
-            &g,
-            (&delayed_next.q, &delayed_next.v, &delayed_next.sigma),
-            inputs.options,
-            &r,
-        )
+    // Gauss–Seidel: the torque is computed for `lead` steps into the interval it is held over
+    // (under the Jacobi hypothesis, on top of the one-step prediction, it made tracking worse)
+    let (x, r) = if st.timing.delayed {
+        (delayed_next, reference_ahead(inputs.reference, h))
+    } else if g.lead > 0.0 {
+        (eso_predict(&model, &now, &previous, g.lead * h), reference_ahead(inputs.reference, g.lead * h))
     } else {
-        sampled_torque(&model, &g, (&now.q, &now.v, &now.sigma), inputs.options, inputs.reference)
+        (now, *inputs.reference)
     };
+    let tau = sampled_torque(&model, &g, (&x.q, &x.v, &x.sigma), inputs.options, &r);
     let tau_max = inputs.options.tau_max;
     let tau = (tau + probe).map(|x| x.clamp(-tau_max, tau_max));
     st.eso = [eso_predict(&model, &now, &tau, h), delayed_next];
@@ -810,6 +812,7 @@ mod tests {
             ramp_start: 1.0,
             ramp_time: 0.5,
             probe: 0.0,
+            lead: 0.0,
         };
         assert_eq!(
             [g.ramp(0.0), g.ramp(1.0), g.ramp(1.25), g.ramp(1.5), g.ramp(9.0)],
