@@ -1,7 +1,11 @@
 //! Law 2 (preset `sampled_1ms`) in a closed loop with the arm at 1 ms under both masters'
 //! timings: the timing detector's decision over time, and the identification's disturbance bias.
 
-use robot_arm_fmu::control::sampled::{DELAY_AUTO, N_ARM, Theta, params_theta, regressor};
+use robot_arm_fmu::control::sampled::{
+    AdaptOptions, Cov, DELAY_AUTO, IdFilter, N_ARM, ParameterBox, SampledGains, Theta, params_theta,
+    regressor, rls_update, sampled_torque,
+};
+use robot_arm_fmu::control::{OftcOptions, Reference};
 use robot_arm_fmu::dynamics::{ArmParameters, ArmState, Disturbance, Vec2, integrate_arm};
 use robot_arm_fmu::fmi::model::{Access, Model, with_start_values};
 use robot_arm_fmu::models::OftcController;
@@ -35,8 +39,6 @@ struct Run {
     delayed: Vec<bool>,
     /// The arm's estimated parameters at the end.
     theta_end: [f64; N_ARM],
-    /// The estimated disturbance amplitudes (a1, b1, a2, b2) at the end.
-    disturbance_end: [f64; 4],
     /// RMS tracking error over 2 s..end per joint.
     rms_e: [f64; 2],
 }
@@ -45,6 +47,17 @@ struct Run {
 /// steps with the torque the controller has just computed from q(t_k); under Jacobi with the
 /// one it output a step earlier.
 fn closed_loop(m: &mut OftcController, jacobi: bool, disturbance: &Disturbance, seconds: f64) -> Run {
+    closed_loop_on(m, jacobi, &ArmParameters::TRUE, disturbance, seconds)
+}
+
+/// [`closed_loop`] on the plant `arm`.
+fn closed_loop_on(
+    m: &mut OftcController,
+    jacobi: bool,
+    arm: &ArmParameters,
+    disturbance: &Disturbance,
+    seconds: f64,
+) -> Run {
     let mut s = ArmState::new(Vec2::new(0.2, 0.2), Vec2::zeros());
     m.q = s.q;
     m.reference = paper_reference(0.0);
@@ -59,7 +72,7 @@ fn closed_loop(m: &mut OftcController, jacobi: bool, disturbance: &Disturbance, 
         m.do_step(t, H).unwrap();
         delayed.push(m.sampled.timing.delayed);
         let tau = if jacobi { on_its_way } else { m.tau };
-        s = integrate_arm(&ArmParameters::TRUE, disturbance, &s, &tau, t, H, H).unwrap();
+        s = integrate_arm(arm, disturbance, &s, &tau, t, H, H).unwrap();
         if t + H >= 2.0 {
             let e = s.q - paper_reference(t + H).q;
             (sq[0], sq[1], count) = (sq[0] + e[0] * e[0], sq[1] + e[1] * e[1], count + 1.0);
@@ -67,9 +80,7 @@ fn closed_loop(m: &mut OftcController, jacobi: bool, disturbance: &Disturbance, 
     }
     let mut theta_end = [0.0; N_ARM];
     theta_end.copy_from_slice(&m.sampled.theta.as_slice()[..N_ARM]);
-    let mut disturbance_end = [0.0; 4];
-    disturbance_end.copy_from_slice(&m.sampled.theta.as_slice()[N_ARM..]);
-    Run { delayed, theta_end, disturbance_end, rms_e: [(sq[0] / count).sqrt(), (sq[1] / count).sqrt()] }
+    Run { delayed, theta_end, rms_e: [(sq[0] / count).sqrt(), (sq[1] / count).sqrt()] }
 }
 
 /// Switches of the active hypothesis, and the time of the first.
@@ -83,16 +94,16 @@ fn the_preset_detects_each_masters_timing_once_and_for_good() {
     let mut m = preset_controller();
     assert_eq!(m.sampled_gains.delay_steps, DELAY_AUTO, "the preset is not automatic");
     let deadline = m.sampled_gains.decision_deadline();
-    let gs = closed_loop(&mut m, false, &Disturbance::PAPER, 3.0);
-    assert_eq!(switches(&gs.delayed), (0, None), "Gauss–Seidel is not kept");
-    assert!(!gs.delayed.last().unwrap());
-    let jac = closed_loop(&mut preset_controller(), true, &Disturbance::PAPER, 3.0);
-    let (n, first) = switches(&jac.delayed);
-    assert_eq!(n, 1, "Jacobi: {n} switches");
-    let first = first.unwrap();
-    assert!(first < deadline, "Jacobi detected at {first} s, after the start-up phase ({deadline} s)");
+    let jac = closed_loop(&mut m, true, &Disturbance::PAPER, 3.0);
+    assert_eq!(switches(&jac.delayed), (0, None), "Jacobi is not kept");
     assert!(*jac.delayed.last().unwrap());
-    println!("Jacobi detected at {first:.3} s; Gauss–Seidel kept; deadline {deadline} s");
+    let gs = closed_loop(&mut preset_controller(), false, &Disturbance::PAPER, 3.0);
+    let (n, first) = switches(&gs.delayed);
+    assert_eq!(n, 1, "Gauss–Seidel: {n} switches");
+    let first = first.unwrap();
+    assert!(first < deadline, "Gauss–Seidel detected at {first} s, after the start-up phase ({deadline} s)");
+    assert!(!gs.delayed.last().unwrap());
+    println!("Gauss–Seidel detected at {first:.3} s; Jacobi kept; deadline {deadline} s");
 }
 
 #[test]
@@ -122,62 +133,105 @@ fn torque_error(theta: &[f64; N_ARM]) -> f64 {
     (sq / n as f64).map(f64::sqrt).max()
 }
 
+/// Computed torque on the true state with the TRUE model, PD at 20 rad/s: a smooth loop that
+/// holds at 1 ms.
+fn computed_torque(s: &ArmState, r: &Reference) -> Vec2 {
+    let pd = SampledGains { omega_c: 20.0, ..Default::default() };
+    sampled_torque(&ArmParameters::TRUE, &pd, (&s.q, &s.qd, &Vec2::zeros()), &OftcOptions::PAPER, r)
+}
+
+/// The estimator alone (filter and RLS with the preset's tuning and safeguards) on the TRUE arm
+/// tracking the paper's reference under [`computed_torque`], with `disturbance`, modelled
+/// at `omega` (0 = not): θ̂ after `SECONDS`.
+fn identified(disturbance: &Disturbance, omega: f64) -> Theta {
+    let m = preset_controller();
+    let opts = AdaptOptions { disturbance_omega: omega, ..m.adapt };
+    let bounds = ParameterBox::new(&m.nominal, opts.range, omega != 0.0);
+    let mut theta = params_theta(&m.nominal, m.model_inertia_scale);
+    bounds.project(&mut theta);
+    let mut p = Cov::from_diagonal(&bounds.p0());
+    let mut s = ArmState::new(Vec2::new(0.2, 0.2), Vec2::zeros());
+    let mut filter = IdFilter::new(s.q);
+    let beta = (-opts.omega_f * H).exp();
+    let lambda = (-H / opts.memory).exp();
+    for k in 0..(SECONDS / H).round() as usize {
+        let t = k as f64 * H;
+        let (q2, dq, ddq, tau_f) = filter.update(&s.q, beta);
+        let tau = computed_torque(&s, &paper_reference(t));
+        filter.applied = [tau, filter.applied[0]];
+        if filter.count * opts.omega_f * H >= 10.0 {
+            let wave =
+                if omega != 0.0 { ((omega * (t - H)).sin(), (omega * (t - H)).cos()) } else { (0.0, 0.0) };
+            let y = regressor(q2, &(dq * (0.5 / H)), &(ddq * (1.0 / (H * H))), wave);
+            rls_update(&mut theta, &mut p, &y, &tau_f, lambda, &opts, &bounds);
+        }
+        s = integrate_arm(&ArmParameters::TRUE, disturbance, &s, &tau, t, H, H).unwrap();
+    }
+    theta
+}
+
 #[test]
-fn the_disturbance_is_identified_and_the_arm_estimate_improves() {
+fn modelling_the_disturbance_removes_its_bias() {
     let strong = Disturbance { amplitude: Vec2::new(1.0, 0.5), ..Disturbance::PAPER };
-    let run = |omega: f64, d: &Disturbance| {
-        let mut m = preset_controller();
-        m.adapt.disturbance_omega = omega;
-        closed_loop(&mut m, false, d, SECONDS)
+    let arm = |th: &Theta| {
+        let mut a = [0.0; N_ARM];
+        a.copy_from_slice(&th.as_slice()[..N_ARM]);
+        torque_error(&a)
     };
-    let clean = torque_error(&run(0.0, &Disturbance::NONE).theta_end);
-    let biased = torque_error(&run(0.0, &strong).theta_end);
-    let with_model = run(strong.frequency, &strong);
-    let modelled = torque_error(&with_model.theta_end);
+    let clean = arm(&identified(&Disturbance::NONE, 0.0));
+    let biased = arm(&identified(&strong, 0.0));
+    let with_model = identified(&strong, strong.frequency);
+    let modelled = arm(&with_model);
+    println!(
+        "RMS torque error of the estimated arm model (N.m): no disturbance {clean:.4}, x5 unmodelled {biased:.4}, modelled {modelled:.4}"
+    );
+    // measured 0.142 / 0.184 / 0.131 N·m: the disturbance's share of the error is gone
+    assert!(
+        biased > 1.2 * clean && modelled < 1.05 * clean,
+        "unmodelled {biased}, modelled {modelled}, none {clean}"
+    );
     // the estimated sinusoid is the disturbance through the identification filter H (gain
     // |H(iω_d)| = (1 + (ω_d/ω_f)²)^(−3/2))
-    let m = preset_controller();
-    let gain = (1.0 + (strong.frequency / m.adapt.omega_f).powi(2)).powf(-1.5);
-    let d = with_model.disturbance_end;
+    let gain = (1.0 + (strong.frequency / preset_controller().adapt.omega_f).powi(2)).powf(-1.5);
+    let d = &with_model.as_slice()[N_ARM..];
     for (i, (a, b)) in [(d[0], d[1]), (d[2], d[3])].into_iter().enumerate() {
         let want = gain * strong.amplitude[i];
-        assert!(((a * a + b * b).sqrt() / want - 1.0).abs() < 0.2, "joint {i}: ({a}, {b}) against {want}");
+        assert!(((a * a + b * b).sqrt() / want - 1.0).abs() < 0.1, "joint {i}: ({a}, {b}) against {want}");
     }
-    println!(
-        "RMS torque error of the estimated model (N.m): no disturbance {clean:.3}, x5 unmodelled {biased:.3}, modelled {modelled:.3}"
-    );
-    // measured over 4 s: 0.118 / 0.216 / 0.193 N·m (what is left is the different motion the
-    // disturbance causes, not a bias: the sinusoid itself is identified)
-    assert!(biased > 1.08 * modelled, "unmodelled {biased} vs modelled {modelled}");
 }
 
 #[test]
 #[ignore]
 fn scratch_scores() {
-    for jacobi in [false, true] {
+    let d5 = Disturbance { amplitude: Vec2::new(1.0, 0.5), ..Disturbance::PAPER };
+    for jacobi in [true] {
         let mut m = preset_controller();
+        m.adapt.disturbance_omega = 10.0;
+        m.sampled_gains.probe = 0.02;
         let mut s = ArmState::new(Vec2::new(0.2, 0.2), Vec2::zeros());
         m.q = s.q;
         m.reference = paper_reference(0.0);
         m.initialize(0.0).unwrap();
-        for k in 0..3000 {
+        for k in 0..10000 {
             let t = k as f64 * H;
             let on_its_way = m.tau;
             m.q = s.q;
             m.reference = paper_reference(t);
             m.do_step(t, H).unwrap();
             let tau = if jacobi { on_its_way } else { m.tau };
-            s = integrate_arm(&ArmParameters::TRUE, &Disturbance::PAPER, &s, &tau, t, H, H).unwrap();
-            if k % 100 == 0 {
+            s = integrate_arm(&ArmParameters::TRUE, &d5, &s, &tau, t, H, H).unwrap();
+            if k % 250 == 0 {
                 let d = m.sampled.timing;
+                let e = s.q - paper_reference(t + H).q;
                 println!(
-                    "{jacobi} {t:.2} z {:.2} delayed {} decided {} tau {:.3} {:.3} th {:?}",
+                    "{t:.2} z {:.1} dl {} e {:.1e} {:.1e} tau {:.2} {:.2} th {:.4?}",
                     d.z(),
                     d.delayed,
-                    d.decided,
+                    e[0],
+                    e[1],
                     m.tau[0],
                     m.tau[1],
-                    &m.sampled.theta.as_slice()[..8]
+                    &m.sampled.theta.as_slice()
                 );
             }
         }
@@ -187,20 +241,33 @@ fn scratch_scores() {
 #[test]
 #[ignore]
 fn scratch_rms() {
+    let t = ArmParameters::TRUE;
+    let scale = |k: f64| ArmParameters { p: t.p.map(|x| x * k), ..t };
+    let fr = ArmParameters { fv: t.fv * 2.0, fc: t.fc * 2.0, ..t };
+    let d5 = Disturbance { amplitude: Vec2::new(1.0, 0.5), ..Disturbance::PAPER };
+    let cases = [
+        ("nominal", t, Disturbance::PAPER, (2.52e-3, 7.04e-3)),
+        ("dist x5", t, d5, (3.03e-3, 7.22e-3)),
+        ("friction x2", fr, Disturbance::PAPER, (1.68e-2, 2.01e-2)),
+        ("inertia x2", scale(2.0), Disturbance::PAPER, (5.66e-3, 1.48e-2)),
+        ("inertia x0.7", scale(0.7), Disturbance::PAPER, (2.91e-3, 6.01e-3)),
+        ("inertia x0.5", scale(0.5), Disturbance::PAPER, (3.97e-3, 5.94e-3)),
+    ];
+    let variant: Vec<f64> =
+        std::env::var("VARIANT").unwrap().split(',').map(|x| x.parse().unwrap()).collect();
     for jacobi in [false, true] {
-        for (forced, lead) in [(DELAY_AUTO, 0.5), (0, 0.0), (1, 0.0)] {
+        let mut line = format!("jacobi {jacobi:5}");
+        for (_name, arm, d, f) in &cases {
             let mut m = preset_controller();
-            m.sampled_gains.delay_steps = forced;
-            m.sampled_gains.lead = lead;
-            let r = closed_loop(&mut m, jacobi, &Disturbance::PAPER, 10.0);
-            println!(
-                "delayed {} jacobi {jacobi} lead {lead}: rms {:.3e} {:.3e}  x fidc {:.2} {:.2}",
-                r.delayed.last().unwrap(),
-                r.rms_e[0],
-                r.rms_e[1],
-                r.rms_e[0] / 2.52e-3,
-                r.rms_e[1] / 7.04e-3
-            );
+            m.sampled_gains.lead = variant[0];
+            m.adapt.disturbance_omega = variant[1];
+            m.sampled_gains.probe = variant[2];
+            if variant[3] >= 0.0 {
+                m.sampled_gains.delay_steps = if jacobi { 1 } else { 0 };
+            }
+            let r = closed_loop_on(&mut m, jacobi, arm, d, 10.0);
+            line += &format!(" {:.2}/{:.2}", r.rms_e[0] / f.0, r.rms_e[1] / f.1);
         }
+        println!("{line}");
     }
 }

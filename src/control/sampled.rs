@@ -32,7 +32,7 @@
 //! Timing: two ESOs run side by side, one per hypothesis on the torque applied over
 //! [t_k, t_k+1]: the output of this step (Gauss–Seidel) or of the previous one (Jacobi). Both
 //! torques are known whichever hypothesis produced them. The law acts on the active one
-//! (Gauss–Seidel at first); with `delay_steps` = −1, [`TimingDetector`] decides during the
+//! (Jacobi at first); with `delay_steps` = −1, [`TimingDetector`] decides during the
 //! start-up phase, from a small known probe torque, whether to switch (once) to the other.
 //! `delay_steps` 0 or 1 forces one. (The ESOs' innovations cannot tell: at start-up they are
 //! dominated by the start model's mismatch, not by the one-step shift of a smooth torque.)
@@ -73,7 +73,7 @@ pub const NTHETA: usize = 12;
 /// The arm's parameters p1..p4, fv1, fv2, fc1, fc2 (the first entries of θ).
 pub const N_ARM: usize = 8;
 /// Bound on the estimated disturbance amplitudes (N·m).
-pub const DISTURBANCE_MAX: f64 = 5.0;
+pub const DISTURBANCE_MAX: f64 = 2.0;
 pub type Theta = SVector<f64, NTHETA>;
 pub type Cov = SMatrix<f64, NTHETA, NTHETA>;
 pub type Regressor = SMatrix<f64, 2, NTHETA>;
@@ -418,8 +418,10 @@ pub const DETECT_MIN_DEADLINE: f64 = 0.5;
 /// the probe shows in D as p_k−1 − p_k−3 (hypothesis 0) or p_k−2 − p_k−4 (hypothesis 1).
 /// The matched filter w = (p_k−2 − p_k−4) − (p_k−1 − p_k−3) gives the evidence
 /// z = Σ D·w / √(Σ (D·w)²), positive for 1, negative for 0 (M⁻¹'s diagonal is positive).
-/// The law acts on hypothesis 0 first and switches once to 1 when z ≥ [`DETECT_Z`] for
-/// [`DETECT_DWELL`] before the deadline; the decision is final, the probe then stops.
+/// The law acts on hypothesis 1 first (its law also holds the loop under Gauss–Seidel timing,
+/// while hypothesis 0's under Jacobi timing starts the loop differently enough to change the
+/// start-up's outcome) and switches once to 0 when −z ≥ [`DETECT_Z`] for [`DETECT_DWELL`]
+/// before the deadline; the decision is final, the probe then stops.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct TimingDetector {
     /// y_k−1, y_k−2, y_k−3.
@@ -445,11 +447,11 @@ pub struct TimingDetector {
 const PROBE_SEED: u64 = 0x9e37_79b9_7f4a_7c15;
 
 impl TimingDetector {
-    /// The hypothesis `delay_steps` forces, or Gauss–Seidel to begin with; at rest at y0.
+    /// The hypothesis `delay_steps` forces, or Jacobi to begin with; at rest at y0.
     pub fn new(delay_steps: i32, y0: Vec2) -> Self {
         TimingDetector {
             y: [y0; 3],
-            delayed: delay_steps == 1,
+            delayed: delay_steps != 0,
             decided: delay_steps != DELAY_AUTO,
             rng: PROBE_SEED,
             ..Default::default()
@@ -476,9 +478,11 @@ impl TimingDetector {
             let dw = d.dot(&w);
             (self.evidence, self.variance) = (self.evidence + dw, self.variance + dw * dw);
         }
-        self.dwell = if self.z() >= DETECT_Z { self.dwell + 1.0 } else { 0.0 };
+        // the evidence for the other hypothesis
+        let other = if self.delayed { -self.z() } else { self.z() };
+        self.dwell = if other >= DETECT_Z { self.dwell + 1.0 } else { 0.0 };
         if self.dwell * h >= DETECT_DWELL {
-            (self.delayed, self.decided) = (true, true);
+            (self.delayed, self.decided) = (!self.delayed, true);
         } else if elapsed >= deadline {
             self.decided = true;
         }
