@@ -33,37 +33,17 @@ fn preset_controller() -> OftcController {
     m
 }
 
-/// What one closed-loop run records per step.
-struct Run {
-    /// The detector's active hypothesis (true = Jacobi) after each step.
-    delayed: Vec<bool>,
-    /// The arm's estimated parameters at the end.
-    theta_end: [f64; N_ARM],
-    /// RMS tracking error over 2 s..end per joint.
-    rms_e: [f64; 2],
-}
-
 /// `seconds` of the loop on the TRUE plant with `disturbance`: under Gauss–Seidel the arm
 /// steps with the torque the controller has just computed from q(t_k); under Jacobi with the
-/// one it output a step earlier.
-fn closed_loop(m: &mut OftcController, jacobi: bool, disturbance: &Disturbance, seconds: f64) -> Run {
-    closed_loop_on(m, jacobi, &ArmParameters::TRUE, disturbance, seconds)
-}
-
-/// [`closed_loop`] on the plant `arm`.
-fn closed_loop_on(
-    m: &mut OftcController,
-    jacobi: bool,
-    arm: &ArmParameters,
-    disturbance: &Disturbance,
-    seconds: f64,
-) -> Run {
+/// one it output a step earlier. Returns the detector's active hypothesis (true = Jacobi) after
+/// each step.
+fn closed_loop(m: &mut OftcController, jacobi: bool, disturbance: &Disturbance, seconds: f64) -> Vec<bool> {
     let mut s = ArmState::new(Vec2::new(0.2, 0.2), Vec2::zeros());
     m.q = s.q;
     m.reference = paper_reference(0.0);
     m.initialize(0.0).unwrap();
     let n = (seconds / H).round() as usize;
-    let (mut delayed, mut sq, mut count) = (Vec::with_capacity(n), [0.0; 2], 0.0);
+    let mut delayed = Vec::with_capacity(n);
     for k in 0..n {
         let t = k as f64 * H;
         let on_its_way = m.tau;
@@ -72,15 +52,9 @@ fn closed_loop_on(
         m.do_step(t, H).unwrap();
         delayed.push(m.sampled.timing.delayed);
         let tau = if jacobi { on_its_way } else { m.tau };
-        s = integrate_arm(arm, disturbance, &s, &tau, t, H, H).unwrap();
-        if t + H >= 2.0 {
-            let e = s.q - paper_reference(t + H).q;
-            (sq[0], sq[1], count) = (sq[0] + e[0] * e[0], sq[1] + e[1] * e[1], count + 1.0);
-        }
+        s = integrate_arm(&ArmParameters::TRUE, disturbance, &s, &tau, t, H, H).unwrap();
     }
-    let mut theta_end = [0.0; N_ARM];
-    theta_end.copy_from_slice(&m.sampled.theta.as_slice()[..N_ARM]);
-    Run { delayed, theta_end, rms_e: [(sq[0] / count).sqrt(), (sq[1] / count).sqrt()] }
+    delayed
 }
 
 /// Switches of the active hypothesis, and the time of the first.
@@ -95,14 +69,15 @@ fn the_preset_detects_each_masters_timing_once_and_for_good() {
     assert_eq!(m.sampled_gains.delay_steps, DELAY_AUTO, "the preset is not automatic");
     let deadline = m.sampled_gains.decision_deadline();
     let jac = closed_loop(&mut m, true, &Disturbance::PAPER, 3.0);
-    assert_eq!(switches(&jac.delayed), (0, None), "Jacobi is not kept");
-    assert!(*jac.delayed.last().unwrap());
+    assert_eq!(switches(&jac), (0, None), "Jacobi is not kept");
+    assert!(*jac.last().unwrap());
     let gs = closed_loop(&mut preset_controller(), false, &Disturbance::PAPER, 3.0);
-    let (n, first) = switches(&gs.delayed);
+    let (n, first) = switches(&gs);
     assert_eq!(n, 1, "Gauss–Seidel: {n} switches");
     let first = first.unwrap();
-    assert!(first < deadline, "Gauss–Seidel detected at {first} s, after the start-up phase ({deadline} s)");
-    assert!(!gs.delayed.last().unwrap());
+    // measured 0.134 s
+    assert!(first < 0.3 && first < deadline, "Gauss–Seidel detected at {first} s (deadline {deadline} s)");
+    assert!(!gs.last().unwrap());
     println!("Gauss–Seidel detected at {first:.3} s; Jacobi kept; deadline {deadline} s");
 }
 
@@ -112,7 +87,7 @@ fn a_forced_hypothesis_is_kept() {
         let mut m = preset_controller();
         m.sampled_gains.delay_steps = forced;
         let r = closed_loop(&mut m, jacobi, &Disturbance::PAPER, 1.0);
-        assert!(r.delayed.iter().all(|&d| d == (forced == 1)), "delay_steps = {forced}");
+        assert!(r.iter().all(|&d| d == (forced == 1)), "delay_steps = {forced}");
     }
 }
 
@@ -197,77 +172,5 @@ fn modelling_the_disturbance_removes_its_bias() {
     for (i, (a, b)) in [(d[0], d[1]), (d[2], d[3])].into_iter().enumerate() {
         let want = gain * strong.amplitude[i];
         assert!(((a * a + b * b).sqrt() / want - 1.0).abs() < 0.1, "joint {i}: ({a}, {b}) against {want}");
-    }
-}
-
-#[test]
-#[ignore]
-fn scratch_scores() {
-    let d5 = Disturbance { amplitude: Vec2::new(1.0, 0.5), ..Disturbance::PAPER };
-    for jacobi in [true] {
-        let mut m = preset_controller();
-        m.adapt.disturbance_omega = 10.0;
-        m.sampled_gains.probe = 0.02;
-        let mut s = ArmState::new(Vec2::new(0.2, 0.2), Vec2::zeros());
-        m.q = s.q;
-        m.reference = paper_reference(0.0);
-        m.initialize(0.0).unwrap();
-        for k in 0..10000 {
-            let t = k as f64 * H;
-            let on_its_way = m.tau;
-            m.q = s.q;
-            m.reference = paper_reference(t);
-            m.do_step(t, H).unwrap();
-            let tau = if jacobi { on_its_way } else { m.tau };
-            s = integrate_arm(&ArmParameters::TRUE, &d5, &s, &tau, t, H, H).unwrap();
-            if k % 250 == 0 {
-                let d = m.sampled.timing;
-                let e = s.q - paper_reference(t + H).q;
-                println!(
-                    "{t:.2} z {:.1} dl {} e {:.1e} {:.1e} tau {:.2} {:.2} th {:.4?}",
-                    d.z(),
-                    d.delayed,
-                    e[0],
-                    e[1],
-                    m.tau[0],
-                    m.tau[1],
-                    &m.sampled.theta.as_slice()
-                );
-            }
-        }
-    }
-}
-
-#[test]
-#[ignore]
-fn scratch_rms() {
-    let t = ArmParameters::TRUE;
-    let scale = |k: f64| ArmParameters { p: t.p.map(|x| x * k), ..t };
-    let fr = ArmParameters { fv: t.fv * 2.0, fc: t.fc * 2.0, ..t };
-    let d5 = Disturbance { amplitude: Vec2::new(1.0, 0.5), ..Disturbance::PAPER };
-    let cases = [
-        ("nominal", t, Disturbance::PAPER, (2.52e-3, 7.04e-3)),
-        ("dist x5", t, d5, (3.03e-3, 7.22e-3)),
-        ("friction x2", fr, Disturbance::PAPER, (1.68e-2, 2.01e-2)),
-        ("inertia x2", scale(2.0), Disturbance::PAPER, (5.66e-3, 1.48e-2)),
-        ("inertia x0.7", scale(0.7), Disturbance::PAPER, (2.91e-3, 6.01e-3)),
-        ("inertia x0.5", scale(0.5), Disturbance::PAPER, (3.97e-3, 5.94e-3)),
-    ];
-    let variant: Vec<f64> =
-        std::env::var("VARIANT").unwrap().split(',').map(|x| x.parse().unwrap()).collect();
-    for jacobi in [false, true] {
-        let mut line = format!("jacobi {jacobi:5}");
-        for (_name, arm, d, f) in &cases {
-            let mut m = preset_controller();
-            m.sampled_gains.lead = variant[0];
-            m.adapt.disturbance_omega = variant[1];
-            m.sampled_gains.probe = variant[2];
-            if variant[3] >= 0.0 {
-                m.sampled_gains.delay_steps = if jacobi { 1 } else { 0 };
-            }
-            let r = closed_loop_on(&mut m, jacobi, arm, d, 10.0);
-            line += &format!(" {:.2}/{:.2}", r.rms_e[0] / f.0, r.rms_e[1] / f.1);
-        }
-        println!("{line}");
     }
 }

@@ -101,10 +101,6 @@ pub struct SampledGains {
     pub ramp_time: f64,
     /// Amplitude of the timing probe per joint (N·m), [`TimingDetector`].
     pub probe: f64,
-    /// Under the Gauss–Seidel hypothesis the torque is computed for this fraction of a step
-    /// into the interval it is held over (the estimate predicted with the last torque, the
-    /// reference by Taylor): held over the whole interval, ½ centres it.
-    pub lead: f64,
 }
 
 /// `delay_steps` value: the law detects the master's timing itself.
@@ -679,12 +675,8 @@ fn step(inputs: &LawInputs, outputs: LawOutputs, t: f64, h: f64) -> Result<(), S
     // Jacobi: the torque already on its way is the previous output
     let previous = *outputs.tau;
     let delayed_next = eso_predict(&model, &delayed, &previous, h);
-    // Gauss–Seidel: the torque is computed for `lead` steps into the interval it is held over
-    // (under the Jacobi hypothesis, on top of the one-step prediction, it made tracking worse)
     let (x, r) = if st.timing.delayed {
         (delayed_next, reference_ahead(inputs.reference, h))
-    } else if g.lead > 0.0 {
-        (eso_predict(&model, &now, &previous, g.lead * h), reference_ahead(inputs.reference, g.lead * h))
     } else {
         (now, *inputs.reference)
     };
@@ -816,7 +808,6 @@ mod tests {
             ramp_start: 1.0,
             ramp_time: 0.5,
             probe: 0.0,
-            lead: 0.0,
         };
         assert_eq!(
             [g.ramp(0.0), g.ramp(1.0), g.ramp(1.25), g.ramp(1.5), g.ramp(9.0)],

@@ -639,16 +639,6 @@ impl Model for OftcController {
             |m| m.sampled_gains.probe,
             "law 2 with delay_steps = -1: amplitude per joint of the known probe torque added while the master's timing is detected (a differenced pseudo-random sequence, until the decision or the start of the gain ramp)"
         ),
-        real!(
-            "lead_steps",
-            Parameter,
-            Fixed,
-            None,
-            0.0,
-            [0.0, 2.0],
-            |m| m.sampled_gains.lead,
-            "law 2, Gauss-Seidel timing: tau is computed for this fraction of a step into the interval over which it is held (estimate predicted with the last torque, reference extrapolated); 0.5 centres it"
-        ),
         real_output!(
             "p_hat[1]",
             Some(KilogramMetreSquared),
