@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="OftcController" guid="{9c576a93-c001-7757-a3a0-e5721ff80288}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="OftcController" guid="{6c3df455-954e-5ed5-09e9-851ccf5fa808}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="OftcController" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="rad">
@@ -160,8 +160,8 @@
     <ScalarVariable name="omega_c" valueReference="38" description="law 2: PD bandwidth, Kp = omega_c^2, Kd = 2 omega_c (acceleration units, through the estimated inertia)" causality="parameter" variability="tunable">
       <Real unit="rad/s" displayUnit="deg/s" start="50.0" min="0.0" max="100000.0"/>
     </ScalarVariable>
-    <ScalarVariable name="delay_steps" valueReference="1" description="law 2: steps between computing and applying tau: 0 = Gauss-Seidel master; 1 = Jacobi master (the ESO uses the torque already on its way and tau is computed from the one-step prediction)" causality="parameter" variability="fixed">
-      <Integer start="0" min="0" max="1"/>
+    <ScalarVariable name="delay_steps" valueReference="1" description="law 2: steps between computing and applying tau: -1 = detected by the law during the start-up phase (one observer per hypothesis; a known probe torque, timing_probe, and a matched filter on the third difference of q decide; Jacobi timing until the evidence for Gauss-Seidel is conclusive; one switch at most); 0 = forced Gauss-Seidel timing; 1 = forced Jacobi timing (the observer uses the torque already on its way and tau is computed from the one-step prediction)" causality="parameter" variability="fixed">
+      <Integer start="-1" min="-1" max="1"/>
     </ScalarVariable>
     <ScalarVariable name="adapt" valueReference="2" description="law 2: online identification of p, fv, fc (RLS with forgetting on the filtered regressor, projected): 0 = off (the model is s p_nom, fv_nom, fc_nom), 1 = on" causality="parameter" variability="fixed">
       <Integer start="0" min="0" max="1"/>
@@ -219,6 +219,12 @@
     </ScalarVariable>
     <ScalarVariable name="fc_hat[2]" valueReference="56" description="law 2: estimate of fc2" causality="output" variability="continuous">
       <Real unit="N.m"/>
+    </ScalarVariable>
+    <ScalarVariable name="adapt_disturbance_omega" valueReference="57" description="law 2: angular frequency of the sinusoidal disturbance modelled in the identification (unknown amplitude and phase per joint, two regressor columns each); 0 = not modelled" causality="parameter" variability="fixed">
+      <Real unit="rad/s" displayUnit="deg/s" start="0.0" min="0.0" max="100000.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="timing_probe" valueReference="58" description="law 2 with delay_steps = -1: amplitude per joint of the known probe torque added while the master&apos;s timing is detected (a differenced pseudo-random sequence, until the decision or the start of the gain ramp)" causality="parameter" variability="fixed">
+      <Real unit="N.m" start="0.0" min="0.0" max="1000.0"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="OftcController" instantiationToken="{9c576a93-c001-7757-a3a0-e5721ff80288}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured">
+<fmiModelDescription fmiVersion="3.0" modelName="OftcController" instantiationToken="{6c3df455-954e-5ed5-09e9-851ccf5fa808}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured">
   <CoSimulation modelIdentifier="OftcController" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" providesEvaluateDiscreteStates="false"/>
   <UnitDefinitions>
     <Unit name="rad">
@@ -88,7 +88,7 @@
     </Float64>
     <Float64 name="omega_obs" valueReference="26" description="law 2: discrete ESO bandwidth; its three poles per joint are at exp(-omega_obs h) for the communication step h" causality="parameter" variability="tunable" initial="exact" unit="rad/s" displayUnit="deg/s" start="300.0" min="0.001" max="1000000.0"/>
     <Float64 name="omega_c" valueReference="27" description="law 2: PD bandwidth, Kp = omega_c^2, Kd = 2 omega_c (acceleration units, through the estimated inertia)" causality="parameter" variability="tunable" initial="exact" unit="rad/s" displayUnit="deg/s" start="50.0" min="0.0" max="100000.0"/>
-    <Int32 name="delay_steps" valueReference="28" description="law 2: steps between computing and applying tau: 0 = Gauss-Seidel master; 1 = Jacobi master (the ESO uses the torque already on its way and tau is computed from the one-step prediction)" causality="parameter" variability="fixed" initial="exact" start="0" min="0" max="1"/>
+    <Int32 name="delay_steps" valueReference="28" description="law 2: steps between computing and applying tau: -1 = detected by the law during the start-up phase (one observer per hypothesis; a known probe torque, timing_probe, and a matched filter on the third difference of q decide; Jacobi timing until the evidence for Gauss-Seidel is conclusive; one switch at most); 0 = forced Gauss-Seidel timing; 1 = forced Jacobi timing (the observer uses the torque already on its way and tau is computed from the one-step prediction)" causality="parameter" variability="fixed" initial="exact" start="-1" min="-1" max="1"/>
     <Int32 name="adapt" valueReference="29" description="law 2: online identification of p, fv, fc (RLS with forgetting on the filtered regressor, projected): 0 = off (the model is s p_nom, fv_nom, fc_nom), 1 = on" causality="parameter" variability="fixed" initial="exact" start="0" min="0" max="1"/>
     <Float64 name="adapt_until" valueReference="30" description="law 2: the estimate is frozen from this time on" causality="parameter" variability="tunable" initial="exact" unit="s" start="1000000000.0" min="-1000000000000.0" max="1000000000000.0"/>
     <Float64 name="adapt_memory" valueReference="31" description="law 2: forgetting time constant T of the RLS (lambda = exp(-h/T))" causality="parameter" variability="tunable" initial="exact" unit="s" start="2.0" min="0.001" max="1000000000.0"/>
@@ -109,6 +109,8 @@
     <Float64 name="fc_hat" valueReference="42" description="fc_hat[1]: law 2: estimate of fc1; fc_hat[2]: law 2: estimate of fc2" causality="output" variability="continuous" initial="calculated" unit="N.m">
       <Dimension start="2"/>
     </Float64>
+    <Float64 name="adapt_disturbance_omega" valueReference="43" description="law 2: angular frequency of the sinusoidal disturbance modelled in the identification (unknown amplitude and phase per joint, two regressor columns each); 0 = not modelled" causality="parameter" variability="fixed" initial="exact" unit="rad/s" displayUnit="deg/s" start="0.0" min="0.0" max="100000.0"/>
+    <Float64 name="timing_probe" valueReference="44" description="law 2 with delay_steps = -1: amplitude per joint of the known probe torque added while the master&apos;s timing is detected (a differenced pseudo-random sequence, until the decision or the start of the gain ramp)" causality="parameter" variability="fixed" initial="exact" unit="N.m" start="0.0" min="0.0" max="1000.0"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="5" dependencies=""/>

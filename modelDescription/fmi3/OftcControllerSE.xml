@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="OftcController" instantiationToken="{9c576a93-c001-7757-a3a0-e5721ff80288}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured">
+<fmiModelDescription fmiVersion="3.0" modelName="OftcController" instantiationToken="{6c3df455-954e-5ed5-09e9-851ccf5fa808}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured">
   <ScheduledExecution modelIdentifier="OftcController" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false"/>
   <UnitDefinitions>
     <Unit name="rad">
@@ -35,25 +35,25 @@
   <DefaultExperiment startTime="0.0" stopTime="10.0" tolerance="1e-9" stepSize="0.001"/>
   <ModelVariables>
     <Float64 name="time" valueReference="0" description="Simulation time" causality="independent" variability="continuous"/>
-    <Float64 name="q" valueReference="1" description="q[1]: Measured angle of joint 1, sampled at the start of each step; q[2]: Measured angle of joint 2, sampled at the start of each step" causality="input" variability="discrete" clocks="43" unit="rad" displayUnit="deg" start="0.0 0.0" min="-10000.0" max="10000.0">
+    <Float64 name="q" valueReference="1" description="q[1]: Measured angle of joint 1, sampled at the start of each step; q[2]: Measured angle of joint 2, sampled at the start of each step" causality="input" variability="discrete" clocks="45" unit="rad" displayUnit="deg" start="0.0 0.0" min="-10000.0" max="10000.0">
       <Dimension start="2"/>
     </Float64>
-    <Float64 name="q_ref" valueReference="2" description="q_ref[1]: Reference angle q_d of joint 1; q_ref[2]: Reference angle q_d of joint 2" causality="input" variability="discrete" clocks="43" unit="rad" displayUnit="deg" start="0.0 0.0" min="-10000.0" max="10000.0">
+    <Float64 name="q_ref" valueReference="2" description="q_ref[1]: Reference angle q_d of joint 1; q_ref[2]: Reference angle q_d of joint 2" causality="input" variability="discrete" clocks="45" unit="rad" displayUnit="deg" start="0.0 0.0" min="-10000.0" max="10000.0">
       <Dimension start="2"/>
     </Float64>
-    <Float64 name="qd_ref" valueReference="3" description="qd_ref[1]: Reference velocity of joint 1; qd_ref[2]: Reference velocity of joint 2" causality="input" variability="discrete" clocks="43" unit="rad/s" displayUnit="deg/s" start="0.0 0.0" min="-100000.0" max="100000.0">
+    <Float64 name="qd_ref" valueReference="3" description="qd_ref[1]: Reference velocity of joint 1; qd_ref[2]: Reference velocity of joint 2" causality="input" variability="discrete" clocks="45" unit="rad/s" displayUnit="deg/s" start="0.0 0.0" min="-100000.0" max="100000.0">
       <Dimension start="2"/>
     </Float64>
-    <Float64 name="qdd_ref" valueReference="4" description="qdd_ref[1]: Reference acceleration of joint 1; qdd_ref[2]: Reference acceleration of joint 2" causality="input" variability="discrete" clocks="43" unit="rad/s2" start="0.0 0.0" min="-10000000.0" max="10000000.0">
+    <Float64 name="qdd_ref" valueReference="4" description="qdd_ref[1]: Reference acceleration of joint 1; qdd_ref[2]: Reference acceleration of joint 2" causality="input" variability="discrete" clocks="45" unit="rad/s2" start="0.0 0.0" min="-10000000.0" max="10000000.0">
       <Dimension start="2"/>
     </Float64>
-    <Float64 name="tau" valueReference="5" description="tau[1]: Control torque of joint 1: computed from the inputs at the step&apos;s start t and held over [t, t+h]; tau[2]: Control torque of joint 2: computed from the inputs at the step&apos;s start t and held over [t, t+h]" causality="output" variability="discrete" clocks="43" initial="calculated" unit="N.m">
+    <Float64 name="tau" valueReference="5" description="tau[1]: Control torque of joint 1: computed from the inputs at the step&apos;s start t and held over [t, t+h]; tau[2]: Control torque of joint 2: computed from the inputs at the step&apos;s start t and held over [t, t+h]" causality="output" variability="discrete" clocks="45" initial="calculated" unit="N.m">
       <Dimension start="2"/>
     </Float64>
-    <Float64 name="q_hat" valueReference="6" description="q_hat[1]: Observer estimate p1_hat of the angle of joint 1 at the end of the step; q_hat[2]: Observer estimate p1_hat of the angle of joint 2 at the end of the step" causality="output" variability="discrete" clocks="43" initial="calculated" unit="rad" displayUnit="deg">
+    <Float64 name="q_hat" valueReference="6" description="q_hat[1]: Observer estimate p1_hat of the angle of joint 1 at the end of the step; q_hat[2]: Observer estimate p1_hat of the angle of joint 2 at the end of the step" causality="output" variability="discrete" clocks="45" initial="calculated" unit="rad" displayUnit="deg">
       <Dimension start="2"/>
     </Float64>
-    <Float64 name="qd_hat" valueReference="7" description="qd_hat[1]: Observer estimate p2_hat of the velocity of joint 1 at the end of the step; qd_hat[2]: Observer estimate p2_hat of the velocity of joint 2 at the end of the step" causality="output" variability="discrete" clocks="43" initial="calculated" unit="rad/s" displayUnit="deg/s">
+    <Float64 name="qd_hat" valueReference="7" description="qd_hat[1]: Observer estimate p2_hat of the velocity of joint 1 at the end of the step; qd_hat[2]: Observer estimate p2_hat of the velocity of joint 2 at the end of the step" causality="output" variability="discrete" clocks="45" initial="calculated" unit="rad/s" displayUnit="deg/s">
       <Dimension start="2"/>
     </Float64>
     <Float64 name="Kp" valueReference="8" description="Kp[1]: Proportional gain of joint 1; Kp[2]: Proportional gain of joint 2" causality="parameter" variability="tunable" initial="exact" start="100.0 100.0" min="0.0" max="1000000000.0">
@@ -83,12 +83,12 @@
     <Float64 name="qd_hat_max" valueReference="22" description="Saturation |v_i| &lt;= qd_hat_max of the velocity estimate used by the control law (against observer peaking); 1e6 = off" causality="parameter" variability="tunable" initial="exact" unit="rad/s" displayUnit="deg/s" start="1000000.0" min="0.001" max="1000000000000.0"/>
     <Float64 name="sigma_hat_max" valueReference="23" description="Saturation of sigma_hat in the control law&apos;s cancellation; 1e9 = off" causality="parameter" variability="tunable" initial="exact" unit="rad/s2" start="1000000000.0" min="0.001" max="1000000000000.0"/>
     <Float64 name="tau_max" valueReference="24" description="Saturation |tau_i| &lt;= tau_max of the control torque; 1e9 = off" causality="parameter" variability="tunable" initial="exact" unit="N.m" start="1000000000.0" min="0.001" max="1000000000000.0"/>
-    <Float64 name="sigma_hat" valueReference="25" description="sigma_hat[1]: Extended observer estimate of the lumped uncertainty (acceleration) of joint 1 at the end of the step; 0 unless law = 1; sigma_hat[2]: Extended observer estimate of the lumped uncertainty of joint 2; 0 unless law = 1" causality="output" variability="discrete" clocks="43" initial="calculated" unit="rad/s2">
+    <Float64 name="sigma_hat" valueReference="25" description="sigma_hat[1]: Extended observer estimate of the lumped uncertainty (acceleration) of joint 1 at the end of the step; 0 unless law = 1; sigma_hat[2]: Extended observer estimate of the lumped uncertainty of joint 2; 0 unless law = 1" causality="output" variability="discrete" clocks="45" initial="calculated" unit="rad/s2">
       <Dimension start="2"/>
     </Float64>
     <Float64 name="omega_obs" valueReference="26" description="law 2: discrete ESO bandwidth; its three poles per joint are at exp(-omega_obs h) for the communication step h" causality="parameter" variability="tunable" initial="exact" unit="rad/s" displayUnit="deg/s" start="300.0" min="0.001" max="1000000.0"/>
     <Float64 name="omega_c" valueReference="27" description="law 2: PD bandwidth, Kp = omega_c^2, Kd = 2 omega_c (acceleration units, through the estimated inertia)" causality="parameter" variability="tunable" initial="exact" unit="rad/s" displayUnit="deg/s" start="50.0" min="0.0" max="100000.0"/>
-    <Int32 name="delay_steps" valueReference="28" description="law 2: steps between computing and applying tau: 0 = Gauss-Seidel master; 1 = Jacobi master (the ESO uses the torque already on its way and tau is computed from the one-step prediction)" causality="parameter" variability="fixed" initial="exact" start="0" min="0" max="1"/>
+    <Int32 name="delay_steps" valueReference="28" description="law 2: steps between computing and applying tau: -1 = detected by the law during the start-up phase (one observer per hypothesis; a known probe torque, timing_probe, and a matched filter on the third difference of q decide; Jacobi timing until the evidence for Gauss-Seidel is conclusive; one switch at most); 0 = forced Gauss-Seidel timing; 1 = forced Jacobi timing (the observer uses the torque already on its way and tau is computed from the one-step prediction)" causality="parameter" variability="fixed" initial="exact" start="-1" min="-1" max="1"/>
     <Int32 name="adapt" valueReference="29" description="law 2: online identification of p, fv, fc (RLS with forgetting on the filtered regressor, projected): 0 = off (the model is s p_nom, fv_nom, fc_nom), 1 = on" causality="parameter" variability="fixed" initial="exact" start="0" min="0" max="1"/>
     <Float64 name="adapt_until" valueReference="30" description="law 2: the estimate is frozen from this time on" causality="parameter" variability="tunable" initial="exact" unit="s" start="1000000000.0" min="-1000000000000.0" max="1000000000000.0"/>
     <Float64 name="adapt_memory" valueReference="31" description="law 2: forgetting time constant T of the RLS (lambda = exp(-h/T))" causality="parameter" variability="tunable" initial="exact" unit="s" start="2.0" min="0.001" max="1000000000.0"/>
@@ -100,16 +100,18 @@
     <Float64 name="omega_c0" valueReference="37" description="law 2: start-up PD bandwidth, ramped to omega_c likewise" causality="parameter" variability="tunable" initial="exact" unit="rad/s" displayUnit="deg/s" start="20.0" min="0.0" max="100000.0"/>
     <Float64 name="ramp_start" valueReference="38" description="law 2: time after initialization at which the gains start to ramp from the start-up values, and the loop&apos;s model from the start model (model_inertia_scale p_nom, nominal friction) to the estimate (0 with ramp_time 0: no start-up phase)" causality="parameter" variability="tunable" initial="exact" unit="s" start="0.0" min="0.0" max="1000000000.0"/>
     <Float64 name="ramp_time" valueReference="39" description="law 2: duration of the linear ramp of gains and model" causality="parameter" variability="tunable" initial="exact" unit="s" start="0.0" min="0.0" max="1000000000.0"/>
-    <Float64 name="p_hat" valueReference="40" description="p_hat[1]: law 2: estimate of p1 (0 unless law = 2); p_hat[2]: law 2: estimate of p2; p_hat[3]: law 2: estimate of p3; p_hat[4]: law 2: estimate of p4" causality="output" variability="discrete" clocks="43" initial="calculated" unit="kg.m2">
+    <Float64 name="p_hat" valueReference="40" description="p_hat[1]: law 2: estimate of p1 (0 unless law = 2); p_hat[2]: law 2: estimate of p2; p_hat[3]: law 2: estimate of p3; p_hat[4]: law 2: estimate of p4" causality="output" variability="discrete" clocks="45" initial="calculated" unit="kg.m2">
       <Dimension start="4"/>
     </Float64>
-    <Float64 name="fv_hat" valueReference="41" description="fv_hat[1]: law 2: estimate of fv1; fv_hat[2]: law 2: estimate of fv2" causality="output" variability="discrete" clocks="43" initial="calculated" unit="N.m.s/rad">
+    <Float64 name="fv_hat" valueReference="41" description="fv_hat[1]: law 2: estimate of fv1; fv_hat[2]: law 2: estimate of fv2" causality="output" variability="discrete" clocks="45" initial="calculated" unit="N.m.s/rad">
       <Dimension start="2"/>
     </Float64>
-    <Float64 name="fc_hat" valueReference="42" description="fc_hat[1]: law 2: estimate of fc1; fc_hat[2]: law 2: estimate of fc2" causality="output" variability="discrete" clocks="43" initial="calculated" unit="N.m">
+    <Float64 name="fc_hat" valueReference="42" description="fc_hat[1]: law 2: estimate of fc1; fc_hat[2]: law 2: estimate of fc2" causality="output" variability="discrete" clocks="45" initial="calculated" unit="N.m">
       <Dimension start="2"/>
     </Float64>
-    <Clock name="sample" valueReference="43" description="Periodic input clock of the model partition: each tick at t0 + k·0.001 s samples the inputs and computes tau held to the next tick" causality="input" variability="discrete" intervalVariability="constant" intervalDecimal="0.001"/>
+    <Float64 name="adapt_disturbance_omega" valueReference="43" description="law 2: angular frequency of the sinusoidal disturbance modelled in the identification (unknown amplitude and phase per joint, two regressor columns each); 0 = not modelled" causality="parameter" variability="fixed" initial="exact" unit="rad/s" displayUnit="deg/s" start="0.0" min="0.0" max="100000.0"/>
+    <Float64 name="timing_probe" valueReference="44" description="law 2 with delay_steps = -1: amplitude per joint of the known probe torque added while the master&apos;s timing is detected (a differenced pseudo-random sequence, until the decision or the start of the gain ramp)" causality="parameter" variability="fixed" initial="exact" unit="N.m" start="0.0" min="0.0" max="1000.0"/>
+    <Clock name="sample" valueReference="45" description="Periodic input clock of the model partition: each tick at t0 + k·0.001 s samples the inputs and computes tau held to the next tick" causality="input" variability="discrete" intervalVariability="constant" intervalDecimal="0.001"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="5"/>

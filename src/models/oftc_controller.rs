@@ -509,7 +509,7 @@ impl Model for OftcController {
             DELAY_AUTO,
             [-1, 1],
             |m| m.sampled_gains.delay_steps,
-            "law 2: steps between computing and applying tau: -1 = detected by the law (two observers, one per hypothesis, compared by their innovations during the start-up phase; one switch at most); 0 = forced Gauss-Seidel timing; 1 = forced Jacobi timing (the observer uses the torque already on its way and tau is computed from the one-step prediction)"
+            "law 2: steps between computing and applying tau: -1 = detected by the law during the start-up phase (one observer per hypothesis; a known probe torque, timing_probe, and a matched filter on the third difference of q decide; Jacobi timing until the evidence for Gauss-Seidel is conclusive; one switch at most); 0 = forced Gauss-Seidel timing; 1 = forced Jacobi timing (the observer uses the torque already on its way and tau is computed from the one-step prediction)"
         ),
         integer_parameter!(
             "adapt",
@@ -580,16 +580,6 @@ impl Model for OftcController {
             "law 2: parameter box: p1, p2 in [p_nom/r, r p_nom], |p3|, |p4| <= r sqrt(p1_nom p2_nom), friction in [0, 4 nominal]; M_hat kept positive definite (p1 p2 >= (p3^2 + p4^2)/0.95)"
         ),
         real!(
-            "adapt_disturbance_omega",
-            Parameter,
-            Fixed,
-            Some(RadPerSecond),
-            AdaptOptions::DEFAULT.disturbance_omega,
-            [0.0, 1e5],
-            |m| m.adapt.disturbance_omega,
-            "law 2: angular frequency of the sinusoidal disturbance modelled in the identification (unknown amplitude and phase per joint, two regressor columns each); 0 = not modelled"
-        ),
-        real!(
             "omega_obs0",
             Parameter,
             Tunable,
@@ -628,16 +618,6 @@ impl Model for OftcController {
             [0.0, 1e9],
             |m| m.sampled_gains.ramp_time,
             "law 2: duration of the linear ramp of gains and model"
-        ),
-        real!(
-            "timing_probe",
-            Parameter,
-            Fixed,
-            Some(NewtonMetre),
-            0.0,
-            [0.0, 1e3],
-            |m| m.sampled_gains.probe,
-            "law 2 with delay_steps = -1: amplitude per joint of the known probe torque added while the master's timing is detected (a differenced pseudo-random sequence, until the decision or the start of the gain ramp)"
         ),
         real_output!(
             "p_hat[1]",
@@ -683,6 +663,27 @@ impl Model for OftcController {
         ),
         real_output!("fc_hat[1]", Some(NewtonMetre), |m| m.sampled.theta[6], [], "law 2: estimate of fc1"),
         real_output!("fc_hat[2]", Some(NewtonMetre), |m| m.sampled.theta[7], [], "law 2: estimate of fc2"),
+        // declared last: the value references before them stay those of earlier releases
+        real!(
+            "adapt_disturbance_omega",
+            Parameter,
+            Fixed,
+            Some(RadPerSecond),
+            AdaptOptions::DEFAULT.disturbance_omega,
+            [0.0, 1e5],
+            |m| m.adapt.disturbance_omega,
+            "law 2: angular frequency of the sinusoidal disturbance modelled in the identification (unknown amplitude and phase per joint, two regressor columns each); 0 = not modelled"
+        ),
+        real!(
+            "timing_probe",
+            Parameter,
+            Fixed,
+            Some(NewtonMetre),
+            0.0,
+            [0.0, 1e3],
+            |m| m.sampled_gains.probe,
+            "law 2 with delay_steps = -1: amplitude per joint of the known probe torque added while the master's timing is detected (a differenced pseudo-random sequence, until the decision or the start of the gain ramp)"
+        ),
     ];
 
     fn validate_parameters(&self) -> Result<(), String> {
