@@ -48,11 +48,11 @@ def run_hash(controller, scheme, fmu_dir, step=5e-5):
 
 # Presets added after the first redesign, with no "before": recorded when they were added, at
 # the communication step they are tuned for; a later change must not move a bit of them either.
-# sampled_1ms re-recorded once, when law 2's start-up was redesigned (the estimate enters the loop
-# with the gain ramp) and the preset retuned.
+# sampled_1ms re-recorded when law 2's start-up was redesigned (the estimate enters the loop with
+# the gain ramp) and the preset retuned, and when law 2 came to detect the master's timing itself.
 LATER = {
-    "sampled_1ms/gauss-seidel": (1e-3, "7e0a73b0271234522e764ddc6e87d0a0d4708908433b052b0244a998be3587e7"),
-    "sampled_1ms/jacobi": (1e-3, "360d6bda591952fb2c6b9e10e7901a4b749259cdc2c26f39df12bea19e8066a1"),
+    "sampled_1ms/gauss-seidel": (1e-3, "85a16892e07fb30a94273fb869e3dc03b0bbdc4f01379c24e4d69aa5c01312c3"),
+    "sampled_1ms/jacobi": (1e-3, "75c3b74527df08326a9747b7bba03b5b6f0cb3c3f119ab037485cd21679871b8"),
 }
 
 

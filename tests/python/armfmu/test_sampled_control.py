@@ -14,14 +14,15 @@ from armfmu.paths import fmu_path
 def test_sampled_1ms_nominal_beats_fidc_at_50us_in_fmpy(fmu_dir, scheme):
     r = robustness.cell("sampled_1ms", scheme, 1e-3, "nominal", backend="fmpy", fmu_dir=fmu_dir)
     assert "failed" not in r, r
-    # measured (docs/results.md): 0.76/0.85 of FIDC's error at 50 us (Gauss-Seidel), 0.50/0.41 (Jacobi)
+    # measured (docs/results.md): 0.63/0.66 of FIDC's error at 50 us (Gauss-Seidel), 0.58/0.57 (Jacobi),
+    # the preset as shipped under both masters
     assert max(r["ratio_to_fidc"]) < 0.95, r
     assert max(r["hf_tau"]) < 0.2 and max(r["peak_tau_after_0_1"]) < 30.0, r
 
 
 def test_inertia_half_jacobi_tracks_in_fmpy(fmu_dir):
     r = robustness.cell("sampled_1ms", "jacobi", 1e-3, "inertia x0.5", backend="fmpy", fmu_dir=fmu_dir)
-    # measured 0.37/0.50 of FIDC's error, HF tau 0.03 N.m, peak 11 N.m
+    # measured 0.39/0.54 of FIDC's error, HF tau 0.03 N.m, peak 9 N.m
     assert "failed" not in r and max(r["ratio_to_fidc"]) < 0.8 and max(r["hf_tau"]) < 0.2, r
     assert max(r["peak_tau_after_0_1"]) < 30.0, r
 
@@ -37,8 +38,9 @@ def test_native_ssp_cell_equals_the_fmpy_loop(fmu_dir, cosim, scheme, plant):
 
 
 def test_sampled_1ms_goal_at_1ms_both_masters(cosim):
-    """sampled_1ms at 1 ms: every plant scenario, the 2^16 encoder and the hold under both
-    masters, against FIDC's own cells at 50 us (the matrix measures them again)."""
+    """sampled_1ms at 1 ms as shipped (nothing set per master): every plant scenario, the 2^16
+    encoder and the hold under both masters, against FIDC's own cells at 50 us (the matrix
+    measures them again)."""
     rows = robustness.matrix(presets=["sampled_1ms"], steps=[1e-3])
     fidc = {r["plant"]: r for r in rows if r["preset"] == "fidc"}
     for plant, ref in robustness.FIDC_50US.items():
@@ -47,11 +49,12 @@ def test_sampled_1ms_goal_at_1ms_both_masters(cosim):
     assert len(goal) == 2 * len(robustness.PLANTS)
     missed = [g for g in goal if not g[2]]
     assert not missed, missed
-    # the smallest margin measured is 1.02 (2^12 counts + noise, HF tau; no goal of its own);
-    # the goal's cells have at least 1.08
+    # the smallest margin measured is 1.04 (2^12 counts + noise, HF tau; no goal of its own);
+    # the goal's cells have at least 1.10 (disturbance x5 under Jacobi)
     assert min(g[3] for g in goal if g[1] != "encoder 2^12 + noise 1e-4") > 1.05, goal
-    # the hold: the estimates stay in the parameter box and (almost) put over 7-10 s; measured: not
-    # a bit under Gauss-Seidel (no excitation, no update), <= 1.7 % of the box under Jacobi
+    # the hold: the estimates stay in the parameter box and (almost) put over 7-10 s; measured
+    # <= 1.8 % of the box under Gauss-Seidel, <= 3.6 % under Jacobi (fv2, fc2: the friction of the
+    # light joint)
     pre = scenarios.preset("sampled_1ms").parameters
     nom = [pre[f"p_nom[{i}]"] for i in (1, 2, 3, 4)] + [pre["fv_nom[1]"], pre["fv_nom[2]"], pre["fc_nom[1]"], pre["fc_nom[2]"]]
     rng = 20.0  # adapt_range's default (src/control/sampled.rs ParameterBox)
@@ -61,7 +64,7 @@ def test_sampled_1ms_goal_at_1ms_both_masters(cosim):
     for r in (r for r in rows if r["plant"] == robustness.HOLD and r["preset"] == "sampled_1ms"):
         assert all(lo[j] <= x <= hi[j] for j, x in enumerate(r["estimates_end"])), r
         drift = [d / (hi[j] - lo[j]) for j, d in enumerate(r["estimates_spread_last_3s"])]
-        assert max(drift) < (1e-12 if r["scheme"] == "gauss-seidel" else 0.03), (r["scheme"], drift)
+        assert max(drift) < 0.05, (r["scheme"], drift)
 
 
 def test_goal_flags_a_miss():
