@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="OftcController" guid="{6c3df455-954e-5ed5-09e9-851ccf5fa808}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="OftcController" guid="{c70d24de-dba4-8b24-239e-659ce281e526}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="OftcController" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="rad">
@@ -224,7 +224,7 @@
       <Real unit="rad/s" displayUnit="deg/s" start="0.0" min="0.0" max="100000.0"/>
     </ScalarVariable>
     <ScalarVariable name="timing_probe" valueReference="58" description="law 2 with delay_steps = -1: amplitude per joint of the known probe torque added while the master&apos;s timing is detected (a differenced pseudo-random sequence, until the decision or the start of the gain ramp)" causality="parameter" variability="fixed">
-      <Real unit="N.m" start="0.0" min="0.0" max="1000.0"/>
+      <Real unit="N.m" start="0.05" min="0.0" max="1000.0"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>

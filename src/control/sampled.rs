@@ -439,6 +439,9 @@ pub struct TimingDetector {
     pub decided: bool,
 }
 
+/// The probe amplitude the FMU starts with (N·m): the timing is detected out of the box.
+pub const PROBE_DEFAULT: f64 = 0.05;
+
 /// Seed of the probe's sequence.
 const PROBE_SEED: u64 = 0x9e37_79b9_7f4a_7c15;
 

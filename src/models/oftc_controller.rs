@@ -1,7 +1,7 @@
 //! OftcController: the finite-time output-feedback controller eq. (23) with the high-gain
 //! observer eq. (22). Needs only the measured angles.
 
-use crate::control::sampled::{AdaptOptions, DELAY_AUTO, NTHETA, SampledGains, SampledState};
+use crate::control::sampled::{AdaptOptions, DELAY_AUTO, NTHETA, PROBE_DEFAULT, SampledGains, SampledState};
 use crate::control::{
     Action, FiniteTimeGains, Law, LawInputs, LawOutputs, ObserverEstimate, ObserverGains, OftcOptions,
     Reference,
@@ -679,7 +679,7 @@ impl Model for OftcController {
             Parameter,
             Fixed,
             Some(NewtonMetre),
-            0.0,
+            PROBE_DEFAULT,
             [0.0, 1e3],
             |m| m.sampled_gains.probe,
             "law 2 with delay_steps = -1: amplitude per joint of the known probe torque added while the master's timing is detected (a differenced pseudo-random sequence, until the decision or the start of the gain ramp)"
