@@ -36,20 +36,19 @@ import argparse
 import ctypes
 import importlib.metadata
 import json
-import multiprocessing
 import os
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
-import traceback
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from armfmu import container, master, shared_tools  # noqa: E402
+from armfmu.child import ChildFailed, in_child  # noqa: E402
 from armfmu.bench import make_fmus  # noqa: E402
 from armfmu.paths import REPO_ROOT as ROOT  # noqa: E402
 
@@ -229,32 +228,14 @@ def absent(leg: str) -> str | None:
 
 
 # --- running a leg in a child -----------------------------------------------------------------------
-def _child(leg, loop, steps, log, send):
-    os.dup2(log.fileno(), 1)
-    os.dup2(log.fileno(), 2)
-    try:
-        send.send(("ok", LEGS[leg](loop, steps)))
-    except BaseException:
-        send.send(("error", traceback.format_exc()))
-
-
 def run_leg(leg: str, loop: Loop, steps: int) -> Run:
-    """One run of ``leg`` in a forked child; raises RuntimeError with the child's log on failure."""
-    ctx = multiprocessing.get_context("fork")
-    recv, send = ctx.Pipe(duplex=False)
-    with tempfile.TemporaryFile() as log:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        proc = ctx.Process(target=_child, args=(leg, loop, steps, log, send), daemon=True)
-        proc.start()
-        send.close()
-        outcome = recv.recv() if recv.poll(CHILD_TIMEOUT) else ("error", f"no answer in {CHILD_TIMEOUT:g} s")
-        proc.join(30)
-        log.seek(0)
-        text = log.read().decode("utf-8", "replace")
-    if outcome[0] != "ok":
-        raise RuntimeError(f"{leg} on {loop.ssp}: {outcome[1]}\nlog:\n{text[-4000:]}")
-    return outcome[1]
+    """One run of ``leg`` in a forked child (``armfmu.child``); raises RuntimeError with the child's
+    log on failure."""
+    try:
+        run, _ = in_child(LEGS[leg], loop, steps, timeout=CHILD_TIMEOUT)
+    except ChildFailed as failure:
+        raise RuntimeError(f"{leg} on {loop.ssp}: {failure}") from None
+    return run
 
 
 # --- the two loops ----------------------------------------------------------------------------------
