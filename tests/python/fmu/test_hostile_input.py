@@ -45,7 +45,7 @@ NEEDS_SETTABLE = ["SetReal(value=NULL)", "SetReal([input, unknown])", "SetReal([
                   "SetReal([input = 0.123, input = NaN])"]
 # Cases per model (test_hostile_calls_are_rejected_and_lose_nothing), with the encoder variables
 # (TwoLinkArm), law 2's (OftcController) and the second tone's (TrajectoryGenerator).
-CASE_COUNTS = {"TwoLinkArm": 508, "OftcController": 1011, "FidcController": 601, "TrajectoryGenerator": 474}
+CASE_COUNTS = {"TwoLinkArm": 508, "OftcController": 1041, "FidcController": 601, "TrajectoryGenerator": 474}
 
 
 @dataclass

@@ -61,7 +61,7 @@ CONTRACT = {
         # law 2 (sampled-data output feedback); inactive unless law = 2
         + [("omega_obs", "parameter", 300.0, "rad/s", "tunable"),
            ("omega_c", "parameter", 50.0, "rad/s", "tunable"),
-           ("delay_steps", "parameter", 0, None, "fixed"),
+           ("delay_steps", "parameter", -1, None, "fixed"),
            ("adapt", "parameter", 0, None, "fixed"),
            ("adapt_until", "parameter", 1e9, "s", "tunable"),
            ("adapt_memory", "parameter", 2.0, "s", "tunable"),
@@ -76,6 +76,8 @@ CONTRACT = {
         + _vec("p_hat", "output", [None] * 4, "kg.m2")
         + _vec("fv_hat", "output", [None, None], "N.m.s/rad")
         + _vec("fc_hat", "output", [None, None], "N.m")
+        + [("adapt_disturbance_omega", "parameter", 0.0, "rad/s", "fixed"),
+           ("timing_probe", "parameter", 0.05, "N.m", "fixed")]
     ),
     "FidcController": (
         _vec("q", "input", [0.0, 0.0], "rad")
