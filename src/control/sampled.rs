@@ -534,7 +534,9 @@ impl SampledState {
     }
 }
 /// One RLS update of θ̂ and P from the filtered pair (Y_f, τ_f) with the safeguards; returns
-/// whether it updated. `lambda` ∈ (0, 1]; the box's P0 caps P's diagonal.
+/// whether it updated. `lambda` ∈ (0, 1]; the box's P0 caps P's diagonal. Without the
+/// disturbance model its columns, rows of P and entries of θ̂ are exact zeros, so the update
+/// runs on the arm's [`N_ARM`] parameters alone (the same bits at a fraction of the cost).
 pub fn rls_update(
     theta: &mut Theta,
     p: &mut Cov,
@@ -545,10 +547,6 @@ pub fn rls_update(
     bounds: &ParameterBox,
 ) -> bool {
     let p0 = &bounds.p0();
-    let err = tau - y * *theta;
-    if err.amax() <= opts.dead_zone {
-        return false;
-    }
     // excitation: the torque the arm's columns can explain over the parameter range (the
     // disturbance's columns are always lit, and say nothing of the arm)
     let mut excitation = 0.0f64;
@@ -562,25 +560,58 @@ pub fn rls_update(
     if excitation < opts.excitation * opts.excitation {
         return false;
     }
-    let py = *p * y.transpose(); // 8×2
+    let disturbance_fixed = (N_ARM..NTHETA).all(|j| p0[j] == 0.0);
+    let next = if disturbance_fixed {
+        let arm = |x: &Theta| x.fixed_rows::<N_ARM>(0).into_owned();
+        let (theta8, p8) = (arm(theta), p.fixed_view::<N_ARM, N_ARM>(0, 0).into_owned());
+        let y8 = y.fixed_columns::<N_ARM>(0).into_owned();
+        rls_step(&theta8, &p8, &y8, tau, lambda, &arm(p0), opts.dead_zone).map(|(t8, p8)| {
+            let (mut t, mut p12) = (*theta, *p);
+            t.fixed_rows_mut::<N_ARM>(0).copy_from(&t8);
+            p12.fixed_view_mut::<N_ARM, N_ARM>(0, 0).copy_from(&p8);
+            (t, p12)
+        })
+    } else {
+        rls_step(theta, p, y, tau, lambda, p0, opts.dead_zone)
+    };
+    let Some((next_theta, next_p)) = next else { return false };
+    *theta = next_theta;
+    bounds.project(theta);
+    *p = next_p;
+    true
+}
+
+/// The RLS step over N parameters: (θ̂, P) after the update, or None inside the dead zone or
+/// if the result is not finite (the excitation test and the projection are the caller's).
+fn rls_step<const N: usize>(
+    theta: &SVector<f64, N>,
+    p: &SMatrix<f64, N, N>,
+    y: &SMatrix<f64, 2, N>,
+    tau: &Vec2,
+    lambda: f64,
+    p0: &SVector<f64, N>,
+    dead_zone: f64,
+) -> Option<(SVector<f64, N>, SMatrix<f64, N, N>)> {
+    let err = tau - y * theta;
+    if err.amax() <= dead_zone {
+        return None;
+    }
+    let py = p * y.transpose(); // N×2
     let s = nalgebra::Matrix2::identity() * lambda + y * py;
-    let Some(sinv) = s.try_inverse() else { return false };
-    let k = py * sinv; // 8×2
-    let next_theta = *theta + k * err;
-    let mut next_p = *p - k * py.transpose();
+    let sinv = s.try_inverse()?;
+    let k = py * sinv; // N×2
+    let next_theta = theta + k * err;
+    let mut next_p = p - k * py.transpose();
     // forgetting only while P stays below its initial size (no covariance windup)
-    let capped = (0..NTHETA).any(|j| next_p[(j, j)] / lambda > p0[j]);
+    let capped = (0..N).any(|j| next_p[(j, j)] / lambda > p0[j]);
     if !capped {
         next_p /= lambda;
     }
     next_p = (next_p + next_p.transpose()) * 0.5;
     if !(next_theta.iter().all(|x| x.is_finite()) && next_p.iter().all(|x| x.is_finite())) {
-        return false;
+        return None;
     }
-    *theta = next_theta;
-    bounds.project(theta);
-    *p = next_p;
-    true
+    Some((next_theta, next_p))
 }
 
 /// Reference at t + h by its second-order Taylor expansion (delay compensation).
