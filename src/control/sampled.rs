@@ -701,14 +701,18 @@ fn step(inputs: &LawInputs, outputs: LawOutputs, t: f64, h: f64) -> Result<(), S
         theta_params(&(theta0 + (st.theta - theta0) * f))
     };
     let l = eso_gain(h, g.omega_obs);
-    let innovation = [inputs.q - st.eso[0].q, inputs.q - st.eso[1].q];
     let deadline = inputs.sampled_gains.decision_deadline();
     let probe = st.timing.observe(inputs.q, elapsed, deadline, g.probe, h);
-    let (now, delayed) =
-        (eso_correct(&st.eso[0], &l, &innovation[0]), eso_correct(&st.eso[1], &l, &innovation[1]));
+    // once the decision is final only the active hypothesis's ESO is run; the other keeps its
+    // last estimate and is never read again
+    let undecided = !st.timing.decided;
+    let (run_now, run_delayed) = (undecided || !st.timing.delayed, undecided || st.timing.delayed);
+    let correct = |x: &Eso| eso_correct(x, &l, &(inputs.q - x.q));
+    let now = if run_now { correct(&st.eso[0]) } else { st.eso[0] };
     // Jacobi: the torque already on its way is the previous output
     let previous = *outputs.tau;
-    let delayed_next = eso_predict(&model, &delayed, &previous, h);
+    let delayed_next =
+        if run_delayed { eso_predict(&model, &correct(&st.eso[1]), &previous, h) } else { st.eso[1] };
     let (x, r) = if st.timing.delayed {
         (delayed_next, reference_ahead(inputs.reference, h))
     } else {
@@ -717,7 +721,7 @@ fn step(inputs: &LawInputs, outputs: LawOutputs, t: f64, h: f64) -> Result<(), S
     let tau = sampled_torque(&model, &g, (&x.q, &x.v, &x.sigma), inputs.options, &r);
     let tau_max = inputs.options.tau_max;
     let tau = (tau + probe).map(|x| x.clamp(-tau_max, tau_max));
-    st.eso = [eso_predict(&model, &now, &tau, h), delayed_next];
+    st.eso = [if run_now { eso_predict(&model, &now, &tau, h) } else { now }, delayed_next];
     let applied = if st.timing.delayed { previous } else { tau };
     identify(inputs, &mut st, &bounds, &applied, t, h);
     let x = *st.active();
