@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="OftcController" guid="{c70d24de-dba4-8b24-239e-659ce281e526}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="OftcController" guid="{72262db9-31fa-1f1e-d502-620e33c38360}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="OftcController" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="rad">
@@ -225,6 +225,9 @@
     </ScalarVariable>
     <ScalarVariable name="timing_probe" valueReference="58" description="law 2 with delay_steps = -1: amplitude per joint of the known probe torque added while the master&apos;s timing is detected (a differenced pseudo-random sequence, until the decision or the start of the gain ramp)" causality="parameter" variability="fixed">
       <Real unit="N.m" start="0.05" min="0.0" max="1000.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="omega_rate" valueReference="59" description="law 2: pole of the ESO&apos;s disturbance-rate state (a fourth state per joint, sigma_hat ramping over the step; the torque cancels sigma_hat + h/2 dsigma_hat), from the end of the start-up ramp; 0 = no rate state (a third-order ESO)" causality="parameter" variability="fixed">
+      <Real unit="rad/s" displayUnit="deg/s" start="0.0" min="0.0" max="1000000.0"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>

@@ -174,3 +174,48 @@ fn modelling_the_disturbance_removes_its_bias() {
         assert!(((a * a + b * b).sqrt() / want - 1.0).abs() < 0.1, "joint {i}: ({a}, {b}) against {want}");
     }
 }
+
+/// RMS tracking error (rad, per joint) over [2, `seconds`] of law 2 with the exact model (TRUE,
+/// no identification, no start-up phase, Gauss–Seidel timing) on the TRUE arm under
+/// `disturbance`, with the ESO's rate state at `omega_rate` (0 = none).
+fn exact_model_error(disturbance: &Disturbance, omega_rate: f64, seconds: f64) -> Vec2 {
+    let mut m = preset_controller();
+    m.nominal = ArmParameters::TRUE;
+    (m.model_inertia_scale, m.adapt.adapt) = (1.0, 0);
+    m.sampled_gains =
+        SampledGains { ramp_start: 0.0, ramp_time: 0.0, delay_steps: 0, omega_rate, ..m.sampled_gains };
+    let mut s = ArmState::new(Vec2::new(0.0, 0.0), Vec2::zeros());
+    m.q = s.q;
+    m.reference = paper_reference(0.0);
+    m.initialize(0.0).unwrap();
+    let (mut sq, mut count) = (Vec2::zeros(), 0.0);
+    for k in 0..(seconds / H).round() as usize {
+        let t = k as f64 * H;
+        m.q = s.q;
+        m.reference = paper_reference(t);
+        m.do_step(t, H).unwrap();
+        s = integrate_arm(&ArmParameters::TRUE, disturbance, &s, &m.tau, t, H, H).unwrap();
+        if t + H >= 2.0 {
+            let e = s.q - paper_reference(t + H).q;
+            (sq, count) = (sq + e.component_mul(&e), count + 1.0);
+        }
+    }
+    (sq / count).map(f64::sqrt)
+}
+
+#[test]
+fn the_rate_state_removes_the_lag_of_the_disturbance_estimate() {
+    let strong = Disturbance { amplitude: Vec2::new(1.0, 0.5), ..Disturbance::PAPER };
+    let without = exact_model_error(&strong, 0.0, 4.0);
+    let with = exact_model_error(&strong, 392.2, 4.0);
+    let slow = exact_model_error(&strong, 60.0, 4.0);
+    let undisturbed = exact_model_error(&Disturbance::NONE, 0.0, 4.0);
+    println!(
+        "RMS e 2-4 s: no rate state {without:?}, omega_rate 392.2 {with:?}, 60 {slow:?}; undisturbed {undisturbed:?}"
+    );
+    // the third-order ESO's lag (≈ 3/ω_o) on the 10 rad/s disturbance dominates its error …
+    assert!(without.max() > 3.0 * undisturbed.max(), "{without:?} vs undisturbed {undisturbed:?}");
+    // … and the rate state removes most of it
+    assert!(with.max() < without.max() / 3.0, "{with:?} vs {without:?}");
+    assert!(slow.max() < without.max() / 2.0, "{slow:?} vs {without:?}");
+}

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="OftcController" instantiationToken="{c70d24de-dba4-8b24-239e-659ce281e526}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured">
+<fmiModelDescription fmiVersion="3.0" modelName="OftcController" instantiationToken="{72262db9-31fa-1f1e-d502-620e33c38360}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured">
   <CoSimulation modelIdentifier="OftcController" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" providesEvaluateDiscreteStates="false"/>
   <UnitDefinitions>
     <Unit name="rad">
@@ -111,6 +111,7 @@
     </Float64>
     <Float64 name="adapt_disturbance_omega" valueReference="43" description="law 2: angular frequency of the sinusoidal disturbance modelled in the identification (unknown amplitude and phase per joint, two regressor columns each); 0 = not modelled" causality="parameter" variability="fixed" initial="exact" unit="rad/s" displayUnit="deg/s" start="0.0" min="0.0" max="100000.0"/>
     <Float64 name="timing_probe" valueReference="44" description="law 2 with delay_steps = -1: amplitude per joint of the known probe torque added while the master&apos;s timing is detected (a differenced pseudo-random sequence, until the decision or the start of the gain ramp)" causality="parameter" variability="fixed" initial="exact" unit="N.m" start="0.05" min="0.0" max="1000.0"/>
+    <Float64 name="omega_rate" valueReference="45" description="law 2: pole of the ESO&apos;s disturbance-rate state (a fourth state per joint, sigma_hat ramping over the step; the torque cancels sigma_hat + h/2 dsigma_hat), from the end of the start-up ramp; 0 = no rate state (a third-order ESO)" causality="parameter" variability="fixed" initial="exact" unit="rad/s" displayUnit="deg/s" start="0.0" min="0.0" max="1000000.0"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="5" dependencies=""/>

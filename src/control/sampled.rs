@@ -26,6 +26,11 @@
 //! τ = sat( M̂(q̂) w + Ĉ(q̂, v̂) v̂ + F̂(v̂), tau_max )     F̂(v) = f̂v v + f̂c sat(v / v_s)
 //! ```
 //!
+//! With `omega_rate` > 0, once the start-up ramp is over, each joint's ESO gains a fourth state σ̇
+//! (x = (q, v, σ, σ̇), σ ramps over the step, poles (z − e^{−ω_o h})³ (z − e^{−ω_r h})) and the
+//! law cancels σ's mean over the held step, σ̂ + σ̇̂ h/2: the third-order ESO's σ̂ lags a
+//! sinusoidal disturbance by about 3/ω_o, which sets the tracking error under disturbance.
+//!
 //! The ESO always gets the torque actually applied (saturated): that is the anti-windup (σ̂
 //! is the only integrator).
 //!
@@ -65,7 +70,7 @@ use super::law::{Action, LawInputs, LawOutputs};
 use super::{ObserverEstimate, OftcOptions, Reference};
 use crate::dynamics::{ArmParameters, Vec2, nonfinite};
 use crate::math;
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3, Matrix4, SMatrix, SVector, Vector3, Vector4};
 
 /// Number of estimated parameters: the arm's [`N_ARM`], then the disturbance's sine and cosine
 /// amplitudes per joint.
@@ -101,6 +106,9 @@ pub struct SampledGains {
     pub ramp_time: f64,
     /// Amplitude of the timing probe per joint (N·m), [`TimingDetector`].
     pub probe: f64,
+    /// Pole of the ESO's disturbance-rate state σ̇ (rad/s), from the end of the start-up ramp;
+    /// 0 = no rate state (a third-order ESO), [`eso_gain_with_rate`].
+    pub omega_rate: f64,
 }
 
 /// `delay_steps` value: the law detects the master's timing itself.
@@ -379,18 +387,19 @@ impl IdFilter {
     }
 }
 
-/// One ESO's estimate per joint: q̂, v̂, σ̂.
+/// One ESO's estimate per joint: q̂, v̂, σ̂ and σ̇̂ (0 without the rate state).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Eso {
     pub q: Vec2,
     pub v: Vec2,
     pub sigma: Vec2,
+    pub dsigma: Vec2,
 }
 
 impl Eso {
     /// At rest at q0.
     pub fn at_rest(q0: Vec2) -> Self {
-        Eso { q: q0, v: Vec2::zeros(), sigma: Vec2::zeros() }
+        Eso { q: q0, v: Vec2::zeros(), sigma: Vec2::zeros(), dsigma: Vec2::zeros() }
     }
 }
 
@@ -643,15 +652,45 @@ pub fn model_acceleration(model: &ArmParameters, q: &Vec2, v: &Vec2, tau: &Vec2)
     m.solve(&(tau - m.coriolis(v, v) - smooth_friction(model, v)))
 }
 
+/// The ESO gain per joint (current-estimator form): without the rate state (`omega_rate` = 0)
+/// [`eso_gain`] with L₄ = 0; with it, the fourth-order ESO of x = (q, v, σ, σ̇), poles
+/// (z − e^{−ω_o h})³ (z − e^{−ω_r h}), by Ackermann.
+pub fn eso_gain_with_rate(h: f64, omega_obs: f64, omega_rate: f64) -> Vector4<f64> {
+    if omega_rate <= 0.0 {
+        let l = eso_gain(h, omega_obs);
+        return Vector4::new(l[0], l[1], l[2], 0.0);
+    }
+    let (h2, h3) = (h * h, h * h * h);
+    let a =
+        Matrix4::new(1.0, h, 0.5 * h2, h3 / 6.0, 0.0, 1.0, h, 0.5 * h2, 0.0, 0.0, 1.0, h, 0.0, 0.0, 0.0, 1.0);
+    let shifted = |w: f64| a - Matrix4::identity() * math::exp(-w * h);
+    let s = shifted(omega_obs);
+    let phi = s * s * s * shifted(omega_rate);
+    // observability matrix [C; CA; CA²; CA³], C = [1, 0, 0, 0]: C A^k = [1, kh, (kh)²/2, (kh)³/6]
+    let row = |k: f64| {
+        let x = k * h;
+        nalgebra::RowVector4::new(1.0, x, 0.5 * x * x, x * x * x / 6.0)
+    };
+    let o = Matrix4::from_rows(&[row(0.0), row(1.0), row(2.0), row(3.0)]);
+    let lp = phi * o.try_inverse().unwrap_or_else(Matrix4::zeros) * Vector4::new(0.0, 0.0, 0.0, 1.0);
+    a.try_inverse().unwrap_or_else(Matrix4::zeros) * lp
+}
+
 /// The ESO's measurement update x̄ = x̂ + L e with the innovation e = y − q̂, per joint.
-pub fn eso_correct(s: &Eso, l: &Vector3<f64>, e: &Vec2) -> Eso {
-    Eso { q: s.q + e * l[0], v: s.v + e * l[1], sigma: s.sigma + e * l[2] }
+pub fn eso_correct(s: &Eso, l: &Vector4<f64>, e: &Vec2) -> Eso {
+    Eso { q: s.q + e * l[0], v: s.v + e * l[1], sigma: s.sigma + e * l[2], dsigma: s.dsigma + e * l[3] }
 }
 
 /// The ESO's time update x̂⁺ = A x̄ + B ū over h, ū the model's acceleration under `tau`.
 pub fn eso_predict(model: &ArmParameters, x: &Eso, tau: &Vec2, h: f64) -> Eso {
     let acc = model_acceleration(model, &x.q, &x.v, tau) + x.sigma;
-    Eso { q: x.q + x.v * h + acc * (0.5 * h * h), v: x.v + acc * h, sigma: x.sigma }
+    let ds = x.dsigma;
+    Eso {
+        q: x.q + x.v * h + acc * (0.5 * h * h) + ds * (h * h * h / 6.0),
+        v: x.v + acc * h + ds * (0.5 * h * h),
+        sigma: x.sigma + ds * h,
+        dsigma: ds,
+    }
 }
 
 /// Law 2 at a communication point: at t_k each hypothesis's ESO takes its measurement update
@@ -700,7 +739,9 @@ fn step(inputs: &LawInputs, outputs: LawOutputs, t: f64, h: f64) -> Result<(), S
         let theta0 = start_theta(inputs, &bounds);
         theta_params(&(theta0 + (st.theta - theta0) * f))
     };
-    let l = eso_gain(h, g.omega_obs);
+    // the rate state joins once the start-up is over (before, σ carries the start model's
+    // mismatch, whose rate says nothing about the disturbance)
+    let l = eso_gain_with_rate(h, g.omega_obs, if f == 1.0 { g.omega_rate } else { 0.0 });
     let deadline = inputs.sampled_gains.decision_deadline();
     let probe = st.timing.observe(inputs.q, elapsed, deadline, g.probe, h);
     // once the decision is final only the active hypothesis's ESO is run; the other keeps its
@@ -718,7 +759,9 @@ fn step(inputs: &LawInputs, outputs: LawOutputs, t: f64, h: f64) -> Result<(), S
     } else {
         (now, *inputs.reference)
     };
-    let tau = sampled_torque(&model, &g, (&x.q, &x.v, &x.sigma), inputs.options, &r);
+    // the held torque cancels σ's mean over the step: σ̂ + σ̇̂ h/2 (σ̂ itself without the rate state)
+    let sigma = x.sigma + x.dsigma * (0.5 * h);
+    let tau = sampled_torque(&model, &g, (&x.q, &x.v, &sigma), inputs.options, &r);
     let tau_max = inputs.options.tau_max;
     let tau = (tau + probe).map(|x| x.clamp(-tau_max, tau_max));
     st.eso = [if run_now { eso_predict(&model, &now, &tau, h) } else { now }, delayed_next];
@@ -846,6 +889,7 @@ mod tests {
             ramp_start: 1.0,
             ramp_time: 0.5,
             probe: 0.0,
+            omega_rate: 0.0,
         };
         assert_eq!(
             [g.ramp(0.0), g.ramp(1.0), g.ramp(1.25), g.ramp(1.5), g.ramp(9.0)],
@@ -857,6 +901,42 @@ mod tests {
         // no start-up phase: the final gains (and the estimate) from the first step
         let none = SampledGains { ramp_start: 0.0, ramp_time: 0.0, ..g };
         assert_eq!(none.ramp(0.0), 1.0);
+    }
+
+    #[test]
+    fn the_rate_state_places_its_poles_and_is_off_at_zero() {
+        let (h, w, wr) = (1e-3, 392.2, 60.0);
+        let l = eso_gain_with_rate(h, w, wr);
+        let (h2, h3) = (h * h, h * h * h);
+        let a = Matrix4::new(
+            1.0,
+            h,
+            0.5 * h2,
+            h3 / 6.0,
+            0.0,
+            1.0,
+            h,
+            0.5 * h2,
+            0.0,
+            0.0,
+            1.0,
+            h,
+            0.0,
+            0.0,
+            0.0,
+            1.0,
+        );
+        let c = nalgebra::RowVector4::new(1.0, 0.0, 0.0, 0.0);
+        let cl = a - a * l * c;
+        let (b, br) = (math::exp(-w * h), math::exp(-wr * h));
+        // the characteristic polynomial (z − β)³ (z − β_r) vanishes at each pole
+        for z in [b, br] {
+            let det = (cl - Matrix4::identity() * z).determinant();
+            assert!(det.abs() < 1e-12, "det(cl - {z}) = {det}");
+        }
+        assert!((cl.trace() - (3.0 * b + br)).abs() < 1e-9);
+        let l3 = eso_gain(h, w);
+        assert_eq!(eso_gain_with_rate(h, w, 0.0), Vector4::new(l3[0], l3[1], l3[2], 0.0));
     }
 
     #[test]

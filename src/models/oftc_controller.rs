@@ -684,6 +684,16 @@ impl Model for OftcController {
             |m| m.sampled_gains.probe,
             "law 2 with delay_steps = -1: amplitude per joint of the known probe torque added while the master's timing is detected (a differenced pseudo-random sequence, until the decision or the start of the gain ramp)"
         ),
+        real!(
+            "omega_rate",
+            Parameter,
+            Fixed,
+            Some(RadPerSecond),
+            0.0,
+            [0.0, 1e6],
+            |m| m.sampled_gains.omega_rate,
+            "law 2: pole of the ESO's disturbance-rate state (a fourth state per joint, sigma_hat ramping over the step; the torque cancels sigma_hat + h/2 dsigma_hat), from the end of the start-up ramp; 0 = no rate state (a third-order ESO)"
+        ),
     ];
 
     fn validate_parameters(&self) -> Result<(), String> {
@@ -718,6 +728,7 @@ fn sampled_state_fields(s: &mut SampledState, fields: &mut dyn StateFields) -> R
         fields.vec2("q_hat", &mut e.q)?;
         fields.vec2("v_hat", &mut e.v)?;
         fields.vec2("sigma_hat", &mut e.sigma)?;
+        fields.vec2("dsigma_hat", &mut e.dsigma)?;
     }
     let d = &mut s.timing;
     for v in d.y.iter_mut().chain(&mut d.probe) {

@@ -221,9 +221,10 @@ def outofsample_draw(seed: int, i: int, nominal: dict, stop=10.0):
     return plant, trajectory, step, dict(meta, kind=kind, law_step=step)
 
 
-def outofsample(n=500, seed=1, stop=10.0, fmu_dir=None):
+def outofsample(n=500, seed=1, stop=10.0, fmu_dir=None, law_params=None):
     """Per draw: FIDC at 50 us Gauss-Seidel (the baseline), and law 2 as shipped at the draw's step
-    under both masters, on the same plant, reference and initial state."""
+    under both masters, on the same plant, reference and initial state; ``law_params``: controller
+    parameters set on the law-2 runs after the preset (``--set``), the baseline unchanged."""
     nominal = plant_defaults(fmu_dir)
     tasks = []
     for i in range(n):
@@ -231,7 +232,8 @@ def outofsample(n=500, seed=1, stop=10.0, fmu_dir=None):
         common = {"stop": stop, "plant_params": plant, "trajectory_params": trajectory, "seed": seed}
         tasks.append(make_task(OOS_BASELINE, OOS_BASELINE_STEP, meta=dict(meta, role="baseline"), **common))
         for scheme in SCHEMES:
-            tasks.append(make_task(OOS_PRESET, step, scheme=scheme, meta=dict(meta, role="law 2"), **common))
+            tasks.append(make_task(OOS_PRESET, step, scheme=scheme, controller_params=law_params,
+                                   meta=dict(meta, role="law 2"), **common))
     return tasks
 
 
@@ -241,11 +243,11 @@ def from_file(path):
     return spec.get("name", Path(path).stem), [make_task(**dict(base, **t)) for t in spec["tasks"]]
 
 
-def build(name, n=1000, seed=1, stop=10.0, fmu_dir=None):
+def build(name, n=1000, seed=1, stop=10.0, fmu_dir=None, law_params=None):
     if name == "montecarlo":
         return name, montecarlo(n, seed, stop=stop, fmu_dir=fmu_dir)
     if name == "outofsample":
-        return name, outofsample(n, seed, stop, fmu_dir)
+        return name, outofsample(n, seed, stop, fmu_dir, law_params)
     if name == "steps":
         return name, steps_study(stop)
     if name == "gains":
@@ -1027,6 +1029,17 @@ def outofsample_report(directory, figure=True, results_doc=None):
     return text
 
 
+def _assignment(text):
+    """NAME=VALUE of --set: an int if VALUE reads as one, else a float."""
+    name, sep, value = text.partition("=")
+    if not (sep and name):
+        raise SystemExit(f"study: --set wants NAME=VALUE, not {text!r}")
+    try:
+        return name, int(value)
+    except ValueError:
+        return name, float(value)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("study", nargs="?", default="montecarlo", help="montecarlo, outofsample, steps, gains or FILE.json")
@@ -1042,8 +1055,13 @@ def main(argv=None):
     ap.add_argument("--report-only", action="store_true")
     ap.add_argument("--results-doc", default=None,
                     help="outofsample: rewrite this page's generated block of the study (docs/results.md)")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="outofsample: a controller parameter of the law-2 runs, after the preset (repeatable)")
     args = ap.parse_args(argv)
-    name, tasks = build(args.study, args.n, args.seed, args.stop)
+    law_params = dict(_assignment(a) for a in args.set)
+    if law_params and (args.study != "outofsample" or args.results_doc):
+        ap.error("--set applies to outofsample only, and not with --results-doc (the docs show the preset as shipped)")
+    name, tasks = build(args.study, args.n, args.seed, args.stop, law_params=law_params or None)
     out = Path(args.out) / name
     if not args.report_only:
         t0 = time.perf_counter()

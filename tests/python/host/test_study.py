@@ -238,6 +238,20 @@ def test_outofsample_draws_cover_the_stated_ranges_and_are_reproducible():
             assert 0.2 <= j1["amplitude2"] / total <= 0.5 and 0.5 <= j1["frequency2"] <= 2.0
 
 
+def test_outofsample_set_changes_the_law_2_runs_only():
+    plain, changed = study.outofsample(n=3, seed=5), study.outofsample(n=3, seed=5, law_params={"omega_rate": 392.2})
+    for a, b in zip(plain, changed):
+        if a["preset"] == "fidc":
+            assert a == b  # the baseline, stored under the same id, is not rerun
+        else:
+            assert b["controller_params"] == {"omega_rate": 392.2} and a["controller_params"] == {}
+            assert a["id"] != b["id"] and {**a, "id": 0, "controller_params": {}} == {**b, "id": 0, "controller_params": {}}
+    assert study._assignment("delay_steps=1") == ("delay_steps", 1)
+    assert study._assignment("omega_rate=392.2") == ("omega_rate", 392.2)
+    with pytest.raises(SystemExit):
+        study.main(["outofsample", "--n", "1", "--set", "omega_rate=1", "--results-doc", "docs/results.md"])
+
+
 def test_outofsample_study_runs_and_reports(cluster, tmp_path):
     # two draws (two-tone and quintic), 3 s: the metrics' window is [2 s, stop] as in every study
     tasks = [t for t in study.outofsample(n=8, seed=2, stop=3.0) if t["meta"]["draw"] in (4, 7)]
