@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="OftcController" guid="{72262db9-31fa-1f1e-d502-620e33c38360}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="OftcController" guid="{ee1f1a8b-6be0-231d-facd-56b9859ec052}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="OftcController" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="rad">
@@ -228,6 +228,9 @@
     </ScalarVariable>
     <ScalarVariable name="omega_rate" valueReference="59" description="law 2: pole of the ESO&apos;s disturbance-rate state (a fourth state per joint, sigma_hat ramping over the step; the torque cancels sigma_hat + h/2 dsigma_hat), from the end of the start-up ramp; 0 = no rate state (a third-order ESO)" causality="parameter" variability="fixed">
       <Real unit="rad/s" displayUnit="deg/s" start="0.0" min="0.0" max="1000000.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="chatter_limit" valueReference="60" description="law 2: RMS of the high-frequency torque (deviation from its 10 ms moving average, worse joint, over about 50 ms) above which, after the start-up ramp, the law lowers omega_obs and omega_c by 0.7 (at most three times, never back up); 0 = off" causality="parameter" variability="fixed">
+      <Real unit="N.m" start="0.0" min="0.0" max="1000000.0"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>

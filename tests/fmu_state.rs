@@ -129,7 +129,7 @@ fn every_internal_slot_is_checked<M: Model>(snapshot: &Snapshot<M>, internal: us
 
 #[test]
 fn no_internal_slot_takes_a_nan_or_an_infinity() {
-    every_internal_slot_is_checked(&sampled(), 8 + 150, 0);
+    every_internal_slot_is_checked(&sampled(), 8 + 154, 0);
     every_internal_slot_is_checked(&noisy_arm(), 10, 3);
     every_internal_slot_is_checked(&running(|m: &mut FidcController| m.q = Vec2::new(0.2, 0.2)), 2, 0);
 }

@@ -175,43 +175,64 @@ fn modelling_the_disturbance_removes_its_bias() {
     }
 }
 
-/// RMS tracking error (rad, per joint) over [2, `seconds`] of law 2 with the exact model (TRUE,
-/// no identification, no start-up phase, Gauss–Seidel timing) on the TRUE arm under
-/// `disturbance`, with the ESO's rate state at `omega_rate` (0 = none).
-fn exact_model_error(disturbance: &Disturbance, omega_rate: f64, seconds: f64) -> Vec2 {
+/// Law 2 with the TRUE model scaled by `inertia_scale` in its inertia (no identification, no
+/// start-up phase, Gauss–Seidel timing) on the TRUE arm under `disturbance`, with the ESO's rate
+/// state at `omega_rate` (0 = none) and the monitor at `chatter_limit`: the RMS tracking error
+/// (rad, per joint), the RMS high-frequency torque (N·m, worse joint: τ minus its 10 ms moving
+/// average) over [2, `seconds`], and the back-offs.
+fn fixed_model_run(
+    disturbance: &Disturbance,
+    inertia_scale: f64,
+    omega_rate: f64,
+    chatter_limit: f64,
+    seconds: f64,
+    start_up: bool,
+) -> (Vec2, f64, f64) {
     let mut m = preset_controller();
     m.nominal = ArmParameters::TRUE;
-    (m.model_inertia_scale, m.adapt.adapt) = (1.0, 0);
-    m.sampled_gains =
-        SampledGains { ramp_start: 0.0, ramp_time: 0.0, delay_steps: 0, omega_rate, ..m.sampled_gains };
+    (m.model_inertia_scale, m.adapt.adapt) = (inertia_scale, 0);
+    let g = SampledGains { delay_steps: 0, omega_rate, chatter_limit, ..m.sampled_gains };
+    m.sampled_gains = if start_up { g } else { SampledGains { ramp_start: 0.0, ramp_time: 0.0, ..g } };
     let mut s = ArmState::new(Vec2::new(0.0, 0.0), Vec2::zeros());
     m.q = s.q;
     m.reference = paper_reference(0.0);
     m.initialize(0.0).unwrap();
-    let (mut sq, mut count) = (Vec2::zeros(), 0.0);
-    for k in 0..(seconds / H).round() as usize {
+    let n = (seconds / H).round() as usize;
+    let (mut sq, mut taus) = (Vec2::zeros(), Vec::with_capacity(n));
+    for k in 0..n {
         let t = k as f64 * H;
         m.q = s.q;
         m.reference = paper_reference(t);
-        m.do_step(t, H).unwrap();
+        if m.do_step(t, H).is_err() {
+            return (Vec2::repeat(f64::INFINITY), f64::INFINITY, m.sampled.chatter.backoffs);
+        }
         s = integrate_arm(&ArmParameters::TRUE, disturbance, &s, &m.tau, t, H, H).unwrap();
         if t + H >= 2.0 {
             let e = s.q - paper_reference(t + H).q;
-            (sq, count) = (sq + e.component_mul(&e), count + 1.0);
+            sq += e.component_mul(&e);
+            taus.push(m.tau);
         }
     }
-    (sq / count).map(f64::sqrt)
+    let w = 10; // 10 ms at 1 ms
+    let hf = (0..taus.len() - w)
+        .map(|i| {
+            let avg = taus[i..i + w].iter().sum::<Vec2>() / w as f64;
+            (taus[i + w / 2] - avg).amax().powi(2)
+        })
+        .sum::<f64>()
+        / (taus.len() - w) as f64;
+    ((sq / taus.len() as f64).map(f64::sqrt), hf.sqrt(), m.sampled.chatter.backoffs)
 }
 
 #[test]
 fn the_rate_state_removes_the_lag_of_the_disturbance_estimate() {
     let strong = Disturbance { amplitude: Vec2::new(1.0, 0.5), ..Disturbance::PAPER };
-    let without = exact_model_error(&strong, 0.0, 4.0);
-    let with = exact_model_error(&strong, 392.2, 4.0);
-    let slow = exact_model_error(&strong, 60.0, 4.0);
-    let undisturbed = exact_model_error(&Disturbance::NONE, 0.0, 4.0);
+    let omega_obs = preset_controller().sampled_gains.omega_obs;
+    let run = |d: &Disturbance, rate: f64| fixed_model_run(d, 1.0, rate, 0.0, 4.0, false).0;
+    let (without, with, slow) = (run(&strong, 0.0), run(&strong, omega_obs), run(&strong, 60.0));
+    let undisturbed = run(&Disturbance::NONE, 0.0);
     println!(
-        "RMS e 2-4 s: no rate state {without:?}, omega_rate 392.2 {with:?}, 60 {slow:?}; undisturbed {undisturbed:?}"
+        "RMS e 2-4 s: no rate state {without:?}, omega_rate = omega_obs {with:?}, 60 {slow:?}; undisturbed {undisturbed:?}"
     );
     // the third-order ESO's lag (≈ 3/ω_o) on the 10 rad/s disturbance dominates its error …
     assert!(without.max() > 3.0 * undisturbed.max(), "{without:?} vs undisturbed {undisturbed:?}");

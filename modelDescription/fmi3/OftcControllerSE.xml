@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="OftcController" instantiationToken="{72262db9-31fa-1f1e-d502-620e33c38360}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured">
+<fmiModelDescription fmiVersion="3.0" modelName="OftcController" instantiationToken="{ee1f1a8b-6be0-231d-facd-56b9859ec052}" description="Finite-time output-feedback tracking controller (OFTC) with a nonlinear high-gain observer, for a 2-joint arm" version="0.1.0" generationTool="robot_arm_fmu 0.1.0" variableNamingConvention="structured">
   <ScheduledExecution modelIdentifier="OftcController" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false"/>
   <UnitDefinitions>
     <Unit name="rad">
@@ -35,25 +35,25 @@
   <DefaultExperiment startTime="0.0" stopTime="10.0" tolerance="1e-9" stepSize="0.001"/>
   <ModelVariables>
     <Float64 name="time" valueReference="0" description="Simulation time" causality="independent" variability="continuous"/>
-    <Float64 name="q" valueReference="1" description="q[1]: Measured angle of joint 1, sampled at the start of each step; q[2]: Measured angle of joint 2, sampled at the start of each step" causality="input" variability="discrete" clocks="46" unit="rad" displayUnit="deg" start="0.0 0.0" min="-10000.0" max="10000.0">
+    <Float64 name="q" valueReference="1" description="q[1]: Measured angle of joint 1, sampled at the start of each step; q[2]: Measured angle of joint 2, sampled at the start of each step" causality="input" variability="discrete" clocks="47" unit="rad" displayUnit="deg" start="0.0 0.0" min="-10000.0" max="10000.0">
       <Dimension start="2"/>
     </Float64>
-    <Float64 name="q_ref" valueReference="2" description="q_ref[1]: Reference angle q_d of joint 1; q_ref[2]: Reference angle q_d of joint 2" causality="input" variability="discrete" clocks="46" unit="rad" displayUnit="deg" start="0.0 0.0" min="-10000.0" max="10000.0">
+    <Float64 name="q_ref" valueReference="2" description="q_ref[1]: Reference angle q_d of joint 1; q_ref[2]: Reference angle q_d of joint 2" causality="input" variability="discrete" clocks="47" unit="rad" displayUnit="deg" start="0.0 0.0" min="-10000.0" max="10000.0">
       <Dimension start="2"/>
     </Float64>
-    <Float64 name="qd_ref" valueReference="3" description="qd_ref[1]: Reference velocity of joint 1; qd_ref[2]: Reference velocity of joint 2" causality="input" variability="discrete" clocks="46" unit="rad/s" displayUnit="deg/s" start="0.0 0.0" min="-100000.0" max="100000.0">
+    <Float64 name="qd_ref" valueReference="3" description="qd_ref[1]: Reference velocity of joint 1; qd_ref[2]: Reference velocity of joint 2" causality="input" variability="discrete" clocks="47" unit="rad/s" displayUnit="deg/s" start="0.0 0.0" min="-100000.0" max="100000.0">
       <Dimension start="2"/>
     </Float64>
-    <Float64 name="qdd_ref" valueReference="4" description="qdd_ref[1]: Reference acceleration of joint 1; qdd_ref[2]: Reference acceleration of joint 2" causality="input" variability="discrete" clocks="46" unit="rad/s2" start="0.0 0.0" min="-10000000.0" max="10000000.0">
+    <Float64 name="qdd_ref" valueReference="4" description="qdd_ref[1]: Reference acceleration of joint 1; qdd_ref[2]: Reference acceleration of joint 2" causality="input" variability="discrete" clocks="47" unit="rad/s2" start="0.0 0.0" min="-10000000.0" max="10000000.0">
       <Dimension start="2"/>
     </Float64>
-    <Float64 name="tau" valueReference="5" description="tau[1]: Control torque of joint 1: computed from the inputs at the step&apos;s start t and held over [t, t+h]; tau[2]: Control torque of joint 2: computed from the inputs at the step&apos;s start t and held over [t, t+h]" causality="output" variability="discrete" clocks="46" initial="calculated" unit="N.m">
+    <Float64 name="tau" valueReference="5" description="tau[1]: Control torque of joint 1: computed from the inputs at the step&apos;s start t and held over [t, t+h]; tau[2]: Control torque of joint 2: computed from the inputs at the step&apos;s start t and held over [t, t+h]" causality="output" variability="discrete" clocks="47" initial="calculated" unit="N.m">
       <Dimension start="2"/>
     </Float64>
-    <Float64 name="q_hat" valueReference="6" description="q_hat[1]: Observer estimate p1_hat of the angle of joint 1 at the end of the step; q_hat[2]: Observer estimate p1_hat of the angle of joint 2 at the end of the step" causality="output" variability="discrete" clocks="46" initial="calculated" unit="rad" displayUnit="deg">
+    <Float64 name="q_hat" valueReference="6" description="q_hat[1]: Observer estimate p1_hat of the angle of joint 1 at the end of the step; q_hat[2]: Observer estimate p1_hat of the angle of joint 2 at the end of the step" causality="output" variability="discrete" clocks="47" initial="calculated" unit="rad" displayUnit="deg">
       <Dimension start="2"/>
     </Float64>
-    <Float64 name="qd_hat" valueReference="7" description="qd_hat[1]: Observer estimate p2_hat of the velocity of joint 1 at the end of the step; qd_hat[2]: Observer estimate p2_hat of the velocity of joint 2 at the end of the step" causality="output" variability="discrete" clocks="46" initial="calculated" unit="rad/s" displayUnit="deg/s">
+    <Float64 name="qd_hat" valueReference="7" description="qd_hat[1]: Observer estimate p2_hat of the velocity of joint 1 at the end of the step; qd_hat[2]: Observer estimate p2_hat of the velocity of joint 2 at the end of the step" causality="output" variability="discrete" clocks="47" initial="calculated" unit="rad/s" displayUnit="deg/s">
       <Dimension start="2"/>
     </Float64>
     <Float64 name="Kp" valueReference="8" description="Kp[1]: Proportional gain of joint 1; Kp[2]: Proportional gain of joint 2" causality="parameter" variability="tunable" initial="exact" start="100.0 100.0" min="0.0" max="1000000000.0">
@@ -83,7 +83,7 @@
     <Float64 name="qd_hat_max" valueReference="22" description="Saturation |v_i| &lt;= qd_hat_max of the velocity estimate used by the control law (against observer peaking); 1e6 = off" causality="parameter" variability="tunable" initial="exact" unit="rad/s" displayUnit="deg/s" start="1000000.0" min="0.001" max="1000000000000.0"/>
     <Float64 name="sigma_hat_max" valueReference="23" description="Saturation of sigma_hat in the control law&apos;s cancellation; 1e9 = off" causality="parameter" variability="tunable" initial="exact" unit="rad/s2" start="1000000000.0" min="0.001" max="1000000000000.0"/>
     <Float64 name="tau_max" valueReference="24" description="Saturation |tau_i| &lt;= tau_max of the control torque; 1e9 = off" causality="parameter" variability="tunable" initial="exact" unit="N.m" start="1000000000.0" min="0.001" max="1000000000000.0"/>
-    <Float64 name="sigma_hat" valueReference="25" description="sigma_hat[1]: Extended observer estimate of the lumped uncertainty (acceleration) of joint 1 at the end of the step; 0 unless law = 1; sigma_hat[2]: Extended observer estimate of the lumped uncertainty of joint 2; 0 unless law = 1" causality="output" variability="discrete" clocks="46" initial="calculated" unit="rad/s2">
+    <Float64 name="sigma_hat" valueReference="25" description="sigma_hat[1]: Extended observer estimate of the lumped uncertainty (acceleration) of joint 1 at the end of the step; 0 unless law = 1; sigma_hat[2]: Extended observer estimate of the lumped uncertainty of joint 2; 0 unless law = 1" causality="output" variability="discrete" clocks="47" initial="calculated" unit="rad/s2">
       <Dimension start="2"/>
     </Float64>
     <Float64 name="omega_obs" valueReference="26" description="law 2: discrete ESO bandwidth; its three poles per joint are at exp(-omega_obs h) for the communication step h" causality="parameter" variability="tunable" initial="exact" unit="rad/s" displayUnit="deg/s" start="300.0" min="0.001" max="1000000.0"/>
@@ -100,19 +100,20 @@
     <Float64 name="omega_c0" valueReference="37" description="law 2: start-up PD bandwidth, ramped to omega_c likewise" causality="parameter" variability="tunable" initial="exact" unit="rad/s" displayUnit="deg/s" start="20.0" min="0.0" max="100000.0"/>
     <Float64 name="ramp_start" valueReference="38" description="law 2: time after initialization at which the gains start to ramp from the start-up values, and the loop&apos;s model from the start model (model_inertia_scale p_nom, nominal friction) to the estimate (0 with ramp_time 0: no start-up phase)" causality="parameter" variability="tunable" initial="exact" unit="s" start="0.0" min="0.0" max="1000000000.0"/>
     <Float64 name="ramp_time" valueReference="39" description="law 2: duration of the linear ramp of gains and model" causality="parameter" variability="tunable" initial="exact" unit="s" start="0.0" min="0.0" max="1000000000.0"/>
-    <Float64 name="p_hat" valueReference="40" description="p_hat[1]: law 2: estimate of p1 (0 unless law = 2); p_hat[2]: law 2: estimate of p2; p_hat[3]: law 2: estimate of p3; p_hat[4]: law 2: estimate of p4" causality="output" variability="discrete" clocks="46" initial="calculated" unit="kg.m2">
+    <Float64 name="p_hat" valueReference="40" description="p_hat[1]: law 2: estimate of p1 (0 unless law = 2); p_hat[2]: law 2: estimate of p2; p_hat[3]: law 2: estimate of p3; p_hat[4]: law 2: estimate of p4" causality="output" variability="discrete" clocks="47" initial="calculated" unit="kg.m2">
       <Dimension start="4"/>
     </Float64>
-    <Float64 name="fv_hat" valueReference="41" description="fv_hat[1]: law 2: estimate of fv1; fv_hat[2]: law 2: estimate of fv2" causality="output" variability="discrete" clocks="46" initial="calculated" unit="N.m.s/rad">
+    <Float64 name="fv_hat" valueReference="41" description="fv_hat[1]: law 2: estimate of fv1; fv_hat[2]: law 2: estimate of fv2" causality="output" variability="discrete" clocks="47" initial="calculated" unit="N.m.s/rad">
       <Dimension start="2"/>
     </Float64>
-    <Float64 name="fc_hat" valueReference="42" description="fc_hat[1]: law 2: estimate of fc1; fc_hat[2]: law 2: estimate of fc2" causality="output" variability="discrete" clocks="46" initial="calculated" unit="N.m">
+    <Float64 name="fc_hat" valueReference="42" description="fc_hat[1]: law 2: estimate of fc1; fc_hat[2]: law 2: estimate of fc2" causality="output" variability="discrete" clocks="47" initial="calculated" unit="N.m">
       <Dimension start="2"/>
     </Float64>
     <Float64 name="adapt_disturbance_omega" valueReference="43" description="law 2: angular frequency of the sinusoidal disturbance modelled in the identification (unknown amplitude and phase per joint, two regressor columns each); 0 = not modelled" causality="parameter" variability="fixed" initial="exact" unit="rad/s" displayUnit="deg/s" start="0.0" min="0.0" max="100000.0"/>
     <Float64 name="timing_probe" valueReference="44" description="law 2 with delay_steps = -1: amplitude per joint of the known probe torque added while the master&apos;s timing is detected (a differenced pseudo-random sequence, until the decision or the start of the gain ramp)" causality="parameter" variability="fixed" initial="exact" unit="N.m" start="0.05" min="0.0" max="1000.0"/>
     <Float64 name="omega_rate" valueReference="45" description="law 2: pole of the ESO&apos;s disturbance-rate state (a fourth state per joint, sigma_hat ramping over the step; the torque cancels sigma_hat + h/2 dsigma_hat), from the end of the start-up ramp; 0 = no rate state (a third-order ESO)" causality="parameter" variability="fixed" initial="exact" unit="rad/s" displayUnit="deg/s" start="0.0" min="0.0" max="1000000.0"/>
-    <Clock name="sample" valueReference="46" description="Periodic input clock of the model partition: each tick at t0 + k·0.001 s samples the inputs and computes tau held to the next tick" causality="input" variability="discrete" intervalVariability="constant" intervalDecimal="0.001"/>
+    <Float64 name="chatter_limit" valueReference="46" description="law 2: RMS of the high-frequency torque (deviation from its 10 ms moving average, worse joint, over about 50 ms) above which, after the start-up ramp, the law lowers omega_obs and omega_c by 0.7 (at most three times, never back up); 0 = off" causality="parameter" variability="fixed" initial="exact" unit="N.m" start="0.0" min="0.0" max="1000000.0"/>
+    <Clock name="sample" valueReference="47" description="Periodic input clock of the model partition: each tick at t0 + k·0.001 s samples the inputs and computes tau held to the next tick" causality="input" variability="discrete" intervalVariability="constant" intervalDecimal="0.001"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="5"/>

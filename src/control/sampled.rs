@@ -31,6 +31,9 @@
 //! law cancels σ's mean over the held step, σ̂ + σ̇̂ h/2: the third-order ESO's σ̂ lags a
 //! sinusoidal disturbance by about 3/ω_o, which sets the tracking error under disturbance.
 //!
+//! With `chatter_limit` > 0 a limit-cycle monitor ([`ChatterMonitor`]) lowers ω_o and ω_c by
+//! 0.7 (at most three times) when, after the start-up, the torque oscillates.
+//!
 //! The ESO always gets the torque actually applied (saturated): that is the anti-windup (σ̂
 //! is the only integrator).
 //!
@@ -109,6 +112,8 @@ pub struct SampledGains {
     /// Pole of the ESO's disturbance-rate state σ̇ (rad/s), from the end of the start-up ramp;
     /// 0 = no rate state (a third-order ESO), [`eso_gain_with_rate`].
     pub omega_rate: f64,
+    /// RMS of the high-frequency torque (N·m) at which [`ChatterMonitor`] backs off; 0 = off.
+    pub chatter_limit: f64,
 }
 
 /// `delay_steps` value: the law detects the master's timing itself.
@@ -511,6 +516,50 @@ impl TimingDetector {
     }
 }
 
+/// The torque's moving average is over this time constant (s)…
+pub const CHATTER_AVERAGE: f64 = 0.01;
+/// …and the mean square of its deviation from it over this one (s).
+pub const CHATTER_WINDOW: f64 = 0.05;
+/// Each back-off multiplies ω_o and ω_c by this factor…
+pub const BACKOFF_FACTOR: f64 = 0.7;
+/// …at most this many times.
+pub const MAX_BACKOFFS: f64 = 3.0;
+
+/// A limit-cycle monitor: once the start-up ramp is over, a high-frequency torque whose RMS
+/// (deviation from its 10 ms moving average, worse joint, over ≈ 50 ms) exceeds `chatter_limit`
+/// means the loop oscillates — the estimated inertia is too far from the arm's for the loop
+/// gains. The law then lowers both bandwidths, ω_o and ω_c, by [`BACKOFF_FACTOR`], which widens
+/// the window of loop-gain mismatch it tolerates; at most [`MAX_BACKOFFS`] times, never back up
+/// (no chattering between modes).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct ChatterMonitor {
+    /// Moving average of the torque (N·m).
+    pub tau_avg: Vec2,
+    /// Moving mean square of the torque's deviation from `tau_avg` (N²·m²).
+    pub energy: f64,
+    /// Back-offs so far (0…[`MAX_BACKOFFS`]).
+    pub backoffs: f64,
+}
+
+impl ChatterMonitor {
+    /// The bandwidth factor of the back-offs so far.
+    pub fn factor(&self) -> f64 {
+        (0..self.backoffs as usize).fold(1.0, |k, _| k * BACKOFF_FACTOR)
+    }
+
+    /// Takes the step's torque; with `watch` (the start-up is over) and `limit` > 0 decides
+    /// whether to back off once more (then the window starts afresh).
+    pub fn observe(&mut self, tau: &Vec2, h: f64, limit: f64, watch: bool) {
+        self.tau_avg += (tau - self.tau_avg) * (1.0 - math::exp(-h / CHATTER_AVERAGE));
+        let dev = (tau - self.tau_avg).amax();
+        self.energy += (dev * dev - self.energy) * (1.0 - math::exp(-h / CHATTER_WINDOW));
+        if watch && limit > 0.0 && self.backoffs < MAX_BACKOFFS && self.energy > limit * limit {
+            self.backoffs += 1.0;
+            self.energy = 0.0;
+        }
+    }
+}
+
 /// Everything law 2 carries from step to step (part of the FMU state).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct SampledState {
@@ -520,6 +569,7 @@ pub struct SampledState {
     pub theta: Theta,
     pub p: Cov,
     pub filter: IdFilter,
+    pub chatter: ChatterMonitor,
 }
 
 impl SampledState {
@@ -530,6 +580,7 @@ impl SampledState {
             theta: theta0,
             p: Cov::from_diagonal(p0),
             filter: IdFilter::new(q0),
+            chatter: ChatterMonitor::default(),
         }
     }
 
@@ -741,6 +792,12 @@ fn step(inputs: &LawInputs, outputs: LawOutputs, t: f64, h: f64) -> Result<(), S
     };
     // the rate state joins once the start-up is over (before, σ carries the start model's
     // mismatch, whose rate says nothing about the disturbance)
+    let g = if st.chatter.backoffs > 0.0 {
+        let k = st.chatter.factor();
+        SampledGains { omega_obs: g.omega_obs * k, omega_c: g.omega_c * k, ..g }
+    } else {
+        g
+    };
     let l = eso_gain_with_rate(h, g.omega_obs, if f == 1.0 { g.omega_rate } else { 0.0 });
     let deadline = inputs.sampled_gains.decision_deadline();
     let probe = st.timing.observe(inputs.q, elapsed, deadline, g.probe, h);
@@ -766,6 +823,7 @@ fn step(inputs: &LawInputs, outputs: LawOutputs, t: f64, h: f64) -> Result<(), S
     let tau = (tau + probe).map(|x| x.clamp(-tau_max, tau_max));
     st.eso = [if run_now { eso_predict(&model, &now, &tau, h) } else { now }, delayed_next];
     let applied = if st.timing.delayed { previous } else { tau };
+    st.chatter.observe(&tau, h, inputs.sampled_gains.chatter_limit, f == 1.0);
     identify(inputs, &mut st, &bounds, &applied, t, h);
     let x = *st.active();
     nonfinite("tau", &tau)?;
@@ -890,6 +948,7 @@ mod tests {
             ramp_time: 0.5,
             probe: 0.0,
             omega_rate: 0.0,
+            chatter_limit: 0.0,
         };
         assert_eq!(
             [g.ramp(0.0), g.ramp(1.0), g.ramp(1.25), g.ramp(1.5), g.ramp(9.0)],
@@ -937,6 +996,34 @@ mod tests {
         assert!((cl.trace() - (3.0 * b + br)).abs() < 1e-9);
         let l3 = eso_gain(h, w);
         assert_eq!(eso_gain_with_rate(h, w, 0.0), Vector4::new(l3[0], l3[1], l3[2], 0.0));
+    }
+
+    #[test]
+    fn the_monitor_backs_off_on_a_limit_cycle_only_and_at_most_three_times() {
+        let h = 1e-3;
+        let smooth = |k: usize| Vec2::new(3.0 * math::sin(k as f64 * h * 6.0), 1.0);
+        let cycle = |k: usize| smooth(k) + Vec2::new(if k % 4 < 2 { 8.0 } else { -8.0 }, 0.0);
+        let mut m = ChatterMonitor::default();
+        for k in 0..10_000 {
+            m.observe(&smooth(k), h, 5.0, true);
+        }
+        assert_eq!(m.backoffs, 0.0, "a smooth torque");
+        let mut first = None;
+        for k in 0..2_000 {
+            m.observe(&cycle(k), h, 5.0, k >= 500);
+            if m.backoffs > 0.0 && first.is_none() {
+                first = Some(k);
+            }
+        }
+        // not while not watched, within about a window once watched; then once per window, ≤ 3
+        assert!(first.is_some_and(|k| (500..600).contains(&k)), "{first:?}");
+        assert_eq!(m.backoffs, MAX_BACKOFFS);
+        assert!((m.factor() - 0.343).abs() < 1e-12);
+        let mut off = ChatterMonitor::default();
+        for k in 0..2_000 {
+            off.observe(&cycle(k), h, 0.0, true);
+        }
+        assert_eq!(off.backoffs, 0.0, "limit 0 is off");
     }
 
     #[test]

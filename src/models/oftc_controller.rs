@@ -1,7 +1,9 @@
 //! OftcController: the finite-time output-feedback controller eq. (23) with the high-gain
 //! observer eq. (22). Needs only the measured angles.
 
-use crate::control::sampled::{AdaptOptions, DELAY_AUTO, NTHETA, PROBE_DEFAULT, SampledGains, SampledState};
+use crate::control::sampled::{
+    AdaptOptions, DELAY_AUTO, MAX_BACKOFFS, NTHETA, PROBE_DEFAULT, SampledGains, SampledState,
+};
 use crate::control::{
     Action, FiniteTimeGains, Law, LawInputs, LawOutputs, ObserverEstimate, ObserverGains, OftcOptions,
     Reference,
@@ -694,6 +696,16 @@ impl Model for OftcController {
             |m| m.sampled_gains.omega_rate,
             "law 2: pole of the ESO's disturbance-rate state (a fourth state per joint, sigma_hat ramping over the step; the torque cancels sigma_hat + h/2 dsigma_hat), from the end of the start-up ramp; 0 = no rate state (a third-order ESO)"
         ),
+        real!(
+            "chatter_limit",
+            Parameter,
+            Fixed,
+            Some(NewtonMetre),
+            0.0,
+            [0.0, 1e6],
+            |m| m.sampled_gains.chatter_limit,
+            "law 2: RMS of the high-frequency torque (deviation from its 10 ms moving average, worse joint, over about 50 ms) above which, after the start-up ramp, the law lowers omega_obs and omega_c by 0.7 (at most three times, never back up); 0 = off"
+        ),
     ];
 
     fn validate_parameters(&self) -> Result<(), String> {
@@ -719,6 +731,19 @@ impl Model for OftcController {
         fields.vec2("sigma_hat", &mut self.observer.sigma_hat)?;
         sampled_state_fields(&mut self.sampled, fields)
     }
+
+    /// Law 2's limit-cycle monitor holds a whole number of back-offs and a mean square.
+    fn restored(&mut self) -> Result<(), String> {
+        let c = &self.sampled.chatter;
+        let whole = c.backoffs.fract() == 0.0 && (0.0..=MAX_BACKOFFS).contains(&c.backoffs);
+        if !(whole && c.energy >= 0.0) {
+            return Err(format!(
+                "chatter monitor: {} back-offs, energy {} (not a possible state)",
+                c.backoffs, c.energy
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// Law 2's FMU-state fields: both ESOs, the timing detector, θ̂, P's upper triangle (P is
@@ -730,6 +755,10 @@ fn sampled_state_fields(s: &mut SampledState, fields: &mut dyn StateFields) -> R
         fields.vec2("sigma_hat", &mut e.sigma)?;
         fields.vec2("dsigma_hat", &mut e.dsigma)?;
     }
+    let c = &mut s.chatter;
+    fields.vec2("chatter average", &mut c.tau_avg)?;
+    fields.f64("chatter energy", &mut c.energy)?;
+    fields.f64("chatter backoffs", &mut c.backoffs)?;
     let d = &mut s.timing;
     for v in d.y.iter_mut().chain(&mut d.probe) {
         fields.vec2("timing history", v)?;
