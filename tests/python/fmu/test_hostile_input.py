@@ -44,8 +44,8 @@ BAD_NUMBERS = [("NaN", NAN), ("+Inf", INF), ("-Inf", -INF), ("1e300", 1e300), ("
 NEEDS_SETTABLE = ["SetReal(value=NULL)", "SetReal([input, unknown])", "SetReal([input, output])",
                   "SetReal([input = 0.123, input = NaN])"]
 # Cases per model (test_hostile_calls_are_rejected_and_lose_nothing), with the encoder variables
-# (TwoLinkArm), law 2's (OftcController) and the second tone's (TrajectoryGenerator).
-CASE_COUNTS = {"TwoLinkArm": 508, "OftcController": 1041, "FidcController": 601, "TrajectoryGenerator": 474}
+# (TwoLinkArm), law 2's (OftcController: 15 per parameter) and the second tone's (TrajectoryGenerator).
+CASE_COUNTS = {"TwoLinkArm": 508, "OftcController": 1071, "FidcController": 601, "TrajectoryGenerator": 474}
 
 
 @dataclass

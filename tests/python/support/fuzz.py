@@ -627,7 +627,7 @@ class Fuzzer:
         (3, "act_enter", "fmi2EnterInitializationMode"), (3, "act_exit", "fmi2ExitInitializationMode"),
         (2, "act_terminate", "fmi2Terminate"), (1, "act_reset", "fmi2Reset"), (10, "act_step", "fmi2DoStep"),
         (8, "act_get_real", "fmi2GetReal"), (8, "act_set_real", "fmi2SetReal"), (2, "act_boolean", "fmi2SetBoolean"),
-        (1, "act_integer_string", "fmi2SetInteger"), (4, "act_get_state", "fmi2GetFMUstate"),
+        (2, "act_integer_string", "fmi2SetInteger"), (4, "act_get_state", "fmi2GetFMUstate"),
         (3, "act_set_state", "fmi2SetFMUstate"), (2, "act_free_state", "fmi2FreeFMUstate"),
         (3, "act_serialize", "fmi2SerializeFMUstate"), (4, "act_deserialize", "fmi2DeSerializeFMUstate"),
         (1, "act_unsupported", None), (3, "act_status", "fmi2GetRealStatus"),
