@@ -1,4 +1,4 @@
-"""Every controller preset, 1 s at 50 us, Gauss-Seidel and Jacobi: bit for bit the recorded runs.
+"""Every controller preset, 1 s at 50 us (sampled_1ms: 3 s at 1 ms), Gauss-Seidel and Jacobi: bit for bit the recorded runs.
 
 History: first recorded before the first redesign and unchanged through it. Re-recorded once, when
 the master began to pass h_k = t_k+1 - t_k (round-off of up to ~2e-12 relative, as OMSimulator does),
@@ -37,8 +37,8 @@ BEFORE = {
 }
 
 
-def run_hash(controller, scheme, fmu_dir, step=5e-5):
-    r = master.run_closed_loop(controller, step=step, stop=STOP, scheme=scheme, fmu_dir=fmu_dir)
+def run_hash(controller, scheme, fmu_dir, step=5e-5, stop=STOP):
+    r = master.run_closed_loop(controller, step=step, stop=stop, scheme=scheme, fmu_dir=fmu_dir)
     h = hashlib.sha256()
     for a in (r.t, r.q, r.qd, r.tau, r.q_hat, r.qd_hat):
         if a is not None:
@@ -50,9 +50,12 @@ def run_hash(controller, scheme, fmu_dir, step=5e-5):
 # the communication step they are tuned for; a later change must not move a bit of them either.
 # sampled_1ms re-recorded when law 2's start-up was redesigned (the estimate enters the loop with
 # the gain ramp) and the preset retuned, and when law 2 came to detect the master's timing itself.
+# (step, stop, digest): sampled_1ms over 3 s, past its start-up ramp (1.0-1.5 s), where the
+# disturbance-rate state and the limit-cycle monitor act (recorded when they were added; the 1 s
+# digests were unchanged by them).
 LATER = {
-    "sampled_1ms/gauss-seidel": (1e-3, "85a16892e07fb30a94273fb869e3dc03b0bbdc4f01379c24e4d69aa5c01312c3"),
-    "sampled_1ms/jacobi": (1e-3, "75c3b74527df08326a9747b7bba03b5b6f0cb3c3f119ab037485cd21679871b8"),
+    "sampled_1ms/gauss-seidel": (1e-3, 3.0, "257261f468b09334420d8f9b3590df730c1ccac9411f7440949cae0d6a5588e4"),
+    "sampled_1ms/jacobi": (1e-3, 3.0, "d3e9b9ca36c2eb699127082e66cc699a2f6c718f3ace537e74ab9bffe6079828"),
 }
 
 
@@ -71,5 +74,5 @@ def test_preset_run_is_bitwise_unchanged(fmu_dir, controller, scheme):
 @pytest.mark.parametrize("key", sorted(LATER))
 def test_later_preset_run_is_bitwise_unchanged(fmu_dir, key):
     controller, scheme = key.split("/")
-    step, digest = LATER[key]
-    assert run_hash(controller, scheme, fmu_dir, step) == digest
+    step, stop, digest = LATER[key]
+    assert run_hash(controller, scheme, fmu_dir, step, stop) == digest
