@@ -26,7 +26,7 @@
 //! τ = sat( M̂(q̂) w + Ĉ(q̂, v̂) v̂ + F̂(v̂), tau_max )     F̂(v) = f̂v v + f̂c sat(v / v_s)
 //! ```
 //!
-//! With `omega_rate` > 0, once the start-up ramp is over, each joint's ESO gains a fourth state σ̇
+//! With `omega_rate` > 0, after the start-up ramp (its pole moving in over [`RATE_RAMP`]), each joint's ESO gains a fourth state σ̇
 //! (x = (q, v, σ, σ̇), σ ramps over the step, poles (z − e^{−ω_o h})³ (z − e^{−ω_r h})) and the
 //! law cancels σ's mean over the held step, σ̂ + σ̇̂ h/2: the third-order ESO's σ̂ lags a
 //! sinusoidal disturbance by about 3/ω_o, which sets the tracking error under disturbance.
@@ -391,6 +391,9 @@ impl IdFilter {
         (mid[1], (now - old), (now - mid * 2.0 + old), self.tf[2])
     }
 }
+
+/// The rate state's pole moves from 1 to e^{−ω_r h} over this time after the start-up ramp (s).
+pub const RATE_RAMP: f64 = 0.25;
 
 /// One ESO's estimate per joint: q̂, v̂, σ̂ and σ̇̂ (0 without the rate state).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -798,7 +801,13 @@ fn step(inputs: &LawInputs, outputs: LawOutputs, t: f64, h: f64) -> Result<(), S
     } else {
         g
     };
-    let l = eso_gain_with_rate(h, g.omega_obs, if f == 1.0 { g.omega_rate } else { 0.0 });
+    // the rate state joins after the start-up ramp (during it σ carries the start model's
+    // mismatch, whose rate says nothing about the disturbance), its pole moving from 1 (ω_r = 0:
+    // the third-order ESO) to e^{−ω_r h} over RATE_RAMP: continuously, so that a master's time
+    // round-off cannot move its entry by a step
+    let g0 = &inputs.sampled_gains;
+    let rate = ((elapsed - g0.ramp_start - g0.ramp_time) / RATE_RAMP).clamp(0.0, 1.0);
+    let l = eso_gain_with_rate(h, g.omega_obs, g.omega_rate * rate);
     let deadline = inputs.sampled_gains.decision_deadline();
     let probe = st.timing.observe(inputs.q, elapsed, deadline, g.probe, h);
     // once the decision is final only the active hypothesis's ESO is run; the other keeps its
