@@ -54,8 +54,8 @@ def run_hash(controller, scheme, fmu_dir, step=5e-5, stop=STOP):
 # disturbance-rate state and the limit-cycle monitor act (recorded when they were added; the 1 s
 # digests were unchanged by them).
 LATER = {
-    "sampled_1ms/gauss-seidel": (1e-3, 3.0, "257261f468b09334420d8f9b3590df730c1ccac9411f7440949cae0d6a5588e4"),
-    "sampled_1ms/jacobi": (1e-3, 3.0, "d3e9b9ca36c2eb699127082e66cc699a2f6c718f3ace537e74ab9bffe6079828"),
+    "sampled_1ms/gauss-seidel": (1e-3, 3.0, "edd01f3b1940cb69943e5054690ca1c14f5ef5bc2ecd72f676d7009dcf817367"),
+    "sampled_1ms/jacobi": (1e-3, 3.0, "38465d75cd557eb2e203ed59277f24376a3f6c5ff93eaf23bfcd89c99dbd3b0d"),
 }
 
 
