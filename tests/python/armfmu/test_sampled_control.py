@@ -49,7 +49,7 @@ def test_sampled_1ms_goal_at_1ms_both_masters(cosim):
     assert len(goal) == 2 * len(robustness.PLANTS)
     missed = [g for g in goal if not g[2]]
     assert not missed, missed
-    # the smallest margin measured is 1.04 (2^12 counts + noise, HF tau; no goal of its own);
+    # the smallest margin measured is 1.03 (2^12 counts + noise, HF tau; no goal of its own);
     # the goal's cells have at least 1.16 (inertia x2 under Gauss-Seidel, its peak tau)
     assert min(g[3] for g in goal if g[1] != "encoder 2^12 + noise 1e-4") > 1.05, goal
     # the hold: the estimates stay in the parameter box and (almost) put over 7-10 s; measured
