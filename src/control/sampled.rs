@@ -109,7 +109,7 @@ pub struct SampledGains {
     pub ramp_time: f64,
     /// Amplitude of the timing probe per joint (N·m), [`TimingDetector`].
     pub probe: f64,
-    /// Pole of the ESO's disturbance-rate state σ̇ (rad/s), from the end of the start-up ramp;
+    /// Pole of the ESO's disturbance-rate state σ̇ (rad/s), moving in over [`RATE_RAMP`] after the start-up ramp;
     /// 0 = no rate state (a third-order ESO), [`eso_gain_with_rate`].
     pub omega_rate: f64,
     /// RMS of the high-frequency torque (N·m) at which [`ChatterMonitor`] backs off; 0 = off.
@@ -793,8 +793,7 @@ fn step(inputs: &LawInputs, outputs: LawOutputs, t: f64, h: f64) -> Result<(), S
         let theta0 = start_theta(inputs, &bounds);
         theta_params(&(theta0 + (st.theta - theta0) * f))
     };
-    // the rate state joins once the start-up is over (before, σ carries the start model's
-    // mismatch, whose rate says nothing about the disturbance)
+    // the limit-cycle monitor's back-offs so far
     let g = if st.chatter.backoffs > 0.0 {
         let k = st.chatter.factor();
         SampledGains { omega_obs: g.omega_obs * k, omega_c: g.omega_c * k, ..g }
